@@ -1,0 +1,71 @@
+"""Input checks shared by the public functions (never ``assert``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from servocell.errors import InputError
+
+
+def as_array(
+    name: str,
+    value: Any,
+    shape: Sequence[int | None] | None = None,
+    *,
+    finite: bool = True,
+) -> np.ndarray:
+    """Return ``value`` as a float ndarray, checking its shape.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : array_like
+        The value to convert.
+    shape : sequence of int or None, optional
+        Expected shape; ``None`` entries match any length. A leading ``...``
+        is not supported: give the full shape.
+    finite : bool
+        Reject NaN and infinite entries.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, "a numeric array", value) from None
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(
+            s is None or s == n for s, n in zip(shape, arr.shape, strict=True)
+        )
+        if not ok:
+            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+            if len(shape) == 1:
+                want = want[:-1] + ",)"
+            raise InputError(name, f"an array of shape {want}", f"shape {arr.shape}")
+    if finite and not np.all(np.isfinite(arr)):
+        raise InputError(name, "finite values", value)
+    return arr
+
+
+def positive(name: str, value: Any) -> float:
+    """Return ``value`` as a float, checking it is finite and > 0."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, "a positive number", value) from None
+    if not np.isfinite(x) or x <= 0.0:
+        raise InputError(name, "a positive number", value)
+    return x
+
+
+def finite_float(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, "a finite number", value) from None
+    if not np.isfinite(x):
+        raise InputError(name, "a finite number", value)
+    return x

@@ -1,0 +1,1 @@
+"""Camera models (placeholder: filled in by the camera module)."""

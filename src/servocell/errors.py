@@ -1,0 +1,64 @@
+"""The project's exceptions.
+
+Every error raised for bad input names the argument or field, what was expected
+and what was given, so a user can fix the call without reading the source.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ServocellError(Exception):
+    """Base class of every error servocell raises on purpose."""
+
+
+class InputError(ServocellError, ValueError):
+    """An argument or configuration field is out of range or malformed.
+
+    Parameters
+    ----------
+    field : str
+        Name of the argument or configuration field.
+    expected : str
+        What a valid value looks like.
+    got : Any
+        The value (or a description of it) that was given.
+    """
+
+    def __init__(self, field: str, expected: str, got: Any) -> None:
+        self.field = field
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{field}: expected {expected}, got {_describe(got)}")
+
+
+class UnreachablePoseError(ServocellError, ValueError):
+    """A pose cannot be reached by a robot (outside its workspace or its joint limits)."""
+
+
+class DesignError(ServocellError, ValueError):
+    """A controller design is impossible as asked (e.g. interpolation conditions violated)."""
+
+
+class UnknownScenarioError(ServocellError, KeyError):
+    """A scenario id is not in the registry."""
+
+    def __init__(self, scenario_id: str, valid: list[str]) -> None:
+        self.scenario_id = scenario_id
+        self.valid = valid
+        super().__init__(
+            f"scenario: expected one of {', '.join(valid)}, got {scenario_id!r}"
+        )
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return self.args[0]
+
+
+def _describe(got: Any) -> str:
+    """Short, readable description of an offending value."""
+    shape = getattr(got, "shape", None)
+    if shape is not None and getattr(got, "size", 0) > 6:
+        return f"an array of shape {tuple(shape)}"
+    text = repr(got)
+    return text if len(text) <= 120 else text[:117] + "..."

@@ -1,0 +1,88 @@
+"""Atomic output: a failed or interrupted run never leaves a half-written file."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from servocell.errors import ServocellError
+
+
+class NonFiniteOutputError(ServocellError, ValueError):
+    """A value bound for a file is NaN or infinite."""
+
+
+def atomic_write_bytes(path: Path | str, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def to_jsonable(value: Any, where: str = "metrics") -> Any:
+    """Convert numpy scalars and arrays to plain JSON types, refusing NaN and inf.
+
+    Raises
+    ------
+    NonFiniteOutputError
+        If a float is NaN or infinite: a diverged run must be reported as
+        ``stable: false`` with ``null`` figures, never as NaN.
+    """
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist(), where)
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        x = float(value)
+        if not math.isfinite(x):
+            raise NonFiniteOutputError(f"{where}: expected a finite number, got {x}")
+        return x
+    if value is None or isinstance(value, str):
+        return value
+    raise TypeError(f"{where}: cannot store a {type(value).__name__} in JSON")
+
+
+def atomic_write_json(path: Path | str, obj: Any) -> None:
+    """Write ``obj`` as indented JSON, atomically, with NaN refused."""
+    text = json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n"
+    atomic_write_bytes(path, text.encode())
+
+
+def merge_json(path: Path | str, key: str, value: Any) -> None:
+    """Set ``key`` in the JSON object stored at ``path`` (created if missing)."""
+    path = Path(path)
+    data: dict[str, Any] = {}
+    if path.exists():
+        data = json.loads(path.read_text())
+    data[key] = value
+    atomic_write_json(path, data)
+
+
+def save_figure(fig, path: Path | str, dpi: int = 120) -> None:
+    """Save a matplotlib figure as PNG, atomically."""
+    import io as _io
+
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    atomic_write_bytes(path, buf.getvalue())

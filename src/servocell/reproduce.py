@@ -1,0 +1,71 @@
+"""Run registered scenarios and write their figures and metrics into a folder."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from servocell import scenarios  # noqa: E402
+from servocell.io import merge_json, save_figure, to_jsonable  # noqa: E402
+
+
+def figure_path(out: Path, scenario_id: str, name: str) -> Path:
+    """``<out>/<id>.png`` for the main figure, ``<out>/<id>-<name>.png`` otherwise."""
+    return out / (f"{scenario_id}.png" if not name else f"{scenario_id}-{name}.png")
+
+
+def reproduce(
+    ids: Sequence[str] | None,
+    out: Path | str,
+    *,
+    on_start: Callable[[str], None] | None = None,
+    on_done: Callable[[str, float], None] | None = None,
+) -> dict[str, Any]:
+    """Run scenarios and write ``out/<id>*.png`` and ``out/metrics.json``.
+
+    Every id is checked before anything runs, so a typo writes nothing. Each
+    scenario's files are written atomically once it has finished, and its entry in
+    ``metrics.json`` is merged in, so an interrupted run keeps the finished ones.
+
+    Parameters
+    ----------
+    ids : sequence of str or None
+        Scenario ids; ``None`` or empty runs them all, in registry order.
+    out : path
+        Output folder (created).
+
+    Returns
+    -------
+    dict
+        The metrics written, by id.
+    """
+    chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Any] = {}
+    for sc in chosen:
+        if on_start:
+            on_start(sc.id)
+        start = time.perf_counter()
+        result = sc()
+        elapsed = time.perf_counter() - start
+        # validate before writing anything of this scenario: NaN never reaches a file
+        metrics = to_jsonable({**result.metrics, "elapsed_s": elapsed}, sc.id)
+        try:
+            for name, fig in result.figures.items():
+                save_figure(fig, figure_path(out, sc.id, name))
+        finally:
+            for fig in result.figures.values():
+                plt.close(fig)
+        merge_json(out / "metrics.json", sc.id, metrics)
+        written[sc.id] = metrics
+        if on_done:
+            on_done(sc.id, elapsed)
+    return written

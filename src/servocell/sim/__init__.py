@@ -1,0 +1,1 @@
+"""Batched simulation of continuous and sampled-data loops."""
