@@ -21,7 +21,9 @@ def test_second_order_overshoot_matches_analytic():
     zeta, wn = 0.3, 10.0
     t = np.linspace(0.0, 5.0, 50001)
     wd = wn * np.sqrt(1 - zeta**2)
-    y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    y = 1 - np.exp(-zeta * wn * t) * (
+        np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t)
+    )
     m = step_metrics(t, 2.0 + 3.0 * y, 5.0)  # offset start, scaled distance
     expected = 100.0 * np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2))
     assert m["overshoot_pct"] == pytest.approx(expected, rel=1e-5)

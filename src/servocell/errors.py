@@ -47,9 +47,7 @@ class UnknownScenarioError(ServocellError, KeyError):
     def __init__(self, scenario_id: str, valid: list[str]) -> None:
         self.scenario_id = scenario_id
         self.valid = valid
-        super().__init__(
-            f"scenario: expected one of {', '.join(valid)}, got {scenario_id!r}"
-        )
+        super().__init__(f"scenario: expected one of {', '.join(valid)}, got {scenario_id!r}")
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.args[0]

@@ -1,0 +1,241 @@
+"""Fixed-step, batched integration of continuous and sampled-data systems.
+
+Every simulator here takes a leading batch axis: a state is ``(B, nx)``, so a sweep
+over damping ratios or a Monte Carlo over uncertainties runs "many at once".
+
+Two modes, both integrated with the classical fourth-order Runge-Kutta method at a
+fixed step ``dt``:
+
+- **continuous** (default): the whole loop, controller included, is one ODE. The
+  paper's controllers are continuous-time; this is what its figures show.
+- **sampled-data**: a system that declares ``period`` (s) also has discrete states
+  ``z`` (held between samples, e.g. a Tustin-discretized controller or a camera's
+  sample-and-hold) updated by ``update(t, x, z)`` at ``t = k * period``. The
+  continuous states see ``z`` as constant over each period. This is what a real
+  cell runs; it is a separate, labelled option, never mixed with the continuous
+  mode on the two sides of a comparison.
+
+A run whose state becomes non-finite or exceeds ``bound`` is marked unstable: its
+state is frozen at the last finite value, so no NaN or inf leaves the simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from servocell._validate import positive
+from servocell.errors import InputError
+
+
+@runtime_checkable
+class ContinuousSystem(Protocol):
+    """A batched continuous-time system ``xdot = f(t, x)``.
+
+    Attributes
+    ----------
+    nx : int
+        Number of continuous states per run.
+    """
+
+    nx: int
+
+    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+        """State derivatives (B, nx) at time ``t`` (s) for states ``x`` (B, nx)."""
+        ...
+
+    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Named output ports, each (B, ...), at time ``t``."""
+        ...
+
+
+@runtime_checkable
+class SampledSystem(Protocol):
+    """A batched sampled-data system: continuous ``x`` plus discrete ``z`` held per period."""
+
+    nx: int
+    nz: int
+    period: float
+
+    def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Continuous state derivatives (B, nx), with ``z`` (B, nz) held."""
+        ...
+
+    def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """New discrete states (B, nz) at the sample instant ``t``."""
+        ...
+
+    def outputs(self, t: float, x: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Named output ports, each (B, ...)."""
+        ...
+
+
+@dataclass
+class Trajectory:
+    """Result of a batched simulation.
+
+    Attributes
+    ----------
+    t : (K,) ndarray, s
+        Output times.
+    x : (B, K, nx) ndarray
+        Continuous states at the output times.
+    outputs : dict of str to (B, K, ...) ndarray
+        Named outputs at the output times.
+    stable : (B,) bool ndarray
+        False for runs that diverged (non-finite or beyond the bound).
+    diverged_at : (B,) ndarray, s
+        Time of divergence, ``inf`` for stable runs.
+    mode : str
+        ``"continuous"`` or ``"sampled"``.
+    dt : float
+        Integration step, s.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    outputs: dict[str, np.ndarray]
+    stable: np.ndarray
+    diverged_at: np.ndarray
+    mode: str
+    dt: float
+
+    def valid(self) -> np.ndarray:
+        """Mask (B, K): True where the sample precedes its run's divergence."""
+        return self.t[None, :] < self.diverged_at[:, None]
+
+
+def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, dt: float):
+    """One classical Runge-Kutta step of ``xdot = f(t, x)`` for batched ``x`` (B, nx)."""
+    k1 = f(t, x)
+    k2 = f(t + 0.5 * dt, x + (0.5 * dt) * k1)
+    k3 = f(t + 0.5 * dt, x + (0.5 * dt) * k2)
+    k4 = f(t + dt, x + dt * k3)
+    return x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+
+
+def _grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
+    t_end = positive("t_end", t_end)
+    dt = positive("dt", dt)
+    n_steps = round(t_end / dt)
+    if not np.isclose(n_steps * dt, t_end, rtol=1e-9, atol=1e-12):
+        raise InputError("dt", f"a step that divides t_end = {t_end} s", dt)
+    if output_dt is None:
+        return n_steps, 1
+    every = round(positive("output_dt", output_dt) / dt)
+    if every < 1 or not np.isclose(every * dt, output_dt, rtol=1e-9, atol=1e-12):
+        raise InputError("output_dt", f"a multiple of dt = {dt} s", output_dt)
+    if n_steps % every:
+        raise InputError("output_dt", f"a step that divides t_end = {t_end} s", output_dt)
+    return n_steps, every
+
+
+def simulate(
+    system: ContinuousSystem | SampledSystem,
+    x0: np.ndarray,
+    t_end: float,
+    dt: float,
+    *,
+    output_dt: float | None = None,
+    z0: np.ndarray | None = None,
+    bound: float = 1e6,
+) -> Trajectory:
+    """Integrate a batched system with fixed-step RK4.
+
+    Parameters
+    ----------
+    system : ContinuousSystem or SampledSystem
+        The loop to simulate. A system with a ``period`` attribute runs in
+        sampled-data mode (``period`` must be a multiple of ``dt``).
+    x0 : (B, nx) ndarray
+        Initial continuous states.
+    t_end : float
+        Horizon, s (a multiple of ``dt``).
+    dt : float
+        Integration step, s.
+    output_dt : float, optional
+        Output spacing, s, a multiple of ``dt`` (default ``dt``).
+    z0 : (B, nz) ndarray, optional
+        Initial discrete states (sampled-data mode only; default zeros). They are
+        updated at ``t = 0`` before the first step.
+    bound : float
+        A run whose largest absolute state exceeds this is marked unstable.
+
+    Returns
+    -------
+    Trajectory
+    """
+    x = np.array(x0, dtype=float)
+    if x.ndim != 2 or x.shape[1] != system.nx:
+        raise InputError("x0", f"an array of shape (B, {system.nx})", f"shape {x.shape}")
+    n_steps, every = _grid(t_end, dt, output_dt)
+    sampled = hasattr(system, "period")
+    B = x.shape[0]
+    if sampled:
+        period_steps = round(positive("period", system.period) / dt)
+        if period_steps < 1 or not np.isclose(period_steps * dt, system.period, rtol=1e-9):
+            raise InputError("period", f"a multiple of dt = {dt} s", system.period)
+        z = np.zeros((B, system.nz)) if z0 is None else np.array(z0, dtype=float)
+        if z.shape != (B, system.nz):
+            raise InputError("z0", f"an array of shape ({B}, {system.nz})", f"shape {z.shape}")
+
+        def outputs(t: float, xs: np.ndarray) -> dict[str, np.ndarray]:
+            return system.outputs(t, xs, z)
+    else:
+        z = None
+
+        def outputs(t: float, xs: np.ndarray) -> dict[str, np.ndarray]:
+            return system.outputs(t, xs)
+
+    n_out = n_steps // every + 1
+    t_out = np.arange(n_out) * (every * dt)
+    xs = np.empty((B, n_out, system.nx))
+    alive = np.ones(B, dtype=bool)
+    diverged_at = np.full(B, np.inf)
+    recorded: dict[str, np.ndarray] = {}
+
+    def record(k: int, t: float) -> None:
+        xs[:, k] = x
+        for name, value in outputs(t, x).items():
+            value = np.asarray(value, dtype=float)
+            if name not in recorded:
+                recorded[name] = np.zeros((B, n_out, *value.shape[1:]))
+            # a diverged run keeps its last finite output
+            recorded[name][alive, k] = value[alive]
+            if k:
+                recorded[name][~alive, k] = recorded[name][~alive, k - 1]
+
+    if sampled:
+        z = system.update(0.0, x, z)
+    record(0, 0.0)
+    for step in range(n_steps):
+        t = step * dt
+        if sampled:
+            if step and step % period_steps == 0:
+                z_new = system.update(t, x, z)
+                z = np.where(alive[:, None], z_new, z)
+            x_new = rk4_step(lambda tt, xx: system.derivatives(tt, xx, z), t, x, dt)
+        else:
+            x_new = rk4_step(system.derivatives, t, x, dt)
+        with np.errstate(invalid="ignore"):
+            bad = alive & ~(
+                np.all(np.isfinite(x_new), axis=1) & (np.max(np.abs(x_new), axis=1) <= bound)
+            )
+        if bad.any():
+            diverged_at[bad] = t + dt
+            alive &= ~bad
+        x = np.where(alive[:, None], x_new, x)
+        if (step + 1) % every == 0:
+            record((step + 1) // every, t + dt)
+    return Trajectory(
+        t=t_out,
+        x=xs,
+        outputs=recorded,
+        stable=alive.copy(),
+        diverged_at=diverged_at,
+        mode="sampled" if sampled else "continuous",
+        dt=dt,
+    )
