@@ -10,10 +10,10 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from servocell import scenarios  # noqa: E402
-from servocell.io import merge_json, save_figure, to_jsonable  # noqa: E402
+from servocell import scenarios
+from servocell.io import merge_json, save_figure, to_jsonable
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:

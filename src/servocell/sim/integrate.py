@@ -217,7 +217,7 @@ def simulate(
             if step and step % period_steps == 0:
                 z_new = system.update(t, x, z)
                 z = np.where(alive[:, None], z_new, z)
-            x_new = rk4_step(lambda tt, xx: system.derivatives(tt, xx, z), t, x, dt)
+            x_new = rk4_step(lambda tt, xx, zz=z: system.derivatives(tt, xx, zz), t, x, dt)
         else:
             x_new = rk4_step(system.derivatives, t, x, dt)
         with np.errstate(invalid="ignore"):
