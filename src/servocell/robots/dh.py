@@ -1,8 +1,15 @@
 """Standard Denavit-Hartenberg kinematics (paper Eqs. 3-7).
 
 Two tiers: :func:`dh_transform` is a pure function; :class:`DHRobot` holds a DH
-table (one :class:`DHLink` per joint) and offers forward kinematics on top.
+table (one :class:`DHLink` per joint) and offers forward kinematics, the geometric
+Jacobian, joint-limit checks and inverse kinematics on top.
 Joint variable convention: ``theta_i = q_i + offset_i``.
+
+Hayati's extra parameter: a link may carry ``beta`` (rad), a final rotation about
+the new y axis, ``A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha) Ry(beta)``. It is 0 in every
+nominal model (plain DH, Eq. 3); kinematic calibration sets it for a link between
+two nearly parallel axes, where plain DH is ill-conditioned. :meth:`DHRobot.dh_array`
+keeps its four columns; read ``beta`` from :attr:`DHRobot.beta`.
 """
 
 from __future__ import annotations
@@ -14,9 +21,10 @@ import numpy as np
 
 from servocell._validate import as_array
 from servocell.errors import InputError
+from servocell.transforms import invert
 
 
-def dh_transform(theta, d, a, alpha) -> np.ndarray:
+def dh_transform(theta, d, a, alpha, beta=0.0) -> np.ndarray:
     """Link transform A_i of Eq. 3: Rot_z(theta) Trans_z(d) Trans_x(a) Rot_x(alpha).
 
     Parameters
@@ -24,11 +32,26 @@ def dh_transform(theta, d, a, alpha) -> np.ndarray:
     theta, d, a, alpha : float or (B,) array_like
         Joint angle (rad), offset (m), length (m), twist (rad). Arrays broadcast
         against each other to a batch shape ``B``.
+    beta : float or (B,) array_like, optional
+        Hayati's extra rotation about the new y axis (rad), applied last:
+        ``... Rot_x(alpha) Rot_y(beta)``. 0 gives plain DH (Eq. 3).
 
     Returns
     -------
     (4, 4) ndarray, or (B, 4, 4) for batched input.
     """
+    beta = np.asarray(beta, dtype=float)
+    if np.any(beta != 0.0):
+        T = dh_transform(theta, d, a, alpha)
+        cb, sb = np.cos(beta), np.sin(beta)
+        Ry = np.zeros((*np.shape(beta), 4, 4))
+        Ry[..., 0, 0] = cb
+        Ry[..., 0, 2] = sb
+        Ry[..., 1, 1] = 1.0
+        Ry[..., 2, 0] = -sb
+        Ry[..., 2, 2] = cb
+        Ry[..., 3, 3] = 1.0
+        return T @ Ry
     theta, d, a, alpha = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (theta, d, a, alpha))
     )
@@ -66,6 +89,8 @@ class DHLink:
         Joint offset, rad: ``theta = q + offset``.
     qlim : (float, float)
         Lower and upper joint limits of ``q``, rad.
+    beta : float
+        Hayati's extra rotation about the new y axis, rad (0: plain DH).
     """
 
     d: float
@@ -73,6 +98,7 @@ class DHLink:
     alpha: float
     offset: float = 0.0
     qlim: tuple[float, float] = (-np.pi, np.pi)
+    beta: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,16 +135,23 @@ class DHRobot:
     def _check_q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape[-1:] != (self.n,):
-            raise InputError("q", f"joint angles of shape (..., {self.n}) in rad", f"shape {q.shape}")
+            raise InputError(
+                "q", f"joint angles of shape (..., {self.n}) in rad", f"shape {q.shape}"
+            )
         if not np.all(np.isfinite(q)):
             raise InputError("q", "finite joint angles", q)
         return q
+
+    @property
+    def beta(self) -> np.ndarray:
+        """Hayati's extra y rotations (n,), rad; all 0 for a plain DH table."""
+        return np.array([lk.beta for lk in self.links], dtype=float)
 
     def link_transforms(self, q) -> np.ndarray:
         """Per-link transforms A_i (..., n, 4, 4) for joint angles ``q`` (..., n) rad."""
         q = self._check_q(q)
         p = self.dh_array()
-        return dh_transform(q + p[:, 3], p[:, 0], p[:, 1], p[:, 2])
+        return dh_transform(q + p[:, 3], p[:, 0], p[:, 1], p[:, 2], self.beta)
 
     def fkine_all(self, q) -> np.ndarray:
         """Frames 0..n in the world: (..., n + 1, 4, 4); the last one excludes ``tool``."""
@@ -138,10 +171,105 @@ class DHRobot:
         return np.array([[lk.d, lk.a, lk.alpha, lk.offset] for lk in self.links], dtype=float)
 
     def with_dh(self, table: np.ndarray | Sequence[Sequence[float]]) -> DHRobot:
-        """A copy with the DH table replaced by ``table`` (n, 4): d, a, alpha, offset."""
+        """A copy with the DH table replaced by ``table`` (n, 4): d, a, alpha, offset.
+
+        Joint limits and Hayati ``beta`` values are kept from this robot.
+        """
         table = as_array("table", table, (self.n, 4))
         links = tuple(
-            DHLink(float(d), float(a), float(al), float(off), lk.qlim)
+            DHLink(float(d), float(a), float(al), float(off), lk.qlim, lk.beta)
             for (d, a, al, off), lk in zip(table, self.links, strict=True)
         )
         return DHRobot(links, self.name, self.base, self.tool)
+
+    def with_links(self, links: Sequence[DHLink]) -> DHRobot:
+        """A copy with the links replaced (same name, base and tool)."""
+        links = tuple(links)
+        if len(links) != self.n or not all(isinstance(lk, DHLink) for lk in links):
+            raise InputError("links", f"{self.n} DHLink objects", links)
+        return DHRobot(links, self.name, self.base, self.tool)
+
+    # --- Eq. 6, limits, Jacobian, inverse kinematics -------------------------------
+
+    def fkine_inverse(self, q) -> np.ndarray:
+        """Eq. 6: the world frame seen from the tool, ``T_0^6 = (T_6^0)^-1``, (4, 4).
+
+        Uses :func:`servocell.transforms.invert` (``R^T``, ``-R^T p``), which is exact
+        for rigid transforms, rather than a general matrix inverse.
+        """
+        q = self._check_q(q)
+        if q.ndim != 1:
+            raise InputError("q", f"one configuration of shape ({self.n},)", f"shape {q.shape}")
+        return invert(self.fkine(q))
+
+    def within_limits(self, q, tol: float = 0.0) -> np.ndarray:
+        """Whether each configuration ``q`` (..., n) rad is inside the joint limits.
+
+        Parameters
+        ----------
+        q : (..., n) array_like, rad
+        tol : float, rad
+            Slack allowed beyond each limit.
+
+        Returns
+        -------
+        bool or (...,) ndarray of bool
+        """
+        q = self._check_q(q)
+        lim = self.qlim
+        return np.all((q >= lim[:, 0] - tol) & (q <= lim[:, 1] + tol), axis=-1)
+
+    def check_limits(self, q, name: str = "q") -> np.ndarray:
+        """Return ``q`` (n,) as an array, raising :class:`InputError` outside the limits."""
+        q = self._check_q(q)
+        lim = self.qlim
+        bad = np.nonzero((q < lim[:, 0]) | (q > lim[:, 1]))[-1]
+        if bad.size:
+            j = int(bad[0])
+            raise InputError(
+                name,
+                f"joint {j + 1} within [{lim[j, 0]:.6g}, {lim[j, 1]:.6g}] rad",
+                q,
+            )
+        return q
+
+    def jacobian(self, q) -> np.ndarray:
+        """Geometric Jacobian of the tool point in the world frame, (..., 6, n).
+
+        Rows: linear velocity of the tool origin (m/s per rad/s), then angular
+        velocity (rad/s per rad/s); both in world coordinates.
+        """
+        from servocell.robots.jacobian import geometric_jacobian
+
+        frames = self.fkine_all(q)
+        return geometric_jacobian(frames, (frames[..., -1, :, :] @ self.tool)[..., :3, 3])
+
+    def ikine(self, T, q_ref=None, **options) -> np.ndarray:
+        """All joint solutions (k, n) rad inside the limits that put the tool at ``T``.
+
+        Dispatches to :func:`servocell.robots.ikine.ikine_analytic` when the table
+        is an elbow arm with a spherical wrist (see
+        :func:`servocell.robots.ikine.analytic_geometry`), otherwise to the damped
+        least-squares solver :func:`servocell.robots.ikine.ikine_numeric` started
+        at ``q_ref`` (one solution, ``k = 1``).
+
+        Parameters
+        ----------
+        T : (4, 4) array_like
+            Desired tool pose in the world frame (m).
+        q_ref : (n,) array_like, rad, optional
+            Reference configuration: solutions are sorted by distance to it; it
+            fixes q4 at a singular wrist and seeds the numerical solver.
+        **options
+            Passed to the solver.
+
+        Raises
+        ------
+        UnreachablePoseError
+            No solution inside the joint limits.
+        """
+        from servocell.robots import ikine as _ik
+
+        if _ik.analytic_geometry(self) is None:
+            return _ik.ikine_analytic(self, T, q_ref=q_ref, **options)
+        return _ik.ikine_numeric(self, T, q0=q_ref, **options)[None, :]
