@@ -1,0 +1,185 @@
+"""Lens distortion on normalized image coordinates (OpenCV's model).
+
+Normalized coordinates are ``(x, y) = (X / Z, Y / Z)`` of a camera-frame point:
+dimensionless, independent of the intrinsics. The coefficients follow OpenCV's order
+``(k1, k2, p1, p2, k3)`` and its formula, so coefficients from ``cv2.calibrateCamera``
+can be used unchanged::
+
+    r2 = x**2 + y**2
+    radial = 1 + k1 r2 + k2 r2**2 + k3 r2**3
+    x_d = x radial + 2 p1 x y + p2 (r2 + 2 x**2)
+    y_d = y radial + p1 (r2 + 2 y**2) + 2 p2 x y
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from servocell._validate import as_array
+from servocell.errors import InputError
+
+#: Number of coefficients kept: OpenCV's (k1, k2, p1, p2, k3).
+N_COEFFS = 5
+
+
+def as_coefficients(name: str, value: Sequence[float] | np.ndarray | None) -> np.ndarray:
+    """Return distortion coefficients as a (5,) array ``(k1, k2, p1, p2, k3)``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name for error messages.
+    value : sequence of 4 or 5 floats, or None
+        OpenCV-ordered coefficients; ``None`` means no distortion, 4 values mean
+        ``k3 = 0`` (as in OpenCV).
+    """
+    if value is None:
+        return np.zeros(N_COEFFS)
+    arr = as_array(name, value)
+    if arr.ndim != 1 or arr.size not in (4, 5):
+        raise InputError(name, "4 or 5 coefficients (k1, k2, p1, p2[, k3])", value)
+    out = np.zeros(N_COEFFS)
+    out[: arr.size] = arr
+    return out
+
+
+def distort(xy: np.ndarray, coefficients: Sequence[float] | np.ndarray | None) -> np.ndarray:
+    """Apply lens distortion to ideal normalized coordinates.
+
+    Parameters
+    ----------
+    xy : (N, 2) ndarray
+        Ideal normalized coordinates ``(X / Z, Y / Z)``, dimensionless.
+    coefficients : sequence of 4 or 5 floats, or None
+        ``(k1, k2, p1, p2[, k3])`` in OpenCV's order.
+
+    Returns
+    -------
+    (N, 2) ndarray
+        Distorted normalized coordinates.
+    """
+    xy = as_array("xy", xy, (None, 2))
+    return _distort(xy, as_coefficients("coefficients", coefficients))
+
+
+def distortion_jacobian(
+    xy: np.ndarray, coefficients: Sequence[float] | np.ndarray | None
+) -> np.ndarray:
+    """Jacobian of :func:`distort` with respect to the ideal coordinates.
+
+    Parameters
+    ----------
+    xy : (N, 2) ndarray
+        Ideal normalized coordinates, dimensionless.
+    coefficients : sequence of 4 or 5 floats, or None
+        ``(k1, k2, p1, p2[, k3])``.
+
+    Returns
+    -------
+    (N, 2, 2) ndarray
+        ``J[i] = d(x_d, y_d) / d(x, y)`` at point ``i``.
+    """
+    xy = as_array("xy", xy, (None, 2))
+    return _jacobian(xy, as_coefficients("coefficients", coefficients))
+
+
+def undistort(
+    xy_distorted: np.ndarray,
+    coefficients: Sequence[float] | np.ndarray | None,
+    *,
+    tol: float = 1e-14,
+    max_iter: int = 50,
+) -> np.ndarray:
+    """Invert :func:`distort` by Newton's method.
+
+    OpenCV's ``undistortPoints`` uses a fixed-point iteration (5 steps by default);
+    Newton with the analytic Jacobian converges quadratically, so the result is exact
+    to rounding wherever the model is invertible.
+
+    Parameters
+    ----------
+    xy_distorted : (N, 2) ndarray
+        Distorted normalized coordinates, dimensionless.
+    coefficients : sequence of 4 or 5 floats, or None
+        ``(k1, k2, p1, p2[, k3])``.
+    tol : float
+        Convergence threshold on the residual ``|distort(xy) - xy_distorted|``
+        (relative for coordinates larger than 1).
+    max_iter : int
+        Newton steps allowed.
+
+    Returns
+    -------
+    (N, 2) ndarray
+        Ideal normalized coordinates.
+
+    Raises
+    ------
+    InputError
+        (field ``xy_distorted``) when a point lies outside the region where the model
+        is invertible: Newton does not converge, or converges beyond the fold where the
+        distortion map turns back (Jacobian determinant <= 0), a point the lens cannot
+        image.
+    """
+    target = as_array("xy_distorted", xy_distorted, (None, 2))
+    coeffs = as_coefficients("coefficients", coefficients)
+    if not np.any(coeffs):
+        return target.copy()
+    scale = tol * np.maximum(1.0, np.abs(target))
+    xy = target.copy()  # the distortion is a perturbation of the identity
+    with np.errstate(all="ignore"):  # diverging points are caught below, not warned
+        for _ in range(max_iter):
+            residual = _distort(xy, coeffs) - target
+            if np.all(np.abs(residual) <= scale):
+                break
+            xy = xy - _solve2(_jacobian(xy, coeffs), residual)
+        residual = _distort(xy, coeffs) - target
+        ok = np.all(np.abs(residual) <= 1e3 * scale, axis=1)
+        jac = _jacobian(xy, coeffs)
+        ok &= jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0] > 0.0
+    if not np.all(ok):
+        bad = np.flatnonzero(~ok)
+        raise InputError(
+            "xy_distorted",
+            "points inside the region where the distortion model is invertible",
+            f"{bad.size} point(s) outside it, the first at index {bad[0]}",
+        )
+    return xy
+
+
+def _distort(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    k1, k2, p1, p2, k3 = coeffs
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.column_stack([xd, yd])
+
+
+def _jacobian(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    k1, k2, p1, p2, k3 = coeffs
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    off = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y  # the Jacobian is symmetric
+    jac = np.empty((xy.shape[0], 2, 2))
+    jac[:, 0, 0] = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+    jac[:, 0, 1] = off
+    jac[:, 1, 0] = off
+    jac[:, 1, 1] = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+    return jac
+
+
+def _solve2(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    # Closed-form 2x2 solve: a singular Jacobian gives inf/NaN (flagged by the caller)
+    # instead of LinAlgError aborting the whole batch.
+    a, b, c, d = jac[:, 0, 0], jac[:, 0, 1], jac[:, 1, 0], jac[:, 1, 1]
+    det = a * d - b * c
+    return (
+        np.column_stack([d * rhs[:, 0] - b * rhs[:, 1], a * rhs[:, 1] - c * rhs[:, 0]])
+        / det[:, None]
+    )
