@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -75,7 +75,7 @@ class PinholeCamera:
             object.__setattr__(self, "pixel_pitch", positive("pixel_pitch", self.pixel_pitch))
 
     @classmethod
-    def from_matrix(cls, K: np.ndarray, **kwargs) -> PinholeCamera:
+    def from_matrix(cls, K: np.ndarray, **kwargs: Any) -> PinholeCamera:
         """Build a camera from a (3, 3) camera matrix ``K`` (e.g. OpenCV's).
 
         ``kwargs`` are the other fields (``distortion``, ``image_size``, ...).
@@ -112,6 +112,8 @@ class PinholeCamera:
         A point is seen when ``Z > 0``, within half the angle of view of the optical
         axis (if ``angle_of_view`` is set) and projecting inside the image (if
         ``image_size`` is set). Points behind the camera give ``False``, not an error.
+        A strongly distorting lens can fold rays from far outside its calibrated field
+        back into the image; set ``angle_of_view`` too to exclude them.
         """
         pts = as_array("points", points, (None, 3))
         mask = pts[:, 2] > 0.0
@@ -257,7 +259,9 @@ class MountedCamera:
         """World points (N, 3), m, in the camera frame (N, 3), m."""
         return mounting.world_to_camera(points_world, T_world_flange, self.T_flange_camera)
 
-    def project(self, points_world: np.ndarray, T_world_flange: np.ndarray):
+    def project(
+        self, points_world: np.ndarray, T_world_flange: np.ndarray
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Project world points (N, 3), m, seen from the flange pose ``T_world_flange``.
 
         Returns what ``camera.project`` returns: (N, 2), or ``(left, right)`` for a
