@@ -63,3 +63,148 @@ def irb4600(base: np.ndarray | None = None) -> DHRobot:
     """
     base = np.eye(4) if base is None else as_array("base", base, (4, 4))
     return DHRobot(links(), name="ABB IRB 4600-60/2.05", base=base)
+
+
+# --------------------------------------------------------------------------------------
+# Dynamic parameters: ESTIMATED.
+#
+# No public source gives the IRB 4600's link inertias, gear ratios or rotor inertias
+# (the public URDFs carry placeholder <inertial> tags). Everything below is an
+# engineering estimate, labelled ESTIMATED, and replaceable: pass your own
+# DynamicParams to servocell.robots.dynamics.Dynamics, or params= to irb4600_dynamics.
+#
+# Mass budget: ABB's product specification gives about 412-435 kg for the IRB 4600
+# family; we use 412 kg for the 60/2.05 variant. That weight includes the base
+# (foundation casting, axis-1 gearbox housing, cabling) which does not move; we assign
+# it ESTIMATED_FIXED_BASE_MASS_KG and leave it out of the dynamics. The rest is split
+# over the moving links by their size and the motors they carry (the IRB 4600 keeps
+# the axis 4-6 motors at the rear of the upper-arm housing, link 3).
+# Links are simple solids (cylinders, boxes) along the DH geometry; com and inertia
+# are in the DH frame of each link. The real robot's axis-2 balancing cylinder is not
+# modelled, so the model's axis-2 gravity torque is the unbalanced one.
+# --------------------------------------------------------------------------------------
+
+from servocell.robots.dynamics import (  # noqa: E402  (section appended to the model file)
+    Actuator,
+    DynamicParams,
+    Dynamics,
+    LinkInertia,
+    with_payload,
+)
+
+#: ESTIMATED. Catalogue weight of the whole manipulator used for the mass budget, kg.
+ESTIMATED_CATALOGUE_MASS_KG: float = 412.0
+#: ESTIMATED. Part of the catalogue weight that does not move (base/foundation), kg.
+ESTIMATED_FIXED_BASE_MASS_KG: float = 80.0
+#: ESTIMATED. Moving link masses, kg (sum 332 kg = 412 - 80).
+ESTIMATED_LINK_MASS_KG: tuple[float, ...] = (120.0, 60.0, 85.0, 50.0, 13.0, 4.0)
+#: ESTIMATED. Gear ratios r = motor speed / joint speed.
+ESTIMATED_GEAR_RATIO: tuple[float, ...] = (160.0, 160.0, 150.0, 110.0, 110.0, 80.0)
+#: ESTIMATED. Rotor (+ input gear stage) inertias, motor side, kg m^2.
+ESTIMATED_ROTOR_INERTIA: tuple[float, ...] = (1.2e-3, 1.2e-3, 6.0e-4, 2.5e-4, 2.5e-4, 1.2e-4)
+#: ESTIMATED. Viscous damping, motor side, N m s/rad (reflected: r^2 B_m, joint side).
+ESTIMATED_MOTOR_DAMPING: tuple[float, ...] = (1.0e-3, 1.0e-3, 8.0e-4, 3.0e-4, 3.0e-4, 2.0e-4)
+#: ESTIMATED. Rated (continuous) joint torques, N m: axes 2-3 cover the unbalanced
+#: gravity torque with the 60 kg payload at full reach with margin; wrist from the
+#: catalogue class of 60 kg wrists.
+ESTIMATED_RATED_TORQUE_NM: tuple[float, ...] = (3000.0, 4500.0, 2000.0, 450.0, 450.0, 250.0)
+#: Rated payload of the 60/2.05 variant, kg (ABB product specification).
+PAYLOAD_KG: float = 60.0
+
+
+def _cylinder(mass: float, radius: float, length: float, axis: int) -> np.ndarray:
+    """Inertia (3, 3) of a solid cylinder about its centre, its axis along frame axis ``axis``."""
+    across = mass * (3.0 * radius**2 + length**2) / 12.0
+    diag = np.full(3, across)
+    diag[axis] = 0.5 * mass * radius**2
+    return np.diag(diag)
+
+
+def _box(mass: float, sx: float, sy: float, sz: float) -> np.ndarray:
+    """Inertia (3, 3) of a solid box of side lengths sx, sy, sz (m) about its centre."""
+    return np.diag(mass / 12.0 * np.array([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2]))
+
+
+def irb4600_dynamic_params(
+    payload_kg: float = 0.0,
+    payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+) -> DynamicParams:
+    """ESTIMATED dynamic parameters of the IRB 4600-60/2.05.
+
+    Parameters
+    ----------
+    payload_kg : float
+        Point-mass payload, kg (``PAYLOAD_KG`` = 60 for the rated load; 0 = none).
+    payload_com : (3,) tuple
+        Payload position in the flange (DH 6) frame, m; default at the flange.
+    gravity : (3,) tuple
+        Gravity in the world frame, m/s^2.
+
+    Returns
+    -------
+    DynamicParams
+        ESTIMATED values (see the module section comment): masses from a 412 kg
+        catalogue weight minus an 80 kg fixed base, links as solids, typical
+        gear ratios, rotor inertias, damping and rated torques of this class.
+
+    Notes
+    -----
+    Link geometry in each DH frame at q = 0 (world: x forward, z up):
+    link 1 the rotating column below axis 2 (frame 1 y axis points down);
+    link 2 the 0.9 m lower arm along -x2; link 3 the elbow housing with the wrist
+    motors behind axis 4 (-z3); link 4 the 0.96 m upper-arm tube along -y4
+    ending at the wrist centre; link 5 the wrist; link 6 the flange disc.
+    """
+    m = ESTIMATED_LINK_MASS_KG
+    links = (
+        # Column: cylinder r 0.25 m, 0.45 m tall, vertical (= y1), centre 0.125 m behind
+        # axis 2 and 0.195 m below it.
+        LinkInertia(m[0], (-0.125, 0.195, 0.0), _cylinder(m[0], 0.25, 0.45, 1)),
+        # Lower arm: box 0.9 x 0.22 x 0.25 m from axis 2 to axis 3; com a little toward
+        # axis 2 (gearbox side).
+        LinkInertia(m[1], (-0.48, 0.0, 0.0), _box(m[1], 0.9, 0.22, 0.25)),
+        # Elbow housing + axis 4-6 motors: box 0.35 (x3) x 0.3 x 0.45 (z3) m, centre
+        # toward axis 3 and behind the axis-4 start.
+        LinkInertia(m[2], (-0.1, 0.0, -0.12), _box(m[2], 0.35, 0.3, 0.45)),
+        # Upper-arm tube: cylinder r 0.11 m, 0.8 m long along y4, ending at the wrist.
+        LinkInertia(m[3], (0.0, -0.48, 0.0), _cylinder(m[3], 0.11, 0.8, 1)),
+        # Wrist housing: cylinder r 0.09 m, 0.22 m long along axis 5 (= -y5).
+        LinkInertia(m[4], (0.0, 0.0, 0.03), _cylinder(m[4], 0.09, 0.22, 1)),
+        # Flange: disc r 0.08 m, 0.04 m thick along z6, just behind the flange face.
+        LinkInertia(m[5], (0.0, 0.0, -0.02), _cylinder(m[5], 0.08, 0.04, 2)),
+    )
+    actuators = tuple(
+        Actuator(r, jm, bm, tau, spd * _DEG)
+        for r, jm, bm, tau, spd in zip(
+            ESTIMATED_GEAR_RATIO,
+            ESTIMATED_ROTOR_INERTIA,
+            ESTIMATED_MOTOR_DAMPING,
+            ESTIMATED_RATED_TORQUE_NM,
+            RATED_SPEED_DEG_S,
+            strict=True,
+        )
+    )
+    params = DynamicParams(links, actuators, np.asarray(gravity, dtype=float))
+    return with_payload(params, payload_kg, payload_com)
+
+
+def irb4600_dynamics(
+    payload_kg: float = 0.0,
+    base: np.ndarray | None = None,
+    params: DynamicParams | None = None,
+) -> Dynamics:
+    """:class:`~servocell.robots.dynamics.Dynamics` of the IRB 4600-60/2.05 (ESTIMATED).
+
+    Parameters
+    ----------
+    payload_kg : float
+        Point-mass payload at the flange, kg (ignored when ``params`` is given).
+    base : (4, 4) ndarray, optional
+        Robot base pose in the world.
+    params : DynamicParams, optional
+        Your own parameters, replacing the estimated ones.
+    """
+    if params is None:
+        params = irb4600_dynamic_params(payload_kg)
+    return Dynamics(irb4600(base), params)

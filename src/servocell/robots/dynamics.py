@@ -1,0 +1,555 @@
+r"""Manipulator rigid-body dynamics with gear-reflected actuators (paper Eqs. 19-22).
+
+The model is
+
+.. math::
+
+    (D(q) + J)\,\ddot q + (C(q, \dot q) + B)\,\dot q + g(q) = u,
+    \qquad M = D + J, \quad h = (C + B)\,\dot q + g,
+
+with ``u`` the **joint-side** torque (N m), ``J = diag(r_i^2 J_m,i)`` and
+``B = diag(r_i^2 B_m,i)``. ``D``, ``C`` and ``g`` come from Pinocchio (``crba``,
+``computeCoriolisMatrix``, ``computeGeneralizedGravity``) on a model built from a
+standard DH table (:func:`build_pinocchio_model`).
+
+Gear reflection (why the damping term is ``r^2 B_m`` and not the printed ``B/r``)
+-------------------------------------------------------------------------------
+One joint, ideal rigid gear of ratio ``r`` (motor turns ``r`` times per joint
+turn, ``r > 1``): motor angle ``theta_m = r q``, and power balance across the
+gear ``tau_m w_m = tau_j qd`` gives a joint torque ``r`` times the motor-side
+torque acting on the gear. The rotor obeys (motor side, motor torque
+``tau_m``, load torque ``tau_l`` the link exerts on the joint)::
+
+    J_m thdd_m + B_m thd_m = tau_m - tau_l / r                      (a)
+
+Substitute ``thd_m = r qd``, ``thdd_m = r qdd`` and multiply (a) by ``r``::
+
+    r^2 J_m qdd + r^2 B_m qd + tau_l = r tau_m =: u                  (b)
+
+With the link equation ``tau_l = D qdd + C qd + g`` (b) becomes Eq. 19 with
+``J = r^2 J_m`` and **B_joint = r^2 B_m**: the motor damping torque
+``B_m w_m = B_m r qd`` seen through the gear is ``r (B_m r qd)``. Both ``J`` and
+the damping scale with ``r^2`` because both are motor-side quantities
+proportional to motor motion, reflected once for the speed and once for the
+torque.
+
+The other convention, ``u`` = motor torque ``tau_m``, is (b) divided by ``r``::
+
+    (D/r + r J_m) qdd + (C/r + r B_m) qd + g/r = tau_m               (c)
+
+and in motor coordinates (substitute ``qdd = thdd_m / r``, ``qd = thd_m / r`` in (c))::
+
+    (D/r^2 + J_m) thdd_m + (C/r^2 + B_m) thd_m + g/r = tau_m         (d)
+
+No convention gives ``B/r`` next to ``D + J``: in (b) the damping scales as
+``r^2`` like the rotor inertia, in (c) as ``r`` like it, in (d) as ``1`` like
+it (and with the reciprocal ratio ``n = 1/r`` every ``r^k`` becomes ``n^-k``,
+still the same power for both). The damping and the rotor inertia are both
+motor-side coefficients of motor motion, so they always reflect with the same
+power of the ratio; Eq. 19 prints ``J`` unscaled next to ``D`` (a joint-side
+equation, design notes: ``J = diag(r^2 J_m)``) but ``B/r``. (The ratio is
+dimensionless, so units cannot tell the forms apart; only the derivation can.)
+We therefore treat the printed ``B/r`` as an erratum (the ``1/r``
+most likely migrated from the ``tau_l / r`` of the motor equation (a)); the
+correct joint-side term is ``diag(r_i^2 B_m,i)``. This module implements (b).
+A user who holds a joint-side damping ``B_j`` passes ``motor_damping = B_j / r^2``.
+
+Pinocchio details (pin 4.1)
+---------------------------
+``model.armature`` is added to the diagonal of ``M`` by ``crba``, and used by
+``rnea`` and ``aba``, so the reflected rotor inertia ``r^2 J_m`` is stored there.
+``model.rotorInertia`` / ``model.rotorGearRatio`` are filled for information but
+the algorithms ignore them; likewise ``model.damping`` is informational only,
+so the damping torque ``B qd`` is added here explicitly (the tests would see it
+counted twice: the two-link Euler-Lagrange check includes damping). The rotor's
+own gyroscopic coupling with the link motion is neglected (the usual simplified
+actuator model), which is what Eq. 19 states.
+
+Two tiers: :func:`build_pinocchio_model` is a function of data; :class:`Dynamics`
+holds one Pinocchio ``Data`` and evaluates on it (not thread-safe: one
+:class:`Dynamics` per thread).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from servocell._validate import as_array
+from servocell.errors import InputError
+from servocell.robots.dh import DHRobot, dh_transform
+
+__all__ = [
+    "Actuator",
+    "DynamicParams",
+    "Dynamics",
+    "LinkInertia",
+    "build_pinocchio_model",
+    "with_payload",
+]
+
+
+def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """A read-only float copy of ``value`` checked against ``shape`` (dataclasses stay frozen)."""
+    arr = as_array(name, value, shape).copy()
+    arr.flags.writeable = False
+    return arr
+
+
+def _nonneg(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, "a non-negative number", value) from None
+    if not np.isfinite(x) or x < 0.0:
+        raise InputError(name, "a non-negative number", value)
+    return x
+
+
+def _pos(name: str, value) -> float:
+    x = _nonneg(name, value)
+    if x == 0.0:
+        raise InputError(name, "a positive number", value)
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class LinkInertia:
+    """Rigid-body parameters of one link, expressed in the DH frame of that link.
+
+    Attributes
+    ----------
+    mass : float
+        Link mass, kg (> 0).
+    com : (3,) ndarray
+        Centre of mass in DH frame ``i`` (the frame attached to the link's far
+        end by the DH convention), m.
+    inertia : (3, 3) ndarray
+        Inertia tensor about the centre of mass, axes of DH frame ``i``, kg m^2.
+        Must be symmetric positive semi-definite and satisfy the triangle
+        inequalities of its principal moments (a physical body).
+    """
+
+    mass: float
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", _pos("mass", self.mass))
+        object.__setattr__(self, "com", _frozen_array("com", self.com, (3,)))
+        inertia = _frozen_array("inertia", self.inertia, (3, 3))
+        if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * (1 + abs(inertia).max())):
+            raise InputError("inertia", "a symmetric (3, 3) tensor, kg m^2", inertia)
+        p = np.linalg.eigvalsh(inertia)
+        tol = 1e-12 * (1.0 + p.max())
+        # Principal moments of a real body: non-negative, each <= sum of the others.
+        if p.min() < -tol or p[2] > p[0] + p[1] + tol:
+            raise InputError(
+                "inertia", "a physical inertia (PSD, triangle inequality), kg m^2", inertia
+            )
+        object.__setattr__(self, "inertia", inertia)
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """A joint drive: motor plus ideal gear (see the module docstring for the reflection).
+
+    Attributes
+    ----------
+    gear_ratio : float
+        ``r`` = motor speed / joint speed (> 0, typically 50-200 for robots).
+    rotor_inertia : float
+        ``J_m``, rotor (plus high-speed gear stage) inertia, motor side, kg m^2.
+    motor_damping : float
+        ``B_m``, viscous damping, motor side, N m s/rad.
+    rated_torque : float
+        Rated (continuous) torque, joint side, N m (> 0).
+    rated_speed : float
+        Rated speed, joint side, rad/s (> 0).
+    """
+
+    gear_ratio: float
+    rotor_inertia: float = 0.0
+    motor_damping: float = 0.0
+    rated_torque: float = np.inf
+    rated_speed: float = np.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gear_ratio", _pos("gear_ratio", self.gear_ratio))
+        object.__setattr__(self, "rotor_inertia", _nonneg("rotor_inertia", self.rotor_inertia))
+        object.__setattr__(self, "motor_damping", _nonneg("motor_damping", self.motor_damping))
+        for name in ("rated_torque", "rated_speed"):
+            value = getattr(self, name)
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                x = np.nan
+            if not (x > 0.0):  # inf allowed: "not rated"; NaN fails this test
+                raise InputError(name, "a positive number (inf for unrated)", value)
+            object.__setattr__(self, name, x)
+
+    @property
+    def reflected_inertia(self) -> float:
+        """``r^2 J_m``, joint side, kg m^2."""
+        return self.gear_ratio**2 * self.rotor_inertia
+
+    @property
+    def reflected_damping(self) -> float:
+        """``r^2 B_m``, joint side, N m s/rad."""
+        return self.gear_ratio**2 * self.motor_damping
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicParams:
+    """Dynamic parameters of a serial robot, SI units.
+
+    Attributes
+    ----------
+    links : tuple of LinkInertia
+        One per joint, base to flange (link ``i`` moves with joint ``i``).
+    actuators : tuple of Actuator
+        One per joint.
+    gravity : (3,) ndarray
+        Gravity acceleration in the world frame, m/s^2 (default ``(0, 0, -9.81)``).
+    """
+
+    links: tuple[LinkInertia, ...]
+    actuators: tuple[Actuator, ...]
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+
+    def __post_init__(self) -> None:
+        links, acts = tuple(self.links), tuple(self.actuators)
+        if not all(isinstance(lk, LinkInertia) for lk in links):
+            raise InputError("links", "a sequence of LinkInertia", self.links)
+        if not all(isinstance(a, Actuator) for a in acts):
+            raise InputError("actuators", "a sequence of Actuator", self.actuators)
+        if len(links) != len(acts) or not links:
+            raise InputError(
+                "actuators", f"one Actuator per link ({len(links)})", f"{len(acts)} actuators"
+            )
+        object.__setattr__(self, "links", links)
+        object.__setattr__(self, "actuators", acts)
+        object.__setattr__(self, "gravity", _frozen_array("gravity", self.gravity, (3,)))
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.links)
+
+    @property
+    def gear_ratios(self) -> np.ndarray:
+        """``r`` per joint, (n,)."""
+        return np.array([a.gear_ratio for a in self.actuators])
+
+    @property
+    def reflected_inertia(self) -> np.ndarray:
+        """Diagonal of ``J = diag(r^2 J_m)``, (n,), kg m^2."""
+        return np.array([a.reflected_inertia for a in self.actuators])
+
+    @property
+    def reflected_damping(self) -> np.ndarray:
+        """Diagonal of ``B = diag(r^2 B_m)``, (n,), N m s/rad."""
+        return np.array([a.reflected_damping for a in self.actuators])
+
+    @property
+    def rated_torque(self) -> np.ndarray:
+        """Rated joint torques, (n,), N m."""
+        return np.array([a.rated_torque for a in self.actuators])
+
+    @property
+    def rated_speed(self) -> np.ndarray:
+        """Rated joint speeds, (n,), rad/s."""
+        return np.array([a.rated_speed for a in self.actuators])
+
+    @property
+    def total_mass(self) -> float:
+        """Sum of the moving link masses, kg."""
+        return float(sum(lk.mass for lk in self.links))
+
+
+def with_payload(
+    params: DynamicParams, mass: float, com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)
+) -> DynamicParams:
+    """Add a point-mass payload rigidly to the last link.
+
+    Parameters
+    ----------
+    params : DynamicParams
+        The robot without payload.
+    mass : float
+        Payload mass, kg (0 returns ``params`` unchanged).
+    com : (3,) array_like
+        Payload position in the last DH (flange) frame, m.
+
+    Returns
+    -------
+    DynamicParams
+        A copy whose last link is the combined body (parallel-axis theorem).
+    """
+    mass = _nonneg("mass", mass)
+    com = as_array("com", com, (3,))
+    if mass == 0.0:
+        return params
+    last = params.links[-1]
+    m = last.mass + mass
+    c = (last.mass * last.com + mass * com) / m
+
+    def shift(mi: float, d: np.ndarray) -> np.ndarray:
+        # Steiner: inertia of a point mass mi at offset d about the new centre.
+        return mi * (d @ d * np.eye(3) - np.outer(d, d))
+
+    inertia = last.inertia + shift(last.mass, last.com - c) + shift(mass, com - c)
+    links = (*params.links[:-1], LinkInertia(m, c, inertia))
+    return DynamicParams(links, params.actuators, params.gravity)
+
+
+def _se3(T: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+def build_pinocchio_model(robot: DHRobot, params: DynamicParams) -> pin.Model:
+    """A Pinocchio model of a standard-DH robot with gear-reflected rotor inertia.
+
+    Joint ``i`` (Pinocchio id ``i``, 1-based) is a revolute joint about its local
+    z axis whose frame coincides with DH frame ``i-1`` rotated by
+    ``theta_i = q_i + offset_i`` about ``z_{i-1}`` (standard DH: joint ``i``
+    turns about ``z_{i-1}``). Its placement in the parent joint frame is
+    ``X_{i-1} Rz(offset_i)`` (``base Rz(offset_1)``
+    for the first joint), so Pinocchio's configuration equals ``q``.
+    Link ``i`` (DH frame ``i`` = joint frame ``i`` times
+    ``X_i = Tz(d_i) Tx(a_i) Rx(alpha_i) [Ry(beta_i)]``, Hayati's ``beta`` when a
+    calibrated link has one) is appended to joint ``i`` with body
+    placement ``X_i``; Pinocchio maps its com and inertia into the joint frame.
+
+    Operational frames ``"dh0"`` .. ``"dh{n}"`` mark DH frames 0..n and
+    ``"tool"`` the tool frame. ``model.armature = r^2 J_m`` (added to the
+    diagonal of ``M`` by ``crba``, used by ``rnea``/``aba``).
+
+    Parameters
+    ----------
+    robot : DHRobot
+        Kinematics (its ``base`` places DH frame 0 in the world).
+    params : DynamicParams
+        One link and one actuator per DH row; gravity in the world frame.
+
+    Returns
+    -------
+    pinocchio.Model
+    """
+    if not isinstance(robot, DHRobot):
+        raise InputError("robot", "a DHRobot", type(robot).__name__)
+    if not isinstance(params, DynamicParams):
+        raise InputError("params", "a DynamicParams", type(params).__name__)
+    if params.n != robot.n:
+        raise InputError("params", f"{robot.n} links and actuators", f"{params.n}")
+    dh = robot.dh_array()
+    base = as_array("robot.base", robot.base, (4, 4))
+    model = pin.Model()
+    model.name = robot.name
+    parent = 0
+    prev_X = base  # pose of DH frame i-1 in the frame of joint i-1 (world for i = 1)
+    frame = model.addFrame(pin.Frame("dh0", 0, 0, _se3(base), pin.FrameType.OP_FRAME))
+    beta = robot.beta  # Hayati's extra Ry(beta) per link (0 for plain DH)
+    rows = zip(dh, beta, params.links, strict=True)
+    for i, ((d, a, alpha, offset), b, link) in enumerate(rows):
+        placement = prev_X @ dh_transform(offset, 0.0, 0.0, 0.0)
+        jid = model.addJoint(parent, pin.JointModelRZ(), _se3(placement), f"joint{i + 1}")
+        frame = model.addJointFrame(jid, frame)
+        # X_i: DH frame i in joint frame i (the A_i of Eq. 3 without the joint rotation).
+        X = dh_transform(0.0, d, a, alpha, b)
+        inertia = pin.Inertia(link.mass, np.array(link.com), np.array(link.inertia))
+        model.appendBodyToJoint(jid, inertia, _se3(X))
+        frame = model.addBodyFrame(f"link{i + 1}", jid, _se3(X), frame)
+        model.addFrame(pin.Frame(f"dh{i + 1}", jid, frame, _se3(X), pin.FrameType.OP_FRAME))
+        parent, prev_X = jid, X
+    tool = as_array("robot.tool", robot.tool, (4, 4))
+    model.addFrame(pin.Frame("tool", parent, frame, _se3(prev_X @ tool), pin.FrameType.OP_FRAME))
+    lo, hi = robot.qlim.T
+    model.lowerPositionLimit = lo.copy()
+    model.upperPositionLimit = hi.copy()
+    model.velocityLimit = np.where(np.isfinite(params.rated_speed), params.rated_speed, 1e10)
+    model.effortLimit = np.where(np.isfinite(params.rated_torque), params.rated_torque, 1e10)
+    model.armature = params.reflected_inertia
+    # Informational only: pin's algorithms read armature, not these (see module docstring).
+    model.rotorInertia = np.array([a.rotor_inertia for a in params.actuators])
+    model.rotorGearRatio = params.gear_ratios
+    model.damping = params.reflected_damping
+    model.gravity = pin.Motion(np.array(params.gravity), np.zeros(3))
+    return model
+
+
+class Dynamics:
+    """Joint-space dynamics ``M(q) qdd + h(q, qd) = u`` of a DH robot (Eqs. 19-22).
+
+    Parameters
+    ----------
+    robot : DHRobot
+        Kinematics.
+    params : DynamicParams
+        Link inertias, actuators and gravity.
+
+    Attributes
+    ----------
+    robot, params
+        As given.
+    model, data : pinocchio.Model, pinocchio.Data
+        The Pinocchio model and the one workspace every call reuses.
+    n : int
+        Number of joints.
+    B : (n,) ndarray
+        Reflected joint-side damping ``r^2 B_m``, N m s/rad.
+
+    Notes
+    -----
+    Single-configuration methods take ``q``, ``qd``, ``u`` of shape ``(n,)``
+    (rad, rad/s, N m) and return fresh arrays; ``*_batch`` methods take a
+    leading batch axis ``(B, n)`` and loop over it (Pinocchio evaluates one
+    configuration per call). A ``Dynamics`` is not thread-safe.
+    """
+
+    def __init__(self, robot: DHRobot, params: DynamicParams) -> None:
+        self.robot = robot
+        self.params = params
+        self.model = build_pinocchio_model(robot, params)
+        self.data = self.model.createData()
+        self.n = robot.n
+        self.B = params.reflected_damping
+        self.B.flags.writeable = False
+        self._shape = (self.n,)
+
+    # -- input checks: cheap (the simulator calls these thousands of times) --------------
+    def _vec(self, name: str, x) -> np.ndarray:
+        if type(x) is not np.ndarray or x.dtype != np.float64:
+            try:
+                x = np.asarray(x, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(name, f"a numeric array of shape ({self.n},)", x) from None
+        if x.shape != self._shape:
+            raise InputError(name, f"an array of shape ({self.n},)", f"shape {x.shape}")
+        # A sum of Python floats is NaN/inf iff an entry is: ~0.4 us against ~3 us for
+        # np.isfinite(x).all() on a 6-vector, which matters at thousands of calls.
+        if not math.isfinite(sum(x.tolist())):
+            raise InputError(name, "finite values", x)
+        return x
+
+    def _batch(self, name: str, x) -> np.ndarray:
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(name, f"a numeric array of shape (B, {self.n})", x) from None
+        if x.ndim != 2 or x.shape[1] != self.n:
+            raise InputError(name, f"an array of shape (B, {self.n})", f"shape {x.shape}")
+        if not np.isfinite(x).all():
+            raise InputError(name, "finite values", "non-finite entries")
+        return x
+
+    # -- single configuration ------------------------------------------------------------
+    def M(self, q) -> np.ndarray:
+        """Joint-space inertia ``D(q) + diag(r^2 J_m)``, (n, n), kg m^2, symmetric (crba)."""
+        q = self._vec("q", q)
+        # crba's algorithm fills the upper triangle; pin's Python binding mirrors it into
+        # the lower one and returns a fresh array (not a view of data.M), so M is exactly
+        # symmetric with no extra work here (both pinned by tests).
+        return pin.crba(self.model, self.data, q)
+
+    def h(self, q, qd) -> np.ndarray:
+        """``C(q, qd) qd + B qd + g(q)``, (n,), N m (Eq. 22 with ``B = r^2 B_m``)."""
+        q, qd = self._vec("q", q), self._vec("qd", qd)
+        return pin.nonLinearEffects(self.model, self.data, q, qd) + self.B * qd
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torque ``g(q)``, (n,), N m (the torque that holds the robot still)."""
+        q = self._vec("q", q)
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def coriolis_matrix(self, q, qd) -> np.ndarray:
+        """``C(q, qd)``, (n, n), N m s/rad, Christoffel form (``dM/dt - 2C`` skew)."""
+        q, qd = self._vec("q", q), self._vec("qd", qd)
+        return pin.computeCoriolisMatrix(self.model, self.data, q, qd)
+
+    def forward(self, q, qd, u) -> np.ndarray:
+        """Joint accelerations ``qdd = M^-1 (u - h)``, (n,), rad/s^2.
+
+        Uses Pinocchio's articulated-body algorithm (armature included), O(n) and
+        cheaper than ``crba`` + solve; the damping is moved to the torque side.
+        """
+        q, qd, u = self._vec("q", q), self._vec("qd", qd), self._vec("u", u)
+        return pin.aba(self.model, self.data, q, qd, u - self.B * qd)
+
+    def inverse(self, q, qd, qdd) -> np.ndarray:
+        """Joint torque ``u = M qdd + h``, (n,), N m (Eq. 23 with ``v = qdd``)."""
+        q, qd, qdd = self._vec("q", q), self._vec("qd", qd), self._vec("qdd", qdd)
+        return pin.rnea(self.model, self.data, q, qd, qdd) + self.B * qd
+
+    def kinetic_energy(self, q, qd) -> float:
+        """``0.5 qd^T M qd`` (links and reflected rotors), J."""
+        qd = self._vec("qd", qd)
+        return float(0.5 * qd @ self.M(q) @ qd)
+
+    def potential_energy(self, q) -> float:
+        """Gravitational potential ``-sum m_i g . c_i`` of the links, J (0 at the world origin)."""
+        q = self._vec("q", q)
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+    def energy(self, q, qd) -> float:
+        """Kinetic plus potential energy, J."""
+        return self.kinetic_energy(q, qd) + self.potential_energy(q)
+
+    # -- batched: a leading axis (B, n), looped ------------------------------------------
+    def M_batch(self, q) -> np.ndarray:
+        """:meth:`M` over a batch: q (B, n) -> (B, n, n)."""
+        q = np.ascontiguousarray(self._batch("q", q))
+        out = np.empty((q.shape[0], self.n, self.n))
+        for k, qk in enumerate(q):
+            out[k] = pin.crba(self.model, self.data, qk)
+        return out
+
+    def h_batch(self, q, qd) -> np.ndarray:
+        """:meth:`h` over a batch: q, qd (B, n) -> (B, n)."""
+        q, qd = self._pair(q, qd, "qd")
+        out = np.empty_like(q)
+        for k in range(q.shape[0]):
+            out[k] = pin.nonLinearEffects(self.model, self.data, q[k], qd[k])
+        return out + self.B * qd
+
+    def gravity_batch(self, q) -> np.ndarray:
+        """:meth:`gravity` over a batch: q (B, n) -> (B, n)."""
+        q = np.ascontiguousarray(self._batch("q", q))
+        out = np.empty_like(q)
+        for k in range(q.shape[0]):
+            out[k] = pin.computeGeneralizedGravity(self.model, self.data, q[k])
+        return out
+
+    def forward_batch(self, q, qd, u) -> np.ndarray:
+        """:meth:`forward` over a batch: q, qd, u (B, n) -> qdd (B, n)."""
+        q, qd = self._pair(q, qd, "qd")
+        u = self._batch("u", u)
+        if u.shape != q.shape:
+            raise InputError("u", f"shape {q.shape} like q", f"shape {u.shape}")
+        tau = u - self.B * qd
+        out = np.empty_like(q)
+        for k in range(q.shape[0]):
+            out[k] = pin.aba(self.model, self.data, q[k], qd[k], tau[k])
+        return out
+
+    def inverse_batch(self, q, qd, qdd) -> np.ndarray:
+        """:meth:`inverse` over a batch: q, qd, qdd (B, n) -> u (B, n)."""
+        q, qd = self._pair(q, qd, "qd")
+        qdd = np.ascontiguousarray(self._batch("qdd", qdd))
+        if qdd.shape != q.shape:
+            raise InputError("qdd", f"shape {q.shape} like q", f"shape {qdd.shape}")
+        out = np.empty_like(q)
+        for k in range(q.shape[0]):
+            out[k] = pin.rnea(self.model, self.data, q[k], qd[k], qdd[k])
+        return out + self.B * qd
+
+    def _pair(self, q, x, name: str) -> tuple[np.ndarray, np.ndarray]:
+        q, x = self._batch("q", q), self._batch(name, x)
+        if x.shape != q.shape:
+            raise InputError(name, f"shape {q.shape} like q", f"shape {x.shape}")
+        # Pinocchio wants C-contiguous rows; a transposed view would be copied per row.
+        return np.ascontiguousarray(q), np.ascontiguousarray(x)
