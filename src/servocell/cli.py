@@ -20,6 +20,11 @@ err = Console(stderr=True)
 out_console = Console()
 
 
+@app.callback()
+def _root() -> None:
+    """Model, design, simulate and stress-test visual-servoing positioning cells."""
+
+
 def _fail(exc: Exception) -> None:
     """Report a user-facing error and exit with code 2 (no traceback)."""
     err.print(f"[bold red]error:[/] {exc}", highlight=False)

@@ -1,0 +1,338 @@
+"""The inner joint loop of Figure 10: feedback linearization plus Youla joint control.
+
+Blocks, in the order of the figure::
+
+    q_R ──► JointController (Youla G per joint) ──v──► NonlinearInterface ──u──► RobotPlant ──► q
+              ▲                                        (u = M̂(q) v + ĥ(q, qd))        │
+              └──────────────────────── measured q, qd ◄──────────────────────────────┘
+
+The nonlinear interface uses the *nominal* model; the plant is the *true* robot,
+a separate object that may differ from it (link masses and inertias, friction,
+joint elasticity and backlash, joint torque disturbances). Section 2.4 of the paper
+treats all of these as disturbances the loop must reject.
+
+With the nominal model exact, the loop from ``q_R`` to ``q`` is, per joint, the
+designed ``T = (3 tau s + 1)/(tau s + 1)^3`` (Eq. 32).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import control as ct
+from servocell._validate import as_array, positive
+from servocell.errors import InputError
+from servocell.robots.dynamics import Actuator, DynamicParams, Dynamics
+from servocell.sim.lti import LTIBlock
+
+
+def youla_joint_controller(tau: float) -> ct.TransferFunction:
+    """The joint controller G of the Youla design with T of Eq. 32 on 1/s^2.
+
+    Derived (see ``docs/seed-errata.md``): G = (3 tau s + 1) / (tau^3 s + 3 tau^2).
+    """
+    from servocell.control import youla
+
+    return youla.controller(youla.double_integrator(), youla.t_double_integrator(tau))
+
+
+@dataclass(frozen=True, eq=False)
+class JointController:
+    """The same SISO controller on every joint (Eq. 36: G_sys = G I), batched.
+
+    With ``anti_windup`` the controller is run in Hanus' conditioned form: its state
+    is driven by the virtual input that was actually applied, so it does not wind up
+    while the torque saturates. This needs a biproper G with minimum-phase zeros
+    (true of the paper's design).
+
+    Attributes
+    ----------
+    block : LTIBlock
+        Realization of G (one run, broadcast over runs and joints).
+    n : int
+        Number of joints.
+    """
+
+    block: LTIBlock
+    n: int
+
+    @classmethod
+    def from_tf(cls, g: ct.TransferFunction, n: int) -> JointController:
+        """Controller ``g`` on each of ``n`` joints."""
+        return cls(LTIBlock.from_tf(g), n)
+
+    @property
+    def nx(self) -> int:
+        """States per run (n joints times the controller order)."""
+        return self.n * self.block.n
+
+    def output(self, xc: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Virtual input v (B, n), rad/s^2, for states (B, nx) and errors e (B, n), rad."""
+        blk = self.block
+        xc = xc.reshape(-1, self.n, blk.n)
+        return np.einsum("i,bji->bj", blk.C[0], xc) + blk.D[0] * e
+
+    def derivatives(self, xc: np.ndarray, e: np.ndarray, v_applied: np.ndarray | None = None):
+        """State derivatives (B, nx); ``v_applied`` (B, n) engages the anti-windup form."""
+        blk = self.block
+        A, Bv, C, D = blk.A[0], blk.B[0], blk.C[0], blk.D[0]
+        xc = xc.reshape(-1, self.n, blk.n)
+        dx = np.einsum("ik,bjk->bji", A, xc) + Bv * e[..., None]
+        if v_applied is not None:
+            # Hanus: xdot = A x + B e + B D^-1 (v_applied - v)
+            v = np.einsum("i,bji->bj", C, xc) + D * e
+            dx = dx + Bv * ((v_applied - v) / D)[..., None]
+        return dx.reshape(-1, self.nx)
+
+
+@dataclass(frozen=True, eq=False)
+class NonlinearInterface:
+    """Eq. 23 with the nominal model: u = M̂(q) v + ĥ(q, qd), optionally saturated.
+
+    Attributes
+    ----------
+    nominal : Dynamics
+        The model the controller believes in.
+    torque_limit : (n,) ndarray or None, N m
+        Symmetric actuator limits; ``None`` for an ideal actuator.
+    """
+
+    nominal: Dynamics
+    torque_limit: np.ndarray | None = None
+
+    def torque(
+        self, q: np.ndarray, qd: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Torques u (B, n) N m and the virtual input actually applied (B, n) rad/s^2."""
+        u = np.empty_like(v)
+        for b in range(v.shape[0]):
+            u[b] = self.nominal.inverse(q[b], qd[b], v[b])
+        if self.torque_limit is None:
+            return u, v
+        u_sat = np.clip(u, -self.torque_limit, self.torque_limit)
+        v_app = v.copy()
+        hit = np.any(u_sat != u, axis=1)
+        for b in np.nonzero(hit)[0]:
+            # the nominal model's acceleration under the saturated torque
+            v_app[b] = self.nominal.forward(q[b], qd[b], u_sat[b])
+        return u_sat, v_app
+
+
+@dataclass(frozen=True, eq=False)
+class JointFriction:
+    """Joint friction the nominal model does not know, joint side.
+
+    ``tau_f = viscous * qd + coulomb * tanh(qd / smoothing)``; the tanh keeps the
+    ODE smooth enough for a fixed-step integrator (a documented approximation of
+    the sign function below ``smoothing`` rad/s).
+    """
+
+    viscous: np.ndarray
+    coulomb: np.ndarray
+    smoothing: float = 0.01
+
+    def torque(self, qd: np.ndarray) -> np.ndarray:
+        """Friction torque (B, n), N m, opposing the joint speeds qd (B, n) rad/s."""
+        return self.viscous * qd + self.coulomb * np.tanh(qd / self.smoothing)
+
+
+@dataclass(frozen=True, eq=False)
+class JointElasticity:
+    """Elastic joints with backlash between motor and link (two-mass model, Spong).
+
+    Link: ``D(q) qdd + C qd + g = tau_s``; motor (joint units):
+    ``J thdd + B thd + tau_s = u``; shaft ``tau_s = k dz(th - q) + c (thd - qd)``
+    where ``dz`` is a dead zone of half-width ``backlash``. The encoders measure the
+    motor side ``th``, so the compliance shows up as a link error the joint loop
+    cannot see: the paper's "deviation between the actual joint rotation and its
+    measured value".
+
+    Attributes
+    ----------
+    stiffness : (n,) ndarray, N m/rad
+    damping : (n,) ndarray, N m s/rad
+    backlash : (n,) ndarray, rad (half-width of the dead zone)
+    """
+
+    stiffness: np.ndarray
+    damping: np.ndarray
+    backlash: np.ndarray
+
+    def shaft_torque(self, dth: np.ndarray, dthd: np.ndarray) -> np.ndarray:
+        """Shaft torque (B, n) N m for motor-minus-link angle and speed (B, n)."""
+        b = self.backlash
+        dz = np.where(dth > b, dth - b, np.where(dth < -b, dth + b, 0.0))
+        return self.stiffness * dz + self.damping * dthd
+
+
+Disturbance = Callable[[float], np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class RobotPlant:
+    """The true robot: rigid-body dynamics plus what the nominal model leaves out.
+
+    States per run: ``[q, qd]`` (rigid) or ``[q, qd, th, thd]`` (elastic), rad and rad/s.
+
+    Attributes
+    ----------
+    dynamics : Dynamics
+        True rigid-body dynamics (reflected rotor inertia included when rigid).
+    friction : JointFriction or None
+    elasticity : JointElasticity or None
+    disturbance : callable t -> (n,) or (B, n) N m, or None
+        Joint torque disturbance added to the actuator torque.
+    """
+
+    dynamics: Dynamics
+    friction: JointFriction | None = None
+    elasticity: JointElasticity | None = None
+    disturbance: Disturbance | None = None
+    _link: Dynamics | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.elasticity is not None and self._link is None:
+            # the link side of an elastic joint carries no rotor inertia or motor damping
+            p = self.dynamics.params
+            bare = tuple(Actuator(a.gear_ratio) for a in p.actuators)
+            link = Dynamics(self.dynamics.robot, DynamicParams(p.links, bare, p.gravity))
+            object.__setattr__(self, "_link", link)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.dynamics.n
+
+    @property
+    def nx(self) -> int:
+        """States per run."""
+        return (4 if self.elasticity is not None else 2) * self.n
+
+    def initial_state(self, q0: np.ndarray) -> np.ndarray:
+        """At-rest states (B, nx) at joint angles q0 (B, n), springs preloaded by gravity."""
+        q0 = np.atleast_2d(q0)
+        zeros = np.zeros_like(q0)
+        if self.elasticity is None:
+            return np.hstack([q0, zeros])
+        # the motor side leads the link by the spring deflection that holds gravity
+        g = np.array([self._link.gravity(q) for q in q0])
+        k, bl = self.elasticity.stiffness, self.elasticity.backlash
+        th0 = q0 + g / k + np.sign(g) * bl
+        return np.hstack([q0, zeros, th0, zeros])
+
+    def measured(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the encoders see: joint angles and speeds (B, n)."""
+        n = self.n
+        if self.elasticity is None:
+            return x[:, :n], x[:, n : 2 * n]
+        return x[:, 2 * n : 3 * n], x[:, 3 * n :]
+
+    def link_angles(self, x: np.ndarray) -> np.ndarray:
+        """True link-side joint angles (B, n), rad."""
+        return x[:, : self.n]
+
+    def derivatives(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """State derivatives (B, nx) for actuator torques u (B, n), N m."""
+        n = self.n
+        q, qd = x[:, :n], x[:, n : 2 * n]
+        drive = u if self.disturbance is None else u + self.disturbance(t)
+        if self.elasticity is None:
+            tau = drive if self.friction is None else drive - self.friction.torque(qd)
+            qdd = np.empty_like(q)
+            for b in range(x.shape[0]):
+                qdd[b] = self.dynamics.forward(q[b], qd[b], tau[b])
+            return np.hstack([qd, qdd])
+        th, thd = x[:, 2 * n : 3 * n], x[:, 3 * n :]
+        tau_s = self.elasticity.shaft_torque(th - q, thd - qd)
+        qdd = np.empty_like(q)
+        for b in range(x.shape[0]):
+            qdd[b] = self._link.forward(q[b], qd[b], tau_s[b])
+        motor = drive - tau_s - self.dynamics.B * thd
+        if self.friction is not None:
+            motor = motor - self.friction.torque(thd)
+        thdd = motor / self.dynamics.params.reflected_inertia
+        return np.hstack([qd, qdd, thd, thdd])
+
+
+@dataclass(frozen=True, eq=False)
+class InnerJointLoop:
+    """The closed loop of Figure 10 as one continuous system for the simulator.
+
+    State per run: ``[plant states, controller states]``.
+
+    Attributes
+    ----------
+    plant : RobotPlant
+    interface : NonlinearInterface
+    controller : JointController
+    reference : callable t -> (B, n) rad
+    anti_windup : bool
+        Drive the controller with the applied virtual input (Hanus; only matters when
+        the interface saturates). Off by default: the paper's G has no integrator, so
+        plain clipping cannot wind up, and on the Figure 11 step the conditioned form
+        loses the lead action and overshoots more (see ``fig11`` metrics).
+    """
+
+    plant: RobotPlant
+    interface: NonlinearInterface
+    controller: JointController
+    reference: Callable[[float], np.ndarray]
+    anti_windup: bool = False
+
+    def __post_init__(self) -> None:
+        if self.controller.n != self.plant.n:
+            raise InputError("controller", f"{self.plant.n} joints", self.controller.n)
+
+    @property
+    def nx(self) -> int:
+        """States per run."""
+        return self.plant.nx + self.controller.nx
+
+    def initial_state(self, q0: np.ndarray) -> np.ndarray:
+        """Plant at rest at q0 (B, n) and controller states at zero, (B, nx)."""
+        xp = self.plant.initial_state(q0)
+        return np.hstack([xp, np.zeros((xp.shape[0], self.controller.nx))])
+
+    def _signals(self, t: float, x: np.ndarray):
+        xp, xc = x[:, : self.plant.nx], x[:, self.plant.nx :]
+        q, qd = self.plant.measured(xp)
+        e = self.reference(t) - q
+        v = self.controller.output(xc, e)
+        u, v_app = self.interface.torque(q, qd, v)
+        return xp, xc, q, qd, e, v, u, v_app
+
+    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+        """State derivatives (B, nx)."""
+        xp, xc, _q, _qd, e, _v, u, v_app = self._signals(t, x)
+        saturating = self.anti_windup and self.interface.torque_limit is not None
+        dxc = self.controller.derivatives(xc, e, v_app if saturating else None)
+        return np.hstack([self.plant.derivatives(t, xp, u), dxc])
+
+    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """``q`` (measured), ``q_link``, ``qd``, ``u`` (N m), ``v`` (applied), ``e``; (B, n)."""
+        xp, _xc, q, qd, e, _v, u, v_app = self._signals(t, x)
+        return {
+            "q": q,
+            "q_link": self.plant.link_angles(xp),
+            "qd": qd,
+            "u": u,
+            "v": v_app,
+            "e": e,
+        }
+
+
+def torque_limits(params: DynamicParams, factor: float = 1.0) -> np.ndarray:
+    """Symmetric torque limits ``factor * rated torque`` (n,), N m."""
+    factor = positive("factor", factor)
+    return factor * params.rated_torque
+
+
+def as_batch(q: np.ndarray, n: int, name: str = "q") -> np.ndarray:
+    """Joint angles as a (B, n) batch."""
+    q = np.atleast_2d(as_array(name, q))
+    if q.shape[1] != n:
+        raise InputError(name, f"joint angles of shape (B, {n}) rad", f"shape {q.shape}")
+    return q

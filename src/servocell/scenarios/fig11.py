@@ -1,0 +1,293 @@
+"""Figure 11: the inner joint loop moves the IRB 4600 from q = 0 to q_R.
+
+Scenarios
+---------
+fig11
+    The paper's unsaturated step through Eq. 32 (tau = 0.01 s), beside it a quintic
+    joint trajectory of a stated duration and the step with actuator saturation
+    (anti-windup on). Peak speeds and torques are reported against the rated ones.
+fig11-mismatch
+    The same step with the true robot's link masses and inertias off by +-20 % and
+    joint friction that the nominal model does not know.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from servocell.loops.joint import (
+    InnerJointLoop,
+    JointController,
+    JointFriction,
+    NonlinearInterface,
+    RobotPlant,
+    youla_joint_controller,
+)
+from servocell.loops.reference import QuinticReference, StepReference
+from servocell.metrics import step_metrics
+from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
+from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params
+from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios.registry import ScenarioResult, register
+from servocell.sim.integrate import Trajectory, simulate
+from servocell.transforms import rotation_angle
+
+_DEG = np.pi / 180.0
+
+PAPER_TARGET_POSITION_M = (1.7157, 1.0191, 0.7518)
+
+FIG11_PARAMS: dict[str, Any] = {
+    "q_start_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    "q_target_deg": [30.0, 60.0, -45.0, 15.0, 45.0, 90.0],
+    "tau_s": 0.01,
+    "horizon_s": 1.0,
+    "dt_s": 2.5e-4,
+    "output_dt_s": 1e-3,
+    "quintic_duration_s": 0.8,
+    "quintic_horizon_s": 1.5,
+    "saturated_horizon_s": 3.0,
+    "torque_limit_factor": 1.0,
+}
+
+
+def _scaled(params: DynamicParams, factor: float) -> DynamicParams:
+    links = tuple(
+        LinkInertia(lk.mass * factor, lk.com, lk.inertia * factor) for lk in params.links
+    )
+    return DynamicParams(links, params.actuators, params.gravity)
+
+
+def _run(
+    plant: RobotPlant,
+    nominal: Dynamics,
+    p: Mapping[str, Any],
+    reference,
+    horizon: float,
+    torque_limit: np.ndarray | None = None,
+    anti_windup: bool = False,
+) -> Trajectory:
+    q0 = np.deg2rad(np.atleast_2d(p["q_start_deg"]))
+    loop = InnerJointLoop(
+        plant,
+        NonlinearInterface(nominal, torque_limit),
+        JointController.from_tf(youla_joint_controller(p["tau_s"]), plant.n),
+        reference,
+        anti_windup=anti_windup,
+    )
+    return simulate(loop, loop.initial_state(q0), horizon, p["dt_s"], output_dt=p["output_dt_s"])
+
+
+def _joint_runs(
+    traj: Trajectory, q_target: np.ndarray, nominal: Dynamics, label: dict[str, Any]
+) -> list[dict[str, Any]]:
+    runs = []
+    q = traj.outputs["q_link"][0]
+    rated_speed = nominal.params.rated_speed
+    rated_torque = nominal.params.rated_torque
+    for j in range(q.shape[1]):
+        m = step_metrics(traj.t, q[:, j], q_target[j])
+        peak_speed = float(np.max(np.abs(traj.outputs["qd"][0, :, j])))
+        peak_torque = float(np.max(np.abs(traj.outputs["u"][0, :, j])))
+        runs.append(
+            {
+                **label,
+                "joint": j + 1,
+                "overshoot_pct": m["overshoot_pct"],
+                "settling_time_s": m["settling_time_s"],
+                "settled": m["settled"],
+                "rise_time_s": m["rise_time_s"],
+                "final_error_rad": m["final_error"],
+                "stable": bool(traj.stable[0]) and m["stable"],
+                "peak_speed_rad_s": peak_speed,
+                "rated_speed_rad_s": float(rated_speed[j]),
+                "peak_torque_nm": peak_torque,
+                "rated_torque_nm": float(rated_torque[j]),
+            }
+        )
+    return runs
+
+
+def _pose_errors(traj: Trajectory, target_pose: np.ndarray) -> dict[str, float]:
+    T_end = irb4600().fkine(traj.outputs["q_link"][0, -1])
+    return {
+        "final_position_error_m": float(
+            np.linalg.norm(T_end[:3, 3] - np.asarray(PAPER_TARGET_POSITION_M))
+        ),
+        "final_position_error_vs_fk_m": float(np.linalg.norm(T_end[:3, 3] - target_pose[:3, 3])),
+        "final_orientation_error_deg": float(
+            rotation_angle(T_end[:3, :3], target_pose[:3, :3]) / _DEG
+        ),
+    }
+
+
+def _plot_move(traj: Trajectory, q_target: np.ndarray, title: str):
+    robot = irb4600()
+    q = traj.outputs["q_link"][0]
+    poses = robot.fkine(q)
+    target = robot.fkine(q_target)
+    fig, ax = figure(3, height=2.7)
+    for j in range(q.shape[1]):
+        c = COLORS[j % len(COLORS)]
+        ax[0].plot(traj.t, q[:, j] / _DEG, color=c, label=f"q{j + 1}")
+        ax[0].axhline(q_target[j] / _DEG, color=c, ls="--", lw=0.8)
+    ax[0].set_ylabel("joint angle (deg)")
+    ax[0].legend(ncol=6, fontsize=7, loc="lower right")
+    for k, name in enumerate("XYZ"):
+        c = COLORS[k]
+        ax[1].plot(traj.t, poses[:, k, 3], color=c, label=name)
+        ax[1].axhline(target[k, 3], color=c, ls="--", lw=0.8)
+    ax[1].set_ylabel("end-effector position (m)")
+    ax[1].legend(ncol=3, fontsize=7)
+    for k, name in enumerate("xyz"):
+        c = COLORS[k]
+        ax[2].plot(traj.t, poses[:, k, 2], color=c, label=f"a_{name}")
+        ax[2].axhline(target[k, 2], color=c, ls="--", lw=0.8)
+    ax[2].set_ylabel("approach vector a")
+    ax[2].set_xlabel("time (s)")
+    ax[2].legend(ncol=3, fontsize=7)
+    ax[0].set_title(title, fontsize=9)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_variants(trajs: dict[str, Trajectory], q_target: np.ndarray, joint: int):
+    fig, ax = figure(2, height=2.7)
+    styles = {"step": "-", "quintic": "--", "step_saturated": ":", "step_saturated_aw": "-."}
+    for name, traj in trajs.items():
+        ax[0].plot(traj.t, traj.outputs["q_link"][0, :, joint] / _DEG, styles[name], label=name)
+        ax[1].plot(traj.t, np.abs(traj.outputs["u"][0, :, joint]), styles[name], label=name)
+    ax[0].axhline(q_target[joint] / _DEG, color="k", lw=0.6, ls="--")
+    ax[0].set_ylabel(f"q{joint + 1} (deg)")
+    ax[1].set_yscale("log")
+    ax[1].set_ylabel(f"|u{joint + 1}| (N m)")
+    ax[1].set_xlabel("time (s)")
+    ax[0].legend(fontsize=7)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+@register(
+    "fig11",
+    "Inner joint loop: IRB 4600 from q = 0 to q_R (step, quintic, saturated)",
+    FIG11_PARAMS,
+    paper="Section 5, Figures 10-11, Eqs. 19-36",
+)
+def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
+    """The paper's step, a quintic trajectory and the saturated step."""
+    dyn = Dynamics(irb4600(), irb4600_dynamic_params())
+    q0 = np.deg2rad(np.atleast_2d(p["q_start_deg"]))
+    q_target = np.deg2rad(np.asarray(p["q_target_deg"], dtype=float))
+    target_pose = irb4600().fkine(q_target)
+    plant = RobotPlant(dyn)
+    limit = p["torque_limit_factor"] * dyn.params.rated_torque
+    trajs = {
+        "step": _run(plant, dyn, p, StepReference(q_target[None]), p["horizon_s"]),
+        "quintic": _run(
+            plant,
+            dyn,
+            p,
+            QuinticReference(q0, q_target[None], p["quintic_duration_s"]),
+            p["quintic_horizon_s"],
+        ),
+        # G has no integrator, so plain clipping cannot wind up; Hanus' conditioned
+        # form is run beside it because it is the textbook anti-windup for biproper G.
+        "step_saturated": _run(
+            plant, dyn, p, StepReference(q_target[None]), p["saturated_horizon_s"], limit
+        ),
+        "step_saturated_aw": _run(
+            plant,
+            dyn,
+            p,
+            StepReference(q_target[None]),
+            p["saturated_horizon_s"],
+            limit,
+            anti_windup=True,
+        ),
+    }
+    runs: list[dict[str, Any]] = []
+    variants: dict[str, Any] = {}
+    for name, traj in trajs.items():
+        runs += _joint_runs(traj, q_target, dyn, {"variant": name})
+        variants[name] = _pose_errors(traj, target_pose)
+    step = variants["step"]
+    metrics = {
+        "runs": runs,
+        "final_position_error_m": step["final_position_error_m"],
+        "final_orientation_error_deg": step["final_orientation_error_deg"],
+        "variants": variants,
+        "quintic_duration_s": p["quintic_duration_s"],
+        "torque_limit_nm": limit.tolist(),
+        "mode": trajs["step"].mode,
+        "dt_s": p["dt_s"],
+        "dynamic_model": "estimated IRB 4600-60/2.05 (servocell.robots.models.irb4600)",
+    }
+    figures = {
+        "": _plot_move(trajs["step"], q_target, "Figure 11: step through Eq. 32, tau = 0.01 s"),
+        "variants": _plot_variants(trajs, q_target, joint=1),
+    }
+    return ScenarioResult(metrics, figures)
+
+
+MISMATCH_PARAMS: dict[str, Any] = {
+    **{k: FIG11_PARAMS[k] for k in ("q_start_deg", "q_target_deg", "tau_s", "dt_s")},
+    "output_dt_s": 1e-3,
+    "horizon_s": 1.5,
+    "mass_factors": [0.8, 1.2],
+    # joint-side friction unknown to the nominal model
+    "viscous_nm_s_rad": [60.0, 60.0, 40.0, 10.0, 10.0, 5.0],
+    "coulomb_nm": [150.0, 200.0, 100.0, 20.0, 20.0, 10.0],
+}
+
+
+@register(
+    "fig11-mismatch",
+    "Inner joint loop with link masses and inertias off by +-20 % and unknown friction",
+    MISMATCH_PARAMS,
+    paper="Section 2.4 (uncertainties as disturbances), Figure 10",
+)
+def run_fig11_mismatch(p: Mapping[str, Any]) -> ScenarioResult:
+    """The Figure 11 step on true robots that differ from the nominal model."""
+    nominal = Dynamics(irb4600(), irb4600_dynamic_params())
+    q_target = np.deg2rad(np.asarray(p["q_target_deg"], dtype=float))
+    target_pose = irb4600().fkine(q_target)
+    friction = JointFriction(
+        np.asarray(p["viscous_nm_s_rad"], dtype=float), np.asarray(p["coulomb_nm"], dtype=float)
+    )
+    runs: list[dict[str, Any]] = []
+    cases: dict[str, Any] = {}
+    trajs = {}
+    for factor in p["mass_factors"]:
+        true = Dynamics(irb4600(), _scaled(irb4600_dynamic_params(), factor))
+        plant = RobotPlant(true, friction=friction)
+        traj = _run(plant, nominal, p, StepReference(q_target[None]), p["horizon_s"])
+        label = {"mass_factor": factor, "friction": True}
+        joint_runs = _joint_runs(traj, q_target, nominal, label)
+        runs += joint_runs
+        settle = [r["settling_time_s"] for r in joint_runs]
+        cases[f"mass_x{factor:g}"] = {
+            **_pose_errors(traj, target_pose),
+            "all_settled": all(r["settled"] for r in joint_runs),
+            "slowest_settling_time_s": None if None in settle else max(settle),
+            "stable": bool(traj.stable[0]),
+        }
+        trajs[factor] = traj
+    fig, ax = figure(2, height=2.7)
+    for i, (factor, traj) in enumerate(trajs.items()):
+        err = (traj.outputs["q_link"][0] - q_target) / _DEG
+        for j in range(err.shape[1]):
+            ax[i].plot(traj.t, np.abs(err[:, j]) + 1e-12, color=COLORS[j], label=f"q{j + 1}")
+        ax[i].set_yscale("log")
+        ax[i].set_ylabel("|q - q_R| (deg)")
+        ax[i].set_title(f"true link masses and inertias x{factor:g}, unknown friction", fontsize=9)
+        ax[i].grid(alpha=0.3)
+    ax[0].legend(ncol=6, fontsize=7)
+    ax[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return ScenarioResult({"runs": runs, "cases": cases, "mode": "continuous"}, {"": fig})
