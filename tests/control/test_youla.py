@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import math
 
+import control as ct
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import control as ct
 from servocell.control import youla
 from servocell.errors import DesignError, InputError
 

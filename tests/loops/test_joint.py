@@ -1,10 +1,10 @@
 """The inner joint loop (Figure 10) against analytic results and an adaptive solver."""
 
+import control as ct
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import control as ct
 from servocell.control import youla
 from servocell.loops.joint import (
     InnerJointLoop,

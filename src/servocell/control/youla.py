@@ -70,10 +70,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import control as ct
 import numpy as np
 from numpy.typing import NDArray
 
-import control as ct
 from servocell._validate import finite_float, positive
 from servocell.errors import DesignError, InputError
 

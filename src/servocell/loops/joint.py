@@ -20,9 +20,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 import control as ct
+import numpy as np
+import pinocchio as pin
+
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
 from servocell.robots.dynamics import Actuator, DynamicParams, Dynamics
@@ -107,9 +108,13 @@ class NonlinearInterface:
         self, q: np.ndarray, qd: np.ndarray, v: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Torques u (B, n) N m and the virtual input actually applied (B, n) rad/s^2."""
+        nom = self.nominal
+        # hot path: Pinocchio directly (inputs come from the simulator, already checked);
+        # rnea with qdd = v is exactly M̂ v + Ĉ qd + ĝ
         u = np.empty_like(v)
         for b in range(v.shape[0]):
-            u[b] = self.nominal.inverse(q[b], qd[b], v[b])
+            u[b] = pin.rnea(nom.model, nom.data, q[b], qd[b], v[b])
+        u += nom.B * qd
         if self.torque_limit is None:
             return u, v
         u_sat = np.clip(u, -self.torque_limit, self.torque_limit)
@@ -241,10 +246,12 @@ class RobotPlant:
         drive = u if self.disturbance is None else u + self.disturbance(t)
         if self.elasticity is None:
             tau = drive if self.friction is None else drive - self.friction.torque(qd)
+            dyn = self.dynamics
+            tau = tau - dyn.B * qd
             qdd = np.empty_like(q)
             for b in range(x.shape[0]):
-                qdd[b] = self.dynamics.forward(q[b], qd[b], tau[b])
-            return np.hstack([qd, qdd])
+                qdd[b] = pin.aba(dyn.model, dyn.data, q[b], qd[b], tau[b])
+            return np.concatenate([qd, qdd], axis=1)
         th, thd = x[:, 2 * n : 3 * n], x[:, 3 * n :]
         tau_s = self.elasticity.shaft_torque(th - q, thd - qd)
         qdd = np.empty_like(q)
@@ -309,7 +316,7 @@ class InnerJointLoop:
         xp, xc, _q, _qd, e, _v, u, v_app = self._signals(t, x)
         saturating = self.anti_windup and self.interface.torque_limit is not None
         dxc = self.controller.derivatives(xc, e, v_app if saturating else None)
-        return np.hstack([self.plant.derivatives(t, xp, u), dxc])
+        return np.concatenate([self.plant.derivatives(t, xp, u), dxc], axis=1)
 
     def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """``q`` (measured), ``q_link``, ``qd``, ``u`` (N m), ``v`` (applied), ``e``; (B, n)."""
