@@ -1,5 +1,8 @@
 """Registered scenarios. Importing this package registers every scenario module."""
 
+# Scenario modules register themselves on import; the order here is the report order.
+# (added as the modules land)
+from servocell.scenarios import robot_calibration  # noqa: F401
 from servocell.scenarios.registry import (
     Scenario,
     ScenarioResult,
@@ -8,8 +11,5 @@ from servocell.scenarios.registry import (
     ids,
     register,
 )
-
-# Scenario modules register themselves on import; the order here is the report order.
-# (added as the modules land)
 
 __all__ = ["Scenario", "ScenarioResult", "all_scenarios", "get", "ids", "register"]

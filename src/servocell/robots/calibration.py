@@ -1,0 +1,419 @@
+"""Kinematic calibration from measured tool positions (paper Section 2.2).
+
+The four steps of Section 2.2, as functions:
+
+1. **Modeling**: the DH table plus Hayati's extra rotation ``beta`` (about the new y
+   axis) on every link whose two joint axes are parallel (:func:`parallel_links`;
+   IRB 4600: link 2, between axes 2 and 3). For such a link plain DH is
+   ill-conditioned: d2 and d3 both slide along the same direction (only their sum
+   is seen), and a small tilt of axis 3 about y2 is not a small change of any DH
+   parameter (the common normal jumps along the axes). Hayati's model fixes ``d``
+   of that link and adds ``beta``, a smooth parameter for that tilt.
+2. **Measurement**: :func:`measure` simulates a position sensor (laser tracker,
+   stereo camera) with Gaussian noise per axis; real data plugs in the same way.
+3. **Identification**: :func:`calibrate` fits the parameter errors with
+   :func:`scipy.optimize.least_squares`. Before that, :func:`identifiability` ranks
+   the columns of the identification Jacobian (column-normalized, QR in a fixed
+   order) and fixes at nominal every parameter that position data cannot see,
+   so the fit does not chase noise along null directions.
+4. **Correction**: :attr:`CalibrationResult.robot` is the corrected
+   :class:`~servocell.robots.dh.DHRobot` (its ``beta`` set where identified). It no
+   longer has the exact analytic pattern, so its ``ikine`` uses the numerical
+   solver (seed it with the nominal analytic solution).
+
+What positions cannot identify, for the IRB 4600 with the measured point at the
+flange origin (found numerically by :func:`identifiability`, and explained):
+
+- ``alpha6``, ``offset6``: they only turn the flange about its own origin;
+- ``offset5`` and ``alpha5``: with ``a5 = d5 = 0`` and ``y5 = -z4`` the flange
+  point is ``p_c + d6 z5``; turning ``theta5`` by ``e`` moves it by ``-d6 e x5``,
+  exactly what ``a5`` does, and tilting ``alpha5`` by ``e`` moves it by
+  ``d6 e z4``, exactly what ``d5`` does. Only the combinations
+  ``a5 - d6 offset5`` and ``d5 + d6 alpha5`` are seen; the lengths are kept and
+  the angles fixed, so the identified ``a5``, ``d5`` hold those combinations;
+- ``d2`` against ``d3`` in plain DH (parallel axes): handled by Hayati (``d2``
+  fixed, ``beta2`` added);
+- base/first-joint coupling: the base pose is taken as known (the sensor is
+  registered to the robot base). Were the base pose identified too, its z
+  translation would duplicate ``d1`` and its yaw ``offset1``; fix those then.
+
+Parameters are SI: m for ``d``, ``a``; rad for ``alpha``, ``offset``, ``beta``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from servocell._validate import as_array, positive
+from servocell.errors import InputError
+from servocell.robots.dh import DHLink, DHRobot, dh_transform
+
+#: Columns of a parameter table (n, 5).
+PARAMETERS: tuple[str, ...] = ("d", "a", "alpha", "offset", "beta")
+_LENGTH = {"d", "a"}
+
+
+def _rng(seed) -> np.random.Generator:
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", "a non-negative int or a numpy.random.Generator", seed)
+    return np.random.default_rng(int(seed))
+
+
+def parameter_table(robot: DHRobot) -> np.ndarray:
+    """The robot's parameters (n, 5): columns d (m), a (m), alpha, offset, beta (rad)."""
+    return np.column_stack([robot.dh_array(), robot.beta])
+
+
+def with_parameters(robot: DHRobot, table: np.ndarray) -> DHRobot:
+    """A copy of ``robot`` with the parameter table (n, 5) replaced (limits kept)."""
+    table = as_array("table", table, (robot.n, 5))
+    links = tuple(
+        DHLink(float(d), float(a), float(al), float(off), lk.qlim, float(b))
+        for (d, a, al, off, b), lk in zip(table, robot.links, strict=True)
+    )
+    return robot.with_links(links)
+
+
+def parameter_names(n: int) -> list[str]:
+    """Names of the flattened (n, 5) table, row-major: ``d1, a1, alpha1, ..., beta6``."""
+    return [f"{p}{i + 1}" for i in range(n) for p in PARAMETERS]
+
+
+def parallel_links(robot: DHRobot, tol: float = 1e-6) -> tuple[int, ...]:
+    """0-based indices ``i`` of links whose axes ``i`` and ``i + 1`` are parallel.
+
+    Link ``i`` joins joint axes ``z_{i-1}`` and ``z_i``; they are parallel when its
+    twist ``alpha`` is 0 or pi. The last link carries no further joint axis and is
+    never listed.
+    """
+    al = robot.dh_array()[:, 2]
+    return tuple(i for i in range(robot.n - 1) if abs(np.sin(al[i])) < tol)
+
+
+def tool_positions(robot: DHRobot, q, tool_point=(0.0, 0.0, 0.0), table=None) -> np.ndarray:
+    """World positions (N, 3) m of ``tool_point`` (3,) m, given in the flange frame.
+
+    ``table`` (n, 5) overrides the robot's parameters (used inside the fit); the
+    robot's base and limits are kept, its ``tool`` is replaced by the point.
+    """
+    q = as_array("q", q, (None, robot.n))
+    tp = as_array("tool_point", tool_point, (3,))
+    P = parameter_table(robot) if table is None else np.asarray(table, dtype=float)
+    T = np.broadcast_to(robot.base, (len(q), 4, 4))
+    for i in range(robot.n):
+        T = T @ dh_transform(q[:, i] + P[i, 3], P[i, 0], P[i, 1], P[i, 2], P[i, 4])
+    return T[:, :3, :3] @ tp + T[:, :3, 3]
+
+
+def random_configurations(robot: DHRobot, count: int, seed, margin: float = 0.05) -> np.ndarray:
+    """``count`` configurations (count, n) rad drawn uniformly inside the joint limits.
+
+    ``margin`` (rad) keeps clear of each limit; ``seed`` is an int or a Generator.
+    """
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise InputError("count", "a positive int", count)
+    rng = _rng(seed)
+    lim = robot.qlim
+    return rng.uniform(lim[:, 0] + margin, lim[:, 1] - margin, (int(count), robot.n))
+
+
+def perturbed(
+    robot: DHRobot,
+    seed,
+    length_std: float = 1e-3,
+    angle_std: float = np.deg2rad(0.1),
+    hayati: bool = True,
+) -> DHRobot:
+    """A "true" robot: every DH parameter off nominal by a seeded Gaussian draw.
+
+    Lengths (d, a) get ``length_std`` m, angles (alpha, offset) ``angle_std`` rad;
+    with ``hayati`` each parallel link also gets a ``beta`` tilt of ``angle_std``.
+    """
+    length_std = positive("length_std", length_std)
+    angle_std = positive("angle_std", angle_std)
+    rng = _rng(seed)
+    P = parameter_table(robot)
+    scale = np.array([length_std, length_std, angle_std, angle_std, 0.0])
+    dP = rng.standard_normal(P.shape) * scale
+    if hayati:
+        for i in parallel_links(robot):
+            dP[i, 4] = rng.standard_normal() * angle_std
+    return with_parameters(robot, P + dP)
+
+
+def measure(robot: DHRobot, q, noise_std: float, seed, tool_point=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Simulated measured positions (N, 3) m: true positions plus N(0, noise_std^2) per axis."""
+    noise_std = float(noise_std)
+    if not np.isfinite(noise_std) or noise_std < 0:
+        raise InputError("noise_std", "a non-negative number of metres", noise_std)
+    rng = _rng(seed)
+    p = tool_positions(robot, q, tool_point)
+    return p + rng.standard_normal(p.shape) * noise_std
+
+
+def _candidates(robot: DHRobot, hayati: bool) -> list[int]:
+    """Flat indices of the parameters the model may move."""
+    par = set(parallel_links(robot)) if hayati else set()
+    out = []
+    for i in range(robot.n):
+        for j, name in enumerate(PARAMETERS):
+            if name == "beta" and i not in par:
+                continue  # beta only on parallel links: elsewhere it duplicates d, offset
+            if name == "d" and i in par:
+                continue  # Hayati: d of a parallel link is replaced by beta
+            out.append(5 * i + j)
+    return out
+
+
+def _jacobian(robot, q, tool_point, P, idx, h=1e-7) -> np.ndarray:
+    """d positions / d parameters (3N, len(idx)) by central differences."""
+    cols = []
+    for k in idx:
+        Pp, Pm = P.copy(), P.copy()
+        Pp.flat[k] += h
+        Pm.flat[k] -= h
+        diff = tool_positions(robot, q, tool_point, Pp) - tool_positions(robot, q, tool_point, Pm)
+        cols.append(diff.ravel() / (2 * h))
+    return np.column_stack(cols)
+
+
+def identification_jacobian(
+    robot: DHRobot, q, tool_point=(0.0, 0.0, 0.0), hayati: bool = True
+) -> tuple[np.ndarray, list[str]]:
+    """Identification Jacobian at the robot's parameters and the names of its columns.
+
+    Returns
+    -------
+    J : (3N, m) ndarray
+        d(positions)/d(parameters), rows x1, y1, z1, x2, ...; m/m and m/rad.
+    names : list of str
+        The ``m`` candidate parameters (``d`` of a Hayati link left out, ``beta``
+        only on parallel links).
+    """
+    q = as_array("q", q, (None, robot.n))
+    idx = _candidates(robot, hayati)
+    names = parameter_names(robot.n)
+    return _jacobian(robot, q, tool_point, parameter_table(robot), idx), [names[k] for k in idx]
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """Which parameters position data can identify.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Candidate parameters (columns of the identification Jacobian).
+    rank : int
+        Numerical rank of the column-normalized Jacobian (= number identifiable).
+    identifiable, unidentifiable : tuple of str
+        The ``rank`` parameters kept, and the rest (fixed at nominal).
+    singular_values : tuple of float
+        Of the column-normalized Jacobian, all candidates, descending.
+    condition_number : float
+        Of the column-normalized Jacobian restricted to ``identifiable``.
+    rtol : float
+        Relative threshold on the QR diagonal used for the rank.
+    """
+
+    names: tuple[str, ...]
+    rank: int
+    identifiable: tuple[str, ...]
+    unidentifiable: tuple[str, ...]
+    singular_values: tuple[float, ...]
+    condition_number: float
+    rtol: float
+
+
+def identifiability(J: np.ndarray, names: Sequence[str], rtol: float = 1e-6) -> Identifiability:
+    """Split the parameters into identifiable ones and ones to fix at nominal.
+
+    Columns are normalized first (so metres and radians compare). They are then
+    taken in the given order (base to flange, ``d, a, alpha, offset, beta`` per
+    link) and each is kept when the part of it not explained by the columns
+    already kept (Gram-Schmidt, two passes) is above ``rtol``: a QR in a fixed
+    order, so that of two dependent parameters the earlier (a length before an
+    angle of the same link) is identified, deterministically. ``rtol`` = 1e-6 sits
+    far above the ~1e-9 that exact dependencies show through finite differences
+    and far below the ~1e-1 of the weakest genuine parameter of the IRB 4600.
+    """
+    J = as_array("J", J, (None, len(names)))
+    rtol = positive("rtol", rtol)
+    norms = np.linalg.norm(J, axis=0)
+    basis: list[np.ndarray] = []
+    keep: list[int] = []
+    for k in range(J.shape[1]):
+        if norms[k] <= 1e-12 * max(norms.max(), 1e-300):
+            continue  # the parameter does not move the point at all
+        c = J[:, k] / norms[k]
+        for _ in range(2):
+            for b in basis:
+                c = c - (b @ c) * b
+        r = np.linalg.norm(c)
+        if r > rtol:
+            basis.append(c / r)
+            keep.append(k)
+    scaled = J / np.where(norms > 0, norms, 1.0)
+    sv_all = np.linalg.svd(scaled, compute_uv=False)
+    sv = np.linalg.svd(scaled[:, keep], compute_uv=False)
+    return Identifiability(
+        names=tuple(names),
+        rank=len(keep),
+        identifiable=tuple(names[k] for k in keep),
+        unidentifiable=tuple(n for k, n in enumerate(names) if k not in keep),
+        singular_values=tuple(float(x) for x in sv_all),
+        condition_number=float(sv[0] / sv[-1]) if sv.size else float("inf"),
+        rtol=rtol,
+    )
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Result of :func:`calibrate`.
+
+    Attributes
+    ----------
+    robot : DHRobot
+        The corrected model (step 4 of Section 2.2).
+    errors : (n, 5) ndarray
+        Identified parameter errors (identified minus nominal), columns ``PARAMETERS``;
+        0 for every fixed parameter.
+    identifiability : Identifiability
+        Rank, condition number, identified and fixed parameter names.
+    residual_rms_m : float
+        RMS of the 3-D position residual over the measured poses, m.
+    predicted_rms_m : callable
+        ``predicted_rms_m(q_new, noise_std)``: expected RMS 3-D position error of the
+        corrected model at configurations ``q_new`` when the measurements carry
+        white noise ``noise_std`` m per axis (linear propagation,
+        ``sigma^2 tr(J_new (J^T J)^-1 J_new^T) / M``).
+    nfev : int
+        Function evaluations of the fit.
+    success : bool
+        ``least_squares`` reported convergence.
+    normal_inverse : (m, m) ndarray
+        ``(J^T J)^-1`` at the solution, for the identified parameters in the order
+        of ``identifiability.identifiable``; times ``sigma^2`` it is their covariance.
+    """
+
+    robot: DHRobot
+    errors: np.ndarray
+    identifiability: Identifiability
+    residual_rms_m: float
+    predicted_rms_m: Callable[..., float]
+    nfev: int
+    success: bool
+    normal_inverse: np.ndarray
+
+    def parameter_std(self, noise_std: float) -> dict[str, float]:
+        """Standard deviation of each identified parameter (m or rad) for white
+        measurement noise ``noise_std`` m per axis."""
+        sd = float(noise_std) * np.sqrt(np.diag(self.normal_inverse))
+        return dict(zip(self.identifiability.identifiable, sd.tolist(), strict=True))
+
+    def error(self, name: str) -> float:
+        """Identified error of one parameter by name (``"d3"``, ``"beta2"``...)."""
+        names = parameter_names(self.robot.n)
+        if name not in names:
+            raise InputError("name", "a parameter name like 'd3' or 'beta2'", name)
+        return float(self.errors.flat[names.index(name)])
+
+
+def calibrate(
+    robot: DHRobot,
+    q,
+    measured,
+    *,
+    tool_point=(0.0, 0.0, 0.0),
+    hayati: bool = True,
+    rtol: float = 1e-6,
+) -> CalibrationResult:
+    """Identify DH parameter errors from measured tool positions.
+
+    Parameters
+    ----------
+    robot : DHRobot
+        Nominal model; its ``base`` is taken as the (known) measurement frame.
+    q : (N, n) array_like, rad
+        Joint readings at the measured poses.
+    measured : (N, 3) array_like, m
+        Measured positions of ``tool_point`` in the world frame.
+    tool_point : (3,) array_like, m
+        The measured point in the flange frame.
+    hayati : bool
+        Use Hayati's ``beta`` (and fix ``d``) on parallel links; ``False`` is plain
+        DH, where the pivoting then drops one of the parallel pair's ``d``.
+    rtol : float
+        Rank threshold of :func:`identifiability`.
+
+    Returns
+    -------
+    CalibrationResult
+
+    Notes
+    -----
+    The fit is deterministic for given data: the randomness lives in the data
+    (:func:`random_configurations`, :func:`measure`, seeded).
+    """
+    q = as_array("q", q, (None, robot.n))
+    measured = as_array("measured", measured, (len(q), 3))
+    tp = as_array("tool_point", tool_point, (3,))
+    P0 = parameter_table(robot)
+    idx = _candidates(robot, hayati)
+    names = parameter_names(robot.n)
+    # more scalar measurements than candidate parameters, else the rank found below
+    # would be limited by the data rather than by what positions can see
+    if 3 * len(q) <= len(idx):
+        raise InputError(
+            "q", f"more than {len(idx) // 3} poses for {len(idx)} candidate parameters", len(q)
+        )
+    J0 = _jacobian(robot, q, tp, P0, idx)
+    ident = identifiability(J0, [names[k] for k in idx], rtol)
+    free = [k for k in idx if names[k] in ident.identifiable]
+
+    def table(x):
+        P = P0.copy()
+        P.flat[free] += x
+        return P
+
+    def fun(x):
+        return (tool_positions(robot, q, tp, table(x)) - measured).ravel()
+
+    def jac(x):
+        return _jacobian(robot, q, tp, table(x), free)
+
+    # parameters span m and rad; x_scale="jac" makes the steps scale-free
+    sol = least_squares(fun, np.zeros(len(free)), jac=jac, method="lm", x_scale="jac")
+    P = table(sol.x)
+    corrected = with_parameters(robot, P)
+    Jf = jac(sol.x)
+    JtJ_inv = np.linalg.inv(Jf.T @ Jf)
+
+    def predicted_rms_m(q_new, noise_std: float) -> float:
+        q_new = as_array("q_new", q_new, (None, robot.n))
+        Jn = _jacobian(robot, q_new, tp, P, free)
+        return float(noise_std * np.sqrt(np.trace(Jn @ JtJ_inv @ Jn.T) / len(q_new)))
+
+    res = sol.fun.reshape(-1, 3)
+    return CalibrationResult(
+        robot=corrected,
+        errors=P - P0,
+        identifiability=ident,
+        residual_rms_m=float(np.sqrt(np.mean(np.sum(res**2, axis=1)))),
+        predicted_rms_m=predicted_rms_m,
+        nfev=int(sol.nfev),
+        success=bool(sol.success),
+        normal_inverse=JtJ_inv,
+    )
+
+
+def rms_position_error(robot_a: DHRobot, robot_b: DHRobot, q, tool_point=(0.0, 0.0, 0.0)) -> float:
+    """RMS over configurations ``q`` (N, n) of the 3-D distance between two models' points, m."""
+    d = tool_positions(robot_a, q, tool_point) - tool_positions(robot_b, q, tool_point)
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
