@@ -1,0 +1,42 @@
+"""Run every benchmark and write ``out/bench.json`` (``make bench``).
+
+Each benchmark times our code and a baseline side by side in this one process and
+reports their ratio and the largest difference between their answers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import inner_loop
+from servocell.io import atomic_write_json
+
+BENCHMARKS = {"inner_loop_6dof": inner_loop.run}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("out/bench.json"))
+    parser.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
+    args = parser.parse_args()
+    names = args.names or list(BENCHMARKS)
+    unknown = sorted(set(names) - set(BENCHMARKS))
+    if unknown:
+        print(f"error: benchmark: expected one of {', '.join(BENCHMARKS)}, got {unknown}")
+        raise SystemExit(2)
+    results = json.loads(args.out.read_text()) if args.out.exists() else {}
+    for name in names:
+        t0 = time.perf_counter()
+        results[name] = BENCHMARKS[name]()
+        print(f"{name}: {json.dumps(results[name])} ({time.perf_counter() - t0:.1f} s)")
+    atomic_write_json(args.out, results)
+
+
+if __name__ == "__main__":
+    main()
