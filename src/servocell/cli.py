@@ -44,7 +44,7 @@ def reproduce(
 
     if list_:
         for sc in scenarios.all_scenarios():
-            out_console.print(f"{sc.id:<22} {sc.title}", highlight=False)
+            typer.echo(f"{sc.id:<20} {sc.title}")
         return
     try:
         for i in ids or []:

@@ -62,5 +62,7 @@ def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
 def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle (rad) of the rotation that takes ``R_a`` to ``R_b`` (both (3, 3))."""
     R = np.asarray(R_a, dtype=float).T @ np.asarray(R_b, dtype=float)
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    return float(np.arccos(c))
+    # atan2 of sin and cos keeps full precision near 0 and pi (arccos alone does not)
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    c = (np.trace(R) - 1.0) / 2.0
+    return float(np.arctan2(s, c))

@@ -1,8 +1,9 @@
-"""Registered scenarios. Importing this package registers every scenario module."""
+"""Registered scenarios. Importing this package registers every scenario module.
 
-# Scenario modules register themselves on import; the order here is the report order.
-# (added as the modules land)
-from servocell.scenarios import robot_calibration  # noqa: F401
+The import order below is the registry's order, which is the report's order: the
+paper's order of sections.
+"""
+
 from servocell.scenarios.registry import (
     Scenario,
     ScenarioResult,
@@ -11,5 +12,11 @@ from servocell.scenarios.registry import (
     ids,
     register,
 )
+
+# isort: off
+from servocell.scenarios import robot_calibration  # noqa: F401  Section 2.2
+from servocell.scenarios import fig11  # noqa: F401  Section 5, Figure 11
+
+# isort: on
 
 __all__ = ["Scenario", "ScenarioResult", "all_scenarios", "get", "ids", "register"]

@@ -1,0 +1,64 @@
+"""The command line: listing, reproducing, and clear errors with exit code 2."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from servocell import scenarios
+from servocell.cli import app
+from servocell.reproduce import reproduce
+from servocell.scenarios.registry import ScenarioResult, register
+
+runner = CliRunner()
+
+
+def test_list_shows_every_registered_id():
+    result = runner.invoke(app, ["reproduce", "--list"])
+    assert result.exit_code == 0
+    for sid in scenarios.ids():
+        assert sid in result.output
+
+
+def test_unknown_id_exits_2_lists_valid_ids_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["reproduce", "robot-calibration", "nope", "--out", str(out)])
+    assert result.exit_code == 2
+    assert "nope" in result.output and "robot-calibration" in result.output
+    assert "Traceback" not in result.output
+    assert not out.exists()
+
+
+def test_reproduce_writes_figure_and_merges_metrics(tmp_path):
+    result = runner.invoke(app, ["reproduce", "robot-calibration", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "robot-calibration.png").stat().st_size > 1000
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    entry = data["robot-calibration"]
+    assert entry["elapsed_s"] > 0
+    assert entry["rms_error_after_m"] < entry["rms_error_before_m"]
+    # a second scenario merges in beside the first
+    (tmp_path / "metrics.json").write_text(json.dumps({"other": {"x": 1}, **data}))
+    reproduce(["robot-calibration"], tmp_path)
+    assert set(json.loads((tmp_path / "metrics.json").read_text())) == {
+        "other",
+        "robot-calibration",
+    }
+
+
+def test_a_nan_metric_fails_before_any_file_of_that_scenario_is_written(tmp_path):
+    import matplotlib.pyplot as plt
+
+    @register("test-nan", "emits NaN", {})
+    def _bad(params):
+        fig = plt.figure()
+        return ScenarioResult({"value": float(np.nan)}, {"": fig})
+
+    try:
+        with pytest.raises(ValueError, match=r"test-nan\.value"):
+            reproduce(["test-nan"], tmp_path)
+        assert not (tmp_path / "test-nan.png").exists()
+        assert not (tmp_path / "metrics.json").exists()
+    finally:
+        scenarios.registry._REGISTRY.pop("test-nan")
