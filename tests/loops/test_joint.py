@@ -127,3 +127,26 @@ def test_quintic_reference_end_points_and_peak_speed():
     h = 1e-6
     speed = (ref(0.25 + h) - ref(0.25 - h)) / (2 * h)
     np.testing.assert_allclose(np.abs(speed), ref.peak_speed(), rtol=1e-6)
+
+
+def test_sampled_loop_converges_to_the_continuous_one_as_the_rate_rises(dyn):
+    from servocell.loops.joint import SampledInnerJointLoop
+    from servocell.sim.lti import DiscreteLTIBlock
+
+    g = youla_joint_controller(TAU)
+    cont = make_loop(RobotPlant(dyn), dyn, StepReference(Q_R))
+    ref = simulate(cont, cont.initial_state(np.zeros((1, 6))), 0.2, 1e-4, output_dt=1e-3)
+    errs = []
+    for period in (1e-3, 2e-4):
+        loop = SampledInnerJointLoop(
+            RobotPlant(dyn),
+            NonlinearInterface(dyn),
+            DiscreteLTIBlock.from_tf(g, period),
+            StepReference(Q_R),
+        )
+        traj = simulate(loop, loop.initial_state(np.zeros((1, 6))), 0.2, 1e-4, output_dt=1e-3)
+        assert traj.mode == "sampled" and traj.stable.all()
+        errs.append(np.max(np.abs(traj.outputs["q_link"][0] - ref.outputs["q_link"][0])))
+    # sample-and-hold plus Tustin: the gap shrinks at least linearly with the period
+    assert errs[1] < errs[0] / 4
+    assert errs[0] > 1e-3  # at 1 kHz the sampled loop is visibly different

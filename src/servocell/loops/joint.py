@@ -27,7 +27,7 @@ import pinocchio as pin
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
 from servocell.robots.dynamics import Actuator, DynamicParams, Dynamics
-from servocell.sim.lti import LTIBlock
+from servocell.sim.lti import DiscreteLTIBlock, LTIBlock
 
 
 def youla_joint_controller(tau: float) -> ct.TransferFunction:
@@ -343,3 +343,63 @@ def as_batch(q: np.ndarray, n: int, name: str = "q") -> np.ndarray:
     if q.shape[1] != n:
         raise InputError(name, f"joint angles of shape (B, {n}) rad", f"shape {q.shape}")
     return q
+
+
+@dataclass(frozen=True, eq=False)
+class SampledInnerJointLoop:
+    """Figure 10 as a real cell runs it: sampled encoders, discrete controller, held torque.
+
+    At every ``t = k period`` the encoders are read, the discretized controller
+    (``DiscreteLTIBlock``, Tustin by default) and the nominal interface compute the
+    torque, and the torque is held until the next sample. The plant stays
+    continuous. A sampled-data system for :func:`servocell.sim.integrate.simulate`.
+
+    Discrete states per run ``z = [controller states (n * order), held torque (n)]``.
+    """
+
+    plant: RobotPlant
+    interface: NonlinearInterface
+    controller: DiscreteLTIBlock
+    reference: Callable[[float], np.ndarray]
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.plant.n
+
+    @property
+    def nx(self) -> int:
+        """Continuous (plant) states per run."""
+        return self.plant.nx
+
+    @property
+    def nz(self) -> int:
+        """Discrete states per run."""
+        return self.n * self.controller.n + self.n
+
+    @property
+    def period(self) -> float:
+        """Sample period, s."""
+        return self.controller.period
+
+    def initial_state(self, q0: np.ndarray) -> np.ndarray:
+        """Plant at rest at q0 (B, n)."""
+        return self.plant.initial_state(q0)
+
+    def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Sample, run the controller one step, and latch the torque."""
+        n, nc = self.n, self.controller.n
+        xd = z[:, : n * nc].reshape(-1, n, nc)
+        q, qd = self.plant.measured(x)
+        xd_next, v = self.controller.step(xd, self.reference(t) - q)
+        u, _ = self.interface.torque(q, qd, v)
+        return np.concatenate([xd_next.reshape(-1, n * nc), u], axis=1)
+
+    def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Plant derivatives under the held torque."""
+        return self.plant.derivatives(t, x, z[:, -self.n :])
+
+    def outputs(self, t: float, x: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        """``q`` (measured), ``q_link``, ``qd`` and the held torque ``u``; (B, n)."""
+        q, qd = self.plant.measured(x)
+        return {"q": q, "q_link": self.plant.link_angles(x), "qd": qd, "u": z[:, -self.n :]}

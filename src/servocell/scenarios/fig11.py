@@ -24,6 +24,7 @@ from servocell.loops.joint import (
     JointFriction,
     NonlinearInterface,
     RobotPlant,
+    SampledInnerJointLoop,
     youla_joint_controller,
 )
 from servocell.loops.reference import QuinticReference, StepReference
@@ -33,6 +34,7 @@ from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sim.integrate import Trajectory, simulate
+from servocell.sim.lti import DiscreteLTIBlock
 from servocell.transforms import rotation_angle
 
 _DEG = np.pi / 180.0
@@ -50,6 +52,8 @@ FIG11_PARAMS: dict[str, Any] = {
     "quintic_horizon_s": 1.5,
     "saturated_horizon_s": 3.0,
     "torque_limit_factor": 1.0,
+    # sampled-data variant: encoders, Tustin controller and held torque at this rate
+    "sample_period_s": 1e-3,
 }
 
 
@@ -157,10 +161,17 @@ def _plot_move(traj: Trajectory, q_target: np.ndarray, title: str):
 
 def _plot_variants(trajs: dict[str, Trajectory], q_target: np.ndarray, joint: int):
     fig, ax = figure(2, height=2.7)
-    styles = {"step": "-", "quintic": "--", "step_saturated": ":", "step_saturated_aw": "-."}
+    styles = {
+        "step": "-",
+        "quintic": "--",
+        "step_saturated": ":",
+        "step_saturated_aw": "-.",
+        "step_sampled": (0, (1, 1)),
+    }
     for name, traj in trajs.items():
-        ax[0].plot(traj.t, traj.outputs["q_link"][0, :, joint] / _DEG, styles[name], label=name)
-        ax[1].plot(traj.t, np.abs(traj.outputs["u"][0, :, joint]), styles[name], label=name)
+        q, u = traj.outputs["q_link"][0, :, joint], traj.outputs["u"][0, :, joint]
+        ax[0].plot(traj.t, q / _DEG, linestyle=styles[name], label=name)
+        ax[1].plot(traj.t, np.abs(u) + 1e-9, linestyle=styles[name], label=name)
     ax[0].axhline(q_target[joint] / _DEG, color="k", lw=0.6, ls="--")
     ax[0].set_ylabel(f"q{joint + 1} (deg)")
     ax[1].set_yscale("log")
@@ -211,6 +222,15 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
             anti_windup=True,
         ),
     }
+    sampled = SampledInnerJointLoop(
+        plant,
+        NonlinearInterface(dyn),
+        DiscreteLTIBlock.from_tf(youla_joint_controller(p["tau_s"]), p["sample_period_s"]),
+        StepReference(q_target[None]),
+    )
+    trajs["step_sampled"] = simulate(
+        sampled, sampled.initial_state(q0), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"]
+    )
     runs: list[dict[str, Any]] = []
     variants: dict[str, Any] = {}
     for name, traj in trajs.items():
@@ -225,6 +245,18 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
         "quintic_duration_s": p["quintic_duration_s"],
         "torque_limit_nm": limit.tolist(),
         "mode": trajs["step"].mode,
+        "sampled_variant": {
+            "mode": trajs["step_sampled"].mode,
+            "period_s": p["sample_period_s"],
+            "controller_discretization": "tustin",
+            "max_joint_difference_from_continuous_rad": float(
+                np.max(
+                    np.abs(
+                        trajs["step_sampled"].outputs["q_link"] - trajs["step"].outputs["q_link"]
+                    )
+                )
+            ),
+        },
         "dt_s": p["dt_s"],
         "dynamic_model": "estimated IRB 4600-60/2.05 (servocell.robots.models.irb4600)",
     }

@@ -92,3 +92,44 @@ def _observable_form(g: ct.TransferFunction):
     if n:
         C[0] = 1.0
     return A, Bm, C, np.float64(d)
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteLTIBlock:
+    """A SISO block discretized at ``period`` s: ``x+ = A x + B u``, ``y = C x + D u``.
+
+    Attributes
+    ----------
+    A : (n, n) ndarray
+    B, C : (n,) ndarray
+    D : float
+    period : float, s
+    method : str
+        The discretization used by ``control.sample_system`` (e.g. ``"tustin"``).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: float
+    period: float
+    method: str
+
+    @property
+    def n(self) -> int:
+        """Order of the block."""
+        return self.A.shape[0]
+
+    @classmethod
+    def from_tf(
+        cls, g: ct.TransferFunction, period: float, method: str = "tustin"
+    ) -> DiscreteLTIBlock:
+        """Discretize a proper SISO transfer function with python-control."""
+        gd = ct.sample_system(g, period, method=method)
+        A, B, C, D = _observable_form(ct.tf(gd.num[0][0], gd.den[0][0]))
+        return cls(A, B, C, float(D), float(period), method)
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One sample for states (..., n) and inputs (...): returns (next states, outputs)."""
+        y = x @ self.C + self.D * u
+        return x @ self.A.T + self.B * u[..., None], y
