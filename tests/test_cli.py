@@ -62,3 +62,25 @@ def test_a_nan_metric_fails_before_any_file_of_that_scenario_is_written(tmp_path
         assert not (tmp_path / "metrics.json").exists()
     finally:
         scenarios.registry._REGISTRY.pop("test-nan")
+
+
+def test_corrupt_metrics_file_and_unwritable_out_exit_2(tmp_path):
+    (tmp_path / "metrics.json").write_text("[1, 2")
+    result = runner.invoke(app, ["reproduce", "robot-calibration", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "metrics.json" in result.output
+    assert not (tmp_path / "robot-calibration.png").exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = runner.invoke(app, ["reproduce", "robot-calibration", "--out", str(blocker / "o")])
+    assert result.exit_code == 2 and "--out" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_outputs_follow_the_umask(tmp_path):
+    import os
+
+    reproduce(["robot-calibration"], tmp_path)
+    umask = os.umask(0)
+    os.umask(umask)
+    mode = (tmp_path / "metrics.json").stat().st_mode & 0o777
+    assert mode == 0o666 & ~umask

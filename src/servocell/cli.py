@@ -61,6 +61,8 @@ def reproduce(
         run_all(ids, out, on_start=started, on_done=done)
     except ServocellError as exc:
         _fail(exc)
+    except OSError as exc:
+        _fail(f"--out: expected a writable folder, got {exc}")
     if not quiet:
         out_console.print(f"wrote {out}/metrics.json", highlight=False)
 

@@ -18,12 +18,20 @@ class NonFiniteOutputError(ServocellError, ValueError):
     """A value bound for a file is NaN or infinite."""
 
 
+class OutputFileError(ServocellError, ValueError):
+    """An existing output file cannot be merged into (corrupt or not a JSON object)."""
+
+
 def atomic_write_bytes(path: Path | str, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp makes the file 0600; outputs get the usual umask-based mode
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -69,12 +77,31 @@ def atomic_write_json(path: Path | str, obj: Any) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def read_json_object(path: Path | str) -> dict[str, Any]:
+    """The JSON object stored at ``path`` ({} when missing).
+
+    Raises
+    ------
+    OutputFileError
+        If the file is not valid JSON or does not hold an object.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise OutputFileError(
+            f"{path}: expected a JSON object, got unreadable JSON ({exc})"
+        ) from None
+    if not isinstance(data, dict):
+        raise OutputFileError(f"{path}: expected a JSON object, got a {type(data).__name__}")
+    return data
+
+
 def merge_json(path: Path | str, key: str, value: Any) -> None:
     """Set ``key`` in the JSON object stored at ``path`` (created if missing)."""
-    path = Path(path)
-    data: dict[str, Any] = {}
-    if path.exists():
-        data = json.loads(path.read_text())
+    data = read_json_object(path)
     data[key] = value
     atomic_write_json(path, data)
 

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from servocell import scenarios
-from servocell.io import merge_json, save_figure, to_jsonable
+from servocell.io import merge_json, read_json_object, save_figure, to_jsonable
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
@@ -49,6 +49,7 @@ def reproduce(
     chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    read_json_object(out / "metrics.json")  # a corrupt file fails before anything runs
     written: dict[str, Any] = {}
     for sc in chosen:
         if on_start:

@@ -127,3 +127,35 @@ def test_grid_errors_name_the_argument():
         simulate(sys, np.zeros((1, 2)), 1.0, 0.01, output_dt=0.015)
     with pytest.raises(InputError, match="x0"):
         simulate(sys, np.zeros((1, 3)), 1.0, 0.01)
+
+
+def test_diverged_outputs_match_the_frozen_state_with_coarse_output():
+    class Growth:
+        nx = 1
+
+        def derivatives(self, t, x):
+            return 5.0 * x**2
+
+        def outputs(self, t, x):
+            return {"y": 2.0 * x[:, 0]}
+
+    traj = simulate(Growth(), np.ones((1, 1)), 0.5, 1e-3, output_dt=1e-2)
+    assert not traj.stable[0]
+    np.testing.assert_allclose(traj.outputs["y"][0], 2.0 * traj.x[0, :, 0])
+
+
+def test_sampled_outputs_show_the_value_held_after_each_update():
+    class Counter:
+        nx, nz, period = 1, 1, 0.1
+
+        def derivatives(self, t, x, z):
+            return np.zeros_like(x)
+
+        def update(self, t, x, z):
+            return z + 1.0
+
+        def outputs(self, t, x, z):
+            return {"z": z[:, 0]}
+
+    traj = simulate(Counter(), np.zeros((1, 1)), 0.5, 0.01, output_dt=0.1)
+    np.testing.assert_allclose(traj.outputs["z"][0], [1, 2, 3, 4, 5, 6])

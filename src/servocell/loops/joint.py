@@ -128,7 +128,10 @@ class NonlinearInterface:
 
 @dataclass(frozen=True, eq=False)
 class JointFriction:
-    """Joint friction the nominal model does not know, joint side.
+    """Joint friction the nominal model does not know, in joint units (N m, rad/s).
+
+    On a rigid joint it acts on the joint speed; on an elastic joint it acts on the
+    motor side (gear and bearings), where most drive friction sits.
 
     ``tau_f = viscous * qd + coulomb * tanh(qd / smoothing)``; the tanh keeps the
     ODE smooth enough for a fixed-step integrator (a documented approximation of

@@ -203,10 +203,11 @@ def simulate(
             value = np.asarray(value, dtype=float)
             if name not in recorded:
                 recorded[name] = np.zeros((B, n_out, *value.shape[1:]))
-            # a diverged run keeps its last finite output
-            recorded[name][alive, k] = value[alive]
+            # a diverged run reports the outputs of its frozen (last finite) state
+            finite = np.isfinite(value)
             if k:
-                recorded[name][~alive, k] = recorded[name][~alive, k - 1]
+                value = np.where(finite, value, recorded[name][:, k - 1])
+            recorded[name][:, k] = np.where(np.isfinite(value), value, 0.0)
 
     if sampled:
         z = system.update(0.0, x, z)
@@ -214,20 +215,19 @@ def simulate(
     for step in range(n_steps):
         t = step * dt
         if sampled:
-            if step and step % period_steps == 0:
-                z_new = system.update(t, x, z)
-                z = np.where(alive[:, None], z_new, z)
             x_new = rk4_step(lambda tt, xx, zz=z: system.derivatives(tt, xx, zz), t, x, dt)
         else:
             x_new = rk4_step(system.derivatives, t, x, dt)
-        with np.errstate(invalid="ignore"):
-            bad = alive & ~(
-                np.all(np.isfinite(x_new), axis=1) & (np.max(np.abs(x_new), axis=1) <= bound)
-            )
+        with np.errstate(invalid="ignore", over="ignore"):
+            ok = np.all(np.isfinite(x_new), axis=1) & (np.max(np.abs(x_new), axis=1) <= bound)
+        bad = alive & ~ok
         if bad.any():
             diverged_at[bad] = t + dt
             alive &= ~bad
         x = np.where(alive[:, None], x_new, x)
+        if sampled and (step + 1) % period_steps == 0:
+            # sample instants are recorded after the update (right limit), as at t = 0
+            z = np.where(alive[:, None], system.update(t + dt, x, z), z)
         if (step + 1) % every == 0:
             record((step + 1) // every, t + dt)
     return Trajectory(
