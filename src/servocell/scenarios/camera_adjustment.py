@@ -1,0 +1,355 @@
+"""Section 6.4: the SISO camera-adjustment cases of Figures 16-19.
+
+Each case runs, on the nonlinear camera model of Eq. 43:
+
+- the model-linearization design (Figure 15) at the paper's damping ratios, and a
+  sweep of zeta over 0.30, 0.35, ..., 2.00 in the same batched run, which gives
+  ``zeta_opt`` (the shortest settling time among runs with overshoot <= 1 %);
+- the feedback-linearization design (Figure 14);
+- a noisy variant: a camera at ``frame_rate_hz`` with white feature noise,
+  averaging M frames (sampled-data mode), over a grid of zeta and M.
+
+``fig16`` also writes the robustness figure ``fig16-margins`` of the linear design.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from servocell.control import youla
+from servocell.loops.camera_siso import (
+    AveragedModelLinearizationLoop,
+    CameraArm,
+    FeedbackLinearizationLoop,
+    ModelLinearizationLoop,
+    model_linearization_controller,
+)
+from servocell.metrics import step_metrics
+from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios.registry import ScenarioResult, register
+from servocell.sim.integrate import Trajectory, simulate
+
+_DEG = np.pi / 180.0
+
+COMMON: dict[str, Any] = {
+    "fu_m": 2.8e-3,
+    "angle_of_view_deg": 120.0,
+    "tau_in_s": 0.01,
+    "tau_out_s": 0.1,
+    "wn_rad_s": 10.0,
+    "target_m": 0.0,
+    "horizon_s": 3.0,
+    "dt_s": 5e-4,
+    "output_dt_s": 1e-3,
+    "zetas": [2.0, 1.5, 1.0, 0.7, 0.5, 0.3],
+    "zeta_sweep": [round(0.30 + 0.05 * i, 2) for i in range(35)],
+    "zeta_opt_max_overshoot_pct": 1.0,
+    # noisy variant: per-frame feature noise (about 0.2 px at a 5.3 um pixel pitch)
+    "noise_frame_sigma_m": 1e-6,
+    "noise_frame_rate_hz": 100.0,
+    "noise_frames": [1, 4, 16],
+    "noise_zetas": [0.5, 1.0, 2.0],
+    "noise_horizon_s": 4.0,
+    "noise_window_s": 2.0,
+    "seed": 20261213,
+}
+
+CASES = {
+    "fig16": {"phi_deg": 20.0, "d_deg": 0.0, "figure": 16},
+    "fig17": {"phi_deg": 60.0, "d_deg": 0.0, "figure": 17},
+    "fig18": {"phi_deg": 0.0, "d_deg": 5.0, "figure": 18},
+    "fig19": {"phi_deg": 20.0, "d_deg": -60.0, "figure": 19},
+}
+
+
+def _arm(p: Mapping[str, Any], n: int) -> CameraArm:
+    return CameraArm(
+        np.full(n, p["phi_deg"] * _DEG),
+        np.full(n, p["d_deg"] * _DEG),
+        fu=p["fu_m"],
+        tau_in=p["tau_in_s"],
+        angle_of_view=p["angle_of_view_deg"] * _DEG,
+    )
+
+
+def _run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
+    m = step_metrics(traj.t, traj.outputs["u"][b], target)
+    stable = bool(traj.stable[b]) and m["stable"]
+    return {
+        "overshoot_pct": m["overshoot_pct"] if stable else None,
+        "settling_time_s": m["settling_time_s"] if stable else None,
+        "settled": m["settled"] and stable,
+        "rise_time_s": m["rise_time_s"] if stable else None,
+        "final_error_m": m["final_error"] if stable else None,
+        "stable": stable,
+        "left_view": bool(np.any(traj.outputs["in_view"][b][traj.valid()[b]] < 0.5)) or not stable,
+        "diverged_at_s": None if stable else float(traj.diverged_at[b]),
+    }
+
+
+def _zeta_opt(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None:
+    ok = [r for r in sweep if r["stable"] and r["settled"] and r["overshoot_pct"] <= max_overshoot]
+    return min(ok, key=lambda r: r["settling_time_s"])["zeta"] if ok else None
+
+
+def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
+    """Run one of the four cases (the parameters of ``CASES`` merged into ``COMMON``)."""
+    zetas = list(p["zetas"]) + list(p["zeta_sweep"])
+    ml = ModelLinearizationLoop(_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"])
+    t_ml = simulate(ml, ml.initial_state(), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
+    fl = FeedbackLinearizationLoop(_arm(p, 1), p["tau_out_s"], p["target_m"])
+    t_fl = simulate(fl, fl.initial_state(), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
+
+    label = {"phi_deg": p["phi_deg"], "d_deg": p["d_deg"]}
+    runs = [
+        {
+            "method": "model_linearization",
+            "zeta": z,
+            **label,
+            **_run_metrics(t_ml, b, p["target_m"]),
+        }
+        for b, z in enumerate(p["zetas"])
+    ]
+    runs.append(
+        {
+            "method": "feedback_linearization",
+            "zeta": None,
+            **label,
+            **_run_metrics(t_fl, 0, p["target_m"]),
+        }
+    )
+    n0 = len(p["zetas"])
+    sweep = [
+        {"zeta": z, **_run_metrics(t_ml, n0 + i, p["target_m"])}
+        for i, z in enumerate(p["zeta_sweep"])
+    ]
+    noise = _noise_variant(p)
+    metrics: dict[str, Any] = {
+        "runs": runs,
+        "zeta_opt": _zeta_opt(sweep, p["zeta_opt_max_overshoot_pct"]),
+        "zeta_sweep": [
+            {k: r[k] for k in ("zeta", "overshoot_pct", "settling_time_s", "stable")}
+            for r in sweep
+        ],
+        "noise_runs": noise["runs"],
+        "mode": t_ml.mode,
+        "noise_mode": "sampled",
+        "dt_s": p["dt_s"],
+    }
+    figures = {"": _plot_case(t_ml, t_fl, p), "noise": noise["figure"]}
+    if scenario_id in ("fig16", "fig17"):
+        figures["zeta"] = _plot_zeta(sweep, metrics["zeta_opt"], p)
+    if scenario_id == "fig16":
+        margins, fig = _margins(p)
+        metrics["margins"] = margins
+        figures["margins"] = fig
+    return ScenarioResult(metrics, figures)
+
+
+def _noise_variant(p: Mapping[str, Any]) -> dict[str, Any]:
+    """Noisy runs beside noise-free twins (same sampling and latency) in one batch.
+
+    The std of the noisy run minus its twin over the last window is the noise-induced
+    fluctuation alone, free of whatever transient the step leaves.
+    """
+    grid = [(z, m) for m in p["noise_frames"] for z in p["noise_zetas"]]
+    n = len(grid)
+    zetas = np.array([g[0] for g in grid] * 2)
+    frames = np.array([g[1] for g in grid] * 2, dtype=float)
+    sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
+    loop = ModelLinearizationLoop(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
+    cam = AveragedModelLinearizationLoop(loop, p["noise_frame_rate_hz"], frames, sigma, p["seed"])
+    x0, z0 = cam.initial_state()
+    traj = simulate(cam, x0, p["noise_horizon_s"], p["dt_s"], output_dt=p["output_dt_s"], z0=z0)
+    window = traj.t >= p["noise_horizon_s"] - p["noise_window_s"]
+    u = traj.outputs["u"]
+    runs = []
+    for b, (z, m) in enumerate(grid):
+        clean = _run_metrics(traj, n + b, p["target_m"])
+        stable = bool(traj.stable[b]) and clean["stable"]
+        left = (
+            bool(np.any(traj.outputs["in_view"][b][traj.valid()[b]] < 0.5)) or clean["left_view"]
+        )
+        ok = stable and not left
+        runs.append(
+            {
+                "zeta": z,
+                "frames": m,
+                "frame_sigma_m": p["noise_frame_sigma_m"],
+                "frame_rate_hz": p["noise_frame_rate_hz"],
+                "measurement_std_m": p["noise_frame_sigma_m"] / np.sqrt(m),
+                "averaging_latency_s": m / (2.0 * p["noise_frame_rate_hz"]),
+                "steady_std_m": float(np.std(u[b, window] - u[n + b, window])) if ok else None,
+                "noise_free_settled": clean["settled"],
+                "noise_free_overshoot_pct": clean["overshoot_pct"],
+                "noise_free_settling_time_s": clean["settling_time_s"],
+                "stable": stable,
+                "left_view": left,
+                "seed": p["seed"],
+            }
+        )
+    fig, ax = figure(1, height=3.0)
+    for i, m in enumerate(p["noise_frames"]):
+        rows = [r for r in runs if r["frames"] == m and r["steady_std_m"] is not None]
+        std_um = p["noise_frame_sigma_m"] / np.sqrt(m) * 1e6
+        ax[0].plot(
+            [r["zeta"] for r in rows],
+            [r["steady_std_m"] * 1e6 for r in rows],
+            "o-",
+            color=COLORS[i],
+            label=f"M = {m} (measurement std {std_um:.2f} um)",
+        )
+    ax[0].set_xlabel("zeta")
+    ax[0].set_ylabel("steady-state std of u_R (um)")
+    ax[0].set_title(
+        f"noisy camera: {p['noise_frame_rate_hz']:g} Hz frames, average of M (sampled-data)",
+        fontsize=9,
+    )
+    ax[0].legend(fontsize=7)
+    ax[0].grid(alpha=0.3)
+    fig.tight_layout()
+    return {"runs": runs, "figure": fig}
+
+
+def _plot_case(t_ml: Trajectory, t_fl: Trajectory, p: Mapping[str, Any]):
+    fig, ax = figure(1, height=3.6)
+    a = ax[0]
+    for b, z in enumerate(p["zetas"]):
+        valid = t_ml.valid()[b]
+        a.plot(
+            t_ml.t[valid],
+            t_ml.outputs["u"][b, valid] * 1e3,
+            color=COLORS[b],
+            label=f"zeta = {z:g}",
+        )
+    valid = t_fl.valid()[0]
+    fl_label = "feedback linearization"
+    if not t_fl.stable[0]:
+        fl_label += f" (unstable, diverged at {t_fl.diverged_at[0]:.3f} s)"
+    a.plot(t_fl.t[valid], t_fl.outputs["u"][0, valid] * 1e3, "k--", label=fl_label)
+    a.axhline(p["target_m"] * 1e3, color="k", lw=0.6)
+    a.set_xlabel("time (s)")
+    a.set_ylabel("u_R (mm on the image plane)")
+    u0 = t_ml.outputs["u"][0, 0]
+    span = max(abs(u0), 1e-6) * 1e3
+    a.set_ylim(-1.6 * span, 1.6 * span)
+    a.set_title(
+        f"Figure {p['figure']}: phi = {p['phi_deg']:g} deg, d = {p['d_deg']:g} deg", fontsize=9
+    )
+    a.legend(fontsize=7, ncol=2)
+    a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_zeta(sweep, zeta_opt, p):
+    fig, ax = figure(2, height=2.4)
+    z = [r["zeta"] for r in sweep]
+    ax[0].plot(
+        z,
+        [r["settling_time_s"] if r["settling_time_s"] is not None else np.nan for r in sweep],
+        "o-",
+        ms=3,
+    )
+    ax[0].set_ylabel("settling time (s)")
+    ax[1].plot(
+        z,
+        [r["overshoot_pct"] if r["overshoot_pct"] is not None else np.nan for r in sweep],
+        "o-",
+        ms=3,
+    )
+    ax[1].axhline(p["zeta_opt_max_overshoot_pct"], color="k", lw=0.6, ls="--")
+    ax[1].set_ylabel("overshoot (%)")
+    ax[1].set_xlabel("zeta")
+    for a in ax:
+        if zeta_opt is not None:
+            a.axvline(zeta_opt, color="r", lw=0.8, label=f"zeta_opt = {zeta_opt:g}")
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=7)
+    ax[0].set_title(f"Figure {p['figure']} case: zeta sweep (model linearization)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def _margins(p: Mapping[str, Any]) -> tuple[dict[str, Any], Any]:
+    """Margins of the linear design at zeta = 1, and robust stability over the camera gain."""
+    phi = p["phi_deg"] * _DEG
+    C1 = youla.camera_linearization_gain(p["fu_m"], phi)
+    G = model_linearization_controller(C1, p["tau_in_s"], p["wn_rad_s"], 1.0)
+    P = youla.camera_linearized_plant(C1, p["tau_in_s"])
+    L = G * P
+    gm, pm, _sm, _w_phase, w_gain, _w_sm = ct.stability_margins(L)
+    w = np.logspace(-1, 4, 2000)
+    S = 1 / (1 + L)
+    T = L / (1 + L)
+    S_peak = float(np.max(np.abs(S(1j * w))))
+    T_peak = float(np.max(np.abs(T(1j * w))))
+    # the true local gain fu / cos^2(theta) over the field of view, relative to C1
+    half = p["angle_of_view_deg"] * _DEG / 2
+    k_min, k_max = np.cos(phi) ** 2, np.cos(phi) ** 2 / np.cos(half) ** 2
+    ks = np.linspace(k_min, k_max, 200)
+    max_pole = [float(np.max(ct.feedback(k * L, 1).poles().real)) for k in ks]
+    margins = {
+        "zeta": 1.0,
+        "gain_margin": None if not np.isfinite(gm) else float(gm),
+        "phase_margin_deg": float(pm),
+        "gain_crossover_rad_s": None if not np.isfinite(w_gain) else float(w_gain),
+        "peak_sensitivity": S_peak,
+        "peak_complementary_sensitivity": T_peak,
+        "camera_gain_ratio_range": [float(k_min), float(k_max)],
+        "robustly_stable_over_view": bool(max(max_pole) < 0),
+        "largest_closed_loop_pole_real": float(max(max_pole)),
+    }
+    fig, ax = figure(3, height=2.6)
+    mag, phase, om = ct.frequency_response(L, w).magnitude, ct.frequency_response(L, w).phase, w
+    ax[0].loglog(om, np.squeeze(mag))
+    ax[0].axhline(1.0, color="k", lw=0.6)
+    ax[0].set_ylabel("|L(jw)|")
+    ax[0].set_title(
+        f"linear design, phi = {p['phi_deg']:g} deg, zeta = 1: PM = {pm:.1f} deg, "
+        f"|S|max = {S_peak:.2f}, |T|max = {T_peak:.2f}",
+        fontsize=9,
+    )
+    ax[1].semilogx(om, np.degrees(np.unwrap(np.squeeze(phase))))
+    ax[1].set_ylabel("phase L (deg)")
+    ax[1].set_xlabel("w (rad/s)")
+    resp = np.squeeze(L(1j * w))
+    ax[2].plot(resp.real, resp.imag, label="L(jw)")
+    ax[2].plot(resp.real, -resp.imag, ":", color=COLORS[0])
+    ax[2].plot([-1], [0], "rx", label="-1")
+    ax[2].set_xlim(-3, 1)
+    ax[2].set_ylim(-3, 3)
+    ax[2].set_xlabel("Re")
+    ax[2].set_ylabel("Im")
+    verdict = "stable throughout" if margins["robustly_stable_over_view"] else "NOT stable"
+    ax[2].set_title(
+        f"Nyquist; gain fu/cos^2 over the view = [{k_min:.2f}, {k_max:.2f}] x C1: {verdict}",
+        fontsize=9,
+    )
+    ax[2].legend(fontsize=7)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return margins, fig
+
+
+def _make(case_id: str, case: dict[str, Any]) -> None:
+    params = {**COMMON, **case}
+
+    def run(p: Mapping[str, Any]) -> ScenarioResult:
+        return run_case(p, case_id)
+
+    register(
+        case_id,
+        f"Camera adjustment, case: phi = {case['phi_deg']:g} deg, d = {case['d_deg']:g} deg",
+        params,
+        paper=f"Section 6.4, Figure {case['figure']}",
+    )(run)
+
+
+for _id, _case in CASES.items():
+    _make(_id, _case)
