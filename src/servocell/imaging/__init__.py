@@ -1,0 +1,79 @@
+"""Imaging: rendered camera images, noise, averaging, marker features, calibration.
+
+Two tiers as elsewhere: pure ndarray functions, small frozen dataclasses on top.
+
+- :mod:`~servocell.imaging.render`: what a :class:`~servocell.camera.PinholeCamera`
+  sees (light circular markers on a dark background, a checkerboard target),
+  anti-aliased, with smooth vignetting;
+- :mod:`~servocell.imaging.noise`: seeded sensor noise (read noise varying with the
+  pose, shot noise, 8/16-bit quantization) and :func:`estimate_noise_sigma`;
+- :mod:`~servocell.imaging.averaging`: Eq. 9 (:func:`images_required`), the pixel
+  noise to centroid precision mapping (:func:`centroid_std`), :func:`average_images`;
+- :mod:`~servocell.imaging.features`: sub-pixel marker centroids, identification,
+  camera pose by PnP;
+- :mod:`~servocell.imaging.calibration`: Zhang's planar calibration, stereo
+  baseline and hand-eye calibration with OpenCV.
+
+Grey levels are floats on the 8-bit scale (0..255) unless stated; image positions in
+px with pixel centres at integer coordinates (OpenCV's convention).
+"""
+
+from servocell.imaging.averaging import (
+    average_images,
+    centroid_std,
+    images_required,
+    images_required_for_centroid,
+)
+from servocell.imaging.features import (
+    MarkerMeasurement,
+    MarkerNotFoundError,
+    detect_blobs,
+    estimate_pose,
+    find_markers,
+    refine_centroids,
+    weighted_centroid,
+)
+from servocell.imaging.noise import (
+    QUANTIZATION_SIGMA,
+    NoiseField,
+    add_noise,
+    estimate_noise_sigma,
+    laplacian_noise_sigma,
+    quantize,
+)
+from servocell.imaging.render import (
+    Checkerboard,
+    Marker,
+    Rendering,
+    reference_markers,
+    render_checkerboard,
+    render_markers,
+    tool_fiducials,
+)
+
+__all__ = [
+    "QUANTIZATION_SIGMA",
+    "Checkerboard",
+    "Marker",
+    "MarkerMeasurement",
+    "MarkerNotFoundError",
+    "NoiseField",
+    "Rendering",
+    "add_noise",
+    "average_images",
+    "centroid_std",
+    "detect_blobs",
+    "estimate_noise_sigma",
+    "estimate_pose",
+    "find_markers",
+    "images_required",
+    "images_required_for_centroid",
+    "laplacian_noise_sigma",
+    "quantize",
+    "reference_markers",
+    "refine_centroids",
+    "render_checkerboard",
+    "render_markers",
+    "tool_fiducials",
+    "weighted_centroid",
+]

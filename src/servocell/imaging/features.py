@@ -1,0 +1,397 @@
+"""Marker features: sub-pixel centroids, identification, and the camera pose (PnP).
+
+Pipeline of :func:`find_markers` (markers light on dark, as rendered by
+:mod:`servocell.imaging.render`):
+
+1. **Detection** (OpenCV): a 3x3 Gaussian blur against noise fragmenting the blobs,
+   a threshold halfway between the background (the image median) and the brightest
+   level, and ``cv2.connectedComponentsWithStats`` (8-connected); blobs smaller than
+   ``min_area_px`` are dropped.
+2. **Identification**: blobs are matched to the *predicted* image positions of the
+   named markers (from the camera model and the commanded pose, as the paper's
+   control loop has them) by an optimal assignment (Hungarian method) gated at
+   ``max_distance_px``. A marker predicted outside the image, with no blob within
+   the gate, or cut by the image border raises :class:`MarkerNotFoundError`.
+3. **Sub-pixel centroid** (:func:`weighted_centroid`): the intensity-weighted
+   centroid over a square window of half side ``h = ceil(r + 4)`` px (``r`` the
+   blob's equivalent radius) placed at the blob's rounded position, with weights
+   ``w = I - b`` where ``b`` is the mean of the window's border pixels. The weights
+   are *not* clipped at zero, so the noise enters linearly, the estimate is
+   unbiased to first order and its variance is
+   :func:`servocell.imaging.averaging.centroid_std`. A linear illumination gradient
+   ``g`` (relative, per px) across a marker shifts this centroid by about
+   ``g r**2 / 4`` from the area centroid (a few hundredths of a pixel with the
+   renderer's vignetting).
+
+Camera pose: :func:`estimate_pose` wraps ``cv2.solvePnP`` and returns
+``T_camera_world`` (maps world coordinates to the camera frame, the renderer's
+convention; invert it for the camera's pose in the world).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from servocell import transforms
+from servocell._validate import as_array, positive
+from servocell.camera.models import PinholeCamera
+from servocell.errors import InputError, ServocellError
+
+__all__ = [
+    "Blob",
+    "MarkerMeasurement",
+    "MarkerNotFoundError",
+    "detect_blobs",
+    "estimate_pose",
+    "find_markers",
+    "half_window_for",
+    "refine_centroids",
+    "weighted_centroid",
+]
+
+
+class MarkerNotFoundError(ServocellError, LookupError):
+    """A marker expected in the image is missing, out of the image or cut by its border.
+
+    Attributes
+    ----------
+    name : str
+        The marker's name.
+    predicted : (2,) ndarray or None
+        Where it was expected, px.
+    """
+
+    def __init__(self, name: str, reason: str, predicted: np.ndarray | None = None) -> None:
+        self.name = name
+        self.predicted = None if predicted is None else np.asarray(predicted, float)
+        where = ""
+        if self.predicted is not None:
+            where = f" (predicted at u={self.predicted[0]:.1f}, v={self.predicted[1]:.1f} px)"
+        super().__init__(f"marker {name!r}: {reason}{where}")
+
+
+@dataclass(frozen=True)
+class Blob:
+    """A bright connected component.
+
+    Attributes
+    ----------
+    centroid : (2,) ndarray
+        Binary-region centroid ``(u, v)``, px.
+    area_px : int
+        Pixels in the component.
+    bbox : (int, int, int, int)
+        ``(left, top, width, height)``, px.
+    """
+
+    centroid: np.ndarray
+    area_px: int
+    bbox: tuple[int, int, int, int]
+
+    @property
+    def radius_px(self) -> float:
+        """Equivalent radius ``sqrt(area / pi)``, px."""
+        return math.sqrt(self.area_px / math.pi)
+
+
+@dataclass(frozen=True)
+class MarkerMeasurement:
+    """A marker's measured image position.
+
+    Attributes
+    ----------
+    name : str
+    centroid : (2,) ndarray
+        Intensity-weighted centroid ``(u, v)``, px.
+    half_window : int
+        Half side of the estimation window, px.
+    signal : float
+        Sum of the weights ``S``, grey levels x px (``contrast * pi * r**2``).
+    background : float
+        Window-border mean ``b``, grey levels.
+    radius_px : float
+        Equivalent radius of the detected blob, px.
+    """
+
+    name: str
+    centroid: np.ndarray
+    half_window: int
+    signal: float
+    background: float
+    radius_px: float
+
+
+def half_window_for(radius_px: float) -> int:
+    """Default window half side for a marker of image radius ``radius_px``: ceil(r + 4)."""
+    return math.ceil(positive("radius_px", radius_px) + 4.0)
+
+
+def weighted_centroid(crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Background-subtracted intensity-weighted centroids of square crops.
+
+    Parameters
+    ----------
+    crops : (..., 2 h + 1, 2 h + 1) array_like
+        Windows around markers (any leading batch shape), grey levels.
+
+    Returns
+    -------
+    centroid : (..., 2) ndarray
+        ``(u, v)`` relative to the window centre, px.
+    signal : (...,) ndarray
+        Sum of the weights ``S = sum(I - b)``, grey levels x px.
+    background : (...,) ndarray
+        Mean ``b`` of the border pixels, grey levels.
+    """
+    c = np.asarray(crops, dtype=np.float64)
+    if c.ndim < 2 or c.shape[-1] != c.shape[-2] or c.shape[-1] % 2 == 0 or c.shape[-1] < 3:
+        raise InputError("crops", "(..., 2h+1, 2h+1) square windows", f"shape {c.shape}")
+    n = c.shape[-1]
+    h = n // 2
+    border = (
+        c[..., 0, :].sum(-1) + c[..., -1, :].sum(-1) + c[..., 1:-1, 0].sum(-1)
+        + c[..., 1:-1, -1].sum(-1)
+    )  # fmt: skip
+    b = border / (4 * n - 4)
+    x = np.arange(-h, h + 1, dtype=np.float64)
+    total = c.sum(axis=(-1, -2))
+    S = total - b * n * n
+    # sum(x (I - b)) = sum(x I) - b sum(x) and sum(x) = 0 over a centred window
+    su = (c.sum(axis=-2) * x).sum(-1)
+    sv = (c.sum(axis=-1) * x).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cen = np.stack([su / S, sv / S], axis=-1)
+    return cen, S, b
+
+
+def detect_blobs(
+    image: np.ndarray, *, threshold: float | None = None, min_area_px: int = 5
+) -> list[Blob]:
+    """Bright connected components of an image.
+
+    Parameters
+    ----------
+    image : (H, W) array_like
+        Grey levels (float, uint8 or uint16).
+    threshold : float, optional
+        Grey level separating markers from background; default halfway between the
+        image median and its brightest (blurred) level.
+    min_area_px : int
+        Smallest component kept, px.
+
+    Returns
+    -------
+    list of Blob
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise InputError("image", "a 2-D (H, W) image", f"shape {img.shape}")
+    f = img.astype(np.float32, copy=False)
+    blur = cv2.GaussianBlur(f, (3, 3), 0)
+    if threshold is None:
+        bg = float(np.median(blur[::4, ::4]))
+        threshold = bg + 0.5 * (float(blur.max()) - bg)
+    mask = (blur > float(threshold)).astype(np.uint8)
+    n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    blobs = []
+    for k in range(1, n):
+        area = int(stats[k, cv2.CC_STAT_AREA])
+        if area >= min_area_px:
+            bbox = tuple(int(v) for v in stats[k, :4])
+            blobs.append(Blob(cents[k].astype(float), area, bbox))  # type: ignore[arg-type]
+    return blobs
+
+
+def refine_centroids(
+    image: np.ndarray,
+    initial: np.ndarray,
+    half_window: int | Sequence[int],
+    names: Sequence[str] | None = None,
+    radii_px: Sequence[float] | None = None,
+) -> list[MarkerMeasurement]:
+    """Sub-pixel intensity-weighted centroids in windows at initial positions.
+
+    Parameters
+    ----------
+    image : (H, W) array_like
+        Grey levels.
+    initial : (M, 2) array_like
+        Rough positions ``(u, v)``, px; each window is centred at the rounded value.
+    half_window : int or (M,) sequence of int
+        Window half sides, px.
+    names : sequence of str, optional
+        Marker names for the results and errors.
+    radii_px : (M,) sequence of float, optional
+        Blob radii to record in the results, px (NaN if not given).
+
+    Returns
+    -------
+    list of MarkerMeasurement
+
+    Raises
+    ------
+    MarkerNotFoundError
+        A window does not fit inside the image, or holds no signal.
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise InputError("image", "a 2-D (H, W) image", f"shape {img.shape}")
+    init = as_array("initial", initial, (None, 2))
+    m = init.shape[0]
+    hw = np.broadcast_to(np.asarray(half_window, dtype=int), (m,))
+    names = [f"M{k + 1}" for k in range(m)] if names is None else list(names)
+    radii = np.full(m, np.nan) if radii_px is None else np.asarray(radii_px, float)
+    H, W = img.shape
+    out = []
+    for k in range(m):
+        h = int(hw[k])
+        cu, cv = (int(np.rint(x)) for x in init[k])
+        if cu - h < 0 or cv - h < 0 or cu + h >= W or cv + h >= H:
+            raise MarkerNotFoundError(
+                names[k], f"its {2 * h + 1}-px window is cut by the image border", init[k]
+            )
+        crop = img[cv - h : cv + h + 1, cu - h : cu + h + 1]
+        cen, S, b = weighted_centroid(crop)
+        if not S > 0.0:
+            raise MarkerNotFoundError(names[k], "no signal above the background", init[k])
+        out.append(
+            MarkerMeasurement(
+                names[k], cen + np.array([cu, cv]), h, float(S), float(b), float(radii[k])
+            )
+        )
+    return out
+
+
+def find_markers(
+    image: np.ndarray,
+    predicted: np.ndarray,
+    names: Sequence[str] | None = None,
+    *,
+    max_distance_px: float = 20.0,
+    threshold: float | None = None,
+    min_area_px: int = 5,
+    half_window: int | None = None,
+) -> list[MarkerMeasurement]:
+    """Detect, identify and locate named markers with sub-pixel accuracy.
+
+    Parameters
+    ----------
+    image : (H, W) array_like
+        Grey levels, markers light on dark.
+    predicted : (M, 2) array_like
+        Expected positions ``(u, v)`` of the M markers, px (e.g.
+        ``camera.project`` of their centres at the commanded pose).
+    names : sequence of M str, optional
+        Marker names (``"R1"`` ...), used in results and errors.
+    max_distance_px : float
+        Gate: a blob farther than this from a prediction cannot be that marker.
+    threshold : float, optional
+        Detection threshold, grey levels (see :func:`detect_blobs`).
+    min_area_px : int
+        Smallest blob, px.
+    half_window : int, optional
+        Fixed window half side, px; default :func:`half_window_for` each blob.
+
+    Returns
+    -------
+    list of M MarkerMeasurement
+        In the order of ``predicted``.
+
+    Raises
+    ------
+    MarkerNotFoundError
+        A marker predicted outside the image, with no blob within the gate, or whose
+        blob touches the image border (partly out of view).
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise InputError("image", "a 2-D (H, W) image", f"shape {img.shape}")
+    pred = as_array("predicted", predicted, (None, 2), finite=False)
+    m = pred.shape[0]
+    names = [f"M{k + 1}" for k in range(m)] if names is None else list(names)
+    if len(names) != m:
+        raise InputError("names", f"{m} names (one per prediction)", names)
+    gate = positive("max_distance_px", max_distance_px)
+    H, W = img.shape
+    for k in range(m):
+        u, v = pred[k]
+        if not (np.isfinite(u) and np.isfinite(v)) or not (
+            -0.5 <= u <= W - 0.5 and -0.5 <= v <= H - 0.5
+        ):
+            raise MarkerNotFoundError(names[k], "predicted outside the image", pred[k])
+    blobs = detect_blobs(img, threshold=threshold, min_area_px=min_area_px)
+    if blobs:
+        cents = np.array([b.centroid for b in blobs])
+        dist = np.linalg.norm(pred[:, None, :] - cents[None, :, :], axis=-1)
+        cost = np.where(dist <= gate, dist, 1e6)
+        rows, cols = linear_sum_assignment(cost)
+        match = {int(r): int(c) for r, c in zip(rows, cols, strict=True) if dist[r, c] <= gate}
+    else:
+        match = {}
+    initial, hws, radii = np.empty((m, 2)), np.empty(m, int), np.empty(m)
+    for k in range(m):
+        if k not in match:
+            raise MarkerNotFoundError(
+                names[k], f"no blob within {gate:g} px of the prediction", pred[k]
+            )
+        blob = blobs[match[k]]
+        x, y, w, h = blob.bbox
+        if x == 0 or y == 0 or x + w == W or y + h == H:
+            raise MarkerNotFoundError(names[k], "cut by the image border", pred[k])
+        initial[k] = blob.centroid
+        radii[k] = blob.radius_px
+        hws[k] = half_window_for(blob.radius_px) if half_window is None else int(half_window)
+    return refine_centroids(img, initial, hws, names, radii)
+
+
+def estimate_pose(
+    image_points: np.ndarray,
+    world_points: np.ndarray,
+    camera: PinholeCamera,
+) -> np.ndarray:
+    """Camera pose from n >= 4 point correspondences (``cv2.solvePnP``).
+
+    Coplanar points (the four reference points) use OpenCV's IPPE solver, others
+    SQPnP; both are then refined by Levenberg-Marquardt on the reprojection error.
+
+    Parameters
+    ----------
+    image_points : (n, 2) array_like
+        Measured (distorted) image positions, px.
+    world_points : (n, 3) array_like
+        The same points in the world frame, m.
+    camera : PinholeCamera
+        Pixel camera (its distortion is used; OpenCV ignores skew, so it must be 0).
+
+    Returns
+    -------
+    (4, 4) ndarray
+        ``T_camera_world``: maps world coordinates to the camera frame, m.
+    """
+    uv = as_array("image_points", image_points, (None, 2))
+    xyz = as_array("world_points", world_points, (None, 3))
+    if uv.shape[0] != xyz.shape[0] or uv.shape[0] < 4:
+        raise InputError(
+            "image_points", "n >= 4 points matching world_points", f"{uv.shape[0]} points"
+        )
+    if not isinstance(camera, PinholeCamera) or camera.unit != "px":
+        raise InputError("camera", "a PinholeCamera in pixels", camera)
+    if camera.skew != 0.0:
+        raise InputError("camera", "skew = 0 (OpenCV's PnP ignores skew)", camera.skew)
+    K = camera.matrix
+    dist = np.zeros(5) if camera.distortion is None else np.asarray(camera.distortion)
+    centred = xyz - xyz.mean(axis=0)
+    planar = np.linalg.svd(centred, compute_uv=False)[-1] < 1e-9 * max(1.0, np.abs(xyz).max())
+    flag = cv2.SOLVEPNP_IPPE if planar else cv2.SOLVEPNP_SQPNP
+    ok, rvec, tvec = cv2.solvePnP(xyz, uv, K, dist, flags=flag)
+    if not ok:
+        raise InputError("image_points", "correspondences PnP can solve", "no solution")
+    rvec, tvec = cv2.solvePnPRefineLM(xyz, uv, K, dist, rvec, tvec)
+    R, _ = cv2.Rodrigues(rvec)
+    return transforms.homogeneous(R, tvec.ravel())

@@ -1,0 +1,535 @@
+"""Rendered camera images: circular markers and a planar checkerboard.
+
+What a camera of :mod:`servocell.camera` sees, through the same model (pinhole,
+skew, OpenCV lens distortion), in pixels. Every pixel is traced backwards: its
+position is mapped to a ray of normalized coordinates ``(x, y, 1)`` (inverse
+distortion, Newton iteration of :func:`servocell.camera.normalize`) and the ray is
+intersected with the plane of each marker or of the target.
+
+Conventions
+-----------
+- Pixel centres at integer coordinates (OpenCV's convention): pixel ``(i, j)``
+  (row, column) covers ``u in [j - 0.5, j + 0.5]``, ``v in [i - 0.5, i + 0.5]``.
+- Grey levels are floats on the 8-bit scale (0 black, 255 white); quantization is
+  the noise model's job (:func:`servocell.imaging.noise.add_noise`).
+- Markers are **light on dark**: flat discs (retro-reflective dots under a ring
+  light) of level ``foreground`` on a ``background`` of lower level. A marker is a
+  *disc* of a given radius lying on a plane; by default the plane faces the camera
+  (its normal points at the optical centre), so a marker images as a near-ellipse
+  whose shape depends on where it is in the field (perspective and distortion).
+- Smooth illumination: the whole image is multiplied by a vignetting factor
+  ``1 - vignetting * (r / r_max)**2`` (``r`` the distance to the principal point,
+  ``r_max`` the half-diagonal), which stands for uneven lighting and the lens'
+  natural fall-off.
+
+Anti-aliasing is by supersampling only where it matters: every pixel's four
+corners are classified first; a pixel whose corners disagree (and its 8
+neighbours, so that a boundary bulging between two corners is not missed) gets
+``supersample**2`` samples, the rest take their corners' value. Only the bounding
+box of each projected shape is visited.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from servocell import transforms
+from servocell._validate import as_array, positive
+from servocell.camera.models import PinholeCamera
+from servocell.errors import InputError
+
+__all__ = [
+    "Checkerboard",
+    "Marker",
+    "Rendering",
+    "pixel_camera",
+    "pixel_rays",
+    "reference_markers",
+    "render_checkerboard",
+    "render_markers",
+    "tool_fiducials",
+]
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A flat circular marker in the world.
+
+    Parameters
+    ----------
+    centre : (3,) tuple of float
+        Centre of the disc in the world frame, m.
+    radius : float
+        Disc radius, m, > 0.
+    name : str
+        Identifier (``"R1"`` ... ``"R4"`` for reference points, ``"F1"`` ... for
+        tool fiducials).
+    normal : (3,) tuple of float, optional
+        Unit normal of the disc's plane in the world frame. ``None``: the disc faces
+        the camera that looks at it (normal towards the optical centre).
+    """
+
+    centre: tuple[float, float, float]
+    radius: float
+    name: str = ""
+    normal: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        c = as_array("centre", self.centre, (3,))
+        object.__setattr__(self, "centre", tuple(float(x) for x in c))
+        object.__setattr__(self, "radius", positive("radius", self.radius))
+        if self.normal is not None:
+            n = as_array("normal", self.normal, (3,))
+            norm = float(np.linalg.norm(n))
+            if norm == 0.0:
+                raise InputError("normal", "a non-zero vector", self.normal)
+            object.__setattr__(self, "normal", tuple(float(x) for x in n / norm))
+
+
+def reference_markers(
+    centre: Sequence[float] = (0.0, 0.0, 0.0), side: float = 0.2, radius: float = 0.01
+) -> tuple[Marker, ...]:
+    """The four reference points: a square of markers in the world xy plane.
+
+    Parameters
+    ----------
+    centre : (3,) sequence of float
+        Centre of the square, world frame, m.
+    side : float
+        Side of the square, m.
+    radius : float
+        Marker radius, m.
+
+    Returns
+    -------
+    tuple of 4 Marker
+        ``R1 .. R4`` at ``centre + (-s, -s), (+s, -s), (+s, +s), (-s, +s)``, ``s = side/2``.
+    """
+    c = as_array("centre", centre, (3,))
+    s = positive("side", side) / 2.0
+    offsets = ((-s, -s), (s, -s), (s, s), (-s, s))
+    return tuple(
+        Marker(tuple(c + np.array([dx, dy, 0.0])), radius, f"R{k + 1}")
+        for k, (dx, dy) in enumerate(offsets)
+    )
+
+
+def tool_fiducials(
+    centre: Sequence[float] = (0.0, 0.0, 0.0), size: float = 0.06, radius: float = 0.006
+) -> tuple[Marker, ...]:
+    """The three tool fiducials: an isosceles triangle of smaller markers.
+
+    The triangle is not equilateral, so its three markers can be told apart by
+    their arrangement as well as by prediction.
+
+    Parameters
+    ----------
+    centre : (3,) sequence of float
+        Reference position of the triangle, world frame, m.
+    size : float
+        Base of the triangle, m; its height is ``1.5 * size``.
+    radius : float
+        Marker radius, m.
+
+    Returns
+    -------
+    tuple of 3 Marker
+        ``F1`` (apex), ``F2``, ``F3`` (base).
+    """
+    c = as_array("centre", centre, (3,))
+    s = positive("size", size)
+    offsets = ((0.0, -s), (-s / 2.0, s / 2.0), (s / 2.0, s / 2.0))
+    return tuple(
+        Marker(tuple(c + np.array([dx, dy, 0.0])), radius, f"F{k + 1}")
+        for k, (dx, dy) in enumerate(offsets)
+    )
+
+
+@dataclass(frozen=True)
+class Checkerboard:
+    """A planar checkerboard target on a white panel.
+
+    Board frame: origin at the outer corner of the first square, x along the
+    ``squares[0]`` squares, y along the ``squares[1]`` ones, z = 0 on the board
+    (its normal ``+z`` points away from the printed side's viewer, as OpenCV's).
+    Square ``(i, j)`` (column, row) is black when ``i + j`` is even. The panel extends
+    ``margin`` squares beyond the pattern on each side.
+
+    Parameters
+    ----------
+    squares : (int, int)
+        Squares along x and y; the inner corners OpenCV looks for are
+        ``pattern_size = (squares[0] - 1, squares[1] - 1)``.
+    square : float
+        Side of a square, m.
+    margin : float
+        White border, in squares.
+    """
+
+    squares: tuple[int, int] = (10, 7)
+    square: float = 0.03
+    margin: float = 1.0
+
+    def __post_init__(self) -> None:
+        sq = tuple(int(s) for s in self.squares)
+        if len(sq) != 2 or min(sq) < 3:
+            raise InputError("squares", "two counts >= 3", self.squares)
+        object.__setattr__(self, "squares", sq)
+        object.__setattr__(self, "square", positive("square", self.square))
+
+    @property
+    def pattern_size(self) -> tuple[int, int]:
+        """Inner corners ``(columns, rows)``, as OpenCV's ``patternSize``."""
+        return (self.squares[0] - 1, self.squares[1] - 1)
+
+    def object_points(self) -> np.ndarray:
+        """Inner corners (P, 3) in the board frame, m, row by row (OpenCV's order)."""
+        nx, ny = self.pattern_size
+        j, i = np.mgrid[1 : ny + 1, 1 : nx + 1]
+        pts = np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square
+        return pts
+
+    def outline(self) -> np.ndarray:
+        """Corners (4, 3) of the white panel in the board frame, m."""
+        m = self.margin * self.square
+        w, h = self.squares[0] * self.square, self.squares[1] * self.square
+        return np.array([[-m, -m, 0.0], [w + m, -m, 0.0], [w + m, h + m, 0.0], [-m, h + m, 0.0]])
+
+
+@dataclass
+class Rendering:
+    """A rendered image and its ground truth.
+
+    Attributes
+    ----------
+    image : (H, W) ndarray of float32
+        Noise-free grey levels, 8-bit scale.
+    centroids : (M, 2) ndarray
+        Area centroid ``(u, v)`` of each marker's image (of the part inside the
+        image), px, from the supersampled coverage: the quantity a centroid
+        estimator should find. NaN for markers not imaged.
+    centres : (M, 2) ndarray
+        Projection of each marker's centre, px (differs from ``centroids`` by the
+        perspective and distortion of the disc, typically by hundredths of a pixel).
+        NaN for markers behind the camera.
+    radii_px : (M,) ndarray
+        Equivalent radius ``sqrt(area / pi)`` of each marker's image, px.
+    visible : (M,) ndarray of bool
+        Whole marker inside the image and in front of the camera.
+    names : tuple of str
+        Marker names, in order.
+    """
+
+    image: np.ndarray
+    centroids: np.ndarray
+    centres: np.ndarray
+    radii_px: np.ndarray
+    visible: np.ndarray
+    names: tuple[str, ...] = ()
+
+
+def pixel_camera(camera: PinholeCamera) -> PinholeCamera:
+    """Return ``camera`` in pixels with an integer image size (the renderer's input).
+
+    Raises
+    ------
+    InputError
+        No ``image_size``, or a metric camera without ``pixel_pitch``.
+    """
+    if not isinstance(camera, PinholeCamera):
+        raise InputError("camera", "a PinholeCamera", camera)
+    cam = camera.to_pixels() if camera.unit == "m" else camera
+    if cam.image_size is None:
+        raise InputError("camera", "a camera with image_size set", camera)
+    return cam
+
+
+def _size(cam: PinholeCamera) -> tuple[int, int]:
+    w, h = cam.image_size  # type: ignore[misc]
+    return round(w), round(h)
+
+
+@functools.lru_cache(maxsize=8)
+def _corner_grid(cam: PinholeCamera) -> np.ndarray:
+    """Normalized coordinates (H+1, W+1, 2) of the pixel corners (cached per camera)."""
+    w, h = _size(cam)
+    v, u = np.mgrid[0 : h + 1, 0 : w + 1].astype(float) - 0.5
+    xy = cam.normalize(np.column_stack([u.ravel(), v.ravel()]))
+    grid = xy.reshape(h + 1, w + 1, 2)
+    grid.flags.writeable = False
+    return grid
+
+
+@functools.lru_cache(maxsize=8)
+def _illumination(cam: PinholeCamera, vignetting: float) -> np.ndarray:
+    w, h = _size(cam)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    r2 = (u - cam.u0) ** 2 + (v - cam.v0) ** 2
+    out = (1.0 - vignetting * r2 / (0.25 * (w * w + h * h))).astype(np.float32)
+    out.flags.writeable = False
+    return out
+
+
+def pixel_rays(camera: PinholeCamera, image_points: np.ndarray) -> np.ndarray:
+    """Normalized ray coordinates (N, 2) of pixel positions (N, 2), px.
+
+    Bilinear interpolation of the cached pixel-corner map (exact at pixel corners;
+    elsewhere within about 1e-4 px of Newton's inverse for a usual lens).
+    """
+    cam = pixel_camera(camera)
+    uv = as_array("image_points", image_points, (None, 2))
+    return _interp(_corner_grid(cam), uv[:, 0], uv[:, 1])
+
+
+def _interp(grid: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    gh, gw = grid.shape[:2]
+    fu, fv = u + 0.5, v + 0.5
+    j = np.clip(np.floor(fu).astype(int), 0, gw - 2)
+    i = np.clip(np.floor(fv).astype(int), 0, gh - 2)
+    a, b = (fu - j)[..., None], (fv - i)[..., None]
+    return (1 - b) * ((1 - a) * grid[i, j] + a * grid[i, j + 1]) + b * (
+        (1 - a) * grid[i + 1, j] + a * grid[i + 1, j + 1]
+    )
+
+
+Shader = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _supersample(
+    grid: np.ndarray, box: tuple[int, int, int, int], shade: Shader, ss: int, moments: bool
+):
+    """Mean of ``shade`` over each pixel of ``box`` = (r0, r1, c0, c1), half-open.
+
+    ``shade(x, y)`` maps normalized coordinates to piecewise-constant values. Returns
+    the (r1 - r0, c1 - c0) mean, and, if ``moments``, the sums of value * u and
+    value * v over the box (for area centroids), else ``None``.
+    """
+    r0, r1, c0, c1 = box
+    g = grid[r0 : r1 + 1, c0 : c1 + 1]
+    corner = shade(g[..., 0], g[..., 1])
+    out = corner[:-1, :-1].astype(np.float64)
+    mixed = (
+        (corner[:-1, :-1] != corner[1:, :-1])
+        | (corner[:-1, :-1] != corner[:-1, 1:])
+        | (corner[:-1, :-1] != corner[1:, 1:])
+    )
+    mixed = cv2.dilate(mixed.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    iy, ix = np.nonzero(mixed)
+    su = sv = None
+    if moments:
+        vv, uu = np.mgrid[r0:r1, c0:c1]
+        keep = ~mixed
+        su = float(np.sum(out[keep] * uu[keep]))
+        sv = float(np.sum(out[keep] * vv[keep]))
+    if iy.size:
+        a = (np.arange(ss) + 0.5) / ss
+        bb, aa = np.meshgrid(a, a, indexing="ij")
+        aa, bb = aa.ravel()[None, :, None], bb.ravel()[None, :, None]
+        g00, g01 = g[iy, ix][:, None], g[iy, ix + 1][:, None]
+        g10, g11 = g[iy + 1, ix][:, None], g[iy + 1, ix + 1][:, None]
+        xy = (1 - bb) * ((1 - aa) * g00 + aa * g01) + bb * ((1 - aa) * g10 + aa * g11)
+        val = shade(xy[..., 0], xy[..., 1]).astype(np.float64)  # (n, ss*ss)
+        out[iy, ix] = val.mean(axis=1)
+        if moments:
+            us = (c0 + ix)[:, None] - 0.5 + aa[..., 0]
+            vs = (r0 + iy)[:, None] - 0.5 + bb[..., 0]
+            su += float(np.sum(val * us)) / ss**2
+            sv += float(np.sum(val * vs)) / ss**2
+    return out, su, sv
+
+
+def _plane_hit(x, y, point, normal):
+    """Intersection of rays (x, y, 1) with a plane (camera frame): points (..., 3), hit mask."""
+    denom = normal[0] * x + normal[1] * y + normal[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = float(normal @ point) / denom
+    hit = t > 0.0
+    P = np.stack([t * x, t * y, t], axis=-1)
+    return P, hit
+
+
+def _box(cam: PinholeCamera, boundary_cam: np.ndarray, pad: int = 2):
+    """Pixel box (r0, r1, c0, c1) around projected boundary points, clipped; None if out."""
+    if np.any(boundary_cam[:, 2] <= 1e-9):
+        return None, False
+    uv = cam.project(boundary_cam)
+    w, h = _size(cam)
+    inside = bool(
+        np.all(uv[:, 0] >= -0.5) and np.all(uv[:, 0] <= w - 0.5)
+        and np.all(uv[:, 1] >= -0.5) and np.all(uv[:, 1] <= h - 0.5)
+    )  # fmt: skip
+    c0 = max(int(np.floor(uv[:, 0].min())) - pad, 0)
+    c1 = min(int(np.ceil(uv[:, 0].max())) + pad + 1, w)
+    r0 = max(int(np.floor(uv[:, 1].min())) - pad, 0)
+    r1 = min(int(np.ceil(uv[:, 1].max())) + pad + 1, h)
+    if c0 >= c1 or r0 >= r1:
+        return None, False
+    return (r0, r1, c0, c1), inside
+
+
+def _check_pose(name: str, T) -> np.ndarray:
+    from servocell.camera.mounting import check_rigid
+
+    return check_rigid(name, T)
+
+
+def render_markers(
+    camera: PinholeCamera,
+    T_camera_world: np.ndarray,
+    markers: Sequence[Marker],
+    *,
+    background: float = 40.0,
+    foreground: float = 200.0,
+    vignetting: float = 0.25,
+    supersample: int = 4,
+) -> Rendering:
+    """Render light circular markers on a dark background.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        Camera with ``image_size`` (pixels, or metres with ``pixel_pitch``).
+    T_camera_world : (4, 4) array_like
+        World-to-camera transform (maps world coordinates to the camera frame), m.
+    markers : sequence of Marker
+        The discs to draw, world frame.
+    background, foreground : float
+        Grey levels (8-bit scale) of the background and of the markers before
+        vignetting.
+    vignetting : float
+        Relative fall-off of the illumination at the image corners, in [0, 1).
+    supersample : int
+        Samples per pixel side on boundary pixels (4: 16 samples per pixel).
+
+    Returns
+    -------
+    Rendering
+        Image (H, W) float32 and per-marker truth (area centroids, projected
+        centres, equivalent radii, visibility).
+    """
+    cam = pixel_camera(camera)
+    T = _check_pose("T_camera_world", T_camera_world)
+    if not 0.0 <= float(vignetting) < 1.0:
+        raise InputError("vignetting", "a value in [0, 1)", vignetting)
+    ss = int(supersample)
+    if ss < 1:
+        raise InputError("supersample", "an integer >= 1", supersample)
+    markers = tuple(markers)
+    w, h = _size(cam)
+    grid = _corner_grid(cam)
+    cover = np.zeros((h, w), np.float64)
+    m = len(markers)
+    centroids = np.full((m, 2), np.nan)
+    centres = np.full((m, 2), np.nan)
+    radii = np.full(m, np.nan)
+    visible = np.zeros(m, bool)
+    theta = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+    for k, mk in enumerate(markers):
+        c = transforms.apply(T, np.asarray(mk.centre))
+        if mk.normal is None:
+            n = -c / np.linalg.norm(c)
+        else:
+            n = T[:3, :3] @ np.asarray(mk.normal)
+        if c[2] > 0:
+            centres[k] = cam.project(c[None])[0]
+        # boundary circle, slightly enlarged so the box surely contains the disc
+        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        rim = c + 1.02 * mk.radius * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
+        box, inside = _box(cam, rim)
+        if box is None:
+            continue
+        r2 = mk.radius**2
+
+        def shade(x, y, c=c, n=n, r2=r2):
+            P, hit = _plane_hit(x, y, c, n)
+            return hit & (np.sum((P - c) ** 2, axis=-1) <= r2)
+
+        cov, su, sv = _supersample(grid, box, shade, ss, moments=True)
+        area = float(cov.sum())
+        if area <= 0.0:
+            continue
+        r0, r1, c0, c1 = box
+        region = cover[r0:r1, c0:c1]
+        np.maximum(region, cov, out=region)  # overlapping markers do not add up
+        centroids[k] = (su / area, sv / area)
+        radii[k] = np.sqrt(area / np.pi)
+        visible[k] = inside
+    image = (background + (foreground - background) * cover).astype(np.float32)
+    image *= _illumination(cam, float(vignetting))
+    return Rendering(image, centroids, centres, radii, visible, tuple(mk.name for mk in markers))
+
+
+def render_checkerboard(
+    camera: PinholeCamera,
+    T_camera_board: np.ndarray,
+    board: Checkerboard,
+    *,
+    black: float = 30.0,
+    white: float = 220.0,
+    background: float = 110.0,
+    vignetting: float = 0.25,
+    supersample: int = 4,
+) -> np.ndarray:
+    """Render a checkerboard target on its white panel.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        Camera with ``image_size``.
+    T_camera_board : (4, 4) array_like
+        Board-to-camera transform (board frame of :class:`Checkerboard`), m.
+    board : Checkerboard
+        The target.
+    black, white, background : float
+        Grey levels (8-bit scale) of the black squares, the white squares and panel,
+        and the scene behind the panel.
+    vignetting : float
+        Relative illumination fall-off at the image corners.
+    supersample : int
+        Samples per pixel side on boundary pixels.
+
+    Returns
+    -------
+    (H, W) ndarray of float32
+        Noise-free grey levels, 8-bit scale.
+    """
+    cam = pixel_camera(camera)
+    T = _check_pose("T_camera_board", T_camera_board)
+    w, h = _size(cam)
+    image = np.full((h, w), background, np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    n = R[:, 2]
+    ex, ey = R[:, 0], R[:, 1]
+    sq = board.square
+    nx, ny = board.squares
+    m = board.margin * sq
+    # panel outline, densely sampled so distortion is followed
+    s = np.linspace(0.0, 1.0, 25)
+    o = board.outline()
+    rim = np.concatenate([o[i] + s[:, None] * (o[(i + 1) % 4] - o[i]) for i in range(4)])
+    box, _ = _box(cam, rim @ R.T + t)
+    if box is not None:
+
+        def shade(x, y):
+            P, hit = _plane_hit(x, y, t, n)
+            d = P - t
+            bx, by = d @ ex, d @ ey
+            panel = hit & (bx >= -m) & (bx <= nx * sq + m) & (by >= -m) & (by <= ny * sq + m)
+            pattern = (bx >= 0) & (bx < nx * sq) & (by >= 0) & (by < ny * sq)
+            with np.errstate(invalid="ignore"):
+                dark = (np.floor(bx / sq) + np.floor(by / sq)) % 2 == 0
+            return np.where(panel, np.where(pattern & dark, black, white), background)
+
+        val, _, _ = _supersample(_corner_grid(cam), box, shade, int(supersample), False)
+        r0, r1, c0, c1 = box
+        image[r0:r1, c0:c1] = val
+    image = image.astype(np.float32)
+    image *= _illumination(cam, float(vignetting))
+    return image
