@@ -167,12 +167,14 @@ class ModelLinearizationLoop:
             else _per_run("linearize_at", self.linearize_at, B)
         )
         object.__setattr__(self, "linearize_at", at)
-        tfs = [
-            model_linearization_controller(
-                youla.camera_linearization_gain(self.arm.fu, p), self.arm.tau_in, self.wn, z
-            )
-            for p, z in zip(at, zeta, strict=True)
-        ]
+        # one Youla design per distinct (bearing, zeta): sweeps repeat them a lot
+        designs: dict[tuple[float, float], ct.TransferFunction] = {}
+        for p, z in zip(at, zeta, strict=True):
+            if (p, z) not in designs:
+                designs[p, z] = model_linearization_controller(
+                    youla.camera_linearization_gain(self.arm.fu, p), self.arm.tau_in, self.wn, z
+                )
+        tfs = [designs[p, z] for p, z in zip(at, zeta, strict=True)]
         object.__setattr__(self, "controller", LTIBlock.from_tf(tfs))
 
     @property
