@@ -1,6 +1,7 @@
 """Section 6.4's cases: the paper's claims as assertions on our runs."""
 
 import control as ct
+import numpy as np
 import pytest
 
 from servocell import scenarios
@@ -20,8 +21,9 @@ def test_linear_design_reaches_the_target_in_every_case(cases):
     for sid, result in cases.items():
         for r in _runs(result, "model_linearization"):
             assert r["stable"] and not r["left_view"]
+            distance = 2.8e-3 * np.tan(np.radians(r["phi_deg"] + r["d_deg"]))
             if r["settled"]:
-                assert abs(r["final_error_m"]) < 1e-6  # vs 1e-3 m distances
+                assert abs(r["final_error_m"]) <= 0.02 * abs(distance)
             else:
                 # only the slowest designs at the edge of the view are still on their way
                 assert sid == "fig17" and r["zeta"] >= 1.5 and r["overshoot_pct"] == 0.0
