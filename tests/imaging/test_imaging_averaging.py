@@ -79,11 +79,18 @@ def test_centroid_std_matches_simulation():
     r_eq = np.sqrt(area / np.pi)
     rng = np.random.default_rng(1)
     crops = clean + sigma * rng.standard_normal((2000, *clean.shape))
-    cen, S, _ = weighted_centroid(crops)
-    predicted = centroid_std(sigma, contrast, r_eq, h)
-    assert np.std(cen[:, 0]) == pytest.approx(predicted, rel=0.06)
-    assert np.std(cen[:, 1]) == pytest.approx(predicted, rel=0.06)
-    assert np.mean(S) == pytest.approx(contrast * area, rel=0.01)
+    kw = {"half_window": h, "support_radius": r + 2.5}
+    for flat in (False, True):
+        cen, S, b = weighted_centroid(crops, r + 2.5, flat_field=flat)
+        predicted = centroid_std(sigma, contrast, r_eq, background=30.0 if flat else None, **kw)
+        assert np.std(cen[:, 0]) == pytest.approx(predicted, rel=0.06)
+        assert np.std(cen[:, 1]) == pytest.approx(predicted, rel=0.06)
+        assert np.mean(S) == pytest.approx(contrast * area, rel=0.01)
+        assert np.mean(b) == pytest.approx(30.0, abs=0.1)
+    # flat-fielding a bright marker on a dark background costs precision
+    assert centroid_std(sigma, contrast, r_eq, background=30.0, **kw) > centroid_std(
+        sigma, contrast, r_eq, **kw
+    )
 
 
 def test_centroid_std_on_rendered_markers():
@@ -100,20 +107,33 @@ def test_centroid_std_on_rendered_markers():
     clean = find_markers(scene.image, scene.centres, scene.names)
     for k, m in enumerate(clean):
         contrast = m.signal / (np.pi * scene.radii_px[k] ** 2)
-        predicted = centroid_std(sigma, contrast, scene.radii_px[k], m.half_window)
+        offset = m.centroid - np.rint(m.centroid)
+        predicted = centroid_std(
+            sigma,
+            contrast,
+            scene.radii_px[k],
+            background=m.background,
+            half_window=m.half_window,
+            offset=offset,
+        )
         # 150 trials: the sample std is within ~6 % (1 sd) of the truth; allow 20 %
         assert np.std(errs[:, k, 0]) == pytest.approx(predicted, rel=0.2)
         assert np.std(errs[:, k, 1]) == pytest.approx(predicted, rel=0.2)
 
 
 def test_centroid_std_scaling_and_threshold():
-    base = centroid_std(4.0, 160.0, 10.0, 14)
-    assert centroid_std(8.0, 160.0, 10.0, 14) == pytest.approx(2 * base)
-    assert centroid_std(4.0, 320.0, 10.0, 14) == pytest.approx(base / 2)
-    assert centroid_std(4.0, 160.0, 10.0, 14, offset=(0.5, 0.0)) > base
-    n = images_required_for_centroid(4.0, base / 3, 160.0, 10.0, 14)
+    base = centroid_std(4.0, 160.0, 10.0)
+    assert centroid_std(8.0, 160.0, 10.0) == pytest.approx(2 * base)
+    assert centroid_std(4.0, 320.0, 10.0) == pytest.approx(base / 2)
+    assert centroid_std(4.0, 160.0, 10.0, offset=(0.5, 0.0)) > base
+    # the plane fit costs precision against a known background: sum((x - cx)^2) alone
+    sup = 12.5
+    y, x = np.mgrid[-17:18, -17:18]
+    known = 4.0 * np.sqrt(np.sum(x[np.hypot(x, y) <= sup] ** 2)) / (160.0 * np.pi * 100.0)
+    assert known < base < 1.5 * known
+    n = images_required_for_centroid(4.0, base / 3, 160.0, 10.0)
     assert n == 9
     with pytest.raises(InputError, match="contrast"):
-        centroid_std(1.0, 0.0, 5.0, 8)
+        centroid_std(1.0, 0.0, 5.0)
     with pytest.raises(InputError, match="half_window"):
-        centroid_std(1.0, 10.0, 5.0, 0)
+        centroid_std(1.0, 10.0, 5.0, half_window=3)

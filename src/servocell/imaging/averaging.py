@@ -27,7 +27,6 @@ __all__ = [
     "centroid_std",
     "images_required",
     "images_required_for_centroid",
-    "window_second_moment",
 ]
 
 
@@ -66,97 +65,110 @@ def images_required(sigma: float, threshold: float) -> int:
     return max(1, int(n))
 
 
-def window_second_moment(half_window: int, offset: Sequence[float] = (0.0, 0.0)) -> float:
-    """``sum((x - cx)**2)`` over a square window of ``(2 h + 1)**2`` pixels, px**2.
-
-    ``x`` runs over the pixel columns ``-h .. h`` of the window and ``cx`` is the
-    centroid's position relative to the window centre (``offset[0]``); by symmetry
-    the same holds for rows with ``offset[1]``, so the value returned is for ``u``.
-
-    Parameters
-    ----------
-    half_window : int
-        ``h``, px (window side ``2 h + 1``).
-    offset : (2,) sequence of float
-        Centroid minus window centre, px.
-    """
-    h = int(half_window)
-    if h < 1:
-        raise InputError("half_window", "an integer >= 1", half_window)
-    x = np.arange(-h, h + 1, dtype=float)
-    side = 2 * h + 1
-    return float(side * np.sum((x - float(offset[0])) ** 2))
-
-
 def centroid_std(
     sigma: float,
     contrast: float,
     radius_px: float,
-    half_window: int,
     *,
+    background: float | None = None,
+    half_window: int | None = None,
+    support_radius: float | None = None,
     offset: Sequence[float] = (0.0, 0.0),
-    background_pixels: int | None = None,
 ) -> float:
-    """Standard deviation of one coordinate of an intensity-weighted centroid, px.
+    """Standard deviation of one coordinate of a marker's centroid estimate, px.
 
     For the estimator of :func:`servocell.imaging.features.weighted_centroid`:
-    ``cx = sum(x_i w_i) / sum(w_i)`` with ``w_i = I_i - b`` over a square window of
-    ``(2 h + 1)**2`` pixels and ``b`` the mean of its ``n_b`` border pixels.
-    Linearizing in the pixel noise ``n_i`` (independent, std ``sigma``)::
+    ``cx = sum_in(x_i w_i) / S`` over the support disc, ``S = sum_in(w_i)``,
+    ``w_i = I_i - (b + b_x x_i + b_y y_i)`` with the background plane fitted by
+    least squares to the ring pixels, ``(b, b_x, b_y) = F I_ring`` (``F`` the (3,
+    n_ring) pseudo-inverse). Linearizing in the pixel noise ``n_i`` (independent,
+    std ``sigma``) around the noise-free centroid ``cx``::
 
-        d cx = sum(a_i n_i) / S,   a_i = (x_i - cx) - [i on border] D / n_b,
-        D = sum(x_i - cx),          S = sum(w_i) = contrast * pi * radius**2,
+        S d cx = sum_in (x_i - cx) n_i - c . F n_ring,
+        c = (sum_in (x_i - cx), sum_in (x_i - cx) x_i, sum_in (x_i - cx) y_i),
 
-    so ``var(cx) = sigma**2 sum(a_i**2) / S**2``. For a window centred on the
-    marker ``D = 0`` and this is ``sigma**2 sum((x_i - cx)**2) / S**2``; an offset
-    ``e`` of the window centre adds ``D**2 / n_b`` to ``sum(a_i**2)``, about
-    ``1.5 e**2 / h`` relatively (under 1 % on average for integer-placed windows).
-    The error of the denominator ``S`` is of second order and neglected.
+    so ``var(cx) = sigma**2 (sum_in (x_i - cx)**2 + |F^T c|**2) / S**2`` with
+    ``S = contrast * pi * radius**2``. For the plain centroid over a window with a
+    known background this reduces to ``sigma**2 sum((x - cx)**2) / S**2``; the second
+    term is the price of estimating the background plane.
+
+    With flat-fielding (weights times ``b / B``, the default of
+    :func:`~servocell.imaging.features.find_markers`), the noise of the fitted
+    gradient also tilts the marker's own signal ``s_i``: ``d w_i`` gains
+    ``-s_i (d b_x x_i + d b_y y_i) / b``, which adds
+    ``(sum_in (x_i - cx) x_i s_i / b) = contrast pi r**4 / (4 b)`` to the ``b_x``
+    entry of ``c``. Pass ``background = b`` to include it (it grows with the
+    contrast-to-background ratio: a bright marker on a black background gains
+    accuracy from flat-fielding but pays in precision). The scaling ``b / B``
+    itself (within ~1 % of 1) and the error of ``S`` are of second order. The same
+    value holds for ``v`` (swap ``x`` and ``y`` and the offset components).
 
     Parameters
     ----------
     sigma : float
         Pixel noise standard deviation, grey levels, >= 0.
     contrast : float
-        Marker level minus background level, grey levels, > 0 (the sum of weights
-        ``S`` is ``contrast * pi * radius_px**2``).
+        Marker level minus background level, grey levels, > 0.
     radius_px : float
         Equivalent radius of the marker's image, px, > 0.
-    half_window : int
-        Half side ``h`` of the estimation window, px.
+    background : float, optional
+        Background level ``b``, grey levels, > 0, when the estimate is
+        flat-fielded (``find_markers``' default); ``None`` for
+        ``weighted_centroid(..., flat_field=False)``.
+    half_window : int, optional
+        Window half side, px; default ``half_window_for(radius_px)``.
+    support_radius : float, optional
+        Support disc radius, px; default ``support_radius_for(radius_px)``.
     offset : (2,) sequence of float
-        Centroid minus window centre, px (0 for the centred formula).
-    background_pixels : int, optional
-        ``n_b``; default the window border, ``8 h``.
+        Centroid minus window centre ``(du, dv)``, px (up to 0.5 when windows sit at
+        integer pixels; its effect is a fraction of a percent).
 
     Returns
     -------
     float
-        Standard deviation of ``u`` (the same for ``v`` at the same offset), px.
+        Standard deviation of ``u``, px.
     """
+    from servocell.imaging.features import (
+        half_window_for,
+        support_radius_for,
+        window_geometry,
+    )
+
     s = finite_float("sigma", sigma)
     if s < 0.0:
         raise InputError("sigma", "a standard deviation >= 0", sigma)
     c = positive("contrast", contrast)
     r = positive("radius_px", radius_px)
-    h = int(half_window)
+    h = half_window_for(r) if half_window is None else int(half_window)
     if h < 1:
         raise InputError("half_window", "an integer >= 1", half_window)
-    nb = 8 * h if background_pixels is None else int(background_pixels)
-    side = 2 * h + 1
-    D = -side * side * float(offset[0])  # sum(x_i - cx), x measured from the window centre
-    moment = window_second_moment(h, offset) + D * D / nb
+    sup = (
+        support_radius_for(r)
+        if support_radius is None
+        else positive("support_radius", support_radius)
+    )
+    x, y, inner, _ring, fit = window_geometry(h, sup)
+    dx = x[inner] - float(offset[0])
+    coupling = np.array([dx.sum(), (dx * x[inner]).sum(), (dx * y[inner]).sum()])
+    if background is not None:
+        coupling[1] += c * np.pi * r**4 / (4.0 * positive("background", background))
+    ring_gain = coupling @ fit  # (n_ring,)
     S = c * np.pi * r * r
-    return float(s * np.sqrt(moment) / S)
+    return float(s * np.sqrt(np.sum(dx**2) + np.sum(ring_gain**2)) / S)
 
 
 def images_required_for_centroid(
-    sigma: float, threshold_px: float, contrast: float, radius_px: float, half_window: int
+    sigma: float,
+    threshold_px: float,
+    contrast: float,
+    radius_px: float,
+    background: float | None = None,
 ) -> int:
     """Frames to average so a marker centroid's std falls to ``threshold_px``.
 
-    ``images_required(centroid_std(sigma, contrast, radius_px, half_window),
-    threshold_px)``.
+    ``images_required(centroid_std(sigma, contrast, radius_px, background=background),
+    threshold_px)`` for
+    the default window of :func:`servocell.imaging.features.find_markers`.
 
     Parameters
     ----------
@@ -164,10 +176,12 @@ def images_required_for_centroid(
         Pixel noise std of one frame, grey levels.
     threshold_px : float
         Required std of each centroid coordinate, px, > 0.
-    contrast, radius_px, half_window
+    contrast, radius_px, background
         See :func:`centroid_std`.
     """
-    return images_required(centroid_std(sigma, contrast, radius_px, half_window), threshold_px)
+    return images_required(
+        centroid_std(sigma, contrast, radius_px, background=background), threshold_px
+    )
 
 
 def average_images(stack: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:

@@ -12,16 +12,14 @@ Pipeline of :func:`find_markers` (markers light on dark, as rendered by
    control loop has them) by an optimal assignment (Hungarian method) gated at
    ``max_distance_px``. A marker predicted outside the image, with no blob within
    the gate, or cut by the image border raises :class:`MarkerNotFoundError`.
-3. **Sub-pixel centroid** (:func:`weighted_centroid`): the intensity-weighted
-   centroid over a square window of half side ``h = ceil(r + 4)`` px (``r`` the
-   blob's equivalent radius) placed at the blob's rounded position, with weights
-   ``w = I - b`` where ``b`` is the mean of the window's border pixels. The weights
-   are *not* clipped at zero, so the noise enters linearly, the estimate is
-   unbiased to first order and its variance is
-   :func:`servocell.imaging.averaging.centroid_std`. A linear illumination gradient
-   ``g`` (relative, per px) across a marker shifts this centroid by about
-   ``g r**2 / 4`` from the area centroid (a few hundredths of a pixel with the
-   renderer's vignetting).
+3. **Sub-pixel centroid** (:func:`weighted_centroid`): in a square window of half
+   side ``ceil(r + 6.5)`` px (``r`` the blob's equivalent radius) placed at the
+   blob's rounded position, a background plane is fitted to the outer ring and the
+   intensity-weighted centroid of ``w = I - B`` is taken over a support disc of
+   radius ``r + 2.5`` px, the weights flat-fielded by the plane (multiplicative
+   shading cancels). The weights are *not* clipped at zero, so the noise enters
+   linearly, the estimate is unbiased to first order and its standard deviation is
+   :func:`servocell.imaging.averaging.centroid_std`.
 
 Camera pose: :func:`estimate_pose` wraps ``cv2.solvePnP`` and returns
 ``T_camera_world`` (maps world coordinates to the camera frame, the renderer's
@@ -30,6 +28,7 @@ convention; invert it for the camera's pose in the world).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -52,7 +51,9 @@ __all__ = [
     "find_markers",
     "half_window_for",
     "refine_centroids",
+    "support_radius_for",
     "weighted_centroid",
+    "window_geometry",
 ]
 
 
@@ -111,6 +112,8 @@ class MarkerMeasurement:
         Intensity-weighted centroid ``(u, v)``, px.
     half_window : int
         Half side of the estimation window, px.
+    support_radius : float
+        Radius of the centroid's support disc, px.
     signal : float
         Sum of the weights ``S``, grey levels x px (``contrast * pi * r**2``).
     background : float
@@ -122,52 +125,108 @@ class MarkerMeasurement:
     name: str
     centroid: np.ndarray
     half_window: int
+    support_radius: float
     signal: float
     background: float
     radius_px: float
 
 
+def support_radius_for(radius_px: float) -> float:
+    """Radius of the centroid's support for a marker of image radius ``r``: r + 2.5 px.
+
+    Enough for the anti-aliased rim (1 px) plus a window placed up to 0.5 px off
+    plus margin, and no more: every extra pixel only adds noise.
+    """
+    return positive("radius_px", radius_px) + 2.5
+
+
 def half_window_for(radius_px: float) -> int:
-    """Default window half side for a marker of image radius ``radius_px``: ceil(r + 4)."""
-    return math.ceil(positive("radius_px", radius_px) + 4.0)
+    """Half side of the window of a marker of image radius ``r``: ceil(r + 6.5) px.
+
+    The window holds the support disc and a background ring at least 3 px wide.
+    """
+    return math.ceil(support_radius_for(radius_px) + 4.0)
 
 
-def weighted_centroid(crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=64)
+def window_geometry(half_window: int, support_radius: float):
+    """Pixel offsets and masks of a centroid window (cached).
+
+    Returns
+    -------
+    x, y : (n, n) ndarray
+        Column and row offsets from the window centre, px (``n = 2 h + 1``).
+    inner : (n, n) ndarray of bool
+        Support: ``hypot(x, y) <= support_radius``.
+    ring : (n, n) ndarray of bool
+        Background ring: ``hypot(x, y) > support_radius + 1``.
+    fit : (3, n_ring) ndarray
+        Least-squares operator giving the background plane ``(b, b_x, b_y)`` from the
+        ring's values.
+    """
+    h = int(half_window)
+    y, x = np.mgrid[-h : h + 1, -h : h + 1].astype(np.float64)
+    d = np.hypot(x, y)
+    inner = d <= support_radius
+    ring = d > support_radius + 1.0
+    if ring.sum() < 12 or not inner.any():
+        raise InputError(
+            "half_window", f"a window wider than the support radius {support_radius} + 2", h
+        )
+    A = np.column_stack([np.ones(ring.sum()), x[ring], y[ring]])
+    fit = np.linalg.pinv(A)
+    for arr in (x, y, inner, ring, fit):
+        arr.flags.writeable = False
+    return x, y, inner, ring, fit
+
+
+def weighted_centroid(
+    crops: np.ndarray, support_radius: float, *, flat_field: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Background-subtracted intensity-weighted centroids of square crops.
+
+    In each window a background plane ``B = b + b_x x + b_y y`` is fitted (least
+    squares) to the ring of pixels beyond ``support_radius + 1`` from the window
+    centre, and the centroid is ``sum(x w) / sum(w)`` over the support disc with
+    ``w = I - B``, not clipped at 0 (noise enters linearly: no bias from clipping).
+    The plane removes a background gradient (uneven lighting) that would otherwise
+    pull the centroid by ``gradient * sum(x**2) / S``. With ``flat_field`` the weights
+    are divided by ``B / b``: under multiplicative shading (markers and background lit
+    by the same light) this also removes the shading of the marker itself.
 
     Parameters
     ----------
     crops : (..., 2 h + 1, 2 h + 1) array_like
         Windows around markers (any leading batch shape), grey levels.
+    support_radius : float
+        Radius of the support disc, px (see :func:`support_radius_for`).
+    flat_field : bool
+        Divide the weights by the relative background level (assumes a zero black
+        level).
 
     Returns
     -------
     centroid : (..., 2) ndarray
         ``(u, v)`` relative to the window centre, px.
     signal : (...,) ndarray
-        Sum of the weights ``S = sum(I - b)``, grey levels x px.
+        Sum of the weights ``S``, grey levels x px (``contrast * pi * r**2``).
     background : (...,) ndarray
-        Mean ``b`` of the border pixels, grey levels.
+        Background level ``b`` at the window centre, grey levels.
     """
     c = np.asarray(crops, dtype=np.float64)
     if c.ndim < 2 or c.shape[-1] != c.shape[-2] or c.shape[-1] % 2 == 0 or c.shape[-1] < 3:
         raise InputError("crops", "(..., 2h+1, 2h+1) square windows", f"shape {c.shape}")
-    n = c.shape[-1]
-    h = n // 2
-    border = (
-        c[..., 0, :].sum(-1) + c[..., -1, :].sum(-1) + c[..., 1:-1, 0].sum(-1)
-        + c[..., 1:-1, -1].sum(-1)
-    )  # fmt: skip
-    b = border / (4 * n - 4)
-    x = np.arange(-h, h + 1, dtype=np.float64)
-    total = c.sum(axis=(-1, -2))
-    S = total - b * n * n
-    # sum(x (I - b)) = sum(x I) - b sum(x) and sum(x) = 0 over a centred window
-    su = (c.sum(axis=-2) * x).sum(-1)
-    sv = (c.sum(axis=-1) * x).sum(-1)
+    x, y, inner, ring, fit = window_geometry(c.shape[-1] // 2, float(support_radius))
+    coef = c[..., ring] @ fit.T  # (..., 3): b, b_x, b_y
+    xi, yi = x[inner], y[inner]
+    B = coef[..., :1] + coef[..., 1:2] * xi + coef[..., 2:3] * yi
+    w = c[..., inner] - B
+    if flat_field and np.all(coef[..., 0] > 0.0) and np.all(B > 0.0):
+        w *= coef[..., :1] / B
+    S = w.sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        cen = np.stack([su / S, sv / S], axis=-1)
-    return cen, S, b
+        cen = np.stack([(w * xi).sum(-1) / S, (w * yi).sum(-1) / S], axis=-1)
+    return cen, S, coef[..., 0]
 
 
 def detect_blobs(
@@ -211,9 +270,8 @@ def detect_blobs(
 def refine_centroids(
     image: np.ndarray,
     initial: np.ndarray,
-    half_window: int | Sequence[int],
+    radii_px: float | Sequence[float],
     names: Sequence[str] | None = None,
-    radii_px: Sequence[float] | None = None,
 ) -> list[MarkerMeasurement]:
     """Sub-pixel intensity-weighted centroids in windows at initial positions.
 
@@ -223,12 +281,11 @@ def refine_centroids(
         Grey levels.
     initial : (M, 2) array_like
         Rough positions ``(u, v)``, px; each window is centred at the rounded value.
-    half_window : int or (M,) sequence of int
-        Window half sides, px.
+    radii_px : float or (M,) sequence of float
+        Image radii of the markers, px: they set each window
+        (:func:`half_window_for`) and support (:func:`support_radius_for`).
     names : sequence of str, optional
         Marker names for the results and errors.
-    radii_px : (M,) sequence of float, optional
-        Blob radii to record in the results, px (NaN if not given).
 
     Returns
     -------
@@ -244,25 +301,31 @@ def refine_centroids(
         raise InputError("image", "a 2-D (H, W) image", f"shape {img.shape}")
     init = as_array("initial", initial, (None, 2))
     m = init.shape[0]
-    hw = np.broadcast_to(np.asarray(half_window, dtype=int), (m,))
+    radii = np.broadcast_to(as_array("radii_px", radii_px), (m,))
     names = [f"M{k + 1}" for k in range(m)] if names is None else list(names)
-    radii = np.full(m, np.nan) if radii_px is None else np.asarray(radii_px, float)
     H, W = img.shape
     out = []
     for k in range(m):
-        h = int(hw[k])
+        h = half_window_for(radii[k])
+        support = support_radius_for(radii[k])
         cu, cv = (int(np.rint(x)) for x in init[k])
         if cu - h < 0 or cv - h < 0 or cu + h >= W or cv + h >= H:
             raise MarkerNotFoundError(
                 names[k], f"its {2 * h + 1}-px window is cut by the image border", init[k]
             )
         crop = img[cv - h : cv + h + 1, cu - h : cu + h + 1]
-        cen, S, b = weighted_centroid(crop)
+        cen, S, b = weighted_centroid(crop, support)
         if not S > 0.0:
             raise MarkerNotFoundError(names[k], "no signal above the background", init[k])
         out.append(
             MarkerMeasurement(
-                names[k], cen + np.array([cu, cv]), h, float(S), float(b), float(radii[k])
+                names[k],
+                cen + np.array([cu, cv]),
+                h,
+                support,
+                float(S),
+                float(b),
+                float(radii[k]),
             )
         )
     return out
@@ -276,7 +339,6 @@ def find_markers(
     max_distance_px: float = 20.0,
     threshold: float | None = None,
     min_area_px: int = 5,
-    half_window: int | None = None,
 ) -> list[MarkerMeasurement]:
     """Detect, identify and locate named markers with sub-pixel accuracy.
 
@@ -295,8 +357,6 @@ def find_markers(
         Detection threshold, grey levels (see :func:`detect_blobs`).
     min_area_px : int
         Smallest blob, px.
-    half_window : int, optional
-        Fixed window half side, px; default :func:`half_window_for` each blob.
 
     Returns
     -------
@@ -334,7 +394,7 @@ def find_markers(
         match = {int(r): int(c) for r, c in zip(rows, cols, strict=True) if dist[r, c] <= gate}
     else:
         match = {}
-    initial, hws, radii = np.empty((m, 2)), np.empty(m, int), np.empty(m)
+    initial, radii = np.empty((m, 2)), np.empty(m)
     for k in range(m):
         if k not in match:
             raise MarkerNotFoundError(
@@ -346,8 +406,7 @@ def find_markers(
             raise MarkerNotFoundError(names[k], "cut by the image border", pred[k])
         initial[k] = blob.centroid
         radii[k] = blob.radius_px
-        hws[k] = half_window_for(blob.radius_px) if half_window is None else int(half_window)
-    return refine_centroids(img, initial, hws, names, radii)
+    return refine_centroids(img, initial, radii, names)
 
 
 def estimate_pose(
