@@ -323,7 +323,7 @@ class ToolLoop:
     def outputs(
         self, t: float, x: np.ndarray, held: np.ndarray | None = None
     ) -> dict[str, np.ndarray]:
-        """``q_mf`` (rad), ``p_tx`` (m), fed-back feature ``u``, ``q_R`` (rad), ``in_view``, ``w``."""
+        """Outputs ``q_mf`` and ``q_R`` (rad), ``p_tx`` (m), fed-back ``u``, ``in_view``, ``w``."""
         _xi, _xc, w, _d, _p, _q_m, q_mf, visible, _meas, feature, _e, q_R = self._signals(x, held)
         return {
             "q_mf": q_mf,
