@@ -16,6 +16,7 @@ from servocell.imaging import (
     estimate_pose,
     find_markers,
     render_markers,
+    weighted_centroid,
 )
 
 
@@ -44,18 +45,32 @@ def test_render_is_fast_and_faithful():
     assert np.all(np.linalg.norm(scene.centroids - scene.centres, axis=1) < 0.1)
 
 
-def test_noise_free_centroids_match_rendered_truth():
-    # without vignetting the estimator finds the area centroid to a few thousandths
-    scene = marker_scene(vignetting=0.0)
+@pytest.mark.parametrize("vignetting", [0.0, 0.25])
+@pytest.mark.parametrize("blur_px", [0.0, 0.7])
+def test_noise_free_centroids_match_rendered_truth(vignetting, blur_px):
+    # the plane-fitted, flat-fielded estimator finds the area centroid of each
+    # marker's image to a few thousandths of a pixel, shading and lens blur included
+    scene = marker_scene(vignetting=vignetting, blur_px=blur_px)
     ms = find_markers(scene.image, scene.centres, scene.names)
     c = np.array([m.centroid for m in ms])
     assert np.max(np.abs(c - scene.centroids)) < 5e-3
     assert [m.name for m in ms] == list(scene.names)
-    # with vignetting, the brighter side pulls the centroid by ~g r^2 / 4 (documented)
+
+
+def test_flat_field_removes_the_shading_bias():
+    # without flat-fielding, the brighter side of a vignetted marker pulls its centroid
     scene = marker_scene()
     ms = find_markers(scene.image, scene.centres, scene.names)
-    c = np.array([m.centroid for m in ms])
-    assert np.max(np.abs(c - scene.centroids)) < 0.06
+    worst = int(np.argmax(np.linalg.norm(scene.centres - (322.0, 238.0), axis=1)))
+    m = ms[worst]
+    h = m.half_window
+    cu, cv = np.rint(m.centroid).astype(int)
+    crop = scene.image[cv - h : cv + h + 1, cu - h : cu + h + 1]
+    plain, _, _ = weighted_centroid(crop, m.support_radius, flat_field=False)
+    flat, _, _ = weighted_centroid(crop, m.support_radius)
+    truth = scene.centroids[worst] - (cu, cv)
+    assert np.linalg.norm(flat - truth) < 5e-3
+    assert np.linalg.norm(plain - truth) > 3 * np.linalg.norm(flat - truth)
 
 
 def test_noisy_centroid_error_and_scatter():

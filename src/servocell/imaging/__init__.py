@@ -24,6 +24,14 @@ from servocell.imaging.averaging import (
     images_required,
     images_required_for_centroid,
 )
+from servocell.imaging.calibration import (
+    CameraCalibration,
+    calibrate_camera,
+    detect_corners,
+    hand_eye,
+    look_at,
+    stereo_baseline,
+)
 from servocell.imaging.features import (
     MarkerMeasurement,
     MarkerNotFoundError,
@@ -53,6 +61,7 @@ from servocell.imaging.render import (
 
 __all__ = [
     "QUANTIZATION_SIGMA",
+    "CameraCalibration",
     "Checkerboard",
     "Marker",
     "MarkerMeasurement",
@@ -61,19 +70,24 @@ __all__ = [
     "Rendering",
     "add_noise",
     "average_images",
+    "calibrate_camera",
     "centroid_std",
     "detect_blobs",
+    "detect_corners",
     "estimate_noise_sigma",
     "estimate_pose",
     "find_markers",
+    "hand_eye",
     "images_required",
     "images_required_for_centroid",
     "laplacian_noise_sigma",
+    "look_at",
     "quantize",
     "reference_markers",
     "refine_centroids",
     "render_checkerboard",
     "render_markers",
+    "stereo_baseline",
     "tool_fiducials",
     "weighted_centroid",
 ]

@@ -301,13 +301,20 @@ Shader = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _supersample(
-    grid: np.ndarray, box: tuple[int, int, int, int], shade: Shader, ss: int, moments: bool
+    grid: np.ndarray,
+    box: tuple[int, int, int, int],
+    shade: Shader,
+    ss: int,
+    moments: bool,
+    dilate: bool = True,
 ):
     """Mean of ``shade`` over each pixel of ``box`` = (r0, r1, c0, c1), half-open.
 
     ``shade(x, y)`` maps normalized coordinates to piecewise-constant values. Returns
     the (r1 - r0, c1 - c0) mean, and, if ``moments``, the sums of value * u and
-    value * v over the box (for area centroids), else ``None``.
+    value * v over the box (for area centroids), else ``None``. ``dilate`` also
+    supersamples the neighbours of mixed pixels (needed for curved boundaries, which
+    can bulge into a pixel between two corners; straight edges cannot).
     """
     r0, r1, c0, c1 = box
     g = grid[r0 : r1 + 1, c0 : c1 + 1]
@@ -318,7 +325,8 @@ def _supersample(
         | (corner[:-1, :-1] != corner[:-1, 1:])
         | (corner[:-1, :-1] != corner[1:, 1:])
     )
-    mixed = cv2.dilate(mixed.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    if dilate:
+        mixed = cv2.dilate(mixed.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     iy, ix = np.nonzero(mixed)
     su = sv = None
     if moments:
@@ -343,14 +351,19 @@ def _supersample(
     return out, su, sv
 
 
-def _plane_hit(x, y, point, normal):
-    """Intersection of rays (x, y, 1) with a plane (camera frame): points (..., 3), hit mask."""
+def _ray_param(x, y, point, normal):
+    """Ray parameter ``t`` where rays ``t (x, y, 1)`` meet a plane (camera frame).
+
+    ``t > 0`` marks the rays that hit the plane in front of the camera.
+    """
     denom = normal[0] * x + normal[1] * y + normal[2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = float(normal @ point) / denom
-    hit = t > 0.0
-    P = np.stack([t * x, t * y, t], axis=-1)
-    return P, hit
+        return float(normal @ point) / denom
+
+
+def _dot(v, x, y):
+    """``v . (x, y, 1)`` for arrays of normalized coordinates."""
+    return v[0] * x + v[1] * y + v[2]
 
 
 def _box(cam: PinholeCamera, boundary_cam: np.ndarray, pad: int = 2):
@@ -387,6 +400,7 @@ def render_markers(
     foreground: float = 200.0,
     vignetting: float = 0.25,
     supersample: int = 4,
+    blur_px: float = 0.0,
 ) -> Rendering:
     """Render light circular markers on a dark background.
 
@@ -405,6 +419,11 @@ def render_markers(
         Relative fall-off of the illumination at the image corners, in [0, 1).
     supersample : int
         Samples per pixel side on boundary pixels (4: 16 samples per pixel).
+    blur_px : float
+        Standard deviation of a Gaussian lens blur (point-spread function), px; 0:
+        none. A symmetric blur keeps each marker's intensity centroid, so the truth
+        (area centroids) still holds, but the support of the centroid estimator
+        (radius + 2.5 px) should exceed the blurred rim: keep ``blur_px`` <= 0.7.
 
     Returns
     -------
@@ -447,9 +466,13 @@ def render_markers(
             continue
         r2 = mk.radius**2
 
-        def shade(x, y, c=c, n=n, r2=r2):
-            P, hit = _plane_hit(x, y, c, n)
-            return hit & (np.sum((P - c) ** 2, axis=-1) <= r2)
+        cc = float(c @ c)
+
+        def shade(x, y, c=c, n=n, r2=r2, cc=cc):
+            t = _ray_param(x, y, c, n)
+            # |t (x, y, 1) - c|^2, expanded to avoid (..., 3) temporaries
+            d2 = t * t * (x * x + y * y + 1.0) - 2.0 * t * _dot(c, x, y) + cc
+            return (t > 0.0) & (d2 <= r2)
 
         cov, su, sv = _supersample(grid, box, shade, ss, moments=True)
         area = float(cov.sum())
@@ -462,6 +485,7 @@ def render_markers(
         radii[k] = np.sqrt(area / np.pi)
         visible[k] = inside
     image = (background + (foreground - background) * cover).astype(np.float32)
+    image = _blur(image, blur_px)
     image *= _illumination(cam, float(vignetting))
     return Rendering(image, centroids, centres, radii, visible, tuple(mk.name for mk in markers))
 
@@ -476,6 +500,7 @@ def render_checkerboard(
     background: float = 110.0,
     vignetting: float = 0.25,
     supersample: int = 4,
+    blur_px: float = 0.0,
 ) -> np.ndarray:
     """Render a checkerboard target on its white panel.
 
@@ -494,6 +519,11 @@ def render_checkerboard(
         Relative illumination fall-off at the image corners.
     supersample : int
         Samples per pixel side on boundary pixels.
+    blur_px : float
+        Standard deviation of a Gaussian lens blur, px; 0: none. Real optics blur
+        a little; sub-pixel corner detectors (``cv2.cornerSubPix``) are biased by
+        several hundredths of a pixel on perfectly sharp, box-filtered corners and
+        less on slightly blurred ones (0.7 px halves it).
 
     Returns
     -------
@@ -516,20 +546,33 @@ def render_checkerboard(
     rim = np.concatenate([o[i] + s[:, None] * (o[(i + 1) % 4] - o[i]) for i in range(4)])
     box, _ = _box(cam, rim @ R.T + t)
     if box is not None:
+        tex, tey = float(t @ ex), float(t @ ey)
 
         def shade(x, y):
-            P, hit = _plane_hit(x, y, t, n)
-            d = P - t
-            bx, by = d @ ex, d @ ey
-            panel = hit & (bx >= -m) & (bx <= nx * sq + m) & (by >= -m) & (by <= ny * sq + m)
+            s = _ray_param(x, y, t, n)
+            bx = s * _dot(ex, x, y) - tex
+            by = s * _dot(ey, x, y) - tey
+            panel = (s > 0) & (bx >= -m) & (bx <= nx * sq + m) & (by >= -m) & (by <= ny * sq + m)
             pattern = (bx >= 0) & (bx < nx * sq) & (by >= 0) & (by < ny * sq)
             with np.errstate(invalid="ignore"):
                 dark = (np.floor(bx / sq) + np.floor(by / sq)) % 2 == 0
             return np.where(panel, np.where(pattern & dark, black, white), background)
 
-        val, _, _ = _supersample(_corner_grid(cam), box, shade, int(supersample), False)
+        val, _, _ = _supersample(
+            _corner_grid(cam), box, shade, int(supersample), False, dilate=False
+        )
         r0, r1, c0, c1 = box
         image[r0:r1, c0:c1] = val
-    image = image.astype(np.float32)
+    image = _blur(image.astype(np.float32), blur_px)
     image *= _illumination(cam, float(vignetting))
     return image
+
+
+def _blur(image: np.ndarray, blur_px: float) -> np.ndarray:
+    s = float(blur_px)
+    if not np.isfinite(s) or s < 0.0:
+        raise InputError("blur_px", "a standard deviation >= 0 px", blur_px)
+    if s == 0.0:
+        return image
+    # reflect at the border: the scene continues beyond the image
+    return cv2.GaussianBlur(image, (0, 0), s, borderType=cv2.BORDER_REFLECT)
