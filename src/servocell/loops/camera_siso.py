@@ -176,6 +176,34 @@ class ModelLinearizationLoop:
                 )
         tfs = [designs[p, z] for p, z in zip(at, zeta, strict=True)]
         object.__setattr__(self, "controller", LTIBlock.from_tf(tfs))
+        object.__setattr__(self, "_linear", self._linear_part())
+        object.__setattr__(
+            self, "_q_v_row", np.concatenate([self.arm.inner.C[0], np.zeros(self.controller.n)])
+        )
+
+    def _linear_part(self) -> LTIBlock:
+        """The whole loop but the camera, as one block from ``e`` to the states.
+
+        With ``q_R = C_c x_c + D_c e``, the inner loop and the controller are one
+        LTI system ``xdot = [[A_in, B_in C_c], [0, A_c]] x + [B_in D_c; B_c] e``.
+        Evaluating it as one block on the whole (B, 6) state is several times faster
+        than two blocks on (B, 3) halves: numpy's elementwise loops over strided
+        halves with 3 columns cost far more than the arithmetic (the equations are
+        the same; only the rounding of the sums can differ).
+        """
+        inner, ctl = self.arm.inner, self.controller
+        R = max(inner.A.shape[0], ctl.A.shape[0])
+        n, m = inner.n, ctl.n
+        A = np.zeros((R, n + m, n + m))
+        A[:, :n, :n] = inner.A
+        A[:, :n, n:] = inner.B[:, :, None] * ctl.C[:, None, :]
+        A[:, n:, n:] = ctl.A
+        Bm = np.concatenate(
+            [np.broadcast_to(inner.B * ctl.D[:, None], (R, n)), np.broadcast_to(ctl.B, (R, m))],
+            axis=1,
+        )
+        C = np.zeros((1, n + m))
+        return LTIBlock(A, Bm, C, np.zeros(1))
 
     @property
     def nx(self) -> int:
@@ -191,22 +219,24 @@ class ModelLinearizationLoop:
 
     def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
         """State derivatives (B, nx)."""
-        xi, xc = self._split(x)
-        e = self.target - self.arm.feature(xi)
-        q_R = self.controller.output(xc, e)
-        return np.concatenate(
-            [self.arm.derivatives(xi, q_R), self.controller.derivatives(xc, e)], axis=1
+        # x @ [C_in, 0] is q_v; the rest is the loop's linear part driven by e
+        e = self.target - camera_feature(
+            self.arm.phi + (x @ self._q_v_row + self.arm.d + self.arm.q_v0), self.arm.fu
         )
+        return self._linear.derivatives(x, e)
 
     def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """``u`` (image), ``q_vf`` (rad), ``q_R`` (rad), ``in_view`` (0/1); each (B,)."""
         xi, xc = self._split(x)
-        u = self.arm.feature(xi)
+        # q_vf once, then u and in_view from it (same arithmetic as feature/in_view)
+        q_vf = self.arm.q_vf(xi)
+        theta = self.arm.phi + q_vf
+        u = camera_feature(theta, self.arm.fu)
         return {
             "u": u,
-            "q_vf": self.arm.q_vf(xi),
+            "q_vf": q_vf,
             "q_R": self.controller.output(xc, self.target - u),
-            "in_view": self.arm.in_view(xi).astype(float),
+            "in_view": (np.abs(theta) <= self.arm.angle_of_view / 2).astype(float),
         }
 
 

@@ -114,7 +114,14 @@ def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarr
     k2 = f(t + 0.5 * dt, x + (0.5 * dt) * k1)
     k3 = f(t + 0.5 * dt, x + (0.5 * dt) * k2)
     k4 = f(t + dt, x + dt * k3)
-    return x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    # x + (dt/6) (k1 + 2 (k2 + k3) + k4), accumulated in place (same rounding)
+    acc = k2 + k3
+    acc *= 2.0
+    acc += k1
+    acc += k4
+    acc *= dt / 6.0
+    acc += x
+    return acc
 
 
 def _grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
@@ -203,8 +210,11 @@ def simulate(
             value = np.asarray(value, dtype=float)
             if name not in recorded:
                 recorded[name] = np.zeros((B, n_out, *value.shape[1:]))
-            # a diverged run reports the outputs of its frozen (last finite) state
             finite = np.isfinite(value)
+            if finite.all():  # the usual case: nothing to patch
+                recorded[name][:, k] = value
+                continue
+            # a diverged run reports the outputs of its frozen (last finite) state
             if k:
                 value = np.where(finite, value, recorded[name][:, k - 1])
             recorded[name][:, k] = np.where(np.isfinite(value), value, 0.0)
@@ -212,19 +222,28 @@ def simulate(
     if sampled:
         z = system.update(0.0, x, z)
     record(0, 0.0)
+    n_alive = B
     for step in range(n_steps):
         t = step * dt
         if sampled:
             x_new = rk4_step(lambda tt, xx, zz=z: system.derivatives(tt, xx, zz), t, x, dt)
         else:
             x_new = rk4_step(system.derivatives, t, x, dt)
+        # one whole-batch reduction decides the usual case (every run finite and
+        # in bound; NaN fails the comparison); per-run checks only when it fails
         with np.errstate(invalid="ignore", over="ignore"):
-            ok = np.all(np.isfinite(x_new), axis=1) & (np.max(np.abs(x_new), axis=1) <= bound)
-        bad = alive & ~ok
-        if bad.any():
-            diverged_at[bad] = t + dt
-            alive &= ~bad
-        x = np.where(alive[:, None], x_new, x)
+            all_ok = bool(np.max(np.abs(x_new), initial=0.0) <= bound)
+            if not all_ok:
+                ok = np.all(np.isfinite(x_new), axis=1) & (np.max(np.abs(x_new), axis=1) <= bound)
+                bad = alive & ~ok
+                if bad.any():
+                    diverged_at[bad] = t + dt
+                    alive &= ~bad
+        if all_ok and n_alive == B:
+            x = x_new
+        else:
+            x = np.where(alive[:, None], x_new, x)
+            n_alive = int(alive.sum())
         if sampled and (step + 1) % period_steps == 0:
             # sample instants are recorded after the update (right limit), as at t = 0
             z = np.where(alive[:, None], system.update(t + dt, x, z), z)

@@ -51,16 +51,47 @@ class LTIBlock:
         A, B, C, D = (np.stack([m[i] for m in mats]) for i in range(4))
         return cls(A, B, C, D)
 
-    def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """State derivatives (batch, n) for states (batch, n) and inputs (batch,)."""
-        return (
-            np.einsum("bij,bj->bi", np.broadcast_to(self.A, (x.shape[0], self.n, self.n)), x)
-            + self.B * u[:, None]
+    def __post_init__(self) -> None:
+        # Hot path (called at every Runge-Kutta stage), precomputed once. The
+        # products run on the transposed (n, batch) view: numpy's elementwise loops
+        # over a (batch, n) array with small n cost far more than the arithmetic,
+        # while over (n, batch) each row is one long loop. Entries common to every
+        # run go into one matmul; only the columns that differ between runs (for the
+        # observable form of a batch of designs, just the first: the denominators)
+        # and B are applied per run.
+        A = self.A
+        varying = [j for j in range(self.n) if not np.all(A[:, :, j] == A[:1, :, j])]
+        common = A[0].copy()
+        common[:, varying] = 0.0
+        object.__setattr__(self, "_A_common", common)
+        object.__setattr__(
+            self, "_A_varying_T", [(j, np.ascontiguousarray(A[:, :, j].T)) for j in varying]
         )
+        object.__setattr__(self, "_B_T", np.ascontiguousarray(self.B.T))
+        shared_c = bool(np.all(self.C == self.C[:1]))
+        object.__setattr__(self, "_C0", np.ascontiguousarray(self.C[0]) if shared_c else None)
+
+    def derivatives(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """State derivatives (batch, n) for states (batch, n) and inputs (batch,).
+
+        The result is a transposed (column-major) view; callers that keep it as
+        their state get the fast layout at the next call.
+        """
+        x_T = x.T
+        dx_T = self._A_common @ x_T
+        for j, column_T in self._A_varying_T:
+            dx_T += column_T * x_T[j]
+        dx_T += self._B_T * u
+        return dx_T.T
 
     def output(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Outputs (batch,) for states (batch, n) and inputs (batch,)."""
-        return np.einsum("bi,bi->b", np.broadcast_to(self.C, x.shape), x) + self.D * u
+        if self._C0 is not None:
+            y = x @ self._C0
+        else:
+            y = np.einsum("bi,bi->b", self.C, x)
+        y += self.D * u
+        return y
 
     def dc_state(self, u: float | np.ndarray) -> np.ndarray:
         """Equilibrium states (R, n) for a constant input (requires A invertible)."""
