@@ -23,6 +23,8 @@ Controllers (``controller`` per run):
 
 - ``"feedforward_feedback"``: ``q_R = q_ff + q_fb`` all the time (the paper's design);
 - ``"feedback_only"``: ``q_R = q_fb``;
+- ``"feedforward_only"``: ``q_R = q_ff`` (open loop: what the inverse kinematics
+  alone achieves);
 - ``"switching"`` (the paper's proposed future work, our design): feedforward alone
   while the tool is out of view, so nothing acts on the biased model estimate; once
   the tool is seen, (a) the joint disturbance is estimated from the image,
@@ -54,7 +56,7 @@ from servocell.errors import InputError
 from servocell.loops.camera_siso import _per_run
 from servocell.sim.lti import LTIBlock
 
-CONTROLLERS = ("feedforward_feedback", "feedback_only", "switching")
+CONTROLLERS = ("feedforward_feedback", "feedback_only", "switching", "feedforward_only")
 
 
 def tool_bearing(q_mf: np.ndarray, L: float, L_t: float) -> np.ndarray:
@@ -227,6 +229,10 @@ class ToolLoop:
     blend_time : float, s
         Time over which the measured feature replaces the estimate after the tool
         comes into view (and over which the switching controller fades in).
+    observer_time : float or (B,) ndarray, s
+        Time constant of the switching controller's disturbance estimate; it must
+        exceed the measurement latency (a stale measurement of a moving tool
+        estimates the wrong disturbance).
     """
 
     cell: ToolCell
@@ -234,10 +240,11 @@ class ToolLoop:
     zeta: np.ndarray
     controller: tuple[str, ...]
     blend_time: float = 0.05
-    observer_time: float = 0.005
+    observer_time: np.ndarray | float = 0.005
     outer: LTIBlock = field(init=False, repr=False)
     _ff: np.ndarray = field(init=False, repr=False)
     _switching: np.ndarray = field(init=False, repr=False)
+    _open: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         B = self.cell.batch
@@ -250,13 +257,17 @@ class ToolLoop:
             raise InputError("controller", f"{B} names among {CONTROLLERS}", self.controller)
         object.__setattr__(self, "controller", ctrl)
         object.__setattr__(self, "blend_time", positive("blend_time", self.blend_time))
-        object.__setattr__(self, "observer_time", positive("observer_time", self.observer_time))
+        obs = _per_run("observer_time", self.observer_time, B)
+        if np.any(obs <= 0):
+            raise InputError("observer_time", "positive times, s", self.observer_time)
+        object.__setattr__(self, "observer_time", obs)
         C1 = self.cell.linearization_gain()
         designs = {z: tool_controller(C1, self.cell.tau_in, self.wn, z) for z in set(zeta)}
         object.__setattr__(self, "outer", LTIBlock.from_tf([designs[z] for z in zeta]))
         ff = np.array([c != "feedback_only" for c in ctrl], dtype=float) * self.cell.feedforward
         object.__setattr__(self, "_ff", ff)
         object.__setattr__(self, "_switching", np.array([c == "switching" for c in ctrl]))
+        object.__setattr__(self, "_open", np.array([c == "feedforward_only" for c in ctrl]))
 
     @property
     def _iw(self) -> int:
@@ -291,6 +302,7 @@ class ToolLoop:
         # 2-DOF switching: compare with the feature the model predicts for the move
         predicted = cell.feature(xmodel @ cell.inner.C[0] + d_hat + cell.q_m0)
         e = np.where(self._switching, w * (predicted - measured), cell.feature_target - feature)
+        e = np.where(self._open, 0.0, e)
         q_R = np.where(self._switching, pre, self._ff) + self.outer.output(xc, e)
         return xi, xc, w, d_hat, pre, q_m, q_mf, visible, measured, feature, e, q_R
 

@@ -17,6 +17,8 @@ from servocell.scenarios.registry import (
 from servocell.scenarios import robot_calibration  # noqa: F401  Section 2.2
 from servocell.scenarios import fig11  # noqa: F401  Section 5, Figure 11
 from servocell.scenarios import camera_adjustment  # noqa: F401  Section 6.4, Figs. 16-19
+from servocell.scenarios import ibvs_siso  # noqa: F401  Section 3 against Section 6
+from servocell.scenarios import tool_manipulation  # noqa: F401  Section 7.3, Figs. 23-26
 
 # isort: on
 

@@ -1,0 +1,250 @@
+"""Section 7.3: tool manipulation, Figures 23-26.
+
+Scenario 1 (``fig23``, which also writes ``fig23-fig24``): camera at q_v = -5 deg,
+joint disturbance -10 deg; the tool is in view throughout. Scenario 2 (``fig25``,
+also ``fig25-fig26``): q_v = -65 deg, disturbance +15 deg; the tool starts out of
+view and is steered by the model estimate until it enters the view. The paper
+does not state the target: we use 50 deg, as its Scenario 2 text does.
+
+Every scenario runs the three controllers of :mod:`servocell.loops.tool_siso` at
+the paper's damping ratios in one batched call; ``fig25`` adds a noisy variant
+(averaging camera, sampled-data) to test the paper's argument that feedforward
+compensates the time the camera needs for its pictures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from servocell.loops.tool_siso import (
+    AveragedToolLoop,
+    ToolCell,
+    ToolLoop,
+    visible_intervals,
+)
+from servocell.metrics import step_metrics
+from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios.registry import ScenarioResult, register
+from servocell.sim.integrate import Trajectory, simulate
+
+_DEG = np.pi / 180.0
+
+COMMON: dict[str, Any] = {
+    "fu_m": 2.8e-3,
+    "angle_of_view_deg": 120.0,
+    "L_m": 1.0,
+    "L_t_m": 0.135,
+    "tau_in_s": 0.01,
+    "wn_rad_s": 10.0,
+    "q_m0_deg": 0.0,
+    "target_deg": 50.0,
+    "zetas": [2.0, 1.5, 1.0, 0.7],
+    "controllers": ["feedforward_feedback", "feedback_only", "switching"],
+    "blend_time_s": 0.05,
+    "observer_time_s": 0.005,
+    "horizon_s": 2.0,
+    "dt_s": 5e-4,
+    "output_dt_s": 1e-3,
+}
+
+SCENARIOS = {
+    "fig23": {"q_v_deg": -5.0, "d_deg": -10.0, "figures": (23, 24), "noise": False},
+    "fig25": {"q_v_deg": -65.0, "d_deg": 15.0, "figures": (25, 26), "noise": True},
+}
+
+NOISE: dict[str, Any] = {
+    "noise_frame_sigma_m": 1e-6,
+    "noise_frame_rate_hz": 50.0,
+    "noise_frames": [1, 4, 16],
+    "noise_zeta": 1.0,
+    "noise_horizon_s": 3.0,
+    "seed": 20261213,
+}
+
+
+def _cell(p: Mapping[str, Any], n: int) -> ToolCell:
+    return ToolCell(
+        p["q_v_deg"] * _DEG,
+        np.full(n, p["d_deg"] * _DEG),
+        p["target_deg"] * _DEG,
+        fu=p["fu_m"],
+        L=p["L_m"],
+        L_t=p["L_t_m"],
+        tau_in=p["tau_in_s"],
+        angle_of_view=p["angle_of_view_deg"] * _DEG,
+        q_m0=p["q_m0_deg"] * _DEG,
+    )
+
+
+def _metrics(traj: Trajectory, b: int, target: float, output_dt: float) -> dict[str, Any]:
+    m = step_metrics(traj.t, traj.outputs["q_mf"][b], target)
+    stable = bool(traj.stable[b]) and m["stable"]
+    return {
+        "overshoot_pct": m["overshoot_pct"] if stable else None,
+        "settling_time_s": m["settling_time_s"] if stable else None,
+        "settled": m["settled"] and stable,
+        "rise_time_s": m["rise_time_s"] if stable else None,
+        "final_error_deg": m["final_error"] / _DEG if stable else None,
+        "stable": stable,
+        "time_out_of_view_s": float(np.sum(traj.outputs["in_view"][b] < 0.5) * output_dt),
+    }
+
+
+def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
+    """Run one tool-manipulation scenario (``SCENARIOS`` merged into ``COMMON``)."""
+    grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
+    cell = _cell(p, len(grid))
+    loop = ToolLoop(
+        cell,
+        p["wn_rad_s"],
+        np.array([g[1] for g in grid]),
+        tuple(g[0] for g in grid),
+        blend_time=p["blend_time_s"],
+        observer_time=p["observer_time_s"],
+    )
+    traj = simulate(
+        loop, loop.initial_state(), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"]
+    )
+    target = p["target_deg"] * _DEG
+    runs = [
+        {"controller": c, "zeta": z, **_metrics(traj, b, target, p["output_dt_s"])}
+        for b, (c, z) in enumerate(grid)
+    ]
+    intervals = visible_intervals(
+        p["q_v_deg"] * _DEG, p["angle_of_view_deg"] * _DEG, p["L_m"], p["L_t_m"]
+    )
+    metrics: dict[str, Any] = {
+        "runs": runs,
+        "visibility_interval_deg": [[a / _DEG, b / _DEG] for a, b in intervals],
+        "target_deg": p["target_deg"],
+        "target_note": "the paper does not state Scenario 1's target; 50 deg as in Scenario 2",
+        "mode": traj.mode,
+        "dt_s": p["dt_s"],
+    }
+    fig_q, fig_x = _plot(traj, grid, p)
+    figures = {"": fig_q, f"fig{p['figures'][1]}": fig_x}
+    if p["noise"]:
+        noise = _noise(p)
+        metrics["noise_runs"] = noise["runs"]
+        metrics["noise_mode"] = "sampled"
+        figures["noise"] = noise["figure"]
+    return ScenarioResult(metrics, figures)
+
+
+def _plot(traj: Trajectory, grid, p):
+    styles = {"feedforward_feedback": "-", "feedback_only": "--", "switching": ":"}
+    figs = []
+    for key, scale, ylabel, fig_no in (
+        ("q_mf", 1 / _DEG, "tool angle q_mf (deg)", p["figures"][0]),
+        ("p_tx", 1.0, "tool tip X, P_TX (m)", p["figures"][1]),
+    ):
+        fig, ax = figure(1, height=3.6)
+        for b, (c, z) in enumerate(grid):
+            color = COLORS[p["zetas"].index(z) % len(COLORS)]
+            label = f"{c}, zeta = {z:g}"
+            ax[0].plot(
+                traj.t, traj.outputs[key][b] * scale, linestyle=styles[c], color=color, label=label
+            )
+        if key == "q_mf":
+            ax[0].axhline(p["target_deg"], color="k", lw=0.6)
+        ax[0].set_xlabel("time (s)")
+        ax[0].set_ylabel(ylabel)
+        ax[0].set_title(
+            f"Figure {fig_no}: q_v = {p['q_v_deg']:g} deg, d = {p['d_deg']:g} deg "
+            "(solid ff+fb, dashed fb only, dotted switching)",
+            fontsize=9,
+        )
+        ax[0].legend(fontsize=6, ncol=3)
+        ax[0].grid(alpha=0.3)
+        fig.tight_layout()
+        figs.append(fig)
+    return figs
+
+
+def _noise(p: Mapping[str, Any]) -> dict[str, Any]:
+    q = {**p, **NOISE}
+    grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
+    cell = _cell(q, len(grid))
+    frames = np.array([g[1] for g in grid], dtype=float)
+    latency = frames / (2 * q["noise_frame_rate_hz"])
+    loop = ToolLoop(
+        cell,
+        q["wn_rad_s"],
+        np.full(len(grid), q["noise_zeta"]),
+        tuple(g[0] for g in grid),
+        blend_time=q["blend_time_s"],
+        # the disturbance estimate must be slower than the averaging latency
+        observer_time=np.maximum(q["observer_time_s"], 4 * latency),
+    )
+    cam = AveragedToolLoop(
+        loop,
+        q["noise_frame_rate_hz"],
+        frames,
+        q["noise_frame_sigma_m"],
+        seed=q["seed"],
+    )
+    x0, z0 = cam.initial_state()
+    traj = simulate(cam, x0, q["noise_horizon_s"], q["dt_s"], output_dt=q["output_dt_s"], z0=z0)
+    target = q["target_deg"] * _DEG
+    window = traj.t >= q["noise_horizon_s"] - 1.0
+    runs = []
+    for b, (c, m) in enumerate(grid):
+        base = _metrics(traj, b, target, q["output_dt_s"])
+        runs.append(
+            {
+                "controller": c,
+                "zeta": q["noise_zeta"],
+                "frames": m,
+                "frame_rate_hz": q["noise_frame_rate_hz"],
+                "frame_sigma_m": q["noise_frame_sigma_m"],
+                "averaging_latency_s": m / (2 * q["noise_frame_rate_hz"]),
+                **base,
+                "steady_std_deg": float(np.std(traj.outputs["q_mf"][b, window]) / _DEG)
+                if base["stable"]
+                else None,
+                "seed": q["seed"],
+            }
+        )
+    fig, ax = figure(1, height=3.0)
+    for i, c in enumerate(q["controllers"]):
+        rows = [r for r in runs if r["controller"] == c]
+        ax[0].plot(
+            [r["averaging_latency_s"] * 1e3 for r in rows],
+            [r["settling_time_s"] if r["settling_time_s"] is not None else np.nan for r in rows],
+            "o-",
+            color=COLORS[i],
+            label=c,
+        )
+    ax[0].set_xlabel("averaging latency M / (2 frame rate) (ms)")
+    ax[0].set_ylabel("settling time (s)")
+    ax[0].set_title(
+        f"noisy camera, {q['noise_frame_rate_hz']:g} Hz, M = {q['noise_frames']} (sampled-data)",
+        fontsize=9,
+    )
+    ax[0].legend(fontsize=7)
+    ax[0].grid(alpha=0.3)
+    fig.tight_layout()
+    return {"runs": runs, "figure": fig}
+
+
+def _make(sid: str, case: dict[str, Any]) -> None:
+    params = {**COMMON, **case, **(NOISE if case["noise"] else {})}
+    params["figures"] = list(case["figures"])
+
+    def run(p: Mapping[str, Any]) -> ScenarioResult:
+        return run_tool(p, sid)
+
+    register(
+        sid,
+        f"Tool manipulation, q_v = {case['q_v_deg']:g} deg, d = {case['d_deg']:g} deg "
+        f"(Figures {case['figures'][0]}/{case['figures'][1]})",
+        params,
+        paper=f"Section 7.3, Figures {case['figures'][0]}-{case['figures'][1]}",
+    )(run)
+
+
+for _sid, _case in SCENARIOS.items():
+    _make(_sid, _case)
