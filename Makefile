@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test bench lint format clean
+.PHONY: install run test bench lint format clean chromium
 
 install: $(STAMP)
 
@@ -17,8 +17,15 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/servocell reproduce --out out
 
-test: $(STAMP)
+test: $(STAMP) chromium
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+# The report's browser test drives Debian's chromium (CI runs as root). If it cannot
+# be installed here, say so and go on: that one test then fails and says why.
+chromium:
+	@command -v chromium >/dev/null || (apt-get update && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium) || \
+	  echo "warning: could not install chromium; tests/test_report.py will fail" >&2
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py --out out/bench.json

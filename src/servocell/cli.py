@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -38,7 +39,7 @@ def reproduce(
     list_: Annotated[bool, typer.Option("--list", help="List the scenario ids and exit.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="Print nothing but errors.")] = False,
 ) -> None:
-    """Reproduce registered paper scenarios into OUT (figures and metrics.json)."""
+    """Reproduce registered paper scenarios into OUT (figures, metrics.json, report.html)."""
     from servocell import scenarios
     from servocell.reproduce import reproduce as run_all
 
@@ -47,24 +48,93 @@ def reproduce(
             typer.echo(f"{sc.id:<20} {sc.title}")
         return
     try:
-        for i in ids or []:
-            scenarios.get(i)
-
-        def started(sid: str) -> None:
-            if not quiet:
-                out_console.print(f"running {sid} ...", highlight=False)
-
-        def done(sid: str, seconds: float) -> None:
-            if not quiet:
-                out_console.print(f"  {sid} done in {seconds:.1f} s", highlight=False)
-
-        run_all(ids, out, on_start=started, on_done=done)
+        chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
+        with _progress(chosen, quiet) as (started, done):
+            run_all(ids, out, on_start=started, on_done=done)
+    except KeyboardInterrupt:
+        # click would turn this into "Aborted!" and exit 1: say what is left, exit 130
+        err.print(
+            f"interrupted: finished scenarios' outputs in {out} are intact "
+            f"(`servocell report --out {out}` rebuilds the report from them)",
+            highlight=False,
+        )
+        raise typer.Exit(code=130) from None
     except ServocellError as exc:
         _fail(exc)
     except OSError as exc:
         _fail(f"--out: expected a writable folder, got {exc}")
     if not quiet:
-        out_console.print(f"wrote {out}/metrics.json", highlight=False)
+        out_console.print(f"wrote {out}/metrics.json and {out}/report.html", highlight=False)
+
+
+@contextmanager
+def _progress(chosen, quiet: bool):
+    """``(on_start, on_done)`` callbacks driving a transient progress display.
+
+    One task per scenario shows its id and the time it has been running; a
+    finished scenario leaves one line (id and seconds) above the display, which
+    disappears at the end. ``quiet`` shows nothing. On a non-terminal output (a
+    log) a line is printed as each scenario starts and ends. Exceptions
+    (KeyboardInterrupt included) pass through: the display stops, they propagate.
+    """
+    if quiet:
+        yield (None, None)
+        return
+    if not out_console.is_terminal:  # a log: no live display, one line per step
+
+        def say_started(sid: str) -> None:
+            out_console.print(f"running {sid} ...", highlight=False)
+
+        def say_done(sid: str, seconds: float) -> None:
+            out_console.print(f"  {sid:<20} done in {seconds:.1f} s", highlight=False)
+
+        yield (say_started, say_done)
+        return
+    from rich.markup import escape
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    progress = Progress(
+        SpinnerColumn(),
+        TextColumn("{task.description}"),
+        TextColumn("[dim]{task.fields[state]}"),
+        TimeElapsedColumn(),
+        console=out_console,
+        transient=True,
+    )
+    tasks = {
+        sc.id: progress.add_task(escape(sc.id), total=1, start=False, state="waiting")
+        for sc in chosen
+    }
+
+    def started(sid: str) -> None:
+        progress.start_task(tasks[sid])
+        progress.update(tasks[sid], state="running")
+
+    def done(sid: str, seconds: float) -> None:
+        progress.update(tasks[sid], completed=1, state="done", visible=False)
+        progress.stop_task(tasks[sid])
+        progress.console.print(f"  {sid:<20} done in {seconds:.1f} s", highlight=False)
+
+    with progress:
+        yield (started, done)
+
+
+@app.command()
+def report(
+    out: Annotated[Path, typer.Option("--out", help="Output folder of a reproduce run.")] = Path(
+        "out"
+    ),
+) -> None:
+    """Rebuild OUT/report.html from OUT/metrics.json and the figures in OUT."""
+    from servocell.report import write_report
+
+    try:
+        path = write_report(out)
+    except ServocellError as exc:
+        _fail(exc)
+    except OSError as exc:
+        _fail(f"--out: expected a readable, writable folder, got {exc}")
+    out_console.print(f"wrote {path}", highlight=False)
 
 
 def main() -> None:

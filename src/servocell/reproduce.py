@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 
 from servocell import scenarios
 from servocell.io import merge_json, read_json_object, save_figure, to_jsonable
+from servocell.report import write_report
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
@@ -27,12 +28,16 @@ def reproduce(
     *,
     on_start: Callable[[str], None] | None = None,
     on_done: Callable[[str, float], None] | None = None,
+    report: bool = True,
 ) -> dict[str, Any]:
-    """Run scenarios and write ``out/<id>*.png`` and ``out/metrics.json``.
+    """Run scenarios and write ``out/<id>*.png``, ``out/metrics.json`` and the report.
 
     Every id is checked before anything runs, so a typo writes nothing. Each
     scenario's files are written atomically once it has finished, and its entry in
-    ``metrics.json`` is merged in, so an interrupted run keeps the finished ones.
+    ``metrics.json`` is merged in, so an interrupted run (``KeyboardInterrupt``)
+    keeps the finished ones and writes nothing of the interrupted one. Once all
+    have finished, ``out/report.html`` is rebuilt from the whole folder
+    (``servocell.report.write_report``).
 
     Parameters
     ----------
@@ -40,6 +45,11 @@ def reproduce(
         Scenario ids; ``None`` or empty runs them all, in registry order.
     out : path
         Output folder (created).
+    on_start, on_done : callable, optional
+        Called with the id before each scenario runs, and with the id and its
+        seconds after its files are written (a progress display hooks in here).
+    report : bool
+        Write ``out/report.html`` at the end (default).
 
     Returns
     -------
@@ -69,4 +79,6 @@ def reproduce(
         written[sc.id] = metrics
         if on_done:
             on_done(sc.id, elapsed)
+    if report:
+        write_report(out)
     return written

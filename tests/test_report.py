@@ -1,0 +1,254 @@
+"""The report: a self-contained page that renders in headless Chromium; Ctrl-C.
+
+The browser test drives Debian's ``chromium`` (``/usr/bin/chromium``, installed by
+``make test``) through Playwright for Python with ``executable_path``; Playwright
+never downloads a browser of its own here.
+"""
+
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from servocell import scenarios
+from servocell.cli import app
+from servocell.report import (
+    find_figures,
+    format_number,
+    metrics_html,
+    render_markdown,
+    write_report,
+)
+from servocell.reproduce import reproduce
+from servocell.scenarios.registry import register
+
+CHROMIUM = Path("/usr/bin/chromium")
+# the machine has no network: without these chromium floods refused connections
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+]
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory):
+    """A folder reproduced with one fast scenario (report written by reproduce)."""
+    out = tmp_path_factory.mktemp("out")
+    reproduce(["robot-calibration"], out)
+    return out
+
+
+# --- the page as text ---------------------------------------------------------------
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tags: list[tuple[str, dict]] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append((tag, dict(attrs)))
+
+
+def test_reproduce_writes_a_self_contained_report(report_dir):
+    page = (report_dir / "report.html").read_text(encoding="utf-8")
+    tags = _Collect()
+    tags.feed(page)
+    # no external resource of any kind: no scripts, no stylesheets, images inline
+    assert not [t for t, _ in tags.tags if t in {"script", "iframe", "object", "embed"}]
+    for tag, attrs in tags.tags:
+        if tag == "img":
+            assert attrs["src"].startswith("data:image/png;base64,")
+        if tag == "link":
+            assert attrs.get("href", "").startswith("data:")
+        for key in ("src", "href"):
+            value = attrs.get(key, "")
+            assert not re.match(r"(https?:)?//", value), (tag, value)
+    assert "@import" not in page and "url(http" not in page
+    # one section per registered scenario, in registry order, then the ledger
+    section_ids = [a["id"] for t, a in tags.tags if t == "section"]
+    assert section_ids == [f"sc-{sid}" for sid in scenarios.ids()] + ["claims"]
+    sc = scenarios.get("robot-calibration")
+    assert sc.title in page.replace("&#x27;", "'")
+    assert sc.paper in page
+    data = json.loads((report_dir / "metrics.json").read_text())
+    assert f"took {data['robot-calibration']['elapsed_s']:.2f} s" in page
+    assert "rms_error_after_m" in page and "noise_m" in page  # metrics and params
+
+
+def test_report_command_rebuilds_and_exits_2_without_metrics(report_dir, tmp_path):
+    (report_dir / "report.html").unlink()
+    result = runner.invoke(app, ["report", "--out", str(report_dir)])
+    assert result.exit_code == 0, result.output
+    assert (report_dir / "report.html").stat().st_size > 10_000
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    result = runner.invoke(app, ["report", "--out", str(empty)])
+    assert result.exit_code == 2
+    assert "metrics.json" in result.output and "Traceback" not in result.output
+    assert not (empty / "report.html").exists()
+
+
+def test_text_is_escaped_and_unregistered_entries_are_shown(tmp_path):
+    (tmp_path / "metrics.json").write_text(
+        json.dumps({"<b>x</b>": {"note": "<script>alert(1)</script>", "runs": [{"a": 1}]}})
+    )
+    page = write_report(tmp_path).read_text()
+    assert "<script>" not in page and "<b>x</b>" not in page
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+
+
+def test_figures_go_to_the_longest_matching_id(tmp_path):
+    for name in ["fig11.png", "fig11-variants.png", "fig11-mismatch.png", "fig11-mismatch-a.png"]:
+        (tmp_path / name).write_bytes(b"")
+    found = find_figures(tmp_path, ["fig11", "fig11-mismatch"])
+    assert [n for n, _ in found["fig11"]] == ["", "variants"]
+    assert [n for n, _ in found["fig11-mismatch"]] == ["", "a"]
+
+
+def test_metrics_tables_number_format_and_markdown():
+    html = metrics_html(
+        {
+            "runs": [{"zeta": 0.5, "settling_time_s": None}, {"zeta": 1.0, "extra": {"k": 2}}],
+            "variants": {"step": {"e_m": 4.404e-05}, "quintic": {"e_m": 1.0}},
+            "nested": {"a": 1, "b": {"c": 3}},
+            "elapsed_s": 1.0,
+        }
+    )
+    # runs: one row per run, union of keys (nested dicts flattened) as columns
+    assert re.search(r"<th>zeta</th><th>settling_time_s</th><th>extra\.k</th>", html)
+    # header + rows: runs (2), variants as a table (2), scalars (nested flattened: 2)
+    assert html.count("<tr>") == 3 + 3 + 3
+    assert "nested.a" in html and "nested.b.c" in html and "elapsed_s" not in html
+    assert re.search(r"<th>variants</th><th>e_m</th>", html)
+    assert format_number(4.404109906e-05) == "4.404e-5"
+    assert format_number(20261213) == "20261213"
+    assert format_number(24.893534) == "24.89"
+    assert format_number(None) == "\u2014" and format_number(True) == "true"
+    md = render_markdown(
+        "# T\n\ntext *em* and `a|b` <x>\n\n| h1 | h2 |\n|---|---|\n| `fig11` | **y** \\| z |\n"
+    )
+    assert "<h3" in md.html and "<em>em</em>" in md.html and "&lt;x&gt;" in md.html
+    assert "<td><code>fig11</code></td><td><strong>y</strong> | z</td>" in md.html
+    assert "<code>a|b</code>" in md.html
+    assert len(md.rows) == 1
+
+
+# --- the page in a browser -----------------------------------------------------------
+
+
+def _sync_playwright():
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"Chromium could not be had: {CHROMIUM} does not exist. `make test` installs "
+            "Debian's chromium (apt-get install chromium, as root); install it and rerun."
+        )
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        pytest.fail(f"Playwright for Python is missing ({exc}): pip install -e '.[dev]'")
+    return sync_playwright
+
+
+def test_report_renders_in_chromium_with_all_images_and_no_console_errors(report_dir, tmp_path):
+    sync_playwright = _sync_playwright()
+    problems: list[str] = []
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),  # a fresh user-data dir
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            offline=True,
+        )
+        try:
+            page = context.new_page()
+            page.on(
+                "console",
+                lambda m: (
+                    problems.append(f"console {m.type}: {m.text}")
+                    if m.type in {"error", "warning"}
+                    else None
+                ),
+            )
+            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url[:80]}"))
+            page.goto((report_dir / "report.html").as_uri(), wait_until="load")
+            state = page.evaluate(
+                """() => {
+                    const imgs = Array.from(document.images);
+                    return {
+                        title: document.title,
+                        sections: Array.from(document.querySelectorAll('section'))
+                            .map(s => s.id),
+                        images: imgs.map(i => ({alt: i.alt, complete: i.complete,
+                                               w: i.naturalWidth, h: i.naturalHeight,
+                                               shown: i.getBoundingClientRect().width})),
+                        tables: document.querySelectorAll('table').length,
+                        height: document.body.scrollHeight,
+                    };
+                }"""
+            )
+        finally:
+            context.close()
+    assert problems == []
+    assert state["title"] == "servocell report"
+    assert state["sections"] == [f"sc-{sid}" for sid in scenarios.ids()] + ["claims"]
+    pngs = sorted(report_dir.glob("*.png"))
+    assert len(state["images"]) == len(pngs) >= 1
+    for img in state["images"]:
+        assert img["complete"] and img["w"] > 0 and img["h"] > 0, img
+        assert img["shown"] > 0, img
+    assert state["tables"] >= 4  # summary, parameters, metrics, ledger
+    assert state["height"] > 1000
+
+
+# --- Ctrl-C ---------------------------------------------------------------------------
+
+
+@pytest.fixture
+def interrupting_scenario():
+    @register("test-interrupt", "raises KeyboardInterrupt", {})
+    def _interrupt(params):
+        raise KeyboardInterrupt
+
+    try:
+        yield "test-interrupt"
+    finally:
+        scenarios.registry._REGISTRY.pop("test-interrupt")
+
+
+def _assert_first_intact_second_absent(out: Path) -> None:
+    assert (out / "robot-calibration.png").stat().st_size > 1000
+    data = json.loads((out / "metrics.json").read_text())
+    assert set(data) == {"robot-calibration"}
+    assert not list(out.glob("test-interrupt*"))
+    assert not list(out.glob(".*.tmp"))  # no half-written file left behind
+
+
+def test_keyboard_interrupt_keeps_finished_scenarios(tmp_path, interrupting_scenario):
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(["robot-calibration", interrupting_scenario], tmp_path)
+    _assert_first_intact_second_absent(tmp_path)
+
+
+def test_cli_exits_130_on_ctrl_c_without_traceback(tmp_path, interrupting_scenario):
+    result = runner.invoke(
+        app, ["reproduce", "robot-calibration", interrupting_scenario, "--out", str(tmp_path)]
+    )
+    assert result.exit_code == 130, result.output
+    assert "interrupted" in result.output and "Traceback" not in result.output
+    assert "robot-calibration" in result.output  # the finished one was reported
+    _assert_first_intact_second_absent(tmp_path)
