@@ -137,6 +137,46 @@ def report(
     out_console.print(f"wrote {path}", highlight=False)
 
 
+@app.command()
+def sweep(
+    config: Annotated[Path, typer.Argument(help="The sweep file (TOML).")],
+    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out/sweep"),
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Local processes (default: all cores).")
+    ] = None,
+    dask: Annotated[
+        str | None, typer.Option("--dask", help="Dask scheduler address, or 'local'.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Keep the finished samples of an interrupted run.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    chunk_size: Annotated[
+        int | None, typer.Option("--chunk-size", help="Samples per batched simulation.")
+    ] = None,
+) -> None:
+    """Run an uncertainty sweep (Monte Carlo) into OUT: results, summary.json, figures."""
+    from servocell.sweep.command import sweep_command
+
+    try:
+        code = sweep_command(
+            config,
+            out,
+            workers=workers,
+            dask=dask,
+            resume=resume,
+            quiet=quiet,
+            chunk_size=chunk_size,
+            console=out_console,
+        )
+    except ServocellError as exc:
+        _fail(exc)
+    except OSError as exc:
+        _fail(f"--out: expected a writable folder, got {exc}")
+    if code:
+        raise typer.Exit(code=code)
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

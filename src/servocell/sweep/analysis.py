@@ -1,0 +1,259 @@
+"""What a sweep tells: ``DIR/summary.json`` and its figures.
+
+``summary.json`` depends on the sweep and its results only (no timings, no worker
+count, no chunk size), so two runs of one sweep give the same bytes::
+
+    {
+      "sweep": name, "scenario": ..., "seed": ..., "samples": requested,
+      "completed": finished samples, "errored_samples": samples in failed chunks,
+      "failed_chunks": [{"start", "stop", "attempts", "error"}],
+      "failures": unstable or out-of-view samples,
+      "failure_rate": {"value", "ci95": [low, high], "method": "Wilson score interval"},
+      "metrics": {metric: {"count", "mean", "q05", "q50", "q95"}    # numbers
+                  | {"count", "true", "rate"}},                      # True/False
+      "parameters": {name: the distribution},
+      "sensitivity": {metric: {"method", "n", "r2", "src": {...}, "first_order": {...},
+                               "ranking": [names, by first-order index]}}
+    }
+
+Quantiles are numpy's default (linear interpolation); a metric's statistics use
+its finite values only (a failed run's settling time is NaN, never written).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from servocell.io import atomic_write_json, save_figure
+from servocell.sweep.config import SweepConfig
+from servocell.sweep.registry import SweepScenario
+from servocell.sweep.sensitivity import (
+    first_order_indices_given_data,
+    standardized_regression_coefficients,
+)
+from servocell.sweep.storage import SweepStore
+
+Z95 = 1.959963984540054  # standard normal quantile at 0.975
+DISTRIBUTION_METRICS = ("final_error_m", "settling_time_s", "overshoot_pct")
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion.
+
+    Parameters
+    ----------
+    successes : int
+        Number of events (e.g. failed samples), ``0 <= successes <= n``.
+    n : int
+        Number of trials.
+    z : float
+        Standard normal quantile (1.96 for 95 %).
+
+    Returns
+    -------
+    (low, high) : tuple of float
+        The interval, ``(0, 1)`` when ``n == 0``. Its ends solve
+        ``|p_hat - p| = z sqrt(p (1 - p) / n)``.
+    """
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    z2 = z * z
+    denom = 1.0 + z2 / n
+    center = (p + z2 / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    low = 0.0 if successes == 0 else max(0.0, center - half)
+    high = 1.0 if successes == n else min(1.0, center + half)
+    return low, high
+
+
+def _stats(v: np.ndarray) -> dict[str, Any]:
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"count": 0, "mean": None, "q05": None, "q50": None, "q95": None}
+    q = np.quantile(v, [0.05, 0.5, 0.95])
+    return {
+        "count": int(v.size),
+        "mean": float(np.mean(v)),
+        "q05": float(q[0]),
+        "q50": float(q[1]),
+        "q95": float(q[2]),
+    }
+
+
+def summarize(
+    cfg: SweepConfig,
+    scenario: SweepScenario,
+    columns: Mapping[str, np.ndarray] | None,
+    failed_chunks: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """The summary of a sweep from its result columns (sorted by sample index)."""
+    columns = columns or {}
+    n_done = len(columns["sample"]) if "sample" in columns else 0
+    failed = np.asarray(columns.get("failed", np.zeros(0, bool)), dtype=bool)
+    k = int(failed.sum())
+    lo, hi = wilson_interval(k, n_done)
+    metrics: dict[str, Any] = {}
+    for name in scenario.metric_names(cfg):
+        v = np.asarray(columns.get(name, np.zeros(0)))
+        if name in scenario.bool_metrics:
+            b = v.astype(bool)
+            metrics[name] = {
+                "count": int(b.size),
+                "true": int(b.sum()),
+                "rate": float(b.mean()) if b.size else None,
+            }
+        else:
+            metrics[name] = _stats(v.astype(float))
+    return {
+        "sweep": cfg.name,
+        "scenario": cfg.scenario,
+        "seed": cfg.seed,
+        "samples": cfg.samples,
+        "completed": n_done,
+        "errored_samples": int(sum(f["stop"] - f["start"] for f in failed_chunks)),
+        "failed_chunks": [dict(f) for f in failed_chunks],
+        "failures": k,
+        "failure_rate": {
+            "value": k / n_done if n_done else None,
+            "ci95": [lo, hi],
+            "method": "Wilson score interval, z = 1.96",
+            "definition": "unstable or out of the camera's view",
+        },
+        "metrics": metrics,
+        "parameters": {
+            name: dist.model_dump(mode="json") for name, dist in sorted(cfg.parameters.items())
+        },
+        "nominal": dict(sorted(cfg.nominal.items())),
+        "settings": dict(sorted(cfg.settings.items())),
+        "sensitivity": sensitivity(cfg, scenario, columns),
+    }
+
+
+def sensitivity(
+    cfg: SweepConfig, scenario: SweepScenario, columns: Mapping[str, np.ndarray]
+) -> dict[str, Any]:
+    """SRC and given-data first-order indices of each numeric metric, per swept parameter."""
+    names = [p for p in sorted(cfg.parameters) if p in columns]
+    if not names:
+        return {}
+    X_all = np.column_stack([np.asarray(columns[p], dtype=float) for p in names])
+    out: dict[str, Any] = {}
+    for metric in scenario.metric_names(cfg):
+        if metric in scenario.bool_metrics or metric not in columns:
+            continue
+        y = np.asarray(columns[metric], dtype=float)
+        ok = np.isfinite(y)
+        X, yv = X_all[ok], y[ok]
+        if yv.size < 10:
+            continue
+        src, r2 = standardized_regression_coefficients(X, yv)
+        s1 = first_order_indices_given_data(X, yv)
+        ranking = [names[i] for i in np.argsort(-s1, kind="stable")]
+        out[metric] = {
+            "method": "SRC (linear regression on standardized values); first-order "
+            "indices by the correlation ratio over equal-count bins",
+            "n": int(yv.size),
+            "r2": r2,
+            "src": {p: float(v) for p, v in zip(names, src, strict=True)},
+            "first_order": {p: float(v) for p, v in zip(names, s1, strict=True)},
+            "ranking": ranking,
+        }
+    return out
+
+
+def plot_distributions(cfg: SweepConfig, columns: Mapping[str, np.ndarray], summary: dict):
+    """Histograms (top) and empirical CDFs (bottom) of final error, settling time, overshoot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = [m for m in DISTRIBUTION_METRICS if m in columns]
+    fig, axes = plt.subplots(2, max(1, len(shown)), figsize=(4.2 * max(1, len(shown)), 6.0))
+    axes = np.asarray(axes).reshape(2, -1)
+    scale = {"final_error_m": (1e6, "final error (um on the image plane)")}
+    for j, m in enumerate(shown):
+        v = np.asarray(columns[m], dtype=float)
+        v = v[np.isfinite(v)]
+        factor, label = scale.get(m, (1.0, m.replace("_", " ")))
+        v = v * factor
+        if v.size:
+            axes[0, j].hist(v, bins=min(60, max(5, int(np.sqrt(v.size)))), color="C0")
+            xs = np.sort(v)
+            axes[1, j].step(xs, np.arange(1, xs.size + 1) / xs.size, where="post", color="C1")
+        axes[0, j].set_title(f"{label} (n = {v.size})", fontsize=9)
+        axes[1, j].set_xlabel(label)
+        axes[0, j].set_ylabel("samples")
+        axes[1, j].set_ylabel("empirical CDF")
+        for a in axes[:, j]:
+            a.grid(alpha=0.3)
+    fr = summary["failure_rate"]
+    rate = "n/a" if fr["value"] is None else f"{100 * fr['value']:.2f} %"
+    fig.suptitle(
+        f"{cfg.name}: {summary['completed']} samples, failure rate {rate} "
+        f"(95 % Wilson [{100 * fr['ci95'][0]:.2f}, {100 * fr['ci95'][1]:.2f}] %)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def plot_sensitivity(cfg: SweepConfig, summary: dict):
+    """Bars of first-order indices and SRC^2 per metric and parameter (None: nothing to show)."""
+    sens = summary["sensitivity"]
+    if not sens:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(sens), figsize=(4.2 * len(sens), 3.4), squeeze=False)
+    for a, (metric, s) in zip(axes[0], sens.items(), strict=True):
+        names = list(s["first_order"])
+        x = np.arange(len(names))
+        a.bar(x - 0.2, [s["first_order"][p] for p in names], 0.4, label="first-order S_i")
+        a.bar(x + 0.2, [s["src"][p] ** 2 for p in names], 0.4, label="SRC^2")
+        a.set_xticks(x, names, rotation=45, ha="right", fontsize=7)
+        a.set_title(f"{metric} (linear r2 = {s['r2']:.2f})", fontsize=9)
+        a.grid(alpha=0.3, axis="y")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def write_analysis(
+    cfg: SweepConfig,
+    scenario: SweepScenario,
+    store: SweepStore,
+    index: Mapping[str, Any],
+    *,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Merge the chunks into ``results.parquet``; write ``summary.json`` and the figures."""
+    import matplotlib.pyplot as plt
+
+    table = store.read_results(index)
+    columns = (
+        {}
+        if table is None
+        else {name: table.column(name).to_numpy() for name in table.column_names}
+    )
+    if table is not None:
+        store.write_results(table)
+    summary = summarize(cfg, scenario, columns, list(index["failed"]))
+    atomic_write_json(store.root / "summary.json", summary)
+    if columns and figures:
+        fig = plot_distributions(cfg, columns, summary)
+        save_figure(fig, store.root / f"{cfg.name}-distributions.png")
+        plt.close(fig)
+        fig = plot_sensitivity(cfg, summary)
+        if fig is not None:
+            save_figure(fig, store.root / f"{cfg.name}-sensitivity.png")
+            plt.close(fig)
+    return summary

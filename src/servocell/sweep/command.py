@@ -1,0 +1,121 @@
+"""The body of ``servocell sweep SWEEP.toml --out DIR`` (the command is in servocell.cli)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.text import Text
+
+from servocell.errors import InputError
+
+
+class SamplesPerSecond(ProgressColumn):
+    """Rich column: the progress task's speed, in samples per second."""
+
+    def render(self, task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("-- samples/s" if speed is None else f"{speed:,.0f} samples/s")
+
+
+def sweep_command(
+    config: Path,
+    out: Path,
+    *,
+    workers: int | None,
+    dask: str | None,
+    resume: bool,
+    quiet: bool,
+    chunk_size: int | None,
+    console: Console,
+) -> int:
+    """Validate, run and summarize a sweep; return the exit code (0, or 1 on failed chunks).
+
+    Raises
+    ------
+    InputError
+        For an invalid sweep file or option (the CLI exits with 2 before writing anything).
+    """
+    from servocell.sweep.config import load_sweep
+    from servocell.sweep.runner import run_sweep
+
+    cfg = load_sweep(config)  # before anything is written
+    if workers is not None and workers < 1:
+        raise InputError("--workers", "a whole number >= 1", workers)
+    if chunk_size is not None and chunk_size < 1:
+        raise InputError("--chunk-size", "a whole number >= 1", chunk_size)
+    if out.exists() and not out.is_dir():
+        raise InputError("--out", "a folder", f"a file: {out}")
+
+    progress = Progress(
+        TextColumn(f"[bold]{cfg.name}[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        SamplesPerSecond(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=quiet,
+        transient=False,
+    )
+    state: dict[str, int] = {}
+
+    def on_progress(done: int, total: int) -> None:
+        if "task" not in state:
+            state["task"] = progress.add_task("sweep", total=total, completed=0)
+            state["last"] = 0
+            if done:  # resumed samples are not part of this run's speed
+                progress.update(state["task"], completed=done)
+                progress.reset(state["task"], total=total, completed=done)
+        else:
+            progress.advance(state["task"], done - state["last"])
+        state["last"] = done
+
+    try:
+        with progress:
+            report = run_sweep(
+                cfg,
+                out,
+                workers=workers,
+                dask=dask,
+                resume=resume,
+                chunk_size=chunk_size,
+                on_progress=on_progress,
+            )
+    except KeyboardInterrupt:
+        console.print(
+            f"interrupted: finished chunks are kept in {out}; run again with --resume",
+            highlight=False,
+        )
+        return 130
+    s = report.summary
+    if not quiet:
+        fr = s["failure_rate"]
+        rate = "n/a" if fr["value"] is None else f"{100 * fr['value']:.2f} %"
+        speed = report.samples_run / report.seconds if report.seconds > 0 else 0.0
+        console.print(
+            f"{s['completed']} of {s['samples']} samples ({report.samples_run} this run, "
+            f"{speed:,.0f} samples/s); failure rate {rate} "
+            f"(95 % Wilson [{100 * fr['ci95'][0]:.2f}, {100 * fr['ci95'][1]:.2f}] %)",
+            highlight=False,
+        )
+        console.print(f"wrote {out}/summary.json and {out}/results.parquet", highlight=False)
+    if report.failed_chunks:
+        for f in report.failed_chunks:
+            console.print(
+                f"[bold red]chunk {f['start']}..{f['stop'] - 1} failed[/] after "
+                f"{f['attempts']} attempts: {f['error']}",
+                highlight=False,
+            )
+        console.print("run again with --resume to retry the failed chunks", highlight=False)
+        return 1
+    return 0

@@ -1,0 +1,233 @@
+"""A sweep as data: the TOML file, validated with pydantic.
+
+Format (every table but ``[parameters.*]`` is optional)::
+
+    name = "camera-adjustment-mc"      # figures are DIR/<name>-*.png (default: file stem)
+    scenario = "camera-adjustment"      # a key of servocell.sweep.SCENARIOS
+    samples = 2000
+    seed = 20261213
+    metrics = ["final_error_m", "settling_time_s", "overshoot_pct", "stable", "left_view"]
+
+    [settings]                          # the scenario's settings (horizon, step, camera)
+    horizon_s = 2.0
+
+    [nominal]                           # fixed values of parameters that are not swept
+    phi_deg = 20.0
+
+    [parameters.d_deg]                  # one table per uncertain parameter
+    distribution = "normal"             # normal: mean, std (optional low/high truncation)
+    mean = 0.0
+    std = 2.0
+
+    [parameters.zeta]
+    distribution = "uniform"            # uniform: low, high
+    low = 0.6
+    high = 1.4
+
+    [parameters.fu_m]
+    distribution = "samples"            # the user's samples: values (pick = "random" | "cycle")
+    values = [2.79e-3, 2.80e-3, 2.81e-3]
+
+Every error names the field (``parameters.zeta.std``), what was expected and what
+was given (:class:`servocell.errors.InputError`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from servocell.errors import InputError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Normal(_Strict):
+    """Normal distribution ``N(mean, std^2)``, optionally truncated to ``[low, high]``.
+
+    Truncation redraws from the sample's own stream until the value falls inside.
+    """
+
+    distribution: Literal["normal"]
+    mean: float
+    std: Annotated[float, Field(ge=0.0)]
+    low: float | None = None
+    high: float | None = None
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Normal:
+        if self.low is not None and self.high is not None and not self.low < self.high:
+            raise ValueError(f"low < high, got low = {self.low}, high = {self.high}")
+        lo = -math.inf if self.low is None else self.low
+        hi = math.inf if self.high is None else self.high
+        # the truncated normal must keep a usable mass, or redrawing never ends
+        if self.std == 0.0:
+            if not lo <= self.mean <= hi:
+                raise ValueError(f"mean inside [low, high], got {self.mean}")
+        else:
+            mass = 0.5 * (
+                math.erf((hi - self.mean) / (self.std * math.sqrt(2)))
+                - math.erf((lo - self.mean) / (self.std * math.sqrt(2)))
+            )
+            if mass < 1e-3:
+                raise ValueError(f"[low, high] holding >= 0.1 % of the mass, got {mass:.2e}")
+        return self
+
+    def support(self) -> tuple[float, float]:
+        """Smallest interval holding every value this distribution can give."""
+        lo = -math.inf if self.low is None else self.low
+        hi = math.inf if self.high is None else self.high
+        if self.std == 0.0:
+            return self.mean, self.mean
+        return lo, hi
+
+
+class Uniform(_Strict):
+    """Uniform distribution on ``[low, high)`` (integers: ``low..high`` inclusive)."""
+
+    distribution: Literal["uniform"]
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Uniform:
+        if not self.low < self.high:
+            raise ValueError(f"low < high, got low = {self.low}, high = {self.high}")
+        return self
+
+    def support(self) -> tuple[float, float]:
+        """Smallest interval holding every value this distribution can give."""
+        return self.low, self.high
+
+
+class Samples(_Strict):
+    """The user's own samples: drawn with replacement (``random``) or in turn (``cycle``)."""
+
+    distribution: Literal["samples"]
+    values: Annotated[list[float], Field(min_length=1)]
+    pick: Literal["random", "cycle"] = "random"
+
+    def support(self) -> tuple[float, float]:
+        """Smallest interval holding every value this distribution can give."""
+        return min(self.values), max(self.values)
+
+
+Distribution = Annotated[Normal | Uniform | Samples, Field(discriminator="distribution")]
+
+
+class SweepConfig(_Strict):
+    """A validated sweep.
+
+    Attributes
+    ----------
+    name : str
+        Label of the sweep; figures are written as ``DIR/<name>-<figure>.png``.
+    scenario : str
+        Key of the scenario in :data:`servocell.sweep.SCENARIOS`.
+    samples : int
+        Number of Monte Carlo samples (>= 1).
+    seed : int
+        Root of ``numpy.random.SeedSequence(seed).spawn(samples)``; sample ``i`` draws
+        its parameters (and its image noise) from stream ``i``.
+    metrics : list of str
+        Per-sample metrics to collect (the scenario's names).
+    settings : dict
+        Scenario settings (validated by the scenario).
+    nominal : dict of str to float
+        Fixed values of parameters that are not swept.
+    parameters : dict of str to distribution
+        The uncertain parameters.
+    """
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")] = "sweep"
+    scenario: str = "camera-adjustment"
+    samples: Annotated[int, Field(ge=1, le=100_000_000)]
+    seed: Annotated[int, Field(ge=0)] = 0
+    metrics: list[str] | None = None
+    settings: dict[str, Any] = Field(default_factory=dict)
+    nominal: dict[str, float] = Field(default_factory=dict)
+    parameters: dict[str, Distribution] = Field(default_factory=dict)
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical JSON of the sweep (what makes two runs the same sweep)."""
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+_TAGS = ("normal", "uniform", "samples")
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    # drop pydantic's union tag from parameters.<name>.<tag>.<field>
+    parts = [str(p) for p in loc]
+    if len(parts) > 2 and parts[0] == "parameters" and parts[2] in _TAGS:
+        del parts[2]
+    return ".".join(parts) or "sweep"
+
+
+def _expected(err: dict[str, Any]) -> str:
+    kind, msg = err.get("type", ""), err.get("msg", "")
+    if kind == "extra_forbidden":
+        return "no such field (check its spelling)"
+    if kind == "missing":
+        return "a value (the field is required)"
+    if kind == "union_tag_invalid":
+        return "distribution = 'normal', 'uniform' or 'samples'"
+    if kind == "union_tag_not_found":
+        return "a 'distribution' key ('normal', 'uniform' or 'samples')"
+    if msg.startswith("Value error, "):
+        return msg.removeprefix("Value error, ")
+    return msg[0].lower() + msg[1:] if msg else "a valid value"
+
+
+def parse_sweep(data: dict[str, Any], default_name: str = "sweep") -> SweepConfig:
+    """Validate a sweep given as a mapping (the parsed TOML).
+
+    Raises
+    ------
+    InputError
+        Naming the first invalid field, what was expected and what was given.
+    """
+    from servocell.sweep.registry import get_scenario
+
+    if not isinstance(data, dict):
+        raise InputError("sweep", "a table", type(data).__name__)
+    data = {"name": default_name, **data}
+    try:
+        cfg = SweepConfig.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        got = err.get("input", None)
+        if err.get("type") == "missing":
+            got = "nothing"
+        raise InputError(_loc(err["loc"]), _expected(err), got) from None
+    get_scenario(cfg.scenario).check(cfg)  # scenario-level checks: names, domains, settings
+    return cfg
+
+
+def load_sweep(path: Path | str) -> SweepConfig:
+    """Read and validate a sweep TOML file.
+
+    Raises
+    ------
+    InputError
+        When the file cannot be read, is not TOML, or a field is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("SWEEP.toml", "a readable TOML file", f"{path} ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("SWEEP.toml", "valid TOML", f"{path}: {exc}") from None
+    return parse_sweep(data, default_name=path.stem)
