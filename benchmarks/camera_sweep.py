@@ -11,8 +11,9 @@ Both sides are measured against a DOP853 rtol 1e-12 ``solve_ivp`` reference on t
 shared runs. The baseline uses the fastest solver setting found whose error stays
 under 1e-7 m; ours the largest RK4 step (dividing the output step) that does.
 Our time is the simulation alone; building the 1000 controllers (one Youla design
-per run) is reported separately as ``servocell_build_s``. Times are wall clock,
-best of a few repeats.
+per run) is reported separately as ``servocell_build_s``. Times are wall clock
+(``ratio_per_run``, the goal's measure), best of a few repeats; CPU times are
+reported beside them.
 """
 
 from __future__ import annotations
@@ -94,9 +95,9 @@ def _nlsys(loop: ModelLinearizationLoop, b: int) -> ct.NonlinearIOSystem:
 
 
 def _baseline(systems, t_eval, x0, method, rtol, atol):
-    """Outputs (n, K) and seconds per run of input_output_response over the runs."""
+    """Outputs (n, K), wall and CPU seconds per run of input_output_response."""
     outs = []
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for sys in systems:
         resp = ct.input_output_response(
             sys,
@@ -107,16 +108,19 @@ def _baseline(systems, t_eval, x0, method, rtol, atol):
             solve_ivp_kwargs={"rtol": rtol, "atol": atol},
         )
         outs.append(np.asarray(resp.outputs).reshape(-1))
-    return np.array(outs), (time.perf_counter() - t0) / len(systems)
+    n = len(systems)
+    return np.array(outs), (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
 
 
-def _best_of(fn, repeat: int = 3) -> tuple[float, Any]:
-    best, out = np.inf, None
+def _best_of(fn, repeat: int = 3) -> tuple[float, float, Any]:
+    """Best wall and best CPU seconds of ``repeat`` calls, and the last result."""
+    best, best_cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
-    return best, out
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best, best_cpu, out
 
 
 def run() -> dict[str, Any]:
@@ -149,10 +153,10 @@ def run() -> dict[str, Any]:
                 atol = rtol * atol_factor
                 try:
                     # one run first: most failing settings fail there, cheaply
-                    u0, _ = _baseline(systems[:1], t_eval, x0, method, rtol, atol)
+                    u0, _, _ = _baseline(systems[:1], t_eval, x0, method, rtol, atol)
                     if np.max(np.abs(u0 - u_ref[:1])) >= GOAL_ERROR_M:
                         continue
-                    u_b, per_run = _baseline(systems, t_eval, x0, method, rtol, atol)
+                    u_b, per_run, per_run_cpu = _baseline(systems, t_eval, x0, method, rtol, atol)
                 except RuntimeError:
                     continue
                 err = float(np.max(np.abs(u_b - u_ref)))
@@ -161,6 +165,7 @@ def run() -> dict[str, Any]:
                 if baseline is None or per_run < baseline["per_run"]:
                     baseline = {
                         "per_run": per_run,
+                        "per_run_cpu": per_run_cpu,
                         "solver": f"{method} rtol={rtol:g} atol={atol:g}",
                         "args": (method, rtol, atol),
                         "u": u_b,
@@ -170,8 +175,9 @@ def run() -> dict[str, Any]:
     if baseline is None:
         raise RuntimeError("no baseline solver setting met the accuracy goal")
     # time the winner once more (the search timed each setting once)
-    _u, again = _baseline(systems, t_eval, x0, *baseline["args"])
+    _u, again, again_cpu = _baseline(systems, t_eval, x0, *baseline["args"])
     baseline["per_run"] = min(baseline["per_run"], again)
+    baseline["per_run_cpu"] = min(baseline["per_run_cpu"], again_cpu)
 
     # ours: the largest step dividing the output step whose error is under the goal,
     # chosen on the shared runs alone, then timed on all runs
@@ -191,7 +197,9 @@ def run() -> dict[str, Any]:
     if dt is None:
         raise RuntimeError("no step met the accuracy goal")
     xl0 = loop.initial_state()
-    seconds, traj = _best_of(lambda: simulate(loop, xl0, HORIZON_S, dt, output_dt=OUTPUT_DT_S))
+    seconds, cpu_s, traj = _best_of(
+        lambda: simulate(loop, xl0, HORIZON_S, dt, output_dt=OUTPUT_DT_S)
+    )
     u_ours = traj.outputs["u"][shared]
     ours_err = max(ours_err, float(np.max(np.abs(u_ours - u_ref))))
     all_in_view = bool(traj.stable.all() and np.all(traj.outputs["in_view"] > 0.5))
@@ -217,6 +225,10 @@ def run() -> dict[str, Any]:
         "servocell_build_s": build_s,
         "baseline_per_run_s": baseline["per_run"],
         "ratio_per_run": ratio,
+        # CPU time too: on a shared, loaded machine wall time swings with contention
+        "servocell_cpu_s": cpu_s,
+        "baseline_cpu_per_run_s": baseline["per_run_cpu"],
+        "ratio_per_run_cpu": baseline["per_run_cpu"] / (cpu_s / runs),
         "max_abs_diff_m": diff,
         "servocell_error_m": ours_err,
         "baseline_error_m": baseline["error"],

@@ -199,25 +199,28 @@ def simulate(
 
     n_out = n_steps // every + 1
     t_out = np.arange(n_out) * (every * dt)
-    xs = np.empty((B, n_out, system.nx))
+    # recorded time-major, (K, B, ...), so each output instant is one contiguous
+    # write (batch-major rows are n_out apart: one cache line per run per
+    # instant); returned as (B, K, ...) views of the same memory
+    xs = np.empty((n_out, B, system.nx))
     alive = np.ones(B, dtype=bool)
     diverged_at = np.full(B, np.inf)
     recorded: dict[str, np.ndarray] = {}
 
     def record(k: int, t: float) -> None:
-        xs[:, k] = x
+        xs[k] = x
         for name, value in outputs(t, x).items():
             value = np.asarray(value, dtype=float)
             if name not in recorded:
-                recorded[name] = np.zeros((B, n_out, *value.shape[1:]))
+                recorded[name] = np.zeros((n_out, B, *value.shape[1:]))
             finite = np.isfinite(value)
             if finite.all():  # the usual case: nothing to patch
-                recorded[name][:, k] = value
+                recorded[name][k] = value
                 continue
             # a diverged run reports the outputs of its frozen (last finite) state
             if k:
-                value = np.where(finite, value, recorded[name][:, k - 1])
-            recorded[name][:, k] = np.where(np.isfinite(value), value, 0.0)
+                value = np.where(finite, value, recorded[name][k - 1])
+            recorded[name][k] = np.where(np.isfinite(value), value, 0.0)
 
     if sampled:
         z = system.update(0.0, x, z)
@@ -251,8 +254,8 @@ def simulate(
             record((step + 1) // every, t + dt)
     return Trajectory(
         t=t_out,
-        x=xs,
-        outputs=recorded,
+        x=xs.swapaxes(0, 1),
+        outputs={name: value.swapaxes(0, 1) for name, value in recorded.items()},
         stable=alive.copy(),
         diverged_at=diverged_at,
         mode="sampled" if sampled else "continuous",
