@@ -150,3 +150,12 @@ def test_noise_field_is_smooth_and_calibrated():
     assert np.max(np.abs(np.diff(s, 2))) < 0.05 * s.max()  # smooth
     with pytest.raises(InputError, match="read_sigma"):
         NoiseField(read_sigma=0.0)
+
+
+def test_public_contract_types(small_markers):
+    # DESIGN.md section 4: estimate_noise_sigma(image) -> float
+    import servocell.imaging as imaging
+
+    est = imaging.estimate_noise_sigma(add_noise(small_markers, 2.0, 0))
+    assert type(est) is float
+    assert type(imaging.images_required(est, 0.5)) is int

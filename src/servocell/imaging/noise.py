@@ -337,7 +337,7 @@ def estimate_noise_sigma(
     if margin < 0:
         raise InputError("margin_px", "an integer >= 0", margin_px)
     absr = np.abs(_immerkaer_response(img))
-    c = np.sqrt(np.pi / 2.0) / 6.0
+    c = float(np.sqrt(np.pi / 2.0) / 6.0)
     # the median of a subsample is as good a first guess and 10x cheaper
     sigma = 1.4826 / 6.0 * float(np.median(absr[::3, ::3]))
     g, dg, gain = _gradient_kernels(smooth)
@@ -357,5 +357,5 @@ def estimate_noise_sigma(
     if return_mask:
         full = np.zeros(img.shape, bool)
         full[1:-1, 1:-1] = keep
-        return sigma, full
-    return sigma
+        return float(sigma), full
+    return float(sigma)
