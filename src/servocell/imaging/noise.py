@@ -309,7 +309,9 @@ def estimate_noise_sigma(
     Accuracy on rendered marker images with constant noise: within about 1 % for
     sigma from 0.5 to 20 grey levels (see ``tests/imaging``). On an 8-bit image the
     estimate includes the rounding noise: ``sqrt(sigma**2 + 1/12)`` for sigma
-    above about 0.5 (:data:`QUANTIZATION_SIGMA`).
+    above about 0.5 (:data:`QUANTIZATION_SIGMA`; +15 % at sigma = 0.5, +4 % at 1,
+    +1 % at 2), and clipping at 0 or 255 removes noise where the signal is within
+    about 2 sigma of either end (-2.6 % at sigma = 20 on a background of 40).
 
     Parameters
     ----------
