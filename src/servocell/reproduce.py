@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 from servocell import scenarios
 from servocell.io import merge_json, read_json_object, save_figure, to_jsonable
 from servocell.report import write_report
+from servocell.scenarios.registry import Scenario
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
@@ -57,6 +58,18 @@ def reproduce(
         The metrics written, by id.
     """
     chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
+    return run_scenarios(chosen, out, on_start=on_start, on_done=on_done, report=report)
+
+
+def run_scenarios(
+    chosen: Sequence[Scenario],
+    out: Path | str,
+    *,
+    on_start: Callable[[str], None] | None = None,
+    on_done: Callable[[str, float], None] | None = None,
+    report: bool = True,
+) -> dict[str, Any]:
+    """Run the given scenarios (registered or not) and write their outputs (see ``reproduce``)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     read_json_object(out / "metrics.json")  # a corrupt file fails before anything runs
