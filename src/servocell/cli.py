@@ -177,6 +177,43 @@ def sweep(
         raise typer.Exit(code=code)
 
 
+@app.command()
+def run(
+    config: Annotated[Path, typer.Argument(help="The cell configuration (TOML).")],
+    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out/user"),
+    quiet: Annotated[bool, typer.Option("--quiet", help="Print nothing but errors.")] = False,
+) -> None:
+    """Run a user scenario from a configuration file (see `servocell schema`)."""
+    from servocell.config import load_config
+    from servocell.reproduce import run_scenarios
+    from servocell.userrun import scenarios_for
+
+    try:
+        # the whole file is validated before anything runs or is written
+        chosen = scenarios_for(load_config(config))
+        with _progress(chosen, quiet) as (started, done):
+            run_scenarios(chosen, out, on_start=started, on_done=done)
+    except KeyboardInterrupt:
+        err.print(f"interrupted: finished stages' outputs in {out} are intact", highlight=False)
+        raise typer.Exit(code=130) from None
+    except ServocellError as exc:
+        _fail(exc)
+    except OSError as exc:
+        _fail(f"--out: expected a writable folder, got {exc}")
+    if not quiet:
+        out_console.print(f"wrote {out}/metrics.json and {out}/report.html", highlight=False)
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON schema of a configuration file."""
+    import json
+
+    from servocell.config import schema as config_schema
+
+    typer.echo(json.dumps(config_schema(), indent=2))
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

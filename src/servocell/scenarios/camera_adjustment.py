@@ -215,6 +215,11 @@ def _noise_variant(p: Mapping[str, Any]) -> dict[str, Any]:
     return {"runs": runs, "figure": fig}
 
 
+def _label(p: Mapping[str, Any]) -> str:
+    fig = p["figure"]
+    return f"Figure {fig}" if isinstance(fig, int) else str(fig)
+
+
 def _plot_case(t_ml: Trajectory, t_fl: Trajectory, p: Mapping[str, Any]):
     fig, ax = figure(1, height=3.6)
     a = ax[0]
@@ -237,9 +242,7 @@ def _plot_case(t_ml: Trajectory, t_fl: Trajectory, p: Mapping[str, Any]):
     u0 = t_ml.outputs["u"][0, 0]
     span = max(abs(u0), 1e-6) * 1e3
     a.set_ylim(-1.6 * span, 1.6 * span)
-    a.set_title(
-        f"Figure {p['figure']}: phi = {p['phi_deg']:g} deg, d = {p['d_deg']:g} deg", fontsize=9
-    )
+    a.set_title(f"{_label(p)}: phi = {p['phi_deg']:g} deg, d = {p['d_deg']:g} deg", fontsize=9)
     a.legend(fontsize=7, ncol=2)
     a.grid(alpha=0.3)
     fig.tight_layout()
@@ -270,7 +273,7 @@ def _plot_zeta(sweep, zeta_opt, p):
             a.axvline(zeta_opt, color="r", lw=0.8, label=f"zeta_opt = {zeta_opt:g}")
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7)
-    ax[0].set_title(f"Figure {p['figure']} case: zeta sweep (model linearization)", fontsize=9)
+    ax[0].set_title(f"{_label(p)}: zeta sweep (model linearization)", fontsize=9)
     fig.tight_layout()
     return fig
 

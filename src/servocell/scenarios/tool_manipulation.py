@@ -125,7 +125,8 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         "dt_s": p["dt_s"],
     }
     fig_q, fig_x = _plot(traj, grid, p)
-    figures = {"": fig_q, f"fig{p['figures'][1]}": fig_x}
+    second = p["figures"][1]
+    figures = {"": fig_q, f"fig{second}" if isinstance(second, int) else str(second): fig_x}
     if p["noise"]:
         noise = _noise(p)
         metrics["noise_runs"] = noise["runs"]
@@ -153,7 +154,7 @@ def _plot(traj: Trajectory, grid, p):
         ax[0].set_xlabel("time (s)")
         ax[0].set_ylabel(ylabel)
         ax[0].set_title(
-            f"Figure {fig_no}: q_v = {p['q_v_deg']:g} deg, d = {p['d_deg']:g} deg "
+            f"{_figure_label(fig_no)}: q_v = {p['q_v_deg']:g} deg, d = {p['d_deg']:g} deg "
             "(solid ff+fb, dashed fb only, dotted switching)",
             fontsize=9,
         )
@@ -162,6 +163,10 @@ def _plot(traj: Trajectory, grid, p):
         fig.tight_layout()
         figs.append(fig)
     return figs
+
+
+def _figure_label(fig_no: int | str) -> str:
+    return f"Figure {fig_no}" if isinstance(fig_no, int) else str(fig_no)
 
 
 def _noise(p: Mapping[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,187 @@
+"""User scenarios from a file: the configuration schema and its loader.
+
+A configuration (TOML) describes a cell and which analyses ("stages") to run on
+it. It is validated with pydantic; every invalid field ends in a
+:class:`ConfigError` naming the field, what was expected and what was given.
+``servocell schema`` prints the JSON schema; ``docs/configuration.md`` explains it.
+
+Angles are in degrees in the file (converted to radians at the edge), lengths in
+metres, times in seconds.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from servocell.errors import InputError
+
+STAGES = ("joint_loop", "camera_adjustment", "tool_manipulation")
+
+
+class ConfigError(InputError):
+    """A configuration field is invalid (message: ``field: expected X, got Y``)."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class CameraConfig(_Strict):
+    """The camera: the paper's lens by default."""
+
+    fu_m: Pos = Field(2.8e-3, description="focal length on the metric image plane, m")
+    angle_of_view_deg: Annotated[float, Field(gt=0, lt=180)] = Field(
+        120.0, description="full angle of view, deg"
+    )
+    frame_rate_hz: Pos = Field(100.0, description="camera frame rate, Hz")
+    frame_noise_m: NonNeg = Field(
+        1e-6, description="std of the feature position in one frame, m on the image plane"
+    )
+    frames_to_average: list[Annotated[int, Field(ge=1, le=1000)]] = Field(
+        [1, 4, 16], description="numbers of frames averaged per measurement (noisy variants)"
+    )
+
+
+class JointLoopConfig(_Strict):
+    """The inner joint loop of Figure 10 on the (estimated) IRB 4600."""
+
+    robot: Literal["irb4600"] = "irb4600"
+    q_start_deg: list[Finite] = Field([0.0] * 6, min_length=6, max_length=6)
+    q_target_deg: list[Finite] = Field(
+        [30.0, 60.0, -45.0, 15.0, 45.0, 90.0], min_length=6, max_length=6
+    )
+    tau_s: Annotated[float, Field(gt=1e-4, le=1.0)] = 0.01
+    horizon_s: Annotated[float, Field(gt=0, le=30)] = 1.0
+    quintic_duration_s: Annotated[float, Field(gt=0, le=30)] = 0.8
+    torque_limit_factor: Annotated[float, Field(gt=0, le=100)] = 1.0
+
+
+class CameraAdjustmentConfig(_Strict):
+    """The SISO camera adjustment of Section 6 (Figures 12-19)."""
+
+    phi_deg: Annotated[float, Field(gt=-90, lt=90)] = 20.0
+    d_deg: Annotated[float, Field(gt=-90, lt=90)] = 0.0
+    zetas: list[Annotated[float, Field(gt=0, le=20)]] = Field(
+        [2.0, 1.5, 1.0, 0.7, 0.5, 0.3], min_length=1, max_length=50
+    )
+    zeta_sweep: list[Annotated[float, Field(gt=0, le=20)]] = Field(
+        [round(0.3 + 0.05 * i, 2) for i in range(35)], min_length=1, max_length=200
+    )
+    wn_rad_s: Annotated[float, Field(gt=0, le=1e4)] = 10.0
+    tau_in_s: Annotated[float, Field(gt=1e-4, le=1.0)] = 0.01
+    tau_out_s: Annotated[float, Field(gt=1e-4, le=10.0)] = 0.1
+    horizon_s: Annotated[float, Field(gt=0, le=60)] = 3.0
+
+    @model_validator(mode="after")
+    def _bandwidths(self) -> CameraAdjustmentConfig:
+        if self.tau_out_s <= self.tau_in_s:
+            raise ValueError(
+                f"tau_out_s: expected an outer loop slower than the inner one "
+                f"(> tau_in_s = {self.tau_in_s}), got {self.tau_out_s}"
+            )
+        return self
+
+
+class ToolConfig(_Strict):
+    """The SISO tool manipulation of Section 7 (Figures 20-26)."""
+
+    q_v_deg: Annotated[float, Field(gt=-90, lt=90)] = -65.0
+    d_deg: Annotated[float, Field(gt=-90, lt=90)] = 15.0
+    target_deg: Annotated[float, Field(ge=-180, le=180)] = 50.0
+    L_m: Pos = 1.0
+    L_t_m: Pos = 0.135
+    zetas: list[Annotated[float, Field(gt=0, le=20)]] = Field(
+        [2.0, 1.5, 1.0, 0.7], min_length=1, max_length=50
+    )
+    controllers: list[Literal["feedforward_feedback", "feedback_only", "switching"]] = Field(
+        ["feedforward_feedback", "feedback_only", "switching"], min_length=1
+    )
+    wn_rad_s: Annotated[float, Field(gt=0, le=1e4)] = 10.0
+    tau_in_s: Annotated[float, Field(gt=1e-4, le=1.0)] = 0.01
+    horizon_s: Annotated[float, Field(gt=0, le=60)] = 2.0
+
+    @model_validator(mode="after")
+    def _tool_shorter(self) -> ToolConfig:
+        if self.L_t_m >= self.L_m:
+            raise ValueError(
+                f"L_t_m: expected a tool shorter than L_m = {self.L_m}, got {self.L_t_m}"
+            )
+        return self
+
+
+class CellConfig(_Strict):
+    """A user scenario: the cell and the stages to run on it."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,40}$")] = Field(
+        "cell", description="prefix of the output files"
+    )
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    stages: list[Literal["joint_loop", "camera_adjustment", "tool_manipulation"]] = Field(
+        min_length=1, description=f"analyses to run, among {', '.join(STAGES)}"
+    )
+    camera: CameraConfig = CameraConfig()
+    joint_loop: JointLoopConfig = JointLoopConfig()
+    camera_adjustment: CameraAdjustmentConfig = CameraAdjustmentConfig()
+    tool: ToolConfig = ToolConfig()
+
+
+def schema() -> dict[str, Any]:
+    """The JSON schema of a configuration file."""
+    return CellConfig.model_json_schema()
+
+
+def _describe_error(err: dict[str, Any]) -> ConfigError:
+    field = ".".join(str(p) for p in err["loc"]) or "config"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        # our own validators already say "field: expected X, got Y"
+        text = msg[len("Value error, ") :]
+        own_field, _, rest = text.partition(": expected ")
+        prefix = field.rsplit(".", 1)[0] if "." in field else ""
+        full = f"{prefix}.{own_field}" if prefix and own_field != prefix else own_field
+        expected, _, got = rest.rpartition(", got ")
+        return ConfigError(full or field, expected or rest, got)
+    expected = {
+        "missing": "a value (the field is required)",
+        "extra_forbidden": "no such field (check the spelling against `servocell schema`)",
+    }.get(err["type"], msg[0].lower() + msg[1:] if msg else "a valid value")
+    return ConfigError(field, expected, err.get("input", "nothing"))
+
+
+def parse_config(data: Any) -> CellConfig:
+    """Validate an already-parsed configuration (a dict), raising :class:`ConfigError`."""
+    if not isinstance(data, dict):
+        raise ConfigError("config", "a table of fields", type(data).__name__)
+    try:
+        return CellConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _describe_error(exc.errors(include_url=False)[0]) from None
+
+
+def load_config(path: Path | str) -> CellConfig:
+    """Read and validate a TOML configuration file.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not TOML, or a field is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("CONFIG", "a readable UTF-8 TOML file", f"{path} ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("CONFIG", "valid TOML", f"{path}: {exc}") from None
+    return parse_config(data)

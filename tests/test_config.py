@@ -1,0 +1,188 @@
+"""User configurations: schema, clear errors, fuzzing, and the examples end to end."""
+
+import json
+import string
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from servocell.cli import app
+from servocell.config import ConfigError, load_config, parse_config
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+runner = CliRunner()
+
+
+@pytest.mark.parametrize("name", ["paper_cell.toml", "fast_noisy_camera.toml"])
+def test_examples_run_end_to_end(name, tmp_path):
+    cfg = load_config(EXAMPLES / name)
+    result = runner.invoke(app, ["run", str(EXAMPLES / name), "--out", str(tmp_path), "--quiet"])
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics) == {f"{cfg.name}-{s.replace('_', '-')}" for s in cfg.stages}
+    for entry in metrics.values():
+        assert entry["runs"] and all("stable" in r for r in entry["runs"])
+    assert (tmp_path / "report.html").exists()
+    assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.png"))
+
+
+def test_the_camera_setting_reaches_the_simulation(tmp_path):
+    """A changed field changes the result: fu enters the camera model."""
+    base = {
+        "stages": ["camera_adjustment"],
+        "camera_adjustment": {"zetas": [1.0], "zeta_sweep": [1.0]},
+    }
+    from servocell.userrun import scenarios_for
+
+    (a,) = scenarios_for(parse_config(base))
+    (b,) = scenarios_for(parse_config({**base, "camera": {"fu_m": 4e-3}}))
+    ua = a().metrics["runs"][0]["final_error_m"]
+    rb = b().metrics["runs"][0]
+    assert a.params["fu_m"] == 2.8e-3 and b.params["fu_m"] == 4e-3
+    assert rb["stable"] and ua != rb["final_error_m"]
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ('stages = ["joint_loop"]\n[camera]\nfu_m = -1.0\n', "camera.fu_m"),
+        ('stages = ["teleport"]\n', "stages.0"),
+        ("seed = 1\n", "stages"),
+        ('stages = ["joint_loop"]\ncolour = "red"\n', "colour"),
+        ('stages = ["tool_manipulation"]\n[tool]\nL_t_m = 3.0\n', "L_t_m"),
+        (
+            'stages = ["joint_loop"]\n[joint_loop]\nq_target_deg = [1, 2]\n',
+            "joint_loop.q_target_deg",
+        ),
+        ("stages = [\n", "CONFIG"),
+    ],
+)
+def test_invalid_fields_exit_2_name_the_field_and_write_nothing(text, field, tmp_path):
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out)])
+    assert result.exit_code == 2
+    assert field in result.output and "expected" in result.output and "got" in result.output
+    assert "Traceback" not in result.output
+    assert not out.exists()
+
+
+def test_schema_prints_json_with_every_section():
+    result = runner.invoke(app, ["schema"])
+    assert result.exit_code == 0
+    schema = json.loads(result.output)
+    assert {"stages", "camera", "joint_loop", "camera_adjustment", "tool"} <= set(
+        schema["properties"]
+    )
+
+
+json_values = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**20), 10**20)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=12),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
+    ),
+    max_leaves=12,
+)
+field_names = st.sampled_from(
+    [
+        "stages",
+        "seed",
+        "name",
+        "camera",
+        "joint_loop",
+        "camera_adjustment",
+        "tool",
+        "fu_m",
+        "zetas",
+        "x",
+    ]
+)
+configs = st.dictionaries(field_names, json_values, max_size=6) | st.fixed_dictionaries(
+    {
+        "stages": st.lists(st.sampled_from(["joint_loop", "tool_manipulation", "y"]), max_size=3),
+        "camera": st.dictionaries(
+            st.sampled_from(
+                ["fu_m", "angle_of_view_deg", "frame_rate_hz", "frames_to_average", "z"]
+            ),
+            json_values,
+            max_size=4,
+        ),
+        "tool": st.dictionaries(
+            st.sampled_from(["L_m", "L_t_m", "zetas", "controllers"]), json_values, max_size=3
+        ),
+    }
+)
+
+
+@settings(max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(configs)
+def test_loader_fuzz_raises_only_config_errors(data):
+    try:
+        cfg = parse_config(data)
+    except ConfigError as exc:
+        assert ": expected " in str(exc) and ", got " in str(exc)
+    else:
+        assert cfg.stages
+
+
+@settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.text(alphabet=string.printable, max_size=200))
+def test_toml_text_fuzz(text):
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
+        fh.write(text)
+    try:
+        load_config(fh.name)
+    except ConfigError:
+        pass
+    finally:
+        Path(fh.name).unlink()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    argv=st.lists(
+        st.sampled_from(
+            [
+                "run",
+                "schema",
+                "sweep",
+                "report",
+                "--out",
+                "--quiet",
+                "--bogus",
+                "x.toml",
+                "",
+                "-",
+                "--",
+            ]
+        )
+        | st.text(alphabet=string.ascii_letters + "-_./", max_size=10),
+        max_size=5,
+    )
+)
+def test_cli_argument_fuzz_never_tracebacks(argv, tmp_path_factory):
+    if argv[:1] == ["reproduce"]:
+        return
+    import os
+
+    cwd, here = tmp_path_factory.mktemp("fuzz"), os.getcwd()
+    os.chdir(cwd)  # relative paths in argv land in a scratch folder
+    try:
+        result = runner.invoke(app, argv)
+    finally:
+        os.chdir(here)
+    assert result.exit_code in (0, 2), (argv, result.output)
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
+        argv,
+        repr(result.exception),
+    )
