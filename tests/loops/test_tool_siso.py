@@ -82,7 +82,7 @@ def test_a_hard_switch_would_jump():
     """The same check fails with a (nearly) instantaneous hand-over: the blend matters."""
     cell = ToolCell(-65 * D2R, np.array([15 * D2R]), 50 * D2R)
     loop = ToolLoop(cell, 10.0, np.array([1.0]), ("feedback_only",), blend_time=1e-4)
-    traj = simulate(loop, loop.initial_state(), 0.5, 5e-5, output_dt=5e-5)
+    traj = simulate(loop, loop.initial_state(), 0.25, 5e-5, output_dt=5e-5)
     seen = traj.outputs["in_view"][0]
     k = int(np.argmax(seen > 0.5))
     dq = np.abs(np.diff(traj.outputs["q_R"][0]))
