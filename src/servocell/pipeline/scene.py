@@ -1,0 +1,338 @@
+"""The two-robot cell of paper Figure 4 as data: robots, stereo camera, markers, target.
+
+Everything a stage needs is in one frozen :class:`CellScene`; :func:`default_scene`
+gives the issue's defaults. Frames (all transforms ``T_a_b`` map frame ``b`` to
+``a``):
+
+- world: z up; the camera robot's base at the origin, the tool robot's base 2.5 m
+  away along +x, rotated 180 deg about z so the two robots face each other;
+- flange: the last DH frame of each IRB 4600;
+- camera: the stereo frame of :class:`~servocell.camera.StereoCamera` (baseline
+  centre, z optical axis, x right, y down; the paper's "left" camera at x = +b/2),
+  mounted on the camera robot's flange by ``T_flange_camera`` (looking along the
+  flange z axis);
+- tool: the tool point (the tip that must reach the target) on the tool robot's
+  flange, ``T_flange_tool``.
+
+The *model* of the hand-eye mounting is ``T_flange_camera`` (the calibration
+result); the *true* mounting differs from it by ``hand_eye_error_mm`` /
+``hand_eye_error_deg`` in a seeded direction (:func:`true_mounting`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from servocell import transforms as tr
+from servocell.camera import PinholeCamera, StereoCamera
+from servocell.imaging import NoiseField
+from servocell.robots import DHRobot, irb4600
+
+__all__ = [
+    "CellScene",
+    "ClippedNoiseField",
+    "default_scene",
+    "look_at",
+    "true_mounting",
+    "viewpoint_pose",
+]
+
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class ClippedNoiseField:
+    """A :class:`~servocell.imaging.NoiseField` clipped to ``[lo, hi]`` grey levels.
+
+    The issue asks for a noise level from 1 to 8 grey levels (8-bit) over the
+    reachable camera poses: the lamp model gives the smooth shape, the clip the
+    range (a saturating auto-gain and a floor of the sensor's own noise).
+
+    Parameters
+    ----------
+    field : NoiseField
+        The smooth field (lamp and temperature).
+    lo, hi : float
+        Range of the read-noise standard deviation, grey levels.
+    """
+
+    field: NoiseField
+    lo: float = 1.0
+    hi: float = 8.0
+
+    def sigma(self, pose: np.ndarray) -> float | np.ndarray:
+        """Read-noise std, grey levels, at camera pose(s) (4, 4) or position(s) (3,)."""
+        out = np.clip(self.field.sigma(pose), self.lo, self.hi)
+        return float(out) if np.ndim(out) == 0 else out
+
+
+def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera pose ``T_world_camera`` (4, 4) at ``position`` looking at ``target`` (m).
+
+    The optical axis z points at the target; the image's y axis (down) is the
+    world's down direction projected on the image plane (roll fixed: the image's
+    horizon is level). Undefined for a camera looking straight up or down.
+    """
+    z = np.asarray(target, float) - np.asarray(position, float)
+    z /= np.linalg.norm(z)
+    down = np.array([0.0, 0.0, -1.0])
+    y = down - (down @ z) * z
+    y /= np.linalg.norm(y)
+    x = np.cross(y, z)
+    return tr.homogeneous(np.column_stack([x, y, z]), position)
+
+
+def viewpoint_pose(centre: np.ndarray, radius: float, az: float, el: float) -> np.ndarray:
+    """Camera pose (4, 4) on a sphere about ``centre`` looking at it.
+
+    Parameters
+    ----------
+    centre : (3,) ndarray, m
+    radius : float, m
+    az, el : float, rad
+        Azimuth about world z (from +x) and elevation of the camera position as
+        seen from the centre.
+    """
+    d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    c = np.asarray(centre, float)
+    return look_at(c + radius * d, c)
+
+
+@dataclass(frozen=True, eq=False)
+class CellScene:
+    """The cell: two IRB 4600, a stereo camera, reference points, tool markers, target.
+
+    Attributes
+    ----------
+    camera_base, tool_base : (4, 4) ndarray
+        Robot base poses in the world, m.
+    tool_flange_tool : (4, 4) ndarray
+        Tool point on the tool robot's flange ``T_flange_tool``, m.
+    stereo : StereoCamera
+        Pixel camera (fu in px, 1280 x 1024 image, 120 deg angle of view) and baseline.
+    T_flange_camera : (4, 4) ndarray
+        Hand-eye mounting as calibrated (the model), m.
+    hand_eye_error_mm, hand_eye_error_deg : float
+        Size of the true mounting's difference from the model (calibration error).
+    reference_points : (4, 3) ndarray
+        Reference-point centres, world, m (corners of a square on the work plane).
+    reference_radius : float
+        Radius of the reference markers, m.
+    tool_markers : (K, 3) ndarray
+        Tool marker centres in the tool robot's *flange* frame, m (K = 3 by default).
+    tool_marker_radius : float
+        Radius of the tool markers, m.
+    tool_target : (4, 4) ndarray
+        Target pose of the tool point in the world ``T_world_tool``, m.
+    tool_start_offset : (3,) ndarray
+        Start position of the tool point minus the target's, world, m (orientation
+        as the target).
+    camera_home : (6,) ndarray
+        Camera robot joints before stage 1, rad.
+    noise_field : object with ``sigma(pose) -> float``
+        Read-noise std (grey levels, 8-bit) at a camera pose.
+    feature_threshold_px : float
+        Required std of a marker centroid after averaging, px.
+    frame_rate_hz : float
+        Camera frame rate, Hz (its period must be a multiple of the loops' step).
+    frame_energy_j : float
+        Energy per frame taken (camera, lighting, processing), J.
+    weight_time, weight_energy : float
+        Cost weights: ``cost = weight_time * time_s + weight_energy * energy_j``.
+    camera_payload_kg : float
+        Camera mass on the camera robot's flange (dynamics for the energy), kg.
+    marker_background, marker_foreground : float
+        Grey levels (8-bit) of the rendered background and markers.
+    sphere_radius : float
+        Stage 1 viewpoint sphere radius about the reference square's centre, m.
+    start_view_deg : (2,) tuple
+        Stage 1 start viewpoint (azimuth, elevation), deg.
+    elevation_range_deg : (2,) tuple
+        Admissible elevations, deg (keeps the camera out of the tool's approach
+        path above the target, which collisions would otherwise forbid).
+    compliance_deg : float
+        Stage 2 disturbance: camera-robot joint errors uniform in +-this, deg.
+    tool_disturbance_deg : float
+        Stage 3 disturbance: tool-robot joint errors uniform in +-this, deg.
+    tau_in : float
+        Inner joint-loop time constant, s (bandwidth 1/tau_in).
+    wn, zeta : float
+        Outer image-space loop natural frequency (rad/s) and damping.
+    blend_time : float
+        Bumpless-switch ramp time when the tool comes into view, s.
+    goal_position_mm, goal_orientation_deg : float
+        Accuracy goal of the tool at the end.
+    """
+
+    camera_base: np.ndarray
+    tool_base: np.ndarray
+    tool_flange_tool: np.ndarray
+    stereo: StereoCamera
+    T_flange_camera: np.ndarray
+    hand_eye_error_mm: float
+    hand_eye_error_deg: float
+    reference_points: np.ndarray
+    reference_radius: float
+    tool_markers: np.ndarray
+    tool_marker_radius: float
+    tool_target: np.ndarray
+    tool_start_offset: np.ndarray
+    camera_home: np.ndarray
+    noise_field: object
+    feature_threshold_px: float = 0.02
+    frame_rate_hz: float = 50.0
+    frame_energy_j: float = 2.0
+    weight_time: float = 1.0
+    weight_energy: float = 0.01
+    camera_payload_kg: float = 2.0
+    marker_background: float = 40.0
+    marker_foreground: float = 200.0
+    sphere_radius: float = 0.35
+    start_view_deg: tuple[float, float] = (180.0, 45.0)
+    elevation_range_deg: tuple[float, float] = (30.0, 75.0)
+    compliance_deg: float = 0.1
+    tool_disturbance_deg: float = 0.5
+    tau_in: float = 0.01
+    wn: float = 10.0
+    zeta: float = 1.0
+    blend_time: float = 0.05
+    goal_position_mm: float = 0.1
+    goal_orientation_deg: float = 0.05
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def replace(self, **changes) -> CellScene:
+        """A copy with some fields changed (the derived robots are rebuilt)."""
+        return dataclasses.replace(self, _cache={}, **changes)
+
+    @property
+    def camera_robot(self) -> DHRobot:
+        """The camera robot (flange as its end frame)."""
+        if "cam" not in self._cache:
+            self._cache["cam"] = irb4600(self.camera_base)
+        return self._cache["cam"]
+
+    @property
+    def tool_robot(self) -> DHRobot:
+        """The tool robot with the tool point as its end frame (``fkine`` -> tool pose)."""
+        if "tool" not in self._cache:
+            self._cache["tool"] = dataclasses.replace(
+                irb4600(self.tool_base), tool=np.array(self.tool_flange_tool, float)
+            )
+        return self._cache["tool"]
+
+    @property
+    def square_centre(self) -> np.ndarray:
+        """Centre (3,) of the reference points, world, m."""
+        return np.mean(self.reference_points, axis=0)
+
+    @property
+    def markers_in_tool(self) -> np.ndarray:
+        """Tool markers (K, 3) in the tool-point frame, m."""
+        return tr.apply(tr.invert(self.tool_flange_tool), self.tool_markers)
+
+    @property
+    def tool_start(self) -> np.ndarray:
+        """Start pose (4, 4) of the tool point, world."""
+        T = np.array(self.tool_target, float)
+        T[:3, 3] += self.tool_start_offset
+        return T
+
+    @property
+    def fu_px(self) -> float:
+        """Focal length, px."""
+        return self.stereo.camera.fu
+
+
+def true_mounting(scene: CellScene, rng: np.random.Generator) -> np.ndarray:
+    """The true hand-eye mounting (4, 4): the model times a seeded small error.
+
+    The error has exactly ``hand_eye_error_mm`` of translation and
+    ``hand_eye_error_deg`` of rotation, about and along random unit directions.
+    """
+    a = rng.standard_normal(3)
+    a /= np.linalg.norm(a)
+    t = rng.standard_normal(3)
+    t /= np.linalg.norm(t)
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec(a * scene.hand_eye_error_deg * _DEG).as_matrix()
+    dT = tr.homogeneous(R, t * scene.hand_eye_error_mm * 1e-3)
+    return np.asarray(scene.T_flange_camera) @ dT
+
+
+def default_scene() -> CellScene:
+    """The issue's defaults (a user changes them with :meth:`CellScene.replace`).
+
+    - camera robot base at the world origin; tool robot base at (2.5, 0, 0), rotated
+      180 deg about z (facing the camera robot);
+    - the paper's lens: fu = 2.8 mm, 120 deg angle of view, on a 1280 x 1024 sensor
+      whose pixel pitch makes the 1280 px span the 120 deg horizontal view,
+      ``pitch = 2 fu tan(60 deg) / 1280 = 7.58 um`` (fu = 369.5 px), principal
+      point at the image centre; stereo baseline 0.12 m; mounted 0.08 m in front
+      of the camera robot's flange, looking along its z axis; hand-eye calibration
+      error 0.05 mm / 0.005 deg;
+    - work plane at z = 0.7 m half way between the robots; the four reference
+      points (5 mm radius markers) at the corners of a 0.1 m square centred on
+      (1.25, 0, 0.7); the tool target 2 cm above the square's centre, the tool
+      pointing down;
+    - tool: the tool point 0.2 m along the flange z axis; three markers (4 mm
+      radius) 6 cm above the tool point, a non-isosceles triangle;
+    - the tool starts 0.3 m straight above its target (out of view from the
+      admissible viewpoints);
+    - noise field: a lamp 0.5 m from the square's centre at azimuth 200 deg,
+      elevation 60 deg, read noise 1 grey level at 0.15 m from it, growing with
+      the distance (auto-gain) and a little with height (temperature), clipped
+      to 1..8 grey levels;
+    - 0.02 px feature threshold, 50 fps, 2 J per frame, cost weights 1 /s and
+      0.01 /J (100 J weigh as much as 1 s).
+    """
+    pitch = 2.0 * 2.8e-3 * math.tan(60.0 * _DEG) / 1280.0
+    cam_m = PinholeCamera(
+        fu=2.8e-3,
+        fv=2.8e-3,
+        u0=640.0 * pitch,
+        v0=512.0 * pitch,
+        angle_of_view=120.0 * _DEG,
+        image_size=(1280.0 * pitch, 1024.0 * pitch),
+        unit="m",
+        pixel_pitch=pitch,
+    )
+    stereo = StereoCamera(cam_m.to_pixels(), 0.12)
+    centre = np.array([1.25, 0.0, 0.7])
+    s = 0.05
+    refs = centre + np.array([[-s, -s, 0.0], [s, -s, 0.0], [s, s, 0.0], [-s, s, 0.0]])
+    target = tr.homogeneous(tr.rotx(math.pi), centre + np.array([0.0, 0.0, 0.02]))
+    az, el = 200.0 * _DEG, 60.0 * _DEG
+    lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    lamp = centre + 0.5 * lamp_dir
+    field_ = NoiseField(
+        read_sigma=1.0,
+        lamp_position=tuple(lamp),
+        lamp_reach=0.2,
+        reference_distance=0.15,
+        temperature_gradient=1.0,
+        reference_height=float(lamp[2]),
+        dark_fraction=0.3,
+        doubling_K=6.0,
+    )
+    return CellScene(
+        camera_base=np.eye(4),
+        tool_base=tr.homogeneous(tr.rotz(math.pi), [2.5, 0.0, 0.0]),
+        tool_flange_tool=tr.homogeneous(None, [0.0, 0.0, 0.2]),
+        stereo=stereo,
+        T_flange_camera=tr.homogeneous(None, [0.0, 0.0, 0.08]),
+        hand_eye_error_mm=0.05,
+        hand_eye_error_deg=0.005,
+        reference_points=refs,
+        reference_radius=0.005,
+        tool_markers=np.array([[0.04, 0.0, 0.14], [-0.02, 0.035, 0.14], [-0.025, -0.03, 0.14]]),
+        tool_marker_radius=0.004,
+        tool_target=target,
+        tool_start_offset=np.array([0.0, 0.0, 0.3]),
+        camera_home=np.array([0.0, 0.0, 0.0, 0.0, 30.0, 0.0]) * _DEG,
+        noise_field=ClippedNoiseField(field_, 1.0, 8.0),
+    )
