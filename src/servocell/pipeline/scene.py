@@ -185,7 +185,7 @@ class CellScene:
     noise_field: object
     feature_threshold_px: float = 0.02
     frame_rate_hz: float = 50.0
-    frame_energy_j: float = 2.0
+    frame_energy_j: float = 5.0
     weight_time: float = 1.0
     weight_energy: float = 0.01
     camera_payload_kg: float = 2.0
@@ -193,7 +193,7 @@ class CellScene:
     marker_foreground: float = 200.0
     sphere_radius: float = 0.35
     start_view_deg: tuple[float, float] = (180.0, 45.0)
-    elevation_range_deg: tuple[float, float] = (30.0, 75.0)
+    elevation_range_deg: tuple[float, float] = (25.0, 60.0)
     compliance_deg: float = 0.1
     tool_disturbance_deg: float = 0.5
     tau_in: float = 0.01
@@ -276,18 +276,18 @@ def default_scene() -> CellScene:
       of the camera robot's flange, looking along its z axis; hand-eye calibration
       error 0.05 mm / 0.005 deg;
     - work plane at z = 0.7 m half way between the robots; the four reference
-      points (5 mm radius markers) at the corners of a 0.1 m square centred on
+      points (4 mm radius markers) at the corners of a 0.1 m square centred on
       (1.25, 0, 0.7); the tool target 2 cm above the square's centre, the tool
       pointing down;
     - tool: the tool point 0.2 m along the flange z axis; three markers (4 mm
       radius) 6 cm above the tool point, a non-isosceles triangle;
     - the tool starts 0.3 m straight above its target (out of view from the
       admissible viewpoints);
-    - noise field: a lamp 0.5 m from the square's centre at azimuth 200 deg,
-      elevation 60 deg, read noise 1 grey level at 0.15 m from it, growing with
-      the distance (auto-gain) and a little with height (temperature), clipped
-      to 1..8 grey levels;
-    - 0.02 px feature threshold, 50 fps, 2 J per frame, cost weights 1 /s and
+    - noise field: a lamp 0.45 m from the square's centre at azimuth 215 deg,
+      elevation 65 deg, read noise 1 grey level at 0.1 m from it, growing with
+      the distance (auto-gain, reach 0.1 m) and a little with height
+      (temperature, 1 K/m), clipped to 1..8 grey levels;
+    - 0.02 px feature threshold, 50 fps, 5 J per frame, cost weights 1 /s and
       0.01 /J (100 J weigh as much as 1 s).
     """
     pitch = 2.0 * 2.8e-3 * math.tan(60.0 * _DEG) / 1280.0
@@ -306,14 +306,14 @@ def default_scene() -> CellScene:
     s = 0.05
     refs = centre + np.array([[-s, -s, 0.0], [s, -s, 0.0], [s, s, 0.0], [-s, s, 0.0]])
     target = tr.homogeneous(tr.rotx(math.pi), centre + np.array([0.0, 0.0, 0.02]))
-    az, el = 200.0 * _DEG, 60.0 * _DEG
+    az, el = 215.0 * _DEG, 65.0 * _DEG
     lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    lamp = centre + 0.5 * lamp_dir
+    lamp = centre + 0.45 * lamp_dir
     field_ = NoiseField(
         read_sigma=1.0,
         lamp_position=tuple(lamp),
-        lamp_reach=0.2,
-        reference_distance=0.15,
+        lamp_reach=0.1,
+        reference_distance=0.1,
         temperature_gradient=1.0,
         reference_height=float(lamp[2]),
         dark_fraction=0.3,
@@ -328,7 +328,7 @@ def default_scene() -> CellScene:
         hand_eye_error_mm=0.05,
         hand_eye_error_deg=0.005,
         reference_points=refs,
-        reference_radius=0.005,
+        reference_radius=0.004,
         tool_markers=np.array([[0.04, 0.0, 0.14], [-0.02, 0.035, 0.14], [-0.025, -0.03, 0.14]]),
         tool_marker_radius=0.004,
         tool_target=target,

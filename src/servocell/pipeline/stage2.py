@@ -43,7 +43,7 @@ from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
 from servocell.sim.integrate import simulate
 
-__all__ = ["Stage2Result", "image_jacobian", "run_stage2"]
+__all__ = ["Stage2Result", "image_jacobian", "run_stage2", "twist_jacobian"]
 
 _DEG = np.pi / 180.0
 
@@ -68,7 +68,9 @@ class Stage2Result:
         True camera pose at the end; the model's pose (stage 3 uses it).
     compliance_deg : (6,) ndarray
     cond_16, cond_8 : float
-        Condition numbers of the 16 x 6 and 8 x 6 image Jacobians.
+        Condition numbers of the 16 x 6 and 8 x 6 image Jacobians in the joints.
+    cond_twist_16, cond_twist_8 : float
+        The same in the camera's twist (metres and radians; no robot in between).
     frame_sigma_px : (4,) ndarray
         Per-frame centroid std of each reference marker, px.
     features_used : int
@@ -90,6 +92,8 @@ class Stage2Result:
     compliance_deg: np.ndarray
     cond_16: float
     cond_8: float
+    cond_twist_16: float
+    cond_twist_8: float
     frame_sigma_px: np.ndarray
     features_used: int
     duration_s: float
@@ -109,6 +113,26 @@ def image_jacobian(scene: CellScene, q: np.ndarray, h: float = 1e-6) -> np.ndarr
         fp = features(scene, robot.fkine(q + dq) @ X, scene.reference_points)
         fm = features(scene, robot.fkine(q - dq) @ X, scene.reference_points)
         J[:, j] = (fp - fm) / (2.0 * h)
+    return J
+
+
+def twist_jacobian(scene: CellScene, T_world_camera: np.ndarray, h: float = 1e-7) -> np.ndarray:
+    """``dp/d(twist)`` (16, 6) of the reference features in the camera's own twist.
+
+    Columns: translation (px/m) then rotation (px/rad) of the camera, in its frame;
+    the joint-free conditioning of the 16 (or, rows ``LEFT(4)``, 8) features.
+    """
+    from scipy.spatial.transform import Rotation
+
+    J = np.empty((16, 6))
+    for j in range(6):
+        cols = []
+        for sign in (1.0, -1.0):
+            xi = np.zeros(6)
+            xi[j] = sign * h
+            dT = tr.homogeneous(Rotation.from_rotvec(xi[3:]).as_matrix(), xi[:3])
+            cols.append(features(scene, T_world_camera @ dT, scene.reference_points))
+        J[:, j] = (cols[0] - cols[1]) / (2.0 * h)
     return J
 
 
@@ -165,6 +189,7 @@ def run_stage2(
     rows = np.arange(16) if use_both_images else LEFT(4)
     J = J16[rows]
     J_pinv = np.linalg.pinv(J)
+    Jt = twist_jacobian(scene, T_model)
     r_px = marker_radius_px(scene, T_model, refs, scene.reference_radius)
     sig_px = centroid_sigma(scene, sigma_grey, r_px)
     sig_feat = np.repeat(sig_px, 4)[rows]
@@ -211,6 +236,8 @@ def run_stage2(
         compliance_deg=np.degrees(delta),
         cond_16=float(np.linalg.cond(J16)),
         cond_8=float(np.linalg.cond(J16[LEFT(4)])),
+        cond_twist_16=float(np.linalg.cond(Jt)),
+        cond_twist_8=float(np.linalg.cond(Jt[LEFT(4)])),
         frame_sigma_px=sig_px,
         features_used=len(rows),
         duration_s=float(traj.t[-1]),

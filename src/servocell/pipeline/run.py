@@ -1,0 +1,143 @@
+"""The sequential procedure of paper Figure 5: stage 1, then 2, then 3, with the budget.
+
+One seed drives everything through independent streams
+(``numpy.random.SeedSequence(seed).spawn``): hand-eye error, stage 1 pictures,
+stage 2 compliance and noise, stage 3 disturbance and noise. Changing a stage's
+settings does not change the random draws of the others.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from servocell.pipeline.budget import precision_budget, two_marker_case
+from servocell.pipeline.scene import CellScene, default_scene, true_mounting
+from servocell.pipeline.sensing import LEFT
+from servocell.pipeline.stage1 import Stage1Result, pattern_search
+from servocell.pipeline.stage2 import Stage2Result, image_jacobian, run_stage2
+from servocell.pipeline.stage3 import Stage3Result, run_stage3
+
+__all__ = ["PipelineResult", "run_pipeline"]
+
+
+@dataclass
+class PipelineResult:
+    """Everything the procedure produced.
+
+    Attributes
+    ----------
+    scene : CellScene
+    seed : int
+    stage1, stage2, stage3 : the stage results
+    budget : dict
+        :func:`servocell.pipeline.budget.precision_budget` at the chosen pose.
+    two_markers : dict
+        :func:`servocell.pipeline.budget.two_marker_case`.
+    metrics : dict
+        JSON-ready figures (see :func:`run_pipeline`).
+    """
+
+    scene: CellScene
+    seed: int
+    stage1: Stage1Result
+    stage2: Stage2Result
+    stage3: Stage3Result
+    budget: dict[str, Any]
+    two_markers: dict[str, Any]
+    metrics: dict[str, Any]
+
+
+def run_pipeline(
+    scene: CellScene | None = None,
+    seed: int = 20261213,
+    *,
+    stage2_horizon_s: float = 2.0,
+    stage3_settle_s: float = 2.0,
+) -> PipelineResult:
+    """Run the three stages on ``scene`` (default :func:`default_scene`).
+
+    Metrics: ``stage1_pose_q_deg``, ``stage1_images_to_average``,
+    ``stage1_time_s`` and ``stage1_energy_j`` (the cost terms at the chosen pose),
+    ``stage1_cost``, ``stage2_reference_error_px`` (noise-free true image of the
+    references minus ``p_R``, RMS over the 16 coordinates),
+    ``stage2_camera_pose_error_mm`` / ``_deg`` (true camera pose against the
+    model's), ``stage3_tool_position_error_m`` / ``stage3_tool_orientation_error_deg``
+    (true tool against the true target, at the end), ``stageN_duration_s``, the
+    budget under ``budget``, ``goal_met``, and the seed.
+    """
+    scene = default_scene() if scene is None else scene
+    ss = np.random.SeedSequence(seed)
+    r_mount, r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
+    X_true = true_mounting(scene, r_mount)
+
+    s1 = pattern_search(scene, r1)
+    best = s1.best
+    q_v = best.q
+    s2 = run_stage2(scene, q_v, best.M, best.sigma_true, X_true, r2, horizon_s=stage2_horizon_s)
+    s3 = run_stage3(
+        scene,
+        s2.T_camera_model,
+        s2.T_camera_true,
+        best.M,
+        best.sigma_true,
+        r3,
+        settle_s=stage3_settle_s,
+    )
+    budget = precision_budget(
+        scene,
+        best.M,
+        best.sigma_true,
+        s2.T_camera_model,
+        q_v,
+        final_position_error_m=s3.final_position_error_m,
+        final_orientation_error_deg=s3.final_orientation_error_deg,
+    )
+    two = two_marker_case(scene)
+    J16 = image_jacobian(scene, q_v)
+    sv16 = np.linalg.svd(J16, compute_uv=False)
+    sv8 = np.linalg.svd(J16[LEFT(4)], compute_uv=False)
+    metrics: dict[str, Any] = {
+        "seed": seed,
+        "stage1_pose_q_deg": [round(math.degrees(x), 4) for x in q_v],
+        "stage1_viewpoint_az_el_deg": [best.az_deg, best.el_deg],
+        "stage1_sigma_estimated_grey": best.sigma_est,
+        "stage1_sigma_true_grey": best.sigma_true,
+        "stage1_images_to_average": int(best.M),
+        "stage1_time_s": best.time_s,
+        "stage1_energy_j": best.energy_j,
+        "stage1_cost": best.cost,
+        "stage1_poses_visited": len(s1.visited),
+        "stage1_poses_admissible": sum(v.admissible for v in s1.visited),
+        "stage1_duration_s": s1.duration_s,
+        "stage2_compliance_deg": [float(x) for x in s2.compliance_deg],
+        "stage2_initial_camera_pose_error_mm": s2.initial_position_error_mm,
+        "stage2_initial_camera_pose_error_deg": s2.initial_orientation_error_deg,
+        "stage2_reference_error_px": s2.final_reference_error_px,
+        "stage2_camera_pose_error_mm": s2.final_position_error_mm,
+        "stage2_camera_pose_error_deg": s2.final_orientation_error_deg,
+        "stage2_features_used": s2.features_used,
+        "stage2_jacobian_cond_16": s2.cond_16,
+        "stage2_jacobian_cond_8": s2.cond_8,
+        "stage2_twist_jacobian_cond_16": s2.cond_twist_16,
+        "stage2_twist_jacobian_cond_8": s2.cond_twist_8,
+        "stage2_jacobian_smallest_sv_16": float(sv16[-1]),
+        "stage2_jacobian_smallest_sv_8": float(sv8[-1]),
+        "stage2_duration_s": s2.duration_s,
+        "stage3_disturbance_deg": [float(x) for x in s3.disturbance_deg],
+        "stage3_start_in_view": s3.start_in_view,
+        "stage3_entered_view_s": s3.entered_view_s,
+        "stage3_tool_position_error_m": s3.final_position_error_m,
+        "stage3_tool_orientation_error_deg": s3.final_orientation_error_deg,
+        "stage3_tool_position_rms_tail_m": s3.rms_position_error_m,
+        "stage3_tool_orientation_rms_tail_deg": s3.rms_orientation_error_deg,
+        "stage3_move_s": s3.move_s,
+        "stage3_duration_s": s3.duration_s,
+        "goal_met": budget["goal_met"],
+        "budget": budget,
+        "two_markers": two,
+    }
+    return PipelineResult(scene, seed, s1, s2, s3, budget, two, metrics)

@@ -1,0 +1,261 @@
+"""Stage 1, optimal camera pose (paper Section 4.2, Figure 6).
+
+At a candidate pose the camera takes *one* picture, estimates the pixel noise
+``sigma`` from it (:func:`servocell.imaging.estimate_noise_sigma`), turns it into
+the number ``M`` of frames to average so every reference marker's centroid std
+falls below the feature threshold (:func:`servocell.imaging.images_required_for_centroid`,
+for the smallest marker image), and prices the pose:
+
+- time = the joint move from the camera robot's home joints to the pose
+  (:func:`~servocell.pipeline.sensing.move_duration`: a synchronized quintic at
+  the rated axis speeds, the joint loop tracking it) + ``M / frame_rate``;
+- energy = ``integral sum_i |tau_i qd_i| dt`` over that move (``tau`` from the
+  estimated IRB 4600 dynamics with the camera's payload, inverse dynamics at 200
+  samples; braking is not recovered) + ``M * frame_energy``;
+- cost = ``weight_time * time + weight_energy * energy``.
+
+The cost is that of reaching the pose *from home*, so it is a function of the
+pose alone and the search's own exploratory moves do not change it; those are
+counted in the stage's duration instead.
+
+Moving algorithm (the paper leaves it open): a pattern (compass) search over
+viewpoints on a sphere of radius ``sphere_radius`` about the reference square's
+centre, the camera looking at the centre with its horizon level. From the start
+viewpoint ``(az, el)`` it visits the four neighbours ``(az +- s, el)``,
+``(az, el +- s)`` (one picture each), moves to the best if it lowers the cost,
+and halves ``s`` when none does; it stops when ``s`` falls below ``min_step``.
+A viewpoint is admissible when its elevation is in ``elevation_range_deg``, the
+flange pose (camera pose times the inverse mounting) has an inverse-kinematics
+solution within the limits (the one nearest the home joints is used), and all
+four reference points are in both cameras' views and images. Inadmissible
+viewpoints cost infinity and take no picture. Replace :func:`pattern_search`'s
+``evaluate`` to change the price, or call :func:`evaluate_viewpoint` from your
+own search.
+
+The picture: the left camera's full 1280 x 1024 image of the four reference
+markers (:func:`servocell.imaging.render_markers`), 8-bit, with read noise from
+the scene's noise field at the camera pose (about 0.1 s per picture).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from servocell import transforms as tr
+from servocell.errors import UnreachablePoseError
+from servocell.imaging import (
+    Marker,
+    add_noise,
+    estimate_noise_sigma,
+    images_required_for_centroid,
+    render_markers,
+)
+from servocell.pipeline.scene import CellScene, viewpoint_pose
+from servocell.pipeline.sensing import move_duration, quintic, seen
+from servocell.robots.models.irb4600 import RATED_SPEED_DEG_S, irb4600_dynamics
+
+__all__ = ["Stage1Result", "Viewpoint", "evaluate_viewpoint", "move_energy", "pattern_search"]
+
+_DEG = math.pi / 180.0
+
+
+@dataclass
+class Viewpoint:
+    """One evaluated viewpoint.
+
+    Attributes
+    ----------
+    az_deg, el_deg : float
+    admissible : bool
+    q : (6,) ndarray or None, rad
+    T_camera : (4, 4) ndarray, camera pose (model)
+    sigma_true, sigma_est : float, grey levels
+    M : int
+    time_s, energy_j, cost : float
+    move_s, move_energy_j : float
+    """
+
+    az_deg: float
+    el_deg: float
+    admissible: bool
+    q: np.ndarray | None = None
+    T_camera: np.ndarray | None = None
+    sigma_true: float = math.nan
+    sigma_est: float = math.nan
+    M: int = 0
+    time_s: float = math.inf
+    energy_j: float = math.inf
+    cost: float = math.inf
+    move_s: float = math.nan
+    move_energy_j: float = math.nan
+
+
+@dataclass
+class Stage1Result:
+    """Stage 1 outcome.
+
+    Attributes
+    ----------
+    best : Viewpoint
+        The chosen pose: ``q_v = best.q``, ``M = best.M``.
+    visited : list of Viewpoint
+        Every viewpoint evaluated, in order (inadmissible ones included).
+    duration_s : float
+        Real duration of the search: the moves home -> start -> each visited pose
+        in turn -> best, one frame per picture, and the final ``M`` frames.
+    trace_t, trace_pos : (K,), (K, 3) ndarray
+        Camera position (model) at the start of each leg, for the timeline.
+    """
+
+    best: Viewpoint
+    visited: list[Viewpoint]
+    duration_s: float
+    trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+def move_energy(dynamics, q0, q1, duration: float, n: int = 200) -> float:
+    """``integral sum_i |tau_i qd_i| dt``, J, over a quintic move (200 samples)."""
+    t = np.linspace(0.0, duration, n)
+    q, qd, qdd = quintic(q0, q1, duration, t)
+    power = np.array(
+        [np.sum(np.abs(dynamics.inverse(q[k], qd[k], qdd[k]) * qd[k])) for k in range(n)]
+    )
+    return float(np.trapezoid(power, t))
+
+
+def _reference_markers(scene: CellScene) -> list[Marker]:
+    return [
+        Marker(tuple(p), scene.reference_radius, f"R{k + 1}")
+        for k, p in enumerate(scene.reference_points)
+    ]
+
+
+def take_picture(
+    scene: CellScene, T_world_camera: np.ndarray, sigma: float, rng: np.random.Generator
+):
+    """One 8-bit left-camera picture of the reference markers: ``(image, rendering)``."""
+    left = T_world_camera @ tr.homogeneous(None, [scene.stereo.baseline / 2.0, 0.0, 0.0])
+    r = render_markers(
+        scene.stereo.camera,
+        tr.invert(left),
+        _reference_markers(scene),
+        background=scene.marker_background,
+        foreground=scene.marker_foreground,
+    )
+    return add_noise(r.image, sigma, rng), r
+
+
+def evaluate_viewpoint(
+    scene: CellScene,
+    az_deg: float,
+    el_deg: float,
+    rng: np.random.Generator,
+    dynamics=None,
+    *,
+    picture: bool = True,
+) -> Viewpoint:
+    """Price one viewpoint: IK, visibility, one picture, sigma, M, time, energy, cost.
+
+    ``picture=False`` skips the rendering and uses the field's true sigma (for
+    tests of the search itself).
+    """
+    vp = Viewpoint(az_deg, el_deg, False)
+    lo, hi = scene.elevation_range_deg
+    if not lo <= el_deg <= hi:
+        return vp
+    T_cam = viewpoint_pose(scene.square_centre, scene.sphere_radius, az_deg * _DEG, el_deg * _DEG)
+    vp.T_camera = T_cam
+    if not seen(scene, T_cam, scene.reference_points):
+        return vp
+    try:
+        sols = scene.camera_robot.ikine(
+            T_cam @ tr.invert(scene.T_flange_camera), q_ref=scene.camera_home
+        )
+    except UnreachablePoseError:
+        return vp
+    if len(sols) == 0:
+        return vp
+    q = sols[0]
+    vp.q = q
+    vp.admissible = True
+    vp.sigma_true = float(scene.noise_field.sigma(T_cam))
+    contrast = scene.marker_foreground - scene.marker_background
+    if picture:
+        image, rendering = take_picture(scene, T_cam, vp.sigma_true, rng)
+        vp.sigma_est = float(estimate_noise_sigma(image))
+        r_min = float(np.nanmin(rendering.radii_px))
+    else:
+        vp.sigma_est = vp.sigma_true
+        pc = tr.apply(tr.invert(T_cam), scene.reference_points)
+        r_min = float(np.min(scene.fu_px * scene.reference_radius / np.linalg.norm(pc, axis=1)))
+    vp.M = images_required_for_centroid(
+        vp.sigma_est,
+        scene.feature_threshold_px,
+        contrast,
+        r_min,
+        background=scene.marker_background,
+    )
+    speed = np.array(RATED_SPEED_DEG_S) * _DEG
+    vp.move_s = move_duration(scene.camera_home, q, speed)
+    dyn = dynamics if dynamics is not None else irb4600_dynamics(scene.camera_payload_kg)
+    vp.move_energy_j = move_energy(dyn, scene.camera_home, q, vp.move_s)
+    vp.time_s = vp.move_s + vp.M / scene.frame_rate_hz
+    vp.energy_j = vp.move_energy_j + vp.M * scene.frame_energy_j
+    vp.cost = scene.weight_time * vp.time_s + scene.weight_energy * vp.energy_j
+    return vp
+
+
+def pattern_search(
+    scene: CellScene,
+    rng: np.random.Generator,
+    *,
+    step_deg: float = 10.0,
+    min_step_deg: float = 2.5,
+    picture: bool = True,
+    max_evaluations: int = 200,
+) -> Stage1Result:
+    """The moving algorithm: compass search on the viewpoint sphere (module docstring)."""
+    dyn = irb4600_dynamics(scene.camera_payload_kg, base=scene.camera_base)
+    cache: dict[tuple[float, float], Viewpoint] = {}
+    visited: list[Viewpoint] = []
+
+    def evaluate(az: float, el: float) -> Viewpoint:
+        key = (round(az % 360.0, 6), round(el, 6))
+        if key not in cache:
+            cache[key] = evaluate_viewpoint(scene, az, el, rng, dyn, picture=picture)
+            visited.append(cache[key])
+        return cache[key]
+
+    az, el = scene.start_view_deg
+    current = evaluate(az, el)
+    if not current.admissible:
+        raise UnreachablePoseError(f"stage 1 start viewpoint (az, el) = {(az, el)} deg")
+    s = float(step_deg)
+    while s >= min_step_deg and len(visited) < max_evaluations:
+        cands = [
+            evaluate(current.az_deg + da, current.el_deg + de)
+            for da, de in ((s, 0.0), (-s, 0.0), (0.0, s), (0.0, -s))
+        ]
+        best = min(cands, key=lambda v: v.cost)
+        if best.cost < current.cost:
+            current = best
+        else:
+            s /= 2.0
+    # the real duration: the robot goes home -> each pictured pose in turn -> best
+    speed = np.array(RATED_SPEED_DEG_S) * _DEG
+    path = [scene.camera_home] + [v.q for v in visited if v.admissible] + [current.q]
+    t, times, pos = 0.0, [0.0], []
+    robot = scene.camera_robot
+    for k in range(1, len(path)):
+        pos.append((robot.fkine(path[k - 1]) @ scene.T_flange_camera)[:3, 3])
+        t += move_duration(path[k - 1], path[k], speed)
+        if k < len(path) - 1:
+            t += 1.0 / scene.frame_rate_hz  # the one picture
+        times.append(t)
+    pos.append((robot.fkine(path[-1]) @ scene.T_flange_camera)[:3, 3])
+    t += current.M / scene.frame_rate_hz
+    return Stage1Result(current, visited, t, np.array(times), np.array(pos))
