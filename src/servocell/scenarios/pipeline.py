@@ -1,0 +1,168 @@
+"""The whole cell of Figure 4: stages 1-3 with two IRB 4600 robots (our extension).
+
+The paper simulates single-joint cases only; this scenario runs the sequential
+procedure of Figure 5 on the full 6-DOF cell of :func:`servocell.pipeline.default_scene`
+(see :mod:`servocell.pipeline`). Figures: ``pipeline.png`` (the three stages on one
+timeline) and ``pipeline-stage1.png`` (the viewpoints visited by the moving
+algorithm and their cost).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from servocell.pipeline.run import PipelineResult, run_pipeline
+from servocell.pipeline.scene import default_scene
+from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios.registry import ScenarioResult, register
+
+PARAMS: dict[str, Any] = {
+    "seed": 20261213,
+    # scene overrides (None: the default scene's value)
+    "sphere_radius_m": None,
+    "frame_rate_hz": None,
+    "weight_time": None,
+    "weight_energy": None,
+    "stage2_horizon_s": 2.0,
+    "stage3_settle_s": 2.0,
+}
+
+_SCENE_KEYS = {
+    "sphere_radius_m": "sphere_radius",
+    "frame_rate_hz": "frame_rate_hz",
+    "weight_time": "weight_time",
+    "weight_energy": "weight_energy",
+}
+
+
+def _plot_timeline(r: PipelineResult):
+    s1, s2, s3 = r.stage1, r.stage2, r.stage3
+    t1 = s1.duration_s
+    t2 = t1 + s2.duration_s
+    fig, ax = figure(3, 1, width=8.0, height=2.3)
+    # stage 1: camera distance to the chosen pose along the search (model positions)
+    p_final = s1.trace_pos[-1]
+    d1 = np.linalg.norm(s1.trace_pos - p_final, axis=1) * 1e3
+    d1 = np.maximum(d1, s2.initial_position_error_mm)  # the true pose never gets closer
+    ax[0].plot(s1.trace_t, d1, ".-", color=COLORS[0], label="stage 1: camera to q_v pose")
+    ax[0].plot(t1 + s2.t, s2.position_error_mm, color=COLORS[1], label="stage 2: true pose error")
+    ax[0].set_yscale("log")
+    ax[0].set_ylabel("camera position\nerror (mm)")
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[1].plot(t1 + s2.t, np.maximum(s2.reference_error_px, 1e-6), color=COLORS[1])
+    ax[1].set_yscale("log")
+    ax[1].set_ylabel("reference image\nerror RMS (px)")
+    ax[2].plot(t2 + s3.t, np.maximum(s3.position_error_m * 1e3, 1e-6), color=COLORS[2])
+    ax[2].axhline(r.scene.goal_position_mm, color="k", ls=":", lw=0.8, label="goal 0.1 mm")
+    out = ~s3.in_view
+    if np.any(out):
+        ax[2].fill_between(
+            t2 + s3.t,
+            1e-6,
+            1e3,
+            where=out,
+            color="0.85",
+            step="post",
+            label="tool out of view (estimated feature)",
+        )
+    ax[2].set_yscale("log")
+    ax[2].set_ylim(1e-4, 1e3)
+    ax[2].set_ylabel("tool position\nerror (mm)")
+    ax[2].set_xlabel("time (s)")
+    ax[2].legend(fontsize=7, loc="upper right")
+    for a in ax:
+        for tb in (t1, t2):
+            a.axvline(tb, color="k", lw=0.6)
+        a.set_xlim(0.0, t2 + s3.duration_s)
+        a.grid(True, which="both", alpha=0.3)
+    top = ax[0]
+    for x0, x1, name in (
+        (0, t1, "1: camera pose"),
+        (t1, t2, "2: adjust"),
+        (t2, t2 + s3.t[-1], "3: tool"),
+    ):
+        top.text(
+            (x0 + x1) / 2, 1.02, name, transform=top.get_xaxis_transform(), ha="center", fontsize=8
+        )
+    m = r.metrics
+    fig.suptitle(
+        f"Cell of Figure 4 (seed {r.seed}): M = {m['stage1_images_to_average']}, tool error "
+        f"{m['stage3_tool_position_error_m'] * 1e3:.4f} mm / "
+        f"{m['stage3_tool_orientation_error_deg']:.4f} deg",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def _plot_stage1(r: PipelineResult):
+    fig, ax = figure(1, 1, width=6.5, height=4.5)
+    a = ax[0]
+    vs = r.stage1.visited
+    ok = [v for v in vs if v.admissible]
+    bad = [v for v in vs if not v.admissible]
+    sc = a.scatter(
+        [v.az_deg for v in ok],
+        [v.el_deg for v in ok],
+        c=[v.cost for v in ok],
+        cmap="viridis",
+        s=40,
+        zorder=3,
+    )
+    for v in ok:
+        a.annotate(
+            f"M={v.M}", (v.az_deg, v.el_deg), fontsize=6, xytext=(3, 3), textcoords="offset points"
+        )
+    if bad:
+        a.scatter(
+            [v.az_deg for v in bad],
+            [v.el_deg for v in bad],
+            marker="x",
+            color="r",
+            label="inadmissible",
+        )
+    a.plot([v.az_deg for v in ok], [v.el_deg for v in ok], color="0.6", lw=0.6, zorder=1)
+    b = r.stage1.best
+    a.scatter([b.az_deg], [b.el_deg], s=200, facecolors="none", edgecolors="k", label="chosen q_v")
+    v0 = vs[0]
+    a.scatter(
+        [v0.az_deg],
+        [v0.el_deg],
+        marker="s",
+        s=80,
+        facecolors="none",
+        edgecolors="b",
+        label="start",
+    )
+    fig.colorbar(sc, ax=a, label="cost (weighted time + energy)")
+    a.set_xlabel("viewpoint azimuth (deg)")
+    a.set_ylabel("viewpoint elevation (deg)")
+    a.set_title("Stage 1: pattern search, one picture per visited viewpoint", fontsize=9)
+    a.legend(fontsize=7)
+    a.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+@register(
+    "pipeline",
+    "Whole cell of Figure 4: optimal camera pose, camera adjustment, tool manipulation (6 DOF)",
+    PARAMS,
+    paper="Sections 4.1-4.5, Figures 4-9 (our 6-DOF extension)",
+)
+def run(params: Mapping[str, Any]) -> ScenarioResult:
+    """Run the whole procedure; metrics as :func:`servocell.pipeline.run.run_pipeline`."""
+    scene = default_scene()
+    changes = {_SCENE_KEYS[k]: params[k] for k in _SCENE_KEYS if params.get(k) is not None}
+    if changes:
+        scene = scene.replace(**changes)
+    r = run_pipeline(
+        scene,
+        int(params["seed"]),
+        stage2_horizon_s=float(params["stage2_horizon_s"]),
+        stage3_settle_s=float(params["stage3_settle_s"]),
+    )
+    return ScenarioResult(dict(r.metrics), {"": _plot_timeline(r), "stage1": _plot_stage1(r)})
