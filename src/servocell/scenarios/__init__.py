@@ -19,6 +19,7 @@ from servocell.scenarios import robot_calibration  # noqa: F401  Section 2.2
 from servocell.scenarios import image_averaging  # noqa: F401  Section 2.3, Figure 2
 from servocell.scenarios import fig11  # noqa: F401  Section 5, Figure 11
 from servocell.scenarios import camera_adjustment  # noqa: F401  Section 6.4, Figs. 16-19
+from servocell.scenarios import camera_hil  # noqa: F401  Section 4.5 (Figure 9) on case 1
 from servocell.scenarios import ibvs_siso  # noqa: F401  Section 3 against Section 6
 from servocell.scenarios import tool_manipulation  # noqa: F401  Section 7.3, Figs. 23-26
 
