@@ -6,7 +6,8 @@ Terms (1-sigma; image coordinates in px, lengths in m unless the key says mm):
    the true pixel noise) and after averaging ``M`` frames, ``sigma_f / sqrt(M)``;
 2. stereo at the working distance ``Z`` (the target's depth in the camera):
    depth ``sigma_Z = Z^2 sigma_d / (b fu)`` with the disparity std
-   ``sigma_d = sqrt(2) sigma`` (two independent ``u``), lateral ``Z sigma / fu``;
+   ``sigma_d = sqrt(2) sigma`` (two independent ``u``), lateral ``Z sigma / fu``
+   for one image, ``Z sigma / (sqrt(2) fu)`` for the stereo pair (it averages both);
 3. the tool pose measured from the three markers (triangulation + Kabsch),
    linearized: covariance ``A diag(sigma^2) A^T`` with ``A`` the finite-difference
    Jacobian of the pose estimate in the 12 image coordinates;
@@ -57,9 +58,13 @@ def depth_std(Z: float, sigma_px: float, baseline: float, fu_px: float) -> float
     return Z**2 * math.sqrt(2.0) * sigma_px / (baseline * fu_px)
 
 
-def lateral_std(Z: float, sigma_px: float, fu_px: float) -> float:
-    """Lateral std, m, of a point at depth ``Z`` (one image's ``u`` or ``v``)."""
-    return Z * sigma_px / fu_px
+def lateral_std(Z: float, sigma_px: float, fu_px: float, images: int = 2) -> float:
+    """Lateral std, m, of a point at depth ``Z``: ``Z sigma / (fu sqrt(images))``.
+
+    The stereo triangulation averages the two images' ``u`` (and ``v``), so with
+    ``images = 2`` the lateral noise is that of one image over ``sqrt(2)``.
+    """
+    return Z * sigma_px / (fu_px * math.sqrt(images))
 
 
 def loop_noise_factor(wn: float, zeta: float, frame_rate_hz: float) -> float:

@@ -1,0 +1,82 @@
+"""Stage 1: the pattern search ends at the known optimum of a designed noise field."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from servocell.imaging import NoiseField
+from servocell.pipeline.scene import ClippedNoiseField, default_scene
+from servocell.pipeline.stage1 import evaluate_viewpoint, move_energy, pattern_search
+from servocell.robots.models.irb4600 import irb4600_dynamics
+
+_DEG = math.pi / 180.0
+
+
+def _known_optimum_scene(az_deg: float, el_deg: float):
+    """Frames dominate the cost; the noise is lowest nearest a lamp at (az, el)."""
+    sc = default_scene()
+    d = np.array(
+        [
+            math.cos(el_deg * _DEG) * math.cos(az_deg * _DEG),
+            math.cos(el_deg * _DEG) * math.sin(az_deg * _DEG),
+            math.sin(el_deg * _DEG),
+        ]
+    )
+    lamp = sc.square_centre + 0.45 * d
+    field = NoiseField(
+        read_sigma=1.0,
+        lamp_position=tuple(lamp),
+        lamp_reach=0.1,
+        reference_distance=0.1,
+        temperature_gradient=0.0,  # no height effect: the minimum is the nearest point
+    )
+    return sc.replace(
+        noise_field=ClippedNoiseField(field, 0.0, 1e6),
+        feature_threshold_px=0.001,  # M ~ 25 at the optimum: nearly continuous in sigma
+        frame_energy_j=1e4,  # frames outweigh the move energy by far
+        weight_time=0.0,
+        weight_energy=1.0,
+    )
+
+
+@pytest.mark.parametrize("picture", [True, False])
+def test_search_ends_at_known_optimum(picture):
+    sc = _known_optimum_scene(200.0, 55.0)
+    r = pattern_search(sc, np.random.default_rng(0), picture=picture)
+    assert abs(r.best.az_deg - 200.0) <= 2.5
+    assert abs(r.best.el_deg - 55.0) <= 2.5
+    # the search really moved: the start was not the optimum
+    assert (r.visited[0].az_deg, r.visited[0].el_deg) != (r.best.az_deg, r.best.el_deg)
+    # the chosen pose is the cheapest admissible one visited
+    costs = [v.cost for v in r.visited if v.admissible]
+    assert r.best.cost == min(costs)
+    assert r.best.M >= 1 and r.duration_s > 0
+
+
+def test_estimated_sigma_and_images_required():
+    sc = default_scene()
+    vp = evaluate_viewpoint(sc, 180.0, 45.0, np.random.default_rng(1))
+    assert vp.admissible
+    # the estimate includes 8-bit rounding: sqrt(sigma^2 + 1/12)
+    expected = math.sqrt(vp.sigma_true**2 + 1.0 / 12.0)
+    assert vp.sigma_est == pytest.approx(expected, rel=0.05)
+    assert vp.time_s == pytest.approx(vp.move_s + vp.M / sc.frame_rate_hz)
+    assert vp.cost == pytest.approx(sc.weight_time * vp.time_s + sc.weight_energy * vp.energy_j)
+
+
+def test_inadmissible_viewpoints():
+    sc = default_scene()
+    lo, hi = sc.elevation_range_deg
+    assert not evaluate_viewpoint(sc, 180.0, hi + 5.0, np.random.default_rng(0)).admissible
+    assert math.isinf(evaluate_viewpoint(sc, 180.0, lo - 5.0, np.random.default_rng(0)).cost)
+
+
+def test_move_energy_is_positive_and_zero_for_no_move():
+    dyn = irb4600_dynamics(2.0)
+    q0 = np.zeros(6)
+    q1 = np.array([0.3, 0.2, -0.1, 0.0, 0.4, 0.0])
+    assert move_energy(dyn, q0, q1, 1.0) > 0.0
+    assert move_energy(dyn, q0, q0, 1.0) == pytest.approx(0.0, abs=1e-9)

@@ -1,0 +1,82 @@
+"""Stage 2: the cascaded image-space loop removes an injected joint error."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from servocell import transforms as tr
+from servocell.pipeline.cascade import outer_controller
+from servocell.pipeline.scene import default_scene, true_mounting, viewpoint_pose
+from servocell.pipeline.stage2 import image_jacobian, run_stage2
+
+_DEG = math.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def setup():
+    sc = default_scene()
+    T = viewpoint_pose(sc.square_centre, sc.sphere_radius, 180 * _DEG, 45 * _DEG)
+    q_v = sc.camera_robot.ikine(T @ tr.invert(sc.T_flange_camera), q_ref=sc.camera_home)[0]
+    return sc, q_v
+
+
+def test_outer_controller_gives_second_order_loop():
+    # G_out on T_in closes to wn^2/(s^2 + 2 zeta wn s + wn^2): poles -10, -10
+    import control as ct
+
+    from servocell.control import youla
+
+    G = outer_controller(0.01, 10.0, 1.0)
+    T = ct.feedback(G * youla.inner_loop(0.01), 1)
+    target = youla.t_second_order(10.0, 1.0)
+    w = np.logspace(-1, 3, 50)
+    resp = T(1j * w)
+    assert np.allclose(resp, target(1j * w), rtol=1e-5, atol=1e-8)
+    # every closed-loop pole is stable (the cancelled ones at -1/tau and -1/(3 tau))
+    assert np.all(np.real(ct.poles(T)) < 0)
+
+
+def test_removes_injected_joint_error_noise_free(setup):
+    sc, q_v = setup
+    delta = np.array([0.1, -0.1, 0.08, -0.05, 0.1, -0.1]) * _DEG
+    r = run_stage2(sc, q_v, 1, 2.0, sc.T_flange_camera, None, noise=False, compliance=delta)
+    assert r.initial_position_error_mm > 1.0
+    assert r.final_position_error_mm < 1e-3 * r.initial_position_error_mm
+    assert r.final_orientation_error_deg < 1e-3 * r.initial_orientation_error_deg
+    assert r.final_reference_error_px < 1e-3
+    # the final commanded joints compensate the compliance
+    assert np.allclose(r.q_camera, q_v - delta, atol=1e-6)
+
+
+def test_removes_hand_eye_error_too(setup):
+    sc, q_v = setup
+    X = true_mounting(
+        sc.replace(hand_eye_error_mm=1.0, hand_eye_error_deg=0.1), np.random.default_rng(2)
+    )
+    r = run_stage2(sc, q_v, 1, 2.0, X, None, noise=False, compliance=np.zeros(6))
+    assert r.initial_position_error_mm > 0.5
+    assert r.final_position_error_mm < 1e-3
+
+
+@pytest.mark.parametrize("both", [True, False])
+def test_noisy_adjustment_reaches_budget_level(setup, both):
+    sc, q_v = setup
+    X = true_mounting(sc, np.random.default_rng(3))
+    r = run_stage2(sc, q_v, 3, 4.0, X, np.random.default_rng(4), use_both_images=both)
+    assert r.features_used == (16 if both else 8)
+    assert r.final_position_error_mm < 0.2
+    assert r.final_orientation_error_deg < 0.03
+    assert r.final_position_error_mm < 0.2 * r.initial_position_error_mm
+
+
+def test_jacobian_shapes_and_rank(setup):
+    sc, q_v = setup
+    J = image_jacobian(sc, q_v)
+    assert J.shape == (16, 6)
+    assert np.linalg.matrix_rank(J) == 6
+    left = J[[0, 1, 4, 5, 8, 9, 12, 13]]
+    # both images: larger smallest singular value (less noise per feature)
+    assert np.linalg.svd(J, compute_uv=False)[-1] > np.linalg.svd(left, compute_uv=False)[-1]
