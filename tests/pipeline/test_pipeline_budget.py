@@ -59,8 +59,30 @@ def test_tool_pose_covariance_monte_carlo():
     assert np.trace(np.cov(errs[:, 3:].T)) == pytest.approx(np.trace(C[3:, 3:]), rel=0.08)
 
 
-def test_loop_factor():
-    assert loop_noise_factor(10.0, 1.0, 50.0) == pytest.approx(0.05)
+def test_loop_factor_limits():
+    # slow loop, single frames: wn / (4 zeta f)
+    assert loop_noise_factor(10.0, 1.0, 500.0) == pytest.approx(10.0 / 2000.0, rel=0.02)
+    assert loop_noise_factor(10.0, 1.0, 50.0) == pytest.approx(0.05, rel=0.1)
+    # a window far longer than the loop's memory: 1 / M
+    assert loop_noise_factor(10.0, 1.0, 50.0, 400) == pytest.approx(1.0 / 400, rel=0.1)
+
+
+def test_loop_factor_against_simulated_stage3_floor():
+    # the stage-3 noise floor (RMS of the settled error) is what the budget predicts
+    from servocell.pipeline.stage3 import run_stage3
+
+    sc = default_scene()
+    T_cam = viewpoint_pose(sc.square_centre, sc.sphere_radius, 180 * _DEG, 45 * _DEG)
+    q = sc.camera_robot.ikine(T_cam @ tr.invert(sc.T_flange_camera), q_ref=sc.camera_home)[0]
+    b = precision_budget(sc, 1, 6.0, T_cam, q)
+    rms = []
+    for seed in range(4):
+        r = run_stage3(
+            sc, T_cam, T_cam, 1, 6.0, np.random.default_rng(seed), settle_s=4.0, tail_s=3.0
+        )
+        rms.append(r.rms_position_error_m**2)
+    measured = math.sqrt(np.mean(rms)) * 1e3
+    assert measured == pytest.approx(b["tool_filtered_position_std_mm"], rel=0.25)
 
 
 def test_budget_keys_and_goal_logic():

@@ -12,12 +12,12 @@ Terms (1-sigma; image coordinates in px, lengths in m unless the key says mm):
    linearized: covariance ``A diag(sigma^2) A^T`` with ``A`` the finite-difference
    Jacobian of the pose estimate in the 12 image coordinates;
 4. the loop's own filtering: the outer loop ``T_out`` (bandwidth ``wn``) low-passes
-   the measurement. A sliding ``M``-frame mean at ``f`` frames/s has the low-frequency
-   noise density of the single frames, ``sigma_f^2 / f``, and
-   ``integral |T_out(j 2 pi nu)|^2 d nu = wn / (4 zeta)``, so a settled output has
-   variance ``sigma_f^2 wn / (4 zeta f)`` of one frame's (independent of ``M`` once
-   the loop is slower than the averaging window: the loop itself averages about
-   ``4 zeta f / wn`` frames);
+   the measurement (:func:`loop_noise_factor`). A sliding ``M``-frame mean at ``f``
+   frames/s has the low-frequency noise density of the single frames,
+   ``sigma_f^2 / f``, and ``integral |T_out(j 2 pi nu)|^2 d nu = wn / (4 zeta)``, so
+   for small ``M`` a settled output has about ``wn / (4 zeta f)`` of one frame's
+   variance whatever ``M``: the loop itself averages about ``4 zeta f / wn`` frames
+   (20 with the defaults), and only a longer window averages more;
 5. the stage-2 residual: the camera pose error left by stage 2 (its 16-feature
    estimate, filtered as in 4), frozen for stage 3, seen at the target;
 6. the hand-eye calibration error: listed, with its size at the target. Stage 2
@@ -44,6 +44,7 @@ from servocell.pipeline.stage3 import pose_jacobian_rank, tool_pose_from_feature
 from servocell.robots.ikine import pose_error
 
 __all__ = [
+    "budget_vs_distance",
     "depth_std",
     "lateral_std",
     "loop_noise_factor",
@@ -67,9 +68,28 @@ def lateral_std(Z: float, sigma_px: float, fu_px: float, images: int = 2) -> flo
     return Z * sigma_px / (fu_px * math.sqrt(images))
 
 
-def loop_noise_factor(wn: float, zeta: float, frame_rate_hz: float) -> float:
-    """Variance ratio ``wn / (4 zeta f)``: settled loop output over one frame's noise."""
-    return wn / (4.0 * zeta * frame_rate_hz)
+def loop_noise_factor(wn: float, zeta: float, frame_rate_hz: float, M: int = 1) -> float:
+    """Variance ratio of the settled loop output to one frame's noise.
+
+    The frames (independent, one per ``1 / f``) pass through the sliding ``M``-frame
+    mean, are held over each frame, and the loop ``T_out`` filters them; the ratio is
+    ``sum_n h[n]^2`` with ``h`` the sampled pulse response of that chain (the
+    frame-pulse response of ``T_out``, ``s(n/f) - s((n-1)/f)`` with ``s`` its step
+    response, convolved with the mean's ``1/M`` kernel). For ``M = 1`` and a loop much
+    slower than the frames it tends to ``wn / (4 zeta f)``; for ``M`` far beyond the
+    loop's ``4 zeta f / wn`` frames, to ``1 / M``.
+    """
+    import control as ct
+
+    from servocell.control import youla
+
+    dt = 1.0 / frame_rate_hz
+    t_end = 20.0 / (min(zeta, 1.0) * wn) + (M + 2) * dt
+    t = np.arange(0.0, t_end, dt)
+    _, step = ct.step_response(youla.t_second_order(wn, zeta), t)
+    g = np.diff(np.concatenate([[0.0], np.asarray(step).ravel()]))
+    h = np.convolve(g, np.full(int(M), 1.0 / int(M)))
+    return float(np.sum(h**2))
 
 
 def tool_pose_covariance(
@@ -171,7 +191,7 @@ def precision_budget(
     pos_meas = math.sqrt(np.trace(C_meas[:3, :3]))
     ang_meas = math.sqrt(np.trace(C_meas[3:, 3:]))
     # 4. loop filtering, in units of one frame's variance (= M times the averaged one)
-    k = loop_noise_factor(scene.wn, scene.zeta, scene.frame_rate_hz)
+    k = loop_noise_factor(scene.wn, scene.zeta, scene.frame_rate_hz, M)
     pos_tool = pos_meas * math.sqrt(k * M)
     ang_tool = ang_meas * math.sqrt(k * M)
     # 5. stage-2 residual: camera pose from the 16 features, filtered, seen at the target
@@ -242,3 +262,59 @@ def precision_budget(
             and final_orientation_error_deg <= scene.goal_orientation_deg
         )
     return out
+
+
+def budget_vs_distance(
+    scene: CellScene,
+    az_deg: float,
+    el_deg: float,
+    radii_m=(0.35, 0.5, 0.75, 1.0, 1.25, 1.5),
+) -> list[dict[str, Any]]:
+    """The predicted tool error if the camera looked from farther along the same direction.
+
+    At each radius: the noise field's sigma there, ``M`` for the feature threshold
+    (smallest reference-marker image), and the budget's predicted tool position and
+    orientation std. Radii the camera robot cannot reach are left out. This is how
+    the budget shows where the default camera (fu = 369.5 px, b = 0.12 m) stops
+    allowing the goal.
+    """
+    from servocell.errors import UnreachablePoseError
+    from servocell.imaging import images_required_for_centroid
+    from servocell.pipeline.scene import viewpoint_pose
+
+    rows = []
+    for R in radii_m:
+        T = viewpoint_pose(scene.square_centre, R, math.radians(az_deg), math.radians(el_deg))
+        try:
+            sols = scene.camera_robot.ikine(
+                T @ tr.invert(scene.T_flange_camera), q_ref=scene.camera_home
+            )
+        except UnreachablePoseError:
+            continue
+        if len(sols) == 0:
+            continue
+        sigma = float(scene.noise_field.sigma(T))
+        r_min = float(
+            np.min(marker_radius_px(scene, T, scene.reference_points, scene.reference_radius))
+        )
+        M = images_required_for_centroid(
+            sigma,
+            scene.feature_threshold_px,
+            scene.marker_foreground - scene.marker_background,
+            r_min,
+            background=scene.marker_background,
+        )
+        b = precision_budget(scene, M, sigma, T, sols[0])
+        rows.append(
+            {
+                "radius_m": R,
+                "working_distance_m": b["working_distance_m"],
+                "pixel_noise_grey": sigma,
+                "frames_averaged": M,
+                "stereo_depth_std_mm": b["stereo_depth_std_mm"],
+                "predicted_tool_position_std_mm": b["predicted_tool_position_std_mm"],
+                "predicted_tool_orientation_std_deg": b["predicted_tool_orientation_std_deg"],
+                "budget_allows_goal": b["budget_allows_goal"],
+            }
+        )
+    return rows

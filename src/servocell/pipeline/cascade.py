@@ -21,6 +21,7 @@ continuous parts (inner loops, controllers) are integrated with RK4.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,7 +31,7 @@ import numpy as np
 from servocell.control import youla
 from servocell.sim.lti import LTIBlock
 
-__all__ = ["Cascade", "outer_controller"]
+__all__ = ["Cascade", "outer_controller", "time_grid"]
 
 
 def outer_controller(tau_in: float, wn: float, zeta: float) -> ct.TransferFunction:
@@ -38,6 +39,24 @@ def outer_controller(tau_in: float, wn: float, zeta: float) -> ct.TransferFuncti
     return youla.controller(
         youla.camera_linearized_plant(1.0, tau_in), youla.t_second_order(wn, zeta)
     )
+
+
+def time_grid(
+    period: float, dt: float, output_dt: float, horizon: float
+) -> tuple[float, float, float]:
+    """Step, output spacing and horizon (s) adjusted so each is a multiple of the last.
+
+    ``simulate`` needs the frame period to be a multiple of the step, and the
+    horizon and output spacing multiples of the step: the step is shrunk to
+    ``period / ceil(period / dt)`` (any frame rate works), the output spacing and
+    horizon rounded to whole steps (the horizon up).
+    """
+    n = max(1, math.ceil(period / dt - 1e-9))
+    dt = period / n
+    every = max(1, round(output_dt / dt))
+    out = every * dt
+    horizon = math.ceil(horizon / out - 1e-9) * out
+    return dt, out, horizon
 
 
 @dataclass(eq=False)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from servocell.pipeline.budget import precision_budget, two_marker_case
+from servocell.pipeline.budget import budget_vs_distance, precision_budget, two_marker_case
 from servocell.pipeline.scene import CellScene, default_scene, true_mounting
 from servocell.pipeline.sensing import LEFT
 from servocell.pipeline.stage1 import Stage1Result, pattern_search
@@ -138,6 +138,7 @@ def run_pipeline(
         "stage3_duration_s": s3.duration_s,
         "goal_met": budget["goal_met"],
         "budget": budget,
+        "budget_vs_distance": budget_vs_distance(scene, best.az_deg, best.el_deg),
         "two_markers": two,
     }
     return PipelineResult(scene, seed, s1, s2, s3, budget, two, metrics)

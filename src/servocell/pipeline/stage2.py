@@ -18,11 +18,17 @@ coordinates to ``p_R``:
   absorbed by ``J^+``.
 
 Features: both images' 16 coordinates (4 points x (u_l, v_l, u_r, v_r)) rather
-than the left image's 8. With one image, the depth of the square and the camera's
-tilt are only seen through the perspective of a 0.1 m square at 0.35 m, so the
-8 x 6 Jacobian is poorly conditioned; the disparity of the second image makes the
-depth observable directly. :func:`image_jacobian` gives both and ``Stage2Result``
-reports both condition numbers. Because the references are world-fixed, the loop
+than the left image's 8. One image sees the square's depth and the camera's tilt
+only through the perspective of a 0.1 m square at 0.35 m; the second image adds the
+disparity, which measures depth directly, and doubles the measurements. Measured
+at the default stage-1 pose (``run_pipeline`` metrics): condition number 115 for
+the 16 x 6 joint Jacobian against 136 for the 8 x 6 one (52 against 60 in the
+camera's twist), and a smallest singular value 1.65 times larger, so the noise of
+the worst-observed direction is 1.65 times smaller. The gain is mostly the larger
+singular values, less the conditioning. :func:`image_jacobian` gives both and
+``Stage2Result`` reports both condition numbers.
+
+Because the references are world-fixed, the loop
 also removes the hand-eye calibration error: it drives the *true* camera pose to
 the model's ``FK(q_v) X_model``, whatever the joint or mounting error.
 
@@ -38,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servocell import transforms as tr
-from servocell.pipeline.cascade import Cascade
+from servocell.pipeline.cascade import Cascade, time_grid
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
 from servocell.sim.integrate import simulate
@@ -209,6 +215,7 @@ def run_stage2(
         return out
 
     period = 1.0 / scene.frame_rate_hz
+    dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
     loop = Cascade(scene.tau_in, scene.wn, scene.zeta, period, q_v, lambda t: q_v, measure)
     traj = simulate(loop, loop.initial_state(), horizon_s, dt, output_dt=output_dt)
     q = traj.outputs["q"][0]

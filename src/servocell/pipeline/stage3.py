@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from servocell import transforms as tr
-from servocell.pipeline.cascade import Cascade
+from servocell.pipeline.cascade import Cascade, time_grid
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import (
     centroid_sigma,
@@ -198,7 +198,6 @@ def run_stage3(
     q0 = robot.ikine(T_start, q_ref=q_neutral)[0]
     q1 = robot.ikine(scene.tool_target, q_ref=q0)[0]
     move_s = move_duration(q0, q1, np.array(RATED_SPEED_DEG_S) * _DEG)
-    horizon = round((move_s + settle_s) / output_dt) * output_dt
     markers = scene.markers_in_tool
     T_target_true = scene.tool_target
     # per-frame centroid noise: the markers' image size at the target (it changes
@@ -209,6 +208,7 @@ def run_stage3(
     sig_feat = np.repeat(sig_px, 4)
     window: deque[np.ndarray] = deque(maxlen=max(1, int(M)))
     period = 1.0 / scene.frame_rate_hz
+    dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)
     state = {"w": 0.0, "pending": np.zeros(6)}
     log: list[tuple[float, bool, float]] = []
 

@@ -21,11 +21,11 @@ from servocell.scenarios.registry import ScenarioResult, register
 
 PARAMS: dict[str, Any] = {
     "seed": 20261213,
-    # scene overrides (None: the default scene's value)
-    "sphere_radius_m": None,
-    "frame_rate_hz": None,
-    "weight_time": None,
-    "weight_energy": None,
+    # scene overrides (the default scene's values)
+    "sphere_radius_m": 0.35,
+    "frame_rate_hz": 50.0,
+    "weight_time": 1.0,
+    "weight_energy": 0.01,
     "stage2_horizon_s": 2.0,
     "stage3_settle_s": 2.0,
 }
