@@ -159,3 +159,11 @@ def test_sampled_outputs_show_the_value_held_after_each_update():
 
     traj = simulate(Counter(), np.zeros((1, 1)), 0.5, 0.01, output_dt=0.1)
     np.testing.assert_allclose(traj.outputs["z"][0], [1, 2, 3, 4, 5, 6])
+
+
+def test_lti_dc_state_is_the_equilibrium():
+    s = ct.tf("s")
+    blk = LTIBlock.from_tf([2.0 / (s + 1) ** 2, 3.0 / ((s + 2) * (s + 3))])
+    x = blk.dc_state(np.array([1.0, 2.0]))
+    np.testing.assert_allclose(blk.derivatives(x, np.array([1.0, 2.0])), 0.0, atol=1e-12)
+    np.testing.assert_allclose(blk.output(x, np.array([1.0, 2.0])), [2.0, 1.0])

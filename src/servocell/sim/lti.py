@@ -96,7 +96,8 @@ class LTIBlock:
     def dc_state(self, u: float | np.ndarray) -> np.ndarray:
         """Equilibrium states (R, n) for a constant input (requires A invertible)."""
         u = np.broadcast_to(np.asarray(u, dtype=float), (self.A.shape[0],))
-        return -np.linalg.solve(self.A, self.B * u[:, None])
+        # numpy >= 2 reads a 2-D right-hand side as matrices: solve column vectors
+        return -np.linalg.solve(self.A, (self.B * u[:, None])[..., None])[..., 0]
 
 
 def _observable_form(g: ct.TransferFunction):
