@@ -186,3 +186,41 @@ def test_cli_argument_fuzz_never_tracebacks(argv, tmp_path_factory):
         argv,
         repr(result.exception),
     )
+
+
+def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
+    from types import SimpleNamespace
+
+    from servocell import userrun
+    from servocell.scenarios import camera_adjustment, fig11, pipeline, tool_manipulation
+    from servocell.scenarios.registry import ScenarioResult
+
+    seen = {}
+
+    def fake(stage):
+        def run(p, *rest):
+            seen[stage] = dict(p)
+            return ScenarioResult({"ok": True})
+
+        return run
+
+    monkeypatch.setattr(fig11, "run_fig11", SimpleNamespace(run=fake("joint_loop")))
+    monkeypatch.setattr(pipeline, "run", SimpleNamespace(run=fake("pipeline")))
+    monkeypatch.setattr(camera_adjustment, "run_case", fake("camera_adjustment"))
+    monkeypatch.setattr(tool_manipulation, "run_tool", fake("tool_manipulation"))
+    cfg = parse_config(
+        {
+            "stages": ["joint_loop", "camera_adjustment", "tool_manipulation", "pipeline"],
+            "seed": 5,
+            "joint_loop": {"tau_s": 0.02},
+            "camera": {"fu_m": 3e-3},
+            "tool": {"q_v_deg": -30.0},
+            "pipeline": {"baseline_m": 0.2},
+        }
+    )
+    for sc in userrun.scenarios_for(cfg):
+        assert sc().metrics == {"ok": True}
+    assert seen["joint_loop"]["tau_s"] == 0.02
+    assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
+    assert seen["tool_manipulation"]["q_v_deg"] == -30.0
+    assert seen["pipeline"]["baseline_m"] == 0.2 and seen["pipeline"]["seed"] == 5

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from servocell.errors import InputError
 
-STAGES = ("joint_loop", "camera_adjustment", "tool_manipulation")
+STAGES = ("joint_loop", "camera_adjustment", "tool_manipulation", "pipeline")
 
 
 class ConfigError(InputError):
@@ -118,6 +118,32 @@ class ToolConfig(_Strict):
         return self
 
 
+Opt = Annotated[float, Field(gt=0, allow_inf_nan=False)] | None
+
+
+class PipelineConfig(_Strict):
+    """The whole 6-DOF cell of Figure 4 (`servocell.pipeline`); unset fields keep its defaults."""
+
+    baseline_m: Opt = Field(None, description="stereo baseline, m (default 0.12)")
+    compliance_deg: Annotated[float, Field(ge=0, le=5)] | None = Field(
+        None, description="camera-robot joint errors, +- deg (default 0.1)"
+    )
+    tool_disturbance_deg: Annotated[float, Field(ge=0, le=10)] | None = Field(
+        None, description="tool-robot joint disturbances, +- deg (default 0.5)"
+    )
+    frame_rate_hz: Opt = Field(None, description="camera frame rate, Hz (default 50)")
+    feature_threshold_px: Opt = Field(
+        None, description="centroid std threshold, px (default 0.02)"
+    )
+    sphere_radius_m: Opt = Field(
+        None, description="stage-1 viewpoint sphere radius, m (default 0.35)"
+    )
+    wn_rad_s: Opt = Field(None, description="outer-loop natural frequency, rad/s (default 10)")
+    zeta: Opt = Field(None, description="outer-loop damping (default 1)")
+    hand_eye_error_mm: Annotated[float, Field(ge=0, le=100)] | None = None
+    hand_eye_error_deg: Annotated[float, Field(ge=0, le=10)] | None = None
+
+
 class CellConfig(_Strict):
     """A user scenario: the cell and the stages to run on it."""
 
@@ -125,13 +151,14 @@ class CellConfig(_Strict):
         "cell", description="prefix of the output files"
     )
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
-    stages: list[Literal["joint_loop", "camera_adjustment", "tool_manipulation"]] = Field(
-        min_length=1, description=f"analyses to run, among {', '.join(STAGES)}"
+    stages: list[Literal["joint_loop", "camera_adjustment", "tool_manipulation", "pipeline"]] = (
+        Field(min_length=1, description=f"analyses to run, among {', '.join(STAGES)}")
     )
     camera: CameraConfig = CameraConfig()
     joint_loop: JointLoopConfig = JointLoopConfig()
     camera_adjustment: CameraAdjustmentConfig = CameraAdjustmentConfig()
     tool: ToolConfig = ToolConfig()
+    pipeline: PipelineConfig = PipelineConfig()
 
 
 def schema() -> dict[str, Any]:

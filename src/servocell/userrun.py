@@ -13,7 +13,7 @@ from types import MappingProxyType
 from typing import Any
 
 from servocell.config import CellConfig
-from servocell.scenarios import camera_adjustment, fig11, tool_manipulation
+from servocell.scenarios import camera_adjustment, fig11, pipeline, tool_manipulation
 from servocell.scenarios.registry import Scenario
 
 
@@ -85,12 +85,18 @@ def _tool(cfg: CellConfig) -> dict[str, Any]:
     }
 
 
+def _pipeline(cfg: CellConfig) -> dict[str, Any]:
+    return {**pipeline.PARAMS, "seed": cfg.seed, **cfg.pipeline.model_dump(exclude_none=True)}
+
+
 def _runner(stage: str, sid: str):
     def run(p: Mapping[str, Any]):
         if stage == "joint_loop":
-            return fig11.run_fig11(p)
+            return fig11.run_fig11.run(p)  # the registered Scenario wraps the function
         if stage == "camera_adjustment":
             return camera_adjustment.run_case(p, sid)
+        if stage == "pipeline":
+            return pipeline.run.run(p)
         return tool_manipulation.run_tool(p, sid)
 
     return run
@@ -100,6 +106,7 @@ _PARAMS = {
     "joint_loop": _joint_loop,
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool,
+    "pipeline": _pipeline,
 }
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from servocell.camera import StereoCamera
 from servocell.pipeline.run import PipelineResult, run_pipeline
 from servocell.pipeline.scene import default_scene
 from servocell.scenarios._plot import COLORS, figure
@@ -28,6 +29,17 @@ PARAMS: dict[str, Any] = {
     "weight_energy": 0.01,
     "stage2_horizon_s": 2.0,
     "stage3_settle_s": 2.0,
+    # None keeps the default scene's value (servocell.pipeline.scene.default_scene)
+    "baseline_m": None,
+    "compliance_deg": None,
+    "tool_disturbance_deg": None,
+    "feature_threshold_px": None,
+    "frame_energy_j": None,
+    "tau_in_s": None,
+    "wn_rad_s": None,
+    "zeta": None,
+    "hand_eye_error_mm": None,
+    "hand_eye_error_deg": None,
 }
 
 _SCENE_KEYS = {
@@ -35,6 +47,15 @@ _SCENE_KEYS = {
     "frame_rate_hz": "frame_rate_hz",
     "weight_time": "weight_time",
     "weight_energy": "weight_energy",
+    "compliance_deg": "compliance_deg",
+    "tool_disturbance_deg": "tool_disturbance_deg",
+    "feature_threshold_px": "feature_threshold_px",
+    "frame_energy_j": "frame_energy_j",
+    "tau_in_s": "tau_in",
+    "wn_rad_s": "wn",
+    "zeta": "zeta",
+    "hand_eye_error_mm": "hand_eye_error_mm",
+    "hand_eye_error_deg": "hand_eye_error_deg",
 }
 
 
@@ -157,6 +178,8 @@ def run(params: Mapping[str, Any]) -> ScenarioResult:
     """Run the whole procedure; metrics as :func:`servocell.pipeline.run.run_pipeline`."""
     scene = default_scene()
     changes = {_SCENE_KEYS[k]: params[k] for k in _SCENE_KEYS if params.get(k) is not None}
+    if params.get("baseline_m") is not None:
+        changes["stereo"] = StereoCamera(scene.stereo.camera, float(params["baseline_m"]))
     if changes:
         scene = scene.replace(**changes)
     r = run_pipeline(
