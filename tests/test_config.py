@@ -23,8 +23,11 @@ def test_examples_run_end_to_end(name, tmp_path):
     assert result.exit_code == 0, result.output
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert set(metrics) == {f"{cfg.name}-{s.replace('_', '-')}" for s in cfg.stages}
-    for entry in metrics.values():
-        assert entry["runs"] and all("stable" in r for r in entry["runs"])
+    for sid, entry in metrics.items():
+        if sid.endswith("-pipeline"):  # not a time response: stage figures instead of runs
+            assert entry["stage3_tool_position_error_m"] >= 0.0
+        else:
+            assert entry["runs"] and all("stable" in r for r in entry["runs"])
     assert (tmp_path / "report.html").exists()
     assert all(p.stat().st_size > 1000 for p in tmp_path.glob("*.png"))
 
