@@ -35,6 +35,7 @@ import numpy as np
 from servocell._validate import positive
 from servocell.control import youla
 from servocell.errors import InputError
+from servocell.loops.averaging import accumulate, check_frames
 from servocell.sim.lti import LTIBlock
 
 
@@ -345,9 +346,7 @@ class AveragedModelLinearizationLoop:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "frame_rate", positive("frame_rate", self.frame_rate))
-        frames = _per_run("frames", self.frames, self.loop.arm.batch)
-        if np.any(frames < 1) or np.any(frames != np.round(frames)):
-            raise InputError("frames", "whole numbers >= 1", self.frames)
+        frames = check_frames(_per_run("frames", self.frames, self.loop.arm.batch))
         object.__setattr__(self, "frames", frames)
         sigma = _per_run("frame_sigma", self.frame_sigma, self.loop.arm.batch)
         if np.any(sigma < 0):
@@ -379,11 +378,7 @@ class AveragedModelLinearizationLoop:
         """Take a frame; publish the average every M frames."""
         frame = self.loop.arm.feature(x[:, : self.loop.arm.nx])
         frame = frame + self.frame_sigma * self._rng.normal(size=frame.shape)
-        total, count, held = z[:, 0] + frame, z[:, 1] + 1.0, z[:, 2]
-        done = count >= self.frames
-        held = np.where(done, total / np.maximum(count, 1.0), held)
-        total = np.where(done, 0.0, total)
-        count = np.where(done, 0.0, count)
+        total, count, held, _ = accumulate(z[:, 0], z[:, 1], z[:, 2], frame, self.frames)
         return np.stack([total, count, held], axis=1)
 
     def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:

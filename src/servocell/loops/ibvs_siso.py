@@ -51,6 +51,7 @@ from servocell.camera.models import PinholeCamera
 from servocell.control import youla
 from servocell.control.ibvs import interaction_matrix
 from servocell.errors import InputError
+from servocell.loops.averaging import accumulate
 from servocell.loops.camera_siso import CameraArm
 
 __all__ = [
@@ -298,13 +299,9 @@ class AveragedIBVSLoop:
         """Take a frame; every M frames publish the average and the new rate command."""
         frame = self.loop.arm.feature(x[:, : self.loop.arm.nx])
         frame = frame + self.frame_sigma * self._noise()
-        total, count = z[:, 0] + frame, z[:, 1] + 1.0
-        done = count >= self.frames
-        held = np.where(done, total / np.maximum(count, 1.0), z[:, 2])
+        total, count, held, done = accumulate(z[:, 0], z[:, 1], z[:, 2], frame, self.frames)
         rate = np.where(done, self.loop.rate_command(held), z[:, 3])
-        return np.stack(
-            [np.where(done, 0.0, total), np.where(done, 0.0, count), held, rate], axis=1
-        )
+        return np.stack([total, count, held, rate], axis=1)
 
     def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Continuous derivatives (B, nx) with the held rate command."""

@@ -53,6 +53,7 @@ from scipy.optimize import brentq
 from servocell._validate import positive
 from servocell.control import youla
 from servocell.errors import InputError
+from servocell.loops.averaging import accumulate, check_frames
 from servocell.loops.camera_siso import _per_run
 from servocell.sim.lti import LTIBlock
 
@@ -367,9 +368,7 @@ class AveragedToolLoop:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "frame_rate", positive("frame_rate", self.frame_rate))
-        frames = _per_run("frames", self.frames, self.loop.cell.batch)
-        if np.any(frames < 1) or np.any(frames != np.round(frames)):
-            raise InputError("frames", "whole numbers >= 1", self.frames)
+        frames = check_frames(_per_run("frames", self.frames, self.loop.cell.batch))
         object.__setattr__(self, "frames", frames)
         object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
 
@@ -398,11 +397,10 @@ class AveragedToolLoop:
         q_mf = x[:, : cell.inner.n] @ cell.inner.C[0] + cell.d + cell.q_m0
         visible = cell.in_view(q_mf)
         frame = cell.feature(q_mf) + self.frame_sigma * self._rng.normal(size=q_mf.shape)
-        total = np.where(visible, z[:, 0] + frame, 0.0)
-        count = np.where(visible, z[:, 1] + 1.0, 0.0)
-        done = count >= self.frames
-        held = np.where(done, total / np.maximum(count, 1.0), z[:, 2])
-        return np.stack([np.where(done, 0.0, total), np.where(done, 0.0, count), held], axis=1)
+        total, count, held, _ = accumulate(
+            z[:, 0], z[:, 1], z[:, 2], frame, self.frames, keep=visible
+        )
+        return np.stack([total, count, held], axis=1)
 
     def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Continuous derivatives with the held measurement."""
