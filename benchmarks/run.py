@@ -17,12 +17,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import camera_sweep
 import frame_pipeline
 import inner_loop
+import sweep_throughput
 from servocell.io import atomic_write_json
 
 BENCHMARKS = {
     "inner_loop_6dof": inner_loop.run,
     "camera_adjustment_sweep": camera_sweep.run,
     "frame_pipeline": frame_pipeline.run,
+    "sweep_throughput": sweep_throughput.run,
 }
 
 

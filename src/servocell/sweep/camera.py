@@ -528,6 +528,9 @@ def simulate_chunk(
     )
 
 
+_METRIC_ROWS = 256
+
+
 def evaluate(
     settings: CameraSettings,
     params: Mapping[str, np.ndarray],
@@ -540,12 +543,23 @@ def evaluate(
     """
     traj = simulate_chunk(settings, params, rngs, lean=True)
     p = loop_params(params)
-    theta = traj.x[:, :, 0] + p.offset[:, None]
-    u = p.fu[:, None] * np.tan(theta)
-    m = batch_step_metrics(traj.t, u, p.target, band=settings.band)
     stable = traj.stable.copy()
-    outside = np.abs(theta) > (p.angle_of_view / 2)[:, None]
-    left = np.any(outside & traj.valid(), axis=1) | ~stable
+    valid = traj.t[None, :] < traj.diverged_at[:, None]
+    B = p.batch
+    m: dict[str, np.ndarray] = {}
+    left = np.zeros(B, dtype=bool)
+    # metrics on blocks of rows: the (rows, K) temporaries stay small
+    for a in range(0, B, _METRIC_ROWS):
+        b = min(a + _METRIC_ROWS, B)
+        theta = traj.x[a:b, :, 0] + p.offset[a:b, None]
+        outside = np.abs(theta) > (p.angle_of_view[a:b] / 2)[:, None]
+        left[a:b] = np.any(outside & valid[a:b], axis=1)
+        u = np.tan(theta, out=theta)
+        u *= p.fu[a:b, None]
+        part = batch_step_metrics(traj.t, u, p.target[a:b], band=settings.band)
+        for key, v in part.items():
+            m.setdefault(key, np.empty(B, dtype=v.dtype))[a:b] = v
+    left |= ~stable
 
     def figure(v: np.ndarray) -> np.ndarray:
         return np.where(stable, v, np.nan)

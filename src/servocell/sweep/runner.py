@@ -31,7 +31,7 @@ from servocell.sweep.registry import get_scenario
 from servocell.sweep.samplers import draw_parameters
 from servocell.sweep.storage import SweepStore
 
-DEFAULT_CHUNK_SIZE = 512
+MAX_AUTO_CHUNK = 4096
 
 
 @functools.lru_cache(maxsize=8)
@@ -209,7 +209,8 @@ def run_sweep(
     resume : bool
         Keep the finished chunks of an interrupted run of the same sweep.
     chunk_size : int, optional
-        Samples per ``simulate`` call (default 512).
+        Samples per ``simulate`` call (default: ``n / (2 workers)`` within 64..4096;
+        it changes the speed and memory, never the numbers).
     retries : int
         Extra attempts for a chunk that raises.
     on_progress : callable, optional
@@ -230,7 +231,8 @@ def run_sweep(
     if workers < 1:
         raise InputError("--workers", "a whole number >= 1", workers)
     if chunk_size is None:
-        chunk_size = DEFAULT_CHUNK_SIZE
+        n_workers = workers if dask is None or dask == "local" else 8
+        chunk_size = int(np.clip(-(-cfg.samples // (2 * n_workers)), 64, MAX_AUTO_CHUNK))
     if chunk_size < 1:
         raise InputError("--chunk-size", "a whole number >= 1", chunk_size)
     scenario = get_scenario(cfg.scenario)

@@ -32,8 +32,10 @@ def sample_streams(seed: int, indices: Sequence[int] | np.ndarray) -> list[np.ra
     indices : (B,) sequence of int
         Global sample indices.
     """
+    # Generator(PCG64(ss)) is what default_rng(ss) builds, without its dispatch
     return [
-        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(i),))) for i in indices
+        np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(int(i),))))
+        for i in indices
     ]
 
 
