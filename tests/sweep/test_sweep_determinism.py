@@ -148,3 +148,35 @@ def test_failed_chunks_are_retried_then_reported(small_cfg, tmp_path, monkeypatc
         small_cfg, tmp_path / "always", workers=1, chunk_size=10, resume=True, figures=False
     )
     assert report.samples_run == 10 and report.summary["completed"] == 60
+
+
+def test_joint_mass_mismatch_scenario(tmp_path):
+    from servocell.sweep import parse_sweep
+
+    cfg = parse_sweep(
+        {
+            "name": "masses",
+            "scenario": "fig11-mismatch",
+            "samples": 3,
+            "seed": 9,
+            "settings": {"horizon_s": 0.15, "dt_s": 5e-4, "output_dt_s": 1e-3},
+            "nominal": {"link3_mass_factor": 1.1},
+            "parameters": {
+                "mass_factor": {
+                    "distribution": "samples",
+                    "values": [0.8, 1.0, 1.2],
+                    "pick": "cycle",
+                }
+            },
+        }
+    )
+    report = run_sweep(cfg, tmp_path / "m", workers=1, chunk_size=2, figures=False)
+    cols = load_results(tmp_path / "m")
+    assert cols["mass_factor"].tolist() == [0.8, 1.0, 1.2]
+    assert report.summary["failures"] == 0
+    js = cfg.model_dump_json()
+    np.testing.assert_array_equal(
+        run_chunk(js, 1, 2)["final_error_rad"], cols["final_error_rad"][1:2]
+    )
+    # heavier links than the model believes: the loop lags more
+    assert cols["final_error_rad"][2] > cols["final_error_rad"][0]

@@ -38,7 +38,7 @@ from servocell.sweep.sensitivity import (
 from servocell.sweep.storage import SweepStore
 
 Z95 = 1.959963984540054  # standard normal quantile at 0.975
-DISTRIBUTION_METRICS = ("final_error_m", "settling_time_s", "overshoot_pct")
+DISTRIBUTION_METRICS = ("final_error", "settling_time_s", "overshoot_pct")
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -173,10 +173,14 @@ def plot_distributions(cfg: SweepConfig, columns: Mapping[str, np.ndarray], summ
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shown = [m for m in DISTRIBUTION_METRICS if m in columns]
+    finals = [c for c in columns if c.startswith("final_error_")]
+    shown = finals[:1] + [m for m in DISTRIBUTION_METRICS[1:] if m in columns]
     fig, axes = plt.subplots(2, max(1, len(shown)), figsize=(4.2 * max(1, len(shown)), 6.0))
     axes = np.asarray(axes).reshape(2, -1)
-    scale = {"final_error_m": (1e6, "final error (um on the image plane)")}
+    scale = {
+        "final_error_m": (1e6, "final error (um on the image plane)"),
+        "final_error_rad": (1.0 / (np.pi / 180.0), "final error (deg, worst joint)"),
+    }
     for j, m in enumerate(shown):
         v = np.asarray(columns[m], dtype=float)
         v = v[np.isfinite(v)]

@@ -212,5 +212,6 @@ def get_scenario(name: str) -> SweepScenario:
 
 
 def _load_builtin() -> None:
-    # importing the module registers the built-in scenarios
-    import servocell.sweep.camera  # noqa: F401
+    # importing the modules registers the built-in scenarios
+    import servocell.sweep.camera
+    import servocell.sweep.joint  # noqa: F401
