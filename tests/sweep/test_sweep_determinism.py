@@ -180,3 +180,34 @@ def test_joint_mass_mismatch_scenario(tmp_path):
     )
     # heavier links than the model believes: the loop lags more
     assert cols["final_error_rad"][2] > cols["final_error_rad"][0]
+
+
+class _DieOnce:
+    """Kills its worker process the first time it sees the chunk starting at ``start``."""
+
+    def __init__(self, inner, marker, bad_phi: float):
+        self.inner, self.marker, self.bad_phi = inner, marker, bad_phi
+
+    def __call__(self, settings, params, rngs):
+        import os
+
+        if float(params["phi_deg"][0]) == self.bad_phi and not self.marker.exists():
+            self.marker.write_text("killed")
+            os._exit(1)  # the worker dies: the pool breaks
+        return self.inner(settings, params, rngs)
+
+
+@pytest.mark.skipif(
+    __import__("multiprocessing").get_start_method() != "fork",
+    reason="the patched evaluator reaches the workers by fork",
+)
+def test_a_killed_worker_loses_no_sample(small_cfg, tmp_path, monkeypatch):
+    run_sweep(small_cfg, tmp_path / "ref", workers=1, chunk_size=60, figures=False)
+    scen = get_scenario("camera-adjustment")
+    bad_phi = float(run_chunk(small_cfg.model_dump_json(), 15, 30)["phi_deg"][0])
+    dying = _DieOnce(scen.evaluate, tmp_path / "marker", bad_phi)
+    monkeypatch.setitem(SCENARIOS, scen.name, dataclasses.replace(scen, evaluate=dying))
+    report = run_sweep(small_cfg, tmp_path / "run", workers=2, chunk_size=15, figures=False)
+    assert (tmp_path / "marker").exists()
+    assert report.retried_chunks >= 1 and not report.failed_chunks
+    _same(load_results(tmp_path / "ref"), load_results(tmp_path / "run"))

@@ -127,7 +127,13 @@ class _LocalBackend:
             except Exception as exc:  # retried by the caller; KeyboardInterrupt propagates
                 fut.set_exception(exc)
             return fut
-        return self.pool.submit(fn, *args)
+        try:
+            return self.pool.submit(fn, *args)
+        except cf.process.BrokenProcessPool:
+            # a worker died (killed, out of memory): its chunks are retried on a new pool
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = cf.ProcessPoolExecutor(max_workers=self.workers)
+            return self.pool.submit(fn, *args)
 
     def wait_any(self, pending: set) -> set:
         done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
