@@ -180,6 +180,8 @@ def plot_distributions(cfg: SweepConfig, columns: Mapping[str, np.ndarray], summ
     scale = {
         "final_error_m": (1e6, "final error (um on the image plane)"),
         "final_error_rad": (1.0 / (np.pi / 180.0), "final error (deg, worst joint)"),
+        "settling_time_s": (1.0, "settling time (s, 2 % band)"),
+        "overshoot_pct": (1.0, "overshoot (% of the distance)"),
     }
     for j, m in enumerate(shown):
         v = np.asarray(columns[m], dtype=float)

@@ -103,8 +103,8 @@ def sweep_command(
         rate = "n/a" if fr["value"] is None else f"{100 * fr['value']:.2f} %"
         speed = report.samples_run / report.seconds if report.seconds > 0 else 0.0
         console.print(
-            f"{s['completed']} of {s['samples']} samples ({report.samples_run} this run, "
-            f"{speed:,.0f} samples/s); failure rate {rate} "
+            f"{s['completed']} of {s['samples']} samples ({report.samples_run} this run in "
+            f"{report.seconds:.1f} s with start-up, {speed:,.0f} samples/s); failure rate {rate} "
             f"(95 % Wilson [{100 * fr['ci95'][0]:.2f}, {100 * fr['ci95'][1]:.2f}] %)",
             highlight=False,
         )

@@ -156,7 +156,7 @@ class _DaskBackend:
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=":0",  # a free port: never collides with another cluster
                 silence_logs=40,
             )
             self.client = Client(self.cluster)
