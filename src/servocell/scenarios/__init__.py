@@ -23,6 +23,7 @@ from servocell.scenarios import camera_hil  # noqa: F401  Section 4.5 (Figure 9)
 from servocell.scenarios import ibvs_siso  # noqa: F401  Section 3 against Section 6
 from servocell.scenarios import tool_manipulation  # noqa: F401  Section 7.3, Figs. 23-26
 from servocell.scenarios import pipeline  # noqa: F401  Section 4, Figures 4-9, whole cell
+from servocell.scenarios import sweep_example  # noqa: F401  uncertainty sweep (ours)
 
 # isort: on
 
