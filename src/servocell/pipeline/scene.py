@@ -274,7 +274,7 @@ def default_scene() -> CellScene:
       ``pitch = 2 fu tan(60 deg) / 1280 = 7.58 um`` (fu = 369.5 px), principal
       point at the image centre; stereo baseline 0.12 m; mounted 0.08 m in front
       of the camera robot's flange, looking along its z axis; hand-eye calibration
-      error 0.05 mm / 0.005 deg;
+      error 0.19 mm / 0.015 deg (what scenario camera-calibration measures);
     - work plane at z = 0.7 m half way between the robots; the four reference
       points (4 mm radius markers) at the corners of a 0.1 m square centred on
       (1.25, 0, 0.7); the tool target 2 cm above the square's centre, the tool
@@ -325,8 +325,10 @@ def default_scene() -> CellScene:
         tool_flange_tool=tr.homogeneous(None, [0.0, 0.0, 0.2]),
         stereo=stereo,
         T_flange_camera=tr.homogeneous(None, [0.0, 0.0, 0.08]),
-        hand_eye_error_mm=0.05,
-        hand_eye_error_deg=0.005,
+        # what our own hand-eye calibration leaves (scenario camera-calibration:
+        # 0.19 mm, 0.015 deg); stage 2 removes its effect at the target
+        hand_eye_error_mm=0.19,
+        hand_eye_error_deg=0.015,
         reference_points=refs,
         reference_radius=0.004,
         tool_markers=np.array([[0.04, 0.0, 0.14], [-0.02, 0.035, 0.14], [-0.025, -0.03, 0.14]]),
