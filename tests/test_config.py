@@ -144,9 +144,11 @@ def test_toml_text_fuzz(text):
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
         fh.write(text)
     try:
-        load_config(fh.name)
-    except ConfigError:
-        pass
+        cfg = load_config(fh.name)
+    except ConfigError as exc:  # anything else (a traceback) fails the test
+        assert ": expected " in str(exc)
+    else:
+        assert cfg.stages
     finally:
         Path(fh.name).unlink()
 

@@ -1,5 +1,7 @@
 """Section 6.4's cases: the paper's claims as assertions on our runs."""
 
+import itertools
+
 import control as ct
 import numpy as np
 import pytest
@@ -58,7 +60,7 @@ def test_overshoot_falls_with_zeta_and_vanishes_above_zeta_opt(cases):
     for result in cases.values():
         sweep = result.metrics["zeta_sweep"]
         over = [r["overshoot_pct"] for r in sweep]
-        assert all(a >= b - 1e-9 for a, b in zip(over, over[1:], strict=False))
+        assert all(a >= b - 1e-9 for a, b in itertools.pairwise(over))
         z_opt = result.metrics["zeta_opt"]
         above = [r for r in sweep if r["zeta"] >= z_opt and r["settling_time_s"] is not None]
         assert all(r["overshoot_pct"] <= 1.0 for r in above)

@@ -1,4 +1,4 @@
-"""The example sweep as a report scenario: complete, reproducible, and the file's own definition."""
+"""The example sweep as a report scenario: complete, reproducible, defined by its file."""
 
 import tomllib
 
