@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from servocell import transforms
-from servocell.camera import PinholeCamera
 from servocell.imaging import (
     add_noise,
     estimate_noise_sigma,
@@ -33,16 +32,9 @@ from servocell.imaging import (
     render_markers,
     tool_fiducials,
 )
+from servocell.imaging.render import EXAMPLE_CAMERA
 
-CAMERA = PinholeCamera(
-    600.0,
-    605.0,
-    322.0,
-    238.0,
-    distortion=(-0.2, 0.08, 0.001, -0.0005, 0.0),
-    image_size=(640, 480),
-    unit="px",
-)
+CAMERA = EXAMPLE_CAMERA
 SIGMA = 4.0
 BATCH = 16
 GOAL_MS = 20.0

@@ -5,17 +5,10 @@ import numpy as np
 from servocell import transforms
 from servocell.camera import PinholeCamera
 from servocell.imaging import reference_markers, render_markers, tool_fiducials
+from servocell.imaging.render import EXAMPLE_CAMERA
 
 #: A 640x480 camera with a moderate lens, as a calibrated webcam-class camera.
-CAMERA = PinholeCamera(
-    600.0,
-    605.0,
-    322.0,
-    238.0,
-    distortion=(-0.2, 0.08, 0.001, -0.0005, 0.0),
-    image_size=(640, 480),
-    unit="px",
-)
+CAMERA = EXAMPLE_CAMERA
 
 #: The same without distortion.
 IDEAL = PinholeCamera(600.0, 600.0, 320.0, 240.0, image_size=(640, 480), unit="px")

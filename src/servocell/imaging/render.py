@@ -56,6 +56,19 @@ __all__ = [
 ]
 
 
+#: A calibrated 640x480 webcam-class camera with a moderate lens (pixels): the
+#: camera of the imaging scenarios, benchmarks and tests.
+EXAMPLE_CAMERA = PinholeCamera(
+    600.0,
+    605.0,
+    322.0,
+    238.0,
+    distortion=(-0.2, 0.08, 0.001, -0.0005, 0.0),
+    image_size=(640, 480),
+    unit="px",
+)
+
+
 @dataclass(frozen=True)
 class Marker:
     """A flat circular marker in the world.

@@ -28,7 +28,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from servocell import transforms
-from servocell.camera import PinholeCamera
 from servocell.imaging import (
     QUANTIZATION_SIGMA,
     add_noise,
@@ -43,6 +42,7 @@ from servocell.imaging import (
     tool_fiducials,
     weighted_centroid,
 )
+from servocell.imaging.render import EXAMPLE_CAMERA
 from servocell.scenarios.registry import ScenarioResult, register
 
 PARAMS: dict[str, Any] = {
@@ -56,15 +56,7 @@ PARAMS: dict[str, Any] = {
 }
 
 #: The scenario's camera: 640x480, a moderate lens.
-CAMERA = PinholeCamera(
-    600.0,
-    605.0,
-    322.0,
-    238.0,
-    distortion=(-0.2, 0.08, 0.001, -0.0005, 0.0),
-    image_size=(640, 480),
-    unit="px",
-)
+CAMERA = EXAMPLE_CAMERA
 
 
 def _skimage_sigma(image: np.ndarray) -> float | None:
