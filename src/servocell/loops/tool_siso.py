@@ -44,6 +44,7 @@ Controllers (``controller`` per run):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import control as ct
@@ -155,6 +156,9 @@ class ToolCell:
     fu, L, L_t, tau_in, angle_of_view, q_m0
         Focal length (m), base distance (m), tool length (m), inner-loop time
         constant (s), full angle of view (rad), initial tool angle (rad).
+    batch_exact : bool
+        Every run's numbers independent of the batch it runs in, to the last bit
+        (see ``LTIBlock.batch_exact``); the uncertainty sweeps set it.
     """
 
     q_v: float
@@ -166,6 +170,7 @@ class ToolCell:
     tau_in: float = 0.01
     angle_of_view: float = np.deg2rad(120.0)
     q_m0: float = 0.0
+    batch_exact: bool = False
     inner: LTIBlock = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -174,7 +179,9 @@ class ToolCell:
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         if self.L_t >= self.L:
             raise InputError("L_t", f"a tool shorter than L = {self.L} m", self.L_t)
-        object.__setattr__(self, "inner", LTIBlock.from_tf(youla.inner_loop(self.tau_in)))
+        inner = LTIBlock.from_tf(youla.inner_loop(self.tau_in))
+        inner = dataclasses.replace(inner, batch_exact=self.batch_exact)
+        object.__setattr__(self, "inner", inner)
 
     @property
     def batch(self) -> int:
@@ -234,6 +241,7 @@ class ToolLoop:
         Time constant of the switching controller's disturbance estimate; it must
         exceed the measurement latency (a stale measurement of a moving tool
         estimates the wrong disturbance).
+
     """
 
     cell: ToolCell
@@ -264,7 +272,9 @@ class ToolLoop:
         object.__setattr__(self, "observer_time", obs)
         C1 = self.cell.linearization_gain()
         designs = {z: tool_controller(C1, self.cell.tau_in, self.wn, z) for z in set(zeta)}
-        object.__setattr__(self, "outer", LTIBlock.from_tf([designs[z] for z in zeta]))
+        outer = LTIBlock.from_tf([designs[z] for z in zeta])
+        exact = self.cell.batch_exact
+        object.__setattr__(self, "outer", dataclasses.replace(outer, batch_exact=exact))
         ff = np.array([c != "feedback_only" for c in ctrl], dtype=float) * self.cell.feedforward
         object.__setattr__(self, "_ff", ff)
         object.__setattr__(self, "_switching", np.array([c == "switching" for c in ctrl]))
@@ -293,7 +303,7 @@ class ToolLoop:
         iw = self._iw
         w, d_hat, pre = np.clip(x[:, iw], 0.0, 1.0), x[:, iw + 1], x[:, iw + 2]
         xmodel = x[:, iw + 3 :]
-        q_m = xi @ cell.inner.C[0]
+        q_m = cell.inner.output(xi, np.zeros(xi.shape[0]))  # T_in is strictly proper
         q_mf = q_m + cell.d + cell.q_m0
         visible = cell.in_view(q_mf)
         estimate = cell.feature(q_m + cell.q_m0)  # Eq. 77: the model, without d
@@ -301,7 +311,8 @@ class ToolLoop:
         measured = np.where(visible, seen, estimate)
         feature = w * measured + (1.0 - w) * estimate
         # 2-DOF switching: compare with the feature the model predicts for the move
-        predicted = cell.feature(xmodel @ cell.inner.C[0] + d_hat + cell.q_m0)
+        q_model = cell.inner.output(xmodel, np.zeros(xmodel.shape[0]))
+        predicted = cell.feature(q_model + d_hat + cell.q_m0)
         e = np.where(self._switching, w * (predicted - measured), cell.feature_target - feature)
         e = np.where(self._open, 0.0, e)
         q_R = np.where(self._switching, pre, self._ff) + self.outer.output(xc, e)
@@ -394,7 +405,7 @@ class AveragedToolLoop:
     def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Take a frame; publish the average every M frames in view."""
         cell = self.loop.cell
-        q_mf = x[:, : cell.inner.n] @ cell.inner.C[0] + cell.d + cell.q_m0
+        q_mf = cell.inner.output(x[:, : cell.inner.n], np.zeros(x.shape[0])) + cell.d + cell.q_m0
         visible = cell.in_view(q_mf)
         frame = cell.feature(q_mf) + self.frame_sigma * self._rng.normal(size=q_mf.shape)
         total, count, held, _ = accumulate(

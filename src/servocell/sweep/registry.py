@@ -214,4 +214,5 @@ def get_scenario(name: str) -> SweepScenario:
 def _load_builtin() -> None:
     # importing the modules registers the built-in scenarios
     import servocell.sweep.camera
-    import servocell.sweep.joint  # noqa: F401
+    import servocell.sweep.joint
+    import servocell.sweep.tool  # noqa: F401
