@@ -42,8 +42,12 @@ def test_the_camera_setting_reaches_the_simulation(tmp_path):
 
     (a,) = scenarios_for(parse_config(base))
     (b,) = scenarios_for(parse_config({**base, "camera": {"fu_m": 4e-3}}))
-    ua = a().metrics["runs"][0]["final_error_m"]
-    rb = b().metrics["runs"][0]
+    import matplotlib.pyplot as plt
+
+    ra, rbr = a(), b()
+    plt.close("all")  # the scenarios' figures are not needed here
+    ua = ra.metrics["runs"][0]["final_error_m"]
+    rb = rbr.metrics["runs"][0]
     assert a.params["fu_m"] == 2.8e-3 and b.params["fu_m"] == 4e-3
     assert rb["stable"] and ua != rb["final_error_m"]
 
