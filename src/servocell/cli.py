@@ -41,28 +41,50 @@ def reproduce(
 ) -> None:
     """Reproduce registered paper scenarios into OUT (figures, metrics.json, report.html)."""
     from servocell import scenarios
-    from servocell.reproduce import reproduce as run_all
 
     if list_:
         for sc in scenarios.all_scenarios():
             typer.echo(f"{sc.id:<20} {sc.title}")
         return
-    try:
-        chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
-        with _progress(chosen, quiet) as (started, done):
-            run_all(ids, out, on_start=started, on_done=done)
-    except KeyboardInterrupt:
-        # click would turn this into "Aborted!" and exit 1: say what is left, exit 130
-        err.print(
+    _run_and_report(
+        lambda: [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios(),
+        out,
+        quiet,
+        interrupted=(
             f"interrupted: finished scenarios' outputs in {out} are intact "
-            f"(`servocell report --out {out}` rebuilds the report from them)",
-            highlight=False,
-        )
-        raise typer.Exit(code=130) from None
+            f"(`servocell report --out {out}` rebuilds the report from them)"
+        ),
+    )
+
+
+@contextmanager
+def _user_errors(folder: str = "a writable folder"):
+    """Turn the errors a user can cause (bad input, an unusable --out) into exit code 2."""
+    try:
+        yield
     except ServocellError as exc:
         _fail(exc)
     except OSError as exc:
-        _fail(f"--out: expected a writable folder, got {exc}")
+        _fail(f"--out: expected {folder}, got {exc}")
+
+
+def _run_and_report(select, out: Path, quiet: bool, interrupted: str) -> None:
+    """Run ``select()``'s scenarios into ``out`` with a progress display.
+
+    ``select`` runs inside the error handling, so an unknown id or an invalid file
+    ends with exit code 2 before anything is written. Ctrl-C exits 130 with
+    ``interrupted`` (click would turn it into "Aborted!" and exit 1).
+    """
+    from servocell.reproduce import run_scenarios
+
+    with _user_errors():
+        try:
+            chosen = select()
+            with _progress(chosen, quiet) as (started, done):
+                run_scenarios(chosen, out, on_start=started, on_done=done)
+        except KeyboardInterrupt:
+            err.print(interrupted, highlight=False)
+            raise typer.Exit(code=130) from None
     if not quiet:
         out_console.print(f"wrote {out}/metrics.json and {out}/report.html", highlight=False)
 
@@ -128,12 +150,8 @@ def report(
     """Rebuild OUT/report.html from OUT/metrics.json and the figures in OUT."""
     from servocell.report import write_report
 
-    try:
+    with _user_errors("a readable, writable folder"):
         path = write_report(out)
-    except ServocellError as exc:
-        _fail(exc)
-    except OSError as exc:
-        _fail(f"--out: expected a readable, writable folder, got {exc}")
     out_console.print(f"wrote {path}", highlight=False)
 
 
@@ -158,7 +176,7 @@ def sweep(
     """Run an uncertainty sweep (Monte Carlo) into OUT: results, summary.json, figures."""
     from servocell.sweep.command import sweep_command
 
-    try:
+    with _user_errors():
         code = sweep_command(
             config,
             out,
@@ -169,10 +187,6 @@ def sweep(
             chunk_size=chunk_size,
             console=out_console,
         )
-    except ServocellError as exc:
-        _fail(exc)
-    except OSError as exc:
-        _fail(f"--out: expected a writable folder, got {exc}")
     if code:
         raise typer.Exit(code=code)
 
@@ -185,23 +199,15 @@ def run(
 ) -> None:
     """Run a user scenario from a configuration file (see `servocell schema`)."""
     from servocell.config import load_config
-    from servocell.reproduce import run_scenarios
     from servocell.userrun import scenarios_for
 
-    try:
-        # the whole file is validated before anything runs or is written
-        chosen = scenarios_for(load_config(config))
-        with _progress(chosen, quiet) as (started, done):
-            run_scenarios(chosen, out, on_start=started, on_done=done)
-    except KeyboardInterrupt:
-        err.print(f"interrupted: finished stages' outputs in {out} are intact", highlight=False)
-        raise typer.Exit(code=130) from None
-    except ServocellError as exc:
-        _fail(exc)
-    except OSError as exc:
-        _fail(f"--out: expected a writable folder, got {exc}")
-    if not quiet:
-        out_console.print(f"wrote {out}/metrics.json and {out}/report.html", highlight=False)
+    # the whole file is validated before anything runs or is written
+    _run_and_report(
+        lambda: scenarios_for(load_config(config)),
+        out,
+        quiet,
+        interrupted=f"interrupted: finished stages' outputs in {out} are intact",
+    )
 
 
 @app.command()

@@ -11,13 +11,13 @@ metres, times in seconds.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from servocell.errors import InputError
+from servocell.io import read_toml
 
 STAGES = ("joint_loop", "camera_adjustment", "tool_manipulation", "pipeline")
 
@@ -202,13 +202,5 @@ def load_config(path: Path | str) -> CellConfig:
     ConfigError
         If the file cannot be read, is not TOML, or a field is invalid.
     """
-    path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("CONFIG", "a readable UTF-8 TOML file", f"{path} ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("CONFIG", "valid TOML", f"{path}: {exc}") from None
+    data = read_toml(path, "CONFIG", error=ConfigError, readable="a readable UTF-8 TOML file")
     return parse_config(data)

@@ -6,12 +6,13 @@ import json
 import math
 import os
 import tempfile
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from servocell.errors import ServocellError
+from servocell.errors import InputError, ServocellError
 
 
 class NonFiniteOutputError(ServocellError, ValueError):
@@ -104,6 +105,37 @@ def merge_json(path: Path | str, key: str, value: Any) -> None:
     data = read_json_object(path)
     data[key] = value
     atomic_write_json(path, data)
+
+
+def read_toml(
+    path: Path | str,
+    field: str,
+    *,
+    error: type[InputError] = InputError,
+    readable: str = "a readable TOML file",
+) -> dict[str, Any]:
+    """Read a TOML file, turning an unreadable or malformed file into ``error``.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    field : str
+        The name the message gives the file (e.g. ``CONFIG``).
+    error : InputError subclass
+        Raised as ``error(field, expected, got)``.
+    readable : str
+        What the message expects of an unreadable file.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(field, readable, f"{path} ({exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(field, "valid TOML", f"{path}: {exc}") from None
 
 
 def save_figure(fig, path: Path | str, dpi: int = 120) -> None:

@@ -101,8 +101,7 @@ class Cascade:
 
     def initial_state(self) -> np.ndarray:
         """(1, nx): inner loops at rest at ``q0``, controllers at zero."""
-        # equilibrium of xdot = A x + B q: x = -A^-1 B q (per joint)
-        unit = -np.linalg.solve(self.inner.A[0], self.inner.B[0])
+        unit = self.inner.dc_state(1.0)[0]  # inner loop at rest for a unit reference
         xi = self.q0[:, None] * unit[None, :]
         return np.concatenate([xi.ravel(), np.zeros(6 * self.outer.n)])[None]
 

@@ -37,13 +37,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from servocell.errors import InputError
+from servocell.io import read_toml
 
 
 class _Strict(BaseModel):
@@ -222,12 +222,5 @@ def load_sweep(path: Path | str) -> SweepConfig:
         When the file cannot be read, is not TOML, or a field is invalid.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError("SWEEP.toml", "a readable TOML file", f"{path} ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError("SWEEP.toml", "valid TOML", f"{path}: {exc}") from None
+    data = read_toml(path, "SWEEP.toml")
     return parse_sweep(data, default_name=path.stem)
