@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from servocell.cli import app
-from servocell.config import ConfigError, load_config, parse_config
+from servocell.config import STAGES, ConfigError, load_config, parse_config
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 runner = CliRunner()
@@ -71,7 +71,7 @@ def test_the_camera_setting_reaches_the_simulation(tmp_path):
         ('stages = ["teleport"]\n', "stages.0"),
         ("seed = 1\n", "stages"),
         ('stages = ["joint_loop"]\ncolour = "red"\n', "colour"),
-        ('stages = ["tool_manipulation"]\n[tool]\nL_t_m = 3.0\n', "L_t_m"),
+        ('stages = ["tool_manipulation"]\n[tool_manipulation]\nL_t_m = 3.0\n', "L_t_m"),
         (
             'stages = ["joint_loop"]\n[joint_loop]\nq_target_deg = [1, 2]\n',
             "joint_loop.q_target_deg",
@@ -91,12 +91,12 @@ def test_invalid_fields_exit_2_name_the_field_and_write_nothing(text, field, tmp
 
 
 def test_schema_prints_json_with_every_section():
-    result = runner.invoke(app, ["schema"])
+    from servocell.cell import SECTIONS
+
+    result = runner.invoke(app, ["schema", "--json"])
     assert result.exit_code == 0
     schema = json.loads(result.output)
-    assert {"stages", "camera", "joint_loop", "camera_adjustment", "tool"} <= set(
-        schema["properties"]
-    )
+    assert set(schema["properties"]) == {"name", "seed", "stages", *SECTIONS}
 
 
 json_values = st.recursive(
@@ -118,7 +118,7 @@ field_names = st.sampled_from(
         "camera",
         "joint_loop",
         "camera_adjustment",
-        "tool",
+        "tool_manipulation",
         "fu_m",
         "zetas",
         "x",
@@ -128,13 +128,11 @@ configs = st.dictionaries(field_names, json_values, max_size=6) | st.fixed_dicti
     {
         "stages": st.lists(st.sampled_from(["joint_loop", "tool_manipulation", "y"]), max_size=3),
         "camera": st.dictionaries(
-            st.sampled_from(
-                ["fu_m", "angle_of_view_deg", "frame_rate_hz", "frames_to_average", "z"]
-            ),
+            st.sampled_from(["fu_m", "angle_of_view_deg", "frame_rate_hz", "resolution_px", "z"]),
             json_values,
             max_size=4,
         ),
-        "tool": st.dictionaries(
+        "tool_manipulation": st.dictionaries(
             st.sampled_from(["L_m", "L_t_m", "zetas", "controllers"]), json_values, max_size=3
         ),
     }
@@ -210,60 +208,62 @@ def test_cli_argument_fuzz_never_tracebacks(argv, tmp_path_factory):
 
 
 def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
-    from types import SimpleNamespace
-
     from servocell import userrun
-    from servocell.scenarios import camera_adjustment, fig11, pipeline, tool_manipulation
+    from servocell.scenarios import (
+        camera_adjustment,
+        iso9283,
+        joint_loop_robot,
+        pipeline,
+        tool_manipulation,
+        vs_6dof,
+    )
     from servocell.scenarios.registry import ScenarioResult
 
     seen = {}
 
     def fake(stage):
-        def run(p, *rest):
+        def run(p, *rest, scene=None):
             seen[stage] = dict(p)
+            seen[stage + "_scene"] = scene if scene is not None else (rest[0] if rest else None)
             return ScenarioResult({"ok": True})
 
         return run
 
-    monkeypatch.setattr(fig11, "run_fig11", SimpleNamespace(run=fake("joint_loop")))
-    monkeypatch.setattr(pipeline, "run", SimpleNamespace(run=fake("pipeline")))
+    monkeypatch.setattr(joint_loop_robot, "run_joint_loop", fake("joint_loop"))
+    monkeypatch.setattr(pipeline, "run_on", fake("pipeline"))
+    monkeypatch.setattr(iso9283, "run_on", fake("iso9283"))
     monkeypatch.setattr(camera_adjustment, "run_case", fake("camera_adjustment"))
     monkeypatch.setattr(tool_manipulation, "run_tool", fake("tool_manipulation"))
-    from servocell.scenarios import vs_6dof
-
-    def fake_vs(p, scene=None):
-        seen["vs_6dof"] = dict(p)
-        seen["vs_6dof_scene"] = scene
-        return ScenarioResult({"ok": True})
-
-    monkeypatch.setattr(vs_6dof, "compare_laws", fake_vs)
+    monkeypatch.setattr(vs_6dof, "compare_laws", fake("vs_6dof"))
     cfg = parse_config(
         {
-            "stages": [
-                "joint_loop",
-                "camera_adjustment",
-                "tool_manipulation",
-                "pipeline",
-                "vs_6dof",
-            ],
-            "vs_6dof": {"frames_averaged": 8, "stage3_offset_mm": [10.0, 0.0, -5.0]},
+            "stages": list(STAGES),
+            "vs_6dof": {"stage3_offset_mm": [10.0, 0.0, -5.0]},
             "seed": 5,
-            "joint_loop": {"tau_s": 0.02},
-            "camera": {"fu_m": 3e-3},
-            "tool": {"q_v_deg": -30.0},
-            "pipeline": {"baseline_m": 0.2},
+            "control": {"tau_in_s": 0.02, "wn_rad_s": 12.0},
+            "camera": {"fu_m": 3e-3, "frames_averaged": 8, "frame_rate_hz": 30.0},
+            "tool_manipulation": {"q_v_deg": -30.0},
+            "stereo": {"baseline_m": 0.2},
+            "goals": {"iso_ap_mm": 0.2},
         }
     )
     for sc in userrun.scenarios_for(cfg):
         assert sc().metrics == {"ok": True}
-    assert seen["joint_loop"]["tau_s"] == 0.02
+    assert seen["joint_loop"]["tau_s"] == 0.02 and seen["joint_loop"]["robot"] == "irb4600"
     assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
+    assert seen["camera_adjustment"]["tau_in_s"] == 0.02
+    assert seen["camera_adjustment"]["noise_frame_rate_hz"] == 30.0
     assert seen["tool_manipulation"]["q_v_deg"] == -30.0
-    assert seen["pipeline"]["baseline_m"] == 0.2 and seen["pipeline"]["seed"] == 5
+    assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
     assert seen["vs_6dof"]["stage3_offset_mm"] == [10.0, 0.0, -5.0]
-    # the vs-6dof stage runs on the [pipeline] section's cell
-    assert seen["vs_6dof_scene"].stereo.baseline == 0.2
+    assert seen["iso9283"]["target_ap_mm"] == 0.2
+    # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate
+    for stage in ("pipeline", "vs_6dof", "iso9283"):
+        scene = seen[stage + "_scene"]
+        assert scene.stereo.baseline == 0.2 and scene.frame_rate_hz == 30.0
+        assert scene.tau_in == 0.02 and scene.wn == 12.0
+        assert scene.stereo.camera.fu == pytest.approx(3e-3 / scene.stereo.camera.pixel_pitch)
 
 
 def test_the_vs_6dof_stage_runs_and_refuses_bad_fields(tmp_path):
@@ -275,7 +275,7 @@ def test_the_vs_6dof_stage_runs_and_refuses_bad_fields(tmp_path):
     assert metrics["horizon_s"] == 0.5 and len(metrics["runs"]) > 10
     for text, field in (
         ("[vs_6dof]\nhorizon_s = 0.505\n", "vs_6dof.horizon_s"),
-        ("[vs_6dof]\nframes_averaged = 4.0\n", "vs_6dof.frames_averaged"),
+        ("[camera]\nframes_averaged = 4.0\n", "camera.frames_averaged"),
         ("[vs_6dof]\nstage2_offset_mm = [1.0, 2.0]\n", "vs_6dof.stage2_offset_mm"),
         ("[vs_6dof]\nstage3_rotation_deg = [0.0, 0.0, 200.0]\n", "vs_6dof.stage3_rotation_deg"),
     ):
@@ -296,20 +296,36 @@ def test_the_vs_6dof_stage_runs_and_refuses_bad_fields(tmp_path):
         ('[camera]\nfu_m = "0.0028"\n', "camera.fu_m", "valid number"),
         ("seed = 7.0\n", "seed", "valid integer"),
         ("seed = true\n", "seed", "valid integer"),
-        ("[camera]\nframes_to_average = [1.0, 4]\n", "camera.frames_to_average.0", "integer"),
+        ("[camera]\nresolution_px = [1280.0, 4]\n", "camera.resolution_px.0", "integer"),
         ("[camera]\nfu_m = 1e308\n", "camera.fu_m", "less than or equal to 1"),
         ("[camera]\nfu_m = 1e30\n", "camera.fu_m", "less than or equal to 1"),
         ("[camera]\nfu_m = inf\n", "camera.fu_m", "finite"),
-        ("[pipeline]\nwn_rad_s = 1e308\n", "pipeline.wn_rad_s", "less than or equal to 100"),
-        ("[pipeline]\nfeature_threshold_px = 1e-9\n", "pipeline.feature_threshold_px", "0.001"),
-        ("[pipeline]\nframe_rate_hz = 1e9\n", "pipeline.frame_rate_hz", "1000"),
+        ("[control]\nwn_rad_s = 1e308\n", "control.wn_rad_s", "less than or equal to 1000"),
+        ("[goals]\nfeature_threshold_px = 1e-9\n", "goals.feature_threshold_px", "0.001"),
+        ("[pipeline]\nframe_rate_hz = 50.0\n", "pipeline.frame_rate_hz", "no such field"),
         ("[camera]\nframe_rate_hz = 1e9\n", "camera.frame_rate_hz", "2000"),
-        ("[tool]\nL_t_m = 3.0\n", "tool.L_t_m", "a tool shorter than L_m"),
+        ("[tool_manipulation]\nL_t_m = 3.0\n", "tool_manipulation.L_t_m", "shorter than L_m"),
         (
-            "[camera_adjustment]\ntau_in_s = 0.5\ntau_out_s = 0.2\n",
+            "[control]\ntau_in_s = 0.5\n[camera_adjustment]\ntau_out_s = 0.2\n",
             "camera_adjustment.tau_out_s",
             "slower than the inner one",
         ),
+        (
+            "[camera]\npixel_pitch_m = 5e-6\nangle_of_view_deg = 90.0\n",
+            "camera.angle_of_view_deg",
+            "unset when camera.pixel_pitch_m is set",
+        ),
+        (
+            "[camera]\nprincipal_point_px = [2000.0, 10.0]\n",
+            "camera.principal_point_px",
+            "inside the 1280 x 1024 image",
+        ),
+        (
+            "[reference]\npoints_m = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]\n",
+            "reference.points_m",
+            "not on one line",
+        ),
+        ("[vs_6dof]\nhorizon_s = 0.505\n", "vs_6dof.horizon_s", "multiple of 0.01"),
     ],
 )
 def test_lax_and_meaningless_values_are_refused_naming_the_field(text, field, fragment):
@@ -323,4 +339,4 @@ def test_lax_and_meaningless_values_are_refused_naming_the_field(text, field, fr
 def test_a_bom_at_the_start_of_a_config_is_accepted(tmp_path):
     path = tmp_path / "c.toml"
     path.write_bytes('\ufeffstages = ["joint_loop"]\n'.encode())
-    assert load_config(path).stages == ["joint_loop"]
+    assert load_config(path).stages == ("joint_loop",)

@@ -29,19 +29,48 @@ runner = CliRunner()
             "joint limits (joint 5",
         ),
         (
-            {"stages": ["camera_adjustment"], "camera": {"frame_rate_hz": 33.0}},
-            "camera.frame_rate_hz",
-            "whole multiple of the 0.5 ms",
+            {"stages": ["joint_loop"], "tool_robot": {"joint_limits_deg": [[-10, 10]] * 6}},
+            "joint_loop.q_target_deg",
+            "joint limits (joint 1",
         ),
         (
-            {"stages": ["pipeline"], "pipeline": {"wn_rad_s": 0.01, "frame_rate_hz": 1000.0}},
-            "pipeline.wn_rad_s",
+            {
+                "stages": ["pipeline"],
+                "control": {"wn_rad_s": 0.01},
+                "camera": {"frame_rate_hz": 1e3},
+            },
+            "control.wn_rad_s",
             "settling within 100,000 frames",
         ),
         (
             {"stages": ["pipeline"], "pipeline": {"sphere_radius_m": 0.06}},
-            "pipeline.sphere_radius_m",
-            "start viewpoint",
+            "reference.points_m",
+            "in view of both cameras from the stage-1 start viewpoint",
+        ),
+        (
+            {"stages": ["pipeline"], "pipeline": {"start_view_deg": [180.0, 80.0]}},
+            "pipeline.start_view_deg",
+            "an elevation within pipeline.elevation_range_deg = [25, 60]",
+        ),
+        (
+            {"stages": ["pipeline"], "camera_robot": {"base_xyz_m": [-3.0, 0.0, 0.0]}},
+            "pipeline.start_view_deg",
+            "camera robot (irb4600) reaches",
+        ),
+        (
+            {"stages": ["iso9283"], "target": {"xyz_m": [9.0, 0.0, 0.7]}},
+            "target.xyz_m",
+            "tool robot (irb4600, base at [2.5, 0.0, 0.0] m) reaches",
+        ),
+        (
+            {"stages": ["vs_6dof"], "target": {"start_offset_m": [0.0, 0.0, 3.0]}},
+            "target.start_offset_m",
+            "reaches within its joint limits",
+        ),
+        (
+            {"stages": ["pipeline"], "tool_robot": {"model": "no_such_robot"}},
+            "tool_robot.model",
+            "one of irb4600, ur5",
         ),
     ],
 )
@@ -51,13 +80,38 @@ def test_preflight_refuses_what_the_models_cannot_run(data, field, fragment):
     assert info.value.field == field and fragment in str(info.value), str(info.value)
 
 
-def test_a_frame_rate_the_camera_stages_cannot_use_is_fine_for_the_others():
-    cfg = parse_config({"stages": ["pipeline"], "camera": {"frame_rate_hz": 33.0}})
-    assert preflight(cfg) is None  # no error: only the camera and tool stages need it
-    with pytest.raises(ConfigError, match=r"^camera\.frame_rate_hz"):
-        preflight(
-            parse_config({"stages": ["camera_adjustment"], "camera": {"frame_rate_hz": 33.0}})
-        )
+@pytest.mark.parametrize("rate", [30.0, 33.0, 60.0, 100.0, 400.0])
+def test_any_frame_rate_gives_steps_on_the_frames_and_output_grid(rate):
+    """dt divides the output step, which divides the frame period (issue 15, item 3)."""
+    from servocell.cell import stage_params
+
+    cell = parse_config({"stages": ["camera_adjustment"], "camera": {"frame_rate_hz": rate}})
+    preflight(cell)
+    p = stage_params(cell, "camera_adjustment")
+    dt, out, period = p["dt_s"], p["output_dt_s"], 1.0 / rate
+    assert dt <= 5e-4 * (1 + 1e-12) and p["noise_frame_rate_hz"] == rate
+    for whole, part in ((out, dt), (period, out), (p["horizon_s"], out)):
+        k = whole / part
+        assert abs(k - round(k)) < 1e-9 and round(k) >= 1, (whole, part)
+    if rate in (50.0, 100.0):  # the paper's grid is kept where it fits
+        assert (dt, out) == (5e-4, 1e-3)
+
+
+def test_a_30_hz_camera_runs_the_sampled_stage(tmp_path):
+    import json
+
+    path = tmp_path / "c.toml"
+    path.write_text(
+        'name = "c30"\nstages = ["camera_adjustment"]\n[camera]\nframe_rate_hz = 30.0\n'
+        "[camera_adjustment]\nzetas = [1.0]\nzeta_sweep = [1.0]\nhorizon_s = 1.0\n"
+        "noise_study_frames = [1, 4]\n"
+    )
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert result.exit_code == 0, result.output
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())["c30-camera-adjustment"]
+    noisy = m["noise_runs"]
+    assert {r["frame_rate_hz"] for r in noisy} == {30.0}
+    assert all(r["stable"] for r in m["runs"])
 
 
 def test_a_bad_later_stage_writes_nothing_of_the_good_earlier_one(tmp_path):
@@ -65,10 +119,10 @@ def test_a_bad_later_stage_writes_nothing_of_the_good_earlier_one(tmp_path):
     path.write_text(
         'stages = ["camera_adjustment", "tool_manipulation"]\n'
         "[camera_adjustment]\nzetas = [1.0]\nzeta_sweep = [1.0]\n"
-        "[camera]\nframe_rate_hz = 33.0\n"
+        "[tool_manipulation]\nL_m = 0.1\n"
     )
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
-    assert result.exit_code == 2 and "camera.frame_rate_hz" in result.output
+    assert result.exit_code == 2 and "tool_manipulation.L_t_m" in result.output
     assert not (tmp_path / "out").exists()
 
 
@@ -94,8 +148,12 @@ def test_the_estimate_is_within_a_factor_of_a_few_of_the_run():
     cfg = parse_config(
         {
             "stages": ["camera_adjustment"],
-            "camera_adjustment": {"zetas": [1.0, 0.7], "zeta_sweep": [0.8, 1.0], "horizon_s": 1},
-            "camera": {"frames_to_average": [1, 4]},
+            "camera_adjustment": {
+                "zetas": [1.0, 0.7],
+                "zeta_sweep": [0.8, 1.0],
+                "horizon_s": 1,
+                "noise_study_frames": [1, 4],
+            },
         }
     )
     (sc,) = checked_scenarios(cfg)
@@ -123,7 +181,7 @@ def test_iso9283_stage_runs_the_scenario_with_the_cells_uncertainties():
     cfg = parse_config(
         {
             "stages": ["iso9283"],
-            "pipeline": {"tool_disturbance_deg": 0.2},
+            "disturbances": {"tool_joint_deg": 0.2},
             "iso9283": {"cells": 2, "cycles": 3, "calibrated_side": False},
         }
     )
@@ -136,4 +194,4 @@ def test_iso9283_stage_runs_the_scenario_with_the_cells_uncertainties():
     plt.close("all")
     assert m["cells"] == 2 and m["cycles"] == 3
     assert set(m["cell0"]) == {"robot alone", "visual servoing"}
-    assert max(m["monte_carlo"]["d0_max_deg"]) <= 0.2  # the pipeline section's override
+    assert max(m["monte_carlo"]["d0_max_deg"]) <= 0.2  # the cell's disturbance

@@ -250,13 +250,20 @@ def run(
 
 
 @app.command()
-def schema() -> None:
-    """Print the JSON schema of a configuration file."""
-    import json
+def schema(
+    as_json: bool = typer.Option(False, "--json", help="The JSON schema instead of the text."),
+) -> None:
+    """List every field of a cell file: unit, range, default and meaning."""
+    if as_json:
+        import json
 
-    from servocell.config import schema as config_schema
+        from servocell.config import schema as config_schema
 
-    typer.echo(json.dumps(config_schema(), indent=2))
+        typer.echo(json.dumps(config_schema(), indent=2))
+        return
+    from servocell.cell.schema import render
+
+    typer.echo(render(), nl=False)
 
 
 def main() -> None:

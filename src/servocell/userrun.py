@@ -1,9 +1,12 @@
-"""Run a user configuration (``servocell run CONFIG.toml --out DIR``).
+"""Run a user's cell (``servocell run CELL.toml --out DIR``).
 
-Each stage of the configuration becomes an unregistered
+Each stage of the :class:`~servocell.cell.Cell` becomes an unregistered
 :class:`~servocell.scenarios.registry.Scenario` built from the same run functions
-as the paper's scenarios, with the user's parameters, so the outputs (figures,
-``metrics.json`` under ``<name>-<stage>``, the report) have the same shape.
+as the paper's scenarios, with the parameters :func:`servocell.cell.stage_params`
+derives from the cell (the 6-DOF stages on :func:`servocell.cell.cell_scene`), so the
+outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
+same shape. :func:`preflight` runs every check that needs the models before any
+stage runs or anything is written.
 """
 
 from __future__ import annotations
@@ -13,13 +16,15 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from servocell._validate import joint_angles_within
-from servocell.config import CellConfig, ConfigError
+from servocell.cell import Cell, cell_scene, stage_params
+from servocell.config import ConfigError
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
-from servocell.errors import Described
+from servocell.errors import Described, InputError, ServocellError
 from servocell.scenarios import (
     camera_adjustment,
-    fig11,
     iso9283,
     joint_loop_robot,
     pipeline,
@@ -27,159 +32,48 @@ from servocell.scenarios import (
 )
 from servocell.scenarios.registry import Scenario
 
-#: The robots ``joint_loop.robot`` names (their joint limits bound the joint angles).
-ROBOTS = {
-    "irb4600": "servocell.robots.models.irb4600:irb4600",
-    "ur5": "servocell.robots.models.ur5:ur5",
-}
-
 #: Frames a pipeline measurement may average (stage 1's M); more is not a cell.
 MAX_FRAMES_PER_MEASUREMENT = 100_000
 #: Frames the pipeline's outer loop may take to settle (its noise budget's horizon).
 MAX_SETTLING_FRAMES = 100_000
 
-
-def _joint_loop(cfg: CellConfig) -> dict[str, Any]:
-    j = cfg.joint_loop
-    return {
-        **fig11.FIG11_PARAMS,
-        "robot": j.robot_file if j.robot_file is not None else j.robot,
-        "q_start_deg": list(j.q_start_deg),
-        "q_target_deg": list(j.q_target_deg),
-        "tau_s": j.tau_s,
-        "horizon_s": j.horizon_s,
-        "quintic_duration_s": j.quintic_duration_s,
-        "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,
-        "saturated_horizon_s": max(3.0, j.horizon_s),
-        "torque_limit_factor": j.torque_limit_factor,
-    }
+_SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 
 
-def _camera_adjustment(cfg: CellConfig) -> dict[str, Any]:
-    c, cam = cfg.camera_adjustment, cfg.camera
-    return {
-        **camera_adjustment.COMMON,
-        "phi_deg": c.phi_deg,
-        "d_deg": c.d_deg,
-        "figure": f"{cfg.name} (user configuration)",
-        "fu_m": cam.fu_m,
-        "angle_of_view_deg": cam.angle_of_view_deg,
-        "tau_in_s": c.tau_in_s,
-        "tau_out_s": c.tau_out_s,
-        "wn_rad_s": c.wn_rad_s,
-        "horizon_s": c.horizon_s,
-        "zetas": list(c.zetas),
-        "zeta_sweep": list(c.zeta_sweep),
-        "noise_frame_sigma_m": cam.frame_noise_m,
-        "noise_frame_rate_hz": cam.frame_rate_hz,
-        "noise_frames": list(cam.frames_to_average),
-        "noise_zetas": sorted(set(c.zetas))[:3],
-        "noise_horizon_s": c.horizon_s + 1.0,
-        "noise_window_s": min(2.0, c.horizon_s),
-        "seed": cfg.seed,
-    }
-
-
-def _tool(cfg: CellConfig) -> dict[str, Any]:
-    t, cam = cfg.tool, cfg.camera
-    return {
-        **tool_manipulation.COMMON,
-        **tool_manipulation.NOISE,
-        "q_v_deg": t.q_v_deg,
-        "d_deg": t.d_deg,
-        "target_deg": t.target_deg,
-        "figures": [f"{cfg.name} (user configuration)", "tip-x"],
-        "noise": True,
-        "fu_m": cam.fu_m,
-        "angle_of_view_deg": cam.angle_of_view_deg,
-        "L_m": t.L_m,
-        "L_t_m": t.L_t_m,
-        "tau_in_s": t.tau_in_s,
-        "wn_rad_s": t.wn_rad_s,
-        "zetas": list(t.zetas),
-        "controllers": list(t.controllers),
-        "horizon_s": t.horizon_s,
-        "noise_frame_sigma_m": cam.frame_noise_m,
-        "noise_frame_rate_hz": cam.frame_rate_hz,
-        "noise_frames": list(cam.frames_to_average),
-        "noise_zeta": t.zetas[0],
-        "noise_horizon_s": t.horizon_s + 1.0,
-        "seed": cfg.seed,
-    }
-
-
-def _pipeline(cfg: CellConfig) -> dict[str, Any]:
-    return {**pipeline.PARAMS, "seed": cfg.seed, **cfg.pipeline.model_dump(exclude_none=True)}
-
-
-def _vs_6dof(cfg: CellConfig) -> dict[str, Any]:
-    from servocell.scenarios import vs_6dof
-
-    return {
-        **vs_6dof.VS_6DOF_PARAMS,
-        "seed": cfg.seed,
-        **cfg.vs_6dof.model_dump(exclude_none=True),
-    }
-
-
-def _iso9283(cfg: CellConfig) -> dict[str, Any]:
-    # the cell's uncertainties come from the pipeline section (scene overrides)
-    return {
-        **_pipeline(cfg),
-        **iso9283.PARAMS,
-        "seed": cfg.seed,
-        **cfg.pipeline.model_dump(exclude_none=True),
-        **cfg.iso9283.model_dump(),
-    }
-
-
-def _runner(stage: str, sid: str, cfg: CellConfig):
+def _runner(stage: str, sid: str, cell: Cell):
     def run(p: Mapping[str, Any]):
         if stage == "joint_loop":
-            if p.get("robot", "irb4600") != "irb4600":
-                return joint_loop_robot.run_joint_loop(p)
-            return fig11.run_fig11.run(p)  # the registered Scenario wraps the function
+            return joint_loop_robot.run_joint_loop(p)
         if stage == "camera_adjustment":
             return camera_adjustment.run_case(p, sid)
-        if stage == "pipeline":
-            return pipeline.run.run(p)
+        if stage == "tool_manipulation":
+            return tool_manipulation.run_tool(p, sid)
         if stage == "vs_6dof":
             from servocell.scenarios import vs_6dof
 
-            # the cell of the [pipeline] section: the same robots, cameras and layout
-            return vs_6dof.compare_laws(p, scene=pipeline.scene_from_params(_pipeline(cfg)))
+            return vs_6dof.compare_laws(p, scene=cell_scene(cell))
         if stage == "iso9283":
-            return iso9283.run.run(p)
-        return tool_manipulation.run_tool(p, sid)
+            return iso9283.run_on(p, cell_scene(cell))
+        return pipeline.run_on(p, cell_scene(cell))
 
     return run
 
 
-_PARAMS = {
-    "joint_loop": _joint_loop,
-    "camera_adjustment": _camera_adjustment,
-    "tool_manipulation": _tool,
-    "pipeline": _pipeline,
-    "vs_6dof": _vs_6dof,
-    "iso9283": _iso9283,
-}
-
-
-def scenarios_for(cfg: CellConfig) -> list[Scenario]:
-    """The stages of a configuration as scenarios with ids ``<name>-<stage>``."""
+def scenarios_for(cell: Cell) -> list[Scenario]:
+    """The stages of a cell as scenarios with ids ``<name>-<stage>``."""
     out = []
-    for stage in dict.fromkeys(cfg.stages):  # a stage named twice runs once
-        sid = f"{cfg.name}-{stage.replace('_', '-')}"
-        params = MappingProxyType(_PARAMS[stage](cfg))
+    for stage in cell.stages:
+        sid = f"{cell.name}-{stage.replace('_', '-')}"
+        params = MappingProxyType(stage_params(cell, stage))
         out.append(
             Scenario(
-                sid, f"{cfg.name}: {stage.replace('_', ' ')}", params, _runner(stage, sid, cfg)
+                sid, f"{cell.name}: {stage.replace('_', ' ')}", params, _runner(stage, sid, cell)
             )
         )
     return out
 
 
-def checked_scenarios(cfg: CellConfig, max_hours: float = DEFAULT_MAX_HOURS) -> list[Scenario]:
+def checked_scenarios(cell: Cell, max_hours: float = DEFAULT_MAX_HOURS) -> list[Scenario]:
     """:func:`scenarios_for` after :func:`preflight` and the cost cap (nothing is run).
 
     Raises
@@ -189,87 +83,78 @@ def checked_scenarios(cfg: CellConfig, max_hours: float = DEFAULT_MAX_HOURS) -> 
     InputError
         ``--max-hours`` (or the memory): the estimate of :func:`run_cost` is over the cap.
     """
-    preflight(cfg)
-    check_cost(run_cost(cfg), max_hours)
-    return scenarios_for(cfg)
+    preflight(cell)
+    check_cost(run_cost(cell), max_hours)
+    return scenarios_for(cell)
 
 
-def preflight(cfg: CellConfig) -> None:
+def preflight(cell: Cell) -> None:
     """The checks that need the models, for every stage, before any stage runs.
 
-    - the camera's frame period is a whole multiple of the camera and tool stages'
-      integration step (their sampled-data runs need it);
-    - the joint angles are inside the robot's joint limits;
-    - the pipeline's outer loop can be designed and settles within
-      :data:`MAX_SETTLING_FRAMES` frames, its stage-1 start viewpoint is reachable
-      and visible, and the frames it must average are not absurd.
+    - the robots load, have six joints and link masses (a 6-DOF stage needs both,
+      the joint loop the tool robot);
+    - the joint loop's angles are inside the tool robot's joint limits;
+    - a 6-DOF stage's outer loop can be designed and settles within
+      :data:`MAX_SETTLING_FRAMES` frames; the tool robot reaches the target and the
+      tool's start pose by inverse kinematics within its joint limits; the stage-1
+      start viewpoint is reachable with the reference markers in view; the frames
+      stage 1 must average are not absurd.
 
     Raises
     ------
     ConfigError
         Naming the field.
     """
-    stages = set(cfg.stages)
-    for stage, common in (
-        ("camera_adjustment", camera_adjustment.COMMON),
-        ("tool_manipulation", tool_manipulation.COMMON),
-    ):
-        if stage not in stages:
-            continue
-        dt = common["dt_s"]
-        steps = 1.0 / (cfg.camera.frame_rate_hz * dt)
-        if round(steps) < 1 or not math.isclose(round(steps), steps, rel_tol=1e-9):
-            raise ConfigError(
-                "camera.frame_rate_hz",
-                f"a frame period that is a whole multiple of the {dt * 1e3:g} ms simulation "
-                f"step ({1 / dt:g} / k Hz: {1 / dt:g}, {0.5 / dt:g}, ..., 100, 50, ...)",
-                cfg.camera.frame_rate_hz,
-            )
+    stages = set(cell.stages)
     if "joint_loop" in stages:
-        _check_joint_limits(cfg)
-    if "pipeline" in stages or "iso9283" in stages:
-        _check_pipeline(cfg)
+        _check_joint_loop(cell)
+    if stages & set(_SIX_DOF):
+        _check_six_dof(cell)
 
 
-def _robot(name: str):
-    import importlib
+def _load(cell: Cell, which: str):
+    from servocell.robots.catalog import load_robot
 
-    module, _, attr = ROBOTS[name].partition(":")
-    return getattr(importlib.import_module(module), attr)()
-
-
-def _check_joint_limits(cfg: CellConfig) -> None:
-    import numpy as np
-
-    j = cfg.joint_loop
-    if j.robot_file is not None:
-        from servocell.errors import InputError
-        from servocell.robots.catalog import load_robot
-
-        try:
-            robot = load_robot(j.robot_file)[0]
-        except InputError as err:
-            raise ConfigError("joint_loop.robot_file", "a readable robot file", str(err)) from None
-        name = j.robot_file
-    else:
-        robot, name = _robot(j.robot), j.robot
-    angles = {key: getattr(j, key) for key in ("q_start_deg", "q_target_deg")}
-    joint_angles_within("joint_loop", angles, np.rad2deg(robot.qlim), name, ConfigError)
+    spec = getattr(cell, f"{which}_robot").model
+    field = f"{which}_robot.model"
+    try:
+        robot, params = load_robot(spec)
+    except InputError as err:
+        raise ConfigError(field, err.expected, err.got) from None
+    if robot.n != 6:
+        raise ConfigError(field, "a 6-joint robot", f"{spec}: {robot.n} joints")
+    if params is None:
+        raise ConfigError(field, "a robot with link masses (dynamics)", f"{spec}: none")
+    return robot
 
 
-def _check_pipeline(cfg: CellConfig) -> None:
-    import numpy as np
+def _check_joint_loop(cell: Cell) -> None:
+    robot = _load(cell, "tool")
+    lim = cell.tool_robot.joint_limits_rad
+    qlim = robot.qlim if lim is None else np.asarray(lim, float)
+    j = cell.joint_loop
+    angles = {
+        "q_start_deg": np.rad2deg(j.q_start_rad).tolist(),
+        "q_target_deg": np.rad2deg(j.q_target_rad).tolist(),
+    }
+    joint_angles_within("joint_loop", angles, np.rad2deg(qlim), cell.tool_robot.model, ConfigError)
 
-    from servocell.errors import ServocellError
+
+def _check_six_dof(cell: Cell) -> None:
+    from servocell.errors import UnreachablePoseError
     from servocell.pipeline.cascade import outer_controller
+    from servocell.pipeline.scene import viewpoint_pose
+    from servocell.pipeline.sensing import seen
     from servocell.pipeline.stage1 import evaluate_viewpoint
 
-    scene = pipeline.scene_from_params(_pipeline(cfg))
+    for which in ("camera", "tool"):
+        _load(cell, which)
+    scene = cell_scene(cell)
     try:
         outer_controller(scene.tau_in, scene.wn, scene.zeta)
     except (ServocellError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         raise ConfigError(
-            "pipeline.wn_rad_s",
+            "control.wn_rad_s",
             f"an outer loop the Youla design can build (with zeta = {scene.zeta:g}, "
             f"tau_in = {scene.tau_in:g} s)",
             f"{scene.wn:g} ({exc})",
@@ -280,26 +165,63 @@ def _check_pipeline(cfg: CellConfig) -> None:
     frames = 20.0 / (min(scene.zeta, 1.0) * scene.wn) * scene.frame_rate_hz
     if not frames <= MAX_SETTLING_FRAMES:
         raise ConfigError(
-            "pipeline.wn_rad_s",
+            "control.wn_rad_s",
             f"an outer loop settling within {MAX_SETTLING_FRAMES:,} frames "
-            "(20 / (min(zeta, 1) wn) x frame_rate_hz)",
+            "(20 / (min(zeta, 1) wn) x camera.frame_rate_hz)",
             Described(
                 f"{scene.wn:g} rad/s with zeta = {scene.zeta:g} at {scene.frame_rate_hz:g} Hz "
                 f"({frames:.3g} frames)"
             ),
         )
+    robot = scene.tool_robot
+    for field, T in (
+        ("target.xyz_m", scene.tool_target),
+        ("target.start_offset_m", scene.tool_start),
+    ):
+        try:
+            robot.ikine(T)
+        except UnreachablePoseError:
+            raise ConfigError(
+                field,
+                f"a tool pose the tool robot ({cell.tool_robot.model}, base at "
+                f"{list(cell.tool_robot.base_xyz_m)} m) reaches within its joint limits "
+                "(decided by tool_robot.base_xyz_m, base_rpy_deg, joint_limits_deg, "
+                "tool_point_m and target.xyz_m, rpy_deg, start_offset_m)",
+                Described(f"tool point at {np.round(T[:3, 3], 4).tolist()} m"),
+            ) from None
     az, el = scene.start_view_deg
-    vp = evaluate_viewpoint(scene, az, el, np.random.default_rng(cfg.seed), picture=False)
+    lo, hi = scene.elevation_range_deg
+    if not lo <= el <= hi:
+        raise ConfigError(
+            "pipeline.start_view_deg",
+            f"an elevation within pipeline.elevation_range_deg = [{lo:g}, {hi:g}]",
+            [az, el],
+        )
+    T_cam = viewpoint_pose(
+        scene.square_centre, scene.sphere_radius, math.radians(az), math.radians(el)
+    )
+    if not seen(scene, T_cam, scene.reference_points):
+        raise ConfigError(
+            "reference.points_m",
+            "reference markers in view of both cameras from the stage-1 start viewpoint "
+            "(decided by the camera's fu_m, fv_m, principal_point_px, resolution_px and "
+            "pixel_pitch_m or angle_of_view_deg, the stereo baseline_m and "
+            f"pipeline.sphere_radius_m = {scene.sphere_radius:g} m)",
+            Described(f"{len(scene.reference_points)} markers, not all in both images"),
+        )
+    vp = evaluate_viewpoint(scene, az, el, np.random.default_rng(cell.seed), picture=False)
     if not vp.admissible:
         raise ConfigError(
-            "pipeline.sphere_radius_m",
-            f"a radius whose stage-1 start viewpoint (az, el) = ({az:g}, {el:g}) deg the "
-            "camera robot reaches with the markers in view",
-            scene.sphere_radius,
+            "pipeline.start_view_deg",
+            f"a stage-1 start viewpoint the camera robot ({cell.camera_robot.model}) reaches "
+            "within its joint limits (decided by camera_robot.base_xyz_m, base_rpy_deg, "
+            "joint_limits_deg, the mounting hand_eye.xyz_m, rpy_deg and "
+            f"pipeline.sphere_radius_m = {scene.sphere_radius:g} m)",
+            [az, el],
         )
     if not vp.M <= MAX_FRAMES_PER_MEASUREMENT:
         raise ConfigError(
-            "pipeline.feature_threshold_px",
+            "goals.feature_threshold_px",
             f"a threshold reached by averaging at most {MAX_FRAMES_PER_MEASUREMENT:,} frames",
             f"{scene.feature_threshold_px:g} px (about {vp.M:.3g} frames at the start view)",
         )
@@ -320,43 +242,37 @@ _STEP_COST = {
 }
 
 
-def _simulations(cfg: CellConfig, stage: str) -> list[tuple[float, int]]:
+def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     """(integration steps, batch) of each simulation a stage runs."""
-    cam = cfg.camera
+    p = stage_params(cell, stage)
     if stage == "joint_loop":
-        p = _joint_loop(cfg)
         dt = p["dt_s"]
         horizons = [p["horizon_s"], p["horizon_s"], p["quintic_horizon_s"]]
         horizons += [p["saturated_horizon_s"]] * 2
         return [(h / dt, 1) for h in horizons]
     if stage == "camera_adjustment":
-        p = _camera_adjustment(cfg)
         dt, n = p["dt_s"], len(p["zetas"]) + len(p["zeta_sweep"])
         noise = len(p["noise_frames"]) * len(p["noise_zetas"])
         return [(p["horizon_s"] / dt, n)] * 2 + [(p["noise_horizon_s"] / dt, noise)]
     if stage == "tool_manipulation":
-        p = _tool(cfg)
         dt = p["dt_s"]
         runs = len(p["zetas"]) * len(p["controllers"])
-        noise = len(cam.frames_to_average) * len(p["controllers"])
+        noise = len(p["noise_frames"]) * len(p["controllers"])
         return [(p["horizon_s"] / dt, runs), (p["noise_horizon_s"] / dt, noise)]
     if stage == "vs_6dof":
-        p = _vs_6dof(cfg)
         return [(p["horizon_s"] / p["dt_s"], 24)] * 2
-    p = _pipeline(cfg)
-    rate = p.get("frame_rate_hz", 50.0)
+    rate = cell.camera.frame_rate_hz
     dt = (1.0 / rate) / max(1, math.ceil((1.0 / rate) / 1e-3 - 1e-9))  # cascade.time_grid
     if stage == "iso9283":
-        q = _iso9283(cfg)
-        runs = q["cells"] * q["cycles"]
+        runs = p["cells"] * p["cycles"]
         # stage 2 for all cells, then one stage-3 batch per pose (move about 0.5 s)
-        return [(q["stage2_horizon_s"] / dt, q["cells"])] + [
-            ((q["stage3_settle_s"] + 0.6) / dt, runs)
+        return [(p["stage2_horizon_s"] / dt, p["cells"])] + [
+            ((p["stage3_settle_s"] + 0.6) / dt, runs)
         ] * 5
     return [(p["stage2_horizon_s"] / dt, 1), ((p["stage3_settle_s"] + 2.0) / dt, 1)]
 
 
-def run_cost(cfg: CellConfig) -> Cost:
+def run_cost(cell: Cell) -> Cost:
     """Estimated CPU time and largest recording of a configuration's stages.
 
     Steps x runs of every simulation at a per-step cost calibrated on the default
@@ -365,9 +281,9 @@ def run_cost(cfg: CellConfig) -> Cost:
     """
     steps = seconds = memory = 0.0
     parts = []
-    for stage in dict.fromkeys(cfg.stages):
+    for stage in cell.stages:
         c0, c1 = _STEP_COST[stage]
-        sims = _simulations(cfg, stage)
+        sims = _simulations(cell, stage)
         n = sum(k * b for k, b in sims)
         steps += n
         seconds += sum(k * (c0 + c1 * b) for k, b in sims)

@@ -26,16 +26,19 @@ SHORT = {
 }
 
 
-def test_config_accepts_ur5_and_a_robot_file_and_refuses_others():
-    cfg = parse_config({"stages": ["joint_loop"], "joint_loop": {"robot": "ur5"}})
+def test_config_accepts_ur5_and_a_robot_file_and_refuses_others(tmp_path, monkeypatch):
+    cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "ur5"}})
     (sc,) = userrun.scenarios_for(cfg)
     assert sc.params["robot"] == "ur5"
-    cfg = parse_config({"stages": ["joint_loop"], "joint_loop": {"robot_file": "arm.urdf"}})
+    monkeypatch.chdir(tmp_path)  # a robot file is relative to the working directory
+    (tmp_path / "arm.urdf").write_text(URDF.read_text())
+    cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "arm.urdf"}})
     assert userrun.scenarios_for(cfg)[0].params["robot"] == "arm.urdf"
-    assert load_config(EXAMPLE).joint_loop.robot == "ur5"
-    with pytest.raises(ConfigError) as err:
-        parse_config({"stages": ["joint_loop"], "joint_loop": {"robot": "kuka"}})
-    assert err.value.field == "joint_loop.robot"
+    assert load_config(EXAMPLE).tool_robot.model == "ur5"
+    for bad in ("kuka", "missing.urdf", "arm.step"):
+        with pytest.raises(ConfigError) as err:
+            parse_config({"stages": ["joint_loop"], "tool_robot": {"model": bad}})
+        assert err.value.field == "tool_robot.model" and "irb4600, ur5" in err.value.expected
 
 
 def test_ur5_step_is_the_designed_closed_loop():
@@ -62,10 +65,10 @@ def test_ur5_step_is_the_designed_closed_loop():
 def test_robot_file_refusals_name_the_field(tmp_path):
     with pytest.raises(InputError) as err:
         run_joint_loop({**SHORT, "robot": str(URDF)})
-    assert err.value.field == "joint_loop.robot_file" and "6-joint" in err.value.expected
+    assert err.value.field == "tool_robot.model" and "6-joint" in err.value.expected
     with pytest.raises(InputError) as err:
         run_joint_loop({**SHORT, "robot": str(tmp_path / "arm.step")})
-    assert err.value.field == "joint_loop.robot_file"
+    assert err.value.field == "tool_robot.model"
     with pytest.raises(InputError) as err:
         run_joint_loop({**SHORT, "q_target_deg": [400.0, 0, 0, 0, 0, 0]})
     assert err.value.field == "joint_loop.q_target_deg"
@@ -73,4 +76,4 @@ def test_robot_file_refusals_name_the_field(tmp_path):
     kin_only.write_text("[[joint]]\nd_m = 0.1\na_m = 0.2\nalpha_deg = 0\n" * 6)
     with pytest.raises(InputError) as err:
         run_joint_loop({**SHORT, "robot": str(kin_only)})
-    assert err.value.field == "joint_loop.robot_file" and "masses" in err.value.expected
+    assert err.value.field == "tool_robot.model" and "masses" in err.value.expected

@@ -28,13 +28,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from servocell import transforms as tr
-from servocell.camera import PinholeCamera, StereoCamera
+from servocell.camera import StereoCamera
+from servocell.cell.model import Cell
+from servocell.cell.scene import camera_model, in_file_unit, pose
 from servocell.imaging import NoiseField
-from servocell.robots import DHRobot, irb4600
+from servocell.robots import DHRobot
+from servocell.robots.dynamic_params import DynamicParams, with_payload
+from servocell.robots.dynamics import Dynamics
 
 __all__ = [
     "CellScene",
     "ClippedNoiseField",
+    "cell_scene",
     "default_scene",
     "look_at",
     "true_mounting",
@@ -174,6 +179,13 @@ class CellScene:
         The true robots' link masses and rotational inertias are the model's
         times a factor uniform in ``1 +- link_mass_error``, drawn per link and
         seed (our choice of a model error; 0 makes the model exact).
+    camera_robot_model, tool_robot_model : str
+        The robots: a built-in name or a robot file
+        (:func:`servocell.robots.catalog.load_robot`; it must give masses).
+    camera_joint_limits, tool_joint_limits : (6, 2) ndarray or None
+        Joint limits (lower, upper), rad, replacing the model's (``None``: the model's).
+    tool_payload_kg : float
+        Tool mass at the tool robot's flange, kg.
     """
 
     camera_base: np.ndarray
@@ -212,27 +224,78 @@ class CellScene:
     goal_orientation_deg: float = 0.05
     inner_loop: str = "joints"
     link_mass_error: float = 0.1
+    camera_robot_model: str = "irb4600"
+    tool_robot_model: str = "irb4600"
+    camera_joint_limits: np.ndarray | None = None
+    tool_joint_limits: np.ndarray | None = None
+    tool_payload_kg: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def replace(self, **changes) -> CellScene:
         """A copy with some fields changed (the derived robots are rebuilt)."""
         return dataclasses.replace(self, _cache={}, **changes)
 
+    def _model(self, which: str) -> tuple[DHRobot, DynamicParams]:
+        """The robot (base, joint limits and tool applied) and its unloaded parameters."""
+        key = "model_" + which
+        if key not in self._cache:
+            from servocell.robots.catalog import load_robot
+
+            spec, base, limits = (
+                (self.camera_robot_model, self.camera_base, self.camera_joint_limits)
+                if which == "camera"
+                else (self.tool_robot_model, self.tool_base, self.tool_joint_limits)
+            )
+            robot, params = load_robot(spec)
+            if params is None:
+                from servocell.errors import InputError
+
+                raise InputError(f"{which}_robot_model", "a robot with link masses", spec)
+            changes: dict = {"base": np.array(base, float)}
+            if limits is not None:
+                changes["links"] = tuple(
+                    dataclasses.replace(lk, qlim=(float(lo), float(hi)))
+                    for lk, (lo, hi) in zip(robot.links, limits, strict=True)
+                )
+            if which == "tool":
+                changes["tool"] = np.array(self.tool_flange_tool, float)
+            self._cache[key] = (dataclasses.replace(robot, **changes), params)
+        return self._cache[key]
+
     @property
     def camera_robot(self) -> DHRobot:
         """The camera robot (flange as its end frame)."""
-        if "cam" not in self._cache:
-            self._cache["cam"] = irb4600(self.camera_base)
-        return self._cache["cam"]
+        return self._model("camera")[0]
 
     @property
     def tool_robot(self) -> DHRobot:
         """The tool robot with the tool point as its end frame (``fkine`` -> tool pose)."""
-        if "tool" not in self._cache:
-            self._cache["tool"] = dataclasses.replace(
-                irb4600(self.tool_base), tool=np.array(self.tool_flange_tool, float)
-            )
-        return self._cache["tool"]
+        return self._model("tool")[0]
+
+    @property
+    def camera_dynamics(self) -> Dynamics:
+        """Rigid-body dynamics of the camera robot with the camera as payload (model)."""
+        robot, params = self._model("camera")
+        return Dynamics(
+            dataclasses.replace(robot, tool=np.eye(4)),
+            with_payload(params, self.camera_payload_kg),
+        )
+
+    @property
+    def tool_dynamics(self) -> Dynamics:
+        """Rigid-body dynamics of the tool robot with the tool as payload (model)."""
+        robot, params = self._model("tool")
+        return Dynamics(
+            dataclasses.replace(robot, tool=np.eye(4)), with_payload(params, self.tool_payload_kg)
+        )
+
+    def robot_params(self, which: str) -> DynamicParams:
+        """Dynamic parameters (model, no payload) of the ``"camera"`` or ``"tool"`` robot."""
+        return self._model(which)[1]
+
+    def rated_speed(self, which: str) -> np.ndarray:
+        """Rated joint speeds (6,), rad/s, of ``"camera"`` or ``"tool"`` robot."""
+        return np.array([a.rated_speed for a in self._model(which)[1].actuators])
 
     @property
     def square_centre(self) -> np.ndarray:
@@ -274,8 +337,34 @@ def true_mounting(scene: CellScene, rng: np.random.Generator) -> np.ndarray:
     return np.asarray(scene.T_flange_camera) @ dT
 
 
+def default_lighting(centre: np.ndarray) -> ClippedNoiseField:
+    """The default read-noise field about the reference markers' centre (m).
+
+    A lamp 0.45 m from the centre at azimuth 215 deg, elevation 65 deg; read noise
+    1 grey level at 0.1 m from it, growing with the distance (auto-gain, reach
+    0.1 m) and a little with height (temperature, 1 K/m), clipped to 1..8 grey
+    levels.
+    """
+    centre = np.asarray(centre, float)
+    az, el = 215.0 * _DEG, 65.0 * _DEG
+    lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    lamp = centre + 0.45 * lamp_dir
+    field_ = NoiseField(
+        read_sigma=1.0,
+        lamp_position=tuple(lamp),
+        lamp_reach=0.1,
+        reference_distance=0.1,
+        temperature_gradient=1.0,
+        reference_height=float(lamp[2]),
+        dark_fraction=0.3,
+        doubling_K=6.0,
+    )
+    return ClippedNoiseField(field_, 1.0, 8.0)
+
+
 def default_scene() -> CellScene:
-    """The issue's defaults (a user changes them with :meth:`CellScene.replace`).
+    """The scene of the default :class:`~servocell.cell.Cell` (change it there, or here
+    with :meth:`CellScene.replace`). Its values:
 
     - camera robot base at the world origin; tool robot base at (2.5, 0, 0), rotated
       180 deg about z (facing the camera robot);
@@ -300,51 +389,69 @@ def default_scene() -> CellScene:
     - 0.02 px feature threshold, 50 fps, 5 J per frame, cost weights 1 /s and
       0.01 /J (100 J weigh as much as 1 s).
     """
-    pitch = 2.0 * 2.8e-3 * math.tan(60.0 * _DEG) / 1280.0
-    cam_m = PinholeCamera(
-        fu=2.8e-3,
-        fv=2.8e-3,
-        u0=640.0 * pitch,
-        v0=512.0 * pitch,
-        angle_of_view=120.0 * _DEG,
-        image_size=(1280.0 * pitch, 1024.0 * pitch),
-        unit="m",
-        pixel_pitch=pitch,
-    )
-    stereo = StereoCamera(cam_m.to_pixels(), 0.12)
-    centre = np.array([1.25, 0.0, 0.7])
-    s = 0.05
-    refs = centre + np.array([[-s, -s, 0.0], [s, -s, 0.0], [s, s, 0.0], [-s, s, 0.0]])
-    target = tr.homogeneous(tr.rotx(math.pi), centre + np.array([0.0, 0.0, 0.02]))
-    az, el = 215.0 * _DEG, 65.0 * _DEG
-    lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    lamp = centre + 0.45 * lamp_dir
-    field_ = NoiseField(
-        read_sigma=1.0,
-        lamp_position=tuple(lamp),
-        lamp_reach=0.1,
-        reference_distance=0.1,
-        temperature_gradient=1.0,
-        reference_height=float(lamp[2]),
-        dark_fraction=0.3,
-        doubling_K=6.0,
-    )
+    # one source of the defaults: the cell's (servocell.cell.model)
+    return cell_scene(Cell())
+
+
+def cell_scene(cell: Cell) -> CellScene:
+    """The 6-DOF scene (:class:`~servocell.pipeline.scene.CellScene`) of a cell.
+
+    The pipeline's lighting (the read-noise field of
+    :func:`~servocell.pipeline.scene.default_scene`, placed relative to the
+    reference markers) and the marker grey levels are the pipeline's own model, not
+    cell fields.
+    """
+    from servocell.pipeline.scene import CellScene, default_lighting
+
+    def deg(x: float) -> float:
+        return in_file_unit(x, "deg")
+
+    refs = np.asarray(cell.reference.points_m, float)
+    limits = {
+        name: None if lim is None else np.asarray(lim, float)
+        for name, lim in (
+            ("camera", cell.camera_robot.joint_limits_rad),
+            ("tool", cell.tool_robot.joint_limits_rad),
+        )
+    }
     return CellScene(
-        camera_base=np.eye(4),
-        tool_base=tr.homogeneous(tr.rotz(math.pi), [2.5, 0.0, 0.0]),
-        tool_flange_tool=tr.homogeneous(None, [0.0, 0.0, 0.2]),
-        stereo=stereo,
-        T_flange_camera=tr.homogeneous(None, [0.0, 0.0, 0.08]),
-        # what our own hand-eye calibration leaves (scenario camera-calibration:
-        # 0.19 mm, 0.015 deg); stage 2 removes its effect at the target
-        hand_eye_error_mm=0.19,
-        hand_eye_error_deg=0.015,
+        camera_base=pose(cell.camera_robot.base_xyz_m, cell.camera_robot.base_rpy_rad),
+        tool_base=pose(cell.tool_robot.base_xyz_m, cell.tool_robot.base_rpy_rad),
+        tool_flange_tool=tr.homogeneous(None, np.asarray(cell.tool_robot.tool_point_m, float)),
+        stereo=StereoCamera(camera_model(cell.camera).to_pixels(), cell.stereo.baseline_m),
+        T_flange_camera=pose(cell.hand_eye.xyz_m, cell.hand_eye.rpy_rad),
+        hand_eye_error_mm=in_file_unit(cell.hand_eye.error_m, "mm"),
+        hand_eye_error_deg=deg(cell.hand_eye.error_rad),
         reference_points=refs,
-        reference_radius=0.004,
-        tool_markers=np.array([[0.04, 0.0, 0.14], [-0.02, 0.035, 0.14], [-0.025, -0.03, 0.14]]),
-        tool_marker_radius=0.004,
-        tool_target=target,
-        tool_start_offset=np.array([0.0, 0.0, 0.3]),
-        camera_home=np.array([0.0, 0.0, 0.0, 0.0, 30.0, 0.0]) * _DEG,
-        noise_field=ClippedNoiseField(field_, 1.0, 8.0),
+        reference_radius=cell.reference.radius_m,
+        tool_markers=np.asarray(cell.tool_robot.markers_m, float),
+        tool_marker_radius=cell.tool_robot.marker_radius_m,
+        tool_target=pose(cell.target.xyz_m, cell.target.rpy_rad),
+        tool_start_offset=np.asarray(cell.target.start_offset_m, float),
+        camera_home=np.asarray(cell.camera_robot.home_rad, float),
+        noise_field=default_lighting(refs.mean(axis=0)),
+        feature_threshold_px=cell.goals.feature_threshold_px,
+        frame_rate_hz=cell.camera.frame_rate_hz,
+        frame_energy_j=cell.camera.energy_per_frame_j,
+        weight_time=cell.pipeline.weight_time,
+        weight_energy=cell.pipeline.weight_energy,
+        camera_payload_kg=cell.camera_robot.payload_kg,
+        sphere_radius=cell.pipeline.sphere_radius_m,
+        start_view_deg=tuple(deg(v) for v in cell.pipeline.start_view_rad),
+        elevation_range_deg=tuple(deg(v) for v in cell.pipeline.elevation_range_rad),
+        compliance_deg=deg(cell.disturbances.camera_joint_rad),
+        tool_disturbance_deg=deg(cell.disturbances.tool_joint_rad),
+        tau_in=cell.control.tau_in_s,
+        wn=cell.control.wn_rad_s,
+        zeta=cell.control.zeta,
+        blend_time=cell.control.blend_time_s,
+        goal_position_mm=in_file_unit(cell.goals.position_m, "mm"),
+        goal_orientation_deg=deg(cell.goals.orientation_rad),
+        inner_loop=cell.control.inner_loop,
+        link_mass_error=cell.disturbances.link_mass_error,
+        camera_robot_model=cell.camera_robot.model,
+        tool_robot_model=cell.tool_robot.model,
+        camera_joint_limits=limits["camera"],
+        tool_joint_limits=limits["tool"],
+        tool_payload_kg=cell.tool_robot.payload_kg,
     )

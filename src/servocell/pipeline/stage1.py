@@ -55,7 +55,6 @@ from servocell.imaging import (
 )
 from servocell.pipeline.scene import CellScene, viewpoint_pose
 from servocell.pipeline.sensing import move_duration, quintic, seen
-from servocell.robots.models.irb4600 import RATED_SPEED_DEG_S, irb4600_dynamics
 
 __all__ = ["Stage1Result", "Viewpoint", "evaluate_viewpoint", "move_energy", "pattern_search"]
 
@@ -199,9 +198,9 @@ def evaluate_viewpoint(
         r_min,
         background=scene.marker_background,
     )
-    speed = np.array(RATED_SPEED_DEG_S) * _DEG
+    speed = scene.rated_speed("camera")
     vp.move_s = move_duration(scene.camera_home, q, speed)
-    dyn = dynamics if dynamics is not None else irb4600_dynamics(scene.camera_payload_kg)
+    dyn = dynamics if dynamics is not None else scene.camera_dynamics
     vp.move_energy_j = move_energy(dyn, scene.camera_home, q, vp.move_s)
     vp.time_s = vp.move_s + vp.M / scene.frame_rate_hz
     vp.energy_j = vp.move_energy_j + vp.M * scene.frame_energy_j
@@ -219,7 +218,7 @@ def pattern_search(
     max_evaluations: int = 200,
 ) -> Stage1Result:
     """The moving algorithm: compass search on the viewpoint sphere (module docstring)."""
-    dyn = irb4600_dynamics(scene.camera_payload_kg, base=scene.camera_base)
+    dyn = scene.camera_dynamics
     cache: dict[tuple[float, float], Viewpoint] = {}
     visited: list[Viewpoint] = []
 
@@ -246,7 +245,7 @@ def pattern_search(
         else:
             s /= 2.0
     # the real duration: the robot goes home -> each pictured pose in turn -> best
-    speed = np.array(RATED_SPEED_DEG_S) * _DEG
+    speed = scene.rated_speed("camera")
     path = [scene.camera_home] + [v.q for v in visited if v.admissible] + [current.q]
     t, times, pos = 0.0, [0.0], []
     robot = scene.camera_robot

@@ -57,7 +57,6 @@ from servocell.pipeline.cascade import cell_cascade, inner_initial, reused, robo
 from servocell.pipeline.measurement import ReferenceImageError
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
-from servocell.robots.models.irb4600 import irb4600_dynamics
 
 __all__ = [
     "Stage2Result",
@@ -206,7 +205,7 @@ def stage2_diagram(
             period,
             name="camera",
         )
-        dyn = irb4600_dynamics(scene.camera_payload_kg, base=scene.camera_base)
+        dyn = scene.camera_dynamics
         return cell_cascade(
             meas,
             sim.Constant(np.zeros(6), name="ff"),

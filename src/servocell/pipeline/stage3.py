@@ -67,7 +67,6 @@ from servocell.pipeline.sensing import (
     triangulate,
 )
 from servocell.pipeline.stage2 import link_scales
-from servocell.robots.models.irb4600 import RATED_SPEED_DEG_S, irb4600_dynamics
 
 __all__ = [
     "Stage3Result",
@@ -180,7 +179,7 @@ def tool_move(scene: CellScene, start_offset: np.ndarray | None = None):
     q_neutral = np.array([0.0, 0.0, 0.0, 0.0, 45.0, 0.0]) * _DEG
     q0 = robot.ikine(T_start, q_ref=q_neutral)[0]
     q1 = robot.ikine(scene.tool_target, q_ref=q0)[0]
-    return q0, q1, move_duration(q0, q1, np.array(RATED_SPEED_DEG_S) * _DEG)
+    return q0, q1, move_duration(q0, q1, scene.rated_speed("tool"))
 
 
 def stage3_diagram(
@@ -234,7 +233,7 @@ def stage3_diagram(
             wn=scene.wn,
             zeta=scene.zeta,
             inner=inner,
-            dynamics=irb4600_dynamics(0.0, base=scene.tool_base),
+            dynamics=scene.tool_dynamics,
             name="cascade",
         )
         return sim.Diagram(

@@ -113,11 +113,20 @@ def _means(study) -> tuple[float, float]:
 )
 def run(params: Mapping[str, Any]) -> ScenarioResult:
     """Run the study (module docstring); metrics per side, per pose and over cells."""
+    return run_on(
+        params, pipeline_scenario.scene_from_params({**pipeline_scenario.PARAMS, **params})
+    )
+
+
+def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
+    """The study on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
+
+    The scene overrides of :data:`PARAMS` are not read; the rest are.
+    """
     seed = _int(params, "seed", 0, 2**63 - 1)
     cells = _int(params, "cells", 1, 1000)
     cycles = _int(params, "cycles", 2, 1000)
     counts = _int(params, "encoder_counts_per_rev", 1, 2**24)
-    scene = pipeline_scenario.scene_from_params({**pipeline_scenario.PARAMS, **params})
     T = scene.tool_target
     cube = test_cube(
         T[:3, 3], float(params["cube_size_m"]), T[:3, :3], axes=scene.tool_base[:3, :3]

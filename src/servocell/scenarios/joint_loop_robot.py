@@ -1,6 +1,6 @@
 """The inner joint loop of Figure 10 on any robot with dynamics (user configurations).
 
-``servocell run`` uses this for ``joint_loop.robot = "ur5"`` or a ``robot_file`` (a DH
+``servocell run`` uses this for ``tool_robot.model = "ur5"`` or a robot file (a DH
 table with inertias, a URDF): the step through Eq. 32, a quintic trajectory and the
 step with the actuators saturated at ``torque_limit_factor`` times their rating,
 built from the same loop classes as scenario ``fig11`` (which stays the paper's
@@ -10,6 +10,7 @@ with the forward kinematics of the target.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,6 +20,7 @@ from servocell import sim
 from servocell.errors import InputError
 from servocell.loops.joint import RobotPlant
 from servocell.robots.catalog import load_robot
+from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics
 from servocell.scenarios.fig11 import joint_loop, joint_runs, plot_move, simulate_joint_loop
 from servocell.scenarios.registry import ScenarioResult
@@ -28,7 +30,12 @@ _DEG = np.pi / 180.0
 
 
 def _robot(p: Mapping[str, Any]):
-    field = "joint_loop.robot" if p["robot"] in ("irb4600", "ur5") else "joint_loop.robot_file"
+    """The robot of ``p["robot"]`` with ``p``'s payload and joint limits, and its dynamics.
+
+    ``p["robot_field"]`` names the configuration field errors refer to (default
+    ``tool_robot.model``).
+    """
+    field = p.get("robot_field", "tool_robot.model")
     try:
         robot, params = load_robot(p["robot"])
     except InputError as err:
@@ -40,6 +47,16 @@ def _robot(p: Mapping[str, Any]):
     n = len(p["q_target_deg"])
     if robot.n != n:
         raise InputError(field, f"a {n}-joint robot (q_start_deg, q_target_deg)", f"{robot.n}")
+    if p.get("joint_limits_deg") is not None:
+        lim = np.deg2rad(np.asarray(p["joint_limits_deg"], dtype=float))
+        robot = dataclasses.replace(
+            robot,
+            links=tuple(
+                dataclasses.replace(lk, qlim=(float(lo), float(hi)))
+                for lk, (lo, hi) in zip(robot.links, lim, strict=True)
+            ),
+        )
+    params = with_payload(params, float(p.get("payload_kg", 0.0)))
     for key in ("q_start_deg", "q_target_deg"):
         q = np.deg2rad(np.asarray(p[key], dtype=float))
         if not robot.within_limits(q):

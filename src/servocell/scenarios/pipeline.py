@@ -190,7 +190,15 @@ def scene_from_params(params: Mapping[str, Any]):
 )
 def run(params: Mapping[str, Any]) -> ScenarioResult:
     """Run the whole procedure; metrics as :func:`servocell.pipeline.run.run_pipeline`."""
-    scene = scene_from_params(params)
+    return run_on(params, scene_from_params(params))
+
+
+def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
+    """The procedure on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
+
+    ``params`` gives ``seed``, ``stage2_horizon_s`` and ``stage3_settle_s``; the scene
+    overrides of :data:`PARAMS` are not read.
+    """
     r = run_pipeline(
         scene,
         int(params["seed"]),

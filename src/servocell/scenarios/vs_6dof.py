@@ -74,7 +74,6 @@ from servocell.pipeline.cascade import outer_controller
 from servocell.pipeline.scene import default_scene, true_mounting, viewpoint_pose
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
 from servocell.robots.dynamics import Dynamics
-from servocell.robots.models.irb4600 import irb4600_dynamic_params
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
 
@@ -173,13 +172,18 @@ def _pose_offset(offset_mm, rot_deg) -> np.ndarray:
 
 def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, Any]:
     scene = default_scene() if scene is None else scene
-    dyn_params = irb4600_dynamic_params() if dynamic_params is None else dynamic_params
+    # each robot's own (unloaded) parameters unless the caller gives one set for both
+    cam_params, tool_params = (
+        (scene.robot_params("camera"), scene.robot_params("tool"))
+        if dynamic_params is None
+        else (dynamic_params, dynamic_params)
+    )
     rng = np.random.default_rng(p["seed"])
     true_st, law_st = _stereo(scene, p["distortion"])
     return {
         "scene": scene,
         "rng": rng,
-        "dyn_params": dyn_params,
+        "dyn_params": {"camera": cam_params, "tool": tool_params},
         "true_stereo": true_st,
         "stereo": law_st,
     }
@@ -206,7 +210,7 @@ def _stage2(p, env):
     s_star = stereo_features(st, tr.apply(T_desired, points))
     r_px = marker_radius_px(scene, T_goal, scene.reference_points, scene.reference_radius)
     sigma = np.repeat(centroid_sigma(scene, p["sigma_grey"], r_px), 4)
-    rated = np.asarray(env["dyn_params"].rated_speed)
+    rated = np.asarray(env["dyn_params"]["camera"].rated_speed)
     runs, ff = [], []
     for start, q0 in starts.items():
         s0 = stereo_features(st, tr.apply(model.relative_pose(q0), points))
@@ -232,6 +236,7 @@ def _stage2(p, env):
             np.array([f[1] for f in ff]),
         ),
         "goal_pose": T_goal,
+        "robot": "camera",
         "measure_pose": lambda q: true.camera_pose(q + delta),
         "s_star": s_star,
     }
@@ -254,7 +259,7 @@ def _stage3(p, env):
     q_neutral = np.array([0.0, 0.0, 0.0, 0.0, 45.0, 0.0]) * _DEG
     q0 = robot.ikine(T_start, q_ref=q_neutral)[0]
     q_goal = robot.ikine(T_target, q_ref=q0)[0]
-    rated = np.asarray(env["dyn_params"].rated_speed)
+    rated = np.asarray(env["dyn_params"]["tool"].rated_speed)
     move_s = move_duration(q0, q_goal, rated)
     v0 = 1.875 * float(np.max(np.abs(q_goal - q0))) / move_s
     T_desired = tr.invert(T_wc) @ T_target
@@ -278,6 +283,7 @@ def _stage3(p, env):
         "q_goal": q_goal,
         "q_ff": (np.array([q0] * n), np.array([q_goal] * n), move_s),
         "goal_pose": T_target,
+        "robot": "tool",
         "measure_pose": lambda q: robot.fkine(q + d),
         "s_star": stereo_features(st, tr.apply(T_desired, points)),
     }
@@ -285,7 +291,7 @@ def _stage3(p, env):
 
 def _simulate(p, env, stage):
     robot = stage["model"].robot
-    dyn = Dynamics(robot, env["dyn_params"])
+    dyn = Dynamics(robot, env["dyn_params"][stage["robot"]])
     period = 1.0 / env["scene"].frame_rate_hz
     camera = StereoFeatureCamera(
         stage["true_pose"],
@@ -362,7 +368,7 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
     settled = stable and all(m["settled"] for m in checks)
     settling = max(m["settling_time_s"] for m in checks) if settled and checks else None
     tail = t >= t[-1] - p["tail_s"]
-    dyn_params = env["dyn_params"]
+    dyn_params = env["dyn_params"][stage["robot"]]
     qd, u = traj.outputs["qd"][b], traj.outputs["u"][b]
     peak_speed = np.max(np.abs(qd), axis=0)
     peak_torque = np.max(np.abs(u), axis=0)

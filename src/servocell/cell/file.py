@@ -1,0 +1,284 @@
+"""The configuration file of a cell: TOML <-> :class:`~servocell.cell.model.Cell`.
+
+The file maps one to one onto the cell: a table per section, a key per field,
+named as :func:`~servocell.cell.quantity.file_name` says (``phi_rad`` is
+``phi_deg`` in the file). The pydantic models that validate it are generated from
+the cell's dataclasses (:data:`CellConfig`), so the file, the schema and the cell
+cannot drift apart. Validation is strict (``true`` is not 1, ``"7"`` is not a
+number, ``7.0`` is not a whole number), with the field's range on every number;
+the cross-field checks that need no model are in :func:`check_cell`, those that
+need the robots and cameras in :mod:`servocell.cell.preflight`. Every error is a
+:class:`ConfigError` naming the field by its dotted file path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
+
+from servocell.cell import model as m
+from servocell.cell.quantity import file_name, from_si, to_si
+from servocell.errors import InputError
+from servocell.io import read_toml
+
+__all__ = [
+    "CellConfig",
+    "ConfigError",
+    "check_cell",
+    "load_cell",
+    "parse_cell",
+    "to_file_dict",
+]
+
+
+class ConfigError(InputError):
+    """A configuration field is invalid (message: ``field: expected X, got Y``)."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+def _number(tp: type, q: dict[str, Any]) -> Any:
+    bounds = {k: q[k] for k in ("ge", "gt", "le", "lt") if q[k] is not None}
+    return (
+        Annotated[tp, Field(allow_inf_nan=False, **bounds)]
+        if tp is float
+        else Annotated[tp, Field(**bounds)]
+    )
+
+
+def _file_type(tp: Any, q: dict[str, Any], outer: bool = True) -> Any:
+    """The pydantic type of a file value for a cell type (tuples become lists)."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)]
+        return _file_type(inner[0], q, outer) | None
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            item = _file_type(args[0], q, outer=False)
+            lo, hi = q["min_items"], q["max_items"]
+            return Annotated[list[item], Field(min_length=lo, max_length=hi)]
+        item = _file_type(args[0], q, outer=False)
+        n = len(args)
+        return Annotated[list[item], Field(min_length=n, max_length=n)]
+    if tp in (float, int):
+        return _number(tp, q)
+    return tp  # bool, str, Literal
+
+
+def _section_model(cls: type, name: str) -> type[BaseModel]:
+    hints = typing.get_type_hints(cls, vars(m))
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        q = f.metadata["quantity"]
+        default = _listed(from_si(f, f.default))
+        fields[file_name(f)] = (
+            _file_type(hints[f.name], q),
+            Field(default, description=_description(q)),
+        )
+    return create_model(name, __base__=_Strict, __doc__=cls.__doc__, **fields)
+
+
+def _description(q: dict[str, Any]) -> str:
+    unit = q["file_unit"] or q["unit"]
+    return f"{q['doc']}{f' [{unit}]' if unit else ''}"
+
+
+def _listed(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_listed(v) for v in value]
+    if isinstance(value, float):
+        return float(f"{value:.12g}")  # degrees back from radians: 20.0, not 20.000000000000004
+    return value
+
+
+_SECTION_MODELS = {
+    name: _section_model(cls, cls.__name__ + "Config") for name, cls in m.SECTIONS.items()
+}
+
+
+def _root_model() -> type[BaseModel]:
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(m.Cell):
+        if f.name in _SECTION_MODELS:
+            sec = _SECTION_MODELS[f.name]
+            fields[f.name] = (
+                sec,
+                Field(default_factory=sec, description=m.SECTIONS[f.name].__doc__),
+            )
+    q = {f.name: f.metadata["quantity"] for f in dataclasses.fields(m.Cell) if f.metadata}
+    fields["name"] = (
+        Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,40}$")],
+        Field("cell", description=q["name"]["doc"]),
+    )
+    fields["seed"] = (_number(int, q["seed"]), Field(0, description=q["seed"]["doc"]))
+    fields["stages"] = (
+        Annotated[list[Literal[m.STAGES]], Field(min_length=1)],  # type: ignore[valid-type]
+        Field(description=q["stages"]["doc"]),
+    )
+    return create_model("CellConfig", __base__=_Strict, __doc__=m.Cell.__doc__, **fields)
+
+
+#: The pydantic model of a whole file (its JSON schema is ``servocell schema --json``).
+CellConfig = _root_model()
+
+
+def _to_cell(cfg: BaseModel) -> m.Cell:
+    sections = {}
+    for name, cls in m.SECTIONS.items():
+        given = getattr(cfg, name)
+        values = {}
+        for f in dataclasses.fields(cls):
+            key = file_name(f)
+            if key in given.model_fields_set:
+                values[f.name] = to_si(f, _tupled(getattr(given, key)))
+        sections[name] = cls(**values)
+    return m.Cell(
+        name=cfg.name, seed=cfg.seed, stages=tuple(dict.fromkeys(cfg.stages)), **sections
+    )
+
+
+def _tupled(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tupled(v) for v in value)
+    return value
+
+
+def _describe_error(err: dict[str, Any]) -> ConfigError:
+    loc = ".".join(str(p) for p in err["loc"])
+    field = loc or "config"
+    expected = {
+        "missing": "a value (the field is required)",
+        "extra_forbidden": "no such field (check the spelling against `servocell schema`)",
+    }.get(err["type"], err["msg"][0].lower() + err["msg"][1:] if err["msg"] else "a valid value")
+    return ConfigError(field, expected, err.get("input", "nothing"))
+
+
+def parse_cell(data: Any) -> m.Cell:
+    """Validate an already-parsed configuration (a dict) into a :class:`Cell`.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first invalid field by its dotted file path.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError("config", "a table of fields", type(data).__name__)
+    try:
+        cfg = CellConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _describe_error(exc.errors(include_url=False)[0]) from None
+    cell = _to_cell(cfg)
+    check_cell(cell)
+    return cell
+
+
+def load_cell(path: Path | str) -> m.Cell:
+    """Read and validate a TOML cell file (see :func:`parse_cell`)."""
+    data = read_toml(path, "CONFIG", error=ConfigError, readable="a readable UTF-8 TOML file")
+    return parse_cell(data)
+
+
+def to_file_dict(cell: m.Cell) -> dict[str, Any]:
+    """The cell as the file's tables (file names and units; ``None`` fields left out)."""
+    out: dict[str, Any] = {"name": cell.name, "seed": cell.seed, "stages": list(cell.stages)}
+    for name in m.SECTIONS:
+        sec = getattr(cell, name)
+        table = {}
+        for f in dataclasses.fields(sec):
+            value = getattr(sec, f.name)
+            if value is not None:
+                table[file_name(f)] = _listed(from_si(f, value))
+        out[name] = table
+    return out
+
+
+def _path(section: str, cls: type, name: str) -> str:
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return f"{section}.{file_name(f)}"
+
+
+def _not_collinear(points: tuple, field: str, count: str) -> None:
+    p = np.asarray(points, float)
+    if np.linalg.matrix_rank(p - p.mean(axis=0), tol=1e-6) < 2:
+        raise ConfigError(field, f"{count} points not on one line", [list(r) for r in points])
+
+
+def check_cell(cell: m.Cell) -> None:
+    """The cross-field checks that need no robot or camera model.
+
+    Raises
+    ------
+    ConfigError
+        Naming the field (dotted file path).
+    """
+    cam = cell.camera
+    if cam.pixel_pitch_m is not None and cam.angle_of_view_rad is not None:
+        raise ConfigError(
+            "camera.angle_of_view_deg",
+            "unset when camera.pixel_pitch_m is set (the pitch, resolution and fu_m "
+            "give the angle of view)",
+            f"{math.degrees(cam.angle_of_view_rad):g} with pixel_pitch_m = {cam.pixel_pitch_m:g}",
+        )
+    if cam.principal_point_px is not None:
+        w, h = cam.resolution_px
+        u0, v0 = cam.principal_point_px
+        if not (0 < u0 < w and 0 < v0 < h):
+            raise ConfigError(
+                "camera.principal_point_px", f"a point inside the {w} x {h} image", [u0, v0]
+            )
+    from servocell.robots.catalog import BUILTIN
+
+    for section in ("camera_robot", "tool_robot"):
+        spec = getattr(cell, section).model
+        if spec not in BUILTIN:
+            path = Path(spec)
+            if path.suffix not in (".toml", ".urdf", ".xacro") or not path.is_file():
+                raise ConfigError(
+                    f"{section}.model",
+                    f"one of {', '.join(BUILTIN)} or an existing DH table *.toml or "
+                    "*.urdf / *.xacro file (relative to the working directory)",
+                    spec,
+                )
+        lim = getattr(cell, section).joint_limits_rad
+        if lim is not None:
+            for i, (lo, hi) in enumerate(lim):
+                if not lo < hi:
+                    raise ConfigError(
+                        f"{section}.joint_limits_deg.{i}",
+                        "lower < upper",
+                        [math.degrees(lo), math.degrees(hi)],
+                    )
+    _not_collinear(cell.tool_robot.markers_m, "tool_robot.markers_m", "3 or more")
+    _not_collinear(cell.reference.points_m, "reference.points_m", "4 or more")
+    lo, hi = cell.pipeline.elevation_range_rad
+    if not lo < hi:
+        raise ConfigError(
+            "pipeline.elevation_range_deg",
+            "lowest < highest",
+            [math.degrees(lo), math.degrees(hi)],
+        )
+    t = cell.tool_manipulation
+    if t.L_t_m >= t.L_m:
+        raise ConfigError(
+            "tool_manipulation.L_t_m", f"a tool shorter than L_m = {t.L_m:g}", t.L_t_m
+        )
+    c = cell.camera_adjustment
+    if c.tau_out_s <= cell.control.tau_in_s:
+        raise ConfigError(
+            "camera_adjustment.tau_out_s",
+            f"an outer loop slower than the inner one (> control.tau_in_s = "
+            f"{cell.control.tau_in_s:g})",
+            c.tau_out_s,
+        )
+    h = cell.vs_6dof.horizon_s
+    if abs(round(h / 0.01) * 0.01 - h) > 1e-9:
+        raise ConfigError("vs_6dof.horizon_s", "a multiple of 0.01 s", h)

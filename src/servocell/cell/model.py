@@ -1,0 +1,625 @@
+"""The user's cell as frozen dataclasses of SI values (:class:`Cell`).
+
+One class per section of the configuration file, one field per quantity; the file
+(:mod:`servocell.cell.file`), the schema (``servocell schema``) and every stage read
+these fields and nothing else. Each field carries its documentation, range and
+file unit (:func:`~servocell.cell.quantity.quantity`); angles are radians and
+lengths metres here, degrees and metres (or mm where the name says so) in the
+file.
+
+The defaults are the paper's cell (two ABB IRB 4600 2.5 m apart, the 2.8 mm /
+120 deg stereo camera, the Section 6-7 controllers) with a 50 Hz camera, the rate
+of the paper's Section 7 noise study and of the 6-DOF pipeline (Section 6's noise
+study runs at 100 Hz: set ``camera.frame_rate_hz = 100`` to reproduce it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from servocell.cell.quantity import quantity
+
+_DEG = math.pi / 180.0
+
+#: The analyses a cell can run, in the order they run.
+STAGES = (
+    "joint_loop",
+    "camera_adjustment",
+    "tool_manipulation",
+    "pipeline",
+    "vs_6dof",
+    "iso9283",
+)
+
+Vec3 = tuple[float, float, float]
+Joints = tuple[float, float, float, float, float, float]
+
+
+def _deg(*values: float) -> tuple[float, ...]:
+    return tuple(v * _DEG for v in values)
+
+
+def _robot_model(default: str):
+    return quantity(
+        default,
+        "robot model: irb4600, ur5, a DH table *.toml or a *.urdf / *.xacro file "
+        "(relative to the working directory)",
+    )
+
+
+def _base_xyz(default: Vec3):
+    return quantity(
+        default, "robot base position in the world (z up)", "m", ge=-20, le=20, length=3
+    )
+
+
+def _base_rpy(default: Vec3):
+    return quantity(
+        default,
+        "robot base orientation in the world, roll-pitch-yaw (fixed x, y, z axes)",
+        "rad",
+        file_unit="deg",
+        ge=-360,
+        le=360,
+        length=3,
+    )
+
+
+def _joint_limits():
+    return quantity(
+        None,
+        "joint limits (lower, upper) per joint; unset: the model's",
+        "rad",
+        file_unit="deg",
+        ge=-720,
+        le=720,
+        length=2,
+        min_items=6,
+        max_items=6,
+    )
+
+
+@dataclass(frozen=True)
+class CameraRobot:
+    """The robot that carries the stereo camera (paper Figure 4, left)."""
+
+    model: str = _robot_model("irb4600")
+    base_xyz_m: Vec3 = _base_xyz((0.0, 0.0, 0.0))
+    base_rpy_rad: Vec3 = _base_rpy((0.0, 0.0, 0.0))
+    joint_limits_rad: tuple[tuple[float, float], ...] | None = _joint_limits()
+    payload_kg: float = quantity(
+        2.0, "mass at the flange: the camera and its mount", "kg", ge=0, le=500
+    )
+    home_rad: Joints = quantity(
+        _deg(0.0, 0.0, 0.0, 0.0, 30.0, 0.0),
+        "joint angles before stage 1 (and the seed of its inverse kinematics)",
+        "rad",
+        file_unit="deg",
+        ge=-720,
+        le=720,
+        length=6,
+    )
+
+
+@dataclass(frozen=True)
+class ToolRobot:
+    """The robot that holds the tool (paper Figure 4, right)."""
+
+    model: str = _robot_model("irb4600")
+    base_xyz_m: Vec3 = _base_xyz((2.5, 0.0, 0.0))
+    base_rpy_rad: Vec3 = _base_rpy(_deg(0.0, 0.0, 180.0))
+    joint_limits_rad: tuple[tuple[float, float], ...] | None = _joint_limits()
+    payload_kg: float = quantity(0.0, "mass of the tool at the flange", "kg", ge=0, le=500)
+    tool_point_m: Vec3 = quantity(
+        (0.0, 0.0, 0.2),
+        "the tool point (the tip that must reach the target) in the flange frame",
+        "m",
+        ge=-5,
+        le=5,
+        length=3,
+    )
+    markers_m: tuple[Vec3, ...] = quantity(
+        ((0.04, 0.0, 0.14), (-0.02, 0.035, 0.14), (-0.025, -0.03, 0.14)),
+        "tool marker centres in the flange frame (at least 3, not collinear)",
+        "m",
+        ge=-5,
+        le=5,
+        length=3,
+        min_items=3,
+        max_items=32,
+    )
+    marker_radius_m: float = quantity(0.004, "radius of the tool markers", "m", gt=0, le=0.1)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """One camera of the stereo pair (both are alike): sensor, lens, timing, noise."""
+
+    resolution_px: tuple[int, int] = quantity(
+        (1280, 1024), "image width and height", "px", ge=16, le=20000, length=2
+    )
+    fu_m: float = quantity(
+        2.8e-3, "focal length (horizontal) on the metric image plane", "m", ge=1e-4, le=1.0
+    )
+    fv_m: float | None = quantity(
+        None, "vertical focal length; unset: fu_m (square pixels)", "m", ge=1e-4, le=1.0
+    )
+    pixel_pitch_m: float | None = quantity(
+        None,
+        "pixel pitch; unset: the pitch whose image width spans angle_of_view_deg",
+        "m",
+        ge=1e-7,
+        le=1e-3,
+    )
+    angle_of_view_rad: float | None = quantity(
+        None,
+        "full horizontal angle of view; unset: from the pitch and resolution, or "
+        "120 deg (the paper's lens) if the pitch is unset too",
+        "rad",
+        file_unit="deg",
+        ge=1,
+        lt=180,
+    )
+    principal_point_px: tuple[float, float] | None = quantity(
+        None, "principal point (u0, v0); unset: the image centre", "px", ge=0, le=20000, length=2
+    )
+    skew: float = quantity(
+        0.0, "skew of the pixel axes (s of the intrinsic matrix)", "px", ge=-1e4, le=1e4
+    )
+    distortion: tuple[float, float, float, float, float] = quantity(
+        (-0.08, 0.012, 0.0, 0.0, 0.0),
+        "lens distortion (k1, k2, p1, p2, k3), OpenCV's radial-tangential model",
+        "",
+        ge=-10,
+        le=10,
+        length=5,
+    )
+    frame_rate_hz: float = quantity(
+        50.0, "frames per second (any positive rate)", "Hz", ge=0.1, le=2000
+    )
+    frame_noise_m: float = quantity(
+        1e-6,
+        "std of a feature position in one frame, on the metric image plane",
+        "m",
+        ge=0,
+        le=1e-3,
+    )
+    read_noise_grey: float = quantity(
+        4.0, "std of the pixel read noise in one frame (8-bit grey levels)", "grey", ge=0, le=50
+    )
+    frames_averaged: int = quantity(4, "frames averaged per measurement (M)", "", ge=1, le=1000)
+    latency_frames: int = quantity(
+        1, "frames between exposure and the measurement", "", ge=0, le=10
+    )
+    energy_per_frame_j: float = quantity(
+        5.0, "energy per frame taken (camera, lighting, processing)", "J", ge=0, le=1e4
+    )
+
+
+@dataclass(frozen=True)
+class Stereo:
+    """The stereo rig: two cameras side by side on the camera robot."""
+
+    baseline_m: float = quantity(
+        0.12, "distance between the two optical centres", "m", ge=0.001, le=2
+    )
+
+
+@dataclass(frozen=True)
+class HandEye:
+    """The camera's mounting on the camera robot's flange (the hand-eye calibration)."""
+
+    xyz_m: Vec3 = quantity(
+        (0.0, 0.0, 0.08),
+        "stereo frame origin in the flange frame (the calibration result)",
+        "m",
+        ge=-2,
+        le=2,
+        length=3,
+    )
+    rpy_rad: Vec3 = quantity(
+        (0.0, 0.0, 0.0),
+        "stereo frame orientation in the flange frame, roll-pitch-yaw",
+        "rad",
+        file_unit="deg",
+        ge=-360,
+        le=360,
+        length=3,
+    )
+    error_m: float = quantity(
+        1.9e-4,
+        "translation error of the calibration (true mounting minus model), seeded direction",
+        "m",
+        file_unit="mm",
+        ge=0,
+        le=100,
+    )
+    error_rad: float = quantity(
+        0.015 * _DEG,
+        "rotation error of the calibration, seeded axis",
+        "rad",
+        file_unit="deg",
+        ge=0,
+        le=10,
+    )
+
+
+def _square(centre: Vec3, half: float) -> tuple[Vec3, ...]:
+    x, y, z = centre
+    return tuple(
+        (x + sx * half, y + sy * half, z) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    )
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference markers on the work plane (stage 2 servoes the camera on them)."""
+
+    points_m: tuple[Vec3, ...] = quantity(
+        _square((1.25, 0.0, 0.7), 0.05),
+        "reference marker centres in the world (at least 4, not collinear)",
+        "m",
+        ge=-20,
+        le=20,
+        length=3,
+        min_items=4,
+        max_items=32,
+    )
+    radius_m: float = quantity(0.004, "radius of the reference markers", "m", gt=0, le=0.1)
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where the tool point must go, and where it starts."""
+
+    xyz_m: Vec3 = quantity(
+        (1.25, 0.0, 0.72),
+        "target position of the tool point in the world",
+        "m",
+        ge=-20,
+        le=20,
+        length=3,
+    )
+    rpy_rad: Vec3 = quantity(
+        _deg(180.0, 0.0, 0.0),
+        "target orientation of the tool frame, roll-pitch-yaw (180, 0, 0: pointing down)",
+        "rad",
+        file_unit="deg",
+        ge=-360,
+        le=360,
+        length=3,
+    )
+    start_offset_m: Vec3 = quantity(
+        (0.0, 0.0, 0.3),
+        "start position of the tool point minus the target's (world; same orientation)",
+        "m",
+        ge=-5,
+        le=5,
+        length=3,
+    )
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """What the model does not know: joint errors and the robots' true masses."""
+
+    camera_joint_rad: float = quantity(
+        0.1 * _DEG,
+        "camera-robot joint errors, uniform in +- this (compliance)",
+        "rad",
+        file_unit="deg",
+        ge=0,
+        le=5,
+    )
+    tool_joint_rad: float = quantity(
+        0.5 * _DEG,
+        "tool-robot joint disturbances, uniform in +- this",
+        "rad",
+        file_unit="deg",
+        ge=0,
+        le=10,
+    )
+    link_mass_error: float = quantity(
+        0.1,
+        "true link masses and inertias are the model's times U(1 - e, 1 + e), per link",
+        "",
+        ge=0,
+        le=0.9,
+    )
+
+
+@dataclass(frozen=True)
+class Control:
+    """The controllers: the inner joint loops and the image-space outer loop."""
+
+    tau_in_s: float = quantity(
+        0.01, "inner joint-loop time constant (bandwidth 1 / tau_in)", "s", ge=1e-3, le=1.0
+    )
+    wn_rad_s: float = quantity(10.0, "outer-loop natural frequency", "rad/s", ge=0.01, le=1000)
+    zeta: float = quantity(1.0, "outer-loop damping ratio", "", ge=0.01, le=20)
+    blend_time_s: float = quantity(
+        0.05, "bumpless-switch ramp when the tool comes into view", "s", gt=0, le=10
+    )
+    inner_loop: Literal["joints", "designed"] = quantity(
+        "joints",
+        "6-DOF stages' inner loops: the real joint loops on the robot plant, or the designed T_in",
+    )
+
+
+@dataclass(frozen=True)
+class Goals:
+    """What the cell must achieve (the verdicts of the report)."""
+
+    position_m: float = quantity(
+        1e-4, "tool position error at the end", "m", file_unit="mm", gt=0, le=1000
+    )
+    orientation_rad: float = quantity(
+        0.05 * _DEG, "tool orientation error at the end", "rad", file_unit="deg", gt=0, le=90
+    )
+    feature_threshold_px: float = quantity(
+        0.02,
+        "std of a marker centroid after averaging (stage 1 chooses M for it)",
+        "px",
+        ge=1e-3,
+        le=10,
+    )
+    iso_ap_m: float = quantity(
+        1e-4, "ISO 9283 pose accuracy AP_p per pose", "m", file_unit="mm", gt=0, le=100
+    )
+    iso_rp_m: float = quantity(
+        5e-5, "ISO 9283 pose repeatability RP_l per pose", "m", file_unit="mm", gt=0, le=100
+    )
+
+
+def _joints(default: tuple[float, ...], doc: str):
+    return quantity(default, doc, "rad", file_unit="deg", ge=-720, le=720, length=6)
+
+
+def _zetas(default: tuple[float, ...], doc: str, most: int):
+    return quantity(default, doc, "", ge=0.01, le=20, min_items=1, max_items=most)
+
+
+def _horizon(default: float, high: float):
+    return quantity(default, "simulated time", "s", ge=0.01, le=high)
+
+
+def _noise_frames(default: tuple[int, ...]):
+    return quantity(
+        default,
+        "the numbers of frames averaged that the noise study compares",
+        "",
+        ge=1,
+        le=1000,
+        min_items=1,
+        max_items=20,
+    )
+
+
+@dataclass(frozen=True)
+class JointLoopStudy:
+    """Stage joint_loop: the inner joint loops of Figure 10 on the tool robot."""
+
+    q_start_rad: Joints = _joints((0.0,) * 6, "start joint angles")
+    q_target_rad: Joints = _joints(
+        _deg(30.0, 60.0, -45.0, 15.0, 45.0, 90.0), "target joint angles"
+    )
+    horizon_s: float = _horizon(1.0, 30)
+    quintic_duration_s: float = quantity(
+        0.8, "duration of the quintic reference move", "s", ge=0.01, le=30
+    )
+    torque_limit_factor: float = quantity(
+        1.0, "actuator torque limits as multiples of the rated torques", "", ge=0.01, le=100
+    )
+
+
+@dataclass(frozen=True)
+class CameraAdjustmentStudy:
+    """Stage camera_adjustment: the SISO camera adjustment of Section 6 (Figures 12-19)."""
+
+    phi_rad: float = quantity(
+        20.0 * _DEG,
+        "angle of the reference point seen from the camera joint",
+        "rad",
+        file_unit="deg",
+        gt=-90,
+        lt=90,
+    )
+    d_rad: float = quantity(0.0, "camera joint disturbance", "rad", file_unit="deg", gt=-90, lt=90)
+    zetas: tuple[float, ...] = _zetas(
+        (2.0, 1.5, 1.0, 0.7, 0.5, 0.3), "outer-loop dampings simulated", 50
+    )
+    zeta_sweep: tuple[float, ...] = _zetas(
+        tuple(round(0.3 + 0.05 * i, 2) for i in range(35)), "dampings of the overshoot sweep", 200
+    )
+    tau_out_s: float = quantity(
+        0.1, "time constant of the first-order outer design (Eq. 55)", "s", gt=1e-4, le=10
+    )
+    horizon_s: float = _horizon(3.0, 60)
+    noise_study_frames: tuple[int, ...] = _noise_frames((1, 4, 16))
+
+
+@dataclass(frozen=True)
+class ToolManipulationStudy:
+    """Stage tool_manipulation: the SISO tool manipulation of Section 7 (Figures 20-26)."""
+
+    q_v_rad: float = quantity(
+        -65.0 * _DEG, "camera angle q_v", "rad", file_unit="deg", gt=-90, lt=90
+    )
+    d_rad: float = quantity(
+        15.0 * _DEG, "tool joint disturbance", "rad", file_unit="deg", gt=-90, lt=90
+    )
+    target_rad: float = quantity(
+        50.0 * _DEG, "target tool joint angle", "rad", file_unit="deg", ge=-180, le=180
+    )
+    L_m: float = quantity(1.0, "distance from the tool joint to the camera", "m", ge=0.01, le=10)
+    L_t_m: float = quantity(0.135, "tool length (joint to tip)", "m", ge=0.001, le=10)
+    zetas: tuple[float, ...] = _zetas((2.0, 1.5, 1.0, 0.7), "outer-loop dampings simulated", 50)
+    controllers: tuple[Literal["feedforward_feedback", "feedback_only", "switching"], ...] = (
+        quantity(
+            ("feedforward_feedback", "feedback_only", "switching"),
+            "controllers compared: feedforward_feedback, feedback_only, switching",
+            min_items=1,
+            max_items=3,
+        )
+    )
+    horizon_s: float = _horizon(2.0, 60)
+    noise_study_frames: tuple[int, ...] = _noise_frames((1, 4, 16))
+
+
+@dataclass(frozen=True)
+class PipelineStudy:
+    """Stage pipeline: the sequential procedure of Figure 5 on the 6-DOF cell."""
+
+    sphere_radius_m: float = quantity(
+        0.35, "stage-1 viewpoint sphere radius about the reference centre", "m", ge=0.05, le=2
+    )
+    start_view_rad: tuple[float, float] = quantity(
+        _deg(180.0, 45.0),
+        "stage-1 start viewpoint (azimuth, elevation)",
+        "rad",
+        file_unit="deg",
+        ge=-360,
+        le=360,
+        length=2,
+    )
+    elevation_range_rad: tuple[float, float] = quantity(
+        _deg(25.0, 60.0),
+        "admissible viewpoint elevations (lowest, highest)",
+        "rad",
+        file_unit="deg",
+        ge=-90,
+        le=90,
+        length=2,
+    )
+    weight_time: float = quantity(1.0, "stage-1 cost weight of time", "1/s", ge=0, le=1e6)
+    weight_energy: float = quantity(0.01, "stage-1 cost weight of energy", "1/J", ge=0, le=1e6)
+    stage2_horizon_s: float = quantity(2.0, "stage-2 simulated time", "s", ge=0.1, le=60)
+    stage3_settle_s: float = quantity(
+        2.0, "stage-3 time after the feedforward move", "s", ge=0.1, le=60
+    )
+
+
+def _offset(default: Vec3, doc: str):
+    return quantity(default, doc, "m", file_unit="mm", ge=-500, le=500, length=3)
+
+
+def _rotation(default: Vec3, doc: str):
+    return quantity(default, doc, "rad", file_unit="deg", ge=-90, le=90, length=3)
+
+
+@dataclass(frozen=True)
+class VS6DofStudy:
+    """Stage vs_6dof: IBVS, PBVS and 2.5D visual servoing against the Youla outer loop."""
+
+    stage2_offset_m: Vec3 = _offset(
+        (0.04, -0.03, -0.05), "stage-2 start: camera moved from its goal (goal camera frame)"
+    )
+    stage2_rotation_rad: Vec3 = _rotation(
+        _deg(6.0, -8.0, 25.0), "stage-2 start: rotation vector from the goal (goal camera frame)"
+    )
+    stage3_offset_m: Vec3 = _offset(
+        (0.03, -0.025, 0.05), "stage-3 start: tool point minus target (world)"
+    )
+    stage3_rotation_rad: Vec3 = _rotation(
+        _deg(0.0, 0.0, 20.0), "stage-3 start: tool rotation vector from the target (world)"
+    )
+    horizon_s: float = quantity(
+        2.5, "simulated time per stage (a multiple of 0.01 s)", "s", ge=0.5, le=10
+    )
+    joint_margin_rad: float = quantity(
+        2.0 * _DEG, "kept clear of every joint limit", "rad", file_unit="deg", ge=0, le=30
+    )
+
+
+@dataclass(frozen=True)
+class Iso9283Study:
+    """Stage iso9283: ISO 9283 accuracy and repeatability, robot alone against visual servoing."""
+
+    cells: int = quantity(10, "cells drawn from the disturbances (Monte Carlo)", "", ge=1, le=100)
+    cycles: int = quantity(30, "cycles per pose (ISO 9283: 30)", "", ge=2, le=100)
+    cube_size_m: float = quantity(
+        0.3, "edge of the test cube, centred on the target", "m", ge=0.01, le=1.0
+    )
+    stage3_settle_s: float = quantity(
+        1.0, "stage-3 time after the feedforward move", "s", ge=0.2, le=10
+    )
+    rated_rp_m: float = quantity(
+        6e-5,
+        "the arm maker's pose repeatability the joint noise is calibrated to",
+        "m",
+        file_unit="mm",
+        ge=1e-3,
+        le=10,
+    )
+    encoder_counts_per_rev: int = quantity(
+        4096, "encoder counts per motor revolution (ASSUMED)", "", ge=16, le=2**24
+    )
+    calibrated_side: bool = quantity(
+        True, "also test the robot alone after our kinematic calibration"
+    )
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A whole cell: robots, camera, layout, uncertainties, controllers, goals, stages.
+
+    Build one with :func:`servocell.cell.load_cell` (a TOML file) or directly
+    (``Cell(camera=Camera(frame_rate_hz=30.0))``); :meth:`replace` changes fields by
+    dotted path.
+    """
+
+    name: str = quantity("cell", "prefix of the output files")
+    seed: int = quantity(0, "seed of every random draw of the run", "", ge=0, lt=2**63)
+    stages: tuple[str, ...] = quantity(
+        ("pipeline",),
+        "analyses to run (each once, in this order)",
+        min_items=1,
+        max_items=len(STAGES),
+    )
+    camera_robot: CameraRobot = CameraRobot()
+    tool_robot: ToolRobot = ToolRobot()
+    camera: Camera = Camera()
+    stereo: Stereo = Stereo()
+    hand_eye: HandEye = HandEye()
+    reference: Reference = Reference()
+    target: Target = Target()
+    disturbances: Disturbances = Disturbances()
+    control: Control = Control()
+    goals: Goals = Goals()
+    joint_loop: JointLoopStudy = JointLoopStudy()
+    camera_adjustment: CameraAdjustmentStudy = CameraAdjustmentStudy()
+    tool_manipulation: ToolManipulationStudy = ToolManipulationStudy()
+    pipeline: PipelineStudy = PipelineStudy()
+    vs_6dof: VS6DofStudy = VS6DofStudy()
+    iso9283: Iso9283Study = Iso9283Study()
+
+    def replace(self, **changes) -> Cell:
+        """A copy with fields changed by dotted path: ``cell.replace(**{"camera.fu_m": 4e-3})``.
+
+        Values are SI (the cell's units). Unknown paths raise ``KeyError``; the
+        result is not validated (use :func:`servocell.cell.check_cell`).
+        """
+        out = self
+        for path, value in changes.items():
+            out = _replace_path(out, path.split("."), value)
+        return out
+
+
+def _replace_path(obj, parts: list[str], value):
+    name = parts[0]
+    if not dataclasses.is_dataclass(obj) or name not in {f.name for f in dataclasses.fields(obj)}:
+        raise KeyError(".".join(parts))
+    if len(parts) == 1:
+        return dataclasses.replace(obj, **{name: value})
+    return dataclasses.replace(obj, **{name: _replace_path(getattr(obj, name), parts[1:], value)})
+
+
+#: Section classes by their name in the file.
+SECTIONS = {
+    f.name: type(f.default)
+    for f in dataclasses.fields(Cell)
+    if dataclasses.is_dataclass(f.default)
+}

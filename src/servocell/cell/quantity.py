@@ -1,0 +1,105 @@
+"""One field of a cell: its SI name, the unit it has in the file, range and meaning.
+
+A :class:`~servocell.cell.model.Cell` section is a frozen dataclass whose fields
+hold SI values (m, rad, s, Hz, kg, ...); each field is declared with
+:func:`quantity`, which records what the file, the schema and the validator need.
+The file name of a field is its SI name with the file's unit: a field ``phi_rad``
+declared with ``file_unit="deg"`` is ``phi_deg`` in the file (its value converted
+by pi / 180), ``error_m`` with ``file_unit="mm"`` is ``error_mm`` (x 1e-3). Every
+other field has the same name and value in the file and in the cell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+#: File units other than SI and their factor to SI, with the SI suffix they replace.
+FILE_UNITS: dict[str, tuple[float, str]] = {
+    "deg": (math.pi / 180.0, "rad"),
+    "mm": (1e-3, "m"),
+}
+
+
+def quantity(
+    default: Any,
+    doc: str,
+    unit: str = "",
+    *,
+    file_unit: str | None = None,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    length: int | None = None,
+    min_items: int | None = None,
+    max_items: int | None = None,
+) -> Any:
+    """A dataclass field with the metadata of a cell quantity.
+
+    Parameters
+    ----------
+    default : object
+        Default value in SI units (tuples for sequences; ``None`` when optional).
+    doc : str
+        One line: what the quantity is (and what ``None`` means, if allowed).
+    unit : str
+        SI unit of the cell value (``"m"``, ``"rad"``, ``"s"``, ``""`` if none).
+    file_unit : {"deg", "mm"}, optional
+        Unit in the file when it is not the SI one.
+    ge, gt, le, lt : float, optional
+        Range of each number, in the *file's* unit (what a user writes).
+    length : int, optional
+        Exact length of a sequence (of each row, for a sequence of rows).
+    min_items, max_items : int, optional
+        Number of items (rows) of a variable-length sequence.
+    """
+    if file_unit is not None and file_unit not in FILE_UNITS:
+        raise ValueError(f"file_unit: expected one of {sorted(FILE_UNITS)}, got {file_unit!r}")
+    meta = {
+        "doc": doc,
+        "unit": unit,
+        "file_unit": file_unit,
+        "ge": ge,
+        "gt": gt,
+        "le": le,
+        "lt": lt,
+        "length": length,
+        "min_items": min_items,
+        "max_items": max_items,
+    }
+    return dataclasses.field(default=default, metadata={"quantity": meta})
+
+
+def file_name(f: dataclasses.Field) -> str:
+    """The name of a cell field in the file (its unit suffix as written there)."""
+    unit = f.metadata["quantity"]["file_unit"]
+    if unit is None:
+        return f.name
+    si = "_" + FILE_UNITS[unit][1]
+    if not f.name.endswith(si):
+        raise ValueError(f"{f.name}: a field in {unit} in the file must end in {si}")
+    return f.name[: -len(si)] + "_" + unit
+
+
+def to_si(f: dataclasses.Field, value: Any) -> Any:
+    """A file value converted to the cell's SI unit (numbers in nested tuples too)."""
+    unit = f.metadata["quantity"]["file_unit"]
+    if unit is None or value is None:
+        return value
+    return _scale(value, FILE_UNITS[unit][0])
+
+
+def from_si(f: dataclasses.Field, value: Any) -> Any:
+    """A cell value in the file's unit (the inverse of :func:`to_si`)."""
+    unit = f.metadata["quantity"]["file_unit"]
+    if unit is None or value is None:
+        return value
+    return _scale(value, 1.0 / FILE_UNITS[unit][0])
+
+
+def _scale(value: Any, k: float) -> Any:
+    if isinstance(value, (list, tuple)):
+        return tuple(_scale(v, k) for v in value)
+    return value * k

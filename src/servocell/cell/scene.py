@@ -1,0 +1,86 @@
+"""What the stages build from a :class:`~servocell.cell.model.Cell`: cameras, poses, scene.
+
+Functions here (and :func:`servocell.pipeline.scene.cell_scene`, the 6-DOF scene)
+are the one place where the cell's numbers become models, so every stage sees the
+same camera and the same layout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from servocell import transforms as tr
+from servocell.camera import PinholeCamera
+from servocell.cell.model import Camera
+
+__all__ = ["angle_of_view", "camera_model", "in_file_unit", "pixel_pitch", "pose"]
+
+#: The paper's lens: its angle of view when neither the pitch nor the angle is given.
+PAPER_ANGLE_OF_VIEW_RAD = math.radians(120.0)
+
+
+def pose(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> np.ndarray:
+    """Homogeneous pose (4, 4) from a position (m) and roll-pitch-yaw about fixed x, y, z (rad)."""
+    roll, pitch, yaw = rpy
+    if roll == pitch == 0.0:  # exact for the common case of a pure yaw (no round-off in R)
+        R = tr.rotz(yaw)
+    elif pitch == yaw == 0.0:
+        R = tr.rotx(roll)
+    else:
+        R = Rotation.from_euler("xyz", rpy).as_matrix()
+    return tr.homogeneous(R, np.asarray(xyz, float))
+
+
+def pixel_pitch(cam: Camera) -> float:
+    """Pixel pitch, m: the given one, or the one whose width spans the angle of view."""
+    if cam.pixel_pitch_m is not None:
+        return cam.pixel_pitch_m
+    aov = PAPER_ANGLE_OF_VIEW_RAD if cam.angle_of_view_rad is None else cam.angle_of_view_rad
+    return 2.0 * cam.fu_m * math.tan(aov / 2.0) / cam.resolution_px[0]
+
+
+def angle_of_view(cam: Camera) -> float:
+    """Full horizontal angle of view, rad (given, or from pitch, width and fu)."""
+    if cam.angle_of_view_rad is not None:
+        return cam.angle_of_view_rad
+    if cam.pixel_pitch_m is None:
+        return PAPER_ANGLE_OF_VIEW_RAD
+    return 2.0 * math.atan(cam.resolution_px[0] * cam.pixel_pitch_m / (2.0 * cam.fu_m))
+
+
+def camera_model(cam: Camera) -> PinholeCamera:
+    """One camera of the pair on the metric image plane (``unit="m"``); ``.to_pixels()`` for px.
+
+    Distortion is not part of this model (the stages that use it apply it to
+    their true images: :mod:`servocell.scenarios.vs_6dof`).
+    """
+    pitch = pixel_pitch(cam)
+    w, h = cam.resolution_px
+    u0, v0 = (w / 2.0, h / 2.0) if cam.principal_point_px is None else cam.principal_point_px
+    kwargs = {}
+    if cam.skew:
+        kwargs["skew"] = cam.skew * pitch
+    return PinholeCamera(
+        fu=cam.fu_m,
+        fv=cam.fu_m if cam.fv_m is None else cam.fv_m,
+        u0=u0 * pitch,
+        v0=v0 * pitch,
+        angle_of_view=angle_of_view(cam),
+        image_size=(w * pitch, h * pitch),
+        unit="m",
+        pixel_pitch=pitch,
+        **kwargs,
+    )
+
+
+def in_file_unit(value: float, unit: str) -> float:
+    """An SI value back in the file's unit (``"deg"`` or ``"mm"``), to 12 significant digits.
+
+    The stages that take degrees or mm get back what the user wrote (60 deg, not
+    59.99999999999999 after the round trip through radians).
+    """
+    k = {"deg": 180.0 / math.pi, "mm": 1e3}[unit]
+    return float(f"{value * k:.12g}")

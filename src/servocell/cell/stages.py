@@ -1,0 +1,298 @@
+"""Each stage's parameters from a :class:`~servocell.cell.model.Cell`.
+
+The stages are the paper's scenarios run on the user's cell; their run functions
+take a flat parameter mapping (the one recorded in ``manifest.json`` and shown in
+the report). :func:`stage_params` builds it from the cell and nothing else: every
+value is a cell field (converted to the unit the run function takes) or a
+constant of the stage's method. :data:`UNUSED` lists, per stage, the cell sections
+and fields the stage does not read, with the reason; the field-coverage test
+checks both lists against the stages' outputs.
+
+Sampled stages take their steps from the frame rate (:func:`sampled_step`), so any
+frame rate is a whole number of steps and output samples (a 30 Hz camera: output
+every 1.0101 ms, steps of 0.3367 ms); their horizons are rounded up to a whole
+number of output samples (:func:`on_grid`), and the parameters record the values
+simulated.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from servocell.cell.model import STAGES, Cell
+from servocell.cell.scene import angle_of_view, in_file_unit
+
+__all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params"]
+
+#: Cell fields (dotted, cell names) or whole sections a stage does not read, and why.
+UNUSED: dict[str, dict[str, str]] = {
+    "joint_loop": {
+        "camera_robot": "the joint loop runs on the tool robot",
+        "camera": "no camera in the joint loop",
+        "stereo": "no camera in the joint loop",
+        "hand_eye": "no camera in the joint loop",
+        "reference": "no camera in the joint loop",
+        "target": "the joint loop moves between joint angles (joint_loop.q_*)",
+        "disturbances": "the joint loop's model is exact (Figure 11)",
+        "goals": "no tool-pose goal for a joint move",
+        "tool_robot.base_xyz_m": "the joint errors do not depend on where the base is",
+        "tool_robot.base_rpy_rad": "gravity is along the base z axis in the joint-loop model",
+        "tool_robot.tool_point_m": "the joint loop reports flange poses",
+        "tool_robot.markers_m": "no camera in the joint loop",
+        "tool_robot.marker_radius_m": "no camera in the joint loop",
+        "control.wn_rad_s": "no outer loop",
+        "control.zeta": "no outer loop",
+        "control.blend_time_s": "no outer loop",
+        "control.inner_loop": "the stage is the inner joint loop itself",
+    },
+    "camera_adjustment": {
+        "camera_robot": "the SISO camera joint of Section 6 (phi, d) stands for the arm",
+        "tool_robot": "no tool in the camera adjustment",
+        "stereo": "one camera (SISO)",
+        "hand_eye": "the SISO geometry has the camera on the joint axis",
+        "reference": "one reference point at angle phi",
+        "target": "the SISO target is the image centre",
+        "disturbances": "the SISO disturbance is camera_adjustment.d_deg",
+        "goals": "no tool-pose goal in the camera adjustment",
+        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view)",
+        "camera.fv_m": "SISO: one image coordinate",
+        "camera.principal_point_px": "SISO: image coordinates from the optical axis",
+        "camera.skew": "SISO: one image coordinate",
+        "camera.distortion": "the SISO camera is a pinhole",
+        "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+        "camera.frames_averaged": "the noise study compares camera_adjustment.noise_study_frames",
+        "camera.latency_frames": "the SISO measurement has no latency (paper Section 6)",
+        "camera.energy_per_frame_j": "no energy cost in the camera adjustment",
+        "control.zeta": "the dampings are camera_adjustment.zetas",
+        "control.blend_time_s": "the reference point is always in view",
+        "control.inner_loop": "the paper's designed T_in",
+    },
+    "tool_manipulation": {
+        "camera_robot": "a static camera at q_v (Section 7)",
+        "tool_robot": "the SISO tool joint of Section 7 (L_m, L_t_m) stands for the arm",
+        "stereo": "one camera (SISO)",
+        "hand_eye": "the static camera's angle is tool_manipulation.q_v_deg",
+        "reference": "the tool loop servoes the tool tip, not reference markers",
+        "target": "the SISO target is tool_manipulation.target_deg",
+        "disturbances": "the SISO disturbance is tool_manipulation.d_deg",
+        "goals": "the tool stage reports errors in joint angle, not a pose goal",
+        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view)",
+        "camera.fv_m": "SISO: one image coordinate",
+        "camera.principal_point_px": "SISO: image coordinates from the optical axis",
+        "camera.skew": "SISO: one image coordinate",
+        "camera.distortion": "the SISO camera is a pinhole",
+        "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+        "camera.frames_averaged": "the noise study compares tool_manipulation.noise_study_frames",
+        "camera.latency_frames": "the SISO measurement has no latency (paper Section 7)",
+        "camera.energy_per_frame_j": "no energy cost in the tool stage",
+        "control.zeta": "the dampings are tool_manipulation.zetas",
+        "control.inner_loop": "the paper's designed T_in",
+    },
+    "pipeline": {
+        "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
+        "camera.read_noise_grey": "the pipeline's read noise is its lighting field (1-8 grey)",
+        "camera.frame_noise_m": "the pipeline measures rendered images, not noisy features",
+        "camera.frames_averaged": "stage 1 chooses M from goals.feature_threshold_px",
+        "camera.latency_frames": "the pipeline's camera publishes at the end of each frame",
+        "goals.iso_ap_m": "ISO 9283 goals are the iso9283 stage's",
+        "goals.iso_rp_m": "ISO 9283 goals are the iso9283 stage's",
+    },
+    "vs_6dof": {
+        "camera.frame_noise_m": "the laws measure centroids of noisy images",
+        "camera.energy_per_frame_j": "no energy cost in the law comparison",
+        "target.start_offset_m": "the stage-3 start is vs_6dof.stage3_offset_mm",
+        "hand_eye.error_m": "the law comparison uses the calibrated mounting as true",
+        "hand_eye.error_rad": "the law comparison uses the calibrated mounting as true",
+        "control.blend_time_s": "the laws start with the tool in view",
+        "control.inner_loop": "the laws drive the real joint loops",
+        "disturbances.link_mass_error": "the laws' robots are the model",
+        "goals": "the comparison reports errors and settling, no verdict",
+        "pipeline": "the laws start from vs_6dof's offsets at pipeline's start viewpoint",
+    },
+    "iso9283": {
+        "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
+        "camera.read_noise_grey": "the pipeline's read noise is its lighting field (1-8 grey)",
+        "camera.frame_noise_m": "the pipeline measures rendered images, not noisy features",
+        "camera.frames_averaged": "stage 1 chooses M from goals.feature_threshold_px",
+        "camera.latency_frames": "the pipeline's camera publishes at the end of each frame",
+        "goals.position_m": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
+        "goals.orientation_rad": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
+        "target.start_offset_m": "ISO 9283 cycles start from the cube's poses",
+    },
+}
+
+
+def sampled_step(frame_rate_hz: float, dt_max: float) -> tuple[float, float]:
+    """Integration step and output step (s) for a camera at ``frame_rate_hz``.
+
+    The output step is the frame period split into the whole number of parts
+    nearest 1 ms (at least one); the integration step splits the output step into
+    the fewest parts no longer than ``dt_max``. So every frame falls on a step and
+    on an output sample: 50 and 100 Hz give the paper's 1 ms / 0.5 ms, 30 Hz gives
+    1.0101 ms / 0.3367 ms.
+    """
+    period = 1.0 / frame_rate_hz
+    out = period / max(1, round(period / 1e-3))
+    return out / max(1, math.ceil(out / dt_max - 1e-9)), out
+
+
+def on_grid(horizon_s: float, step_s: float) -> float:
+    """``horizon_s`` rounded up to a whole number of ``step_s`` (unchanged if it is one)."""
+    n = math.ceil(horizon_s / step_s - 1e-9)
+    return horizon_s if math.isclose(n * step_s, horizon_s, rel_tol=1e-12) else n * step_s
+
+
+def _deg(x: float) -> float:
+    return in_file_unit(x, "deg")
+
+
+def _joint_loop(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import fig11
+
+    j, robot = cell.joint_loop, cell.tool_robot
+    limits = robot.joint_limits_rad
+    return {
+        **fig11.FIG11_PARAMS,
+        "robot": robot.model,
+        "payload_kg": robot.payload_kg,
+        "joint_limits_deg": None if limits is None else [[_deg(a), _deg(b)] for a, b in limits],
+        "q_start_deg": [_deg(q) for q in j.q_start_rad],
+        "q_target_deg": [_deg(q) for q in j.q_target_rad],
+        "tau_s": cell.control.tau_in_s,
+        "horizon_s": j.horizon_s,
+        "quintic_duration_s": j.quintic_duration_s,
+        "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,
+        "saturated_horizon_s": max(3.0, j.horizon_s),
+        "torque_limit_factor": j.torque_limit_factor,
+    }
+
+
+def _camera_adjustment(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import camera_adjustment
+
+    c, cam = cell.camera_adjustment, cell.camera
+    dt, out_dt = sampled_step(cam.frame_rate_hz, camera_adjustment.COMMON["dt_s"])
+    return {
+        **camera_adjustment.COMMON,
+        "phi_deg": _deg(c.phi_rad),
+        "d_deg": _deg(c.d_rad),
+        "figure": f"{cell.name} (user configuration)",
+        "fu_m": cam.fu_m,
+        "angle_of_view_deg": _deg(angle_of_view(cam)),
+        "tau_in_s": cell.control.tau_in_s,
+        "tau_out_s": c.tau_out_s,
+        "wn_rad_s": cell.control.wn_rad_s,
+        "horizon_s": on_grid(c.horizon_s, out_dt),
+        "dt_s": dt,
+        "output_dt_s": out_dt,
+        "zetas": list(c.zetas),
+        "zeta_sweep": list(c.zeta_sweep),
+        "noise_frame_sigma_m": cam.frame_noise_m,
+        "noise_frame_rate_hz": cam.frame_rate_hz,
+        "noise_frames": list(c.noise_study_frames),
+        "noise_zetas": sorted(set(c.zetas))[:3],
+        "noise_horizon_s": on_grid(c.horizon_s + 1.0, out_dt),
+        "noise_window_s": min(2.0, c.horizon_s),
+        "seed": cell.seed,
+    }
+
+
+def _tool_manipulation(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import tool_manipulation
+
+    t, cam = cell.tool_manipulation, cell.camera
+    dt, out_dt = sampled_step(cam.frame_rate_hz, tool_manipulation.COMMON["dt_s"])
+    return {
+        **tool_manipulation.COMMON,
+        **tool_manipulation.NOISE,
+        "q_v_deg": _deg(t.q_v_rad),
+        "d_deg": _deg(t.d_rad),
+        "target_deg": _deg(t.target_rad),
+        "figures": [f"{cell.name} (user configuration)", "tip-x"],
+        "noise": True,
+        "fu_m": cam.fu_m,
+        "angle_of_view_deg": _deg(angle_of_view(cam)),
+        "L_m": t.L_m,
+        "L_t_m": t.L_t_m,
+        "tau_in_s": cell.control.tau_in_s,
+        "wn_rad_s": cell.control.wn_rad_s,
+        "blend_time_s": cell.control.blend_time_s,
+        "zetas": list(t.zetas),
+        "controllers": list(t.controllers),
+        "horizon_s": on_grid(t.horizon_s, out_dt),
+        "dt_s": dt,
+        "output_dt_s": out_dt,
+        "noise_frame_sigma_m": cam.frame_noise_m,
+        "noise_frame_rate_hz": cam.frame_rate_hz,
+        "noise_frames": list(t.noise_study_frames),
+        "noise_zeta": t.zetas[0],
+        "noise_horizon_s": on_grid(t.horizon_s + 1.0, out_dt),
+        "seed": cell.seed,
+    }
+
+
+def _pipeline(cell: Cell) -> dict[str, Any]:
+    p = cell.pipeline
+    return {
+        "seed": cell.seed,
+        "stage2_horizon_s": p.stage2_horizon_s,
+        "stage3_settle_s": p.stage3_settle_s,
+    }
+
+
+def _vs_6dof(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import vs_6dof
+
+    v, cam = cell.vs_6dof, cell.camera
+    return {
+        **vs_6dof.VS_6DOF_PARAMS,
+        "seed": cell.seed,
+        "view_deg": [_deg(a) for a in cell.pipeline.start_view_rad],
+        "stage2_offset_mm": [in_file_unit(x, "mm") for x in v.stage2_offset_m],
+        "stage2_rotation_deg": [_deg(a) for a in v.stage2_rotation_rad],
+        "stage3_offset_mm": [in_file_unit(x, "mm") for x in v.stage3_offset_m],
+        "stage3_rotation_deg": [_deg(a) for a in v.stage3_rotation_rad],
+        "frames_averaged": cam.frames_averaged,
+        "sigma_grey": cam.read_noise_grey,
+        "distortion": list(cam.distortion),
+        "latency_frames": cam.latency_frames,
+        "joint_margin_deg": _deg(v.joint_margin_rad),
+        "horizon_s": v.horizon_s,
+    }
+
+
+def _iso9283(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import iso9283
+
+    s = cell.iso9283
+    return {
+        **iso9283.PARAMS,
+        "seed": cell.seed,
+        "cells": s.cells,
+        "cycles": s.cycles,
+        "cube_size_m": s.cube_size_m,
+        "stage3_settle_s": s.stage3_settle_s,
+        "stage2_horizon_s": cell.pipeline.stage2_horizon_s,
+        "rated_rp_mm": in_file_unit(s.rated_rp_m, "mm"),
+        "encoder_counts_per_rev": s.encoder_counts_per_rev,
+        "target_ap_mm": in_file_unit(cell.goals.iso_ap_m, "mm"),
+        "target_rp_mm": in_file_unit(cell.goals.iso_rp_m, "mm"),
+        "calibrated_side": s.calibrated_side,
+    }
+
+
+_BUILDERS = {
+    "joint_loop": _joint_loop,
+    "camera_adjustment": _camera_adjustment,
+    "tool_manipulation": _tool_manipulation,
+    "pipeline": _pipeline,
+    "vs_6dof": _vs_6dof,
+    "iso9283": _iso9283,
+}
+assert tuple(_BUILDERS) == STAGES
+
+
+def stage_params(cell: Cell, stage: str) -> dict[str, Any]:
+    """The parameters of ``stage`` run on ``cell`` (the 6-DOF stages' scene: ``cell_scene``)."""
+    return _BUILDERS[stage](cell)
