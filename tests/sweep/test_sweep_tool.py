@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from servocell.loops.tool_siso import ToolCell, ToolLoop
+from servocell import sim
+from servocell.loops.tool_siso import ToolCell, tool_loop
 from servocell.metrics import step_metrics
-from servocell.sim.integrate import simulate
 from servocell.sweep import parse_sweep
 from servocell.sweep.registry import get_scenario
 from servocell.sweep.runner import run_chunk
@@ -38,10 +38,8 @@ def test_chunks_match_direct_runs_and_each_other():
         np.testing.assert_array_equal(whole[key], joined)
     # sample 0 against the loop itself
     d, z, qv = (whole[k][0] for k in ("d_deg", "zeta", "q_v_deg"))
-    loop = ToolLoop(
-        ToolCell(qv * D2R, np.array([d * D2R]), 50 * D2R), 10.0, np.array([z]), ("feedback_only",)
-    )
-    traj = simulate(loop, loop.initial_state(), 1.0, 5e-4, output_dt=1e-3)
+    loop = tool_loop(ToolCell(qv * D2R, np.array([d * D2R]), 50 * D2R), 10.0, z, "feedback_only")
+    traj = sim.simulate(loop, 1.0, 5e-4, output_dt=1e-3)
     m = step_metrics(traj.t, traj.outputs["q_mf"][0], 50 * D2R)
     assert whole["final_error_deg"][0] == m["final_error"] / D2R
     assert get_scenario("tool-manipulation").name == "tool-manipulation"

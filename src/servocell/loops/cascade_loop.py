@@ -20,7 +20,11 @@ conventions:
   in the outer loop's coordinates, e.g. through an image Jacobian);
 - ``outer``: input ``u`` (the error), output ``y`` (its part of ``q_R``), as
   ``sim.LTI`` has;
-- ``feedforward`` (optional): output ``y`` added to the outer output;
+- ``feedforward`` (optional): output ``y`` added to the outer output; a
+  two-degree-of-freedom feedforward may also read the measurement: its inputs are
+  driven by the measurement's outputs of the same name (or ``q``, the inner
+  loop's), and measurement inputs named after a feedforward output by it (e.g.
+  the model's prediction the measurement compares with);
 - ``target`` (optional): a source block with output ``y``; without it the target
   is the diagram's input ``target``.
 """
@@ -69,7 +73,8 @@ def cascade(
     Diagram
         Outputs ``q`` (the inner loop's), ``q_R``, ``e`` (the outer loop's error),
         ``y`` (the measurement, when it has one) and every other output of
-        ``inner`` and ``measurement`` under ``<block>_<port>``; inputs the
+        ``inner``, ``measurement`` and ``feedforward`` (but its ``y``) under
+        ``<block>_<port>``; inputs the
         ``target`` (when not given as a block) and any unconnected input of the
         measurement (e.g. a disturbance) under its own name.
     """
@@ -96,6 +101,13 @@ def cascade(
         wires.append((f"{measurement.name}.e", f"{outer.name}.u"))
         outputs["e"] = f"{measurement.name}.e"
     if feedforward is not None:
+        for port in feedforward.inputs:
+            if port not in measurement.outputs and port != "q":
+                raise InputError(
+                    "feedforward", "inputs named after measurement outputs or 'q'", port
+                )
+            src = measurement.name if port in measurement.outputs else inner.name
+            wires.append((f"{src}.{port}", f"{feedforward.name}.{port}"))
         blocks += [feedforward, Sum("++", name="ref", shape=inner.inputs["q_R"].shape)]
         wires += [
             (f"{feedforward.name}.y", "ref.in0"),
@@ -106,13 +118,15 @@ def cascade(
     else:
         wires.append((f"{outer.name}.y", f"{inner.name}.q_R"))
         outputs["q_R"] = f"{outer.name}.y"
-    for block in (inner, measurement):
-        for port in block.outputs:
+    for block in (inner, measurement, feedforward):
+        for port in block.outputs if block is not None else ():
             ref = f"{block.name}.{port}"
-            if ref not in outputs.values():
+            if ref not in outputs.values() and not (block is feedforward and port == "y"):
                 outputs[f"{block.name}_{port}"] = ref
     for port in measurement.inputs:
-        if port != "q":
+        if feedforward is not None and port in feedforward.outputs and port != "y":
+            wires.append((f"{feedforward.name}.{port}", f"{measurement.name}.{port}"))
+        elif port != "q":
             inputs[port] = f"{measurement.name}.{port}"
     return Diagram(blocks, wires, inputs=inputs, outputs=outputs, name=name)
 

@@ -7,9 +7,11 @@ view and is steered by the model estimate until it enters the view. The paper
 does not state the target: we use 50 deg, as its Scenario 2 text does.
 
 Every scenario runs the three controllers of :mod:`servocell.loops.tool_siso` at
-the paper's damping ratios in one batched call; ``fig25`` adds a noisy variant
-(averaging camera, sampled-data) to test the paper's argument that feedforward
-compensates the time the camera needs for its pictures.
+the paper's damping ratios, one batched (compiled) simulation per controller;
+``fig25`` adds a noisy variant (the averaging camera
+:class:`~servocell.loops.camera_measurement.CameraMeasurement`, block means,
+sampled-data) to test the paper's argument that feedforward compensates the time
+the camera needs for its pictures.
 """
 
 from __future__ import annotations
@@ -19,16 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from servocell.loops.tool_siso import (
-    AveragedToolLoop,
-    ToolCell,
-    ToolLoop,
-    visible_intervals,
-)
+from servocell import sim
+from servocell.loops.camera_measurement import CameraMeasurement
+from servocell.loops.tool_siso import ToolCell, tool_loop, visible_intervals
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.sim.integrate import Trajectory, simulate
+from servocell.sim.integrate import Trajectory
 
 _DEG = np.pi / 180.0
 
@@ -93,25 +92,45 @@ def _metrics(traj: Trajectory, b: int, target: float, output_dt: float) -> dict[
     }
 
 
+def _by_controller(
+    p: Mapping[str, Any], controllers: list[str], build, horizon: float, seeds=None
+) -> list[tuple[Trajectory, int]]:
+    """Each run's (trajectory, index): one simulation per controller.
+
+    ``build(c, idx)`` gives the loop of the runs ``idx`` (their controller ``c``);
+    ``seeds`` (one per run) go with their runs.
+    """
+    where: list[tuple[Trajectory, int] | None] = [None] * len(controllers)
+    for c in dict.fromkeys(controllers):
+        idx = [i for i, ci in enumerate(controllers) if ci == c]
+        seed = None if seeds is None else seeds[idx]
+        traj = sim.simulate(
+            build(c, idx), horizon, p["dt_s"], output_dt=p["output_dt_s"], seed=seed
+        )
+        for b, i in enumerate(idx):
+            where[i] = (traj, b)
+    return where  # type: ignore[return-value]
+
+
 def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     """Run one tool-manipulation scenario (``SCENARIOS`` merged into ``COMMON``)."""
     grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
-    cell = _cell(p, len(grid))
-    loop = ToolLoop(
-        cell,
-        p["wn_rad_s"],
-        np.array([g[1] for g in grid]),
-        tuple(g[0] for g in grid),
-        blend_time=p["blend_time_s"],
-        observer_time=p["observer_time_s"],
-    )
-    traj = simulate(
-        loop, loop.initial_state(), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"]
-    )
+
+    def build(c, idx):
+        return tool_loop(
+            _cell(p, len(idx)),
+            p["wn_rad_s"],
+            np.array([grid[i][1] for i in idx]),
+            c,
+            blend_time=p["blend_time_s"],
+            observer_time=p["observer_time_s"],
+        )
+
+    where = _by_controller(p, [g[0] for g in grid], build, p["horizon_s"])
     target = p["target_deg"] * _DEG
     runs = [
-        {"controller": c, "zeta": z, **_metrics(traj, b, target, p["output_dt_s"])}
-        for b, (c, z) in enumerate(grid)
+        {"controller": c, "zeta": z, **_metrics(*where[i], target, p["output_dt_s"])}
+        for i, (c, z) in enumerate(grid)
     ]
     intervals = visible_intervals(
         p["q_v_deg"] * _DEG, p["angle_of_view_deg"] * _DEG, p["L_m"], p["L_t_m"]
@@ -121,10 +140,10 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         "visibility_interval_deg": [[a / _DEG, b / _DEG] for a, b in intervals],
         "target_deg": p["target_deg"],
         "target_note": "the paper does not state Scenario 1's target; 50 deg as in Scenario 2",
-        "mode": traj.mode,
+        "mode": where[0][0].mode,
         "dt_s": p["dt_s"],
     }
-    fig_q, fig_x = _plot(traj, grid, p)
+    fig_q, fig_x = _plot(where, grid, p)
     second = p["figures"][1]
     figures = {"": fig_q, f"fig{second}" if isinstance(second, int) else str(second): fig_x}
     if p["noise"]:
@@ -135,7 +154,7 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     return ScenarioResult(metrics, figures)
 
 
-def _plot(traj: Trajectory, grid, p):
+def _plot(where: list[tuple[Trajectory, int]], grid, p):
     styles = {"feedforward_feedback": "-", "feedback_only": "--", "switching": ":"}
     figs = []
     for key, scale, ylabel, fig_no in (
@@ -143,7 +162,7 @@ def _plot(traj: Trajectory, grid, p):
         ("p_tx", 1.0, "tool tip X, P_TX (m)", p["figures"][1]),
     ):
         fig, ax = figure(1, height=3.6)
-        for b, (c, z) in enumerate(grid):
+        for (traj, b), (c, z) in zip(where, grid, strict=True):
             color = COLORS[p["zetas"].index(z) % len(COLORS)]
             label = f"{c}, zeta = {z:g}"
             ax[0].plot(
@@ -172,31 +191,30 @@ def _figure_label(fig_no: int | str) -> str:
 def _noise(p: Mapping[str, Any]) -> dict[str, Any]:
     q = {**p, **NOISE}
     grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
-    cell = _cell(q, len(grid))
     frames = np.array([g[1] for g in grid], dtype=float)
     latency = frames / (2 * q["noise_frame_rate_hz"])
-    loop = ToolLoop(
-        cell,
-        q["wn_rad_s"],
-        np.full(len(grid), q["noise_zeta"]),
-        tuple(g[0] for g in grid),
-        blend_time=q["blend_time_s"],
-        # the disturbance estimate must be slower than the averaging latency
-        observer_time=np.maximum(q["observer_time_s"], 4 * latency),
-    )
-    cam = AveragedToolLoop(
-        loop,
-        q["noise_frame_rate_hz"],
-        frames,
-        q["noise_frame_sigma_m"],
-        seed=q["seed"],
-    )
-    x0, z0 = cam.initial_state()
-    traj = simulate(cam, x0, q["noise_horizon_s"], q["dt_s"], output_dt=q["output_dt_s"], z0=z0)
+
+    def build(c, idx):
+        return tool_loop(
+            _cell(q, len(idx)),
+            q["wn_rad_s"],
+            q["noise_zeta"],
+            c,
+            blend_time=q["blend_time_s"],
+            # the disturbance estimate must be slower than the averaging latency
+            observer_time=np.maximum(q["observer_time_s"], 4 * latency[idx]),
+            camera=CameraMeasurement(
+                q["noise_frame_rate_hz"], frames[idx], q["noise_frame_sigma_m"], name="frames"
+            ),
+        )
+
+    # one stream per run, from the scenario's seed
+    seeds = np.random.SeedSequence(q["seed"]).generate_state(len(grid)).astype(np.int64)
+    where = _by_controller(q, [g[0] for g in grid], build, q["noise_horizon_s"], seeds)
     target = q["target_deg"] * _DEG
-    window = traj.t >= q["noise_horizon_s"] - 1.0
     runs = []
-    for b, (c, m) in enumerate(grid):
+    for (traj, b), (c, m) in zip(where, grid, strict=True):
+        window = traj.t >= q["noise_horizon_s"] - 1.0
         base = _metrics(traj, b, target, q["output_dt_s"])
         runs.append(
             {

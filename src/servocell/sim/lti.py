@@ -22,18 +22,12 @@ class LTIBlock:
     C : (R, n) ndarray
     D : (R,) ndarray
         One realization per run ``R`` (``R = 1`` broadcasts over any batch).
-    batch_exact : bool
-        Compute every run's numbers independently of the batch it sits in, to the
-        last bit (explicit elementwise sums instead of BLAS products, whose blocking
-        and summation order depend on the batch size). Sweeps need it: their results
-        must not depend on the chunk size. Slower for large ``n``.
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
-    batch_exact: bool = False
 
     @property
     def n(self) -> int:
@@ -84,13 +78,7 @@ class LTIBlock:
         their state get the fast layout at the next call.
         """
         x_T = x.T
-        if self.batch_exact:
-            common = self._A_common
-            dx_T = common[:, :1] * x_T[0]
-            for k in range(1, self.n):
-                dx_T = dx_T + common[:, k : k + 1] * x_T[k]
-        else:
-            dx_T = self._A_common @ x_T
+        dx_T = self._A_common @ x_T
         for j, column_T in self._A_varying_T:
             dx_T += column_T * x_T[j]
         dx_T += self._B_T * u
@@ -98,12 +86,7 @@ class LTIBlock:
 
     def output(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Outputs (batch,) for states (batch, n) and inputs (batch,)."""
-        if self.batch_exact:
-            C = np.broadcast_to(self.C, x.shape)
-            y = C[:, 0] * x[:, 0]
-            for k in range(1, self.n):
-                y = y + C[:, k] * x[:, k]
-        elif self._C0 is not None:
+        if self._C0 is not None:
             y = x @ self._C0
         else:
             y = np.einsum("bi,bi->b", self.C, x)

@@ -1,12 +1,11 @@
 """The sweepable SISO tool-manipulation loop (Section 7, Figures 20-26).
 
 Uncertain per sample: the joint disturbance ``d_deg``, the damping ratio ``zeta``,
-the camera angle ``q_v_deg`` and the target ``target_deg``. The disturbance and the
-damping vary freely within one batched simulation; the camera angle and the target
-fix the cell's geometry, so samples are grouped by their (q_v, target) pair and each
-group is one ``simulate`` call: draw those two from ``samples`` lists (or keep them
-nominal) for speed. Every sample's result depends on its own parameters only, so
-the grouping changes no number.
+the camera angle ``q_v_deg`` and the target ``target_deg``, all per-run parameters
+of one compiled diagram (:func:`servocell.loops.tool_siso.tool_loop`): a chunk is
+one ``simulate`` call, one build for any geometry. Every sample's result depends on
+its own parameters only (each run is its own native call), so the chunking changes
+no number.
 """
 
 from __future__ import annotations
@@ -66,50 +65,36 @@ def evaluate(
     rngs: Sequence[np.random.Generator],
 ) -> dict[str, np.ndarray]:
     """Simulate a chunk of tool moves; metrics per sample, each (B,)."""
-    from servocell.loops.tool_siso import ToolCell, ToolLoop
-    from servocell.sim.integrate import simulate
+    from servocell import sim
+    from servocell.loops.tool_siso import ToolCell, tool_loop
 
-    B = len(params["d_deg"])
-    out = {k: np.full(B, np.nan) for k in METRICS}
-    for k in ("settled", "stable", "failed"):
-        out[k] = np.zeros(B, dtype=bool)
-    keys = np.stack([params["q_v_deg"], params["target_deg"]], axis=1)
-    for q_v, target in np.unique(keys, axis=0):
-        idx = np.nonzero(np.all(keys == (q_v, target), axis=1))[0]
-        cell = ToolCell(
-            q_v * _DEG,
-            params["d_deg"][idx] * _DEG,
-            target * _DEG,
-            fu=settings.fu_m,
-            L=settings.L_m,
-            L_t=settings.L_t_m,
-            tau_in=settings.tau_in_s,
-            batch_exact=True,  # a sample's numbers must not depend on its chunk
-        )
-        loop = ToolLoop(cell, settings.wn_rad_s, params["zeta"][idx], (settings.controller,))
-        traj = simulate(
-            loop, loop.initial_state(), settings.horizon_s, settings.dt_s,
-            output_dt=settings.output_dt_s,
-        )  # fmt: skip
-        stable = traj.stable
-        m = step_metrics(
-            traj.t, traj.outputs["q_mf"], np.full(idx.size, target * _DEG), band=settings.band
-        )
-        for key, value in (
-            ("final_error_deg", m["final_error"] / _DEG),
-            ("overshoot_pct", m["overshoot_pct"]),
-            ("settling_time_s", m["settling_time_s"]),
-            ("rise_time_s", m["rise_time_s"]),
-            (
-                "time_out_of_view_s",
-                np.sum(traj.outputs["in_view"] < 0.5, axis=1) * settings.output_dt_s,
-            ),
-        ):
-            out[key][idx] = np.where(stable, value, np.nan)
-        out["settled"][idx] = m["settled"] & stable
-        out["stable"][idx] = stable
-        # a tool that ends out of view was never corrected by the camera
-        out["failed"][idx] = ~stable | (traj.outputs["in_view"][:, -1] < 0.5)
+    cell = ToolCell(
+        params["q_v_deg"] * _DEG,
+        params["d_deg"] * _DEG,
+        params["target_deg"] * _DEG,
+        fu=settings.fu_m,
+        L=settings.L_m,
+        L_t=settings.L_t_m,
+        tau_in=settings.tau_in_s,
+    )
+    loop = tool_loop(cell, settings.wn_rad_s, params["zeta"], settings.controller)
+    # compiled: each run is its own native call, so a sample's numbers do not depend
+    # on its chunk
+    traj = sim.simulate(loop, settings.horizon_s, settings.dt_s, output_dt=settings.output_dt_s)
+    stable = traj.stable
+    m = step_metrics(traj.t, traj.outputs["q_mf"], cell.target, band=settings.band)
+    out = {
+        "final_error_deg": m["final_error"] / _DEG,
+        "overshoot_pct": m["overshoot_pct"],
+        "settling_time_s": m["settling_time_s"],
+        "rise_time_s": m["rise_time_s"],
+        "time_out_of_view_s": np.sum(traj.outputs["in_view"] < 0.5, axis=1) * settings.output_dt_s,
+    }
+    out = {k: np.where(stable, v, np.nan) for k, v in out.items()}
+    out["settled"] = m["settled"] & stable
+    out["stable"] = stable.copy()
+    # a tool that ends out of view was never corrected by the camera
+    out["failed"] = ~stable | (traj.outputs["in_view"][:, -1] < 0.5)
     return out
 
 
@@ -120,20 +105,6 @@ def _check(cfg, settings: ToolSettings) -> None:
             f"a tool shorter than settings.L_m = {settings.L_m:g}",
             settings.L_t_m,
         )
-
-
-def _simulate_calls(cfg, chunk: int) -> float:
-    """One ``simulate`` per (q_v, target) pair in each chunk (see the module docstring)."""
-    chunks = -(-cfg.samples // chunk)
-    pairs = 1.0
-    for name in ("q_v_deg", "target_deg"):
-        dist = cfg.parameters.get(name)
-        if dist is None:
-            continue
-        if dist.distribution != "samples":
-            return float(cfg.samples)  # a new geometry for every sample
-        pairs *= len(set(dist.values))
-    return float(min(cfg.samples, chunks * pairs))
 
 
 TOOL_MANIPULATION = register_sweep(
@@ -147,9 +118,8 @@ TOOL_MANIPULATION = register_sweep(
         settings=ToolSettings,
         evaluate=evaluate,
         check_extra=_check,
-        step_cost_s=6e-6,  # measured: see servocell.sweep.cost
-        call_step_cost_s=8e-4,
-        simulate_calls=_simulate_calls,
+        step_cost_s=5e-6,  # measured: see servocell.sweep.cost
+        call_step_cost_s=2.5e-4,
         record_bytes=256.0,
     )
 )

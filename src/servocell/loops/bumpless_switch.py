@@ -1,0 +1,124 @@
+"""The bumpless switch from a model estimate to the camera's measurement.
+
+While the feature is out of the camera's view the loop runs on an estimate from
+the model (e.g. Eq. 77: the feature the nominal geometry predicts for the measured
+joint angle, without the unknown disturbance). When the feature comes into view,
+switching to the measurement at once would step the fed-back feature by the
+estimate's error and kick the controller; :class:`BumplessSwitch` instead blends::
+
+    m = u          where in view, else the estimate
+    y = w m + (1 - w) estimate
+
+with a weight ``w`` (one continuous state per run) that ramps up at
+``1 / blend_time`` while the feature is in view (clipped to [0, 1]) and decays
+with time constant ``fall_time`` when it is lost (there is nothing to blend with
+then). Each use states what ``u`` is (the true feature of a noise-free camera, or
+the held average of :class:`~servocell.loops.camera_measurement.CameraMeasurement`)
+and where the estimate comes from.
+
+Ports: ``u`` (the camera's measurement), ``estimate`` (the model's, same unit) and
+``in_view`` (1 while the feature is in view, else 0) -> ``y`` (the fed-back
+feature), ``m`` (measurement in view, estimate out of view) and ``w`` (the
+clipped weight). Per-run parameters: ``blend_time`` and ``fall_time`` (s) and
+``w0``, the initial weight (1 for a feature in view at t = 0, so a loop that
+starts in view runs on the measurement from the start).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from servocell._validate import as_array
+from servocell.errors import InputError
+from servocell.sim.block import Block
+
+
+def _per_run(name: str, value) -> np.ndarray:
+    v = np.atleast_1d(as_array(name, value))
+    if v.ndim != 1:
+        raise InputError(name, "a number or one per run", f"shape {v.shape}")
+    return v
+
+
+class BumplessSwitch(Block):
+    """Blend from a model estimate to the measurement (see the module docstring).
+
+    Parameters
+    ----------
+    blend_time : float or (R,) floats
+        Time the weight takes to ramp from 0 to 1 in view, s (> 0).
+    w0 : float or (R,) floats
+        Initial weight, in [0, 1].
+    fall_time : float or (R,) floats
+        Time constant of the weight's decay out of view, s (> 0).
+    name : str
+    """
+
+    symbolic = True
+
+    def __init__(self, blend_time, w0=0.0, *, fall_time=1e-3, name: str = "switch") -> None:
+        blend = _per_run(f"{name}.blend_time", blend_time)
+        fall = _per_run(f"{name}.fall_time", fall_time)
+        w0 = _per_run(f"{name}.w0", w0)
+        if np.any(blend <= 0):
+            raise InputError(f"{name}.blend_time", "positive times, s", blend_time)
+        if np.any(fall <= 0):
+            raise InputError(f"{name}.fall_time", "positive times, s", fall_time)
+        if np.any((w0 < 0) | (w0 > 1)):
+            raise InputError(f"{name}.w0", "weights in [0, 1]", w0)
+        values = {"blend_time": blend, "fall_time": fall, "w0": w0}
+        self._declare(
+            name,
+            {"u": (), "estimate": (), "in_view": ()},
+            {"y": (), "m": (), "w": ()},
+            nx=1,
+            params={k: v[:1].reshape(()) for k, v in values.items()},
+        )
+        runs = max(v.size for v in values.values())
+        if runs > 1:
+            for k, v in values.items():
+                if v.size not in (1, runs):
+                    raise InputError(f"{name}.{k}", f"one value or {runs}", v.size)
+            self.run_params = {k: np.broadcast_to(v, (runs,)).copy() for k, v in values.items()}
+
+    def initial_state(self, p):
+        return np.reshape(p["w0"], (-1, 1))
+
+    @staticmethod
+    def _signals(w_raw, u, xp):
+        seen = u["in_view"] > 0.5
+        w = xp.fmin(xp.fmax(w_raw, 0.0), 1.0)
+        m = xp.where(seen, u["u"], u["estimate"])
+        return seen, w, m, w * m + (1.0 - w) * u["estimate"]
+
+    def output(self, t, x, z, u, p):
+        _, w, m, y = self._signals(x[:, 0], u, _NP)
+        return {"y": y, "m": m, "w": w}
+
+    def derivative(self, t, x, z, u, p):
+        w_raw = x[:, 0]
+        seen = u["in_view"] > 0.5
+        ramp = np.where(w_raw < 1.0, 1.0 / p["blend_time"], 0.0)
+        return np.where(seen, ramp, -w_raw / p["fall_time"])[:, None]
+
+    def sym_output(self, t, x, z, u, p):
+        _, w, m, y = self._signals(x[0], u, _CA)
+        return {"y": y, "m": m, "w": w}
+
+    def sym_derivative(self, t, x, z, u, p):
+        w_raw = x[0]
+        ramp = ca.if_else(w_raw < 1.0, 1.0 / p["blend_time"], 0.0)
+        return ca.if_else(u["in_view"] > 0.5, ramp, -w_raw / p["fall_time"])
+
+
+class _NP:
+    fmin, fmax, where = np.minimum, np.maximum, np.where
+
+
+class _CA:
+    fmin, fmax = staticmethod(ca.fmin), staticmethod(ca.fmax)
+
+    @staticmethod
+    def where(c, a, b):
+        return ca.if_else(c, a, b)
