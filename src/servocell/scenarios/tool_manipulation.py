@@ -95,18 +95,20 @@ def _metrics(traj: Trajectory, b: int, target: float, output_dt: float) -> dict[
 def _by_controller(
     p: Mapping[str, Any], controllers: list[str], build, horizon: float, seeds=None
 ) -> list[tuple[Trajectory, int]]:
-    """Each run's (trajectory, index): one simulation per controller.
+    """Each run's (trajectory, index): one simulation per loop structure.
 
-    ``build(c, idx)`` gives the loop of the runs ``idx`` (their controller ``c``);
+    The controllers with a fixed feedforward share one diagram (their runs differ in
+    parameters only); the switching controller has its own blocks. ``build(names,
+    idx)`` gives the loop of the runs ``idx`` (their controllers ``names``);
     ``seeds`` (one per run) go with their runs.
     """
     where: list[tuple[Trajectory, int] | None] = [None] * len(controllers)
-    for c in dict.fromkeys(controllers):
-        idx = [i for i, ci in enumerate(controllers) if ci == c]
+    kinds = [c == "switching" for c in controllers]
+    for kind in dict.fromkeys(kinds):
+        idx = [i for i, k in enumerate(kinds) if k == kind]
         seed = None if seeds is None else seeds[idx]
-        traj = sim.simulate(
-            build(c, idx), horizon, p["dt_s"], output_dt=p["output_dt_s"], seed=seed
-        )
+        loop = build([controllers[i] for i in idx], idx)
+        traj = sim.simulate(loop, horizon, p["dt_s"], output_dt=p["output_dt_s"], seed=seed)
         for b, i in enumerate(idx):
             where[i] = (traj, b)
     return where  # type: ignore[return-value]
