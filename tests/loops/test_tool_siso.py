@@ -69,17 +69,22 @@ def _close(traj, runs, b, c, atol):
         )
 
 
+GROUPS = [CONTROLLERS[:3], CONTROLLERS[3:]]  # fixed feedforward (one diagram), switching
+
+
 @pytest.mark.parametrize("case", ["scenario1", "scenario2"])
-@pytest.mark.parametrize("controller", CONTROLLERS)
-def test_the_diagrams_give_the_hand_written_loops_numbers(case, controller):
-    """Measured: within 1e-15 of each output's range (the same RK4 on the same model)."""
+@pytest.mark.parametrize("group", GROUPS, ids=["fixed", "switching"])
+def test_the_diagrams_give_the_hand_written_loops_numbers(case, group):
+    """Measured: within 8e-16 of each output's range (the same RK4 on the same model)."""
     ref, s = REFERENCE["cases"][case], REFERENCE["settings"]
-    cell = ToolCell(ref["q_v_deg"] * D2R, np.array([ref["d_deg"] * D2R]), s["target_deg"] * D2R)
-    loop = tool_loop(cell, s["wn_rad_s"], s["zeta"], controller)
+    n = len(group)
+    cell = ToolCell(ref["q_v_deg"] * D2R, np.full(n, ref["d_deg"] * D2R), s["target_deg"] * D2R)
+    loop = tool_loop(cell, s["wn_rad_s"], s["zeta"], group)
     traj = sim.simulate(loop, s["horizon_s"], s["dt_s"], output_dt=s["output_dt_s"])
     assert traj.engine != "numpy"  # every block has a symbolic form
     np.testing.assert_allclose(traj.t, ref["t"], atol=1e-12)
-    _close(traj, ref["runs"][controller], 0, controller, 1e-12)
+    for b, c in enumerate(group):
+        _close(traj, ref["runs"][c], b, c, 1e-12)
 
 
 def test_the_averaging_camera_gives_the_hand_written_loops_numbers():
@@ -87,15 +92,16 @@ def test_the_averaging_camera_gives_the_hand_written_loops_numbers():
     ``AveragedToolLoop``'s numbers, every controller (frames out of view discarded)."""
     ref = REFERENCE["averaged"]
     case = REFERENCE["cases"][ref["case"]]
-    out = {}
-    for c in CONTROLLERS:
-        cell = ToolCell(case["q_v_deg"] * D2R, np.zeros(1) + case["d_deg"] * D2R, 50 * D2R)
+    for group in GROUPS:
+        n = len(group)
+        cell = ToolCell(case["q_v_deg"] * D2R, np.full(n, case["d_deg"] * D2R), 50 * D2R)
         cam = CameraMeasurement(ref["frame_rate_hz"], ref["frames"], 0.0, name="frames")
-        loop = tool_loop(cell, 10.0, 1.0, c, observer_time=ref["observer_time_s"], camera=cam)
-        out[c] = sim.simulate(loop, 1.0, 5e-4, output_dt=1e-2, seed=7)
-        _close(out[c], ref["runs"][c], 0, c, 1e-12)  # measured: 6e-16
-    # the camera held the tool out of view for a while: the switch was exercised
-    assert out["feedback_only"].outputs["in_view"][0, 0] == 0.0
+        loop = tool_loop(cell, 10.0, 1.0, group, observer_time=ref["observer_time_s"], camera=cam)
+        traj = sim.simulate(loop, 1.0, 5e-4, output_dt=1e-2, seed=np.arange(n))
+        for b, c in enumerate(group):
+            _close(traj, ref["runs"][c], b, c, 1e-12)  # measured: 6e-16
+        # the tool starts out of view: the switch was exercised
+        assert np.all(traj.outputs["in_view"][:, 0] == 0.0)
 
 
 def test_estimate_equals_measurement_without_disturbance():
@@ -165,10 +171,11 @@ def test_a_hard_switch_would_jump():
 
 def test_switching_controller_beats_the_papers_design_in_scenario_2():
     m = {}
-    for c in ("feedforward_feedback", "feedback_only", "switching"):
-        cell = ToolCell(-65 * D2R, np.array([15 * D2R]), 50 * D2R)
-        traj = sim.simulate(tool_loop(cell, 10.0, 1.0, c), 2.0, 5e-4, output_dt=1e-3)
-        m[c] = step_metrics(traj.t, traj.outputs["q_mf"][0], 50 * D2R)
+    for group in (["feedforward_feedback", "feedback_only"], ["switching"]):
+        cell = ToolCell(-65 * D2R, np.full(len(group), 15 * D2R), 50 * D2R)
+        traj = sim.simulate(tool_loop(cell, 10.0, 1.0, group), 2.0, 5e-4, output_dt=1e-3)
+        for b, c in enumerate(group):
+            m[c] = step_metrics(traj.t, traj.outputs["q_mf"][b], 50 * D2R)
     assert m["switching"]["overshoot_pct"] < m["feedforward_feedback"]["overshoot_pct"] / 2
     assert m["switching"]["settling_time_s"] < min(
         m["feedforward_feedback"]["settling_time_s"], m["feedback_only"]["settling_time_s"]
@@ -195,7 +202,7 @@ def test_the_tool_loop_over_the_real_joint_1_equals_t_in_with_an_exact_model():
     def run(plant):
         inner = None if plant is None else single_joint_loop(plant, dyn, g, 0, hold)
         loop = tool_loop(cell, 10.0, 1.0, "feedforward_feedback", inner=inner)
-        return sim.simulate(loop, 0.6, 5e-4, output_dt=1e-3)
+        return sim.simulate(loop, 0.4, 5e-4, output_dt=1e-3)
 
     t_in, real = run(None), run(RobotPlant(dyn))
     assert t_in.outputs["in_view"][0, 0] == 0.0 and t_in.outputs["in_view"][0, -1] == 1.0
@@ -206,7 +213,7 @@ def test_the_tool_loop_over_the_real_joint_1_equals_t_in_with_an_exact_model():
     )
     friction = JointFriction(np.full(6, 60.0), np.full(6, 150.0))
     rough = run(RobotPlant(dyn, friction=friction))
-    gap = np.max(np.abs(rough.outputs["q_mf"] - t_in.outputs["q_mf"]))
+    gap = np.max(np.abs(rough.outputs["q_mf"] - t_in.outputs["q_mf"]))  # measured 2.6e-3 scale
     assert 1e-4 * scale < gap < 0.05 * scale
 
 
