@@ -247,6 +247,11 @@ def run(
         interrupted=f"interrupted: finished stages' outputs in {out} are intact",
         config=config,
     )
+    if not quiet:  # the verdicts and warnings of the report, on the terminal too
+        from servocell.report.checks import folder_summary_lines
+
+        for line in folder_summary_lines(out):
+            err.print(line, highlight=False, markup=False)
 
 
 @app.command()

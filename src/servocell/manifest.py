@@ -7,6 +7,9 @@ metrics and the figures), never the scenario registry. Layout::
     {
       "format": 1,
       "servocell_version": "...",          # of the last write
+      "kind": "reproduction" | "user-cell" | "sweep",   # what the folder is (last writer)
+      "config": {"file": "cell.toml", "path": "...", "sha256": "...",
+                 "copy": "config.toml"},   # a user run: the file, copied byte for byte
       "scenarios": {
         "<id>": {
           "title": "...", "paper": "...",  # paper section, "" for our own
@@ -40,6 +43,10 @@ from servocell.io import atomic_write_json, read_json_object
 
 MANIFEST_NAME = "manifest.json"
 FORMAT = 1
+#: the kinds of output folder, by the command that writes them
+KINDS = ("reproduction", "user-cell", "sweep")
+#: ``servocell run`` copies its configuration file here (the same bytes)
+CONFIG_COPY = "config.toml"
 
 
 def file_sha256(path: Path | str) -> str:
@@ -157,8 +164,41 @@ def record_scenario(out_dir: Path | str, scenario_id: str, entry: Mapping[str, A
 
 
 def record_sweep(out_dir: Path | str, sweep: Mapping[str, Any]) -> None:
-    """Set the ``sweep`` entry of ``out_dir/manifest.json`` (created if missing)."""
+    """Set the ``sweep`` entry of ``out_dir/manifest.json`` (created if missing), kind sweep."""
     out_dir = Path(out_dir)
     data = read_json_object(out_dir / MANIFEST_NAME)
+    data["kind"] = "sweep"
     data["sweep"] = {**plain(dict(sweep)), "written_utc": _now()}
     _write(out_dir, data)
+
+
+def record_folder(out_dir: Path | str, kind: str, config: Mapping[str, str] | None = None) -> None:
+    """Set what ``out_dir`` is (``kind``, one of :data:`KINDS`) and its configuration file.
+
+    ``config`` (a :func:`config_record`, with ``copy`` naming the copy in the
+    folder) replaces the folder's; ``None`` removes it (a reproduction has no file).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    out_dir = Path(out_dir)
+    data = read_json_object(out_dir / MANIFEST_NAME)
+    data["kind"] = kind
+    data.pop("config", None)
+    if config is not None:
+        data["config"] = dict(config)
+    _write(out_dir, data)
+
+
+def copy_config(out_dir: Path | str, config: Path | str) -> dict[str, str]:
+    """Copy the configuration file's bytes to ``out_dir/config.toml``; its record with ``copy``."""
+    from servocell.io import atomic_write_bytes
+
+    data = Path(config).read_bytes()
+    atomic_write_bytes(Path(out_dir) / CONFIG_COPY, data)
+    path = Path(config)
+    return {
+        "file": path.name,
+        "path": str(path),
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "copy": CONFIG_COPY,
+    }

@@ -20,7 +20,13 @@ from servocell.io import (
     read_json_object,
     to_jsonable,
 )
-from servocell.manifest import MANIFEST_NAME, config_record, record_scenario, scenario_entry
+from servocell.manifest import (
+    MANIFEST_NAME,
+    copy_config,
+    record_folder,
+    record_scenario,
+    scenario_entry,
+)
 from servocell.report import write_report
 from servocell.scenarios.registry import Scenario
 from servocell.sim import engines
@@ -91,16 +97,20 @@ def run_scenarios(
     """Run the given scenarios (registered or not) and write their outputs (see ``reproduce``).
 
     ``config`` is the configuration file the scenarios come from (``servocell
-    run``): the manifest records its name and SHA-256 and marks the scenarios as
-    ``source: "config"``; without it they are ``"registry"`` (registered paper
+    run``): it is copied (bytes) to ``out/config.toml``, the manifest records its
+    name and SHA-256, says the folder is a ``user-cell`` one and marks the
+    scenarios as ``source: "config"``; without it they are ``"registry"`` (registered paper
     scenarios) or ``"api"`` (built in Python and passed here).
     """
     out = Path(out)
-    cfg_record = config_record(config) if config is not None else None
     out.mkdir(parents=True, exist_ok=True)
     # a corrupt file fails before anything runs
     read_json_object(out / "metrics.json")
     read_json_object(out / MANIFEST_NAME)
+    # the file the stages come from, as it was when they ran (the copy's hash is the
+    # recorded one), and what the folder is, before the first stage runs
+    cfg_record = copy_config(out, config) if config is not None else None
+    record_folder(out, "user-cell" if cfg_record is not None else "reproduction", cfg_record)
     written: dict[str, Any] = {}
     for sc in chosen:
         if on_start:

@@ -25,7 +25,7 @@ from typing import Any
 from servocell import __version__
 from servocell.errors import ServocellError
 from servocell.io import atomic_write_bytes, read_json_object
-from servocell.manifest import MANIFEST_NAME, read_manifest
+from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
 from servocell.report.figures import figures_html, find_figures, listed_figures
 from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
@@ -36,7 +36,50 @@ CLAIMS_RELPATH = Path("docs") / "paper-claims.md"
 
 
 class MissingMetricsError(ServocellError, FileNotFoundError):
-    """An output folder has no ``metrics.json`` to build a report from."""
+    """A folder is no output folder: no ``metrics.json`` (or sweep ``summary.json``) to report."""
+
+
+def _not_an_output_folder(out_dir: Path, what: str) -> MissingMetricsError:
+    return MissingMetricsError(
+        f"--out: expected an output folder of `servocell reproduce`, `run` (metrics.json) or "
+        f"`sweep` (summary.json), got {out_dir} {what}"
+    )
+
+
+def folder_kind(out_dir: Path | str) -> str:
+    """What an output folder is: ``reproduction``, ``user-cell`` or ``sweep``.
+
+    The manifest's ``kind`` says it; a folder written before manifests had a kind
+    is recognised by its files (a sweep's ``summary.json``, a user run's
+    ``source: "config"`` entries).
+
+    Raises
+    ------
+    MissingMetricsError
+        If the folder is none of them (no metrics.json, no sweep summary.json).
+    OutputFileError
+        If ``manifest.json`` is not a JSON object.
+    """
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise _not_an_output_folder(out_dir, "which is not a folder")
+    manifest = read_manifest(out_dir)
+    kind = manifest.get("kind") if manifest is not None else None
+    if kind not in KINDS:
+        if manifest is not None and isinstance(manifest.get("sweep"), Mapping):
+            kind = "sweep"
+        elif (out_dir / "summary.json").is_file() and (out_dir / "index.json").is_file():
+            kind = "sweep"
+        else:
+            entries = _manifest_scenarios(manifest)
+            from_file = bool(entries) and all(
+                e.get("source") == "config" for e in entries.values()
+            )
+            kind = "user-cell" if from_file else "reproduction"
+    needed = "summary.json" if kind == "sweep" else "metrics.json"
+    if not (out_dir / needed).is_file():
+        raise _not_an_output_folder(out_dir, f"with no {needed}")
+    return kind
 
 
 _CSS = """
@@ -191,14 +234,17 @@ def _folder_note(out_dir: Path, manifest: Mapping[str, Any] | None, missing: lis
 def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) -> str:
     """The report page for ``out_dir`` as a string (see ``write_report``)."""
     out_dir = Path(out_dir)
-    metrics_file = out_dir / "metrics.json"
-    if not metrics_file.is_file():
-        raise MissingMetricsError(
-            f"{out_dir}: expected a folder with metrics.json "
-            f"(run `servocell reproduce --out {out_dir}` first), got none"
-        )
-    data = read_json_object(metrics_file)
+    kind = folder_kind(out_dir)
+    if kind == "sweep":
+        from servocell.report.sweep import build_sweep_report
+
+        return build_sweep_report(out_dir, read_manifest(out_dir), _CSS)
+    data = read_json_object(out_dir / "metrics.json")
     manifest = read_manifest(out_dir)
+    if kind == "user-cell" and manifest is not None:
+        from servocell.report.user import build_user_report
+
+        return build_user_report(out_dir, manifest, data, _CSS)
     entries = _manifest_scenarios(manifest)
     undescribed = [k for k in data if k not in entries]
     all_ids = list(entries) + undescribed
@@ -305,10 +351,15 @@ def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) 
 def write_report(out_dir: Path | str, *, claims_path: Path | str | None = None) -> Path:
     """Write ``out_dir/report.html`` from the folder's metrics, manifest and figures.
 
+    The page follows the folder's kind (:func:`folder_kind`): a reproduction's
+    scenarios and the claims ledger; a user cell's stages, verdicts and warnings
+    (:mod:`servocell.report.user`); a sweep's summary
+    (:mod:`servocell.report.sweep`).
+
     Parameters
     ----------
     out_dir : path
-        A folder written by ``servocell reproduce`` or ``servocell run``.
+        A folder written by ``servocell reproduce``, ``servocell run`` or ``servocell sweep``.
     claims_path : path, optional
         The claims ledger (markdown); default ``docs/paper-claims.md`` of the
         source tree (or of the working folder).
@@ -321,7 +372,7 @@ def write_report(out_dir: Path | str, *, claims_path: Path | str | None = None) 
     Raises
     ------
     MissingMetricsError
-        If ``out_dir`` has no ``metrics.json``.
+        If ``out_dir`` is no output folder (no ``metrics.json``, no sweep ``summary.json``).
     OutputFileError
         If ``metrics.json`` or ``manifest.json`` is not a JSON object.
     """

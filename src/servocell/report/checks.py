@@ -1,0 +1,364 @@
+"""Verdicts and warnings of a user run's stages, derived from their metrics alone.
+
+A *verdict* compares a stage's result with a goal the stage carries (the
+pipeline's tool accuracy goal, ISO 9283 targets). A *warning* says the result
+is not what a working cell gives:
+
+- ``never_in_view``: the tool never enters the camera's view (the tool stage's
+  visibility interval is empty, a run spent its whole horizon out of view, or
+  the pipeline's stage 3 never saw the tool);
+- ``left_view``: the features left the camera's view during a run;
+- ``unstable`` / ``not_settled``: a run diverged, or did not settle in the
+  2 % band within its horizon;
+- ``torque_above_rated`` / ``speed_above_rated``: a joint's peak torque or
+  speed is above the robot's rated value;
+- ``budget_short``: the pipeline's precision budget predicts the goal is out of
+  reach.
+
+Everything here reads JSON values (``metrics.json`` and ``manifest.json``
+entries); nothing runs a model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from servocell.report.format import format_number
+
+#: the stages of a configuration (``servocell.config.STAGES``), as the report names them
+STAGES = (
+    "joint_loop",
+    "camera_adjustment",
+    "tool_manipulation",
+    "pipeline",
+    "vs_6dof",
+    "iso9283",
+)
+#: the stages that run the whole 6-DOF cell (the layout figure belongs to them)
+SIX_DOF_STAGES = ("pipeline", "vs_6dof", "iso9283")
+
+#: record keys that name a run, in the order the label gives them
+_LABEL_KEYS = (
+    "variant",
+    "law",
+    "method",
+    "controller",
+    "stage",
+    "start",
+    "joint",
+    "zeta",
+    "frames",
+)
+#: how many run labels a warning lists before "and N more"
+MAX_LISTED = 6
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One warning about a stage.
+
+    Attributes
+    ----------
+    stage : str
+        The scenario id of the stage (``<name>-<stage>``).
+    kind : str
+        ``never_in_view``, ``left_view``, ``unstable``, ``not_settled``,
+        ``torque_above_rated``, ``speed_above_rated`` or ``budget_short``.
+    message : str
+        One line for a person (no HTML).
+    """
+
+    stage: str
+    kind: str
+    message: str
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A stage's result against one of its goals.
+
+    Attributes
+    ----------
+    goal : str
+        The goal as text, with units.
+    met : bool
+    measured : str
+        What the stage reached, with units.
+    """
+
+    goal: str
+    met: bool
+    measured: str
+
+
+def stage_of(sid: str, entry: Mapping[str, Any] | None) -> str | None:
+    """The configuration stage of a scenario id (``cell-tool-manipulation``: tool_manipulation).
+
+    The title of a user stage is ``"<name>: <stage words>"``; failing that the
+    id's suffix decides. ``None`` for a scenario that is no stage.
+    """
+    title = str(entry.get("title", "")) if entry is not None else ""
+    _, sep, words = title.partition(": ")
+    if sep and words.replace(" ", "_") in STAGES:
+        return words.replace(" ", "_")
+    for stage in sorted(STAGES, key=len, reverse=True):
+        if sid.endswith("-" + stage.replace("_", "-")):
+            return stage
+    return None
+
+
+def _label(record: Mapping[str, Any]) -> str:
+    parts = [
+        f"{k} {format_number(record[k])}"
+        for k in _LABEL_KEYS
+        if k in record and record[k] is not None
+    ]
+    return ", ".join(parts) or "run"
+
+
+def _listed(labels: Sequence[str]) -> str:
+    shown = "; ".join(labels[:MAX_LISTED])
+    more = len(labels) - MAX_LISTED
+    return shown + (f"; and {more} more" if more > 0 else "")
+
+
+def _record_tables(metrics: Mapping[str, Any]) -> Iterable[tuple[str, list[Mapping[str, Any]]]]:
+    for key, value in metrics.items():
+        if isinstance(value, list) and value and all(isinstance(r, Mapping) for r in value):
+            yield key, list(value)
+
+
+def _num(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value)
+
+
+def _above_rated(record: Mapping[str, Any], what: str) -> float | None:
+    """Peak over rated (``what`` is ``torque`` or ``speed``), from either form of the metrics."""
+    ratio = _num(record.get(f"peak_{what}_over_rated"))
+    if ratio is not None:
+        return ratio
+    unit = "nm" if what == "torque" else "rad_s"
+    peak, rated = (_num(record.get(f"{k}_{what}_{unit}")) for k in ("peak", "rated"))
+    if peak is None or rated is None or rated <= 0:
+        return None
+    return abs(peak) / rated
+
+
+def _run_warnings(
+    sid: str, stage: str | None, params: Mapping[str, Any], metrics
+) -> list[Finding]:
+    out: list[Finding] = []
+    horizon = _num(params.get("horizon_s"))
+    for table, records in _record_tables(metrics):
+        n = len(records)
+        where = f"the {n} row{'s' if n != 1 else ''} of {table}"
+        unstable = [_label(r) for r in records if r.get("stable") is False]
+        if unstable:
+            out.append(
+                Finding(
+                    sid, "unstable", f"unstable in {len(unstable)} of {where}: {_listed(unstable)}"
+                )
+            )
+        unsettled = [
+            _label(r)
+            for r in records
+            if r.get("settled") is False and r.get("stable") is not False
+        ]
+        if unsettled:
+            out.append(
+                Finding(
+                    sid,
+                    "not_settled",
+                    f"not settled (2 % band) within the horizon in {len(unsettled)} of {where}: "
+                    f"{_listed(unsettled)}",
+                )
+            )
+        left = [_label(r) for r in records if r.get("left_view") is True]
+        if left:
+            out.append(
+                Finding(
+                    sid,
+                    "left_view",
+                    f"the features left the camera's view in {len(left)} of {where}: "
+                    f"{_listed(left)}",
+                )
+            )
+        # a run out of view for its whole horizon never saw the tool (the main runs
+        # of the tool stage run for horizon_s; other tables have their own horizons)
+        if table == "runs" and horizon is not None:
+            blind = [
+                _label(r)
+                for r in records
+                if (t := _num(r.get("time_out_of_view_s"))) is not None and t >= horizon
+            ]
+            if blind:
+                out.append(
+                    Finding(
+                        sid,
+                        "never_in_view",
+                        f"the tool was never in the camera's view during {len(blind)} of {where} "
+                        f"(out of view for the whole {format_number(horizon)} s): "
+                        f"{_listed(blind)}",
+                    )
+                )
+        for what in ("torque", "speed"):
+            over = [
+                (ratio, _label(r))
+                for r in records
+                if (ratio := _above_rated(r, what)) is not None and ratio > 1.0
+            ]
+            if over:
+                worst = max(over)
+                out.append(
+                    Finding(
+                        sid,
+                        f"{what}_above_rated",
+                        f"peak joint {what} above rated in {len(over)} of {where}, up to "
+                        f"{format_number(worst[0])} x rated ({worst[1]}): "
+                        f"{_listed([label for _, label in over])}",
+                    )
+                )
+    if stage == "tool_manipulation" and metrics.get("visibility_interval_deg") == []:
+        out.insert(
+            0,
+            Finding(
+                sid,
+                "never_in_view",
+                "the tool is never in the camera's view, at any tool angle (its visibility "
+                "interval is empty): every run is open loop and the noise runs measure nothing",
+            ),
+        )
+    if stage == "pipeline":
+        if "stage3_entered_view_s" in metrics and metrics["stage3_entered_view_s"] is None:
+            out.insert(
+                0,
+                Finding(
+                    sid, "never_in_view", "stage 3: the tool never came into the camera's view"
+                ),
+            )
+        budget = metrics.get("budget")
+        if isinstance(budget, Mapping) and budget.get("budget_allows_goal") is False:
+            out.append(
+                Finding(
+                    sid,
+                    "budget_short",
+                    "the precision budget predicts the goal is out of reach: predicted tool "
+                    f"std {format_number(budget.get('predicted_tool_position_std_mm'))} mm, "
+                    f"{format_number(budget.get('predicted_tool_orientation_std_deg'))} deg",
+                )
+            )
+    return out
+
+
+def _pipeline_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
+    budget = metrics.get("budget")
+    if not isinstance(budget, Mapping) or "goal_position_mm" not in budget:
+        return []
+    pos = _num(metrics.get("stage3_tool_position_error_m"))
+    ang = _num(metrics.get("stage3_tool_orientation_error_deg"))
+    goal_mm, goal_deg = budget.get("goal_position_mm"), budget.get("goal_orientation_deg")
+    met = metrics.get("goal_met")
+    if not isinstance(met, bool):
+        return []
+    return [
+        Verdict(
+            f"final tool error \u2264 {format_number(goal_mm)} mm and "
+            f"\u2264 {format_number(goal_deg)} deg",
+            met,
+            f"{format_number(None if pos is None else pos * 1e3)} mm, {format_number(ang)} deg",
+        )
+    ]
+
+
+def _iso_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
+    verdicts = metrics.get("verdict")
+    if not isinstance(verdicts, Mapping):
+        return []
+    out = []
+    mc = metrics.get("monte_carlo") if isinstance(metrics.get("monte_carlo"), Mapping) else {}
+    cells = metrics.get("cells")
+    for side, v in verdicts.items():
+        if not isinstance(v, Mapping) or not isinstance(v.get("met"), bool):
+            continue
+        ap, rp = _num(v.get("target_AP_p_m")), _num(v.get("target_RP_l_m"))
+        poses = v.get("poses") if isinstance(v.get("poses"), Mapping) else {}
+        failed = [p for p, ok in poses.items() if not (ok.get("AP_p_ok") and ok.get("RP_l_ok"))]
+        measured = (
+            f"{len(poses) - len(failed)} of {len(poses)} poses within the targets (cell 0)"
+            + (f"; failing: {', '.join(failed)}" if failed else "")
+        )
+        side_mc = mc.get(side) if isinstance(mc, Mapping) else None
+        if isinstance(side_mc, Mapping) and "cells_meeting_target" in side_mc:
+            measured += f"; {side_mc['cells_meeting_target']} of {cells} cells meet them"
+        out.append(
+            Verdict(
+                f"{side}: AP_p \u2264 {format_number(None if ap is None else ap * 1e3)} mm and "
+                f"RP_l \u2264 {format_number(None if rp is None else rp * 1e3)} mm at every pose",
+                v["met"],
+                measured,
+            )
+        )
+    return out
+
+
+def stage_verdicts(stage: str | None, metrics: Any) -> list[Verdict]:
+    """The verdicts of a stage against its goals (empty when the stage has none)."""
+    if not isinstance(metrics, Mapping):
+        return []
+    if stage == "pipeline":
+        return _pipeline_verdicts(metrics)
+    if stage == "iso9283":
+        return _iso_verdicts(metrics)
+    return []
+
+
+def stage_warnings(
+    sid: str, stage: str | None, params: Mapping[str, Any] | None, metrics: Any
+) -> list[Finding]:
+    """The warnings of one stage from its parameters (manifest) and metrics."""
+    if not isinstance(metrics, Mapping):
+        return []
+    return _run_warnings(sid, stage, params if isinstance(params, Mapping) else {}, metrics)
+
+
+def folder_findings(
+    manifest: Mapping[str, Any] | None, data: Mapping[str, Any]
+) -> dict[str, tuple[list[Verdict], list[Finding]]]:
+    """Verdicts and warnings of every scenario of a folder, by id (manifest order)."""
+    entries = manifest.get("scenarios") if isinstance(manifest, Mapping) else None
+    entries = entries if isinstance(entries, Mapping) else {}
+    out = {}
+    for sid in list(entries) + [k for k in data if k not in entries]:
+        entry = entries.get(sid) if isinstance(entries.get(sid), Mapping) else None
+        stage = stage_of(sid, entry)
+        params = entry.get("params") if entry is not None else None
+        metrics = data.get(sid)
+        out[sid] = (stage_verdicts(stage, metrics), stage_warnings(sid, stage, params, metrics))
+    return out
+
+
+def summary_lines(findings: Mapping[str, tuple[list[Verdict], list[Finding]]]) -> list[str]:
+    """Plain lines for the command line: each verdict, then each warning."""
+    lines = []
+    for sid, (verdicts, warnings) in findings.items():
+        for v in verdicts:
+            lines.append(
+                f"{sid}: goal {'met' if v.met else 'NOT met'}: {v.goal} (reached {v.measured})"
+            )
+        for w in warnings:
+            lines.append(f"warning: {sid}: {w.message}")
+    return lines
+
+
+def folder_summary_lines(out_dir: Path | str) -> list[str]:
+    """:func:`summary_lines` of the stages in an output folder (its metrics and manifest)."""
+    from servocell.io import read_json_object
+    from servocell.manifest import read_manifest
+
+    data = read_json_object(Path(out_dir) / "metrics.json")
+    return summary_lines(folder_findings(read_manifest(out_dir), data))

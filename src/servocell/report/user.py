@@ -1,0 +1,282 @@
+"""The report of a user cell (``servocell run CONFIG.toml --out DIR``).
+
+One section per stage that ran: its verdict against its goals (where it has
+any), its warnings, figures, every parameter with its unit, and its metrics;
+before them a summary of all stages, the cell's layout (when a 6-DOF stage drew
+it) and the configuration file as copied into the folder. No paper section
+and no claims ledger: the page is about the user's cell. Reads only the folder.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+from collections.abc import Mapping, Sequence
+from html import escape
+from pathlib import Path
+from typing import Any
+
+from servocell import __version__
+from servocell.manifest import CONFIG_COPY
+from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
+from servocell.report.figures import figures_html, find_figures, listed_figures
+from servocell.report.format import flatten, format_value
+from servocell.report.tables import _cell, metrics_html
+from servocell.report.units import unit_of
+
+#: the figure name (``<id>-layout.png``) of the cell's 3-D layout
+LAYOUT_NAME = "layout"
+
+USER_CSS = """
+ul.warnings { padding-left: 1.2rem; }
+ul.warnings li { color: #8a5a00; margin: .2rem 0; }
+td.met { color: #1a7f37; font-weight: 600; }
+td.unmet { color: #a4262c; font-weight: 600; }
+pre.config { background: var(--bg-alt); padding: .6rem .8rem; overflow-x: auto;
+  font-size: .85rem; border: 1px solid var(--line); }
+"""
+
+
+def _anchor(sid: str) -> str:
+    return "stage-" + "".join(c if c.isalnum() or c in "-_" else "_" for c in sid)
+
+
+def params_table(params: Mapping[str, Any]) -> str:
+    """Parameters as rows of name, value and unit (the unit from the name's suffix)."""
+    rows = []
+    for key, value in flatten(params).items():
+        unit = unit_of(key)
+        unit_cell = f"<td>{escape(unit)}</td>" if unit else '<td class="null">\u2014</td>'
+        rows.append(f'<tr><th class="key">{escape(key)}</th>{_cell(value)}{unit_cell}</tr>')
+    return (
+        '<div class="scroll"><table class="kv"><thead><tr><th>parameter</th><th>value</th>'
+        f"<th>unit</th></tr></thead><tbody>{''.join(rows)}</tbody></table></div>"
+    )
+
+
+def _verdicts_html(verdicts: Sequence[Verdict]) -> str:
+    if not verdicts:
+        return '<p class="muted">This stage has no goals to check against.</p>'
+    rows = "".join(
+        f"<tr><td>{escape(v.goal)}</td>"
+        f'<td class="{"met" if v.met else "unmet"}">{"met" if v.met else "not met"}</td>'
+        f"<td>{escape(v.measured)}</td></tr>"
+        for v in verdicts
+    )
+    return (
+        '<div class="scroll"><table class="data"><thead><tr><th>goal</th><th>verdict</th>'
+        f"<th>reached</th></tr></thead><tbody>{rows}</tbody></table></div>"
+    )
+
+
+def _warnings_html(warnings: Sequence[Finding], *, with_stage: bool = False) -> str:
+    if not warnings:
+        return '<p class="muted">No warnings.</p>'
+    items = "".join(
+        "<li>"
+        + (
+            f'<a href="#{escape(_anchor(w.stage))}"><code>{escape(w.stage)}</code></a>: '
+            if with_stage
+            else ""
+        )
+        + f"{escape(w.message)}</li>"
+        for w in warnings
+    )
+    return f'<ul class="warnings">{items}</ul>'
+
+
+def _verdict_word(verdicts: Sequence[Verdict]) -> tuple[str, str]:
+    if not verdicts:
+        return "no goals", "null"
+    if all(v.met for v in verdicts):
+        return "met", "met"
+    return f"not met ({sum(not v.met for v in verdicts)} of {len(verdicts)})", "unmet"
+
+
+def _config_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
+    record = manifest.get("config") if isinstance(manifest.get("config"), Mapping) else None
+    copy = out_dir / (str(record.get("copy", CONFIG_COPY)) if record else CONFIG_COPY)
+    parts = ['<section id="configuration"><h2>Configuration</h2>']
+    if not copy.is_file():
+        parts.append(
+            f'<p class="missing">No copy of the configuration file (<code>{escape(copy.name)}'
+            "</code>) in this folder.</p></section>"
+        )
+        return "".join(parts)
+    data = copy.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    if record is not None:
+        same = digest == record.get("sha256")
+        parts.append(
+            f'<p class="meta">From <code>{escape(str(record.get("path", "")))}</code>, copied '
+            f"as <code>{escape(copy.name)}</code> (sha256 {escape(digest[:16])}\u2026"
+            + (
+                ", as recorded in the manifest)"
+                if same
+                else '): <span class="missing">differs from the sha256 the manifest '
+                "recorded: the copy was changed after the run</span>"
+            )
+            + "</p>"
+        )
+    parts.append(
+        f'<pre class="config">{escape(data.decode("utf-8", errors="replace"))}</pre></section>'
+    )
+    return "".join(parts)
+
+
+def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]]) -> str:
+    copy = out_dir / CONFIG_COPY
+    if copy.is_file():
+        import tomllib
+
+        try:
+            name = tomllib.loads(copy.read_text(encoding="utf-8")).get("name")
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+            name = None
+        if isinstance(name, str) and name:
+            return name
+    for entry in entries.values():
+        title, sep, _ = str(entry.get("title", "")).partition(": ")
+        if sep:
+            return title
+    return out_dir.name
+
+
+def build_user_report(
+    out_dir: Path, manifest: Mapping[str, Any], data: Mapping[str, Any], css: str
+) -> str:
+    """The page of a user-cell folder (``manifest`` and ``data`` already read)."""
+    entries_raw = manifest.get("scenarios")
+    entries = {
+        str(k): v
+        for k, v in (entries_raw.items() if isinstance(entries_raw, Mapping) else [])
+        if isinstance(v, Mapping)
+    }
+    ids = list(entries) + [k for k in data if k not in entries]
+    findings = folder_findings(manifest, data)
+    by_name = find_figures(out_dir, ids)
+
+    def figures_of(sid: str) -> list[tuple[str, Path]]:
+        names = entries.get(sid, {}).get("figures")
+        if isinstance(names, list) and all(isinstance(n, str) for n in names):
+            return listed_figures(out_dir, sid, names)
+        return by_name.get(sid, [])
+
+    layout = next(((sid, f) for sid in ids for f in figures_of(sid) if f[0] == LAYOUT_NAME), None)
+    name = _cell_name(out_dir, entries)
+
+    # summary table and all warnings
+    rows, all_warnings, total = [], [], 0.0
+    for sid in ids:
+        verdicts, warnings = findings.get(sid, ([], []))
+        all_warnings += warnings
+        metrics = data.get(sid)
+        elapsed = metrics.get("elapsed_s") if isinstance(metrics, Mapping) else None
+        if isinstance(elapsed, (int, float)):
+            total += elapsed
+        word, cls = _verdict_word(verdicts)
+        status = "run" if metrics is not None else "no metrics (did not finish)"
+        stage = stage_of(sid, entries.get(sid)) or "\u2014"
+        rows.append(
+            f'<tr><td><a href="#{escape(_anchor(sid))}"><code>{escape(sid)}</code></a></td>'
+            f"<td>{escape(stage)}</td>"
+            f"<td>{escape(status)}</td>"
+            f'<td class="{cls}">{escape(word)}</td>'
+            f'<td class="num">{len(warnings)}</td>'
+            f'<td class="num">{len(figures_of(sid))}</td>'
+            + (
+                f'<td class="num">{elapsed:.2f}</td>'
+                if isinstance(elapsed, (int, float))
+                else '<td class="null">\u2014</td>'
+            )
+            + "</tr>"
+        )
+    summary = (
+        '<nav class="toc" id="contents"><h2>Stages</h2><div class="scroll"><table class="data">'
+        "<thead><tr><th>id</th><th>stage</th><th>status</th><th>goals</th><th>warnings</th>"
+        "<th>figures</th><th>seconds</th></tr></thead>"
+        f"<tbody>{''.join(rows)}</tbody></table></div>"
+        '<p><a href="#configuration">configuration</a>'
+        + (' \u00b7 <a href="#layout">cell layout</a>' if layout else "")
+        + "</p>"
+        "<h3>Warnings</h3>"
+        f"{_warnings_html(all_warnings, with_stage=True)}</nav>"
+    )
+
+    layout_html = ""
+    if layout is not None:
+        layout_html = (
+            '<section id="layout"><h2>Cell layout</h2><p class="meta">Both robots at their '
+            "start pose (forward kinematics), the camera frame and its view, the reference "
+            f"and tool markers and the target; drawn by <code>{escape(layout[0])}</code>.</p>"
+            f"{figures_html(layout[0], [layout[1]])}</section>"
+        )
+
+    sections = []
+    for sid in ids:
+        entry = entries.get(sid)
+        metrics = data.get(sid)
+        verdicts, warnings = findings.get(sid, ([], []))
+        title = str(entry.get("title", "")) if entry is not None else "(no manifest entry)"
+        parts = [
+            f'<section id="{escape(_anchor(sid))}">',
+            f'<h2><span class="sid">{escape(sid)}</span> \u2014 {escape(title)}</h2>',
+        ]
+        meta = []
+        if entry is not None and entry.get("paper"):
+            meta.append(f"Paper: {escape(str(entry['paper']))}")
+        if isinstance(metrics, Mapping) and isinstance(metrics.get("elapsed_s"), (int, float)):
+            meta.append(f"took {metrics['elapsed_s']:.2f} s")
+        if meta:
+            parts.append('<p class="meta">' + " \u00b7 ".join(meta) + "</p>")
+        if metrics is None:
+            parts.append(
+                '<p class="missing">No entry in <code>metrics.json</code>: this stage did not '
+                "finish in this folder.</p>"
+            )
+        parts += ["<h3>Verdict</h3>", _verdicts_html(verdicts)]
+        parts += ["<h3>Warnings</h3>", _warnings_html(warnings)]
+        parts.append("<h3>Figures</h3>")
+        parts.append(figures_html(sid, [f for f in figures_of(sid) if f[0] != LAYOUT_NAME]))
+        parts.append("<h3>Parameters</h3>")
+        params = entry.get("params") if entry is not None else None
+        if isinstance(params, Mapping) and params:
+            parts.append(
+                '<p class="meta">Every parameter the stage ran with (the file\'s values and '
+                "the stage's defaults); units from the name's suffix.</p>"
+            )
+            parts.append(params_table(params))
+        else:
+            parts.append('<p class="missing">Not recorded in the manifest.</p>')
+        if metrics is not None:
+            parts.append("<h3>Metrics</h3>")
+            parts.append(
+                metrics_html(metrics)
+                if isinstance(metrics, Mapping)
+                else f"<p><code>{escape(format_value(metrics))}</code></p>"
+            )
+        parts.append("</section>")
+        sections.append("\n".join(parts))
+
+    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    n_run = sum(1 for sid in ids if sid in data)
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        '<link rel="icon" href="data:,">'
+        f"<title>{escape(name)}: servocell cell report</title>"
+        f"<style>{css}{USER_CSS}</style></head><body><main>\n"
+        f"<header><h1>Cell <code>{escape(name)}</code></h1>"
+        f'<p class="meta">servocell {escape(__version__)} \u00b7 folder '
+        f"<code>{escape(str(out_dir))}</code> \u00b7 built {escape(now)} \u00b7 "
+        f"{n_run} of {len(ids)} stage{'s' if len(ids) != 1 else ''} run, {total:.1f} s in all"
+        f" \u00b7 {len(all_warnings)} warning{'s' if len(all_warnings) != 1 else ''}</p>"
+        "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
+        "below, simulated with the user's parameters; the metrics are those of "
+        "<code>metrics.json</code> in this folder.</p></header>\n"
+        f"{summary}\n{layout_html}\n{_config_section(out_dir, manifest)}\n"
+        + "\n".join(sections)
+        + "\n</main>"
+        '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
+    )
