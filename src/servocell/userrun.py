@@ -152,6 +152,10 @@ def _runner(stage: str, sid: str, cfg: CellConfig):
             return iso9283.run.run(p)
         return tool_manipulation.run_tool(p, sid)
 
+    if stage == next((s for s in cfg.stages if s in ("pipeline", "vs_6dof", "iso9283")), None):
+        from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
+
+        return with_layout(run, lambda: pipeline.scene_from_params(_pipeline(cfg)))
     return run
 
 
