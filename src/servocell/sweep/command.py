@@ -42,7 +42,8 @@ def sweep_command(
     max_hours: float = DEFAULT_MAX_HOURS,
     dask_host: str = "127.0.0.1",
 ) -> int:
-    """Validate, run and summarize a sweep; return the exit code (0, or 1 on failed chunks).
+    """Validate, run and summarize a sweep, write its report; return the exit code (0, or 1 on
+    failed chunks).
 
     Raises
     ------
@@ -104,6 +105,9 @@ def sweep_command(
             highlight=False,
         )
         return 130
+    from servocell.report import write_report
+
+    page = write_report(out)  # the folder's report: summary, distributions, sensitivity, failures
     s = report.summary
     if not quiet:
         fr = s["failure_rate"]
@@ -115,8 +119,8 @@ def sweep_command(
             f"(95 % Wilson [{100 * fr['ci95'][0]:.2f}, {100 * fr['ci95'][1]:.2f}] %)",
             highlight=False,
         )
-        wrote = "summary.json and results.parquet" if s["completed"] else "summary.json"
-        console.print(f"wrote {out}/{wrote}", highlight=False)
+        wrote = "summary.json, results.parquet" if s["completed"] else "summary.json"
+        console.print(f"wrote {out}/{wrote} and {page}", highlight=False)
     if report.failed_chunks:
         for f in report.failed_chunks[:20]:
             first, last = f["start"], f["stop"] - 1

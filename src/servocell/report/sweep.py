@@ -1,0 +1,284 @@
+"""The report of a sweep folder (``servocell sweep SWEEP.toml --out DIR``).
+
+Reads ``summary.json`` (:mod:`servocell.sweep.analysis`), the manifest's
+``sweep`` entry (units and descriptions of the parameters, the file's hash),
+the figures and, for the failed samples, ``results.parquet``. Sections: summary
+(samples, failure rate and its interval), the uncertain parameters and fixed
+values, the metrics' distributions (statistics and the distributions figure),
+the sensitivity of each metric to each parameter (tables and figure) and the
+failures (failed samples with their parameters, failed chunks with their error).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Mapping, Sequence
+from html import escape
+from pathlib import Path
+from typing import Any
+
+from servocell import __version__
+from servocell.io import read_json_object
+from servocell.report.figures import figures_html
+from servocell.report.format import format_number, format_value
+from servocell.report.tables import _cell
+from servocell.report.units import unit_of
+
+#: failed samples listed in the report (all of them are in results.parquet)
+MAX_FAILED_ROWS = 50
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    head = "".join(f"<th>{escape(h)}</th>" for h in headers)
+    body = "".join("<tr>" + "".join(_cell(v) for v in row) + "</tr>" for row in rows)
+    return (
+        '<div class="scroll"><table class="data">'
+        f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
+    )
+
+
+def _distribution(d: Any) -> str:
+    if not isinstance(d, Mapping):
+        return format_value(d)
+    kind = d.get("distribution", "")
+    rest = {k: v for k, v in d.items() if k != "distribution" and v is not None}
+    return f"{kind}(" + ", ".join(f"{k} = {format_value(v)}" for k, v in rest.items()) + ")"
+
+
+def _failed_samples(out_dir: Path, parameters: Sequence[str]) -> tuple[list[list[Any]], int]:
+    """Rows (sample, flags, parameters) of the failed samples, and how many failed."""
+    path = out_dir / "results.parquet"
+    if not path.is_file():
+        return [], 0
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    names = table.column_names
+    if "failed" not in names or "sample" not in names:
+        return [], 0
+    failed = table.column("failed").to_pylist()
+    idx = [i for i, f in enumerate(failed) if f]
+    if not idx:
+        return [], 0
+    cols = ["sample"] + [c for c in ("stable", "left_view") if c in names]
+    cols += [p for p in parameters if p in names]
+    data = {c: table.column(c).to_pylist() for c in cols}
+    rows = [[data[c][i] for c in cols] for i in idx[:MAX_FAILED_ROWS]]
+    return [cols, *rows], len(idx)
+
+
+def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: str) -> str:
+    """The page of a sweep folder (see the module docstring)."""
+    s = read_json_object(out_dir / "summary.json")
+    entry = manifest.get("sweep") if isinstance(manifest, Mapping) else None
+    entry = entry if isinstance(entry, Mapping) else {}
+    units = entry.get("parameters") if isinstance(entry.get("parameters"), Mapping) else {}
+
+    def unit(name: str) -> str:
+        info = units.get(name)
+        if isinstance(info, Mapping) and info.get("unit") not in (None, "", "-"):
+            return str(info["unit"])
+        return unit_of(name)
+
+    name = str(s.get("sweep", entry.get("name", out_dir.name)))
+    fr = s.get("failure_rate") if isinstance(s.get("failure_rate"), Mapping) else {}
+    ci = fr.get("ci95") or [None, None]
+    rate = fr.get("value")
+    rate_text = "n/a" if rate is None else f"{100 * rate:.2f} %"
+    ci_text = (
+        f"95 % interval [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}] % ({fr.get('method', '')})"
+        if None not in ci
+        else ""
+    )
+
+    # summary
+    config = entry.get("config") if isinstance(entry.get("config"), Mapping) else None
+    summary_rows = [
+        ("scenario", f"{s.get('scenario', '')}: {entry.get('description', '')}".rstrip(": ")),
+        ("samples requested", s.get("samples")),
+        ("samples completed", s.get("completed")),
+        ("samples in failed chunks (errored)", s.get("errored_samples")),
+        (f"failures ({fr.get('definition', 'failed samples')})", s.get("failures")),
+        ("failure rate", f"{rate_text}; {ci_text}" if ci_text else rate_text),
+        ("seed", s.get("seed")),
+    ]
+    if config is not None:
+        summary_rows.append(
+            (
+                "sweep file",
+                f"{config.get('path', '')} (sha256 {str(config.get('sha256'))[:16]}...)",
+            )
+        )
+    summary = (
+        '<section id="summary"><h2>Summary</h2><div class="scroll"><table class="kv"><tbody>'
+        + "".join(f'<tr><th class="key">{escape(k)}</th>{_cell(v)}</tr>' for k, v in summary_rows)
+        + "</tbody></table></div></section>"
+    )
+
+    # parameters
+    params = s.get("parameters") if isinstance(s.get("parameters"), Mapping) else {}
+    rows = []
+    for p, dist in params.items():
+        info = units.get(p) if isinstance(units.get(p), Mapping) else {}
+        rows.append(
+            [p, _distribution(dist), unit(p), info.get("nominal"), info.get("description")]
+        )
+    fixed = [[k, v, unit(k), "nominal"] for k, v in (s.get("nominal") or {}).items()] + [
+        [k, v, unit(k), "setting"] for k, v in (s.get("settings") or {}).items()
+    ]
+    parameters = (
+        '<section id="parameters"><h2>Parameters</h2><h3>Uncertain (sampled)</h3>'
+        + (
+            _table(("parameter", "distribution", "unit", "nominal", "description"), rows)
+            if rows
+            else '<p class="muted">None.</p>'
+        )
+        + "<h3>Fixed</h3>"
+        + (
+            _table(("name", "value", "unit", "kind"), fixed)
+            if fixed
+            else '<p class="muted">None.</p>'
+        )
+        + "</section>"
+    )
+
+    # distributions
+    metrics = s.get("metrics") if isinstance(s.get("metrics"), Mapping) else {}
+    numeric = [
+        [
+            m,
+            unit_of(m),
+            st.get("count"),
+            st.get("mean"),
+            st.get("q05"),
+            st.get("q50"),
+            st.get("q95"),
+        ]
+        for m, st in metrics.items()
+        if isinstance(st, Mapping) and "mean" in st
+    ]
+    flags = [
+        [m, st.get("count"), st.get("true"), st.get("rate")]
+        for m, st in metrics.items()
+        if isinstance(st, Mapping) and "rate" in st
+    ]
+    figure_names = entry.get("figures")
+    if not (isinstance(figure_names, list) and all(isinstance(n, str) for n in figure_names)):
+        figure_names = [f"{name}-distributions.png", f"{name}-sensitivity.png"]
+        figure_names = [n for n in figure_names if (out_dir / n).is_file()]
+    dist_figs = [
+        ("distributions", out_dir / n) for n in figure_names if n.endswith("-distributions.png")
+    ]
+    sens_figs = [
+        ("sensitivity", out_dir / n) for n in figure_names if n.endswith("-sensitivity.png")
+    ]
+    distributions = (
+        '<section id="distributions"><h2>Distributions</h2>'
+        '<p class="meta">Statistics of each metric over the finite values of the completed '
+        "samples (a run that never settled has no settling time); quantiles by linear "
+        "interpolation.</p>"
+        + (
+            _table(("metric", "unit", "count", "mean", "q05", "median", "q95"), numeric)
+            if numeric
+            else ""
+        )
+        + (_table(("flag", "count", "true", "rate"), flags) if flags else "")
+        + figures_html(name, dist_figs)
+        + "</section>"
+    )
+
+    # sensitivity
+    sens = s.get("sensitivity") if isinstance(s.get("sensitivity"), Mapping) else {}
+    parts = ['<section id="sensitivity"><h2>Sensitivity</h2>']
+    if not sens:
+        parts.append(
+            '<p class="muted">No sensitivity: fewer than 10 finite values of every metric, '
+            "or no uncertain parameter.</p>"
+        )
+    else:
+        method = next(iter(sens.values())).get("method", "")
+        parts.append(f'<p class="meta">{escape(str(method))}.</p>')
+        for metric, v in sens.items():
+            if not isinstance(v, Mapping):
+                continue
+            first = v.get("first_order") or {}
+            src = v.get("src") or {}
+            ranking = v.get("ranking") or list(first)
+            rows = [
+                [p, unit(p), first.get(p), src.get(p), None if src.get(p) is None else src[p] ** 2]
+                for p in ranking
+            ]
+            parts.append(
+                f'<h3><code>{escape(metric)}</code> <span class="muted">(n = '
+                f"{escape(format_number(v.get('n')))}, linear r\u00b2 = "
+                f"{escape(format_number(v.get('r2')))})</span></h3>"
+            )
+            parts.append(
+                _table(("parameter", "unit", "first-order S_i", "SRC", "SRC\u00b2"), rows)
+            )
+        parts.append(figures_html(name, sens_figs))
+    parts.append("</section>")
+    sensitivity = "".join(parts)
+
+    # failures
+    failed_rows, n_failed = _failed_samples(out_dir, list(params))
+    chunks = s.get("failed_chunks") or []
+    parts = ['<section id="failures"><h2>Failures</h2>']
+    failures_n, completed = format_number(s.get("failures")), format_number(s.get("completed"))
+    parts.append(
+        f"<p>{escape(failures_n)} failed sample(s) ({escape(str(fr.get('definition', '')))}) "
+        f"of {escape(completed)} completed; "
+        f"{escape(format_number(s.get('errored_samples')))} sample(s) raised an error "
+        "and have no result.</p>"
+    )
+    if failed_rows:
+        shown = len(failed_rows) - 1
+        note = f" (the first {shown}; all are in results.parquet)" if n_failed > shown else ""
+        parts.append(f"<h3>Failed samples{escape(note)}</h3>")
+        parts.append(_table(failed_rows[0], failed_rows[1:]))
+    if chunks:
+        parts.append("<h3>Samples that raised an error</h3>")
+        parts.append(
+            _table(
+                ("first sample", "last sample", "attempts", "error"),
+                [
+                    [c.get("start"), c.get("stop", 0) - 1, c.get("attempts"), c.get("error")]
+                    for c in chunks
+                ],
+            )
+        )
+    parts.append("</section>")
+    failures = "".join(parts)
+
+    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    toc = (
+        '<nav class="toc" id="contents"><p>'
+        + " \u00b7 ".join(
+            f'<a href="#{a}">{t}</a>'
+            for a, t in (
+                ("summary", "summary"),
+                ("parameters", "parameters"),
+                ("distributions", "distributions"),
+                ("sensitivity", "sensitivity"),
+                ("failures", "failures"),
+            )
+        )
+        + "</p></nav>"
+    )
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        '<link rel="icon" href="data:,">'
+        f"<title>{escape(name)}: servocell sweep report</title>"
+        f"<style>{css}</style></head><body><main>\n"
+        f"<header><h1>Sweep <code>{escape(name)}</code></h1>"
+        f'<p class="meta">servocell {escape(__version__)} \u00b7 folder '
+        f"<code>{escape(str(out_dir))}</code> \u00b7 built {escape(now)} \u00b7 "
+        f"{escape(completed)} of {escape(format_number(s.get('samples')))} samples "
+        f"\u00b7 failure rate {escape(rate_text)}</p>"
+        "<p>A Monte Carlo sweep run by <code>servocell sweep</code>; the numbers are those of "
+        "<code>summary.json</code> in this folder.</p></header>\n"
+        f"{toc}\n{summary}\n{parameters}\n{distributions}\n{sensitivity}\n{failures}\n</main>"
+        '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
+    )
