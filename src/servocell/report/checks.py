@@ -261,10 +261,14 @@ def _pipeline_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
         return []
     pos = _num(metrics.get("stage3_tool_position_error_m"))
     ang = _num(metrics.get("stage3_tool_orientation_error_deg"))
-    goal_mm, goal_deg = budget.get("goal_position_mm"), budget.get("goal_orientation_deg")
-    met = metrics.get("goal_met")
-    if not isinstance(met, bool):
+    goal_mm, goal_deg = (
+        _num(budget.get("goal_position_mm")),
+        _num(budget.get("goal_orientation_deg")),
+    )
+    if pos is None or ang is None or goal_mm is None or goal_deg is None:
         return []
+    # from the numbers and the goals, not from the stage's own goal_met flag
+    met = abs(pos) * 1e3 <= goal_mm and abs(ang) <= goal_deg
     return [
         Verdict(
             f"final tool error \u2264 {format_number(goal_mm)} mm and "
