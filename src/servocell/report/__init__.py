@@ -4,9 +4,16 @@
 - :mod:`~servocell.report.tables`: parameter and metric tables;
 - :mod:`~servocell.report.format`: values as short text;
 - :mod:`~servocell.report.figures`: the folder's figure files;
-- :mod:`~servocell.report.markdown`: the claims ledger (markdown-it-py).
+- :mod:`~servocell.report.markdown`: the claims ledger (markdown-it-py);
+- :mod:`~servocell.report.user`: the page of a user cell (``servocell run``);
+- :mod:`~servocell.report.checks`: its verdicts and warnings, from the metrics;
+- :mod:`~servocell.report.units`: units from a name's suffix;
+- :mod:`~servocell.report.sweep`: the page of a sweep folder.
+
+:func:`write_report` picks the page from the folder's kind (:func:`folder_kind`).
 """
 
+from servocell.report.checks import Finding, Verdict, folder_findings
 from servocell.report.figures import find_figures
 from servocell.report.format import flatten, format_number, format_value
 from servocell.report.markdown import Markdown, inline_markdown, render_markdown
@@ -16,19 +23,25 @@ from servocell.report.page import (
     MissingMetricsError,
     build_report,
     default_claims_path,
+    folder_kind,
     write_report,
 )
 from servocell.report.tables import key_value_table, metrics_html, records_table
+from servocell.report.units import unit_of
 
 __all__ = [
     "CLAIMS_RELPATH",
     "REPORT_NAME",
+    "Finding",
     "Markdown",
     "MissingMetricsError",
+    "Verdict",
     "build_report",
     "default_claims_path",
     "find_figures",
     "flatten",
+    "folder_findings",
+    "folder_kind",
     "format_number",
     "format_value",
     "inline_markdown",
@@ -36,5 +49,6 @@ __all__ = [
     "metrics_html",
     "records_table",
     "render_markdown",
+    "unit_of",
     "write_report",
 ]

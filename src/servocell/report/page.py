@@ -1,6 +1,9 @@
 """The report page: one self-contained HTML page from an output folder.
 
-``write_report(out_dir)`` reads only the folder: ``metrics.json``,
+``write_report(out_dir)`` builds the page of the folder's kind
+(:func:`folder_kind`): a user cell's (:mod:`servocell.report.user`), a sweep's
+(:mod:`servocell.report.sweep`) or, described here, a reproduction's.
+It reads only the folder: ``metrics.json``,
 ``manifest.json`` (titles, paper references, parameters, seeds, figure names;
 see :mod:`servocell.manifest`) and the figure files, and writes
 ``out_dir/report.html`` atomically: a section per scenario of the folder (manifest

@@ -21,7 +21,7 @@ from servocell import __version__
 from servocell.io import read_json_object
 from servocell.report.figures import figures_html
 from servocell.report.format import format_number, format_value
-from servocell.report.tables import _cell
+from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
 
 #: failed samples listed in the report (all of them are in results.parquet)

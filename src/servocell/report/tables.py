@@ -24,6 +24,10 @@ def _cell(value: Any) -> str:
     return f"<td>{text}</td>"
 
 
+#: one escaped ``<td>`` for a value (numbers right-aligned), for other modules' tables
+value_cell = _cell
+
+
 def _is_record_list(value: Any) -> bool:
     return isinstance(value, list) and bool(value) and all(isinstance(v, Mapping) for v in value)
 

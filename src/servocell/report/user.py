@@ -21,7 +21,8 @@ from servocell.manifest import CONFIG_COPY
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
 from servocell.report.figures import figures_html, find_figures, listed_figures
 from servocell.report.format import flatten, format_value
-from servocell.report.tables import _cell, metrics_html
+from servocell.report.tables import metrics_html
+from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
 
 #: the figure name (``<id>-layout.png``) of the cell's 3-D layout
