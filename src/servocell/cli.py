@@ -169,11 +169,11 @@ def _progress(chosen, quiet: bool):
 
 @app.command()
 def report(
-    out: Annotated[Path, typer.Option("--out", help="Output folder of a reproduce run.")] = Path(
-        "out"
-    ),
+    out: Annotated[
+        Path, typer.Option("--out", help="Output folder of reproduce, run or sweep.")
+    ] = Path("out"),
 ) -> None:
-    """Rebuild OUT/report.html from OUT/metrics.json and the figures in OUT."""
+    """Rebuild OUT/report.html from the files in OUT (a reproduction, a user cell, a sweep)."""
     from servocell.report import write_report
 
     with _user_errors("a readable, writable folder"):

@@ -121,3 +121,24 @@ def test_iso9283_verdict_per_side_names_the_failing_poses():
     assert not v.met and "AP_p \u2264 0.1 mm" in v.goal and "failing: P2" in v.measured
     lines = summary_lines({"c-iso9283": ([v], [])})
     assert lines == [f"c-iso9283: goal NOT met: {v.goal} (reached {v.measured})"]
+
+
+def test_joints_of_one_variant_are_listed_together():
+    runs = [
+        {"variant": v, "joint": j, "stable": True, "settled": v == "quintic"}
+        for v in ("step", "quintic")
+        for j in (1, 2, 3)
+    ]
+    (w,) = stage_warnings("c-joint-loop", "joint_loop", {}, {"runs": runs})
+    assert w.kind == "not_settled"
+    assert w.message.endswith(": variant step: joints 1, 2, 3")
+
+
+def test_iso9283_cycles_without_the_tool_in_view_are_warned():
+    metrics = {"cycles": 3, "monte_carlo": {"cycles_measured": [[3, 3, 3, 0, 1], [3] * 5]}}
+    (w,) = stage_warnings("c-iso9283", "iso9283", {}, metrics)
+    assert w.kind == "never_in_view"
+    assert "in 5 of 30 cycles" in w.message
+    assert w.message.endswith("cell 0 P4 (0 of 3 seen); cell 0 P5 (1 of 3 seen)")
+    seen = {"cycles": 3, "monte_carlo": {"cycles_measured": [[3] * 5]}}
+    assert stage_warnings("c-iso9283", "iso9283", {}, seen) == []

@@ -119,6 +119,22 @@ def _label(record: Mapping[str, Any]) -> str:
     return ", ".join(parts) or "run"
 
 
+def _grouped(records: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Run labels, the joints of one run together (``variant step: joints 1, 2, 3``)."""
+    groups: dict[str, list[str]] = {}
+    for r in records:
+        joint = r.get("joint")
+        key = _label({k: v for k, v in r.items() if k != "joint"}) if joint is not None else None
+        if key is None:
+            groups.setdefault(_label(r), [])
+        else:
+            groups.setdefault(key, []).append(format_number(joint))
+    return [
+        f"{k}: joint{'s' if len(j) > 1 else ''} {', '.join(j)}" if j else k
+        for k, j in groups.items()
+    ]
+
+
 def _listed(labels: Sequence[str]) -> str:
     shown = "; ".join(labels[:MAX_LISTED])
     more = len(labels) - MAX_LISTED
@@ -157,71 +173,46 @@ def _run_warnings(
     for table, records in _record_tables(metrics):
         n = len(records)
         where = f"the {n} row{'s' if n != 1 else ''} of {table}"
-        unstable = [_label(r) for r in records if r.get("stable") is False]
-        if unstable:
-            out.append(
-                Finding(
-                    sid, "unstable", f"unstable in {len(unstable)} of {where}: {_listed(unstable)}"
-                )
-            )
-        unsettled = [
-            _label(r)
-            for r in records
-            if r.get("settled") is False and r.get("stable") is not False
-        ]
-        if unsettled:
-            out.append(
-                Finding(
-                    sid,
-                    "not_settled",
-                    f"not settled (2 % band) within the horizon in {len(unsettled)} of {where}: "
-                    f"{_listed(unsettled)}",
-                )
-            )
-        left = [_label(r) for r in records if r.get("left_view") is True]
-        if left:
-            out.append(
-                Finding(
-                    sid,
-                    "left_view",
-                    f"the features left the camera's view in {len(left)} of {where}: "
-                    f"{_listed(left)}",
-                )
-            )
+
+        def warn(kind: str, text: str, hit: list[Mapping[str, Any]]) -> None:
+            if hit:
+                out.append(Finding(sid, kind, f"{text}: {_listed(_grouped(hit))}"))
+
+        unstable = [r for r in records if r.get("stable") is False]
+        warn("unstable", f"unstable in {len(unstable)} of {where}", unstable)
+        # an unstable run is reported as such, not also as unsettled
+        unsettled = [r for r in records if r.get("settled") is False and r not in unstable]
+        warn(
+            "not_settled",
+            f"not settled (2 % band) within the horizon in {len(unsettled)} of {where}",
+            unsettled,
+        )
+        left = [r for r in records if r.get("left_view") is True]
+        warn("left_view", f"the features left the camera's view in {len(left)} of {where}", left)
         # a run out of view for its whole horizon never saw the tool (the main runs
         # of the tool stage run for horizon_s; other tables have their own horizons)
         if table == "runs" and horizon is not None:
             blind = [
-                _label(r)
+                r
                 for r in records
                 if (t := _num(r.get("time_out_of_view_s"))) is not None and t >= horizon
             ]
-            if blind:
-                out.append(
-                    Finding(
-                        sid,
-                        "never_in_view",
-                        f"the tool was never in the camera's view during {len(blind)} of {where} "
-                        f"(out of view for the whole {format_number(horizon)} s): "
-                        f"{_listed(blind)}",
-                    )
-                )
+            warn(
+                "never_in_view",
+                f"the tool was never in the camera's view during {len(blind)} of {where} "
+                f"(out of view for the whole {format_number(horizon)} s)",
+                blind,
+            )
         for what in ("torque", "speed"):
-            over = [
-                (ratio, _label(r))
-                for r in records
-                if (ratio := _above_rated(r, what)) is not None and ratio > 1.0
-            ]
+            ratios = [(_above_rated(r, what), r) for r in records]
+            over = [(x, r) for x, r in ratios if x is not None and x > 1.0]
             if over:
-                worst = max(over)
-                out.append(
-                    Finding(
-                        sid,
-                        f"{what}_above_rated",
-                        f"peak joint {what} above rated in {len(over)} of {where}, up to "
-                        f"{format_number(worst[0])} x rated ({worst[1]}): "
-                        f"{_listed([label for _, label in over])}",
-                    )
+                worst, at = max(over, key=lambda o: o[0])
+                warn(
+                    f"{what}_above_rated",
+                    f"peak joint {what} above rated in {len(over)} of {where}, up to "
+                    f"{format_number(worst)} x rated ({_label(at)})",
+                    [r for _, r in over],
                 )
     if stage == "tool_manipulation" and metrics.get("visibility_interval_deg") == []:
         out.insert(
@@ -252,7 +243,37 @@ def _run_warnings(
                     f"{format_number(budget.get('predicted_tool_orientation_std_deg'))} deg",
                 )
             )
+    if stage == "iso9283":
+        blind = _iso_blind_cycles(metrics)
+        if blind is not None:
+            out.insert(0, Finding(sid, "never_in_view", blind))
     return out
+
+
+def _iso_blind_cycles(metrics: Mapping[str, Any]) -> str | None:
+    """The ISO 9283 cycles whose tool never came into view (no visual servoing in them)."""
+    mc = metrics.get("monte_carlo")
+    measured = mc.get("cycles_measured") if isinstance(mc, Mapping) else None
+    cycles = metrics.get("cycles")
+    if not isinstance(measured, list) or not isinstance(cycles, int) or cycles < 1:
+        return None
+    short, missed, total = [], 0, 0
+    for cell, poses in enumerate(measured):
+        if not isinstance(poses, list):
+            return None
+        for k, seen in enumerate(poses):
+            if not isinstance(seen, int):
+                return None
+            total += cycles
+            if seen < cycles:
+                missed += cycles - seen
+                short.append(f"cell {cell} P{k + 1} ({seen} of {cycles} seen)")
+    if not missed:
+        return None
+    return (
+        f"the tool never came into the camera's view in {missed} of {total} cycles (which "
+        f"get no visual correction): {_listed(short)}"
+    )
 
 
 def _pipeline_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
