@@ -169,11 +169,11 @@ def _progress(chosen, quiet: bool):
 
 @app.command()
 def report(
-    out: Annotated[Path, typer.Option("--out", help="Output folder of a reproduce run.")] = Path(
-        "out"
-    ),
+    out: Annotated[
+        Path, typer.Option("--out", help="Output folder of reproduce, run or sweep.")
+    ] = Path("out"),
 ) -> None:
-    """Rebuild OUT/report.html from OUT/metrics.json and the figures in OUT."""
+    """Rebuild OUT/report.html from the files in OUT (a reproduction, a user cell, a sweep)."""
     from servocell.report import write_report
 
     with _user_errors("a readable, writable folder"):
@@ -247,6 +247,11 @@ def run(
         interrupted=f"interrupted: finished stages' outputs in {out} are intact",
         config=config,
     )
+    if not quiet:  # the verdicts and warnings of the report, on the terminal too
+        from servocell.report.checks import folder_summary_lines
+
+        for line in folder_summary_lines(out):
+            err.print(line, highlight=False, markup=False)
 
 
 @app.command()

@@ -56,6 +56,10 @@ def _runner(stage: str, sid: str, cell: Cell):
             return iso9283.run_on(p, cell_scene(cell))
         return pipeline.run_on(p, cell_scene(cell))
 
+    if stage == next((s for s in cell.stages if s in _SIX_DOF), None):
+        from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
+
+        return with_layout(run, lambda: cell_scene(cell))
     return run
 
 

@@ -191,7 +191,7 @@ def _figure_label(fig_no: int | str) -> str:
 
 
 def _noise(p: Mapping[str, Any]) -> dict[str, Any]:
-    q = {**p, **NOISE}
+    q = {**NOISE, **p}  # the noise defaults, never over a given value
     grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
     frames = np.array([g[1] for g in grid], dtype=float)
     latency = frames / (2 * q["noise_frame_rate_hz"])
