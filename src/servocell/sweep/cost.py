@@ -28,7 +28,9 @@ def sweep_cost(cfg: SweepConfig, chunk_size: int) -> Cost:
     ``horizon_s / output_dt_s + 1`` points of ``record_bytes`` per sample (and the
     noise of a noisy camera).
     """
-    scenario = get_scenario(cfg.scenario)
+    scenario = get_scenario(cfg.scenario).bind(cfg)
+    if scenario.cost is not None:  # the scenario estimates itself (cell: userrun.run_cost)
+        return scenario.cost(cfg, chunk_size)
     s = scenario.parse_settings(cfg.settings)
     horizon, dt = getattr(s, "horizon_s", None), getattr(s, "dt_s", None)
     steps = horizon / dt if horizon is not None and dt else 1.0

@@ -32,6 +32,7 @@ __all__ = [
 #: built-in scenario name -> the module that registers it when imported
 BUILTIN: dict[str, str] = {
     "camera-adjustment": "servocell.sweep.camera",
+    "cell": "servocell.sweep.cell",
     "fig11-mismatch": "servocell.sweep.joint",
     "tool-manipulation": "servocell.sweep.tool",
 }

@@ -57,7 +57,7 @@ def run_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarray]:
         ``sample`` (int64), each swept parameter, each collected metric and ``failed``.
     """
     cfg = _parsed(config_json)
-    scenario = get_scenario(cfg.scenario)
+    scenario = get_scenario(cfg.scenario).bind(cfg)
     settings = scenario.resolved_settings(cfg)
     indices = np.arange(start, stop, dtype=np.int64)
     params, rngs = draw_parameters(cfg, scenario.parameters, indices)
@@ -330,7 +330,7 @@ def run_sweep(
         workers = os.cpu_count() or 1
     if workers < 1:
         raise InputError("--workers", "a whole number >= 1", workers)
-    scenario = get_scenario(cfg.scenario)
+    scenario = get_scenario(cfg.scenario).bind(cfg)
     scenario.check(cfg)
     if chunk_size is None:
         n_workers = workers if dask is None or dask == "local" else 8

@@ -127,6 +127,12 @@ class SweepScenario:
     record_bytes: float = 64.0
     call_step_cost_s: float = 0.0
     simulate_calls: Callable[[SweepConfig, int], float] | None = field(default=None)
+    cost: Callable[[SweepConfig, int], Any] | None = field(default=None)
+
+    def bind(self, cfg: SweepConfig) -> SweepScenario:
+        """The scenario as it runs ``cfg``: itself, or (for a scenario whose parameters
+        and metrics depend on the sweep file, such as ``cell``) a copy made for ``cfg``."""
+        return self
 
     def resolved_settings(self, cfg: SweepConfig) -> BaseModel:
         """The validated settings of ``cfg`` with sweep-level choices resolved."""
