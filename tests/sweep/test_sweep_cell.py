@@ -120,6 +120,11 @@ def test_refused_sample_fails_alone_with_its_message(tiny_cell, tmp_path):
     assert list(res["sample"]) == [0] and res["camera.principal_point_px.0"][0] == 600.0
     ref = load_cell(tiny_cell).replace(**{"camera.principal_point_px": (600.0, 512.0)})
     assert res["runs.0.final_error_m"][0] == _direct(ref)[0]
+    # an edited base cell is another sweep: --resume refuses to mix their samples
+    tiny_cell.write_text(TINY_CELL.replace("horizon_s = 0.2", "horizon_s = 0.3"))
+    with pytest.raises(InputError) as err:
+        run_sweep(cfg, out, workers=1, resume=True)
+    assert err.value.field == "--resume"
 
 
 def test_seed_per_sample_draws_distinct_seeds(tiny_cell):
@@ -129,6 +134,28 @@ def test_seed_per_sample_draws_distinct_seeds(tiny_cell):
     cells = sample_cells(cfg, [0, 1, 2])
     assert len({c.seed for c in cells}) == 3
     assert [c.seed for c in sample_cells(cfg, [2, 0])] == [cells[2].seed, cells[0].seed]
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "where", "si"),
+    [
+        ("tool_robot.markers_m.2.1", 0.05, lambda c: c.tool_robot.markers_m[2][1], 0.05),
+        ("tool_robot.base_xyz_m.0", 2.4, lambda c: c.tool_robot.base_xyz_m[0], 2.4),
+        ("hand_eye.error_mm", 0.5, lambda c: c.hand_eye.error_m, 0.5e-3),
+        ("camera_adjustment.phi_deg", 30.0, lambda c: c.camera_adjustment.phi_rad, np.pi / 6),
+        ("disturbances.link_mass_error", 0.3, lambda c: c.disturbances.link_mass_error, 0.3),
+        ("camera.resolution_px.0", 1600.0, lambda c: c.camera.resolution_px[0], 1600),
+    ],
+)
+def test_fields_and_elements_reach_the_cell_in_si(tiny_cell, path, value, where, si):
+    from servocell.sweep.cell import sample_cells
+
+    cfg = _sweep(tiny_cell, parameters={path: {"distribution": "samples", "values": [value]}})
+    (cell,) = sample_cells(cfg, [0])
+    assert where(cell) == pytest.approx(si, rel=1e-12)
+    assert type(where(cell)) is type(si)  # whole-number fields stay integers
+    others = load_cell(tiny_cell)
+    assert cell.tool_robot.markers_m[0] == others.tool_robot.markers_m[0]  # the rest unchanged
 
 
 @pytest.mark.parametrize(

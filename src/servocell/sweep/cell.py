@@ -51,11 +51,14 @@ import copy
 import dataclasses
 import difflib
 import functools
+import hashlib
+import json
 import math
 import types
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Union
 
 import numpy as np
@@ -397,6 +400,13 @@ class CellSweepScenario(SweepScenario):
                 return []
         return list(ctx.names)
 
+    def digest(self, cfg) -> str:
+        """The sweep's digest with the base cell's tables: an edited cell file is
+        another sweep (``--resume`` refuses to mix their samples)."""
+        base = self.bind(cfg).context.base
+        text = cfg.digest() + json.dumps(base, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
 
 def _bind_cfg(scenario: CellSweepScenario, cfg) -> CellSweepScenario:
     settings = scenario.parse_settings(cfg.settings)
@@ -423,11 +433,19 @@ _BOUND: dict[str, CellSweepScenario] = {}
 def _bound(scenario: CellSweepScenario, cfg_json: str) -> CellSweepScenario:
     from servocell.sweep.config import SweepConfig
 
-    if cfg_json not in _BOUND:
+    cfg = SweepConfig.model_validate_json(cfg_json)
+    # keyed on the cell file's bytes too: an edited cell file is read again
+    try:
+        key = (
+            cfg_json + hashlib.sha256(Path(str(cfg.settings.get("cell"))).read_bytes()).hexdigest()
+        )
+    except OSError:
+        key = cfg_json  # unreadable: _bind_cfg raises the field's error
+    if key not in _BOUND:
         if len(_BOUND) > 8:
             _BOUND.clear()
-        _BOUND[cfg_json] = _bind_cfg(scenario, SweepConfig.model_validate_json(cfg_json))
-    return _BOUND[cfg_json]
+        _BOUND[key] = _bind_cfg(scenario, cfg)
+    return _BOUND[key]
 
 
 def sample_cells(cfg, indices: Sequence[int]) -> list:

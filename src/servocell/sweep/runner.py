@@ -346,7 +346,7 @@ def run_sweep(
     store = SweepStore(out)
     # read and check the folder without changing it: a refused scheduler below
     # must leave a finished sweep where it is
-    plan = store.plan(cfg.digest(), cfg.samples, resume)
+    plan = store.plan(scenario.digest(cfg), cfg.samples, resume)
     todo = plan_chunks(store.remaining(plan), chunk_size)
     backend: _LocalBackend | _DaskBackend | None = None
     if todo:

@@ -134,6 +134,11 @@ class SweepScenario:
         and metrics depend on the sweep file, such as ``cell``) a copy made for ``cfg``."""
         return self
 
+    def digest(self, cfg: SweepConfig) -> str:
+        """What makes two runs the same sweep (``--resume`` refuses another one): the
+        sweep's own digest, plus whatever the scenario reads besides the sweep file."""
+        return cfg.digest()
+
     def resolved_settings(self, cfg: SweepConfig) -> BaseModel:
         """The validated settings of ``cfg`` with sweep-level choices resolved."""
         settings = self.parse_settings(cfg.settings)
