@@ -39,6 +39,8 @@ its metrics are flattened to numbers by dotted metric path (``runs.0.overshoot_p
 ``zeta_opt``; booleans as 0/1, so their mean is a rate; ``None`` as NaN; text left
 out). ``metrics = [...]`` picks some; without it every number is collected (the
 names come from the first sample a process runs, or from one run of the base cell).
+A chosen path the stage does not have fails the first
+sample a process runs (with the close matches) and every later one at once.
 A sample is ``failed`` when one of its runs is not ``stable``.
 
 The cost of a sweep is :func:`servocell.userrun.run_cost` summed over the samples'
@@ -267,6 +269,10 @@ class _Context:
     nominal: dict[str, float]
     metrics: list[str] | None
     names: list[str] = dataclasses.field(default_factory=list)  # found by the first sample
+    # a chosen metric the stage does not have: every later sample in this process
+    # fails with it at once (all of them would)
+    metric_error: InputError | None = None
+    checked: bool = False
 
 
 def _read_base(settings: CellSweepSettings) -> dict[str, Any]:
@@ -348,6 +354,18 @@ def _values_and_seeds(ctx: _Context, params: Mapping[str, np.ndarray], rngs) -> 
     return out
 
 
+def _check_metrics(ctx: _Context, row: Mapping[str, float]) -> None:
+    """The chosen metric paths against the first sample's (the stage's) numbers."""
+    for m in ctx.metrics or []:
+        if m not in row:
+            close = difflib.get_close_matches(m, list(row), n=5, cutoff=0.5)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            ctx.metric_error = InputError(
+                "metrics", f"metric paths of the {ctx.settings.stage} stage{hint}", m
+            )
+            raise ctx.metric_error
+
+
 def _evaluate(ctx: _Context, settings, params, rngs) -> dict[str, np.ndarray]:
     s = ctx.settings
     # every sample's cell first: a refused one fails the chunk before anything runs,
@@ -356,15 +374,16 @@ def _evaluate(ctx: _Context, settings, params, rngs) -> dict[str, np.ndarray]:
         _cell_of(ctx.base, s.stage, ctx.fields, values, seed)
         for values, seed in _values_and_seeds(ctx, params, rngs)
     ]
-    rows = [run_sample(c) for c in cells]
-    if not ctx.names:
-        ctx.names = list(rows[0]) if rows else []
+    rows = []
+    for cell in cells:
+        if ctx.metric_error is not None:  # known bad: fail without running the sample
+            raise ctx.metric_error
+        rows.append(run_sample(cell))
+        if not ctx.checked:
+            ctx.names = ctx.names or list(rows[0])
+            _check_metrics(ctx, rows[0])
+            ctx.checked = True
     names = ctx.metrics if ctx.metrics is not None else ctx.names
-    for m in names:
-        if m not in rows[0]:
-            close = difflib.get_close_matches(m, list(rows[0]), n=5, cutoff=0.5)
-            hint = f" (close: {', '.join(close)})" if close else ""
-            raise InputError("metrics", f"metric paths of the {s.stage} stage{hint}", m)
     out = {m: np.array([r.get(m, math.nan) for r in rows]) for m in names}
     stable = [[v for k, v in r.items() if k.rsplit(".", 1)[-1] == "stable"] for r in rows]
     out["failed"] = np.array([any(v != 1.0 for v in st) for st in stable], dtype=bool)
