@@ -340,3 +340,26 @@ def test_a_bom_at_the_start_of_a_config_is_accepted(tmp_path):
     path = tmp_path / "c.toml"
     path.write_bytes('\ufeffstages = ["joint_loop"]\n'.encode())
     assert load_config(path).stages == ("joint_loop",)
+
+
+@pytest.mark.parametrize(
+    ("data", "field", "moved"),
+    [
+        ({"tool": {"L_m": 1.0}}, "tool", "tool_manipulation"),
+        ({"pipeline": {"baseline_m": 0.2}}, "pipeline.baseline_m", "stereo.baseline_m"),
+        ({"joint_loop": {"robot": "ur5"}}, "joint_loop.robot", "tool_robot.model"),
+    ],
+)
+def test_a_key_of_the_old_layout_says_where_it_moved(data, field, moved):
+    from servocell.cell.file import MOVED
+
+    with pytest.raises(ConfigError) as info:
+        parse_config({"stages": ["pipeline"], **data})
+    assert info.value.field == field and f"it moved to {moved}" in str(info.value)
+    # every new place exists in the schema
+    from servocell.cell.schema import fields
+
+    paths = {f.path for f in fields()} | {f.path.split(".")[0] for f in fields()}
+    for target in MOVED.values():
+        for part in target.split(" and "):
+            assert part in paths, part

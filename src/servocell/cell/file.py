@@ -152,9 +152,40 @@ def _tupled(value: Any) -> Any:
     return value
 
 
+#: Keys of the configuration files before the typed cell, and where they went.
+MOVED = {
+    "camera.frames_to_average": "camera_adjustment.noise_study_frames and "
+    "tool_manipulation.noise_study_frames",
+    "tool": "tool_manipulation",
+    "joint_loop.robot": "tool_robot.model",
+    "joint_loop.robot_file": "tool_robot.model",
+    "joint_loop.tau_s": "control.tau_in_s",
+    "camera_adjustment.wn_rad_s": "control.wn_rad_s",
+    "camera_adjustment.tau_in_s": "control.tau_in_s",
+    "pipeline.baseline_m": "stereo.baseline_m",
+    "pipeline.compliance_deg": "disturbances.camera_joint_deg",
+    "pipeline.tool_disturbance_deg": "disturbances.tool_joint_deg",
+    "pipeline.frame_rate_hz": "camera.frame_rate_hz",
+    "pipeline.feature_threshold_px": "goals.feature_threshold_px",
+    "pipeline.wn_rad_s": "control.wn_rad_s",
+    "pipeline.zeta": "control.zeta",
+    "pipeline.hand_eye_error_mm": "hand_eye.error_mm",
+    "pipeline.hand_eye_error_deg": "hand_eye.error_deg",
+    "vs_6dof.frames_averaged": "camera.frames_averaged",
+    "vs_6dof.sigma_grey": "camera.read_noise_grey",
+    "vs_6dof.latency_frames": "camera.latency_frames",
+    "iso9283.target_ap_mm": "goals.iso_ap_mm",
+    "iso9283.target_rp_mm": "goals.iso_rp_mm",
+}
+
+
 def _describe_error(err: dict[str, Any]) -> ConfigError:
     loc = ".".join(str(p) for p in err["loc"])
     field = loc or "config"
+    if err["type"] == "extra_forbidden":
+        moved = MOVED.get(loc) or MOVED.get(loc.split(".")[0] if "." not in loc else "")
+        if moved:
+            return ConfigError(field, f"no such field (it moved to {moved})", err.get("input"))
     expected = {
         "missing": "a value (the field is required)",
         "extra_forbidden": "no such field (check the spelling against `servocell schema`)",
