@@ -33,12 +33,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from servocell import sim
+from servocell.control import youla
 from servocell.loops.camera_siso import (
     CameraArm,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
     model_linearization_diagram,
 )
-from servocell.sim.integrate import simulate
+from servocell.sim.lti import LTIBlock
 
 HORIZON_S = 2.0
 OUTPUT_DT_S = 1e-3
@@ -68,17 +69,23 @@ def _grid() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return phi.ravel(), d.ravel(), zeta.ravel()
 
 
-def _equations(loop: ModelLinearizationLoop, b: int):
+def _nx(loop: ModelLinearizationDesign) -> int:
+    """States per run: the inner loop's 3 and the controller's."""
+    return 3 + loop.controller.n
+
+
+def _equations(loop: ModelLinearizationDesign, b: int):
     """The same loop for one run, written out for scipy and python-control.
 
-    It uses the loop's realizations (the same equations, not our code path):
+    It uses the design's realizations (the same equations, not our code path):
     ``e = target - fu tan(phi + C_in x_in + d + q_v0)``, ``q_R = C_c x_c + D_c e``.
     """
     arm, ctl = loop.arm, loop.controller
-    A_in, B_in, C_in = arm.inner.A[0], arm.inner.B[0], arm.inner.C[0]
+    inner = LTIBlock.from_tf(youla.inner_loop(arm.tau_in))
+    A_in, B_in, C_in = inner.A[0], inner.B[0], inner.C[0]
     A_c, B_c, C_c, D_c = ctl.A[b], ctl.B[b], ctl.C[b], float(ctl.D[b])
     offset = float(arm.phi[b] + arm.d[b] + arm.q_v0)
-    fu, target, n = float(arm.fu), float(loop.target[b]), arm.nx
+    fu, target, n = float(arm.fu), float(loop.target[b]), inner.n
 
     def rhs(t, x):
         x_in, x_c = x[:n], x[n:]
@@ -92,14 +99,14 @@ def _equations(loop: ModelLinearizationLoop, b: int):
     return rhs, out
 
 
-def _nlsys(loop: ModelLinearizationLoop, b: int) -> ct.NonlinearIOSystem:
+def _nlsys(loop: ModelLinearizationDesign, b: int) -> ct.NonlinearIOSystem:
     rhs, out = _equations(loop, b)
     return ct.nlsys(
         lambda t, x, u, params: rhs(t, x),
         lambda t, x, u, params: out(x),
         inputs=0,
         outputs=1,
-        states=loop.nx,
+        states=_nx(loop),
         name=f"camera_run_{b}",
     )
 
@@ -174,12 +181,12 @@ def run() -> dict[str, Any]:
     """Time both sides and return the ``camera_adjustment_sweep`` figures."""
     phi, d, zeta = _grid()
     t0 = time.perf_counter()
-    loop = ModelLinearizationLoop(CameraArm(phi, d, fu=FU_M, tau_in=TAU_IN_S), WN_RAD_S, zeta)
+    loop = ModelLinearizationDesign(CameraArm(phi, d, fu=FU_M, tau_in=TAU_IN_S), WN_RAD_S, zeta)
     build_s = time.perf_counter() - t0
     runs = phi.size
     shared = np.unique(np.linspace(0, runs - 1, N_SHARED).round().astype(int))
     t_eval = np.arange(round(HORIZON_S / OUTPUT_DT_S) + 1) * OUTPUT_DT_S
-    x0 = np.zeros(loop.nx)
+    x0 = np.zeros(_nx(loop))
 
     # reference: DOP853 at rtol 1e-12 with a negligible atol
     u_ref = []
@@ -229,7 +236,7 @@ def run() -> dict[str, Any]:
     # ours: the loop as a compiled diagram (sim.simulate); the largest step dividing
     # the output step whose error is under the goal, chosen on the shared runs alone,
     # then timed on all runs (one build serves every run: designs are per-run values)
-    sub = ModelLinearizationLoop(
+    sub = ModelLinearizationDesign(
         CameraArm(phi[shared], d[shared], fu=FU_M, tau_in=TAU_IN_S), WN_RAD_S, zeta[shared]
     )
     sub_diagram = model_linearization_diagram(sub)
@@ -262,9 +269,9 @@ def run() -> dict[str, Any]:
     theta = np.arctan(traj.outputs["u"] / FU_M)
     all_in_view = bool(traj.stable.all() and np.all(np.abs(theta) <= loop.arm.angle_of_view / 2))
     del traj
-    xl0 = loop.initial_state()
+    # the same diagram on the numpy engine (block by block, no compilation)
     numpy_s, _numpy_cpu, _ = _best_of(
-        lambda: simulate(loop, xl0, HORIZON_S, dt, output_dt=OUTPUT_DT_S), 1
+        lambda: sim.simulate(diagram, HORIZON_S, dt, output_dt=OUTPUT_DT_S, engine="numpy"), 1
     )
 
     # peak memory of one 1000-run simulation, traced separately (numpy buffers only:

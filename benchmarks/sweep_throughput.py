@@ -38,7 +38,7 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import camera_sweep
-from servocell.loops.camera_siso import CameraArm, ModelLinearizationLoop
+from servocell.loops.camera_siso import CameraArm, ModelLinearizationDesign
 from servocell.sweep import parse_sweep, run_sweep
 from servocell.sweep.runner import run_chunk
 
@@ -100,7 +100,7 @@ def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:
     """DOP853 rtol 1e-12 atol 1e-14 on camera_sweep's equations of the same runs, (n, K)."""
     deg = np.pi / 180.0
     phi, d, zeta = cols["phi_deg"] * deg, cols["d_deg"] * deg, cols["zeta"]
-    loop = ModelLinearizationLoop(
+    loop = ModelLinearizationDesign(
         CameraArm(phi, d, fu=camera_sweep.FU_M, tau_in=camera_sweep.TAU_IN_S),
         camera_sweep.WN_RAD_S,
         zeta,
@@ -114,7 +114,7 @@ def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:
         sol = solve_ivp(
             rhs,
             (0.0, camera_sweep.HORIZON_S),
-            np.zeros(loop.nx),
+            np.zeros(camera_sweep._nx(loop)),
             "DOP853",
             t_eval=t_eval,
             rtol=1e-12,

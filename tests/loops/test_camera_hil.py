@@ -13,7 +13,7 @@ from servocell.imaging.hil import HILCamera, siso_camera
 from servocell.loops.camera_hil import HILMeasurement, hil_model_linearization_diagram
 from servocell.loops.camera_siso import (
     CameraArm,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
     averaged_model_linearization_diagram,
     model_linearization_diagram,
 )
@@ -31,7 +31,7 @@ def tracked() -> HILCamera:
 def math_loop(zetas):
     n = len(zetas)
     arm = CameraArm(np.full(n, PHI), np.zeros(n), fu=FU)
-    return ModelLinearizationLoop(arm, 10.0, np.array(zetas, dtype=float), 0.0)
+    return ModelLinearizationDesign(arm, 10.0, np.array(zetas, dtype=float), 0.0)
 
 
 def _frames(block, q_vf, n, seed=0):
@@ -64,7 +64,6 @@ def test_sensor_sees_only_images(monkeypatch, tracked):
 
     block = HILMeasurement(tracked, 100.0, 2, PHI)
     monkeypatch.setattr(siso_mod, "camera_feature", forbidden)
-    monkeypatch.setattr(siso_mod.CameraArm, "feature", forbidden)
     monkeypatch.setattr(hil_mod, "render_markers", render_without_truth)
     z = _frames(block, -0.05, 4)
     monkeypatch.undo()

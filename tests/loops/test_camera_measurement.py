@@ -7,13 +7,10 @@ from servocell import sim
 from servocell.errors import InputError
 from servocell.loops.camera_measurement import CameraMeasurement
 from servocell.loops.camera_siso import (
-    AveragedModelLinearizationLoop,
     CameraArm,
-    ModelLinearizationLoop,
-    averaged_model_linearization_diagram,
+    ModelLinearizationDesign,
     model_linearization_diagram,
 )
-from servocell.sim.integrate import simulate as simulate_class
 
 DEG = np.pi / 180
 
@@ -79,33 +76,9 @@ def test_frames_and_sigma_are_checked():
 @pytest.fixture(scope="module")
 def loop():
     phi = np.array([20.0, -30.0, 50.0]) * DEG
-    return ModelLinearizationLoop(
+    return ModelLinearizationDesign(
         CameraArm(phi, np.array([5.0, 0.0, -10.0]) * DEG), 10.0, np.array([0.7, 1.0, 0.3])
     )
-
-
-def test_cascade_of_blocks_equals_the_loop_class(loop):
-    ref = simulate_class(loop, loop.initial_state(), 1.0, 5e-4, output_dt=1e-3)
-    traj = sim.simulate(model_linearization_diagram(loop), 1.0, 5e-4, output_dt=1e-3)
-    assert traj.engine in ("c", "interpreter")
-    for key in ("u", "q_R", "q_vf", "in_view"):
-        scale = np.max(np.abs(ref.outputs[key])) + 1e-300
-        np.testing.assert_allclose(
-            traj.outputs[key], ref.outputs[key], rtol=0, atol=1e-12 * scale, err_msg=key
-        )
-
-
-def test_noise_free_averaging_camera_equals_the_loop_class(loop):
-    cam = AveragedModelLinearizationLoop(loop, 100.0, np.array([1, 4, 16]), 0.0, 0)
-    x0, z0 = cam.initial_state()
-    ref = simulate_class(cam, x0, 1.0, 5e-4, output_dt=1e-3, z0=z0)
-    diagram = averaged_model_linearization_diagram(loop, 100.0, [1, 4, 16], 0.0)
-    traj = sim.simulate(diagram, 1.0, 5e-4, output_dt=1e-3, seed=np.arange(3))
-    for key in ("u", "measured", "in_view"):
-        scale = np.max(np.abs(ref.outputs[key])) + 1e-300
-        np.testing.assert_allclose(
-            traj.outputs[key], ref.outputs[key], rtol=0, atol=1e-12 * scale, err_msg=key
-        )
 
 
 def test_the_camera_loop_over_the_real_joint_1_equals_t_in_with_an_exact_model(loop):

@@ -1,31 +1,35 @@
 """Classical IBVS on the SISO camera arm, and the ``ibvs-siso`` scenario."""
 
 import json
+from pathlib import Path
 
 import control as ct
 import numpy as np
 import pytest
 
+from servocell import sim
 from servocell.camera.models import PinholeCamera
 from servocell.control import youla
 from servocell.control.ibvs import interaction_matrix
 from servocell.errors import InputError
 from servocell.loops.camera_siso import (
-    AveragedModelLinearizationLoop,
     CameraArm,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
+    averaged_model_linearization_diagram,
     camera_feature,
 )
 from servocell.loops.ibvs_siso import (
     JOINT_AXIS_CAMERA,
-    AveragedIBVSLoop,
-    IBVSLoop,
+    IBVSDesign,
+    averaged_ibvs_diagram,
+    ibvs_diagram,
     linearized_loop,
     siso_interaction,
     stability_limit,
 )
 from servocell.scenarios import ibvs_siso as scenario  # registers "ibvs-siso"
-from servocell.sim.integrate import simulate
+
+OLD = np.load(Path(__file__).with_name("reference") / "camera_loops_old.npz")
 
 D2R = np.pi / 180.0
 FU = 2.8e-3
@@ -49,23 +53,23 @@ def test_interaction_entry_matches_finite_differences_of_the_camera():
     np.testing.assert_allclose(L_q, -L[0::2, 4], rtol=1e-14)
     np.testing.assert_array_equal(JOINT_AXIS_CAMERA, [0.0, -1.0, 0.0])
     # the loop's fast quadratic form is the same entry
-    loop = IBVSLoop(CameraArm(np.zeros(theta.size), np.zeros(theta.size)), 1.0)
+    loop = IBVSDesign(CameraArm(np.zeros(theta.size), np.zeros(theta.size)), 1.0)
     np.testing.assert_allclose(loop.entry(u), L_q, rtol=1e-12)
 
 
 def test_interaction_choices_and_errors():
     arm = CameraArm(np.full(3, 20 * D2R), np.zeros(3))
-    loop = IBVSLoop(arm, 2.0, 0.0, ("current", "desired", "mean"))
+    loop = IBVSDesign(arm, 2.0, 0.0, ("current", "desired", "mean"))
     u = np.full(3, 1e-3)
     Lu, L0 = siso_interaction(u, FU), siso_interaction(np.zeros(3), FU)
     np.testing.assert_allclose(loop.entry(u), [Lu[0], L0[1], 0.5 * (Lu[2] + L0[2])])
     np.testing.assert_allclose(loop.rate_command(u), -2.0 * u / loop.entry(u))
     with pytest.raises(InputError):
-        IBVSLoop(arm, -1.0)
+        IBVSDesign(arm, -1.0)
     with pytest.raises(InputError):
-        IBVSLoop(arm, 1.0, interaction="nearest")
+        IBVSDesign(arm, 1.0, interaction="nearest")
     with pytest.raises(InputError):
-        IBVSLoop(arm, 1.0, interaction=("current", "mean"))
+        IBVSDesign(arm, 1.0, interaction=("current", "mean"))
 
 
 @pytest.mark.parametrize("phi_deg", [1e-3, 20.0])
@@ -78,8 +82,7 @@ def test_fast_inner_loop_gives_the_first_order_response(phi_deg):
     """
     gains = np.array([1.0, 2.0, 5.0])
     arm = CameraArm(np.full(3, phi_deg * D2R), np.zeros(3), tau_in=1e-3)
-    loop = IBVSLoop(arm, gains)
-    traj = simulate(loop, loop.initial_state(), 1.0, 2e-4, output_dt=1e-3)
+    traj = sim.simulate(ibvs_diagram(IBVSDesign(arm, gains)), 1.0, 2e-4, output_dt=1e-3)
     u0 = FU * np.tan(phi_deg * D2R)
     for b, lam in enumerate(gains):
         expected = np.exp(-lam * traj.t)
@@ -163,29 +166,49 @@ def test_scenario_metrics_are_complete_and_consistent(result):
     assert set(result.figures) == {"", "effort"}
 
 
+def test_loop_equals_the_recorded_loop_class():
+    """The cascade against the deleted IBVSLoop / AveragedIBVSLoop (tests/loops/reference/)."""
+    cases = [(20.0, 0.0, 10.0, "current"), (20.0, -10.0, 100.0, "desired")]
+    cases += [(-30.0, 5.0, 40.0, "mean"), (20.0, 0.0, 190.0, "current")]
+    phi, d, gain, choice = (np.array(c) for c in zip(*cases, strict=True))
+    design = IBVSDesign(CameraArm(phi * D2R, d * D2R), gain, 1e-4, tuple(choice))
+    traj = sim.simulate(ibvs_diagram(design), 2.0, 5e-4, output_dt=1e-2)
+    np.testing.assert_array_equal(traj.stable, OLD["ibvs_stable"])
+    for key in ("u", "q_R", "joint_speed"):
+        ref = OLD[f"ibvs_{key}"]
+        scale = np.max(np.abs(ref), axis=1, keepdims=True)
+        assert np.max(np.abs(traj.outputs[key] - ref) / scale) < 1e-12, key
+    design = IBVSDesign(CameraArm(np.full(3, 20 * D2R), np.zeros(3)), 10.0)
+    cam = averaged_ibvs_diagram(design, 100.0, [1, 4, 16], 0.0)
+    traj = sim.simulate(cam, 1.0, 5e-4, output_dt=1e-2, seed=np.arange(3))
+    for key in ("u", "measured", "joint_speed"):
+        ref = OLD[f"avg_ibvs_{key}"]
+        scale = np.max(np.abs(ref), axis=1, keepdims=True)
+        assert np.max(np.abs(traj.outputs[key] - ref) / scale) < 1e-12, key
+
+
+FRAMES, SIGMA = np.array([1, 4, 1, 4]), np.r_[1e-6, 1e-6, 0, 0]
+
+
 def _noisy_ibvs(seed):
-    arm = CameraArm(np.full(4, 20 * D2R), np.zeros(4))
-    loop = IBVSLoop(arm, 10.0)
-    cam = AveragedIBVSLoop(loop, 100.0, np.array([1, 4, 1, 4]), np.r_[1e-6, 1e-6, 0, 0], seed)
-    x0, z0 = cam.initial_state()
-    return simulate(cam, x0, 0.3, 5e-4, output_dt=1e-3, z0=z0)
+    design = IBVSDesign(CameraArm(np.full(4, 20 * D2R), np.zeros(4)), 10.0)
+    cam = averaged_ibvs_diagram(design, 100.0, FRAMES, SIGMA)
+    return sim.simulate(cam, 0.3, 5e-4, output_dt=1e-3, seed=seed)
 
 
 def test_noisy_loop_is_deterministic_with_its_seed_and_shares_the_youla_noise():
-    a, b, c = _noisy_ibvs(7), _noisy_ibvs(7), _noisy_ibvs(8)
+    seeds = np.array([7, 8, 9, 10])
+    a, b, c = _noisy_ibvs(seeds), _noisy_ibvs(seeds), _noisy_ibvs(seeds + 10)
     np.testing.assert_array_equal(a.outputs["u"], b.outputs["u"])
     assert not np.array_equal(a.outputs["u"], c.outputs["u"])
-    # the same seed and layout give the Youla camera the same noise on every frame
-    arm = CameraArm(np.full(4, 20 * D2R), np.zeros(4))
-    ml = ModelLinearizationLoop(arm, 10.0, 0.8)
-    cam = AveragedModelLinearizationLoop(
-        ml, 100.0, np.array([1, 4, 1, 4]), np.r_[1e-6, 1e-6, 0, 0], 7
-    )
-    x0, z0 = cam.initial_state()
-    y = simulate(cam, x0, 0.3, 5e-4, output_dt=1e-3, z0=z0)
+    # the same seeds give the Youla camera the same noise on every frame
+    ml = ModelLinearizationDesign(CameraArm(np.full(4, 20 * D2R), np.zeros(4)), 10.0, 0.8)
+    cam = averaged_model_linearization_diagram(ml, 100.0, FRAMES, SIGMA)
+    y = sim.simulate(cam, 0.3, 5e-4, output_dt=1e-3, seed=seeds)
     frames = np.arange(0, a.t.size, 10)  # one sample per camera frame (M = 1 run)
     err_i = a.outputs["measured"][0, frames] - a.outputs["u"][0, frames]
     err_y = y.outputs["measured"][0, frames] - y.outputs["u"][0, frames]
+    assert np.all(np.abs(err_i) > 0)
     np.testing.assert_allclose(err_i, err_y, rtol=1e-9, atol=1e-18)
     # noise-free twins see no noise
     assert np.all(a.outputs["measured"][2, frames] == a.outputs["u"][2, frames])

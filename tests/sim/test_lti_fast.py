@@ -4,7 +4,6 @@ import control as ct
 import numpy as np
 import pytest
 
-from servocell.loops.camera_siso import CameraArm, ModelLinearizationLoop
 from servocell.sim.lti import LTIBlock
 
 
@@ -58,21 +57,3 @@ def test_observable_form_batch_is_bitwise_unchanged():
     dx_ref, y_ref = _plain(block, x, u)
     assert np.array_equal(block.derivatives(x, u), dx_ref)
     assert np.array_equal(block.output(x, u), y_ref)
-
-
-def test_camera_loop_as_one_block_matches_its_two_blocks():
-    deg = np.pi / 180
-    arm = CameraArm(np.array([-50.0, 0.0, 20.0, 50.0]) * deg, np.array([10, -10, 0, 5]) * deg)
-    loop = ModelLinearizationLoop(arm, 10.0, np.array([0.3, 0.7, 1.0, 2.0]), target=1e-4)
-    x = np.random.default_rng(2).normal(scale=1e-2, size=(4, loop.nx))
-    xi, xc = x[:, : arm.nx], x[:, arm.nx :]
-    e = loop.target - arm.feature(xi)
-    q_R = loop.controller.output(xc, e)
-    ref = np.concatenate([arm.derivatives(xi, q_R), loop.controller.derivatives(xc, e)], axis=1)
-    dx = loop.derivatives(0.0, x)
-    # states differ by orders of magnitude: compare each relative to its column's scale
-    assert np.max(np.abs(dx - ref) / np.max(np.abs(ref), axis=0)) < 1e-12
-    out = loop.outputs(0.0, x)
-    assert np.array_equal(out["u"], arm.feature(xi))
-    assert np.array_equal(out["in_view"], arm.in_view(xi).astype(float))
-    assert np.array_equal(out["q_R"], q_R)

@@ -1,13 +1,15 @@
-"""The sweep's camera loops against servocell.loops.camera_siso, and the batched metrics."""
+"""The sweep's camera loops against the camera_siso diagrams, and the batched metrics."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from servocell import sim
 from servocell.loops.camera_siso import (
-    AveragedModelLinearizationLoop,
     CameraArm,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
+    averaged_model_linearization_diagram,
+    model_linearization_diagram,
 )
 from servocell.metrics import step_metrics
 from servocell.sim.integrate import simulate
@@ -35,8 +37,8 @@ def _params(**kw):
 
 
 def _reference():
-    loop = ModelLinearizationLoop(CameraArm(PHI, D), 10.0, ZETA)
-    return simulate(loop, loop.initial_state(), 1.0, 5e-4, output_dt=1e-3)
+    design = ModelLinearizationDesign(CameraArm(PHI, D), 10.0, ZETA)
+    return sim.simulate(model_linearization_diagram(design), 1.0, 5e-4, output_dt=1e-3)
 
 
 def test_full_and_minimal_loops_match_the_model_linearization_loop():
@@ -62,10 +64,9 @@ def test_averaging_loop_matches_camera_siso_without_noise():
     zeta = np.full(4, 1.0)
     phi, d = PHI[:4], D[:4]
     frames = np.array([1.0, 2.0, 4.0, 8.0])
-    ml = ModelLinearizationLoop(CameraArm(phi, d), 10.0, zeta)
-    theirs = AveragedModelLinearizationLoop(ml, 100.0, frames, 0.0)
-    x0, z0 = theirs.initial_state()
-    t_ref = simulate(theirs, x0, 0.6, 5e-4, output_dt=1e-3, z0=z0)
+    ml = ModelLinearizationDesign(CameraArm(phi, d), 10.0, zeta)
+    theirs = averaged_model_linearization_diagram(ml, 100.0, frames, 0.0)
+    t_ref = sim.simulate(theirs, 0.6, 5e-4, output_dt=1e-3, seed=np.arange(4))
     p = _params(phi=phi, d=d, zeta=zeta)
     rngs = [np.random.default_rng(i) for i in range(4)]
     mine = AveragingCameraLoop(FullCameraLoop(p), 100.0, frames, np.zeros(4), rngs, 0.6)

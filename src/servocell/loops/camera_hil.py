@@ -47,7 +47,7 @@ from servocell.errors import InputError
 from servocell.imaging.features import MarkerNotFoundError
 from servocell.imaging.hil import HILCamera
 from servocell.loops.camera_siso import (
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
     _aliased,
     _outer,
     _projection,
@@ -250,7 +250,7 @@ class HILMeasurement(Block):
 
 
 def hil_model_linearization_diagram(
-    loop: ModelLinearizationLoop, camera: HILCamera, frame_rate: float, frames
+    loop: ModelLinearizationDesign, camera: HILCamera, frame_rate: float, frames
 ) -> Diagram:
     """Figure 15 measured through the HIL image path (sampled data).
 
@@ -263,7 +263,7 @@ def hil_model_linearization_diagram(
 
     Parameters
     ----------
-    loop : ModelLinearizationLoop
+    loop : ModelLinearizationDesign
         The runs (camera arm, controllers, target); ``loop.arm.fu`` must equal
         ``camera.camera.fu``.
     camera : HILCamera

@@ -11,18 +11,21 @@ Blocks::
               ▲ -                                                                    │
               └──────────────────────────── measured u_R ◄────────────────────────────┘
 
-- :class:`ModelLinearizationLoop` (Figure 15): the Youla design on the plant
-  linearized at ``q_vf = 0``, ``C1 (3 tau_in s + 1)/(tau_in s + 1)^3``, with
+- :func:`model_linearization_diagram` (Figure 15): the Youla designs of
+  :class:`ModelLinearizationDesign` on the plant linearized at ``q_vf = 0``,
+  ``C1 (3 tau_in s + 1)/(tau_in s + 1)^3``, with
   ``T_out = wn^2/(s^2 + 2 zeta wn s + wn^2)`` (Eqs. 62-69).
-- :class:`FeedbackLinearizationLoop` (Figure 14): states ``W, W', W''`` estimated
-  from the measured ``q_vf`` and its derivative (Eqs. 57-60), the nonlinear
-  interface (Eq. 61) and the Youla controller on the resulting 1/s^2 (Eq. 56,
-  corrected).
-- :class:`AveragedModelLinearizationLoop`: the model-linearization loop fed by a
-  camera that takes frames at ``frame_rate`` with white feature noise and averages
-  ``M`` of them (sampled-data: the measurement is held between averages).
+- :func:`feedback_linearization_diagram` (Figure 14): states ``W, W', W''``
+  estimated from the measured ``q_vf`` and its derivative (Eqs. 57-60), the
+  nonlinear interface (Eq. 61) and the Youla controller on the resulting 1/s^2
+  (Eq. 56, corrected).
+- :func:`averaged_model_linearization_diagram`: the model-linearization loop fed by
+  :func:`averaging_camera`, a camera that takes frames at ``frame_rate`` with white
+  feature noise and averages ``M`` of them (sampled-data: the measurement is held
+  between averages).
 
-All loops are batched: per-run arrays of ``phi``, ``d`` and the tuning.
+Each is a diagram built by :func:`servocell.loops.cascade`, batched: per-run arrays
+of ``phi``, ``d`` and the tuning; every block has a symbolic form, so each compiles.
 """
 
 from __future__ import annotations
@@ -36,7 +39,6 @@ import numpy as np
 from servocell._validate import positive
 from servocell.control import youla
 from servocell.errors import InputError
-from servocell.loops.averaging import accumulate, check_frames
 from servocell.sim.diagram import Diagram
 from servocell.sim.library import LTI, Constant, Function
 from servocell.sim.lti import LTIBlock
@@ -58,7 +60,7 @@ def _per_run(name: str, value, size: int | None = None) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class CameraArm:
-    """The camera arm of Figure 12: inner closed loop, joint disturbance and camera.
+    """The camera arm of Figure 12: its runs' geometry, camera and inner-loop design.
 
     Attributes
     ----------
@@ -82,7 +84,6 @@ class CameraArm:
     tau_in: float = 0.01
     angle_of_view: float = np.deg2rad(120.0)
     q_v0: float = 0.0
-    inner: LTIBlock = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         phi = _per_run("phi", self.phi)
@@ -91,41 +92,11 @@ class CameraArm:
         object.__setattr__(self, "fu", positive("fu", self.fu))
         object.__setattr__(self, "tau_in", positive("tau_in", self.tau_in))
         object.__setattr__(self, "angle_of_view", positive("angle_of_view", self.angle_of_view))
-        object.__setattr__(self, "inner", LTIBlock.from_tf(youla.inner_loop(self.tau_in)))
 
     @property
     def batch(self) -> int:
         """Number of runs."""
         return self.phi.size
-
-    @property
-    def nx(self) -> int:
-        """Inner-loop states per run."""
-        return self.inner.n
-
-    def q_v(self, xi: np.ndarray) -> np.ndarray:
-        """Inner-loop output ``q_v`` (B,), rad."""
-        return xi @ self.inner.C[0]
-
-    def q_v_rate(self, xi: np.ndarray) -> np.ndarray:
-        """``dq_v/dt`` (B,), rad/s; T_in has relative degree 2, so no input feeds through."""
-        return xi @ (self.inner.A[0].T @ self.inner.C[0])
-
-    def q_vf(self, xi: np.ndarray) -> np.ndarray:
-        """Final joint angle ``q_v + d + q_v0`` (B,), rad."""
-        return self.q_v(xi) + self.d + self.q_v0
-
-    def feature(self, xi: np.ndarray) -> np.ndarray:
-        """Image coordinate ``u_R`` (B,) (Eq. 43)."""
-        return camera_feature(self.phi + self.q_vf(xi), self.fu)
-
-    def in_view(self, xi: np.ndarray) -> np.ndarray:
-        """True where the point is inside the angle of view, (B,)."""
-        return np.abs(self.phi + self.q_vf(xi)) <= self.angle_of_view / 2
-
-    def derivatives(self, xi: np.ndarray, q_R: np.ndarray) -> np.ndarray:
-        """Inner-loop state derivatives (B, 3) for joint references ``q_R`` (B,)."""
-        return self.inner.derivatives(xi, q_R)
 
 
 def model_linearization_controller(
@@ -138,23 +109,29 @@ def model_linearization_controller(
 
 
 @dataclass(frozen=True, eq=False)
-class ModelLinearizationLoop:
-    """Figure 15 with the nonlinear camera: the Youla design on the linearized plant.
+class ModelLinearizationDesign:
+    """The Youla designs of Figure 15 for a batch of runs (Eqs. 62-69): controllers only.
+
+    Each run's outer controller is ``G_out`` of Eq. 69 on the plant linearized at its
+    bearing (``C1 = fu / cos^2(.)``, Eq. 63), with ``T_out = wn^2/(s^2 + 2 zeta wn s +
+    wn^2)``. :func:`model_linearization_diagram` closes the loop.
 
     Attributes
     ----------
     arm : CameraArm
-    wn : float, rad/s
+    wn : float or (B,) ndarray, rad/s
     zeta : (B,) ndarray
         Damping ratio per run.
     target : (B,) ndarray
         Target image coordinate ``u_bar`` (same unit as ``fu``).
     linearize_at : (B,) ndarray, rad
         Bearing used for C1 = fu / cos^2(.) (default: each run's phi, as Eq. 63).
+    controller : LTIBlock
+        The runs' controller realizations (observable canonical form), read-only.
     """
 
     arm: CameraArm
-    wn: float
+    wn: np.ndarray | float
     zeta: np.ndarray
     target: np.ndarray | float = 0.0
     linearize_at: np.ndarray | None = None
@@ -162,7 +139,11 @@ class ModelLinearizationLoop:
 
     def __post_init__(self) -> None:
         B = self.arm.batch
+        wn = _per_run("wn", self.wn, B)
+        if np.any(wn <= 0):
+            raise InputError("wn", "natural frequencies > 0 (rad/s)", self.wn)
         zeta = _per_run("zeta", self.zeta, B)
+        object.__setattr__(self, "wn", wn)
         object.__setattr__(self, "zeta", zeta)
         object.__setattr__(self, "target", _per_run("target", self.target, B))
         at = (
@@ -171,77 +152,14 @@ class ModelLinearizationLoop:
             else _per_run("linearize_at", self.linearize_at, B)
         )
         object.__setattr__(self, "linearize_at", at)
-        # one Youla design per distinct (bearing, zeta): sweeps repeat them a lot
-        designs: dict[tuple[float, float], ct.TransferFunction] = {}
-        for p, z in zip(at, zeta, strict=True):
-            if (p, z) not in designs:
-                designs[p, z] = model_linearization_controller(
-                    youla.camera_linearization_gain(self.arm.fu, p), self.arm.tau_in, self.wn, z
-                )
-        tfs = [designs[p, z] for p, z in zip(at, zeta, strict=True)]
-        object.__setattr__(self, "controller", LTIBlock.from_tf(tfs))
-        object.__setattr__(self, "_linear", self._linear_part())
-        object.__setattr__(
-            self, "_q_v_row", np.concatenate([self.arm.inner.C[0], np.zeros(self.controller.n)])
-        )
-
-    def _linear_part(self) -> LTIBlock:
-        """The whole loop but the camera, as one block from ``e`` to the states.
-
-        With ``q_R = C_c x_c + D_c e``, the inner loop and the controller are one
-        LTI system ``xdot = [[A_in, B_in C_c], [0, A_c]] x + [B_in D_c; B_c] e``.
-        Evaluating it as one block on the whole (B, 6) state is several times faster
-        than two blocks on (B, 3) halves: numpy's elementwise loops over strided
-        halves with 3 columns cost far more than the arithmetic (the equations are
-        the same; only the rounding of the sums can differ).
-        """
-        inner, ctl = self.arm.inner, self.controller
-        R = max(inner.A.shape[0], ctl.A.shape[0])
-        n, m = inner.n, ctl.n
-        A = np.zeros((R, n + m, n + m))
-        A[:, :n, :n] = inner.A
-        A[:, :n, n:] = inner.B[:, :, None] * ctl.C[:, None, :]
-        A[:, n:, n:] = ctl.A
-        Bm = np.concatenate(
-            [np.broadcast_to(inner.B * ctl.D[:, None], (R, n)), np.broadcast_to(ctl.B, (R, m))],
-            axis=1,
-        )
-        C = np.zeros((1, n + m))
-        return LTIBlock(A, Bm, C, np.zeros(1))
-
-    @property
-    def nx(self) -> int:
-        """States per run: inner loop and controller."""
-        return self.arm.nx + self.controller.n
-
-    def initial_state(self) -> np.ndarray:
-        """Everything at rest at t = 0, (B, nx)."""
-        return np.zeros((self.arm.batch, self.nx))
-
-    def _split(self, x):
-        return x[:, : self.arm.nx], x[:, self.arm.nx :]
-
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """State derivatives (B, nx)."""
-        # x @ [C_in, 0] is q_v; the rest is the loop's linear part driven by e
-        e = self.target - camera_feature(
-            self.arm.phi + (x @ self._q_v_row + self.arm.d + self.arm.q_v0), self.arm.fu
-        )
-        return self._linear.derivatives(x, e)
-
-    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """``u`` (image), ``q_vf`` (rad), ``q_R`` (rad), ``in_view`` (0/1); each (B,)."""
-        xi, xc = self._split(x)
-        # q_vf once, then u and in_view from it (same arithmetic as feature/in_view)
-        q_vf = self.arm.q_vf(xi)
-        theta = self.arm.phi + q_vf
-        u = camera_feature(theta, self.arm.fu)
-        return {
-            "u": u,
-            "q_vf": q_vf,
-            "q_R": self.controller.output(xc, self.target - u),
-            "in_view": (np.abs(theta) <= self.arm.angle_of_view / 2).astype(float),
-        }
+        # one Youla design per distinct (bearing, wn, zeta): sweeps repeat them a lot
+        designs: dict[tuple[float, float, float], ct.TransferFunction] = {}
+        keys = list(zip(at, wn, zeta, strict=True))
+        for p, w, z in keys:
+            if (p, w, z) not in designs:
+                C1 = youla.camera_linearization_gain(self.arm.fu, p)
+                designs[p, w, z] = model_linearization_controller(C1, self.arm.tau_in, w, z)
+        object.__setattr__(self, "controller", LTIBlock.from_tf([designs[k] for k in keys]))
 
 
 def _projection(arm: CameraArm, name: str = "projection") -> Diagram:
@@ -300,9 +218,9 @@ def _outer(ctl: LTIBlock, name: str = "outer") -> LTI:
 
 
 def model_linearization_diagram(
-    loop: ModelLinearizationLoop, inner: Diagram | None = None
+    design: ModelLinearizationDesign, inner: Diagram | None = None
 ) -> Diagram:
-    """Figure 15 as a cascade of blocks (:func:`servocell.loops.cascade`), the runs of ``loop``.
+    """Figure 15 as a cascade of blocks (:func:`servocell.loops.cascade`), the runs of ``design``.
 
     Inner loop ``T_in`` (:func:`~servocell.loops.cascade_loop.designed_inner_loop`),
     outer controller each run's Youla design (Eq. 69), measurement the camera
@@ -312,40 +230,47 @@ def model_linearization_diagram(
 
     ``inner`` replaces ``T_in`` by another inner loop (ports ``q_R -> q``), e.g. the
     real IRB 4600 joint 1 with the other joints held
-    (:func:`servocell.loops.joint.single_joint_loop`).
+    (:func:`servocell.loops.joint.single_joint_loop`), or ``T_in`` with its rate
+    (``designed_inner_loop(tau, rate=True)``: output ``joint_speed``, rad/s).
     """
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    B = loop.arm.batch
+    B = design.arm.batch
     c = cascade(
-        inner if inner is not None else designed_inner_loop(loop.arm.tau_in),
-        _outer(loop.controller),
-        _projection(loop.arm),
-        target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in),
+        _outer(design.controller),
+        _projection(design.arm),
+        target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
-    return _aliased(c, {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"})
+    names = {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"}
+    return _aliased(c, names | _rate_alias(c))
 
 
-def averaged_model_linearization_diagram(
-    loop: ModelLinearizationLoop, frame_rate: float, frames, sigma, averaging: str = "block"
+def _rate_alias(d: Diagram) -> dict[str, str]:
+    """``joint_speed`` for an inner loop's ``q_rate`` (``designed_inner_loop(rate=True)``)."""
+    return {"joint_speed": "inner_q_rate"} if "inner_q_rate" in d.output_map else {}
+
+
+def averaging_camera(
+    arm: CameraArm, frame_rate: float, frames, sigma, averaging: str = "block"
 ) -> Diagram:
-    """Figure 15 measured by a noisy camera averaging ``frames`` frames (sampled data).
+    """The arm's camera as a measurement: projection, then noisy frames averaged.
 
-    The cascade of :func:`model_linearization_diagram` with the camera measurement
-    block (:class:`~servocell.loops.camera_measurement.CameraMeasurement`: frames at
-    ``frame_rate`` Hz, per-frame noise ``sigma`` per run, ``frames`` per run,
-    block or sliding mean) between the projection and the error. Outputs ``u``
-    (the true feature), ``measured`` (the held measurement), ``q_R``, ``q_vf``,
-    ``in_view``, ``e``. Needs a seed per run (``simulate(..., seed=...)``).
+    :func:`_projection` into a
+    :class:`~servocell.loops.camera_measurement.CameraMeasurement` (block ``frames``:
+    frames at ``frame_rate`` Hz, per-frame noise ``sigma`` and ``frames`` per run,
+    block or sliding mean). Ports ``q`` -> ``y`` (the held measurement), ``u`` (the
+    true feature), ``in_view``, ``q_vf``. Every loop that uses it draws the noise of
+    block ``camera.frames`` from the run's seed, so two loops given the same seeds see
+    the same noise on every frame.
     """
     from servocell.loops.camera_measurement import CameraMeasurement
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    B = loop.arm.batch
-    measurement = Diagram(
+    B = arm.batch
+    return Diagram(
         [
-            _projection(loop.arm),
+            _projection(arm),
             CameraMeasurement(
                 frame_rate,
                 np.broadcast_to(frames, (B,)),
@@ -364,16 +289,35 @@ def averaged_model_linearization_diagram(
         },
         name="camera",
     )
+
+
+def averaged_model_linearization_diagram(
+    design: ModelLinearizationDesign,
+    frame_rate: float,
+    frames,
+    sigma,
+    averaging: str = "block",
+    inner: Diagram | None = None,
+) -> Diagram:
+    """Figure 15 measured by a noisy camera averaging ``frames`` frames (sampled data).
+
+    The cascade of :func:`model_linearization_diagram` with :func:`averaging_camera`
+    as its measurement. Outputs ``u`` (the true feature), ``measured`` (the held
+    measurement), ``q_R``, ``q_vf``, ``in_view``, ``e``. Needs a seed per run
+    (``simulate(..., seed=...)``).
+    """
+    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+
+    B = design.arm.batch
     c = cascade(
-        designed_inner_loop(loop.arm.tau_in),
-        _outer(loop.controller),
-        measurement,
-        target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in),
+        _outer(design.controller),
+        averaging_camera(design.arm, frame_rate, frames, sigma, averaging),
+        target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
-    return _aliased(
-        c, {"measured": "y", "u": "camera_u", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
-    )
+    names = {"measured": "y", "u": "camera_u", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
+    return _aliased(c, names | _rate_alias(c))
 
 
 def _aliased(d: Diagram, names: dict[str, str]) -> Diagram:
@@ -389,161 +333,120 @@ def _aliased(d: Diagram, names: dict[str, str]) -> Diagram:
     )
 
 
-@dataclass(frozen=True, eq=False)
-class FeedbackLinearizationLoop:
-    """Figure 14: state transformation, nonlinear interface and Youla control on 1/s^2.
+def feedback_linearization_diagram(
+    arm: CameraArm, tau_out: float, target: np.ndarray | float = 0.0
+) -> Diagram:
+    """Figure 14 as a cascade: state transformation, nonlinear interface, Youla on 1/s^2.
 
-    With ``theta = phi + 3 tau W' + W`` (q_v0 and d enter through the measured
-    ``q_vf`` the states are computed from), the output obeys ``u'' = R + G q_Rv``
-    (Eqs. 46-48, with the inner loop of Eq. 44 read as
-    ``tau^3 W''' + 3 tau^2 W'' + 3 tau W' + W = q_Rv``; see the errata), so
+    With ``theta = phi + 3 tau W1 + W`` (``W1 = W'``; q_v0 and d enter through the
+    measured ``q_vf`` the states are computed from), the output obeys
+    ``u'' = R + G q_Rv`` (Eqs. 46-48, with the inner loop of Eq. 44 read as
+    ``tau^3 W3 + 3 tau^2 W2 + 3 tau W1 + W = q_Rv``; see the errata), so
     ``q_Rv = (U - R)/G`` (Eq. 61) makes ``u`` a double integrator of ``U``, and
     ``U = G_out (u_bar - u)`` with ``G_out = (3 tau_out s + 1)/(tau_out^3 s + 3 tau_out^2)``.
 
-    The state transformation (Eqs. 58-60) filters the measured ``q_vf`` and its
-    rate by ``1/(3 tau_in s + 1)``; its filters start at equilibrium with the first
-    measurement (``W = q_vf(0)``, ``W' = 0``), the bumpless choice.
+    Blocks: inner ``T_in`` with its rate (``q``, ``q_rate``); measurement the camera
+    projection and the state transformation (Eqs. 58-60: ``W``, ``W1`` are the
+    measured ``q_vf`` and its rate filtered by ``1/(3 tau_in s + 1)``, ``W2`` the
+    derivative of ``W1``), ports ``y``, ``W``, ``W1``, ``W2``; outer the Youla
+    controller and the interface of Eq. 61 (inputs ``u``, the error, and ``W``,
+    ``W1``, ``W2``). The filters start at equilibrium with the first measurement
+    (``W = q_vf(0)``, ``W1 = 0``; the bumpless choice): they filter ``q_v``, which
+    starts at 0, and ``W`` adds the constant ``d + q_v0``.
+
+    Parameters
+    ----------
+    arm : CameraArm
+        Batch B.
+    tau_out : float
+        Outer-loop time constant, s.
+    target : float or (B,) ndarray
+        Target image coordinate ``u_bar`` (unit of ``fu``).
+
+    Returns
+    -------
+    Diagram
+        Outputs ``u`` (image), ``q_vf``, ``q_R`` (rad), ``in_view`` (0/1), ``e``.
     """
+    from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    arm: CameraArm
-    tau_out: float
-    target: np.ndarray | float = 0.0
-    controller: LTIBlock = field(init=False, repr=False)
+    tau_out = positive("tau_out", tau_out)
+    B = arm.batch
+    target = _per_run("target", target, B)
+    tau, fu = float(arm.tau_in), float(arm.fu)
+    filt = ct.tf([1.0], [3.0 * tau, 1.0])
+    offset = np.broadcast_to(arm.d + arm.q_v0, (B,))
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "tau_out", positive("tau_out", self.tau_out))
-        object.__setattr__(self, "target", _per_run("target", self.target, self.arm.batch))
-        g = youla.controller(youla.double_integrator(), youla.t_double_integrator(self.tau_out))
-        object.__setattr__(self, "controller", LTIBlock.from_tf(g))
+    def estimate(q_rate, w, z, offset):
+        return {"W": w + offset, "W1": z, "W2": (q_rate - z) / (3 * tau)}
 
-    @property
-    def nx(self) -> int:
-        """States per run: inner loop, two transformation filters, controller."""
-        return self.arm.nx + 2 + self.controller.n
+    measurement = Diagram(
+        [
+            _projection(arm),
+            LTI(filt, name="filter_w"),
+            LTI(filt, name="filter_z"),
+            Constant(offset, name="offset", per_run=True),
+            Function(
+                estimate,
+                sym=estimate,
+                inputs={"q_rate": (), "w": (), "z": (), "offset": ()},
+                outputs={"W": (), "W1": (), "W2": ()},
+                name="states",
+            ),
+        ],
+        [
+            ("filter_w.y", "states.w"),
+            ("filter_z.y", "states.z"),
+            ("offset.y", "states.offset"),
+        ],
+        inputs={
+            "q": ["projection.q", "filter_w.u"],
+            "q_rate": ["filter_z.u", "states.q_rate"],
+        },
+        outputs={
+            "y": "projection.y",
+            "in_view": "projection.in_view",
+            "q_vf": "projection.q_vf",
+            "W": "states.W",
+            "W1": "states.W1",
+            "W2": "states.W2",
+        },
+        name="camera",
+    )
 
-    def initial_state(self) -> np.ndarray:
-        """At rest, transformation filters at equilibrium with the first measurement."""
-        x = np.zeros((self.arm.batch, self.nx))
-        x[:, self.arm.nx] = self.arm.q_vf(x[:, : self.arm.nx])
-        return x
-
-    def _signals(self, x: np.ndarray):
-        n = self.arm.nx
-        xi, w, z, xc = x[:, :n], x[:, n], x[:, n + 1], x[:, n + 2 :]
-        tau = self.arm.tau_in
-        q_rate = self.arm.q_v_rate(xi)  # d is constant: the measured q_vf rate is q_v's
-        W, W1, W2 = w, z, (q_rate - z) / (3 * tau)
-        theta = self.arm.phi + 3 * tau * W1 + W
-        sec2 = 1.0 / np.cos(theta) ** 2
-        fu = self.arm.fu
-        R = 2 * fu * sec2 * np.tan(theta) * (3 * tau * W2 + W1) ** 2 - fu * sec2 * (
+    def interface(U, W, W1, W2, phi, xp):
+        theta = phi + 3 * tau * W1 + W
+        sec2 = 1.0 / xp.cos(theta) ** 2
+        R = 2 * fu * sec2 * xp.tan(theta) * (3 * tau * W2 + W1) ** 2 - fu * sec2 * (
             8 * W2 + 9 / tau * W1 + 3 / tau**2 * W
         )
         G = fu * sec2 * 3 / tau**2
-        u = self.arm.feature(xi)
-        e = self.target - u
-        U = self.controller.output(xc, e)
-        q_R = (U - R) / G
-        return xi, w, z, xc, q_rate, e, q_R, u
+        return (U - R) / G
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """State derivatives (B, nx)."""
-        xi, w, z, xc, q_rate, e, q_R, _u = self._signals(x)
-        tau = self.arm.tau_in
-        q_vf = self.arm.q_vf(xi)
-        return np.concatenate(
-            [
-                self.arm.derivatives(xi, q_R),
-                ((q_vf - w) / (3 * tau))[:, None],
-                ((q_rate - z) / (3 * tau))[:, None],
-                self.controller.derivatives(xc, e),
-            ],
-            axis=1,
-        )
-
-    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """``u`` (image), ``q_vf`` (rad), ``q_R`` (rad), ``in_view`` (0/1); each (B,)."""
-        xi, *_rest, q_R, u = self._signals(x)
-        return {
-            "u": u,
-            "q_vf": self.arm.q_vf(xi),
-            "q_R": q_R,
-            "in_view": self.arm.in_view(xi).astype(float),
-        }
-
-
-@dataclass(frozen=True, eq=False)
-class AveragedModelLinearizationLoop:
-    """The model-linearization loop measured by a noisy camera that averages M frames.
-
-    Frames arrive at ``frame_rate`` Hz; each sees the feature plus white noise of
-    std ``frame_sigma``; every ``M`` frames their mean becomes the measurement,
-    held until the next mean (so its std is ``frame_sigma / sqrt(M)`` and it lags by
-    about ``M / (2 frame_rate)``). The controller stays continuous. Sampled-data
-    mode; the measurement at t = 0 is one average taken before the start.
-
-    Discrete states per run: ``[running sum, frames summed, held measurement]``.
-    """
-
-    loop: ModelLinearizationLoop
-    frame_rate: float
-    frames: np.ndarray
-    frame_sigma: np.ndarray | float
-    seed: int = 0
-    _rng: np.random.Generator = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "frame_rate", positive("frame_rate", self.frame_rate))
-        frames = check_frames(_per_run("frames", self.frames, self.loop.arm.batch))
-        object.__setattr__(self, "frames", frames)
-        sigma = _per_run("frame_sigma", self.frame_sigma, self.loop.arm.batch)
-        if np.any(sigma < 0):
-            raise InputError("frame_sigma", "standard deviations >= 0", self.frame_sigma)
-        object.__setattr__(self, "frame_sigma", sigma)
-        object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
-
-    @property
-    def nx(self) -> int:
-        """Continuous states per run."""
-        return self.loop.nx
-
-    nz = 3
-
-    @property
-    def period(self) -> float:
-        """One camera frame, s."""
-        return 1.0 / self.frame_rate
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous and discrete initial states."""
-        x0 = self.loop.initial_state()
-        u0 = self.loop.arm.feature(x0[:, : self.loop.arm.nx])
-        noise = self._rng.normal(size=u0.shape) * self.frame_sigma / np.sqrt(self.frames)
-        z0 = np.stack([np.zeros_like(u0), np.zeros_like(u0), u0 + noise], axis=1)
-        return x0, z0
-
-    def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Take a frame; publish the average every M frames."""
-        frame = self.loop.arm.feature(x[:, : self.loop.arm.nx])
-        frame = frame + self.frame_sigma * self._rng.normal(size=frame.shape)
-        total, count, held, _ = accumulate(z[:, 0], z[:, 1], z[:, 2], frame, self.frames)
-        return np.stack([total, count, held], axis=1)
-
-    def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Continuous derivatives with the held measurement."""
-        lp = self.loop
-        xi, xc = x[:, : lp.arm.nx], x[:, lp.arm.nx :]
-        e = lp.target - z[:, 2]
-        q_R = lp.controller.output(xc, e)
-        return np.concatenate(
-            [lp.arm.derivatives(xi, q_R), lp.controller.derivatives(xc, e)], axis=1
-        )
-
-    def outputs(self, t: float, x: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
-        """True ``u``, the held ``measured`` feature and ``in_view``; each (B,)."""
-        xi = x[:, : self.loop.arm.nx]
-        return {
-            "u": self.loop.arm.feature(xi),
-            "measured": z[:, 2],
-            "in_view": self.loop.arm.in_view(xi).astype(float),
-        }
+    g = youla.controller(youla.double_integrator(), youla.t_double_integrator(tau_out))
+    outer = Diagram(
+        [
+            LTI(g, name="youla"),
+            Constant(arm.phi, name="phi", per_run=True),
+            Function(
+                lambda **k: interface(**k, xp=np),
+                sym=lambda **k: interface(**k, xp=ca),
+                inputs={"U": (), "W": (), "W1": (), "W2": (), "phi": ()},
+                outputs={"q_R": ()},
+                units={"W": "rad", "W1": "rad/s", "W2": "rad/s^2", "phi": "rad", "q_R": "rad"},
+                name="interface",
+            ),
+        ],
+        [("youla.y", "interface.U"), ("phi.y", "interface.phi")],
+        inputs={"u": "youla.u", "W": "interface.W", "W1": "interface.W1", "W2": "interface.W2"},
+        outputs={"y": "interface.q_R"},
+        name="outer",
+    )
+    c = cascade(
+        designed_inner_loop(tau, rate=True),
+        outer,
+        measurement,
+        target=Constant(target, name="target", per_run=True),
+        name="fl_loop",
+    )
+    return _aliased(c, {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"})

@@ -15,17 +15,21 @@ model, an averaging camera, the HIL image path or a stereo pose estimate). Port
 conventions:
 
 - ``inner``: input ``q_R``, output ``q`` (scalar or vector, rad);
-- ``measurement``: input ``q``; output ``y`` (compared with the target by the
+- ``measurement``: input ``q`` (and any other input named like an output of
+  ``inner``, wired from it, e.g. ``q_rate``); output ``y`` (compared with the target by the
   cascade) or ``e`` (the error itself, when the measurement already expresses it
   in the outer loop's coordinates, e.g. through an image Jacobian);
 - ``outer``: input ``u`` (the error), output ``y`` (its part of ``q_R``), as
-  ``sim.LTI`` has;
+  ``sim.LTI`` has; any other input of ``outer`` is wired from the measurement
+  output of that name (a state estimate a feedback-linearizing law needs);
 - ``feedforward`` (optional): output ``y`` added to the outer output;
 - ``target`` (optional): a source block with output ``y``; without it the target
   is the diagram's input ``target``.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from servocell.errors import InputError
 from servocell.sim.block import Block
@@ -76,11 +80,16 @@ def cascade(
     _needs(inner, "inner", ("q_R",), ("q",))
     _needs(outer, "outer", ("u",), ("y",))
     _needs(measurement, "measurement", ("q",), ())
+    from_inner = [k for k in measurement.inputs if k != "q" and k in inner.outputs]
+    from_measurement = [k for k in outer.inputs if k != "u"]
+    _needs(measurement, "measurement", (), tuple(from_measurement))
     has_y = "y" in measurement.outputs
     if not has_y and "e" not in measurement.outputs:
         raise InputError("measurement", "a block with output port 'y' or 'e'", measurement)
     blocks: list[Block] = [inner, outer, measurement]
     wires = [(f"{inner.name}.q", f"{measurement.name}.q")]
+    wires += [(f"{inner.name}.{k}", f"{measurement.name}.{k}") for k in from_inner]
+    wires += [(f"{measurement.name}.{k}", f"{outer.name}.{k}") for k in from_measurement]
     inputs: dict[str, str | list[str]] = {}
     outputs = {"q": f"{inner.name}.q"}
     if has_y:
@@ -112,7 +121,7 @@ def cascade(
             if ref not in outputs.values():
                 outputs[f"{block.name}_{port}"] = ref
     for port in measurement.inputs:
-        if port != "q":
+        if port != "q" and port not in from_inner:
             inputs[port] = f"{measurement.name}.{port}"
     return Diagram(blocks, wires, inputs=inputs, outputs=outputs, name=name)
 
@@ -136,17 +145,53 @@ def renamed(
     )
 
 
-def designed_inner_loop(tau_in: float, n: int | None = None, *, name: str = "inner") -> Diagram:
+def designed_inner_loop(
+    tau_in: float, n: int | None = None, *, rate: bool = False, name: str = "inner"
+) -> Diagram:
     """The designed joint loop ``T_in = (3 tau s + 1)/(tau s + 1)^3`` (Eq. 42) as an inner loop.
 
     The paper's Sections 6-7 take the feedback-linearized Youla joint loop as its
     design ``T_in``; ``n`` joints (vector ports) or one (scalar, ``n=None``).
-    Ports ``q_R`` -> ``q``, rad.
+    Ports ``q_R`` -> ``q``, rad; with ``rate`` also ``q_rate`` (``dq/dt``, rad/s:
+    ``T_in`` has relative degree 2, so ``C B = 0`` and ``dq/dt = C A x`` exactly, in
+    the same realization).
     """
     from servocell.control import youla
     from servocell.loops.joint import per_joint
-    from servocell.sim.library import LTI
+    from servocell.sim.library import LTI, Function, realize
 
     t_in = youla.inner_loop(tau_in)
     system = t_in if n is None else per_joint(t_in, n)
-    return renamed(LTI(system, name="t_in"), {"q_R": "u"}, {"q": "y"}, name=name)
+    if not rate:
+        return renamed(LTI(system, name="t_in"), {"q_R": "u"}, {"q": "y"}, name=name)
+    A, B, C, _ = realize(system)
+    k = C.shape[0]
+    lti = LTI.from_matrices(
+        A, B, np.vstack([C, C @ A]), np.zeros((2 * k, B.shape[1])), name="t_in"
+    )
+    shape = () if n is None else (n,)
+
+    def split(y):
+        return {
+            "q": y[:, 0] if n is None else y[:, :k],
+            "q_rate": y[:, k] if n is None else y[:, k:],
+        }
+
+    def sym_split(y):
+        return {"q": y[:k], "q_rate": y[k:]}
+
+    parts = Function(
+        split,
+        sym=sym_split,
+        inputs={"y": (2 * k,)},
+        outputs={"q": shape, "q_rate": shape},
+        units={"q": "rad", "q_rate": "rad/s"},
+        name="parts",
+    )
+    return Diagram(
+        [lti, parts],
+        [("t_in.y", "parts.y")],
+        inputs={"q_R": "t_in.u"},
+        outputs={"q": "parts.q", "q_rate": "parts.q_rate"},
+        name=name,
+    )

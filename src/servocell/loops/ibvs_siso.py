@@ -32,10 +32,11 @@ give the loop ``lambda T_in(s) / s``: a first-order ``exp(-lambda t)`` response 
 ``lambda << 1/tau_in``, unstable beyond the gain margin of ``T_in(s)/s``
 (:func:`stability_limit`; 182 1/s at ``tau_in = 0.01`` s).
 
-- :class:`IBVSLoop`: the continuous loop (batched over gains).
-- :class:`AveragedIBVSLoop`: the same law fed by the noisy, averaging camera of
-  :class:`servocell.loops.camera_siso.AveragedModelLinearizationLoop` (sampled-data:
-  frames at ``frame_rate``, mean of ``M`` held; the rate command is held with it).
+- :class:`IBVSDesign`: the law of a batch of runs (gains, target, interaction entry).
+- :func:`ibvs_diagram`: the continuous loop as a cascade of blocks (batched over gains).
+- :func:`averaged_ibvs_diagram`: the same law fed by the noisy, averaging camera of
+  :func:`servocell.loops.camera_siso.averaging_camera` (sampled-data: frames at
+  ``frame_rate``, mean of ``M`` held; the rate command is held with it).
 """
 
 from __future__ import annotations
@@ -51,13 +52,15 @@ from servocell.camera.models import PinholeCamera
 from servocell.control import youla
 from servocell.control.ibvs import interaction_matrix
 from servocell.errors import InputError
-from servocell.loops.averaging import accumulate
 from servocell.loops.camera_siso import CameraArm
+from servocell.sim.diagram import Diagram
+from servocell.sim.library import LTI, Constant, Function
 
 __all__ = [
     "JOINT_AXIS_CAMERA",
-    "AveragedIBVSLoop",
-    "IBVSLoop",
+    "IBVSDesign",
+    "averaged_ibvs_diagram",
+    "ibvs_diagram",
     "linearized_loop",
     "siso_interaction",
     "stability_limit",
@@ -126,10 +129,8 @@ def _per_run(name: str, value, size: int) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class IBVSLoop:
-    """The classical IBVS law commanding the SISO camera arm's joint rate (continuous).
-
-    States per run: the inner loop's (``arm.nx``) and the rate integrator ``q_R`` (rad).
+class IBVSDesign:
+    """The classical IBVS law of a batch of runs on the SISO camera arm: gains, entries.
 
     Attributes
     ----------
@@ -149,7 +150,7 @@ class IBVSLoop:
     target: np.ndarray | float = 0.0
     interaction: InteractionChoice | tuple[InteractionChoice, ...] = "current"
     _entry: _QuadraticEntry = field(init=False, repr=False)
-    _weight: np.ndarray = field(init=False, repr=False)  # (B,) weight of L_q(u)
+    weight: np.ndarray = field(init=False, repr=False)  # (B,) weight of L_q(u)
 
     def __post_init__(self) -> None:
         B = self.arm.batch
@@ -170,154 +171,134 @@ class IBVSLoop:
         object.__setattr__(
             self, "interaction", choice if isinstance(choice, str) else tuple(choices)
         )
-        object.__setattr__(self, "_weight", weight)
+        object.__setattr__(self, "weight", weight)
         object.__setattr__(self, "_entry", _QuadraticEntry.from_interaction_matrix(self.arm.fu))
-
-    @property
-    def nx(self) -> int:
-        """States per run: inner loop and the rate integrator."""
-        return self.arm.nx + 1
-
-    def initial_state(self) -> np.ndarray:
-        """At rest, ``q_R = 0``, (B, nx)."""
-        return np.zeros((self.arm.batch, self.nx))
 
     def entry(self, u: np.ndarray) -> np.ndarray:
         """The ``L_q`` (B,) the law inverts at measured features ``u`` (B,), unit/rad."""
-        w = self._weight
-        return w * self._entry(u) + (1.0 - w) * self._entry(self.target)
+        return _law_entry(u, self.target, self.weight, self._entry.coef)
 
     def rate_command(self, u: np.ndarray) -> np.ndarray:
         """``qdot_c = -lambda L_q^+ (u - u*)`` (B,), rad/s, for measured ``u`` (B,)."""
-        return -self.gain * (u - self.target) / self.entry(u)
-
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """State derivatives (B, nx)."""
-        xi, q_R = x[:, : self.arm.nx], x[:, self.arm.nx]
-        rate = self.rate_command(self.arm.feature(xi))
-        return np.concatenate([self.arm.derivatives(xi, q_R), rate[:, None]], axis=1)
-
-    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """``u`` (image unit), ``q_vf``, ``q_R`` (rad), ``q_R_rate``, ``joint_speed``
-        (``dq_v/dt``, rad/s) and ``in_view`` (0/1); each (B,)."""
-        xi = x[:, : self.arm.nx]
-        u = self.arm.feature(xi)
-        return {
-            "u": u,
-            "q_vf": self.arm.q_vf(xi),
-            "q_R": x[:, self.arm.nx],
-            "q_R_rate": self.rate_command(u),
-            "joint_speed": self.arm.q_v_rate(xi),
-            "in_view": self.arm.in_view(xi).astype(float),
-        }
+        return _law_rate(u, self.gain, self.target, self.weight, self._entry.coef)
 
 
-@dataclass(frozen=True, eq=False)
-class AveragedIBVSLoop:
-    """:class:`IBVSLoop` measured by a noisy camera that averages M frames (sampled-data).
+def _quadratic(coef, u):
+    a2, a1, a0 = (float(c) for c in coef)
+    return (a2 * u + a1) * u + a0
 
-    The same camera as :class:`servocell.loops.camera_siso.AveragedModelLinearizationLoop`:
-    frames at ``frame_rate`` Hz, each the true feature plus white noise of std
-    ``frame_sigma``; every ``M`` frames their mean becomes the measurement, held until
-    the next mean. The law uses the held measurement, so its rate command is held
-    too; the integrator and the inner loop stay continuous. The measurement at t = 0
-    is one average taken before the start.
 
-    Discrete states per run: ``[running sum, frames summed, held measurement,
-    held rate command (rad/s)]``.
+# plain arithmetic: the same code evaluates numpy arrays and CasADi SX
+def _law_entry(u, target, weight, coef):
+    return weight * _quadratic(coef, u) + (1.0 - weight) * _quadratic(coef, target)
 
-    Attributes
-    ----------
-    loop : IBVSLoop
-    frame_rate : float, Hz
-    frames : (B,) ndarray
-        ``M`` >= 1 per run.
-    frame_sigma : (B,) ndarray
-        Per-frame feature noise std, image unit, >= 0.
-    seed : int
-        Seed of the noise generator (``numpy.random.default_rng``).
-    noise_index : (B,) int ndarray, optional
-        Noise channel of each run. Each draw is ``rng.normal(size=C)`` with
-        ``C = max(noise_index) + 1`` and run ``b`` takes channel ``noise_index[b]``
-        (times its ``frame_sigma``). Default ``arange(B)``: the draws of
-        :class:`~servocell.loops.camera_siso.AveragedModelLinearizationLoop` with the
-        same seed and batch, so both designs can see the *same* noise realization.
+
+def _law_rate(u, gain, target, weight, coef):
+    return -gain * (u - target) / _law_entry(u, target, weight, coef)
+
+
+def _law(design: IBVSDesign) -> Diagram:
+    """The outer controller: the rate law on the measured ``u = u* - e``, integrated.
+
+    Input ``u`` (the cascade's error ``e = u* - u``), output ``y`` (``q_R``, rad):
+    ``q_R' = -lambda (u - u*) / L_q``, one integrator state per run.
     """
+    coef = design._entry.coef
 
-    loop: IBVSLoop
-    frame_rate: float
-    frames: np.ndarray
-    frame_sigma: np.ndarray | float
-    seed: int = 0
-    noise_index: np.ndarray | None = None
-    _rng: np.random.Generator = field(init=False, repr=False)
+    def rate(e, gain, target, weight):
+        return _law_rate(target - e, gain, target, weight, coef)
 
-    nz = 4
+    consts = {"gain": design.gain, "target": design.target, "weight": design.weight}
+    return Diagram(
+        [
+            *(Constant(v, name=k, per_run=True) for k, v in consts.items()),
+            Function(
+                rate,
+                sym=rate,
+                inputs={"e": (), "gain": (), "target": (), "weight": ()},
+                outputs={"rate": ()},
+                units={"rate": "rad/s", "gain": "1/s"},
+                name="law",
+            ),
+            LTI(ct.tf([1.0], [1.0, 0.0]), name="integrator"),
+        ],
+        [*((f"{k}.y", f"law.{k}") for k in consts), ("law.rate", "integrator.u")],
+        inputs={"u": "law.e"},
+        outputs={"y": "integrator.y"},
+        name="outer",
+    )
 
-    def __post_init__(self) -> None:
-        B = self.loop.arm.batch
-        object.__setattr__(self, "frame_rate", positive("frame_rate", self.frame_rate))
-        frames = _per_run("frames", self.frames, B)
-        if np.any(frames < 1) or np.any(frames != np.round(frames)):
-            raise InputError("frames", "whole numbers >= 1", self.frames)
-        object.__setattr__(self, "frames", frames)
-        sigma = _per_run("frame_sigma", self.frame_sigma, B)
-        if np.any(sigma < 0):
-            raise InputError("frame_sigma", "standard deviations >= 0", self.frame_sigma)
-        object.__setattr__(self, "frame_sigma", sigma)
-        idx = np.arange(B) if self.noise_index is None else np.asarray(self.noise_index)
-        if idx.shape != (B,) or not np.issubdtype(idx.dtype, np.integer) or np.any(idx < 0):
-            raise InputError("noise_index", f"({B},) integers >= 0", self.noise_index)
-        object.__setattr__(self, "noise_index", idx.copy())
-        object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
 
-    @property
-    def nx(self) -> int:
-        """Continuous states per run."""
-        return self.loop.nx
+def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
+    """The continuous IBVS loop as a cascade (:func:`servocell.loops.cascade`).
 
-    def _noise(self) -> np.ndarray:
-        """One standard-normal draw per run (B,), shared by runs on the same channel."""
-        return self._rng.normal(size=int(self.noise_index.max()) + 1)[self.noise_index]
+    Inner loop ``T_in`` with its rate (or ``inner``, ports ``q_R -> q, q_rate``),
+    outer controller the integrated rate law, measurement the camera projection,
+    target each run's ``u*``. Outputs ``u`` (image unit), ``q_vf``, ``q_R`` (rad),
+    ``joint_speed`` (``dq_v/dt``, rad/s), ``in_view`` (0/1), ``e``.
+    """
+    from servocell.loops.camera_siso import _aliased, _projection
+    from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    @property
-    def period(self) -> float:
-        """One camera frame, s."""
-        return 1.0 / self.frame_rate
+    c = cascade(
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
+        _law(design),
+        _projection(design.arm),
+        target=Constant(design.target, name="target", per_run=True),
+        name="ibvs_loop",
+    )
+    return _aliased(
+        c,
+        {
+            "u": "y",
+            "q_vf": "projection_q_vf",
+            "in_view": "projection_in_view",
+            "joint_speed": "inner_q_rate",
+        },
+    )
 
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous (B, nx) and discrete (B, 4) initial states."""
-        x0 = self.loop.initial_state()
-        u0 = self.loop.arm.feature(x0[:, : self.loop.arm.nx])
-        meas = u0 + self._noise() * self.frame_sigma / np.sqrt(self.frames)
-        z0 = np.stack(
-            [np.zeros_like(u0), np.zeros_like(u0), meas, self.loop.rate_command(meas)], axis=1
-        )
-        return x0, z0
 
-    def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Take a frame; every M frames publish the average and the new rate command."""
-        frame = self.loop.arm.feature(x[:, : self.loop.arm.nx])
-        frame = frame + self.frame_sigma * self._noise()
-        total, count, held, done = accumulate(z[:, 0], z[:, 1], z[:, 2], frame, self.frames)
-        rate = np.where(done, self.loop.rate_command(held), z[:, 3])
-        return np.stack([total, count, held, rate], axis=1)
+def averaged_ibvs_diagram(
+    design: IBVSDesign,
+    frame_rate: float,
+    frames,
+    sigma,
+    averaging: str = "block",
+    inner: Diagram | None = None,
+) -> Diagram:
+    """The IBVS law measured by a noisy camera that averages M frames (sampled data).
 
-    def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Continuous derivatives (B, nx) with the held rate command."""
-        arm = self.loop.arm
-        xi, q_R = x[:, : arm.nx], x[:, arm.nx]
-        return np.concatenate([arm.derivatives(xi, q_R), z[:, 3:4]], axis=1)
+    The camera of
+    :func:`~servocell.loops.camera_siso.averaged_model_linearization_diagram`
+    (:func:`~servocell.loops.camera_siso.averaging_camera`: frames at ``frame_rate``
+    Hz, per-frame noise ``sigma``, mean of ``frames`` held). The law sees the held
+    measurement, so its rate command is held with it; the integrator and the inner
+    loop stay continuous. The noise comes from each run's seed
+    (``simulate(..., seed=...)``); a Youla loop built on the same camera and given the
+    same seeds sees the same noise on every frame. Outputs ``u`` (the true feature),
+    ``measured`` (the held measurement), ``joint_speed``, ``q_R``, ``q_vf``,
+    ``in_view``, ``e``.
+    """
+    from servocell.loops.camera_siso import _aliased, averaging_camera
+    from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    def outputs(self, t: float, x: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
-        """True ``u``, held ``measured`` feature, ``joint_speed`` (rad/s), ``in_view``."""
-        xi = x[:, : self.loop.arm.nx]
-        return {
-            "u": self.loop.arm.feature(xi),
-            "measured": z[:, 2],
-            "joint_speed": self.loop.arm.q_v_rate(xi),
-            "in_view": self.loop.arm.in_view(xi).astype(float),
-        }
+    c = cascade(
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
+        _law(design),
+        averaging_camera(design.arm, frame_rate, frames, sigma, averaging),
+        target=Constant(design.target, name="target", per_run=True),
+        name="ibvs_loop",
+    )
+    return _aliased(
+        c,
+        {
+            "measured": "y",
+            "u": "camera_u",
+            "q_vf": "camera_q_vf",
+            "in_view": "camera_in_view",
+            "joint_speed": "inner_q_rate",
+        },
+    )
 
 
 def linearized_loop(tau_in: float) -> ct.TransferFunction:

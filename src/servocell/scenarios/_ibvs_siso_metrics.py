@@ -11,22 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from servocell.loops.camera_siso import CameraArm
 from servocell.scenarios.camera_adjustment import _run_metrics
 from servocell.sim.integrate import Trajectory
 
-__all__ = ["best_row", "interp_gain", "joint_speed", "run_metrics"]
+__all__ = ["best_row", "interp_gain", "run_metrics"]
 
 
-def joint_speed(traj: Trajectory, arm: CameraArm, b: int) -> np.ndarray:
-    """``dq_v/dt`` (K,), rad/s, of run ``b`` from its inner-loop states."""
-    return arm.q_v_rate(traj.x[b, :, : arm.nx])
+def run_metrics(traj: Trajectory, b: int, p: Mapping[str, Any]) -> dict[str, Any]:
+    """Step metrics of run ``b`` (DESIGN.md definitions) with the decay test for stability.
 
-
-def run_metrics(
-    traj: Trajectory, b: int, arm: CameraArm, p: Mapping[str, Any], speed: np.ndarray | None = None
-) -> dict[str, Any]:
-    """Step metrics of run ``b`` (DESIGN.md definitions) with the decay test for stability."""
+    The effort is the peak of the loop's output ``joint_speed`` (``dq_v/dt``, rad/s).
+    """
     target = p["target_m"]
     m = _run_metrics(traj, b, target)
     valid = traj.valid()[b]
@@ -46,7 +41,7 @@ def run_metrics(
     m["stable"] = stable
     m["left_view"] = bool(np.any(traj.outputs["in_view"][b][valid] < 0.5))
     m["decay_ratio_last_window"] = ratio
-    speed = joint_speed(traj, arm, b) if speed is None else speed
+    speed = traj.outputs["joint_speed"][b]
     m["peak_joint_speed_rad_s"] = float(np.max(np.abs(speed[valid])))
     return m
 

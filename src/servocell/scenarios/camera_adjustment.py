@@ -24,16 +24,16 @@ from servocell import sim
 from servocell.control import youla
 from servocell.loops.camera_siso import (
     CameraArm,
-    FeedbackLinearizationLoop,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
     averaged_model_linearization_diagram,
+    feedback_linearization_diagram,
     model_linearization_controller,
     model_linearization_diagram,
 )
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.sim.integrate import Trajectory, simulate
+from servocell.sim.integrate import Trajectory
 
 _DEG = np.pi / 180.0
 
@@ -101,12 +101,14 @@ def _zeta_opt(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None
 def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     """Run one of the four cases (the parameters of ``CASES`` merged into ``COMMON``)."""
     zetas = list(p["zetas"]) + list(p["zeta_sweep"])
-    ml = ModelLinearizationLoop(_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"])
+    ml = ModelLinearizationDesign(
+        _arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
+    )
     t_ml = sim.simulate(
         model_linearization_diagram(ml), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"]
     )
-    fl = FeedbackLinearizationLoop(_arm(p, 1), p["tau_out_s"], p["target_m"])
-    t_fl = simulate(fl, fl.initial_state(), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
+    fl = feedback_linearization_diagram(_arm(p, 1), p["tau_out_s"], p["target_m"])
+    t_fl = sim.simulate(fl, p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
 
     label = {"phi_deg": p["phi_deg"], "d_deg": p["d_deg"]}
     runs = [
@@ -165,7 +167,7 @@ def _noise_variant(p: Mapping[str, Any]) -> dict[str, Any]:
     zetas = np.array([g[0] for g in grid] * 2)
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
     sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
-    loop = ModelLinearizationLoop(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
+    loop = ModelLinearizationDesign(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
     cam = averaged_model_linearization_diagram(loop, p["noise_frame_rate_hz"], frames, sigma)
     # one stream per run (the noise-free twins draw too, scaled by sigma = 0)
     seeds = np.random.SeedSequence(p["seed"]).generate_state(2 * n).astype(np.int64)

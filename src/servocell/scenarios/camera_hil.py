@@ -43,7 +43,7 @@ from servocell.imaging.hil import HILCamera, siso_camera
 from servocell.loops.camera_hil import hil_model_linearization_diagram
 from servocell.loops.camera_siso import (
     CameraArm,
-    ModelLinearizationLoop,
+    ModelLinearizationDesign,
     averaged_model_linearization_diagram,
     model_linearization_diagram,
 )
@@ -132,7 +132,7 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     target = p["target_m"]
 
     # math: continuous (Figure 16's mode)
-    ml = ModelLinearizationLoop(_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), target)
+    ml = ModelLinearizationDesign(_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), target)
     t_math = sim.simulate(model_linearization_diagram(ml), p["horizon_s"], **step)
 
     # per-frame feature std of the sensor at the target pose (u = target), m
@@ -145,12 +145,12 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     seeds = np.random.SeedSequence(p["seed"]).generate_state(n).astype(np.int64)
 
     # math_noisy: sampled, same frame rate, equivalent feature noise
-    loop_n = ModelLinearizationLoop(_arm(p, n), p["wn_rad_s"], g_z, target)
+    loop_n = ModelLinearizationDesign(_arm(p, n), p["wn_rad_s"], g_z, target)
     noisy = averaged_model_linearization_diagram(loop_n, p["frame_rate_hz"], g_m, frame_std_m)
     t_noisy = sim.simulate(noisy, p["horizon_s"], **step, seed=seeds)
 
     # hil: the image path in the loop
-    loop_h = ModelLinearizationLoop(_arm(p, n), p["wn_rad_s"], g_z, target)
+    loop_h = ModelLinearizationDesign(_arm(p, n), p["wn_rad_s"], g_z, target)
     hil = hil_model_linearization_diagram(loop_h, sensor, p["frame_rate_hz"], g_m)
     start = time.perf_counter()
     t_hil = sim.simulate(hil, p["horizon_s"], **step, seed=seeds)

@@ -5,7 +5,7 @@ Case 1 of Section 6.4 (Figure 16: ``phi = 20 deg``, ``d = 0``, ``fu = 2.8 mm``,
 nonlinear camera of Eq. 43), driven by
 
 - the classical IBVS law (Section 3) commanding the joint rate, integrated into the
-  joint reference (:class:`servocell.loops.ibvs_siso.IBVSLoop`), over a gain sweep
+  joint reference (:func:`servocell.loops.ibvs_siso.ibvs_diagram`), over a gain sweep
   from slow to unstable, with the current interaction entry (and, for comparison,
   the desired and mean ones);
 - the paper's model-linearization (Youla) design at case 1's ``zeta_opt`` (the same
@@ -43,13 +43,22 @@ from typing import Any
 
 import numpy as np
 
-from servocell.loops.camera_siso import AveragedModelLinearizationLoop, ModelLinearizationLoop
-from servocell.loops.ibvs_siso import AveragedIBVSLoop, IBVSLoop, stability_limit
-from servocell.loops.youla_batch import YoulaWnBatch
+from servocell import sim
+from servocell.loops.camera_siso import (
+    ModelLinearizationDesign,
+    averaged_model_linearization_diagram,
+    model_linearization_diagram,
+)
+from servocell.loops.cascade_loop import designed_inner_loop
+from servocell.loops.ibvs_siso import (
+    IBVSDesign,
+    averaged_ibvs_diagram,
+    ibvs_diagram,
+    stability_limit,
+)
 from servocell.scenarios._ibvs_siso_metrics import best_row, interp_gain, run_metrics
 from servocell.scenarios._ibvs_siso_plots import plot_effort, plot_sweep
 from servocell.scenarios._ibvs_siso_verdict import verdict
-from servocell.scenarios._stack import run_together
 from servocell.scenarios.camera_adjustment import CASES, COMMON, _arm, _zeta_opt
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sim.integrate import Trajectory
@@ -87,24 +96,37 @@ PARAMS: dict[str, Any] = {
 }
 
 
-def _ibvs_sweep(p: Mapping[str, Any]) -> tuple[IBVSLoop, list[float], list[str]]:
+def _run(p: Mapping[str, Any], diagram, horizon: float | None = None, seed=None) -> Trajectory:
+    return sim.simulate(
+        diagram,
+        p["horizon_s"] if horizon is None else horizon,
+        p["dt_s"],
+        output_dt=p["output_dt_s"],
+        seed=seed,
+    )
+
+
+def _youla(p: Mapping[str, Any], design: ModelLinearizationDesign) -> Trajectory:
+    """The Youla loop over ``T_in`` with its rate (the joint speed is the effort)."""
+    return _run(
+        p, model_linearization_diagram(design, designed_inner_loop(p["tau_in_s"], rate=True))
+    )
+
+
+def _ibvs_sweep(p: Mapping[str, Any]) -> tuple[IBVSDesign, list[float], list[str]]:
     """The IBVS batch: the gain sweep, the fine sweep, then the interaction variants."""
     gains = list(p["gains_per_s"])
     fine = list(p["fine_gains_per_s"])
     variants = list(p["interaction_variants"])
     all_gains = gains + fine + gains * len(variants)
     choice = ["current"] * (len(gains) + len(fine)) + [v for v in variants for _ in gains]
-    loop = IBVSLoop(_arm(p, len(all_gains)), np.array(all_gains), p["target_m"], tuple(choice))
-    return loop, all_gains, choice
+    design = IBVSDesign(_arm(p, len(all_gains)), np.array(all_gains), p["target_m"], tuple(choice))
+    return design, all_gains, choice
 
 
-def _ibvs_rows(p, traj, loop, all_gains, choice) -> tuple[list, list, list]:
+def _ibvs_rows(p, traj, all_gains, choice) -> tuple[list, list, list]:
     def row(b: int) -> dict[str, Any]:
-        return {
-            "gain": all_gains[b],
-            "interaction": choice[b],
-            **run_metrics(traj, b, loop.arm, p),
-        }
+        return {"gain": all_gains[b], "interaction": choice[b], **run_metrics(traj, b, p)}
 
     n, nf = len(p["gains_per_s"]), len(p["fine_gains_per_s"])
     rows = [row(b) for b in range(len(all_gains))]
@@ -119,8 +141,9 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     u_clean`` over the last ``noise_window_s`` pooled over the R realizations (the
     deviation has zero mean by construction, so no window mean is removed: that would
     bias slow loops low); ``steady_std_se_m`` is its standard error over realizations.
-    The Youla runs draw channel ``k`` of each frame's draw, and the IBVS runs on the
-    same layout take the same channel, so both see identical noise sequences.
+    Each run draws its noise from its own seed (``SeedSequence(seed)`` spawns one per
+    run of the layout); the IBVS runs on the same layout take the same seeds, so both
+    designs see identical noise sequences.
     """
     frames = [int(m) for m in p["noise_frames"]]
     R = int(p["noise_realizations"])
@@ -132,17 +155,17 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     hz, seed = p["noise_frame_rate_hz"], p["seed"]
     T = p["noise_horizon_s"]
 
-    ml = ModelLinearizationLoop(_arm(p, n), p["wn_rad_s"], np.full(n, zeta_opt), p["target_m"])
-    cam_y = AveragedModelLinearizationLoop(ml, hz, lay_frames, lay_sigma, seed)
+    seeds = np.random.SeedSequence(seed).generate_state(n).astype(np.int64)
+
+    ml = ModelLinearizationDesign(_arm(p, n), p["wn_rad_s"], np.full(n, zeta_opt), p["target_m"])
+    cam_y = averaged_model_linearization_diagram(ml, hz, lay_frames, lay_sigma)
+    tr_y = _run(p, cam_y, T, seeds)
 
     names = list(gains)
     k = len(names)
-    ib = IBVSLoop(_arm(p, n * k), np.repeat([gains[g] for g in names], n), p["target_m"])
-    cam_i = AveragedIBVSLoop(
-        ib, hz, np.tile(lay_frames, k), np.tile(lay_sigma, k), seed, np.tile(np.arange(n), k)
-    )
-    (xy, zy), (xi, zi) = cam_y.initial_state(), cam_i.initial_state()
-    tr_y, tr_i = run_together(p, [cam_y, cam_i], [xy, xi], [zy, zi], horizon=T)
+    ib = IBVSDesign(_arm(p, n * k), np.repeat([gains[g] for g in names], n), p["target_m"])
+    cam_i = averaged_ibvs_diagram(ib, hz, np.tile(lay_frames, k), np.tile(lay_sigma, k))
+    tr_i = _run(p, cam_i, T, np.tile(seeds, k))
 
     window = tr_y.t >= T - p["noise_window_s"]
 
@@ -208,10 +231,10 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     # Youla (model linearization): the fig16 zeta sweep gives zeta_opt
     # (one pass with the IBVS gain sweep, the fine sweep and the interaction variants)
     zs = list(p["zeta_sweep"])
-    ml = ModelLinearizationLoop(_arm(p, len(zs)), p["wn_rad_s"], np.array(zs), target)
+    tr_ml = _youla(p, ModelLinearizationDesign(_arm(p, len(zs)), p["wn_rad_s"], zs, target))
     ib, all_gains, choice = _ibvs_sweep(p)
-    tr_ml, tr_ib = run_together(p, [ml, ib], [ml.initial_state(), ib.initial_state()])
-    zeta_rows = [{"zeta": z, **run_metrics(tr_ml, b, ml.arm, p)} for b, z in enumerate(zs)]
+    tr_ib = _run(p, ibvs_diagram(ib))
+    zeta_rows = [{"zeta": z, **run_metrics(tr_ml, b, p)} for b, z in enumerate(zs)]
     zeta_opt = _zeta_opt(zeta_rows, max_os)
     if zeta_opt is None:
         raise RuntimeError("no zeta in the sweep meets the overshoot criterion")
@@ -219,7 +242,7 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     youla_row = zeta_rows[b_opt]
 
     # IBVS: the gain sweep, a fine sweep for interpolation, interaction variants
-    runs, fine_rows, var_rows = _ibvs_rows(p, tr_ib, ib, all_gains, choice)
+    runs, fine_rows, var_rows = _ibvs_rows(p, tr_ib, all_gains, choice)
     stable_gains = [r["gain"] for r in runs if r["stable"]]
     unstable_gains = [r["gain"] for r in runs if not r["stable"]]
     max_stable = max(stable_gains) if stable_gains else None
@@ -241,19 +264,18 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     g_set = interp_gain(mono, "settling_time_s", youla_row["settling_time_s"])
     confirm_gains = [g for g in (g_eff, g_set) if g is not None]
 
-    # Youla at zeta_opt over wn (its settling-vs-effort curve) with the IBVS runs at the
-    # interpolated gains, in one pass
+    # Youla at zeta_opt over wn (its settling-vs-effort curve), and the IBVS runs at the
+    # interpolated gains
     wns = list(p["youla_wn_sweep_rad_s"])
-    yw = YoulaWnBatch(_arm(p, len(wns)), np.array(wns), np.full(len(wns), zeta_opt), target)
-    cf = IBVSLoop(_arm(p, max(len(confirm_gains), 1)), np.array(confirm_gains or [1.0]), target)
-    tr_yw, tr_cf = run_together(p, [yw, cf], [np.zeros((len(wns), yw.nx)), cf.initial_state()])
+    tr_yw = _youla(
+        p, ModelLinearizationDesign(_arm(p, len(wns)), wns, np.full(len(wns), zeta_opt), target)
+    )
+    cf = IBVSDesign(_arm(p, max(len(confirm_gains), 1)), confirm_gains or [1.0], target)
+    tr_cf = _run(p, ibvs_diagram(cf))
     wn_rows = [
-        {"wn_rad_s": w, "zeta": zeta_opt, **run_metrics(tr_yw, b, yw.arm, p)}
-        for b, w in enumerate(wns)
+        {"wn_rad_s": w, "zeta": zeta_opt, **run_metrics(tr_yw, b, p)} for b, w in enumerate(wns)
     ]
-    by_gain = {
-        g: {"gain": g, **run_metrics(tr_cf, b, cf.arm, p)} for b, g in enumerate(confirm_gains)
-    }
+    by_gain = {g: {"gain": g, **run_metrics(tr_cf, b, p)} for b, g in enumerate(confirm_gains)}
     eq_eff = eq_set = None
     if g_eff is not None:
         r = by_gain[g_eff]

@@ -1,9 +1,11 @@
 """Reference runs of the hand-written camera loop classes, recorded before their deletion.
 
 Run once on commit c02e085 (the classes ``FeedbackLinearizationLoop``, ``IBVSLoop``,
-``AveragedIBVSLoop`` and ``sweep.camera_loops.FullCameraLoop`` still existed)::
+``AveragedIBVSLoop``, ``AveragedModelLinearizationLoop`` and
+``sweep.camera_loops.FullCameraLoop`` still existed)::
 
-    PYTHONPATH=src python tests/loops/reference/camera_loops_old.py
+    git archive c02e085 src | tar -x -C /tmp/old
+    PYTHONPATH=/tmp/old/src python tests/loops/reference/camera_loops_old.py
 
 It writes ``camera_loops_old.npz`` beside it: the outputs every 10 ms (and the
 stability flags) of the runs below, which the tests of the diagrams that replace the
@@ -14,7 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from servocell.loops.camera_siso import CameraArm, FeedbackLinearizationLoop
+from servocell.loops.camera_siso import (
+    AveragedModelLinearizationLoop,
+    CameraArm,
+    FeedbackLinearizationLoop,
+    ModelLinearizationLoop,
+)
 from servocell.loops.ibvs_siso import AveragedIBVSLoop, IBVSLoop
 from servocell.sim.integrate import simulate
 from servocell.sweep.camera_loops import CameraLoopParams, FullCameraLoop
@@ -60,6 +67,14 @@ def main() -> None:
     tr = simulate(cam, x0, 1.0, DT, output_dt=DT * EVERY, z0=z0)
     for k in ("u", "measured", "joint_speed"):
         out[f"avg_ibvs_{k}"] = tr.outputs[k]
+
+    arm = CameraArm(np.array([20.0, -30.0, 50.0]) * D2R, np.array([5.0, 0.0, -10.0]) * D2R)
+    ml = ModelLinearizationLoop(arm, 10.0, np.array([0.7, 1.0, 0.3]))
+    cam = AveragedModelLinearizationLoop(ml, 100.0, IBVS_FRAMES, 0.0)
+    x0, z0 = cam.initial_state()
+    tr = simulate(cam, x0, 1.0, DT, output_dt=DT * EVERY, z0=z0)
+    for k in ("u", "measured"):
+        out[f"avg_ml_{k}"] = tr.outputs[k]
 
     m = len(SWEEP_CASES)
     p = CameraLoopParams(
