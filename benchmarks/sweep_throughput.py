@@ -82,7 +82,7 @@ def _sweep(samples: int, dt: float, realization: str = "auto") -> dict[str, Any]
 
 def _u(cols: dict[str, np.ndarray], dt: float, realization: str) -> np.ndarray:
     """Image coordinate trajectories (n, K) of the given samples through the sweep loop."""
-    from servocell.sweep.camera import CameraSettings, loop_params, simulate_chunk
+    from servocell.sweep.camera import CameraSettings, simulate_chunk
     from servocell.sweep.samplers import draw_parameters
 
     cfg = parse_sweep(_sweep(N_SHARED, dt, realization))
@@ -91,9 +91,7 @@ def _u(cols: dict[str, np.ndarray], dt: float, realization: str) -> np.ndarray:
     scen = get_scenario(cfg.scenario)
     params, rngs = draw_parameters(cfg, scen.parameters, cols["sample"])
     settings: CameraSettings = scen.resolved_settings(cfg)
-    traj = simulate_chunk(settings, params, rngs, lean=True)
-    p = loop_params(params)
-    return p.fu[:, None] * np.tan(traj.x[:, :, 0] + p.offset[:, None])
+    return simulate_chunk(settings, params, rngs).outputs["u"]
 
 
 def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 The sweep runs the SISO camera-adjustment loop of paper Section 6 (Figures 12 and
 15) with every quantity per run and the controller's design model separated from
-the true cell; the loops are in :mod:`servocell.sweep.camera_loops`, the
+the true cell; the loop (a diagram) is in :mod:`servocell.sweep.camera_loops`, the
 ``[settings]`` model in :mod:`servocell.sweep.camera_settings` (both re-exported
 here). Importing this module registers the scenario (:data:`CAMERA_ADJUSTMENT`);
 :data:`servocell.sweep.registry.BUILTIN` imports it on first use.
@@ -15,15 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from servocell import sim
 from servocell.errors import InputError
 from servocell.metrics import step_metrics
-from servocell.sim.integrate import Trajectory, simulate
-from servocell.sweep.camera_loops import (
-    AveragingCameraLoop,
-    CameraLoopParams,
-    FullCameraLoop,
-    MinimalCameraLoop,
-)
+from servocell.sim.integrate import Trajectory
+from servocell.sweep.camera_loops import CameraLoopParams, camera_loop_diagram, noise_seeds
 from servocell.sweep.camera_settings import CameraSettings
 from servocell.sweep.registry import ParameterSpec, SweepScenario, register_sweep
 
@@ -31,11 +27,9 @@ __all__ = [
     "CAMERA_ADJUSTMENT",
     "METRICS",
     "PARAMETERS",
-    "AveragingCameraLoop",
     "CameraLoopParams",
     "CameraSettings",
-    "FullCameraLoop",
-    "MinimalCameraLoop",
+    "camera_loop_diagram",
     "evaluate",
     "loop_params",
     "simulate_chunk",
@@ -144,38 +138,30 @@ def simulate_chunk(
     settings: CameraSettings,
     params: Mapping[str, np.ndarray],
     rngs: Sequence[np.random.Generator],
-    *,
-    lean: bool = True,
 ) -> Trajectory:
-    """One ``simulate`` call for a chunk of samples.
+    """One ``simulate`` call of :func:`camera_loop_diagram` for a chunk of samples.
 
-    With ``lean`` no output port is recorded: ``q_v`` is ``traj.x[..., 0]`` and the
-    image coordinate ``fu tan(q_v + phi + d + q_v0)``.
+    Outputs ``u`` (m) and ``in_view`` (and ``measured`` with the averaging camera),
+    each (B, K); with the averaging camera each run's noise stream is seeded by a
+    draw of that run's own generator.
     """
     p = loop_params(params)
-    minimal = settings.realization == "minimal"
-    if settings.realization == "auto":
-        minimal = bool(np.all(p.tau_in == p.tau_in_design))
-    loop: Any = MinimalCameraLoop(p, lean) if minimal else FullCameraLoop(p, lean)
+    realization = settings.realization
+    if realization == "auto":
+        realization = "minimal" if bool(np.all(p.tau_in == p.tau_in_design)) else "full"
     if settings.camera == "averaging":
-        cam = AveragingCameraLoop(
-            loop,
-            settings.frame_rate_hz,
-            params["frames"],
-            params["frame_sigma_m"],
-            rngs,
-            settings.horizon_s,
+        diagram = camera_loop_diagram(
+            p,
+            realization,
+            frame_rate=settings.frame_rate_hz,
+            frames=params["frames"],
+            frame_sigma=params["frame_sigma_m"],
         )
-        x0, z0 = cam.initial_state()
-        return simulate(
-            cam, x0, settings.horizon_s, settings.dt_s, output_dt=settings.output_dt_s, z0=z0
-        )
-    return simulate(
-        loop,
-        loop.initial_state(),
-        settings.horizon_s,
-        settings.dt_s,
-        output_dt=settings.output_dt_s,
+        seed = noise_seeds(rngs)
+    else:
+        diagram, seed = camera_loop_diagram(p, realization), None
+    return sim.simulate(
+        diagram, settings.horizon_s, settings.dt_s, output_dt=settings.output_dt_s, seed=seed
     )
 
 
@@ -192,7 +178,7 @@ def evaluate(
     Figures of unstable runs are NaN (never written to JSON); ``left_view`` is True for
     them, as in :func:`servocell.scenarios.camera_adjustment._run_metrics`.
     """
-    traj = simulate_chunk(settings, params, rngs, lean=True)
+    traj = simulate_chunk(settings, params, rngs)
     p = loop_params(params)
     stable = traj.stable.copy()
     valid = traj.t[None, :] < traj.diverged_at[:, None]
@@ -202,12 +188,9 @@ def evaluate(
     # metrics on blocks of rows: the (rows, K) temporaries stay small
     for a in range(0, B, _METRIC_ROWS):
         b = min(a + _METRIC_ROWS, B)
-        theta = traj.x[a:b, :, 0] + p.offset[a:b, None]
-        outside = np.abs(theta) > (p.angle_of_view[a:b] / 2)[:, None]
+        outside = traj.outputs["in_view"][a:b] < 0.5
         left[a:b] = np.any(outside & valid[a:b], axis=1)
-        u = np.tan(theta, out=theta)
-        u *= p.fu[a:b, None]
-        part = step_metrics(traj.t, u, p.target[a:b], band=settings.band)
+        part = step_metrics(traj.t, traj.outputs["u"][a:b], p.target[a:b], band=settings.band)
         for key, v in part.items():
             m.setdefault(key, np.empty(B, dtype=v.dtype))[a:b] = v
     left |= ~stable

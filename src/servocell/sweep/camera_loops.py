@@ -1,47 +1,53 @@
-"""The loops of the ``camera-adjustment`` sweep (paper Section 6, Figures 12 and 15).
+"""The loop of the ``camera-adjustment`` sweep (paper Section 6, Figures 12 and 15).
 
-The loop is :class:`servocell.loops.camera_siso.ModelLinearizationLoop` with every
+The loop is :func:`servocell.loops.camera_siso.model_linearization_diagram` with every
 quantity per run, and with the *design* model of the controller separated from the
-*true* cell:
+*true* cell, built by :func:`camera_loop_diagram` as a cascade of blocks
+(:func:`servocell.loops.cascade`):
 
 - the camera sees ``u = fu tan(phi + q_v + d + q_v0)`` with the true ``fu``;
 - the inner joint loop is ``(3 tau s + 1)/(tau s + 1)^3`` with the true ``tau``;
 - the controller is the Youla design of Eq. 69,
   ``G = (1/C1) (tau_d s + 1)^3/(3 tau_d s + 1) wn^2/(s^2 + 2 zeta wn s)``, built
   from the design values ``fu_d`` and ``tau_d``, ``C1 = fu_d / cos^2(phi)`` (Eq. 63,
-  linearized at each run's bearing as ``ModelLinearizationLoop`` does).
+  linearized at each run's bearing as ``ModelLinearizationDesign`` does).
 
 The controller coefficients are written in closed form per run (a python-control
-design per sample would cost more than the simulation). Two realizations:
+design per sample would cost more than the simulation); they are per-run matrices
+of ``sim.LTI`` blocks, so one compiled build serves every chunk. Two realizations:
 
 - ``full`` (6 states: inner loop and controller in observable canonical form, as
-  :class:`servocell.sim.lti.LTIBlock` builds them);
+  :func:`servocell.sim.library.realize` builds them);
 - ``minimal`` (2 states), valid when ``tau = tau_d``: the controller's zeros then
   cancel the inner loop's poles exactly (the point of Eq. 66), so the chain from
   the error ``e`` to ``q_v`` is ``(wn^2/C1)/(s (s + 2 zeta wn))`` and the loop is
-  ``q_v'' = -2 zeta wn q_v' + (wn^2/C1) e``. The cancelled modes start at rest and
-  are never excited: the two realizations give the same output (the tests check
-  it to 1e-9 of the distance; only the integration error of the cancelled modes
-  differs).
+  ``q_v'' = -2 zeta wn q_v' + (wn^2/C1) e`` (outer controller the gain ``wn^2/C1``,
+  inner the remaining ``1/(s (s + 2 zeta wn))``, states ``[q_v, q_v']``). The
+  cancelled modes start at rest and are never excited: the two realizations give
+  the same output (the tests check it to 1e-9 of the distance; only the
+  integration error of the cancelled modes differs).
 
-``camera = "averaging"`` adds the noisy camera of
-:class:`servocell.loops.camera_siso.AveragedModelLinearizationLoop` (frames at
-``frame_rate_hz`` with white noise ``frame_sigma_m``, mean of ``frames`` frames held;
-sampled-data mode), with each run's noise drawn from *its own* generator.
+``camera = "averaging"`` measures through
+:class:`servocell.loops.camera_measurement.CameraMeasurement` (frames at
+``frame_rate_hz`` with white noise ``frame_sigma_m``, block mean of ``frames`` frames
+held; sampled-data mode), each run's noise drawn from the seed its own generator gives.
 
-Everything is elementwise per run (no matrix products across runs), so a run's
-numbers do not depend on the other runs in its batch, bit for bit.
+Each run is evaluated on its own (per-run parameters, no products across runs), so
+a run's numbers do not depend on the other runs in its batch, bit for bit.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+import casadi as ca
 import numpy as np
 
 from servocell.errors import InputError
+from servocell.sim.diagram import Diagram
+from servocell.sim.library import LTI, Constant, Function
 
-__all__ = ["AveragingCameraLoop", "CameraLoopParams", "FullCameraLoop", "MinimalCameraLoop"]
+__all__ = ["CameraLoopParams", "camera_loop_diagram", "noise_seeds"]
 
 
 class CameraLoopParams:
@@ -107,189 +113,164 @@ class CameraLoopParams:
         self.offset = self.phi + self.d + self.q_v0  # theta = q_v + offset
 
 
-class MinimalCameraLoop:
-    """The camera loop with ``tau = tau_d``: 2 states ``[q_v, q_v']`` per run.
+def _per_run_lti(A, B, C, D, name: str) -> LTI:
+    """An LTI block with one SISO realization per run: A (R, n, n), B (R, n), C (n,), D (R,)."""
+    R, n = B.shape
+    return LTI.from_matrices(
+        A,
+        B[:, :, None],
+        np.broadcast_to(C, (R, 1, n)),
+        np.asarray(D, dtype=float).reshape(R, 1, 1),
+        name=name,
+    )
 
-    Continuous mode: ``q_v'' = -2 zeta wn q_v' + (wn^2/C1)(u_bar - fu tan(theta))``.
+
+def _full(p: CameraLoopParams) -> tuple[LTI, LTI]:
+    """Inner loop (true tau) and controller (design values), observable canonical form."""
+    B_ = p.batch
+    tau, td = p.tau_in, p.tau_in_design
+    # inner: s^3 + (3/tau) s^2 + (3/tau^2) s + 1/tau^3; numerator 3/tau^2 s + 1/tau^3
+    A = np.zeros((B_, 3, 3))
+    A[:, 0, 0], A[:, 1, 0], A[:, 2, 0] = -3.0 / tau, -3.0 / tau**2, -1.0 / tau**3
+    A[:, 0, 1] = A[:, 1, 2] = 1.0
+    Bm = np.stack([np.zeros(B_), 3.0 / tau**2, 1.0 / tau**3], axis=1)
+    inner = _per_run_lti(A, Bm, np.array([1.0, 0.0, 0.0]), np.zeros(B_), "t_in")
+    # controller: K (td s + 1)^3 / (3 td s^3 + (1 + 6 td zeta wn) s^2 + 2 zeta wn s)
+    zw = p.zeta * p.wn
+    a1, a2 = (1.0 + 6.0 * td * zw) / (3.0 * td), 2.0 * zw / (3.0 * td)
+    k = p.K / (3.0 * td)
+    n0, n1, n2, n3 = k * td**3, k * 3.0 * td**2, k * 3.0 * td, k
+    Ac = np.zeros((B_, 3, 3))
+    Ac[:, 0, 0], Ac[:, 1, 0] = -a1, -a2
+    Ac[:, 0, 1] = Ac[:, 1, 2] = 1.0
+    Bc = np.stack([n1 - n0 * a1, n2 - n0 * a2, n3], axis=1)
+    outer = _per_run_lti(Ac, Bc, np.array([1.0, 0.0, 0.0]), n0, "outer")
+    return inner, outer
+
+
+def _minimal(p: CameraLoopParams) -> tuple[LTI, Diagram]:
+    """``1/(s (s + 2 zeta wn))`` on ``[q_v, q_v']`` and the gain ``wn^2/C1`` before it."""
+    B_ = p.batch
+    A = np.zeros((B_, 2, 2))
+    A[:, 0, 1] = 1.0
+    A[:, 1, 1] = -2.0 * p.zeta * p.wn
+    Bm = np.broadcast_to([0.0, 1.0], (B_, 2))
+    inner = _per_run_lti(A, Bm, np.array([1.0, 0.0]), np.zeros(B_), "chain")
+
+    def gain(u, K):
+        return K * u
+
+    outer = Diagram(
+        [
+            Constant(p.K, name="K", per_run=True),
+            Function(gain, sym=gain, inputs={"u": (), "K": ()}, outputs={"y": ()}, name="k"),
+        ],
+        [("K.y", "k.K")],
+        inputs={"u": "k.u"},
+        outputs={"y": "k.y"},
+        name="outer",
+    )
+    return inner, outer
+
+
+def _projection(p: CameraLoopParams) -> Diagram:
+    """``q_v -> u = fu tan(q_v + phi + d + q_v0)`` (true fu) and the in-view flag."""
+
+    def fn(q, fu, offset, half):
+        theta = q + offset
+        return {"y": fu * np.tan(theta), "in_view": (np.abs(theta) <= half) * 1.0}
+
+    def sym(q, fu, offset, half):
+        theta = q + offset
+        return {"y": fu * ca.tan(theta), "in_view": ca.fabs(theta) <= half}
+
+    consts = {"fu": p.fu, "offset": p.offset, "half": p.angle_of_view / 2}
+    return Diagram(
+        [
+            *(Constant(v, name=k, per_run=True) for k, v in consts.items()),
+            Function(
+                fn,
+                sym=sym,
+                inputs={"q": (), "fu": (), "offset": (), "half": ()},
+                outputs={"y": (), "in_view": ()},
+                units={"q": "rad", "offset": "rad", "half": "rad", "fu": "m", "y": "m"},
+                name="f",
+            ),
+        ],
+        [(f"{k}.y", f"f.{k}") for k in consts],
+        inputs={"q": "f.q"},
+        outputs={"y": "f.y", "in_view": "f.in_view"},
+        name="projection",
+    )
+
+
+def camera_loop_diagram(
+    p: CameraLoopParams,
+    realization: str = "full",
+    *,
+    frame_rate: float | None = None,
+    frames=None,
+    frame_sigma=None,
+) -> Diagram:
+    """The sweep's camera loop for the runs of ``p``, a cascade of blocks.
 
     Parameters
     ----------
     p : CameraLoopParams
-    lean : bool
-        Record no output ports (``outputs`` returns ``{}``): sweeps read ``q_v`` from
-        the recorded states (``x[..., 0]``) instead, which saves memory and time.
+    realization : {"full", "minimal"}
+        See the module docstring (``minimal`` assumes ``tau_in == tau_in_design``).
+    frame_rate : float, optional
+        Hz; given, the camera averages ``frames`` noisy frames (sampled-data mode,
+        needs ``simulate(..., seed=...)``, one seed per run).
+    frames, frame_sigma : (B,) array_like, optional
+        Frames averaged ``M`` and per-frame noise std, m, per run.
+
+    Returns
+    -------
+    Diagram
+        Outputs ``u`` (the true feature, m), ``in_view`` (0/1) and, with the
+        averaging camera, ``measured`` (the held measurement, m).
     """
+    from servocell.loops.camera_measurement import CameraMeasurement
+    from servocell.loops.cascade_loop import cascade, renamed
 
-    nx = 2
-
-    def __init__(self, p: CameraLoopParams, lean: bool = False) -> None:
-        self.p = p
-        self.lean = lean
-        self._a = 2.0 * p.zeta * p.wn
-        self._Kt = p.K * p.target
-        self._Kfu = p.K * p.fu
-        self._half_view = p.angle_of_view / 2
-        self._tmp = np.empty(p.batch)
-        self._tmp2 = np.empty(p.batch)
-
-    def initial_state(self) -> np.ndarray:
-        """At rest, (B, 2)."""
-        return np.zeros((self.p.batch, 2))
-
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """State derivatives (B, 2)."""
-        tmp, tmp2 = self._tmp, self._tmp2
-        dx = np.empty_like(x)
-        w = x[:, 1]
-        dx[:, 0] = w
-        np.add(x[:, 0], self.p.offset, out=tmp)
-        np.tan(tmp, out=tmp)
-        tmp *= self._Kfu
-        np.subtract(self._Kt, tmp, out=tmp)
-        np.multiply(self._a, w, out=tmp2)
-        np.subtract(tmp, tmp2, out=dx[:, 1])
-        return dx
-
-    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """``u`` (m) and ``in_view`` (0/1), each (B,); ``{}`` when ``lean``."""
-        if self.lean:
-            return {}
-        return _camera_outputs(self.p, x[:, 0])
-
-
-def _camera_outputs(p: CameraLoopParams, q_v: np.ndarray) -> dict[str, np.ndarray]:
-    theta = q_v + p.offset
-    return {
-        "u": p.fu * np.tan(theta),
-        "in_view": (np.abs(theta) <= p.angle_of_view / 2).astype(float),
-    }
+    if realization not in ("full", "minimal"):
+        raise InputError("realization", "'full' or 'minimal'", realization)
+    inner, outer = _full(p) if realization == "full" else _minimal(p)
+    inner = renamed(inner, {"q_R": "u"}, {"q": "y"}, name="inner")
+    projection = _projection(p)
+    names = {"u": "y", "in_view": "projection_in_view"}
+    if frame_rate is not None:
+        B = p.batch
+        camera = CameraMeasurement(
+            frame_rate, np.broadcast_to(frames, (B,)), np.broadcast_to(frame_sigma, (B,))
+        )
+        projection = Diagram(
+            [projection, camera],
+            [("projection.y", "camera.u"), ("projection.in_view", "camera.in_view")],
+            inputs={"q": "projection.q"},
+            outputs={"y": "camera.y", "u": "projection.y", "in_view": "projection.in_view"},
+            name="projection",
+        )
+        names = {"measured": "y", "u": "projection_u", "in_view": "projection_in_view"}
+    c = cascade(
+        inner,
+        outer,
+        projection,
+        target=Constant(p.target, name="target", per_run=True),
+        name="camera_adjustment",
+    )
+    # only what the sweep's metrics read: a chunk records (B, K) per output
+    outputs = {new: c.output_map[old] for new, old in names.items()}
+    return Diagram(
+        list(c.blocks.values()),
+        c.connections,
+        inputs=dict(c.input_map),
+        outputs=outputs,
+        name=c.name,
+    )
 
 
-class FullCameraLoop:
-    """The camera loop with the true inner loop and the designed controller: 6 states.
-
-    States ``[xi (3), xc (3)]``: the inner loop ``(3 tau s + 1)/(tau s + 1)^3`` and the
-    controller of Eq. 69 (design values), each in observable canonical form (the
-    state meaning of :meth:`servocell.sim.lti.LTIBlock.from_tf`).
-    """
-
-    nx = 6
-
-    def __init__(self, p: CameraLoopParams, lean: bool = False) -> None:
-        self.p = p
-        self.lean = lean
-        tau, td = p.tau_in, p.tau_in_design
-        # inner: s^3 + (3/tau) s^2 + (3/tau^2) s + 1/tau^3; b = [0, 3/tau^2, 1/tau^3]
-        self._p1, self._p2, self._p3 = 3.0 / tau, 3.0 / tau**2, 1.0 / tau**3
-        self._b1, self._b2 = 3.0 / tau**2, 1.0 / tau**3
-        # controller: K (td s + 1)^3 / (3 td s^3 + (1 + 6 td zeta wn) s^2 + 2 zeta wn s)
-        zw = p.zeta * p.wn
-        self._a1 = (1.0 + 6.0 * td * zw) / (3.0 * td)
-        self._a2 = 2.0 * zw / (3.0 * td)
-        k = p.K / (3.0 * td)
-        n0, n1, n2, n3 = k * td**3, k * 3.0 * td**2, k * 3.0 * td, k
-        self._D = n0
-        self._c0, self._c1, self._c2 = n1 - n0 * self._a1, n2 - n0 * self._a2, n3
-        self._half_view = p.angle_of_view / 2
-
-    def initial_state(self) -> np.ndarray:
-        """At rest, (B, 6)."""
-        return np.zeros((self.p.batch, 6))
-
-    def _error(self, x: np.ndarray) -> np.ndarray:
-        return self.p.target - self.p.fu * np.tan(x[:, 0] + self.p.offset)
-
-    def derivatives(self, t: float, x: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
-        """State derivatives (B, 6); ``e`` overrides the camera error (noisy camera)."""
-        if e is None:
-            e = self._error(x)
-        x0, x1, x2, c0, c1, c2 = (x[:, j] for j in range(6))
-        q_R = c0 + self._D * e
-        dx = np.empty_like(x)
-        dx[:, 0] = x1 - self._p1 * x0
-        dx[:, 1] = x2 - self._p2 * x0 + self._b1 * q_R
-        dx[:, 2] = self._b2 * q_R - self._p3 * x0
-        dx[:, 3] = c1 - self._a1 * c0 + self._c0 * e
-        dx[:, 4] = c2 - self._a2 * c0 + self._c1 * e
-        dx[:, 5] = self._c2 * e
-        return dx
-
-    def outputs(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """``u`` (m) and ``in_view`` (0/1), each (B,); ``{}`` when ``lean``."""
-        if self.lean:
-            return {}
-        return _camera_outputs(self.p, x[:, 0])
-
-
-class AveragingCameraLoop:
-    """A camera loop measured by a noisy camera averaging ``frames`` frames (sampled-data).
-
-    As :class:`servocell.loops.camera_siso.AveragedModelLinearizationLoop`, but each
-    run's noise comes from its own generator (drawn once, up front: one standard
-    normal per frame plus one for the average taken before the start), so a run's
-    noise does not depend on the other runs in its batch.
-
-    Discrete states per run: ``[running sum, frames summed, held measurement, frame index]``.
-    """
-
-    nz = 4
-
-    def __init__(
-        self,
-        loop: MinimalCameraLoop | FullCameraLoop,
-        frame_rate: float,
-        frames: np.ndarray,
-        frame_sigma: np.ndarray,
-        rngs: Sequence[np.random.Generator],
-        horizon: float,
-    ) -> None:
-        B = loop.p.batch
-        self.loop = loop
-        self.nx = loop.nx
-        self.period = 1.0 / frame_rate
-        self.frames = np.ascontiguousarray(np.broadcast_to(frames, (B,)), dtype=float)
-        self.sigma = np.ascontiguousarray(np.broadcast_to(frame_sigma, (B,)), dtype=float)
-        n = round(horizon * frame_rate) + 2
-        self.noise = np.stack([rng.standard_normal(n) for rng in rngs]) if B else np.zeros((0, n))
-        self._rows = np.arange(B)
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous and discrete initial states (one average taken before the start)."""
-        x0 = self.loop.initial_state()
-        u0 = _camera_outputs(self.loop.p, x0[:, 0])["u"]
-        held = u0 + self.noise[:, 0] * self.sigma / np.sqrt(self.frames)
-        z0 = np.stack([np.zeros_like(u0), np.zeros_like(u0), held, np.ones_like(u0)], axis=1)
-        return x0, z0
-
-    def update(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Take a frame; publish the average every ``frames`` frames."""
-        k = np.minimum(z[:, 3].astype(np.int64), self.noise.shape[1] - 1)
-        frame = _camera_outputs(self.loop.p, x[:, 0])["u"] + self.sigma * self.noise[self._rows, k]
-        total, count, held = z[:, 0] + frame, z[:, 1] + 1.0, z[:, 2]
-        done = count >= self.frames
-        held = np.where(done, total / np.maximum(count, 1.0), held)
-        total = np.where(done, 0.0, total)
-        count = np.where(done, 0.0, count)
-        return np.stack([total, count, held, z[:, 3] + 1.0], axis=1)
-
-    def derivatives(self, t: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Continuous derivatives with the held measurement."""
-        e = self.loop.p.target - z[:, 2]
-        if isinstance(self.loop, FullCameraLoop):
-            return self.loop.derivatives(t, x, e)
-        p = self.loop.p
-        dx = np.empty_like(x)
-        dx[:, 0] = x[:, 1]
-        dx[:, 1] = p.K * e - self.loop._a * x[:, 1]
-        return dx
-
-    def outputs(self, t: float, x: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
-        """True ``u``, the held ``measured`` feature and ``in_view``; each (B,).
-
-        ``{}`` when the loop is ``lean`` (``q_v`` is ``x[..., 0]``).
-        """
-        if self.loop.lean:
-            return {}
-        out = _camera_outputs(self.loop.p, x[:, 0])
-        out["measured"] = z[:, 2].copy()
-        return out
+def noise_seeds(rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    """One seed per run (B,) drawn from that run's own generator: its noise stream."""
+    return np.array([int(rng.integers(2**63 - 1)) for rng in rngs], dtype=np.int64)
