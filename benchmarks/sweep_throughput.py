@@ -38,7 +38,7 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import camera_sweep
-from servocell.loops.camera_siso import CameraArm, ModelLinearizationLoop
+from servocell.loops.camera_siso import CameraArm, ModelLinearizationDesign
 from servocell.sweep import parse_sweep, run_sweep
 from servocell.sweep.runner import run_chunk
 
@@ -82,7 +82,7 @@ def _sweep(samples: int, dt: float, realization: str = "auto") -> dict[str, Any]
 
 def _u(cols: dict[str, np.ndarray], dt: float, realization: str) -> np.ndarray:
     """Image coordinate trajectories (n, K) of the given samples through the sweep loop."""
-    from servocell.sweep.camera import CameraSettings, loop_params, simulate_chunk
+    from servocell.sweep.camera import CameraSettings, simulate_chunk
     from servocell.sweep.samplers import draw_parameters
 
     cfg = parse_sweep(_sweep(N_SHARED, dt, realization))
@@ -91,16 +91,14 @@ def _u(cols: dict[str, np.ndarray], dt: float, realization: str) -> np.ndarray:
     scen = get_scenario(cfg.scenario)
     params, rngs = draw_parameters(cfg, scen.parameters, cols["sample"])
     settings: CameraSettings = scen.resolved_settings(cfg)
-    traj = simulate_chunk(settings, params, rngs, lean=True)
-    p = loop_params(params)
-    return p.fu[:, None] * np.tan(traj.x[:, :, 0] + p.offset[:, None])
+    return simulate_chunk(settings, params, rngs).outputs["u"]
 
 
 def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:
     """DOP853 rtol 1e-12 atol 1e-14 on camera_sweep's equations of the same runs, (n, K)."""
     deg = np.pi / 180.0
     phi, d, zeta = cols["phi_deg"] * deg, cols["d_deg"] * deg, cols["zeta"]
-    loop = ModelLinearizationLoop(
+    loop = ModelLinearizationDesign(
         CameraArm(phi, d, fu=camera_sweep.FU_M, tau_in=camera_sweep.TAU_IN_S),
         camera_sweep.WN_RAD_S,
         zeta,
@@ -114,7 +112,7 @@ def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:
         sol = solve_ivp(
             rhs,
             (0.0, camera_sweep.HORIZON_S),
-            np.zeros(loop.nx),
+            np.zeros(camera_sweep._nx(loop)),
             "DOP853",
             t_eval=t_eval,
             rtol=1e-12,
