@@ -32,6 +32,7 @@ __all__ = [
     "CellConfig",
     "ConfigError",
     "check_cell",
+    "file_value",
     "load_cell",
     "parse_cell",
     "to_file_dict",
@@ -79,7 +80,7 @@ def _section_model(cls: type, name: str) -> type[BaseModel]:
     fields: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         q = f.metadata["quantity"]
-        default = _listed(from_si(f, f.default))
+        default = file_value(from_si(f, f.default))
         fields[file_name(f)] = (
             _file_type(hints[f.name], q),
             Field(default, description=_description(q)),
@@ -92,9 +93,10 @@ def _description(q: dict[str, Any]) -> str:
     return f"{q['doc']}{f' [{unit}]' if unit else ''}"
 
 
-def _listed(value: Any) -> Any:
+def file_value(value: Any) -> Any:
+    """A cell value (file units already) as the file writes it: lists, 12 significant digits."""
     if isinstance(value, tuple):
-        return [_listed(v) for v in value]
+        return [file_value(v) for v in value]
     if isinstance(value, float):
         return float(f"{value:.12g}")  # degrees back from radians: 20.0, not 20.000000000000004
     return value
@@ -227,7 +229,7 @@ def to_file_dict(cell: m.Cell) -> dict[str, Any]:
         for f in dataclasses.fields(sec):
             value = getattr(sec, f.name)
             if value is not None:
-                table[file_name(f)] = _listed(from_si(f, value))
+                table[file_name(f)] = file_value(from_si(f, value))
         out[name] = table
     return out
 

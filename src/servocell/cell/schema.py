@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from servocell.cell import model as m
-from servocell.cell.file import _listed
+from servocell.cell.file import file_value
 from servocell.cell.quantity import file_name, from_si
 
 __all__ = ["FieldInfo", "fields", "render"]
@@ -98,7 +98,7 @@ def fields() -> list[FieldInfo]:
             if name == "name"
             else "0 .. 2^63 - 1"
         )
-        out.append(FieldInfo(name, name, q["unit"], rng, _listed(f.default), q["doc"]))
+        out.append(FieldInfo(name, name, q["unit"], rng, file_value(f.default), q["doc"]))
     for section, cls in m.SECTIONS.items():
         hints = typing.get_type_hints(cls, vars(m))
         for f in dataclasses.fields(cls):
@@ -109,7 +109,7 @@ def fields() -> list[FieldInfo]:
                     f"{section}.{f.name}",
                     q["file_unit"] or q["unit"],
                     _range(q, hints[f.name]),
-                    _listed(from_si(f, f.default)),
+                    file_value(from_si(f, f.default)),
                     q["doc"],
                 )
             )

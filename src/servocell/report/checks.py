@@ -135,7 +135,7 @@ def _grouped(records: Sequence[Mapping[str, Any]]) -> list[str]:
     ]
 
 
-def _listed(labels: Sequence[str]) -> str:
+def file_value(labels: Sequence[str]) -> str:
     shown = "; ".join(labels[:MAX_LISTED])
     more = len(labels) - MAX_LISTED
     return shown + (f"; and {more} more" if more > 0 else "")
@@ -176,7 +176,7 @@ def _run_warnings(
 
         def warn(kind: str, text: str, hit: list[Mapping[str, Any]]) -> None:
             if hit:
-                out.append(Finding(sid, kind, f"{text}: {_listed(_grouped(hit))}"))
+                out.append(Finding(sid, kind, f"{text}: {file_value(_grouped(hit))}"))
 
         unstable = [r for r in records if r.get("stable") is False]
         warn("unstable", f"unstable in {len(unstable)} of {where}", unstable)
@@ -272,7 +272,7 @@ def _iso_blind_cycles(metrics: Mapping[str, Any]) -> str | None:
         return None
     return (
         f"the tool never came into the camera's view in {missed} of {total} cycles (which "
-        f"get no visual correction): {_listed(short)}"
+        f"get no visual correction): {file_value(short)}"
     )
 
 

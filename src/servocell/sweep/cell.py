@@ -159,13 +159,13 @@ def _strip_optional(tp: Any) -> Any:
 
 def _file_value(data: Mapping[str, Any], key: tuple[str, ...], f: dataclasses.Field) -> Any:
     """The value of ``key`` in the file's tables, or the field's default (file units)."""
-    from servocell.cell.file import _listed
+    from servocell.cell.file import file_value
     from servocell.cell.quantity import from_si
 
     table = data if len(key) == 1 else data.get(key[0], {})
     if isinstance(table, Mapping) and key[-1] in table:
         return table[key[-1]]
-    return _listed(from_si(f, f.default))
+    return file_value(from_si(f, f.default))
 
 
 def _unknown(where: str, path: str) -> InputError:
