@@ -23,12 +23,12 @@ name = "blind"
 stages = ["tool_manipulation"]
 [camera]
 fu_m = 8e-3
-frames_to_average = [1]
-[tool]
+[tool_manipulation]
 L_m = 1.6
 zetas = [1.0]
 controllers = ["feedback_only"]
 horizon_s = 0.5
+noise_study_frames = [1]
 """
 
 
@@ -89,8 +89,6 @@ def test_report_command_rebuilds_a_user_folder_and_notices_a_changed_copy(run):
 
 
 def test_a_six_dof_stage_draws_the_layout_and_gets_a_verdict(tmp_path, monkeypatch):
-    from types import SimpleNamespace
-
     from servocell.scenarios import pipeline
     from servocell.scenarios.registry import ScenarioResult
 
@@ -100,7 +98,7 @@ def test_a_six_dof_stage_draws_the_layout_and_gets_a_verdict(tmp_path, monkeypat
         "stage3_tool_orientation_error_deg": 0.01,
         "stage3_entered_view_s": None,
     }
-    monkeypatch.setattr(pipeline, "run", SimpleNamespace(run=lambda p: ScenarioResult(metrics)))
+    monkeypatch.setattr(pipeline, "run_on", lambda p, scene: ScenarioResult(metrics))
     cfg = tmp_path / "six.toml"
     cfg.write_text('name = "six"\nstages = ["pipeline"]\n')
     out = tmp_path / "out"
