@@ -72,6 +72,9 @@ def test_the_report_is_about_the_cell(run):
     assert re.search(r'<th class="key">horizon_s</th><td class="num">0.5</td><td>s</td>', page)
     assert "the tool is never in the camera&#x27;s view" in page
     assert 'id="layout"' not in page  # no 6-DOF stage, no layout
+    # every cell parameter from the copy, with its unit and where it came from
+    row = r'title="[^"]*">L_m</th><td class="num">1.6</td><td>m</td><td class="set">file'
+    assert 'id="cell-parameters"' in page and re.search(row, page)
     # the configuration file as it was
     assert "# a cell whose tool is never in view" in page
     assert "as recorded in the manifest" in page

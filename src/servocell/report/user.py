@@ -3,7 +3,8 @@
 One section per stage that ran: its verdict against its goals (where it has
 any), its warnings, figures, every parameter with its unit, and its metrics;
 before them a summary of all stages, the cell's layout (when a 6-DOF stage drew
-it) and the configuration file as copied into the folder. No paper section
+it), every parameter of the cell with its unit (:mod:`servocell.report.cell_params`)
+and the configuration file as copied into the folder. No paper section
 and no claims ledger: the page is about the user's cell. Reads only the folder.
 """
 
@@ -18,6 +19,8 @@ from typing import Any
 
 from servocell import __version__
 from servocell.manifest import CONFIG_COPY
+from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
+from servocell.report.cell_params import cell_parameters_html
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
 from servocell.report.figures import figures_html, find_figures, listed_figures
 from servocell.report.format import flatten, format_value
@@ -33,6 +36,7 @@ ul.warnings { padding-left: 1.2rem; }
 ul.warnings li { color: #8a5a00; margin: .2rem 0; }
 td.met { color: #1a7f37; font-weight: 600; }
 td.unmet { color: #a4262c; font-weight: 600; }
+td.set { font-weight: 600; }
 pre.config { background: var(--bg-alt); padding: .6rem .8rem; overflow-x: auto;
   font-size: .85rem; border: 1px solid var(--line); }
 """
@@ -125,6 +129,13 @@ def _config_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
     return "".join(parts)
 
 
+def _params_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
+    record = manifest.get("config") if isinstance(manifest.get("config"), Mapping) else None
+    return cell_parameters_html(
+        out_dir, str(record.get("copy", CONFIG_COPY)) if record else CONFIG_COPY
+    )
+
+
 def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]]) -> str:
     copy = out_dir / CONFIG_COPY
     if copy.is_file():
@@ -197,7 +208,8 @@ def build_user_report(
         "<thead><tr><th>id</th><th>stage</th><th>status</th><th>goals</th><th>warnings</th>"
         "<th>figures</th><th>seconds</th></tr></thead>"
         f"<tbody>{''.join(rows)}</tbody></table></div>"
-        '<p><a href="#configuration">configuration</a>'
+        f'<p><a href="#{_PARAMS_ID}">cell parameters</a> \u00b7 '
+        '<a href="#configuration">configuration</a>'
         + (' \u00b7 <a href="#layout">cell layout</a>' if layout else "")
         + "</p>"
         "<h3>Warnings</h3>"
@@ -276,8 +288,7 @@ def build_user_report(
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"
-        f"{summary}\n{layout_html}\n{_config_section(out_dir, manifest)}\n"
-        + "\n".join(sections)
-        + "\n</main>"
+        f"{summary}\n{layout_html}\n{_params_section(out_dir, manifest)}\n"
+        f"{_config_section(out_dir, manifest)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )

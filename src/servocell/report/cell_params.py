@@ -1,0 +1,157 @@
+"""Every parameter of a user's cell, with its unit, from the folder's config copy.
+
+The copy (``config.toml``, written by ``servocell run``) is parsed as a
+:class:`~servocell.cell.Cell`; each section of the file becomes a table of its
+keys (every key of :func:`servocell.cell.schema.fields`, in file order) with the
+value in the file's unit, the unit, and whether the file sets it or the default
+applies. Reads only the copy: a robot model file named in it is not opened
+(it is looked for relative to the run's working directory, not the folder).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from html import escape
+from pathlib import Path
+from typing import Any
+
+from servocell.cell.file import ConfigError, load_cell, parse_cell, to_file_dict
+from servocell.cell.model import SECTIONS, STAGES, Cell
+from servocell.cell.schema import FieldInfo, fields
+from servocell.report.tables import value_cell
+
+__all__ = ["CellParameters", "cell_parameters", "cell_parameters_html"]
+
+#: the id of the report section (for links)
+SECTION_ID = "cell-parameters"
+
+
+class CellParameters:
+    """A parsed config copy: the cell, the file's own tables, and every field's row.
+
+    Attributes
+    ----------
+    cell : Cell
+        The cell the copy describes (SI values).
+    given : dict
+        The copy's TOML tables as written (what the file sets).
+    rows : dict of str to list of tuple
+        Per section (``""``: top level), ``(field, value, set_in_file)`` per file key;
+        ``value`` is in the file's unit, ``None`` for an unset optional field.
+    """
+
+    def __init__(self, cell: Cell, given: dict[str, Any]) -> None:
+        self.cell = cell
+        self.given = given
+        values = to_file_dict(cell)
+        self.rows: dict[str, list[tuple[FieldInfo, Any, bool]]] = {}
+        for f in fields():
+            section, _, key = f.path.rpartition(".")
+            table = values.get(section, {}) if section else values
+            written = given.get(section, {}) if section else given
+            is_set = isinstance(written, dict) and key in written
+            self.rows.setdefault(section, []).append((f, table.get(key), is_set))
+
+
+def _robot_files(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with robot model files replaced by a built-in model (for validation only)."""
+    out = dict(data)
+    for section in ("camera_robot", "tool_robot"):
+        table = data.get(section)
+        if isinstance(table, dict) and isinstance(table.get("model"), str):
+            out[section] = {**table, "model": "irb4600"}
+    return out
+
+
+def cell_parameters(copy: Path) -> CellParameters:
+    """The cell of a config copy, validated as ``servocell run`` did.
+
+    Raises
+    ------
+    ConfigError
+        The copy is not a valid cell file (changed after the run, or written by an
+        older servocell), naming the field.
+    """
+    cell = None
+    try:
+        cell = load_cell(copy)
+    except ConfigError as err:
+        if not err.field.endswith("_robot.model"):
+            raise
+    given = tomllib.loads(copy.read_text(encoding="utf-8-sig"))
+    if cell is None:
+        # the model file is relative to where the run started, not to this folder:
+        # validate the rest with a built-in model and keep the name the file gives
+        tables = {s: given.get(s) for s in ("camera_robot", "tool_robot")}
+        models = {
+            f"{s}.model": t["model"]
+            for s, t in tables.items()
+            if isinstance(t, dict) and isinstance(t.get("model"), str)
+        }
+        cell = parse_cell(_robot_files(given)).replace(**models)
+    return CellParameters(cell, given)
+
+
+def _unit(unit: str) -> str:
+    return f"<td>{escape(unit)}</td>" if unit else '<td class="null">\u2014</td>'
+
+
+def _table(rows: list[tuple[FieldInfo, Any, bool]]) -> str:
+    body = []
+    for f, value, is_set in rows:
+        key = f.path.rpartition(".")[2]
+        shown = value_cell(value) if value is not None else '<td class="null">unset</td>'
+        source = '<td class="set">file</td>' if is_set else '<td class="null">default</td>'
+        body.append(
+            f'<tr><th class="key" title="{escape(f.doc)}">{escape(key)}</th>{shown}'
+            f"{_unit(f.unit)}{source}<td>{escape(f.doc)}</td></tr>"
+        )
+    return (
+        '<div class="scroll"><table class="kv"><thead><tr><th>key</th><th>value</th>'
+        "<th>unit</th><th>from</th><th>meaning</th></tr></thead>"
+        f"<tbody>{''.join(body)}</tbody></table></div>"
+    )
+
+
+def cell_parameters_html(out_dir: Path, copy_name: str) -> str:
+    """The report section: a table per section of the cell (every key, value, unit, source)."""
+    copy = Path(out_dir) / copy_name
+    parts = [f'<section id="{SECTION_ID}"><h2>Cell parameters</h2>']
+    if not copy.is_file():
+        parts.append(
+            f'<p class="missing">No copy of the configuration file (<code>{escape(copy_name)}'
+            "</code>) in this folder: the cell's parameters are unknown here.</p></section>"
+        )
+        return "".join(parts)
+    try:
+        params = cell_parameters(copy)
+    except (ConfigError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as err:
+        parts.append(
+            f'<p class="missing">The copy <code>{escape(copy_name)}</code> is not a valid '
+            f"cell file for this servocell: {escape(str(err))}.</p></section>"
+        )
+        return "".join(parts)
+    n_set = sum(is_set for rows in params.rows.values() for _, _, is_set in rows)
+    n_all = sum(len(rows) for rows in params.rows.values())
+    parts.append(
+        f'<p class="meta">Every parameter of the cell in <code>{escape(copy_name)}</code>: '
+        f"{n_set} of {n_all} set by the file, the others the defaults (the paper's cell at "
+        "50 Hz). Values in the file's units (the key's suffix); the simulation runs in SI "
+        "units. <code>servocell schema</code> gives each key's range.</p>"
+    )
+    ran = set(params.cell.stages)
+    for section, rows in params.rows.items():
+        if section:
+            doc = (SECTIONS[section].__doc__ or "").strip().splitlines()[0]
+            note = " (not run)" if section in STAGES and section not in ran else ""
+            head = f"<code>[{escape(section)}]</code>{escape(note)}"
+        else:
+            doc, head = "name, seed and the stages run", "top level"
+        k = sum(is_set for _, _, is_set in rows)
+        parts.append(
+            f'<h3 id="{SECTION_ID}-{escape(section or "top")}">{head}</h3>'
+            f'<p class="meta">{escape(doc)} \u00b7 {k} of {len(rows)} set by the file</p>'
+        )
+        parts.append(_table(rows))
+    parts.append("</section>")
+    return "".join(parts)

@@ -1,0 +1,77 @@
+"""The report's table of every cell parameter, from the folder's config copy alone."""
+
+import re
+
+import pytest
+
+from servocell.cell.schema import fields
+from servocell.report.cell_params import cell_parameters_html
+
+CONFIG = """name = "thirty"
+stages = ["camera_adjustment"]
+[camera]
+frame_rate_hz = 30.0
+fu_m = 8e-3
+[camera_adjustment]
+phi_deg = 10.0
+[hand_eye]
+error_mm = 0.5
+"""
+
+
+def _rows(page: str, section: str) -> dict[str, tuple[str, str, str]]:
+    """key -> (value, unit, from) of one section's table."""
+    block = page.split(f'id="cell-parameters-{section}"')[1].split("<h3 ")[0]
+    rows = re.findall(
+        r'<th class="key" title="[^"]*">([^<]+)</th><td[^>]*>([^<]*)</td>'
+        r"<td[^>]*>([^<]*)</td><td[^>]*>([^<]*)</td>",
+        block,
+    )
+    return {key: (value, unit, source) for key, value, unit, source in rows}
+
+
+@pytest.fixture
+def page(tmp_path):
+    (tmp_path / "config.toml").write_text(CONFIG)
+    return cell_parameters_html(tmp_path, "config.toml")
+
+
+def test_every_key_of_the_schema_is_a_row(page):
+    keys = re.findall(r'<th class="key" title="[^"]*">([^<]+)</th>', page)
+    assert len(keys) == len(fields())
+    assert f"6 of {len(fields())} set by the file" in page  # name, stages and 4 keys
+
+
+def test_values_units_and_sources(page):
+    camera = _rows(page, "camera")
+    assert camera["frame_rate_hz"] == ("30", "Hz", "file")
+    assert camera["fu_m"] == ("0.008", "m", "file")
+    assert camera["pixel_pitch_m"] == ("unset", "m", "default")
+    # a _deg key goes to radians in the cell and back: the file's 10, not 9.999999999999998
+    assert _rows(page, "camera_adjustment")["phi_deg"] == ("10", "deg", "file")
+    hand_eye = _rows(page, "hand_eye")
+    assert hand_eye["error_mm"] == ("0.5", "mm", "file")
+    # the defaults are the paper's: hand-eye rotation error 0.015 deg, goal 0.1 mm / 0.05 deg
+    assert hand_eye["error_deg"] == ("0.015", "deg", "default")
+    goals = _rows(page, "goals")
+    assert goals["position_mm"] == ("0.1", "mm", "default")
+    assert goals["orientation_deg"] == ("0.05", "deg", "default")
+    assert _rows(page, "top")["name"] == ("thirty", "\u2014", "file")
+    assert "<code>[joint_loop]</code> (not run)" in page
+    assert "<code>[camera_adjustment]</code> (not run)" not in page
+
+
+def test_a_robot_file_is_shown_not_opened(tmp_path):
+    """The model file is relative to where the run started; the report reads only its folder."""
+    (tmp_path / "config.toml").write_text(CONFIG + '[tool_robot]\nmodel = "arms/my_arm.urdf"\n')
+    html = cell_parameters_html(tmp_path, "config.toml")
+    assert _rows(html, "tool_robot")["model"] == ("arms/my_arm.urdf", "\u2014", "file")
+    assert _rows(html, "camera")["fu_m"] == ("0.008", "m", "file")
+
+
+def test_a_missing_or_invalid_copy_is_said(tmp_path):
+    assert "No copy of the configuration file" in cell_parameters_html(tmp_path, "config.toml")
+    (tmp_path / "config.toml").write_text(CONFIG.replace("fu_m = 8e-3", "fu_m = -1.0"))
+    html = cell_parameters_html(tmp_path, "config.toml")
+    assert "not a valid cell file" in html and "camera.fu_m: expected" in html
+    assert '<th class="key"' not in html
