@@ -1,5 +1,6 @@
 """The report's table of every cell parameter, from the folder's config copy alone."""
 
+import math
 import re
 
 import pytest
@@ -30,6 +31,12 @@ def _rows(page: str, section: str) -> dict[str, tuple[str, str, str]]:
     return {key: (value, unit, source) for key, value, unit, source in rows}
 
 
+def _unset(text: str) -> float:
+    """The number the stages use for an unset field (``"unset: 38.38"``; shown to 4 digits)."""
+    assert text.startswith("unset: "), text
+    return float(text.removeprefix("unset: "))
+
+
 @pytest.fixture
 def page(tmp_path):
     (tmp_path / "config.toml").write_text(CONFIG)
@@ -46,7 +53,12 @@ def test_values_units_and_sources(page):
     camera = _rows(page, "camera")
     assert camera["frame_rate_hz"] == ("30", "Hz", "file")
     assert camera["fu_m"] == ("0.008", "m", "file")
-    assert camera["pixel_pitch_m"] == ("unset", "m", "default")
+    # unset: what the stages use instead; the paper's 120 deg lens over 1280 px at 2.8 mm
+    pitch = 2 * 8e-3 * math.tan(math.radians(60)) / 1280
+    assert camera["pixel_pitch_m"][1:] == ("m", "default")
+    assert _unset(camera["pixel_pitch_m"][0]) == pytest.approx(pitch, rel=1e-3)
+    assert camera["angle_of_view_deg"] == ("unset: 120", "deg", "default")
+    assert camera["principal_point_px"] == ("unset: [640, 512]", "px", "default")
     # a _deg key goes to radians in the cell and back: the file's 10, not 9.999999999999998
     assert _rows(page, "camera_adjustment")["phi_deg"] == ("10", "deg", "file")
     hand_eye = _rows(page, "hand_eye")
@@ -67,6 +79,18 @@ def test_a_robot_file_is_shown_not_opened(tmp_path):
     html = cell_parameters_html(tmp_path, "config.toml")
     assert _rows(html, "tool_robot")["model"] == ("arms/my_arm.urdf", "\u2014", "file")
     assert _rows(html, "camera")["fu_m"] == ("0.008", "m", "file")
+
+
+def test_the_angle_of_view_of_a_given_pitch(tmp_path):
+    """An 8 mm lens on 1920 px of 2.9 um (Sony IMX290): 2 atan(2.784 / 8) = 38.3758 deg."""
+    extra = "resolution_px = [1920, 1080]\npixel_pitch_m = 2.9e-6\n"
+    (tmp_path / "config.toml").write_text(CONFIG.replace("[camera]\n", "[camera]\n" + extra))
+    camera = _rows(cell_parameters_html(tmp_path, "config.toml"), "camera")
+    assert camera["pixel_pitch_m"] == ("2.9e-6", "m", "file")
+    assert camera["angle_of_view_deg"][1:] == ("deg", "default")
+    aov = 2 * math.degrees(math.atan(1920 * 2.9e-6 / 2 / 8e-3))
+    assert aov == pytest.approx(38.3758, abs=1e-4)
+    assert _unset(camera["angle_of_view_deg"][0]) == pytest.approx(aov, rel=1e-3)
 
 
 def test_a_missing_or_invalid_copy_is_said(tmp_path):

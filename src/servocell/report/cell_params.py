@@ -10,6 +10,7 @@ applies. Reads only the copy: a robot model file named in it is not opened
 
 from __future__ import annotations
 
+import math
 import tomllib
 from html import escape
 from pathlib import Path
@@ -17,7 +18,9 @@ from typing import Any
 
 from servocell.cell.file import ConfigError, load_cell, parse_cell, to_file_dict
 from servocell.cell.model import SECTIONS, STAGES, Cell
+from servocell.cell.scene import angle_of_view, pixel_pitch
 from servocell.cell.schema import FieldInfo, fields
+from servocell.report.format import format_value
 from servocell.report.tables import value_cell
 
 __all__ = ["CellParameters", "cell_parameters", "cell_parameters_html"]
@@ -38,6 +41,9 @@ class CellParameters:
     rows : dict of str to list of tuple
         Per section (``""``: top level), ``(field, value, set_in_file)`` per file key;
         ``value`` is in the file's unit, ``None`` for an unset optional field.
+    derived : dict of str to object
+        What the stages use for an unset optional field, by file path, in the file's
+        unit (the angle of view from the pitch, the image centre, ...).
     """
 
     def __init__(self, cell: Cell, given: dict[str, Any]) -> None:
@@ -51,6 +57,18 @@ class CellParameters:
             written = given.get(section, {}) if section else given
             is_set = isinstance(written, dict) and key in written
             self.rows.setdefault(section, []).append((f, table.get(key), is_set))
+        self.derived = _derived(cell)
+
+
+def _derived(cell: Cell) -> dict[str, Any]:
+    cam = cell.camera
+    w, h = cam.resolution_px
+    return {
+        "camera.fv_m": cam.fu_m,
+        "camera.pixel_pitch_m": float(f"{pixel_pitch(cam):.6g}"),
+        "camera.angle_of_view_deg": float(f"{math.degrees(angle_of_view(cam)):.6g}"),
+        "camera.principal_point_px": [w / 2.0, h / 2.0],
+    }
 
 
 def _robot_files(data: dict[str, Any]) -> dict[str, Any]:
@@ -96,11 +114,16 @@ def _unit(unit: str) -> str:
     return f"<td>{escape(unit)}</td>" if unit else '<td class="null">\u2014</td>'
 
 
-def _table(rows: list[tuple[FieldInfo, Any, bool]]) -> str:
+def _table(rows: list[tuple[FieldInfo, Any, bool]], derived: dict[str, Any]) -> str:
     body = []
     for f, value, is_set in rows:
         key = f.path.rpartition(".")[2]
-        shown = value_cell(value) if value is not None else '<td class="null">unset</td>'
+        if value is not None:
+            shown = value_cell(value)
+        elif f.path in derived:
+            shown = f'<td class="null">unset: {escape(format_value(derived[f.path]))}</td>'
+        else:
+            shown = '<td class="null">unset</td>'
         source = '<td class="set">file</td>' if is_set else '<td class="null">default</td>'
         body.append(
             f'<tr><th class="key" title="{escape(f.doc)}">{escape(key)}</th>{shown}'
@@ -152,6 +175,6 @@ def cell_parameters_html(out_dir: Path, copy_name: str) -> str:
             f'<h3 id="{SECTION_ID}-{escape(section or "top")}">{head}</h3>'
             f'<p class="meta">{escape(doc)} \u00b7 {k} of {len(rows)} set by the file</p>'
         )
-        parts.append(_table(rows))
+        parts.append(_table(rows, params.derived))
     parts.append("</section>")
     return "".join(parts)
