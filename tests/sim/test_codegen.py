@@ -155,3 +155,32 @@ def test_two_processes_building_one_key(tmp_path):
     (late,) = _workers(tmp_path, 1)
     assert late["hit"] and late["load_s"] < 0.05
     assert late["y"] == results[0]["y"]
+
+
+@needs_cc
+def test_a_recipe_hit_loads_without_building(cache):
+    made = []
+
+    def make():
+        made.append(1)
+        return _function(name="g")
+
+    first = codegen.compile_recipe("g, gain 2", "g", make)
+    second = codegen.compile_recipe("g, gain 2", "g", make)
+    assert made == [1] and not first.cache_hit and second.cache_hit
+    assert second.path == first.path
+    direct = _function(name="g")
+    x = [0.1, -0.4, 0.3]
+    assert np.array_equal(np.array(second(x, 1.5)[0]), np.array(direct(x, 1.5)[0]))
+    other = codegen.compile_recipe("g, gain 3", "g", lambda: _function(3.0, name="g"))
+    assert other.key != first.key and not other.cache_hit
+    # a recipe key never meets a structure key
+    assert first.key != cache_key(direct, codegen.find_compiler().identity)
+
+
+def test_a_recipe_checks_its_inputs(cache):
+    with pytest.raises(InputError, match="recipe"):
+        codegen.compile_recipe("", "g", lambda: _function(name="g"))
+    if codegen.find_compiler() is not None:
+        with pytest.raises(InputError, match="make"):
+            codegen.compile_recipe("wrong name", "g", lambda: _function(name="h"))

@@ -287,3 +287,30 @@ def test_per_run_link_scales_equal_separately_scaled_robots(dyn):
         np.testing.assert_allclose(
             b.outputs["q_link"][i], alone.outputs["q_link"][0], rtol=0, atol=1e-10
         )
+
+
+def test_a_warm_cache_loads_the_run_without_building_its_graph(monkeypatch, tmp_path):
+    from servocell.sim import codegen
+
+    if codegen.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("SERVOCELL_CACHE", str(tmp_path))
+    graphs = []
+    real = compiled.rk4_whole_run
+
+    def counting(*args, **kw):
+        if kw.get("function") is None:
+            graphs.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(compiled, "rk4_whole_run", counting)
+    runs = [
+        sim.simulate(BLOCKS["sampled"](), 0.5, 1e-3, inputs={"r": 1.0}, engine="compiled")
+        for _ in range(2)  # two diagram objects: the process memo does not serve the second
+    ]
+    assert graphs == [1]
+    assert [r.build["cache_hit"] for r in runs] == [False, True]
+    for k in runs[0].outputs:
+        assert np.array_equal(runs[0].outputs[k], runs[1].outputs[k])
+    ref = sim.simulate(BLOCKS["sampled"](), 0.5, 1e-3, inputs={"r": 1.0}, engine="numpy")
+    assert deviation(ref, runs[1]) <= 1e-12

@@ -215,3 +215,27 @@ def test_figure11_loop_matches_todays_simulate():
     # relative to each state's range (controller states reach thousands)
     span = np.abs(ref.x[0]).max(axis=0) + 1e-3
     assert (np.abs(ours["x"][0] - ref.x[0]) / span).max() <= 1e-12
+
+
+def test_a_run_from_its_function_is_the_same_run():
+    from servocell.sim.whole_run import whole_run_recipe
+
+    f, y = _continuous()
+    built = rk4_whole_run(f, 1e-3, 200, every=4, output=y, name="r")
+    again = rk4_whole_run(f, 1e-3, 200, every=4, output=y, name="r", function=built.function)
+    assert again.function is built.function
+    for field in ("dt", "n_steps", "every", "period_steps", "nx", "nz", "nu", "n_p", "ny"):
+        assert getattr(again, field) == getattr(built, field)
+    assert np.array_equal(again.t, built.t)
+    base = whole_run_recipe(f, 1e-3, 200, every=4, output=y, name="r")
+    assert base == whole_run_recipe(*_continuous()[:1], 1e-3, 200, every=4, output=y, name="r")
+    for changed in (
+        whole_run_recipe(f, 1e-3, 400, every=4, output=y, name="r"),
+        whole_run_recipe(f, 2e-3, 200, every=4, output=y, name="r"),
+        whole_run_recipe(f, 1e-3, 200, every=2, output=y, name="r"),
+        whole_run_recipe(f, 1e-3, 200, every=4, name="r"),
+        whole_run_recipe(f, 1e-3, 200, every=4, output=y, name="r", bound=10.0),
+    ):
+        assert changed != base
+    with pytest.raises(InputError, match="function"):
+        rk4_whole_run(f, 1e-3, 200, function=y)

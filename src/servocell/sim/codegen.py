@@ -58,6 +58,7 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,7 +73,9 @@ __all__ = [
     "cache_dir",
     "cache_key",
     "compile_function",
+    "compile_recipe",
     "find_compiler",
+    "recipe_key",
 ]
 
 #: Compile and link flags (see the module docstring for why no fast-math and no FMA).
@@ -318,10 +321,78 @@ def compile_function(
         cc = os.environ.get("CC") or "cc"
         return _fallback(function, f"no C compiler ({cc!r} not found or not working)")
     key = cache_key(function, compiler.identity, flags)
+    return _cached(key, function.name(), lambda: function, compiler, flags, cache)
+
+
+def recipe_key(recipe: str, compiler_identity: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> str:
+    """The cache key of a build named by a recipe (:func:`compile_recipe`): 64 hex digits.
+
+    SHA-256 over the recipe text, the CasADi version, the compiler and the flags; a
+    prefix apart from :func:`cache_key`'s, so the two kinds of key never meet.
+    """
+    h = hashlib.sha256()
+    for part in ("servocell-codegen-recipe-1", ca.__version__, compiler_identity, " ".join(flags)):
+        h.update(part.encode())
+        h.update(b"\0")
+    h.update(recipe.encode())
+    return h.hexdigest()
+
+
+def compile_recipe(
+    recipe: str,
+    name: str,
+    make: Callable[[], ca.Function],
+    *,
+    cache: Path | str | None = None,
+    flags: tuple[str, ...] = DEFAULT_FLAGS,
+) -> CompiledFunction:
+    """Like :func:`compile_function`, keyed by a recipe: ``make()`` only when needed.
+
+    For a function whose expression graph is expensive to build but determined by a
+    short text (:func:`servocell.sim.whole_run.whole_run_recipe`: the one-step
+    functions, the grid, the construction's source): a cache hit loads the library
+    without calling ``make``; a miss (or no compiler) calls it once.
+
+    Parameters
+    ----------
+    recipe : str
+        Text that determines the function ``make`` returns (the caller's promise).
+    name : str
+        The function's name (its symbol in the library); ``make()`` must return a
+        function of that name.
+    make : callable
+        Builds the function.
+    cache, flags
+        As in :func:`compile_function`.
+
+    Returns
+    -------
+    CompiledFunction
+    """
+    if not isinstance(recipe, str) or not recipe:
+        raise InputError("recipe", "a non-empty str", recipe)
+    flags = tuple(str(f) for f in flags)
+    compiler = find_compiler()
+    if compiler is None:
+        cc = os.environ.get("CC") or "cc"
+        return _fallback(make(), f"no C compiler ({cc!r} not found or not working)")
+
+    def checked() -> ca.Function:
+        function = make()
+        if not isinstance(function, ca.Function) or function.name() != name:
+            raise InputError("make", f"a casadi.Function named {name!r}", function)
+        return function
+
+    return _cached(
+        recipe_key(recipe, compiler.identity, flags), name, checked, compiler, flags, cache
+    )
+
+
+def _cached(key, name, make, compiler, flags, cache) -> CompiledFunction:
+    """Load ``<key>.so`` from the cache, or build ``make()`` into it under the lock."""
     folder = Path(cache) if cache is not None else cache_dir()
     folder = folder / "casadi"
     so = folder / f"{key}.so"
-    name = function.name()
     if so.exists():  # complete by construction (atomic rename): no lock needed
         f, load_s = _load(name, so)
         return CompiledFunction(f, "c", key, so, True, 0.0, load_s)
@@ -330,6 +401,7 @@ def compile_function(
         if so.exists():  # another process built it while we waited
             f, load_s = _load(name, so)
             return CompiledFunction(f, "c", key, so, True, 0.0, load_s)
+        function = make()
         t0 = time.perf_counter()
         try:
             _build(function, compiler, flags, folder, so)

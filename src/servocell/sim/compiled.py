@@ -14,8 +14,8 @@ of that function, so one build serves a whole sweep:
   numpy engine), then the random blocks' draws;
 - ``p``: every leaf parameter (``"plant.q0"``, ``"plant.mass_scale"``, ...).
 
-:func:`build` compiles it with :func:`servocell.sim.codegen.compile_function` (C
-code, the system compiler, an on-disk cache keyed by the function's structure;
+:func:`build` compiles it with :func:`servocell.sim.codegen.compile_recipe` (C
+code, the system compiler, an on-disk cache keyed by the run's recipe;
 CasADi's interpreter when no compiler is found) and keeps the result for the
 process, so a second simulation of the same diagram and grid costs no rebuild.
 """
@@ -32,7 +32,7 @@ import numpy as np
 
 from servocell.sim import engines
 from servocell.sim.diagram import Diagram, FlatDiagram
-from servocell.sim.whole_run import WholeRun, rk4_whole_run
+from servocell.sim.whole_run import WholeRun, rk4_whole_run, whole_run_recipe
 
 
 @dataclass
@@ -196,16 +196,8 @@ class _Lowering:
         return ca.vertcat(*ys) if ys else ca.SX(0, 1)
 
 
-def lower(
-    flat: FlatDiagram,
-    report: dict[str, tuple[int, str]],
-    steps: dict[int, int],
-    dt: float,
-    n_steps: int,
-    every: int,
-    bound: float,
-) -> tuple[WholeRun, Layout]:
-    """The whole run of ``flat`` as one CasADi function (see the module docstring)."""
+def _step_functions(flat, report, steps, dt, n_steps, every, bound):
+    """The layout and :func:`rk4_whole_run`'s arguments (one step's SX functions, the grid)."""
     layout = _layout(flat, report)
     low = _Lowering(flat, layout, steps, dt)
     t = ca.SX.sym("t")
@@ -221,18 +213,25 @@ def lower(
     if sampled:
         kw["update"] = ca.Function("update", args, [low.update(t, x, z, u, p)], names, ["z_next"])
         kw["period_steps"] = math.gcd(*steps.values())
-    run = rk4_whole_run(
-        f,
-        dt,
-        n_steps,
-        every=every,
-        output=out,
-        bound=bound,
-        midpoint=True,
-        name="servocell_run",
-        **kw,
-    )
-    return run, layout
+    kw.update(every=every, output=out, bound=bound, midpoint=True, name=_RUN_NAME)
+    return layout, (f, dt, n_steps), kw
+
+
+_RUN_NAME = "servocell_run"
+
+
+def lower(
+    flat: FlatDiagram,
+    report: dict[str, tuple[int, str]],
+    steps: dict[int, int],
+    dt: float,
+    n_steps: int,
+    every: int,
+    bound: float,
+) -> tuple[WholeRun, Layout]:
+    """The whole run of ``flat`` as one CasADi function (see the module docstring)."""
+    layout, args, kw = _step_functions(flat, report, steps, dt, n_steps, every, bound)
+    return rk4_whole_run(*args, **kw), layout
 
 
 _BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -241,11 +240,16 @@ _BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def build(diagram: Diagram, flat: FlatDiagram, report, steps, dt, n_steps, every, bound):
     """Lowered and compiled (cached per diagram object and grid for this process).
 
+    The on-disk cache is keyed by the run's recipe
+    (:func:`servocell.sim.whole_run.whole_run_recipe`: the one-step functions, the
+    grid, the construction), so a warm cache loads the library without building the
+    whole run's expression graph (~1.5 s per 1000 records); only a miss builds it.
+
     Returns
     -------
     (WholeRun, Layout, servocell.sim.codegen.CompiledFunction)
     """
-    from servocell.sim.codegen import cache_dir, compile_function
+    from servocell.sim.codegen import cache_dir, compile_recipe
 
     # what decides the build besides the diagram: the grid, what is reported, and
     # where (and with which compiler) it is built
@@ -253,8 +257,16 @@ def build(diagram: Diagram, flat: FlatDiagram, report, steps, dt, n_steps, every
     key = (dt, n_steps, every, bound, tuple(report.items()), where)
     per_diagram = _BUILT.setdefault(diagram, {})
     if key not in per_diagram:
-        run, layout = lower(flat, report, steps, dt, n_steps, every, bound)
-        per_diagram[key] = (run, layout, compile_function(run.function))
+        layout, args, kw = _step_functions(flat, report, steps, dt, n_steps, every, bound)
+        made: list[WholeRun] = []
+
+        def make() -> ca.Function:
+            made.append(rk4_whole_run(*args, **kw))
+            return made[0].function
+
+        compiled = compile_recipe(whole_run_recipe(*args, **kw), _RUN_NAME, make)
+        run = made[0] if made else rk4_whole_run(*args, function=compiled.function, **kw)
+        per_diagram[key] = (run, layout, compiled)
     return per_diagram[key]
 
 

@@ -44,7 +44,7 @@ import numpy as np
 from servocell._validate import positive
 from servocell.errors import InputError
 
-__all__ = ["WholeRun", "rk4_whole_run"]
+__all__ = ["WholeRun", "rk4_whole_run", "whole_run_recipe"]
 
 
 @dataclass(frozen=True)
@@ -256,6 +256,7 @@ def rk4_whole_run(
     bound: float = 1e6,
     midpoint: bool = False,
     name: str = "whole_run",
+    function: ca.Function | None = None,
 ) -> WholeRun:
     """Build one CasADi function for a whole fixed-step RK4 run.
 
@@ -290,6 +291,11 @@ def rk4_whole_run(
         A state entry beyond this in absolute value marks the run unstable.
     name : str
         Name of the function (and of its compiled library's symbol).
+    function : casadi.Function, optional
+        The whole-run function these same arguments build, already at hand (the
+        compiled library of :func:`whole_run_recipe`'s key, loaded from the cache):
+        the arguments are checked and the run described, but the expression graph
+        is not built again (that costs ~1.5 s for 1000 records, the load ~5 ms).
 
     Returns
     -------
@@ -326,6 +332,26 @@ def rk4_whole_run(
         ny = output.size1_out(0) * output.size2_out(0)
     else:
         ny = 0
+    n_rec = n_steps // every
+    t_rec = np.arange(n_rec + 1) * (every * dt)
+    meta = {
+        "t": t_rec,
+        "dt": dt,
+        "n_steps": int(n_steps),
+        "every": int(every),
+        "period_steps": int(period_steps) if sampled else None,
+        "nx": nx,
+        "nz": nz,
+        "nu": nu,
+        "n_p": n_p,
+        "ny": ny,
+    }
+    if function is not None:
+        if not isinstance(function, ca.Function) or (function.n_in(), function.n_out()) != (4, 5):
+            raise InputError(
+                "function", "a whole-run casadi.Function (4 inputs, 5 outputs)", function
+            )
+        return WholeRun(function=function, **meta)
 
     # -- one step, symbolic (SX: f is inlined and shared across the four stages) --------
     n_acc = nx + nz + 3  # x, z, alive, diverged_at, step index
@@ -385,7 +411,6 @@ def rk4_whole_run(
         step = ca.Function("step", step_in, [plain], step_names, ["acc_next"])
 
     # -- the run: steps between records, then records ------------------------------------
-    n_rec = n_steps // every
     # fold: the `every` steps' accumulated value at the last step only (a sliced
     # mapaccum wrapped in another function costs ~0.5 s to build for 1000 records)
     record = step.fold(every)  # acc, U (nu, every), U_next (nu, every), p -> acc
@@ -409,7 +434,6 @@ def rk4_whole_run(
     X_all, Z_all = all_acc[:nx, :], all_acc[nx : nx + nz, :]
     final = seq[:, -1]
     outs = [X_all if record_states else ca.MX(0, n_rec + 1), Z_all]
-    t_rec = np.arange(n_rec + 1) * (every * dt)
     if output is not None:
         u_at = U[:nu_f, ::every]
         y_map = output.map(n_rec + 1)
@@ -431,16 +455,52 @@ def rk4_whole_run(
         ["x0", "z0", "u", "p"],
         ["x", "z", "y", "stable", "diverged_at"],
     )
-    return WholeRun(
-        function=run,
-        t=t_rec,
-        dt=dt,
-        n_steps=int(n_steps),
-        every=int(every),
-        period_steps=int(period_steps) if sampled else None,
-        nx=nx,
-        nz=nz,
-        nu=nu,
-        n_p=n_p,
-        ny=ny,
-    )
+    return WholeRun(function=run, **meta)
+
+
+def whole_run_recipe(
+    f: ca.Function,
+    dt: float,
+    n_steps: int,
+    *,
+    every: int = 1,
+    update: ca.Function | None = None,
+    period_steps: int | None = None,
+    output: ca.Function | None = None,
+    record_states: bool = True,
+    bound: float = 1e6,
+    midpoint: bool = False,
+    name: str = "whole_run",
+) -> str:
+    """Text that determines the function :func:`rk4_whole_run` builds from these arguments.
+
+    The serialized user functions (``f``, ``update``, ``output``: small, one step's
+    expressions), the other arguments (floats by ``repr``, which round-trips) and a
+    digest of this module's source, which is the construction: a build cache keyed on
+    it (:func:`servocell.sim.codegen.compile_recipe`) finds a run's library without
+    building the run's expression graph, and a change of the construction changes the
+    key. Same arguments as :func:`rk4_whole_run` (not validated here).
+
+    Returns
+    -------
+    str
+    """
+    parts = [
+        "rk4_whole_run",
+        _SOURCE_DIGEST,
+        repr((float(dt), int(n_steps), int(every), period_steps, bool(record_states))),
+        repr((float(bound), bool(midpoint), str(name))),
+    ]
+    for g in (f, update, output):
+        parts.append("-" if g is None else g.serialize())
+    return "\n".join(parts)
+
+
+def _source_digest() -> str:
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
+_SOURCE_DIGEST = _source_digest()
