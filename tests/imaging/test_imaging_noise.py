@@ -114,6 +114,22 @@ def test_add_noise_is_seeded_and_shaped(small_markers):
     assert stack.shape == (4, 480, 640) and stack.dtype == np.uint16
 
 
+def test_one_noise_level_gives_the_bits_of_the_per_pixel_map(small_markers):
+    # the scalar-sigma path against the general one (a full (H, W) map, float64 input)
+    img = small_markers.astype(np.float32)
+    level = np.full(img.shape, 1.7)
+    for bits, size in ((8, None), (None, None), (16, 3)):
+        fast = add_noise(img, 1.7, 9, bits=bits, size=size)
+        general = add_noise(img.astype(np.float64), level, 9, bits=bits, size=size)
+        assert fast.dtype == general.dtype and np.array_equal(fast, general)
+    noisy = add_noise(img, 1.7, 9)
+    assert estimate_noise_sigma(noisy) == estimate_noise_sigma(noisy.astype(np.float32))
+    bad = img.copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(InputError, match="image"):
+        add_noise(bad, 1.0, 0)
+
+
 def test_shot_noise_variance():
     flat = np.full((200, 200), 100.0)
     noisy = add_noise(flat, 1.0, 0, shot_gain=0.25, bits=None)

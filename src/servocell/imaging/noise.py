@@ -194,7 +194,15 @@ def add_noise(
     ndarray
         (H, W) or (*size, H, W): uint8, uint16 or float32.
     """
-    img = as_array("image", image)
+    raw = np.asarray(image)
+    if raw.dtype == np.float32:
+        # the renderer's own type: checked as is, no float64 copy of a 1.3 Mpx frame
+        # (float32 -> float64 -> float32 is exact, so the result is the same)
+        img = raw
+        if not np.all(np.isfinite(img)):
+            raise InputError("image", "a numeric array of finite values", "NaN or inf")
+    else:
+        img = as_array("image", image)
     if img.ndim != 2:
         raise InputError("image", "a 2-D (H, W) image", f"shape {img.shape}")
     sig = as_array("sigma", sigma)
@@ -205,7 +213,12 @@ def add_noise(
         raise InputError("shot_gain", "a value >= 0", shot_gain)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     lead = () if size is None else ((int(size),) if np.ndim(size) == 0 else tuple(size))
-    std = np.sqrt(sig**2 + gain * np.clip(img, 0.0, None)).astype(np.float32)
+    if gain == 0.0 and sig.ndim == 0:
+        # one read-noise level, no shot noise: sqrt(sigma^2 + 0 * image) is sigma^2's
+        # root in every pixel, so a scalar gives the same products as the full map
+        std = np.sqrt(sig**2 + 0.0).astype(np.float32)
+    else:
+        std = np.sqrt(sig**2 + gain * np.clip(img.astype(float), 0.0, None)).astype(np.float32)
     noise = gen.standard_normal((*lead, *img.shape), dtype=np.float32)
     out = img.astype(np.float32) + std * noise
     if bits is None:
@@ -246,7 +259,7 @@ def _as_image(image: np.ndarray) -> np.ndarray:
     if arr.ndim != 2 or min(arr.shape) < 8:
         raise InputError("image", "a 2-D image of at least 8 x 8 pixels", f"shape {arr.shape}")
     img = arr.astype(np.float32, copy=False)
-    if not np.all(np.isfinite(img)):
+    if arr.dtype.kind not in "iub" and not np.all(np.isfinite(img)):  # integers are finite
         raise InputError("image", "finite grey levels", "NaN or inf")
     return img
 
@@ -345,7 +358,8 @@ def estimate_noise_sigma(
     g, dg, gain = _gradient_kernels(smooth)
     gx = cv2.sepFilter2D(img, cv2.CV_32F, dg, g, borderType=cv2.BORDER_REFLECT)
     gy = cv2.sepFilter2D(img, cv2.CV_32F, g, dg, borderType=cv2.BORDER_REFLECT)
-    mag2 = (gx * gx + gy * gy)[1:-1, 1:-1]
+    gx, gy = gx[1:-1, 1:-1], gy[1:-1, 1:-1]  # the interior only: the same values
+    mag2 = gx * gx + gy * gy
     size = 2 * (margin + 1) + 1
     kernel = np.ones((size, size), np.uint8)
     keep = np.ones(absr.shape, bool)
