@@ -18,3 +18,22 @@ def test_invert_and_apply_round_trip():
     pts = np.random.default_rng(0).normal(size=(5, 3))
     np.testing.assert_allclose(apply(invert(T), apply(T, pts)), pts, atol=1e-14)
     np.testing.assert_allclose(invert(T) @ T, np.eye(4), atol=1e-14)
+
+
+def test_rotation_angles_is_rotation_angle_over_a_stack():
+    from scipy.spatial.transform import Rotation
+
+    from servocell.transforms import rotation_angle, rotation_angles
+
+    rng = np.random.default_rng(2)
+    R_a = Rotation.random(500, random_state=4).as_matrix()
+    # angles from 1e-12 rad to pi: the small ones are where precision matters
+    turn = Rotation.from_rotvec(
+        rng.normal(size=(500, 3)) * 10.0 ** rng.uniform(-12.0, 0.5, (500, 1))
+    )
+    R_b = R_a @ turn.as_matrix()
+    want = np.array([rotation_angle(a, b) for a, b in zip(R_a, R_b, strict=True)])
+    np.testing.assert_allclose(rotation_angles(R_a, R_b), want, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(want, turn.magnitude(), rtol=1e-6, atol=1e-15)
+    one = rotation_angles(R_a, R_b[0])  # a single rotation broadcasts
+    assert one.shape == (500,) and one[0] == pytest.approx(want[0], abs=1e-15)

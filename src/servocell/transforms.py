@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from servocell._validate import as_array
+from servocell.errors import InputError
 
 
 def rotx(angle: float) -> np.ndarray:
@@ -66,3 +67,22 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     c = (np.trace(R) - 1.0) / 2.0
     return float(np.arctan2(s, c))
+
+
+def rotation_angles(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """:func:`rotation_angle` over stacks: ``R_a``, ``R_b`` (..., 3, 3), broadcast; (...,) rad.
+
+    The same formula, vectorized (one call for a whole trajectory instead of one per
+    sample).
+    """
+    R_a, R_b = np.asarray(R_a, dtype=float), np.asarray(R_b, dtype=float)
+    if R_a.shape[-2:] != (3, 3) or R_b.shape[-2:] != (3, 3):
+        raise InputError("R_a, R_b", "rotation stacks (..., 3, 3)", (R_a.shape, R_b.shape))
+    R = np.swapaxes(R_a, -1, -2) @ R_b
+    v = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = 0.5 * np.linalg.norm(v, axis=-1)
+    c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.arctan2(s, c)

@@ -343,10 +343,13 @@ def run_stage3_batch(
     q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]
     tail = t >= t[-1] - tail_s
     results = []
+    # the whole batch at once (the same elementwise kinematics as run by run)
+    T_batch = robot.fkine(q_all + d[:, None, :])
+    ang_batch = tr.rotation_angles(T_batch[..., :3, :3], T_target[:3, :3])
     for b in range(B):
-        T_all = robot.fkine(q_all[b] + d[b])
+        T_all = T_batch[b]
         pos_err = np.linalg.norm(T_all[:, :3, 3] - T_target[:3, 3], axis=1)
-        ang_err = np.array([tr.rotation_angle(T[:3, :3], T_target[:3, :3]) for T in T_all])
+        ang_err = ang_batch[b]
         vis = traj.outputs["camera_in_view"][b] > 0.5
         # the block outputs the frame whose error it applies, one frame old
         entered = float(t[np.argmax(vis)]) - period if vis.any() else None

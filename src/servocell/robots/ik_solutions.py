@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from servocell._validate import positive
 from servocell.errors import InputError, UnreachablePoseError
 from servocell.robots.dh_math import has_dh_table
 from servocell.robots.ikine import _check_pose, analytic_geometry, ikine_analytic, ikine_numeric
@@ -118,12 +119,20 @@ def ikine_multistart(
         if q_ref.shape != (robot.n,):
             raise InputError("q_ref", f"shape ({robot.n},)", f"shape {q_ref.shape}")
     sols: list[np.ndarray] = []
-    for q0 in _starts(robot, int(starts), q_ref, seed):
-        try:
-            q = ikine_numeric(robot, T, q0=q0, tol=tol, max_iter=max_iter)
-        except UnreachablePoseError:
-            continue
-        if not any(np.max(np.abs(q - s)) < _SAME for s in sols):
+    q0s = _starts(robot, int(starts), q_ref, seed)
+    if has_dh_table(robot):
+        # every start at once, in lockstep: the same iteration as ikine_numeric per start
+        found, ok = _dls_lockstep(robot, T, q0s, positive("tol", tol), int(max_iter))
+        results = [q if good else None for q, good in zip(found, ok, strict=True)]
+    else:
+        results = []
+        for q0 in q0s:
+            try:
+                results.append(ikine_numeric(robot, T, q0=q0, tol=tol, max_iter=max_iter))
+            except UnreachablePoseError:
+                results.append(None)
+    for q in results:
+        if q is not None and not any(np.max(np.abs(q - s)) < _SAME for s in sols):
             sols.append(q)
     if not sols:
         raise UnreachablePoseError(
@@ -134,6 +143,75 @@ def ikine_multistart(
     if q_ref is not None:
         out = out[np.argsort(np.linalg.norm(out - q_ref, axis=1), kind="stable")]
     return out
+
+
+def _norms(rows: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm`` of each row, as numpy computes it for one vector (a dot product)."""
+    return np.array([np.linalg.norm(r) for r in rows])
+
+
+def _pose_errors(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    """:func:`servocell.robots.ikine.pose_error` from each pose ``T_a`` (S, 4, 4) to ``T_b``."""
+    dp = T_b[:3, 3] - T_a[:, :3, 3]
+    Rd = T_b[:3, :3] @ np.swapaxes(T_a[:, :3, :3], -1, -2)
+    c = np.clip((np.trace(Rd, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    v = (
+        np.stack(
+            [Rd[:, 2, 1] - Rd[:, 1, 2], Rd[:, 0, 2] - Rd[:, 2, 0], Rd[:, 1, 0] - Rd[:, 0, 1]],
+            axis=1,
+        )
+        / 2.0
+    )
+    s = _norms(v)
+    ang = np.arctan2(s, c)
+    w = np.empty_like(v)
+    big = s >= 1e-12
+    w[big] = v[big] * (ang[big] / s[big])[:, None]
+    w[~big] = v[~big]  # small angle: the axis-angle vector is the skew part
+    for k in np.nonzero(~big & (c <= 0))[0]:  # rotation by pi: axis from the symmetric part
+        M = (Rd[k] + np.eye(3)) / 2.0
+        i = int(np.argmax(np.diag(M)))
+        w[k] = np.pi * M[:, i] / np.sqrt(M[i, i])
+    return np.concatenate([dp, w], axis=1)
+
+
+def _dls_lockstep(
+    robot, T: np.ndarray, q0s: np.ndarray, tol: float, max_iter: int, damping: float = 1e-4
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`servocell.robots.ikine.ikine_numeric` from every start of ``q0s`` (S, n) at once.
+
+    Each start follows the same iteration (error, Jacobian at the same frames, damped
+    step, clamp) with the same floating-point operations, and stops at the same test;
+    the batch only shares the numpy calls. Returns the solutions (S, n) and which
+    starts converged (S,) bool.
+    """
+    from servocell.robots.jacobian import geometric_jacobian
+
+    lim = robot.qlim
+    q = np.clip(np.array(q0s, dtype=float), lim[:, 0], lim[:, 1])
+    ok = np.zeros(len(q), bool)
+    active = np.arange(len(q))
+    reg = damping**2 * np.eye(6)
+    for _ in range(max_iter):
+        qa = q[active]
+        frames = robot.fkine_all(qa)
+        Tq = frames[:, -1] @ robot.tool
+        e = _pose_errors(Tq, T)
+        conv = _norms(e) < tol
+        ok[active[conv]] = True
+        go = ~conv
+        active, qa, e = active[go], qa[go], e[go]
+        if not active.size:
+            break
+        J = geometric_jacobian(frames[go], Tq[go][:, :3, 3])
+        Jt = np.swapaxes(J, -1, -2)
+        x = np.linalg.solve(J @ Jt + reg, e[..., None])[..., 0]
+        # matrix times vector one start at a time: numpy's (6, 6) @ (6,) (BLAS gemv)
+        # rounds differently from a stacked (6, 6) @ (6, 1), and far from a solution
+        # the iteration amplifies any difference
+        dq = np.array([jt @ xk for jt, xk in zip(Jt, x, strict=True)])
+        q[active] = np.clip(qa + dq, lim[:, 0], lim[:, 1])
+    return q, ok
 
 
 def ikine_all(robot, T, *, q_ref=None, starts: int = 24, seed: int = 0) -> IKSolutions:
