@@ -288,6 +288,19 @@ def _illumination(cam: PinholeCamera, vignetting: float) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _background(cam: PinholeCamera, vignetting: float, background: float) -> np.ndarray:
+    """The empty frame: ``float32(background) * illumination`` (cached, read-only).
+
+    The full frame's expression where the cover is 0 (``background + c * 0.0`` is
+    ``background``), so a rendering that copies it is the same picture.
+    """
+    w, h = _size(cam)
+    out = np.full((h, w), background, np.float32) * _illumination(cam, vignetting)
+    out.flags.writeable = False
+    return out
+
+
 def pixel_rays(camera: PinholeCamera, image_points: np.ndarray) -> np.ndarray:
     """Normalized ray coordinates (N, 2) of pixel positions (N, 2), px.
 
@@ -461,6 +474,7 @@ def render_markers(
     radii = np.full(m, np.nan)
     visible = np.zeros(m, bool)
     theta = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+    boxes: list[tuple[int, int, int, int]] = []
     for k, mk in enumerate(markers):
         c = transforms.apply(T, np.asarray(mk.centre))
         if mk.normal is None:
@@ -494,12 +508,24 @@ def render_markers(
         r0, r1, c0, c1 = box
         region = cover[r0:r1, c0:c1]
         np.maximum(region, cov, out=region)  # overlapping markers do not add up
+        boxes.append(box)
         centroids[k] = (su / area, sv / area)
         radii[k] = np.sqrt(area / np.pi)
         visible[k] = inside
-    image = (background + (foreground - background) * cover).astype(np.float32)
-    image = _blur(image, blur_px)
-    image *= _illumination(cam, float(vignetting))
+    if float(blur_px) == 0.0:
+        # unblurred: outside the markers' boxes the picture is the shaded background,
+        # computed once per camera; inside, the same expression as the full frame
+        illum = _illumination(cam, float(vignetting))
+        image = _background(cam, float(vignetting), float(background)).copy()
+        for r0, r1, c0, c1 in boxes:
+            tile = (background + (foreground - background) * cover[r0:r1, c0:c1]).astype(
+                np.float32
+            )
+            image[r0:r1, c0:c1] = tile * illum[r0:r1, c0:c1]
+    else:
+        image = (background + (foreground - background) * cover).astype(np.float32)
+        image = _blur(image, blur_px)
+        image *= _illumination(cam, float(vignetting))
     return Rendering(image, centroids, centres, radii, visible, tuple(mk.name for mk in markers))
 
 
