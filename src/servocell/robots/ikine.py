@@ -222,7 +222,8 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
             choices[3] = [held] if qlim[3, 0] <= held <= qlim[3, 1] else []
         for combo in itertools.product(*choices):
             cand = np.array(combo)
-            if not any(np.max(np.abs(cand - s)) < 1e-9 for s in sols):
+            # the same test as one max |cand - s| per kept solution, in one call
+            if not sols or not np.any(np.max(np.abs(cand - np.array(sols)), axis=1) < 1e-9):
                 sols.append(cand)
     if not sols:
         raise UnreachablePoseError(
