@@ -9,8 +9,10 @@ answers is over the stage 2-3 final errors.
 Figures (wall clock; best of a few repeats where stated):
 
 - ``seconds_per_run``: a whole-cell run in a process that has run it once (warm:
-  the compiled builds loaded), best of 3, with its split per stage; goal <= 1 s,
-  stretch 0.2 s;
+  the compiled builds loaded), the median of 3 (``seconds_per_run_all`` lists them,
+  ``seconds_per_run_spread`` is max - min), with the median run's split per stage;
+  goal <= 1 s, stretch 0.2 s; ``load_average`` (1, 5, 15 min) before and after, since
+  the machine may be shared;
 - ``first_run_warm_cache_s``: the first run of a new process with the build on
   disk (lowering and loading included), and ``first_run_cold_cache_s``: the same
   with an empty cache (compiles included); both in subprocesses, imports apart;
@@ -61,15 +63,16 @@ def _first_run(cache: str) -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _best(fn, repeat: int = 3):
-    best, out = np.inf, None
+def _median(fn, repeat: int = 3):
+    """Median wall clock of ``repeat`` calls, every wall clock, the median call's result."""
+    runs = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         res = fn()
-        wall = time.perf_counter() - t0
-        if wall < best:
-            best, out = wall, res
-    return best, out
+        runs.append((time.perf_counter() - t0, res))
+    order = sorted(range(repeat), key=lambda i: runs[i][0])
+    mid = order[repeat // 2]
+    return runs[mid][0], [w for w, _ in runs], runs[mid][1]
 
 
 def run(mc_samples: int = MC_SAMPLES) -> dict[str, Any]:
@@ -80,12 +83,14 @@ def run(mc_samples: int = MC_SAMPLES) -> dict[str, Any]:
         old = os.environ.get("SERVOCELL_CACHE")
         os.environ["SERVOCELL_CACHE"] = cache
         try:
+            load_before = os.getloadavg()
             run_pipeline()  # this process: build loaded once
-            ours_s, ours = _best(run_pipeline)
-            base_s, base = _best(lambda: run_pipeline(engine="numpy"), repeat=1)
+            ours_s, ours_all, ours = _median(run_pipeline)
+            base_s, _, base = _median(lambda: run_pipeline(engine="numpy"), repeat=1)
             t0 = time.perf_counter()
             cells = run_cells(seeds=range(1, mc_samples + 1))
             mc_s = time.perf_counter() - t0
+            load_after = os.getloadavg()
         finally:
             if old is None:
                 os.environ.pop("SERVOCELL_CACHE", None)
@@ -96,6 +101,9 @@ def run(mc_samples: int = MC_SAMPLES) -> dict[str, Any]:
     ang = np.array([c["stage3_tool_orientation_error_deg"] for c in cells])
     return {
         "seconds_per_run": ours_s,
+        "seconds_per_run_all": ours_all,
+        "seconds_per_run_spread": max(ours_all) - min(ours_all),
+        "load_average": {"before": list(load_before), "after": list(load_after)},
         "seconds_per_stage": {k: round(v, 4) for k, v in ours.seconds.items()},
         "engine": ours.stage3.engine,
         "goal_s": GOAL_S,
