@@ -342,10 +342,11 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
     run = stage["runs"][b]
     t = traj.t
     q = traj.outputs["q_link"][b]
-    T = np.array([stage["measure_pose"](qk) for qk in q])
+    # every sample at once: the batched kinematics do the same operations per sample
+    T = stage["measure_pose"](q)
     G = stage["goal_pose"]
     pos = np.linalg.norm(T[:, :3, 3] - G[:3, 3], axis=1) * 1e3
-    ang = np.degrees([tr.rotation_angle(Tk[:3, :3], G[:3, :3]) for Tk in T])
+    ang = np.degrees(tr.rotation_angles(T[:, :3, :3], G[:3, :3]))
     stable = bool(traj.stable[b]) and bool(np.all(np.isfinite(pos)))
     mp = step_metrics(t, pos, 0.0)
     ma = step_metrics(t, ang, 0.0)
