@@ -36,6 +36,8 @@ UNUSED: dict[str, dict[str, str]] = {
         "target": "the joint loop moves between joint angles (joint_loop.q_*)",
         "disturbances": "the joint loop's model is exact (Figure 11)",
         "goals": "no tool-pose goal for a joint move",
+        "seed": "the joint loop has no random draw",
+        "tool_robot.joint_limits_rad": "checked before the run (preflight); the loop does not clamp",
         "tool_robot.base_xyz_m": "the joint errors do not depend on where the base is",
         "tool_robot.base_rpy_rad": "gravity is along the base z axis in the joint-loop model",
         "tool_robot.tool_point_m": "the joint loop reports flange poses",
@@ -102,13 +104,16 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera.frame_noise_m": "the laws measure centroids of noisy images",
         "camera.energy_per_frame_j": "no energy cost in the law comparison",
         "target.start_offset_m": "the stage-3 start is vs_6dof.stage3_offset_mm",
-        "hand_eye.error_m": "the law comparison uses the calibrated mounting as true",
-        "hand_eye.error_rad": "the law comparison uses the calibrated mounting as true",
         "control.blend_time_s": "the laws start with the tool in view",
         "control.inner_loop": "the laws drive the real joint loops",
         "disturbances.link_mass_error": "the laws' robots are the model",
         "goals": "the comparison reports errors and settling, no verdict",
-        "pipeline": "the laws start from vs_6dof's offsets at pipeline's start viewpoint",
+        # the laws servo to pipeline's start viewpoint on its sphere, without stage 1
+        "pipeline.elevation_range_rad": "no viewpoint search (stage 1 of the pipeline)",
+        "pipeline.weight_time": "no viewpoint search (stage 1 of the pipeline)",
+        "pipeline.weight_energy": "no viewpoint search (stage 1 of the pipeline)",
+        "pipeline.stage2_horizon_s": "each stage runs vs_6dof.horizon_s",
+        "pipeline.stage3_settle_s": "each stage runs vs_6dof.horizon_s",
     },
     "iso9283": {
         "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
@@ -118,9 +123,21 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera.latency_frames": "the pipeline's camera publishes at the end of each frame",
         "goals.position_m": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
         "goals.orientation_rad": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
-        "target.start_offset_m": "ISO 9283 cycles start from the cube's poses",
+        "pipeline.stage3_settle_s": "the cycles settle for iso9283.stage3_settle_s",
     },
 }
+
+
+#: The run's own fields, which no stage reads.
+_RUN_FIELDS = {
+    "name": "names the output files and the figures' titles, not a model quantity",
+    "stages": "chooses which stages run, not how one runs",
+}
+for _stage, _unused in UNUSED.items():
+    _unused.update(_RUN_FIELDS)
+    for _other in STAGES:  # another stage's study section, unless some of it is listed
+        if _other != _stage and not any(k.split(".")[0] == _other for k in _unused):
+            _unused[_other] = f"the study settings of the {_other} stage"
 
 
 def sampled_step(frame_rate_hz: float, dt_max: float) -> tuple[float, float]:
@@ -259,6 +276,9 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
         "latency_frames": cam.latency_frames,
         "joint_margin_deg": _deg(v.joint_margin_rad),
         "horizon_s": v.horizon_s,
+        # the robots carry camera_robot.payload_kg and tool_robot.payload_kg (the
+        # registered vs-6dof keeps the unloaded robots of its golden results)
+        "payloads": True,
     }
 
 

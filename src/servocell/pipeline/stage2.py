@@ -191,6 +191,7 @@ def stage2_diagram(
         scene.wn,
         scene.zeta,
         inner,
+        scene.camera_robot_model,
         scene.camera_payload_kg,
     )
 

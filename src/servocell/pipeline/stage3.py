@@ -211,6 +211,9 @@ def stage3_diagram(
         scene.zeta,
         inner,
         pose_solver,
+        # the tool dynamics are built into the diagram (cell_cascade's dynamics=)
+        scene.tool_robot_model,
+        scene.tool_payload_kg,
     )
 
     def build() -> sim.Diagram:

@@ -73,6 +73,7 @@ from servocell.metrics import step_metrics
 from servocell.pipeline.cascade import outer_controller
 from servocell.pipeline.scene import default_scene, true_mounting, viewpoint_pose
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
+from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
@@ -178,6 +179,9 @@ def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, A
         if dynamic_params is None
         else (dynamic_params, dynamic_params)
     )
+    if p.get("payloads"):  # a user's cell: each robot carries its payload (scene's masses)
+        cam_params = with_payload(cam_params, scene.camera_payload_kg)
+        tool_params = with_payload(tool_params, scene.tool_payload_kg)
     rng = np.random.default_rng(p["seed"])
     true_st, law_st = _stereo(scene, p["distortion"])
     return {
