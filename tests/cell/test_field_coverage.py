@@ -40,6 +40,22 @@ from servocell.cell.quantity import to_si
 from servocell.cell.schema import fields
 from servocell.pipeline.scene import CellScene
 
+# CasADi's interpreter, not generated C: every changed constant is a new build, and a C
+# build takes 2-6 s (the interpreter gives the same results, slower per step)
+pytestmark = pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _cheap_runs():
+    """No C compiler (see above); the stages' figures skip their layout pass (metrics only)."""
+    import matplotlib.figure
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CC", "/nonexistent/cc")
+        mp.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
+        yield
+
+
 SISO = ("joint_loop", "camera_adjustment", "tool_manipulation")
 SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 
@@ -183,9 +199,8 @@ def _canonical(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return ("array", value.shape, value.tolist())
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return (type(value).__name__,) + tuple(
-            (f.name, _canonical(getattr(value, f.name))) for f in dataclasses.fields(value)
-        )
+        items = [(f.name, _canonical(getattr(value, f.name))) for f in dataclasses.fields(value)]
+        return (type(value).__name__, *items)
     if isinstance(value, (list, tuple)):
         return tuple(_canonical(v) for v in value)
     if isinstance(value, float):
@@ -252,17 +267,11 @@ def test_siso_stage_output_changes_iff_field_used(stage):
         changed = p != base_p and _json(_run_siso(stage, p)) != base
         if changed == _listed_unused(stage, path):
             wrong.append(
-                f"{path}: {'changes the output but is listed unused' if changed else 'output unchanged but not listed unused'}"
+                f"{path}: changes the output but is listed unused"
+                if changed
+                else f"{path}: output unchanged but not listed unused"
             )
     assert not wrong, f"{stage}:\n" + "\n".join(wrong)
-
-
-@pytest.fixture(autouse=True)
-def _no_figure_layout(monkeypatch):
-    """The stages' figures skip their layout pass (a third of a SISO run; metrics only here)."""
-    import matplotlib.figure
-
-    monkeypatch.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
 
 
 _READ: set[str] = set()
@@ -334,7 +343,7 @@ def test_six_dof_stage_reads_field_iff_not_listed_unused(stage):
 #: Fields run through a 6-DOF stage: their output must change (the input check says why).
 OUTPUT_CHECKS = [
     ("pipeline", "camera.fu_m"),
-    ("pipeline", "tool_robot.base_xyz_m"),
+    ("vs_6dof", "tool_robot.base_xyz_m"),
     ("vs_6dof", "hand_eye.error_m"),
     ("vs_6dof", "disturbances.tool_joint_rad"),
     ("vs_6dof", "control.wn_rad_s"),

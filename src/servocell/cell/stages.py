@@ -37,7 +37,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "disturbances": "the joint loop's model is exact (Figure 11)",
         "goals": "no tool-pose goal for a joint move",
         "seed": "the joint loop has no random draw",
-        "tool_robot.joint_limits_rad": "checked before the run (preflight); the loop does not clamp",
+        "tool_robot.joint_limits_rad": "checked before the run; the loop does not clamp",
         "tool_robot.base_xyz_m": "the joint errors do not depend on where the base is",
         "tool_robot.base_rpy_rad": "gravity is along the base z axis in the joint-loop model",
         "tool_robot.tool_point_m": "the joint loop reports flange poses",
