@@ -343,6 +343,8 @@ def test_six_dof_stage_reads_field_iff_not_listed_unused(stage):
 #: Fields run through a 6-DOF stage: their output must change (the input check says why).
 OUTPUT_CHECKS = [
     ("pipeline", "camera.fu_m"),
+    ("pipeline", "tool_robot.payload_kg"),  # the stage-3 diagram is rebuilt for it
+    ("iso9283", "disturbances.tool_joint_rad"),
     ("vs_6dof", "tool_robot.base_xyz_m"),
     ("vs_6dof", "hand_eye.error_m"),
     ("vs_6dof", "disturbances.tool_joint_rad"),
