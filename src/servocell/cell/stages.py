@@ -57,7 +57,8 @@ UNUSED: dict[str, dict[str, str]] = {
         "target": "the SISO target is the image centre",
         "disturbances": "the SISO disturbance is camera_adjustment.d_deg",
         "goals": "no tool-pose goal in the camera adjustment",
-        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view)",
+        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
+        "with camera.pixel_pitch_m set, the width sets the angle of view",
         "camera.fv_m": "SISO: one image coordinate",
         "camera.principal_point_px": "SISO: image coordinates from the optical axis",
         "camera.skew": "SISO: one image coordinate",
@@ -67,7 +68,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera.latency_frames": "the SISO measurement has no latency (paper Section 6)",
         "camera.energy_per_frame_j": "no energy cost in the camera adjustment",
         "control.zeta": "the dampings are camera_adjustment.zetas",
-        "control.blend_time_s": "the reference point is always in view",
+        "control.blend_time_s": "no bumpless switch in the SISO camera loop",
         "control.inner_loop": "the paper's designed T_in",
     },
     "tool_manipulation": {
@@ -79,7 +80,8 @@ UNUSED: dict[str, dict[str, str]] = {
         "target": "the SISO target is tool_manipulation.target_deg",
         "disturbances": "the SISO disturbance is tool_manipulation.d_deg",
         "goals": "the tool stage reports errors in joint angle, not a pose goal",
-        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view)",
+        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
+        "with camera.pixel_pitch_m set, the width sets the angle of view",
         "camera.fv_m": "SISO: one image coordinate",
         "camera.principal_point_px": "SISO: image coordinates from the optical axis",
         "camera.skew": "SISO: one image coordinate",
