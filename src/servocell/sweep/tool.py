@@ -118,8 +118,10 @@ TOOL_MANIPULATION = register_sweep(
         settings=ToolSettings,
         evaluate=evaluate,
         check_extra=_check,
-        step_cost_s=5e-6,  # measured: see servocell.sweep.cost
-        call_step_cost_s=2.5e-4,
+        # measured on a quiet machine with a warm compile cache: 1000-step chunks of
+        # 4, 64, 256 samples took 0.027, 0.25, 1.02 s (see servocell.sweep.cost)
+        step_cost_s=4e-6,
+        call_step_cost_s=1.5e-5,
         record_bytes=256.0,
     )
 )
