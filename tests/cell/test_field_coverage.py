@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import typing
+from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
@@ -99,6 +100,7 @@ SPECIAL: dict[str, Any] = {
     "camera.angle_of_view_rad": math.radians(100.0),
     "camera.pixel_pitch_m": 2.0 * 2.8e-3 * math.tan(math.radians(50.0)) / 1280,
     "camera.principal_point_px": (650.0, 520.0),
+    "hand_eye.file": str(Path(__file__).parents[1] / "camera" / "data" / "hand_eye.yml"),
 }
 
 

@@ -209,6 +209,13 @@ def parse_cell(data: Any) -> m.Cell:
         cfg = CellConfig.model_validate(data)
     except ValidationError as exc:
         raise _describe_error(exc.errors(include_url=False)[0]) from None
+    hand_eye = cfg.hand_eye.model_fields_set
+    if "file" in hand_eye and hand_eye & {"xyz_m", "rpy_deg"}:
+        raise ConfigError(
+            "hand_eye.file",
+            "a file or hand_eye.xyz_m / rpy_deg, not both (the file gives the mounting)",
+            cfg.hand_eye.file,
+        )
     cell = _to_cell(cfg)
     check_cell(cell)
     return cell
@@ -228,6 +235,8 @@ def to_file_dict(cell: m.Cell) -> dict[str, Any]:
         table = {}
         for f in dataclasses.fields(sec):
             value = getattr(sec, f.name)
+            if name == "hand_eye" and sec.file is not None and f.name in ("xyz_m", "rpy_rad"):
+                continue  # the file gives the mounting
             if value is not None:
                 table[file_name(f)] = file_value(from_si(f, value))
         out[name] = table
@@ -253,6 +262,15 @@ def check_cell(cell: m.Cell) -> None:
     ConfigError
         Naming the field (dotted file path).
     """
+    if cell.hand_eye.file is not None:
+        from servocell.camera.hand_eye_file import load_hand_eye
+
+        try:
+            load_hand_eye(cell.hand_eye.file)
+        except InputError as err:
+            raise ConfigError(
+                "hand_eye.file", "a readable hand-eye calibration file", str(err)
+            ) from None
     cam = cell.camera
     if cam.pixel_pitch_m is not None and cam.angle_of_view_rad is not None:
         raise ConfigError(

@@ -229,6 +229,11 @@ class HandEye:
         le=360,
         length=3,
     )
+    file: str | None = quantity(
+        None,
+        "hand-eye calibration result (OpenCV YAML/XML: T_flange_camera, or "
+        "R_cam2gripper and t_cam2gripper); replaces xyz_m and rpy_deg; unset: them",
+    )
     error_m: float = quantity(
         1.9e-4,
         "translation error of the calibration (true mounting minus model), seeded direction",

@@ -393,6 +393,15 @@ def default_scene() -> CellScene:
     return cell_scene(Cell())
 
 
+def hand_eye_pose(cell: Cell) -> np.ndarray:
+    """The model of the camera's mounting (4, 4): from ``hand_eye.file`` or its xyz / rpy."""
+    if cell.hand_eye.file is not None:
+        from servocell.camera.hand_eye_file import load_hand_eye
+
+        return load_hand_eye(cell.hand_eye.file)
+    return pose(cell.hand_eye.xyz_m, cell.hand_eye.rpy_rad)
+
+
 def cell_scene(cell: Cell) -> CellScene:
     """The 6-DOF scene (:class:`~servocell.pipeline.scene.CellScene`) of a cell.
 
@@ -419,7 +428,7 @@ def cell_scene(cell: Cell) -> CellScene:
         tool_base=pose(cell.tool_robot.base_xyz_m, cell.tool_robot.base_rpy_rad),
         tool_flange_tool=tr.homogeneous(None, np.asarray(cell.tool_robot.tool_point_m, float)),
         stereo=StereoCamera(camera_model(cell.camera).to_pixels(), cell.stereo.baseline_m),
-        T_flange_camera=pose(cell.hand_eye.xyz_m, cell.hand_eye.rpy_rad),
+        T_flange_camera=hand_eye_pose(cell),
         hand_eye_error_mm=in_file_unit(cell.hand_eye.error_m, "mm"),
         hand_eye_error_deg=deg(cell.hand_eye.error_rad),
         reference_points=refs,
