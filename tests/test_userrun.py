@@ -68,6 +68,16 @@ runner = CliRunner()
             "reaches within its joint limits",
         ),
         (
+            {
+                "stages": ["pipeline"],
+                "tool_robot": {
+                    "markers_m": [[0.04, 0.0, 0.14], [-0.02, 0.035, 0.14], [-0.025, -0.03, -0.6]]
+                },
+            },
+            "tool_robot.markers_m",
+            "some stage-1 viewpoint sees with the reference markers",
+        ),
+        (
             {"stages": ["pipeline"], "tool_robot": {"model": "no_such_robot"}},
             "tool_robot.model",
             "one of irb4600, ur5",

@@ -223,12 +223,45 @@ def _check_six_dof(cell: Cell) -> None:
             f"pipeline.sphere_radius_m = {scene.sphere_radius:g} m)",
             [az, el],
         )
+    _check_tool_visible(cell, scene, seen)
     if not vp.M <= MAX_FRAMES_PER_MEASUREMENT:
         raise ConfigError(
             "goals.feature_threshold_px",
             f"a threshold reached by averaging at most {MAX_FRAMES_PER_MEASUREMENT:,} frames",
             f"{scene.feature_threshold_px:g} px (about {vp.M:.3g} frames at the start view)",
         )
+
+
+def _check_tool_visible(cell: Cell, scene, seen) -> None:
+    """Some viewpoint stage 1 may choose sees the tool markers at the target.
+
+    Stage 1 searches the viewpoint sphere within the elevation range; the tool is
+    seen at the end of stage 3 only if, at one of those viewpoints, both cameras see
+    the reference markers and the tool markers at the target pose. Checked on a
+    5-deg grid of the sphere (without the robot's reach, which stage 1 checks).
+    """
+    import numpy as np
+
+    from servocell import transforms as tr
+    from servocell.pipeline.scene import viewpoint_pose
+
+    tool = tr.apply(scene.tool_target, scene.markers_in_tool)
+    lo, hi = scene.elevation_range_deg
+    for el in np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / 5.0)) + 1)):
+        for az in np.arange(0.0, 360.0, 5.0):
+            T = viewpoint_pose(
+                scene.square_centre, scene.sphere_radius, math.radians(az), math.radians(el)
+            )
+            if seen(scene, T, scene.reference_points) and seen(scene, T, tool):
+                return
+    raise ConfigError(
+        "tool_robot.markers_m",
+        "tool markers that, at the target, some stage-1 viewpoint sees with the reference "
+        "markers (decided by tool_robot.tool_point_m, markers_m, target.xyz_m, rpy_deg, the "
+        "camera's fu_m, fv_m, resolution_px, pixel_pitch_m or angle_of_view_deg, "
+        "stereo.baseline_m, pipeline.sphere_radius_m and elevation_range_deg)",
+        Described(f"none of the viewpoints at {lo:g}..{hi:g} deg elevation sees them"),
+    )
 
 
 # CPU seconds per integration step of one simulation of B runs, c0 + c1 B, from the
