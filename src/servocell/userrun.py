@@ -11,8 +11,9 @@ stage runs or anything is written.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -40,7 +41,7 @@ MAX_SETTLING_FRAMES = 100_000
 _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 
 
-def _runner(stage: str, sid: str, cell: Cell):
+def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
     def run(p: Mapping[str, Any]):
         if stage == "joint_loop":
             return joint_loop_robot.run_joint_loop(p)
@@ -51,27 +52,32 @@ def _runner(stage: str, sid: str, cell: Cell):
         if stage == "vs_6dof":
             from servocell.scenarios import vs_6dof
 
-            return vs_6dof.compare_laws(p, scene=cell_scene(cell))
+            return vs_6dof.compare_laws(p, scene=scene())
         if stage == "iso9283":
-            return iso9283.run_on(p, cell_scene(cell))
-        return pipeline.run_on(p, cell_scene(cell))
+            return iso9283.run_on(p, scene())
+        return pipeline.run_on(p, scene())
 
     if stage == next((s for s in cell.stages if s in _SIX_DOF), None):
         from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
 
-        return with_layout(run, lambda: cell_scene(cell))
+        return with_layout(run, scene)
     return run
 
 
 def scenarios_for(cell: Cell) -> list[Scenario]:
     """The stages of a cell as scenarios with ids ``<name>-<stage>``."""
+    # one 6-DOF scene (robots loaded once) for every stage that needs it, built on first use
+    scene = functools.cache(lambda: cell_scene(cell))
     out = []
     for stage in cell.stages:
         sid = f"{cell.name}-{stage.replace('_', '-')}"
         params = MappingProxyType(stage_params(cell, stage))
         out.append(
             Scenario(
-                sid, f"{cell.name}: {stage.replace('_', ' ')}", params, _runner(stage, sid, cell)
+                sid,
+                f"{cell.name}: {stage.replace('_', ' ')}",
+                params,
+                _runner(stage, sid, cell, scene),
             )
         )
     return out
@@ -240,8 +246,6 @@ def _check_tool_visible(cell: Cell, scene, seen) -> None:
     the reference markers and the tool markers at the target pose. Checked on a
     5-deg grid of the sphere (without the robot's reach, which stage 1 checks).
     """
-    import numpy as np
-
     from servocell import transforms as tr
     from servocell.pipeline.scene import viewpoint_pose
 

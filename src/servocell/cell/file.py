@@ -24,7 +24,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from servocell.cell import model as m
-from servocell.cell.quantity import file_name, from_si, to_si
+from servocell.cell.quantity import file_name, from_si, significant, to_si
 from servocell.errors import InputError
 from servocell.io import read_toml
 
@@ -98,7 +98,7 @@ def file_value(value: Any) -> Any:
     if isinstance(value, tuple):
         return [file_value(v) for v in value]
     if isinstance(value, float):
-        return float(f"{value:.12g}")  # degrees back from radians: 20.0, not 20.000000000000004
+        return significant(value)
     return value
 
 

@@ -99,6 +99,11 @@ def from_si(f: dataclasses.Field, value: Any) -> Any:
     return _scale(value, 1.0 / FILE_UNITS[unit][0])
 
 
+def significant(x: float) -> float:
+    """``x`` to 12 significant digits: 20.0, not 20.000000000000004 back from radians."""
+    return float(f"{x:.12g}")
+
+
 def _scale(value: Any, k: float) -> Any:
     if isinstance(value, (list, tuple)):
         return tuple(_scale(v, k) for v in value)

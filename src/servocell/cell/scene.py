@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 from servocell import transforms as tr
 from servocell.camera import PinholeCamera
 from servocell.cell.model import Camera
+from servocell.cell.quantity import FILE_UNITS, significant
 
 __all__ = ["angle_of_view", "camera_model", "in_file_unit", "pixel_pitch", "pose"]
 
@@ -82,5 +83,4 @@ def in_file_unit(value: float, unit: str) -> float:
     The stages that take degrees or mm get back what the user wrote (60 deg, not
     59.99999999999999 after the round trip through radians).
     """
-    k = {"deg": 180.0 / math.pi, "mm": 1e3}[unit]
-    return float(f"{value * k:.12g}")
+    return significant(value / FILE_UNITS[unit][0])

@@ -187,67 +187,62 @@ def _joint_loop(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _camera_adjustment(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import camera_adjustment
-
-    c, cam = cell.camera_adjustment, cell.camera
-    dt, out_dt = sampled_step(cam.frame_rate_hz, camera_adjustment.COMMON["dt_s"])
+def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
+    """What the SISO camera and tool stages share: camera, loop, time grid, noise study."""
+    cam = cell.camera
+    dt, out_dt = sampled_step(cam.frame_rate_hz, dt_max)
     return {
-        **camera_adjustment.COMMON,
-        "phi_deg": _deg(c.phi_rad),
-        "d_deg": _deg(c.d_rad),
-        "figure": f"{cell.name} (user configuration)",
         "fu_m": cam.fu_m,
         "angle_of_view_deg": _deg(angle_of_view(cam)),
         "tau_in_s": cell.control.tau_in_s,
-        "tau_out_s": c.tau_out_s,
         "wn_rad_s": cell.control.wn_rad_s,
-        "horizon_s": on_grid(c.horizon_s, out_dt),
+        "horizon_s": on_grid(study.horizon_s, out_dt),
         "dt_s": dt,
         "output_dt_s": out_dt,
-        "zetas": list(c.zetas),
-        "zeta_sweep": list(c.zeta_sweep),
+        "zetas": list(study.zetas),
         "noise_frame_sigma_m": cam.frame_noise_m,
         "noise_frame_rate_hz": cam.frame_rate_hz,
-        "noise_frames": list(c.noise_study_frames),
-        "noise_zetas": sorted(set(c.zetas))[:3],
-        "noise_horizon_s": on_grid(c.horizon_s + 1.0, out_dt),
-        "noise_window_s": min(2.0, c.horizon_s),
+        "noise_frames": list(study.noise_study_frames),
+        "noise_horizon_s": on_grid(study.horizon_s + 1.0, out_dt),
         "seed": cell.seed,
+    }
+
+
+def _camera_adjustment(cell: Cell) -> dict[str, Any]:
+    from servocell.scenarios import camera_adjustment
+
+    c = cell.camera_adjustment
+    return {
+        **camera_adjustment.COMMON,
+        **_siso(cell, c, camera_adjustment.COMMON["dt_s"]),
+        "phi_deg": _deg(c.phi_rad),
+        "d_deg": _deg(c.d_rad),
+        "figure": f"{cell.name} (user configuration)",
+        "tau_out_s": c.tau_out_s,
+        "zeta_sweep": list(c.zeta_sweep),
+        "noise_zetas": sorted(set(c.zetas))[:3],
+        "noise_window_s": min(2.0, c.horizon_s),
     }
 
 
 def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import tool_manipulation
 
-    t, cam = cell.tool_manipulation, cell.camera
-    dt, out_dt = sampled_step(cam.frame_rate_hz, tool_manipulation.COMMON["dt_s"])
+    t = cell.tool_manipulation
     return {
         **tool_manipulation.COMMON,
         **tool_manipulation.NOISE,
+        **_siso(cell, t, tool_manipulation.COMMON["dt_s"]),
         "q_v_deg": _deg(t.q_v_rad),
         "d_deg": _deg(t.d_rad),
         "target_deg": _deg(t.target_rad),
         "figures": [f"{cell.name} (user configuration)", "tip-x"],
         "noise": True,
-        "fu_m": cam.fu_m,
-        "angle_of_view_deg": _deg(angle_of_view(cam)),
         "L_m": t.L_m,
         "L_t_m": t.L_t_m,
-        "tau_in_s": cell.control.tau_in_s,
-        "wn_rad_s": cell.control.wn_rad_s,
         "blend_time_s": cell.control.blend_time_s,
-        "zetas": list(t.zetas),
         "controllers": list(t.controllers),
-        "horizon_s": on_grid(t.horizon_s, out_dt),
-        "dt_s": dt,
-        "output_dt_s": out_dt,
-        "noise_frame_sigma_m": cam.frame_noise_m,
-        "noise_frame_rate_hz": cam.frame_rate_hz,
-        "noise_frames": list(t.noise_study_frames),
         "noise_zeta": t.zetas[0],
-        "noise_horizon_s": on_grid(t.horizon_s + 1.0, out_dt),
-        "seed": cell.seed,
     }
 
 

@@ -250,7 +250,7 @@ class CellScene:
             if params is None:
                 from servocell.errors import InputError
 
-                raise InputError(f"{which}_robot_model", "a robot with link masses", spec)
+                raise InputError(f"{which}_robot.model", "a robot with link masses", spec)
             changes: dict = {"base": np.array(base, float)}
             if limits is not None:
                 changes["links"] = tuple(
