@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 
 from servocell.cost import DEFAULT_MAX_HOURS
-from servocell.errors import ServocellError
+from servocell.errors import InputError, ServocellError
 
 app = typer.Typer(
     add_completion=False,
@@ -57,6 +57,12 @@ def reproduce(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out"),
     list_: Annotated[bool, typer.Option("--list", help="List the scenario ids and exit.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="Print nothing but errors.")] = False,
+    jobs: Annotated[
+        str,
+        typer.Option(
+            "--jobs", help="Scenarios at once, in worker processes ('auto': one per core)."
+        ),
+    ] = "auto",
 ) -> None:
     """Reproduce registered paper scenarios into OUT (figures, metrics.json, report.html)."""
     from servocell import scenarios
@@ -73,6 +79,7 @@ def reproduce(
             f"interrupted: finished scenarios' outputs in {out} are intact "
             f"(`servocell report --out {out}` rebuilds the report from them)"
         ),
+        jobs=jobs,
     )
 
 
@@ -87,8 +94,26 @@ def _user_errors(folder: str = "a writable folder"):
         _fail(f"--out: expected {folder}, got {exc}")
 
 
+def _jobs(value: str) -> int | str:
+    """``--jobs``: ``"auto"`` or a positive integer."""
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError("--jobs", "a positive integer or 'auto'", value)
+    return n
+
+
 def _run_and_report(
-    select, out: Path, quiet: bool, interrupted: str, config: Path | None = None
+    select,
+    out: Path,
+    quiet: bool,
+    interrupted: str,
+    config: Path | None = None,
+    jobs: str = "1",
 ) -> None:
     """Run ``select()``'s scenarios into ``out`` with a progress display.
 
@@ -101,10 +126,13 @@ def _run_and_report(
 
     with _user_errors():
         try:
+            n_jobs = _jobs(jobs)
             chosen = select()
             ensure_writable_folder(out)  # before the simulations, not after them
             with _progress(chosen, quiet) as (started, done):
-                run_scenarios(chosen, out, on_start=started, on_done=done, config=config)
+                run_scenarios(
+                    chosen, out, on_start=started, on_done=done, config=config, jobs=n_jobs
+                )
         except KeyboardInterrupt:
             err.print(interrupted, highlight=False)
             raise typer.Exit(code=130) from None
@@ -234,6 +262,10 @@ def run(
     max_hours: Annotated[
         float, typer.Option("--max-hours", help="Refuse a run estimated above this CPU time.")
     ] = DEFAULT_MAX_HOURS,
+    jobs: Annotated[
+        str,
+        typer.Option("--jobs", help="Stages at once, in worker processes ('auto': one per core)."),
+    ] = "auto",
 ) -> None:
     """Run a user scenario from a configuration file (see `servocell schema`)."""
     from servocell.config import load_config
@@ -246,6 +278,7 @@ def run(
         quiet,
         interrupted=f"interrupted: finished stages' outputs in {out} are intact",
         config=config,
+        jobs=jobs,
     )
     if not quiet:  # the verdicts and warnings of the report, on the terminal too
         from servocell.report.checks import folder_summary_lines

@@ -34,7 +34,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -160,6 +160,22 @@ def record_scenario(out_dir: Path | str, scenario_id: str, entry: Mapping[str, A
         scenarios = {}
     scenarios[scenario_id] = dict(entry)
     data["scenarios"] = scenarios
+    _write(out_dir, data)
+
+
+def reorder_scenarios(
+    out_dir: Path | str, order: Callable[[dict[str, Any]], dict[str, Any]]
+) -> None:
+    """Rewrite ``out_dir/manifest.json`` with its scenario entries as ``order`` returns them.
+
+    ``order`` gets the entries by id and returns the same entries in the new order.
+    """
+    out_dir = Path(out_dir)
+    data = read_json_object(out_dir / MANIFEST_NAME)
+    scenarios = data.get("scenarios")
+    if not isinstance(scenarios, dict):
+        return
+    data["scenarios"] = order(scenarios)
     _write(out_dir, data)
 
 

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +17,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from servocell import scenarios
+from servocell.errors import InputError, ServocellError
 from servocell.io import (
     atomic_write_bytes,
+    atomic_write_json,
     figure_png,
     merge_json,
     read_json_object,
@@ -25,16 +31,148 @@ from servocell.manifest import (
     copy_config,
     record_folder,
     record_scenario,
+    reorder_scenarios,
     scenario_entry,
 )
 from servocell.report import write_report
 from servocell.scenarios.registry import Scenario
 from servocell.sim import engines
+from servocell.workers import survives_pickling, worker_init
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
     """``<out>/<id>.png`` for the main figure, ``<out>/<id>-<name>.png`` otherwise."""
     return out / (f"{scenario_id}.png" if not name else f"{scenario_id}-{name}.png")
+
+
+@dataclass(frozen=True)
+class _Finished:
+    """One finished scenario, ready to write: metrics (JSON-ready), PNGs, seconds."""
+
+    metrics: dict[str, Any]
+    pngs: dict[str, bytes]
+    elapsed: float
+
+
+def _run_one(sc: Scenario) -> _Finished:
+    """Run ``sc`` and render its figures (in this process)."""
+    start = time.perf_counter()
+    with engines.recording() as used:
+        result = sc()
+    elapsed = time.perf_counter() - start
+    # validate before writing anything of this scenario: NaN never reaches a file
+    metrics = to_jsonable(
+        {**result.metrics, "elapsed_s": elapsed, "engine": engines.describe(used)}, sc.id
+    )
+    try:
+        pngs = {name: figure_png(fig) for name, fig in result.figures.items()}
+    finally:
+        for fig in result.figures.values():
+            plt.close(fig)
+    return _Finished(metrics, pngs, elapsed)
+
+
+def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
+    """Worker processes for ``n_scenarios``: ``jobs``, or one per usable core (``"auto"``).
+
+    Never more than the scenarios; 1 (this process) where processes cannot be forked
+    (the workers inherit the scenarios, which need not be picklable).
+
+    Raises
+    ------
+    InputError
+        ``jobs`` is neither a positive integer nor ``"auto"``.
+    """
+    if jobs == "auto":
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    elif isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1:
+        n = jobs
+    else:
+        raise InputError("jobs", "a positive integer or 'auto'", jobs)
+    if "fork" not in mp.get_all_start_methods():
+        return 1
+    return max(1, min(int(n or 1), n_scenarios))
+
+
+#: The scenarios a forked worker runs, by index (set before the pool forks).
+_WORKER_SCENARIOS: Sequence[Scenario] = ()
+
+
+def _run_indexed(i: int) -> _Finished:
+    try:
+        return _run_one(_WORKER_SCENARIOS[i])
+    except ServocellError as exc:
+        if survives_pickling(exc):
+            raise
+        # its text reaches the parent, which reports it as any user-facing error
+        raise ServocellError(f"{_WORKER_SCENARIOS[i].id}: {exc}") from None
+
+
+def _run_parallel(
+    chosen: Sequence[Scenario],
+    n_jobs: int,
+    out: Path,
+    on_start: Callable[[str], None] | None,
+    finished: Callable[[Scenario, _Finished], None],
+) -> None:
+    """Run ``chosen`` on ``n_jobs`` forked workers, longest first, ``finished`` as each ends.
+
+    At most ``n_jobs`` are in flight, so ``on_start`` is called when a scenario
+    starts, not when it is queued. The longest (by the folder's last ``elapsed_s``,
+    when it has one) start first, so the last to finish is a short one.
+    """
+    global _WORKER_SCENARIOS
+    last = read_json_object(out / "metrics.json")
+
+    def seconds(sc: Scenario) -> float:
+        entry = last.get(sc.id)
+        value = entry.get("elapsed_s") if isinstance(entry, dict) else None
+        return float(value) if isinstance(value, int | float) else 0.0
+
+    # stable: without timings, the given order
+    queue = sorted(range(len(chosen)), key=lambda i: -seconds(chosen[i]))
+    _WORKER_SCENARIOS = chosen
+    pool = cf.ProcessPoolExecutor(
+        max_workers=n_jobs, mp_context=mp.get_context("fork"), initializer=worker_init
+    )
+    try:
+        running: dict[cf.Future, int] = {}
+        while queue or running:
+            while queue and len(running) < n_jobs:
+                i = queue.pop(0)
+                if on_start:
+                    on_start(chosen[i].id)
+                running[pool.submit(_run_indexed, i)] = i
+            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for fut in sorted(done, key=running.get):
+                i = running.pop(fut)
+                finished(chosen[i], fut.result())
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        _WORKER_SCENARIOS = ()
+    pool.shutdown()
+
+
+def restore_order(
+    out: Path, ids: Sequence[str], metrics_before: list[str], manifest_before: list[str]
+) -> None:
+    """List ``ids`` in ``metrics.json`` and the manifest as a serial run would have.
+
+    A serial run keeps the keys a folder had (in their place) and appends the new
+    ones in the order run; parallel workers finish in another order.
+    """
+
+    def ordered(data: dict, before: list[str]) -> dict:
+        keys = [k for k in before if k in data]
+        keys += [k for k in ids if k in data and k not in keys]
+        keys += [k for k in data if k not in keys]
+        return {k: data[k] for k in keys}
+
+    metrics = read_json_object(out / "metrics.json")
+    atomic_write_json(out / "metrics.json", ordered(metrics, metrics_before))
+    reorder_scenarios(out, lambda entries: ordered(entries, manifest_before))
 
 
 def _source(sc: Scenario, cfg_record: dict | None) -> str:
@@ -52,6 +190,7 @@ def reproduce(
     on_start: Callable[[str], None] | None = None,
     on_done: Callable[[str, float], None] | None = None,
     report: bool = True,
+    jobs: int | str = 1,
 ) -> dict[str, Any]:
     """Run scenarios; write ``out/<id>*.png``, metrics.json, manifest.json and the report.
 
@@ -75,6 +214,8 @@ def reproduce(
         seconds after its files are written (a progress display hooks in here).
     report : bool
         Write ``out/report.html`` at the end (default).
+    jobs : int or "auto"
+        Scenarios run at once, each in a worker process (see ``run_scenarios``).
 
     Returns
     -------
@@ -82,7 +223,7 @@ def reproduce(
         The metrics written, by id.
     """
     chosen = [scenarios.get(i) for i in ids] if ids else scenarios.all_scenarios()
-    return run_scenarios(chosen, out, on_start=on_start, on_done=on_done, report=report)
+    return run_scenarios(chosen, out, on_start=on_start, on_done=on_done, report=report, jobs=jobs)
 
 
 def run_scenarios(
@@ -93,8 +234,16 @@ def run_scenarios(
     on_done: Callable[[str, float], None] | None = None,
     report: bool = True,
     config: Path | str | None = None,
+    jobs: int | str = 1,
 ) -> dict[str, Any]:
     """Run the given scenarios (registered or not) and write their outputs (see ``reproduce``).
+
+    ``jobs`` runs that many scenarios at once, each in its own worker process
+    (``"auto"``: one per usable core; see :func:`resolve_jobs`). The numbers and
+    figures do not depend on it (every scenario draws from its own seeds; only the
+    wall-clock keys differ); each scenario's files are written when it finishes,
+    and once all have, ``metrics.json`` and the manifest list them in the order
+    given, as a serial run would.
 
     ``config`` is the configuration file the scenarios come from (``servocell
     run``): it is copied (bytes) to ``out/config.toml``, the manifest records its
@@ -102,6 +251,7 @@ def run_scenarios(
     scenarios as ``source: "config"``; without it they are ``"registry"`` (registered paper
     scenarios) or ``"api"`` (built in Python and passed here).
     """
+    n_jobs = resolve_jobs(jobs, len(chosen))  # a bad value writes nothing
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # a corrupt file fails before anything runs
@@ -112,39 +262,38 @@ def run_scenarios(
     cfg_record = copy_config(out, config) if config is not None else None
     record_folder(out, "user-cell" if cfg_record is not None else "reproduction", cfg_record)
     written: dict[str, Any] = {}
-    for sc in chosen:
-        if on_start:
-            on_start(sc.id)
-        start = time.perf_counter()
-        with engines.recording() as used:
-            result = sc()
-        elapsed = time.perf_counter() - start
-        # validate before writing anything of this scenario: NaN never reaches a file
-        metrics = to_jsonable(
-            {**result.metrics, "elapsed_s": elapsed, "engine": engines.describe(used)}, sc.id
-        )
-        try:
-            pngs = {name: figure_png(fig) for name, fig in result.figures.items()}
-        finally:
-            for fig in result.figures.values():
-                plt.close(fig)
+
+    def finished(sc: Scenario, done: _Finished) -> None:
         # the entry first, then its figures: a run killed in between leaves an entry
         # whose figures are missing, never a figure without its entry
-        merge_json(out / "metrics.json", sc.id, metrics)
+        merge_json(out / "metrics.json", sc.id, done.metrics)
         entry = scenario_entry(
             title=sc.title,
             paper=sc.paper,
             params=sc.params,
-            figures=[figure_path(out, sc.id, name).name for name in result.figures],
+            figures=[figure_path(out, sc.id, name).name for name in done.pngs],
             source=_source(sc, cfg_record),
             config=cfg_record,
         )
         record_scenario(out, sc.id, entry)
-        for name, png in pngs.items():
+        for name, png in done.pngs.items():
             atomic_write_bytes(figure_path(out, sc.id, name), png)
-        written[sc.id] = metrics
+        written[sc.id] = done.metrics
         if on_done:
-            on_done(sc.id, elapsed)
+            on_done(sc.id, done.elapsed)
+
+    if n_jobs == 1:
+        for sc in chosen:
+            if on_start:
+                on_start(sc.id)
+            finished(sc, _run_one(sc))
+    else:
+        before = (
+            list(read_json_object(out / "metrics.json")),
+            list(read_json_object(out / MANIFEST_NAME).get("scenarios") or {}),
+        )
+        _run_parallel(chosen, n_jobs, out, on_start, finished)
+        restore_order(out, [sc.id for sc in chosen], *before)
     if report:
         write_report(out)
     return written

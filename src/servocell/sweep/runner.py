@@ -32,6 +32,7 @@ from servocell.sweep.config import SweepConfig
 from servocell.sweep.registry import get_scenario
 from servocell.sweep.samplers import draw_parameters
 from servocell.sweep.storage import SweepStore
+from servocell.workers import worker_init
 
 MAX_AUTO_CHUNK = 4096
 
@@ -124,27 +125,6 @@ def guarded_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarr
         raise SampleError(_error_text(exc)) from None
 
 
-def _watch_parent(ppid: int, period_s: float = 0.5) -> None:
-    import time
-
-    while True:
-        time.sleep(period_s)
-        if os.getppid() != ppid:  # re-parented: the sweep that started us is gone
-            os._exit(1)
-
-
-def _worker_init() -> None:
-    """Pool-worker start-up: exit as soon as the parent process dies.
-
-    A pool worker killed parent leaves behind would otherwise hold its memory until
-    it finishes its chunk or is killed; a daemon thread polls ``os.getppid()``
-    (it changes when the parent dies, on every POSIX system).
-    """
-    import threading
-
-    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
-
-
 class _LocalBackend:
     """Chunks in this process (workers = 1) or in a process pool."""
 
@@ -153,7 +133,7 @@ class _LocalBackend:
         self.pool = self._new_pool() if workers > 1 else None
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init)
+        return cf.ProcessPoolExecutor(max_workers=self.workers, initializer=worker_init)
 
     @property
     def slots(self) -> int:
