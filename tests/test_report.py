@@ -385,9 +385,9 @@ def test_keyboard_interrupt_keeps_finished_scenarios(tmp_path, interrupting_scen
 
 
 def test_cli_exits_130_on_ctrl_c_without_traceback(tmp_path, interrupting_scenario):
-    result = runner.invoke(
-        app, ["reproduce", "robot-calibration", interrupting_scenario, "--out", str(tmp_path)]
-    )
+    # one process: the first has finished when the second is interrupted
+    args = ["reproduce", "robot-calibration", interrupting_scenario, "--jobs", "1"]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path)])
     assert result.exit_code == 130, result.output
     assert "interrupted" in result.output and "Traceback" not in result.output
     assert "robot-calibration" in result.output  # the finished one was reported

@@ -42,7 +42,7 @@ def test_two_workers_write_what_one_process_writes(tmp_path):
 
 def test_longest_first_by_the_folders_last_times(tmp_path):
     (tmp_path / "metrics.json").write_text(
-        json.dumps({sid: {"elapsed_s": t} for sid, t in zip(QUICK, (1.0, 3.0, 2.0))})
+        json.dumps({sid: {"elapsed_s": t} for sid, t in zip(QUICK, (1.0, 3.0, 2.0), strict=True)})
     )
     started = []
     reproduce(QUICK, tmp_path, report=False, jobs=2, on_start=started.append)
@@ -91,3 +91,35 @@ def test_a_workers_error_reaches_the_caller_with_its_text(tmp_path, error, text)
     finally:
         scenarios.registry._REGISTRY.pop("test-fails")
         scenarios.registry._REGISTRY.pop("test-fine")
+
+
+def test_ctrl_c_in_a_worker_stops_every_worker_and_leaves_no_partial_files(tmp_path):
+    import multiprocessing as mp
+    import time
+
+    @register("test-interrupt", "raises KeyboardInterrupt", {})
+    def _interrupt(params):
+        raise KeyboardInterrupt
+
+    @register("test-slow", "sleeps", {})
+    def _slow(params):
+        time.sleep(30.0)
+        return ScenarioResult({"value": 1.0}, {"": plt.figure()})
+
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            reproduce(["test-slow", "test-interrupt"], tmp_path, report=False, jobs=2)
+        # the sleeping worker was ended, not waited for
+        assert time.perf_counter() - t0 < 20.0
+        assert not mp.active_children()
+        assert not list(tmp_path.glob("test-*")) and not list(tmp_path.glob(".*.tmp"))
+        metrics = (
+            json.loads((tmp_path / "metrics.json").read_text() or "{}")
+            if (tmp_path / "metrics.json").exists()
+            else {}
+        )
+        assert not metrics
+    finally:
+        scenarios.registry._REGISTRY.pop("test-interrupt")
+        scenarios.registry._REGISTRY.pop("test-slow")

@@ -37,7 +37,7 @@ from servocell.manifest import (
 from servocell.report import write_report
 from servocell.scenarios.registry import Scenario
 from servocell.sim import engines
-from servocell.workers import survives_pickling, worker_init
+from servocell.workers import stop_pool, survives_pickling, worker_init
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
@@ -133,7 +133,10 @@ def _run_parallel(
     queue = sorted(range(len(chosen)), key=lambda i: -seconds(chosen[i]))
     _WORKER_SCENARIOS = chosen
     pool = cf.ProcessPoolExecutor(
-        max_workers=n_jobs, mp_context=mp.get_context("fork"), initializer=worker_init
+        max_workers=n_jobs,
+        mp_context=mp.get_context("fork"),
+        initializer=worker_init,
+        initargs=(True,),
     )
     try:
         running: dict[cf.Future, int] = {}
@@ -147,8 +150,8 @@ def _run_parallel(
             for fut in sorted(done, key=running.get):
                 i = running.pop(fut)
                 finished(chosen[i], fut.result())
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+    except BaseException:  # Ctrl-C or a scenario's error: the others stop too
+        stop_pool(pool)
         raise
     finally:
         _WORKER_SCENARIOS = ()

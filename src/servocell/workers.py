@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import os
 import pickle
+import signal
 import threading
 import time
 
@@ -15,14 +17,29 @@ def _watch_parent(ppid: int, period_s: float = 0.5) -> None:
             os._exit(1)
 
 
-def worker_init() -> None:
+def worker_init(ignore_interrupt: bool = False) -> None:
     """Pool-worker start-up: exit as soon as the parent process dies.
 
     A pool worker its killed parent leaves behind would otherwise hold its memory
     until it finishes its task or is killed; a daemon thread polls ``os.getppid()``
-    (it changes when the parent dies, on every POSIX system).
+    (it changes when the parent dies, on every POSIX system). ``ignore_interrupt``:
+    Ctrl-C (SIGINT, sent to the whole process group) is left to the parent, which
+    stops the workers itself (:func:`stop_pool`), so no worker prints a traceback.
     """
+    if ignore_interrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
+
+
+def stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel what is queued and end the workers now, running tasks included."""
+    # the executor has no public way to end a running task (Python < 3.14)
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        proc.terminate()
+    for proc in processes:
+        proc.join(timeout=5.0)
 
 
 def survives_pickling(exc: BaseException) -> bool:

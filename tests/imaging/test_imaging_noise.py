@@ -10,6 +10,7 @@ from servocell.imaging import (
     Checkerboard,
     NoiseField,
     add_noise,
+    apply_noise,
     estimate_noise_sigma,
     laplacian_noise_sigma,
     quantize,
@@ -175,3 +176,23 @@ def test_public_contract_types(small_markers):
     est = imaging.estimate_noise_sigma(add_noise(small_markers, 2.0, 0))
     assert type(est) is float
     assert type(imaging.images_required(est, 0.5)) is int
+
+
+@pytest.mark.parametrize("bits", [8, 16, None])
+@pytest.mark.parametrize("per_pixel, shot_gain", [(False, 0.0), (True, 0.0), (False, 0.05)])
+def test_add_noise_is_the_written_formula_on_its_draws(small_markers, bits, per_pixel, shot_gain):
+    # add_noise = draws from the stream, then apply_noise: the same bits as the formula
+    # img + sqrt(sigma^2 + gain * img) * z, rounded and clipped, in float32
+    img = small_markers.astype(np.float32)
+    sigma = np.linspace(1.0, 3.0, img.size).reshape(img.shape) if per_pixel else 2.5
+    z = np.random.default_rng(11).standard_normal((2, *img.shape), dtype=np.float32)
+    std = np.sqrt(np.asarray(sigma) ** 2 + shot_gain * np.clip(img.astype(float), 0, None))
+    ref = img + std.astype(np.float32) * z
+    if bits == 8:
+        ref = np.clip(np.rint(ref), 0, 255).astype(np.uint8)
+    elif bits == 16:
+        ref = np.clip(np.rint(ref * 257.0), 0, 65535).astype(np.uint16)
+    got = add_noise(img, sigma, 11, shot_gain=shot_gain, bits=bits, size=2)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
+    drawn = apply_noise(img, sigma, z.copy(), shot_gain=shot_gain, bits=bits)
+    assert np.array_equal(drawn, ref)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 
 import numpy as np
@@ -9,7 +10,12 @@ import pytest
 
 from servocell.imaging import NoiseField
 from servocell.pipeline.scene import ClippedNoiseField, default_scene
-from servocell.pipeline.stage1 import evaluate_viewpoint, move_energy, pattern_search
+from servocell.pipeline.stage1 import (
+    evaluate_viewpoint,
+    evaluate_viewpoints,
+    move_energy,
+    pattern_search,
+)
 from servocell.robots.models.irb4600 import irb4600_dynamics
 
 _DEG = math.pi / 180.0
@@ -80,3 +86,24 @@ def test_move_energy_is_positive_and_zero_for_no_move():
     q1 = np.array([0.3, 0.2, -0.1, 0.0, 0.4, 0.0])
     assert move_energy(dyn, q0, q1, 1.0) > 0.0
     assert move_energy(dyn, q0, q0, 1.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_threaded_search_is_the_serial_one():
+    # pictures estimated in a worker thread while the next is drawn: the same draws in
+    # the same order, so the same viewpoints, sigma estimates and costs, bit for bit
+    sc = default_scene()
+    views = [(180.0, 45.0), (190.0, 45.0), (180.0, 80.0), (170.0, 45.0), (180.0, 55.0)]
+    one_by_one = [
+        evaluate_viewpoint(sc, az, el, rng)
+        for rng in [np.random.default_rng(3)]
+        for az, el in views
+    ]
+    with cf.ThreadPoolExecutor(max_workers=1) as pool:
+        batched = evaluate_viewpoints(sc, views, np.random.default_rng(3), pool=pool)
+    assert [v.admissible for v in one_by_one] == [v.admissible for v in batched]
+    assert not all(v.admissible for v in batched)  # an inadmissible one takes no picture
+    for a, b in zip(one_by_one, batched, strict=True):
+        assert (a.az_deg, a.el_deg, a.M) == (b.az_deg, b.el_deg, b.M)
+        for name in ("sigma_true", "sigma_est", "cost", "energy_j", "time_s"):
+            x, y = getattr(a, name), getattr(b, name)
+            assert x == y or (math.isnan(x) and math.isnan(y)) or (x == y == math.inf), name

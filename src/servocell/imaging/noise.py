@@ -30,6 +30,7 @@ __all__ = [
     "QUANTIZATION_SIGMA",
     "NoiseField",
     "add_noise",
+    "apply_noise",
     "estimate_noise_sigma",
     "laplacian_noise_sigma",
     "quantize",
@@ -213,17 +214,63 @@ def add_noise(
         raise InputError("shot_gain", "a value >= 0", shot_gain)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     lead = () if size is None else ((int(size),) if np.ndim(size) == 0 else tuple(size))
-    if gain == 0.0 and sig.ndim == 0:
+    draws = gen.standard_normal((*lead, *img.shape), dtype=np.float32)
+    return apply_noise(img, sig, draws, shot_gain=gain, bits=bits)
+
+
+def apply_noise(
+    image: np.ndarray,
+    sigma: float | np.ndarray,
+    draws: np.ndarray,
+    *,
+    shot_gain: float = 0.0,
+    bits: int | None = 8,
+) -> np.ndarray:
+    """The frame(s) :func:`add_noise` makes from these standard-normal ``draws``.
+
+    ``add_noise(image, sigma, rng)`` is ``apply_noise(image, sigma,
+    rng.standard_normal(image.shape, dtype=np.float32))``: drawing apart from the
+    arithmetic lets a caller take the draws in stream order and do the rest
+    elsewhere (another thread). Arguments are not checked again (see :func:`add_noise`).
+
+    Parameters
+    ----------
+    image : (H, W) ndarray
+        Noise-free grey levels, 8-bit scale.
+    sigma : float or (H, W) ndarray
+        Read-noise standard deviation, grey levels, >= 0.
+    draws : (..., H, W) ndarray of float32
+        Standard-normal draws, one per pixel of each frame (consumed: scaled in place).
+    shot_gain : float
+        As in :func:`add_noise`.
+    bits : {8, 16} or None
+        As in :func:`add_noise`.
+
+    Returns
+    -------
+    ndarray
+        The shape of ``draws``: uint8, uint16 or float32.
+    """
+    img = np.asarray(image)
+    sig = np.asarray(sigma, dtype=float)
+    if shot_gain == 0.0 and sig.ndim == 0:
         # one read-noise level, no shot noise: sqrt(sigma^2 + 0 * image) is sigma^2's
         # root in every pixel, so a scalar gives the same products as the full map
         std = np.sqrt(sig**2 + 0.0).astype(np.float32)
     else:
-        std = np.sqrt(sig**2 + gain * np.clip(img.astype(float), 0.0, None)).astype(np.float32)
-    noise = gen.standard_normal((*lead, *img.shape), dtype=np.float32)
-    out = img.astype(np.float32) + std * noise
+        std = np.sqrt(sig**2 + shot_gain * np.clip(img.astype(float), 0.0, None)).astype(
+            np.float32
+        )
+    # in place, the same float32 products and sums as img + std * draws
+    draws *= std
+    draws += img.astype(np.float32, copy=False)
     if bits is None:
-        return out
-    return quantize(out, bits)
+        return draws
+    if bits == 8:
+        np.rint(draws, out=draws)
+        np.clip(draws, 0, 255, out=draws)
+        return draws.astype(np.uint8)
+    return quantize(draws, bits)
 
 
 def laplacian_noise_sigma(image: np.ndarray, mask: np.ndarray | None = None) -> float:

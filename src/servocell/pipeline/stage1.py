@@ -39,6 +39,7 @@ the scene's noise field at the camera pose (about 0.1 s per picture).
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 from dataclasses import dataclass, field
 
@@ -49,6 +50,7 @@ from servocell.errors import UnreachablePoseError
 from servocell.imaging import (
     Marker,
     add_noise,
+    apply_noise,
     estimate_noise_sigma,
     images_required_for_centroid,
     render_markers,
@@ -56,7 +58,14 @@ from servocell.imaging import (
 from servocell.pipeline.scene import CellScene, viewpoint_pose
 from servocell.pipeline.sensing import move_duration, quintic, seen
 
-__all__ = ["Stage1Result", "Viewpoint", "evaluate_viewpoint", "move_energy", "pattern_search"]
+__all__ = [
+    "Stage1Result",
+    "Viewpoint",
+    "evaluate_viewpoint",
+    "evaluate_viewpoints",
+    "move_energy",
+    "pattern_search",
+]
 
 _DEG = math.pi / 180.0
 
@@ -133,35 +142,28 @@ def _reference_markers(scene: CellScene) -> list[Marker]:
     ]
 
 
-def take_picture(
-    scene: CellScene, T_world_camera: np.ndarray, sigma: float, rng: np.random.Generator
-):
-    """One 8-bit left-camera picture of the reference markers: ``(image, rendering)``."""
+def _render(scene: CellScene, T_world_camera: np.ndarray):
+    """The noise-free left-camera rendering of the reference markers."""
     left = T_world_camera @ tr.homogeneous(None, [scene.stereo.baseline / 2.0, 0.0, 0.0])
-    r = render_markers(
+    return render_markers(
         scene.stereo.camera,
         tr.invert(left),
         _reference_markers(scene),
         background=scene.marker_background,
         foreground=scene.marker_foreground,
     )
+
+
+def take_picture(
+    scene: CellScene, T_world_camera: np.ndarray, sigma: float, rng: np.random.Generator
+):
+    """One 8-bit left-camera picture of the reference markers: ``(image, rendering)``."""
+    r = _render(scene, T_world_camera)
     return add_noise(r.image, sigma, rng), r
 
 
-def evaluate_viewpoint(
-    scene: CellScene,
-    az_deg: float,
-    el_deg: float,
-    rng: np.random.Generator,
-    dynamics=None,
-    *,
-    picture: bool = True,
-) -> Viewpoint:
-    """Price one viewpoint: IK, visibility, one picture, sigma, M, time, energy, cost.
-
-    ``picture=False`` skips the rendering and uses the field's true sigma (for
-    tests of the search itself).
-    """
+def _locate(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
+    """The viewpoint's pose, admissibility and joints (no picture, no random draw)."""
     vp = Viewpoint(az_deg, el_deg, False)
     lo, hi = scene.elevation_range_deg
     if not lo <= el_deg <= hi:
@@ -178,34 +180,97 @@ def evaluate_viewpoint(
         return vp
     if len(sols) == 0:
         return vp
-    q = sols[0]
-    vp.q = q
+    vp.q = sols[0]
     vp.admissible = True
-    vp.sigma_true = float(scene.noise_field.sigma(T_cam))
-    contrast = scene.marker_foreground - scene.marker_background
-    if picture:
-        image, rendering = take_picture(scene, T_cam, vp.sigma_true, rng)
-        vp.sigma_est = float(estimate_noise_sigma(image))
-        r_min = float(np.nanmin(rendering.radii_px))
-    else:
-        vp.sigma_est = vp.sigma_true
-        pc = tr.apply(tr.invert(T_cam), scene.reference_points)
-        r_min = float(np.min(scene.fu_px * scene.reference_radius / np.linalg.norm(pc, axis=1)))
+    vp.sigma_true = float(scene.noise_field.sigma(vp.T_camera))
+    return vp
+
+
+def _estimate(image: np.ndarray, sigma: float, draws: np.ndarray) -> float:
+    """sigma_est of the picture these draws make (the part that may run in a thread)."""
+    return float(estimate_noise_sigma(apply_noise(image, sigma, draws)))
+
+
+def _price(scene: CellScene, vp: Viewpoint, sigma_est: float, r_min: float, dynamics) -> Viewpoint:
+    """Fill in ``M``, time, energy and cost of an admissible viewpoint."""
+    vp.sigma_est = sigma_est
     vp.M = images_required_for_centroid(
         vp.sigma_est,
         scene.feature_threshold_px,
-        contrast,
+        scene.marker_foreground - scene.marker_background,
         r_min,
         background=scene.marker_background,
     )
     speed = scene.rated_speed("camera")
-    vp.move_s = move_duration(scene.camera_home, q, speed)
+    vp.move_s = move_duration(scene.camera_home, vp.q, speed)
     dyn = dynamics if dynamics is not None else scene.camera_dynamics
-    vp.move_energy_j = move_energy(dyn, scene.camera_home, q, vp.move_s)
+    vp.move_energy_j = move_energy(dyn, scene.camera_home, vp.q, vp.move_s)
     vp.time_s = vp.move_s + vp.M / scene.frame_rate_hz
     vp.energy_j = vp.move_energy_j + vp.M * scene.frame_energy_j
     vp.cost = scene.weight_time * vp.time_s + scene.weight_energy * vp.energy_j
     return vp
+
+
+def _true_r_min(scene: CellScene, T_cam: np.ndarray) -> float:
+    pc = tr.apply(tr.invert(T_cam), scene.reference_points)
+    return float(np.min(scene.fu_px * scene.reference_radius / np.linalg.norm(pc, axis=1)))
+
+
+def evaluate_viewpoints(
+    scene: CellScene,
+    views: list[tuple[float, float]],
+    rng: np.random.Generator,
+    dynamics=None,
+    *,
+    picture: bool = True,
+    pool: cf.Executor | None = None,
+) -> list[Viewpoint]:
+    """:func:`evaluate_viewpoint` of each ``(az_deg, el_deg)``, in order.
+
+    The same as evaluating them one by one (the pictures' noise is drawn from
+    ``rng`` in the same order), but with ``pool`` a picture's noise estimate runs
+    there while the next picture is rendered and drawn here.
+    """
+    out = [_locate(scene, az, el) for az, el in views]
+    pending: dict[int, tuple[cf.Future | float, float]] = {}
+    for i, vp in enumerate(out):
+        if not vp.admissible:
+            continue
+        if not picture:
+            pending[i] = (vp.sigma_true, _true_r_min(scene, vp.T_camera))
+            continue
+        rendering = _render(scene, vp.T_camera)
+        image = rendering.image
+        # add_noise's draws, taken here in stream order
+        draws = rng.standard_normal(np.shape(image), dtype=np.float32)
+        r_min = float(np.nanmin(rendering.radii_px))
+        job = (
+            pool.submit(_estimate, image, vp.sigma_true, draws)
+            if pool is not None
+            else _estimate(image, vp.sigma_true, draws)
+        )
+        pending[i] = (job, r_min)
+    for i, (job, r_min) in pending.items():
+        sigma_est = job.result() if isinstance(job, cf.Future) else job
+        _price(scene, out[i], sigma_est, r_min, dynamics)
+    return out
+
+
+def evaluate_viewpoint(
+    scene: CellScene,
+    az_deg: float,
+    el_deg: float,
+    rng: np.random.Generator,
+    dynamics=None,
+    *,
+    picture: bool = True,
+) -> Viewpoint:
+    """Price one viewpoint: IK, visibility, one picture, sigma, M, time, energy, cost.
+
+    ``picture=False`` skips the rendering and uses the field's true sigma (for
+    tests of the search itself).
+    """
+    return evaluate_viewpoints(scene, [(az_deg, el_deg)], rng, dynamics, picture=picture)[0]
 
 
 def pattern_search(
@@ -222,28 +287,47 @@ def pattern_search(
     cache: dict[tuple[float, float], Viewpoint] = {}
     visited: list[Viewpoint] = []
 
-    def evaluate(az: float, el: float) -> Viewpoint:
-        key = (round(az % 360.0, 6), round(el, 6))
-        if key not in cache:
-            cache[key] = evaluate_viewpoint(scene, az, el, rng, dyn, picture=picture)
-            visited.append(cache[key])
-        return cache[key]
+    def key(az: float, el: float) -> tuple[float, float]:
+        return (round(az % 360.0, 6), round(el, 6))
 
-    az, el = scene.start_view_deg
-    current = evaluate(az, el)
-    if not current.admissible:
-        raise UnreachablePoseError(f"stage 1 start viewpoint (az, el) = {(az, el)} deg")
-    s = float(step_deg)
-    while s >= min_step_deg and len(visited) < max_evaluations:
-        cands = [
-            evaluate(current.az_deg + da, current.el_deg + de)
-            for da, de in ((s, 0.0), (-s, 0.0), (0.0, s), (0.0, -s))
-        ]
-        best = min(cands, key=lambda v: v.cost)
-        if best.cost < current.cost:
-            current = best
-        else:
-            s /= 2.0
+    def evaluate(views: list[tuple[float, float]], pool) -> list[Viewpoint]:
+        fresh, seen_keys = [], set()
+        for v in views:
+            k = key(*v)
+            if k not in cache and k not in seen_keys:
+                fresh.append(v)
+                seen_keys.add(k)
+        for v, vp in zip(
+            fresh,
+            evaluate_viewpoints(scene, fresh, rng, dyn, picture=picture, pool=pool),
+            strict=True,
+        ):
+            cache[key(*v)] = vp
+            visited.append(vp)
+        return [cache[key(*v)] for v in views]
+
+    # one worker: a picture's noise estimate overlaps the next one's rendering and
+    # draws (numpy's draws and OpenCV's filters release the GIL); the results are
+    # those of a serial search
+    with cf.ThreadPoolExecutor(max_workers=1) as pool:
+        az, el = scene.start_view_deg
+        (current,) = evaluate([(az, el)], pool)
+        if not current.admissible:
+            raise UnreachablePoseError(f"stage 1 start viewpoint (az, el) = {(az, el)} deg")
+        s = float(step_deg)
+        while s >= min_step_deg and len(visited) < max_evaluations:
+            cands = evaluate(
+                [
+                    (current.az_deg + da, current.el_deg + de)
+                    for da, de in ((s, 0.0), (-s, 0.0), (0.0, s), (0.0, -s))
+                ],
+                pool,
+            )
+            best = min(cands, key=lambda v: v.cost)
+            if best.cost < current.cost:
+                current = best
+            else:
+                s /= 2.0
     # the real duration: the robot goes home -> each pictured pose in turn -> best
     speed = scene.rated_speed("camera")
     path = [scene.camera_home] + [v.q for v in visited if v.admissible] + [current.q]
