@@ -71,3 +71,37 @@ def test_bad_arguments_name_the_field():
         BumplessSwitch(0.05, fall_time=-1.0)
     with pytest.raises(InputError, match="one value or 3"):
         BumplessSwitch([0.05, 0.05], [0.0, 0.0, 1.0])
+
+
+def test_the_sampled_weight_is_the_switch_read_at_each_frame():
+    # the per-frame law of the pipeline's sensor path against the continuous switch
+    # sampled at 20 ms frames: the same ramp (k frames in view: k * period / blend),
+    # 0 out of view (the continuous weight is exp(-20) ~ 2e-9 a frame after leaving)
+    import casadi as ca
+
+    from servocell.loops.bumpless_switch import sampled_weight
+
+    period, blend = 0.02, 0.05
+    traj = _run(BumplessSwitch(blend, 0.0, fall_time=1e-3), "numpy")
+    frames = np.arange(0.0, 0.4, period)
+    seen = (frames >= 0.1 - 1e-12) & (frames < 0.3 - 1e-12)
+    w, count, got = 0.0, 0.0, []
+    for visible in seen:
+        w = sampled_weight(w, count, bool(visible), period / blend)
+        count = count + 1.0 if visible else 0.0
+        got.append(w)
+    idx = np.round(frames / DT).astype(int)
+    cont = traj.outputs["w"][0, idx]
+    # the frame that loses the feature: the sampled weight drops at once, the
+    # continuous one has dropped a frame later
+    lost = int(np.argmax(frames >= 0.3 - 1e-12))
+    assert got[lost] == 0.0 and cont[lost + 1] < 1e-8
+    keep = np.arange(len(frames)) != lost
+    # elsewhere RK4's early look at the flag (see above): measured 1/6 of a step's ramp
+    np.testing.assert_allclose(np.array(got)[keep], cont[keep], rtol=0, atol=0.17 * DT / blend)
+    assert max(got) == 1.0 and got[int(np.argmax(seen))] == 0.0
+    # the symbolic form is the same function
+    a, c, v = ca.SX.sym("w"), ca.SX.sym("c"), ca.SX.sym("v")
+    f = ca.Function("w", [a, c, v], [sampled_weight(a, c, v, 0.4, symbolic=True)])
+    for args in [(0.3, 0.0, 1.0), (0.3, 2.0, 1.0), (0.9, 2.0, 1.0), (0.5, 2.0, 0.0)]:
+        assert float(f(*args)) == sampled_weight(*args[:2], bool(args[2]), 0.4)

@@ -22,6 +22,12 @@ feature), ``m`` (measurement in view, estimate out of view) and ``w`` (the
 clipped weight). Per-run parameters: ``blend_time`` and ``fall_time`` (s) and
 ``w0``, the initial weight (1 for a feature in view at t = 0, so a loop that
 starts in view runs on the measurement from the start).
+
+Sampled at a camera's frame rate (a discrete measurement block that blends inside
+its own update, as the pipeline's 6-DOF sensor paths do), the same law is
+:func:`sampled_weight`: ``w`` grows by ``period / blend_time`` per frame in view,
+from 0 at the first frame in view, and is 0 out of view (the decay's ``fall_time``
+is far below a frame period).
 """
 
 from __future__ import annotations
@@ -110,6 +116,33 @@ class BumplessSwitch(Block):
         w_raw = x[0]
         ramp = ca.if_else(w_raw < 1.0, 1.0 / p["blend_time"], 0.0)
         return ca.if_else(u["in_view"] > 0.5, ramp, -w_raw / p["fall_time"])
+
+
+def sampled_weight(w_prev, count_prev, visible, step: float, *, symbolic: bool = False):
+    """The switch's weight at a frame, for a blend evaluated once per frame.
+
+    Parameters
+    ----------
+    w_prev : float or casadi.SX
+        The weight at the previous frame, in [0, 1].
+    count_prev : float or casadi.SX
+        Frames in view before this one (0: this is the first frame in view).
+    visible : bool or casadi.SX
+        This frame sees the feature.
+    step : float
+        ``period / blend_time``: the weight's growth per frame in view.
+    symbolic : bool
+        CasADi expressions in and out (for a block's ``sym_update``).
+
+    Returns
+    -------
+    float or casadi.SX
+        0 out of view and at the first frame in view, else ``min(1, w_prev + step)``.
+    """
+    xp = _CA if symbolic else _NP
+    ramp = xp.where(count_prev > 0, xp.fmin(1.0, w_prev + step), 0.0)
+    w = xp.where(visible, ramp, 0.0)
+    return w if symbolic else float(w)
 
 
 class _NP:

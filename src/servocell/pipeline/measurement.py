@@ -35,6 +35,7 @@ import numpy as np
 from servocell import transforms as tr
 from servocell.camera import StereoCamera
 from servocell.errors import InputError
+from servocell.loops.bumpless_switch import sampled_weight
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.sensing import kabsch
 from servocell.robots import DHRobot
@@ -194,9 +195,10 @@ class ToolPoseError(Block):
       estimate, :func:`~servocell.pipeline.symbolic_geometry.linearized_pose`; or
       ``"kabsch"``, the SVD fit, numpy only); ``e_meas = pose_error(T_hat, T_ref)``;
     - always: the model's estimate ``e_est = pose_error(FK(q), T_ref)``;
-    - bumpless switch: ``e_x = w e_meas + (1 - w) e_est``; ``w = 0`` out of view and
-      at the first frame in view, then ``w`` grows by ``period / blend_time`` per
-      frame up to 1; leaving the view empties the window;
+    - bumpless switch: ``e_x = w e_meas + (1 - w) e_est`` with the switch's law
+      sampled at the frame rate (:func:`servocell.loops.bumpless_switch.sampled_weight`:
+      ``w = 0`` out of view and at the first frame in view, then ``w`` grows by
+      ``period / blend_time`` per frame up to 1); leaving the view empties the window;
     - ``e = J(q)^-1 e_x``, the tool robot's geometric Jacobian.
 
     Ports: ``q``, ``q_ref`` (6,) rad -> ``e`` (6,) rad, ``in_view`` and ``blend``
@@ -291,11 +293,11 @@ class ToolPoseError(Block):
                     T_hat = kabsch(self.markers, seen)
                 else:
                     T_hat = sg.linearized_pose_numpy(self.markers, seen, T_model, self.iterations)
-                w = min(1.0, w_prev + self.blend_step) if count_prev > 0 else 0.0
+                w = sampled_weight(w_prev, count_prev, True, self.blend_step)
                 e_x = w * pose_error(T_hat, T_ref) + (1.0 - w) * e_x
                 out[b, :W] = window
             else:
-                count, w = 0.0, 0.0
+                count, w = 0.0, sampled_weight(w_prev, count_prev, False, self.blend_step)
             out[b, W : W + 3] = count, w, float(visible)
             out[b, W + 3 :] = np.linalg.solve(robot.jacobian(q), e_x)
         return out
@@ -323,8 +325,7 @@ class ToolPoseError(Block):
         pc_hat = sg.stereo_triangulate(stereo, mean)
         seen = ca.mtimes(Tm[:3, :3], pc_hat) + ca.repmat(Tm[:3, 3], 1, m.shape[1])
         T_hat = sg.linearized_pose(self.markers, seen, T_model, self.iterations)
-        ramp = ca.if_else(count_prev > 0, ca.fmin(1.0, w_prev + self.blend_step), 0.0)
-        w = ca.if_else(visible, ramp, 0.0)
+        w = sampled_weight(w_prev, count_prev, visible, self.blend_step, symbolic=True)
         e_est = sg.pose_error(T_model, T_ref)
         e_meas = ca.if_else(visible, sg.pose_error(T_hat, T_ref), e_est)
         e_x = w * e_meas + (1.0 - w) * e_est
