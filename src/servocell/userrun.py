@@ -39,6 +39,8 @@ MAX_FRAMES_PER_MEASUREMENT = 100_000
 MAX_SETTLING_FRAMES = 100_000
 
 _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
+#: The SISO stages with an inner-loop option (``<stage>.inner_loop``).
+_SISO = ("camera_adjustment", "tool_manipulation")
 
 
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
@@ -104,6 +106,8 @@ def preflight(cell: Cell) -> None:
     - the robots load, have six joints and link masses (a 6-DOF stage needs both,
       the joint loop the tool robot);
     - the joint loop's angles are inside the tool robot's joint limits;
+    - a SISO stage over the real joint (``<stage>.inner_loop = "joint"``): its robot
+      loads with six joints and masses and holds the stage's pose within its limits;
     - a 6-DOF stage's outer loop can be designed and settles within
       :data:`MAX_SETTLING_FRAMES` frames; the tool robot reaches the target and the
       tool's start pose by inverse kinematics within its joint limits; the stage-1
@@ -118,6 +122,9 @@ def preflight(cell: Cell) -> None:
     stages = set(cell.stages)
     if "joint_loop" in stages:
         _check_joint_loop(cell)
+    for stage in stages & set(_SISO):
+        if getattr(cell, stage).inner_loop == "joint":
+            _check_siso_joint(cell, stage)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
 
@@ -136,6 +143,17 @@ def _load(cell: Cell, which: str):
     if params is None:
         raise ConfigError(field, "a robot with link masses (dynamics)", f"{spec}: none")
     return robot
+
+
+def _check_siso_joint(cell: Cell, stage: str) -> None:
+    """The robot a SISO stage's real joint turns loads, and holds its pose within limits."""
+    from servocell.scenarios.siso_inner import siso_inner
+
+    _load(cell, "camera" if stage == "camera_adjustment" else "tool")
+    try:
+        siso_inner(stage_params(cell, stage))
+    except InputError as err:
+        raise ConfigError(err.field, err.expected, err.got) from None
 
 
 def _check_joint_loop(cell: Cell) -> None:
@@ -283,6 +301,15 @@ _STEP_COST = {
 }
 
 
+# A SISO stage over the real joint (inner_loop = "joint"): the 6-DOF robot's dynamics in
+# every run, compiled. Warm, per step of B runs 9e-6 + 2e-6 B s more than T_in (41 runs
+# of 6,000 steps: 0.53 s vs 0.03 s, one process, alternating); each of the stage's
+# diagrams is a C build the first time (cold cache: 11-50 s more for a whole stage,
+# measured on the shared 2-core machine)
+_JOINT_RUN_STEP_S = 2.5e-6
+_JOINT_BUILD_S = 30.0
+
+
 def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     """(integration steps, batch) of each simulation a stage runs."""
     p = stage_params(cell, stage)
@@ -328,6 +355,8 @@ def run_cost(cell: Cell) -> Cost:
         n = sum(k * b for k, b in sims)
         steps += n
         seconds += sum(k * (c0 + c1 * b) for k, b in sims)
+        if stage in _SISO and getattr(cell, stage).inner_loop == "joint":
+            seconds += n * _JOINT_RUN_STEP_S + _JOINT_BUILD_S
         memory = max([memory] + [k * b * 64.0 for k, b in sims])
         parts.append(f"{stage} {n:.3g}")
     return Cost(steps, seconds, memory, ", ".join(parts), "stages")

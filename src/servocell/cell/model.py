@@ -391,6 +391,15 @@ def _horizon(default: float, high: float):
     return quantity(default, "simulated time", "s", ge=0.01, le=high)
 
 
+def _siso_inner(robot: str, hold: str):
+    return quantity(
+        "designed",
+        "inner loop of the SISO loops: designed (the paper's T_in) or joint (joint 1 of the "
+        f"{robot} through its joint loop, the other joints held at {hold}; the true robot's "
+        "links off the model by disturbances.link_mass_error)",
+    )
+
+
 def _noise_frames(default: tuple[int, ...]):
     return quantity(
         default,
@@ -444,6 +453,7 @@ class CameraAdjustmentStudy:
     )
     horizon_s: float = _horizon(3.0, 60)
     noise_study_frames: tuple[int, ...] = _noise_frames((1, 4, 16))
+    inner_loop: Literal["designed", "joint"] = _siso_inner("camera robot", "camera_robot.home_deg")
 
 
 @dataclass(frozen=True)
@@ -472,6 +482,7 @@ class ToolManipulationStudy:
     )
     horizon_s: float = _horizon(2.0, 60)
     noise_study_frames: tuple[int, ...] = _noise_frames((1, 4, 16))
+    inner_loop: Literal["designed", "joint"] = _siso_inner("tool robot", "0, 0, 0, 0, 30, 0 deg")
 
 
 @dataclass(frozen=True)

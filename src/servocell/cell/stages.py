@@ -49,13 +49,15 @@ UNUSED: dict[str, dict[str, str]] = {
         "control.inner_loop": "the stage is the inner joint loop itself",
     },
     "camera_adjustment": {
-        "camera_robot": "the SISO camera joint of Section 6 (phi, d) stands for the arm",
+        "camera_robot": "the SISO camera joint of Section 6 (phi, d) stands for the arm "
+        "(camera_adjustment.inner_loop = 'joint' reads its model, payload, limits and home)",
         "tool_robot": "no tool in the camera adjustment",
         "stereo": "one camera (SISO)",
         "hand_eye": "the SISO geometry has the camera on the joint axis",
         "reference": "one reference point at angle phi",
         "target": "the SISO target is the image centre",
-        "disturbances": "the SISO disturbance is camera_adjustment.d_deg",
+        "disturbances": "the SISO disturbance is camera_adjustment.d_deg "
+        "(inner_loop = 'joint' reads link_mass_error)",
         "goals": "no tool-pose goal in the camera adjustment",
         "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
         "with camera.pixel_pitch_m set, the width sets the angle of view",
@@ -69,16 +71,18 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera.energy_per_frame_j": "no energy cost in the camera adjustment",
         "control.zeta": "the dampings are camera_adjustment.zetas",
         "control.blend_time_s": "no bumpless switch in the SISO camera loop",
-        "control.inner_loop": "the paper's designed T_in",
+        "control.inner_loop": "the 6-DOF stages' option: camera_adjustment.inner_loop",
     },
     "tool_manipulation": {
         "camera_robot": "a static camera at q_v (Section 7)",
-        "tool_robot": "the SISO tool joint of Section 7 (L_m, L_t_m) stands for the arm",
+        "tool_robot": "the SISO tool joint of Section 7 (L_m, L_t_m) stands for the arm "
+        "(tool_manipulation.inner_loop = 'joint' reads its model, payload and limits)",
         "stereo": "one camera (SISO)",
         "hand_eye": "the static camera's angle is tool_manipulation.q_v_deg",
         "reference": "the tool loop servoes the tool tip, not reference markers",
         "target": "the SISO target is tool_manipulation.target_deg",
-        "disturbances": "the SISO disturbance is tool_manipulation.d_deg",
+        "disturbances": "the SISO disturbance is tool_manipulation.d_deg "
+        "(inner_loop = 'joint' reads link_mass_error)",
         "goals": "the tool stage reports errors in joint angle, not a pose goal",
         "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
         "with camera.pixel_pitch_m set, the width sets the angle of view",
@@ -91,7 +95,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera.latency_frames": "the SISO measurement has no latency (paper Section 7)",
         "camera.energy_per_frame_j": "no energy cost in the tool stage",
         "control.zeta": "the dampings are tool_manipulation.zetas",
-        "control.inner_loop": "the paper's designed T_in",
+        "control.inner_loop": "the 6-DOF stages' option: tool_manipulation.inner_loop",
     },
     "pipeline": {
         "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
@@ -205,6 +209,22 @@ def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
         "noise_frames": list(study.noise_study_frames),
         "noise_horizon_s": on_grid(study.horizon_s + 1.0, out_dt),
         "seed": cell.seed,
+        "inner_loop": study.inner_loop,
+    }
+
+
+def _siso_joint(cell: Cell, robot, field: str, hold: tuple[float, ...]) -> dict[str, Any]:
+    """The robot a SISO stage's ``inner_loop = "joint"`` turns (scenarios.siso_inner)."""
+    limits = robot.joint_limits_rad
+    return {
+        "inner_robot": robot.model,
+        "inner_robot_field": field,
+        "inner_payload_kg": robot.payload_kg,
+        "inner_hold_deg": [_deg(q) for q in hold],
+        "inner_joint_limits_deg": None
+        if limits is None
+        else [[_deg(a), _deg(b)] for a, b in limits],
+        "link_mass_error": cell.disturbances.link_mass_error,
     }
 
 
@@ -212,9 +232,15 @@ def _camera_adjustment(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import camera_adjustment
 
     c = cell.camera_adjustment
+    joint = c.inner_loop == "joint"
     return {
         **camera_adjustment.COMMON,
         **_siso(cell, c, camera_adjustment.COMMON["dt_s"]),
+        **(
+            _siso_joint(cell, cell.camera_robot, "camera_robot.model", cell.camera_robot.home_rad)
+            if joint
+            else {}
+        ),
         "phi_deg": _deg(c.phi_rad),
         "d_deg": _deg(c.d_rad),
         "figure": f"{cell.name} (user configuration)",
@@ -227,12 +253,16 @@ def _camera_adjustment(cell: Cell) -> dict[str, Any]:
 
 def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import tool_manipulation
+    from servocell.scenarios.siso_inner import TOOL_HOLD_DEG
 
     t = cell.tool_manipulation
+    hold = tuple(math.radians(q) for q in TOOL_HOLD_DEG)
+    joint = t.inner_loop == "joint"
     return {
         **tool_manipulation.COMMON,
         **tool_manipulation.NOISE,
         **_siso(cell, t, tool_manipulation.COMMON["dt_s"]),
+        **(_siso_joint(cell, cell.tool_robot, "tool_robot.model", hold) if joint else {}),
         "q_v_deg": _deg(t.q_v_rad),
         "d_deg": _deg(t.d_rad),
         "target_deg": _deg(t.target_rad),

@@ -334,7 +334,10 @@ def _aliased(d: Diagram, names: dict[str, str]) -> Diagram:
 
 
 def feedback_linearization_diagram(
-    arm: CameraArm, tau_out: float, target: np.ndarray | float = 0.0
+    arm: CameraArm,
+    tau_out: float,
+    target: np.ndarray | float = 0.0,
+    inner: Diagram | None = None,
 ) -> Diagram:
     """Figure 14 as a cascade: state transformation, nonlinear interface, Youla on 1/s^2.
 
@@ -362,6 +365,12 @@ def feedback_linearization_diagram(
         Outer-loop time constant, s.
     target : float or (B,) ndarray
         Target image coordinate ``u_bar`` (unit of ``fu``).
+    inner : Diagram, optional
+        Another inner loop in place of ``T_in`` with its rate (ports ``q_R`` ->
+        ``q``, ``q_rate``), e.g. the real joint of
+        :func:`servocell.loops.joint.single_joint_loop`. The state transformation
+        and the interface stay those of the designed ``T_in`` (Eqs. 57-61): the law
+        assumes the inner loop is ``T_in``.
 
     Returns
     -------
@@ -442,8 +451,10 @@ def feedback_linearization_diagram(
         outputs={"y": "interface.q_R"},
         name="outer",
     )
+    if inner is not None and "q_rate" not in inner.outputs:
+        raise InputError("inner", "an inner loop with output port 'q_rate'", inner)
     c = cascade(
-        designed_inner_loop(tau, rate=True),
+        inner if inner is not None else designed_inner_loop(tau, rate=True),
         outer,
         measurement,
         target=Constant(target, name="target", per_run=True),

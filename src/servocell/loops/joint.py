@@ -711,6 +711,7 @@ def single_joint_loop(
     joint: int,
     q_hold: np.ndarray,
     *,
+    link_scales: np.ndarray | None = None,
     name: str = "inner",
 ) -> Diagram:
     """One joint of the real robot as a SISO inner loop (ports ``q_R`` -> ``q``, rad).
@@ -721,6 +722,13 @@ def single_joint_loop(
     ``g`` on every joint), the other joints held at ``q_hold`` by their own loops.
     The robot starts at rest at ``q_hold`` with joint ``joint`` at 0, so ``q`` is the
     joint's motion from where the SISO loop starts (as ``T_in``'s output).
+
+    ``link_scales`` (2, n): the true robot's link masses (row 0) and rotational
+    inertias (row 1) relative to ``plant``'s model, the defaults of the plant block's
+    ``mass_scale`` / ``inertia_scale`` (parameters of the compiled function, so a
+    changed error needs no new build). Outputs ``q`` (rad), ``q_rate`` (the joint's
+    speed as its encoder measures it, rad/s: with the exact model ``T_in``'s rate)
+    and ``u`` (the torques, N m).
     """
     import casadi as ca
 
@@ -732,7 +740,13 @@ def single_joint_loop(
         raise InputError("q_hold", f"({n},) joint angles and a joint in 0..{n - 1}", hold.shape)
     hold[joint] = 0.0
     loop = inner_joint_loop(plant, nominal, g, name="joints")
-    loop.blocks["plant"].params["q0"] = hold.copy()
+    plant_params = loop.blocks["plant"].params
+    plant_params["q0"] = hold.copy()
+    if link_scales is not None:
+        scales = np.asarray(link_scales, dtype=float)
+        if scales.shape != (2, n) or not np.all(scales > 0):
+            raise InputError("link_scales", f"positive factors of shape (2, {n})", scales.shape)
+        plant_params["mass_scale"], plant_params["inertia_scale"] = scales[0], scales[1]
 
     def expand(u):
         q = np.broadcast_to(hold, (u.shape[0], n)).copy()
@@ -756,9 +770,20 @@ def single_joint_loop(
                 outputs={"y": ()},
                 name="joint",
             ),
+            Function(
+                lambda qd: qd[:, joint],
+                sym=lambda qd: qd[joint],
+                inputs={"qd": (n,)},
+                outputs={"y": ()},
+                name="joint_rate",
+            ),
         ],
-        [("reference.y", "joints.q_R"), ("joints.q_link", "joint.q")],
+        [
+            ("reference.y", "joints.q_R"),
+            ("joints.q_link", "joint.q"),
+            ("joints.qd", "joint_rate.qd"),
+        ],
         inputs={"q_R": "reference.u"},
-        outputs={"q": "joint.y", "u": "joints.u"},
+        outputs={"q": "joint.y", "q_rate": "joint_rate.y", "u": "joints.u"},
         name=name,
     )

@@ -33,6 +33,7 @@ from servocell.loops.camera_siso import (
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
+from servocell.scenarios.siso_inner import SisoInner, siso_inner
 from servocell.sim.integrate import Trajectory
 
 _DEG = np.pi / 180.0
@@ -99,15 +100,25 @@ def _zeta_opt(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None
 
 
 def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
-    """Run one of the four cases (the parameters of ``CASES`` merged into ``COMMON``)."""
+    """Run one of the four cases (the parameters of ``CASES`` merged into ``COMMON``).
+
+    ``p["inner_loop"] = "joint"`` runs every loop over the camera robot's joint 1
+    (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
+    """
+    inner = siso_inner(p)
     zetas = list(p["zetas"]) + list(p["zeta_sweep"])
     ml = ModelLinearizationDesign(
         _arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
     )
     t_ml = sim.simulate(
-        model_linearization_diagram(ml), p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"]
+        model_linearization_diagram(ml, inner.diagram()),
+        p["horizon_s"],
+        p["dt_s"],
+        output_dt=p["output_dt_s"],
     )
-    fl = feedback_linearization_diagram(_arm(p, 1), p["tau_out_s"], p["target_m"])
+    fl = feedback_linearization_diagram(
+        _arm(p, 1), p["tau_out_s"], p["target_m"], inner=inner.diagram()
+    )
     t_fl = sim.simulate(fl, p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
 
     label = {"phi_deg": p["phi_deg"], "d_deg": p["d_deg"]}
@@ -133,7 +144,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         {"zeta": z, **_run_metrics(t_ml, n0 + i, p["target_m"])}
         for i, z in enumerate(p["zeta_sweep"])
     ]
-    noise = _noise_variant(p)
+    noise = _noise_variant(p, inner)
     metrics: dict[str, Any] = {
         "runs": runs,
         "zeta_opt": _zeta_opt(sweep, p["zeta_opt_max_overshoot_pct"]),
@@ -146,6 +157,8 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         "noise_mode": "sampled",
         "dt_s": p["dt_s"],
     }
+    if inner.kind != "designed":  # the registered cases keep their metrics' keys
+        metrics["inner_loop"] = {**inner.describe(), "engine": t_ml.engine}
     figures = {"": _plot_case(t_ml, t_fl, p), "noise": noise["figure"]}
     if scenario_id in ("fig16", "fig17"):
         figures["zeta"] = _plot_zeta(sweep, metrics["zeta_opt"], p)
@@ -156,7 +169,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     return ScenarioResult(metrics, figures)
 
 
-def _noise_variant(p: Mapping[str, Any]) -> dict[str, Any]:
+def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     """Noisy runs beside noise-free twins (same sampling and latency) in one batch.
 
     The std of the noisy run minus its twin over the last window is the noise-induced
@@ -168,7 +181,9 @@ def _noise_variant(p: Mapping[str, Any]) -> dict[str, Any]:
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
     sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
     loop = ModelLinearizationDesign(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
-    cam = averaged_model_linearization_diagram(loop, p["noise_frame_rate_hz"], frames, sigma)
+    cam = averaged_model_linearization_diagram(
+        loop, p["noise_frame_rate_hz"], frames, sigma, inner=inner.diagram()
+    )
     # one stream per run (the noise-free twins draw too, scaled by sigma = 0)
     seeds = np.random.SeedSequence(p["seed"]).generate_state(2 * n).astype(np.int64)
     traj = sim.simulate(

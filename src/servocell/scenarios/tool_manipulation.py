@@ -27,6 +27,7 @@ from servocell.loops.tool_siso import ToolCell, tool_loop, visible_intervals
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
+from servocell.scenarios.siso_inner import SisoInner, siso_inner
 from servocell.sim.integrate import Trajectory
 
 _DEG = np.pi / 180.0
@@ -115,8 +116,13 @@ def _by_controller(
 
 
 def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
-    """Run one tool-manipulation scenario (``SCENARIOS`` merged into ``COMMON``)."""
+    """Run one tool-manipulation scenario (``SCENARIOS`` merged into ``COMMON``).
+
+    ``p["inner_loop"] = "joint"`` runs every loop over the tool robot's joint 1
+    (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
+    """
     grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
+    inner = siso_inner(p)
 
     def build(c, idx):
         return tool_loop(
@@ -126,6 +132,7 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
             c,
             blend_time=p["blend_time_s"],
             observer_time=p["observer_time_s"],
+            inner=inner.diagram(),
         )
 
     where = _by_controller(p, [g[0] for g in grid], build, p["horizon_s"])
@@ -145,11 +152,13 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         "mode": where[0][0].mode,
         "dt_s": p["dt_s"],
     }
+    if inner.kind != "designed":  # the registered scenarios keep their metrics' keys
+        metrics["inner_loop"] = {**inner.describe(), "engine": where[0][0].engine}
     fig_q, fig_x = _plot(where, grid, p)
     second = p["figures"][1]
     figures = {"": fig_q, f"fig{second}" if isinstance(second, int) else str(second): fig_x}
     if p["noise"]:
-        noise = _noise(p)
+        noise = _noise(p, inner)
         metrics["noise_runs"] = noise["runs"]
         metrics["noise_mode"] = "sampled"
         figures["noise"] = noise["figure"]
@@ -190,7 +199,7 @@ def _figure_label(fig_no: int | str) -> str:
     return f"Figure {fig_no}" if isinstance(fig_no, int) else str(fig_no)
 
 
-def _noise(p: Mapping[str, Any]) -> dict[str, Any]:
+def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     q = {**NOISE, **p}  # the noise defaults, never over a given value
     grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
     frames = np.array([g[1] for g in grid], dtype=float)
@@ -208,6 +217,7 @@ def _noise(p: Mapping[str, Any]) -> dict[str, Any]:
             camera=CameraMeasurement(
                 q["noise_frame_rate_hz"], frames[idx], q["noise_frame_sigma_m"], name="frames"
             ),
+            inner=inner.diagram(),
         )
 
     # one stream per run, from the scenario's seed

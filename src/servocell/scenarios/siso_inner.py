@@ -1,0 +1,181 @@
+"""The inner loop of the SISO camera and tool stages: the paper's ``T_in`` or a real joint.
+
+Sections 6-7 of the paper take the inner joint loop as its design
+``T_in = (3 tau s + 1)/(tau s + 1)^3`` (Eq. 42). With ``inner_loop = "joint"`` in
+a stage's parameters the SISO loop runs instead over joint 1 of a real robot
+(:func:`servocell.loops.joint.single_joint_loop`): the 6-DOF joint loop of
+Figure 10 (Eq. 23 with the robot's *estimated* model, the Youla joint controller
+of ``tau_in_s`` on every joint) around the *true* robot, whose link masses and
+rotational inertias are the model's times factors uniform in
+``1 +- link_mass_error`` (drawn once per stage from the stage's seed: one robot
+for all the stage's runs), the other five joints held at ``inner_hold_deg`` by
+their own loops.
+
+Joint 1 of the robots here turns about the base's vertical axis, as the SISO
+camera and tool joints do; gravity does not load it, and its angle does not enter
+the mass matrix, so only the other joints' pose (the hold) and the model error set
+what it departs from ``T_in``. With an exact model (``link_mass_error = 0``) the
+loop is ``T_in`` exactly (feedback linearization), so the stage gives the
+designed results to rounding.
+
+Parameters read (besides ``tau_in_s`` and ``seed``): ``inner_robot`` (a
+:func:`servocell.robots.catalog.load_robot` spec), ``inner_robot_field`` (the cell
+field errors name), ``inner_payload_kg``, ``inner_hold_deg`` (6,),
+``inner_joint_limits_deg`` (6, 2) or ``None``, ``link_mass_error``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from servocell.errors import InputError
+
+__all__ = ["INNER_LOOPS", "TOOL_HOLD_DEG", "SisoInner", "siso_inner"]
+
+#: The inner-loop options of the SISO stages.
+INNER_LOOPS = ("designed", "joint")
+
+#: The tool robot's other joints (it has no home field): upper arm upright, forearm
+#: level, wrist bent 30 deg, the camera robot's default home.
+TOOL_HOLD_DEG = (0.0, 0.0, 0.0, 0.0, 30.0, 0.0)
+
+#: The turning joint (joint 1, index 0).
+JOINT = 0
+
+
+@dataclass(frozen=True)
+class SisoInner:
+    """The inner loop a SISO stage runs over.
+
+    Attributes
+    ----------
+    kind : {"designed", "joint"}
+    tau_in : float
+        Joint-loop time constant, s.
+    robot : str
+        The robot's name (``"joint"`` only).
+    dynamics : Dynamics or None
+        The robot's estimated model, payload included (``"joint"`` only).
+    hold : (6,) ndarray or None
+        The held joint angles, rad (joint 1's entry unused: it starts at 0).
+    link_scales : (2, 6) ndarray or None
+        The true robot's link mass and rotational-inertia factors.
+    """
+
+    kind: str
+    tau_in: float
+    robot: str | None = None
+    dynamics: Any = None
+    hold: np.ndarray | None = None
+    link_scales: np.ndarray | None = None
+
+    def diagram(self):
+        """A new inner-loop diagram (ports ``q_R`` -> ``q``, ``q_rate``), ``None`` for ``T_in``.
+
+        ``None`` lets each loop builder take its own ``T_in`` (the paper's results,
+        bit for bit).
+        """
+        if self.kind == "designed":
+            return None
+        from servocell.loops.joint import RobotPlant, single_joint_loop, youla_joint_controller
+
+        return single_joint_loop(
+            RobotPlant(self.dynamics),
+            self.dynamics,
+            youla_joint_controller(self.tau_in),
+            JOINT,
+            self.hold,
+            link_scales=self.link_scales,
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """What the stage's metrics record of the inner loop (``"joint"`` only)."""
+        return {
+            "kind": self.kind,
+            "robot": self.robot,
+            "joint": JOINT + 1,
+            "hold_deg": np.rad2deg(self.hold).tolist(),
+            "link_mass_factors": self.link_scales[0].tolist(),
+            "link_inertia_factors": self.link_scales[1].tolist(),
+        }
+
+
+def link_scales(error: float, seed: int, n: int = 6) -> np.ndarray:
+    """The true robot's link mass and inertia factors (2, n), uniform in ``1 +- error``.
+
+    Drawn from their own stream of ``seed`` (spawn key of this module), so the
+    stages' noise draws do not move when the error is set.
+    """
+    if not (isinstance(error, int | float) and 0.0 <= error < 1.0):
+        raise InputError("disturbances.link_mass_error", "a fraction in [0, 1)", error)
+    key = zlib.crc32(b"siso_inner.link_scales")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(key,)))
+    return 1.0 + error * rng.uniform(-1.0, 1.0, (2, n))
+
+
+def siso_inner(p: Mapping[str, Any]) -> SisoInner:
+    """The inner loop of a SISO stage's parameters ``p`` (module docstring).
+
+    Raises
+    ------
+    InputError
+        ``inner_loop`` not one of :data:`INNER_LOOPS`; the robot does not load, has
+        not 6 joints or no masses (naming ``inner_robot_field``); the hold outside
+        the joint limits.
+    """
+    kind = p.get("inner_loop", "designed")
+    if kind not in INNER_LOOPS:
+        raise InputError("inner_loop", f"one of {INNER_LOOPS}", kind)
+    if kind == "designed":
+        return SisoInner(kind, float(p["tau_in_s"]))
+    from servocell.robots.catalog import load_robot
+    from servocell.robots.dynamic_params import with_payload
+    from servocell.robots.dynamics import Dynamics
+
+    field = p.get("inner_robot_field", "inner_robot")
+    try:
+        robot, params = load_robot(p["inner_robot"])
+    except InputError as err:
+        raise InputError(field, err.expected, err.got) from None
+    if robot.n != 6:
+        raise InputError(field, "a 6-joint robot", f"{p['inner_robot']}: {robot.n} joints")
+    if params is None:
+        raise InputError(field, "a robot with link masses (dynamics)", f"{p['inner_robot']}: none")
+    hold = np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float))
+    if hold.shape != (6,):
+        raise InputError("inner_hold_deg", "6 joint angles, deg", p["inner_hold_deg"])
+    hold[JOINT] = 0.0
+    limits = p.get("inner_joint_limits_deg")
+    if limits is not None:
+        robot = dataclasses.replace(
+            robot,
+            links=tuple(
+                dataclasses.replace(lk, qlim=(float(lo), float(hi)))
+                for lk, (lo, hi) in zip(robot.links, np.deg2rad(limits), strict=True)
+            ),
+        )
+    if not robot.within_limits(hold):
+        lim = np.round(np.rad2deg(robot.qlim), 1).tolist()
+        raise InputError(
+            field.rsplit(".", 1)[0] + ".joint_limits_deg",
+            f"limits holding the SISO stage's pose {np.rad2deg(hold).round(3).tolist()} deg",
+            lim,
+        )
+    dyn = Dynamics(
+        dataclasses.replace(robot, tool=np.eye(4)),
+        with_payload(params, float(p.get("inner_payload_kg", 0.0))),
+    )
+    return SisoInner(
+        kind,
+        float(p["tau_in_s"]),
+        robot.name,
+        dyn,
+        hold,
+        link_scales(p.get("link_mass_error", 0.0), p["seed"]),
+    )
