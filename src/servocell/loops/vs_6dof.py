@@ -621,6 +621,15 @@ class RunQuintic(Block):
         blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
         return {"y": p["start"] + (p["target"] - p["start"]) * blend}
 
+    symbolic = True
+
+    def sym_output(self, t, x, z, u, p):
+        import casadi as ca
+
+        s = ca.fmin(ca.fmax(t / p["duration"], 0.0), 1.0)
+        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        return {"y": p["start"] + (p["target"] - p["start"]) * blend}
+
 
 def vs_cell_diagram(
     joint_loop: Diagram,

@@ -332,7 +332,9 @@ def _simulate(p, env, stage):
         params={"joint_loop.plant.q0": q0},
         x0={"integ": q0},
         seed=np.arange(n) + 1000 * int(p["seed"]),
-        engine="numpy",
+        # the camera, the laws and the joint-rate map are Python (discrete, at the
+        # frame rate); the joint loops and the plant between frames run compiled
+        engine="hybrid",
     )
 
 

@@ -289,6 +289,45 @@ def _forward_fill(y: np.ndarray) -> np.ndarray:
     return y
 
 
+def step_inputs(in_fns, layout: Layout, B: int, n_steps: int, dt: float, noise=None, steps=None):
+    """The inputs ``u`` on the step grid, ``(B, n_steps + 1, 2 nu)``.
+
+    Each step column holds ``[u(t_k); u(t_k + dt/2)]``: the stage instants of RK4,
+    evaluated as the numpy engine evaluates them (``t + 0.5 dt``); then the random
+    leaves' draws (``noise``, by leaf) at their sample columns, when given.
+    """
+    grid = np.arange(n_steps + 1) * dt
+    U = np.zeros((B, n_steps + 1, 2 * layout.nu))
+    for name, fn in in_fns.items():
+        s = layout.inputs[name]
+        width = s.stop - s.start
+        for half, shift in ((0, 0.0), (1, 0.5 * dt)):
+            cols = slice(s.start + half * layout.nu, s.stop + half * layout.nu)
+            for k, tk in enumerate(grid):
+                v = fn(tk + shift) if shift else fn(tk)
+                U[:, k, cols] = np.broadcast_to(
+                    np.asarray(v, dtype=float).reshape(-1, width), (B, width)
+                )
+    for i, s in layout.noise.items():
+        draws = noise[i].reshape(B, noise[i].shape[1], -1)  # (B, samples, size)
+        k = steps[i]
+        cols = np.arange(0, n_steps + 1, k)
+        for half in (0, layout.nu):
+            U[:, cols, s.start + half : s.stop + half] = draws[:, : cols.size]
+    return U
+
+
+def param_matrix(per_leaf, layout: Layout, B: int) -> np.ndarray:
+    """Every leaf parameter of every run, ``(B, n_p)``, in :attr:`Layout.params` order."""
+    P = np.zeros((B, layout.n_p))
+    for i, own in enumerate(layout.params):
+        for name, s in own.items():
+            P[:, s] = np.broadcast_to(
+                per_leaf[i][name].reshape(per_leaf[i][name].shape[0], -1), (B, s.stop - s.start)
+            )
+    return P
+
+
 def run(
     diagram,
     flat,
@@ -310,32 +349,8 @@ def run(
 
     whole, layout, compiled = build(diagram, flat, report, steps, dt, n_steps, every, bound)
     B = x0.shape[0]
-    grid = np.arange(n_steps + 1) * dt
-    # each step column holds [u(t_k); u(t_k + dt/2)]: the stage instants of RK4,
-    # evaluated as the numpy engine evaluates them (t + 0.5 dt)
-    U = np.zeros((B, n_steps + 1, 2 * layout.nu))
-    for name, fn in in_fns.items():
-        s = layout.inputs[name]
-        width = s.stop - s.start
-        for half, shift in ((0, 0.0), (1, 0.5 * dt)):
-            cols = slice(s.start + half * layout.nu, s.stop + half * layout.nu)
-            for k, tk in enumerate(grid):
-                v = fn(tk + shift) if shift else fn(tk)
-                U[:, k, cols] = np.broadcast_to(
-                    np.asarray(v, dtype=float).reshape(-1, width), (B, width)
-                )
-    for i, s in layout.noise.items():
-        draws = noise[i].reshape(B, noise[i].shape[1], -1)  # (B, samples, size)
-        k = steps[i]
-        cols = np.arange(0, n_steps + 1, k)
-        for half in (0, layout.nu):
-            U[:, cols, s.start + half : s.stop + half] = draws[:, : cols.size]
-    P = np.zeros((B, layout.n_p))
-    for i, own in enumerate(layout.params):
-        for name, s in own.items():
-            P[:, s] = np.broadcast_to(
-                per_leaf[i][name].reshape(per_leaf[i][name].shape[0], -1), (B, s.stop - s.start)
-            )
+    U = step_inputs(in_fns, layout, B, n_steps, dt, noise, steps)
+    P = param_matrix(per_leaf, layout, B)
     res = whole.evaluate(
         x0,
         u=U,

@@ -409,10 +409,37 @@ def simulate(
         if ref in report:
             continue
         report[ref] = flat.resolve(ref, diagram)
-    if engine not in ("auto", "compiled", "numpy"):
-        raise InputError("engine", "'auto', 'compiled' or 'numpy'", engine)
+    if engine not in ("auto", "compiled", "hybrid", "numpy"):
+        raise InputError("engine", "'auto', 'compiled', 'hybrid' or 'numpy'", engine)
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise InputError("threads", "a positive integer", threads)
+    if engine == "hybrid":
+        hybrid = _hybrid_engine(flat)
+        if hybrid is None:
+            missing = [
+                lf.path for lf in flat.leaves if not lf.block.symbolic and lf.block.period is None
+            ]
+            raise InputError(
+                "engine",
+                "continuous blocks that all have a symbolic form (or engine='numpy')",
+                f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
+            )
+        return hybrid.run(
+            diagram,
+            flat,
+            report,
+            in_fns,
+            per_leaf,
+            noise,
+            steps,
+            x,
+            seeds,
+            dt,
+            n_steps,
+            every,
+            bound,
+            threads,
+        )
     if engine != "numpy":
         compiled = _compiled_engine(flat)
         if compiled is None and engine == "compiled":
@@ -459,3 +486,12 @@ def _compiled_engine(flat: FlatDiagram):
     except ImportError:  # CasADi missing: numpy only
         return None
     return compiled if compiled.symbolic(flat) else None
+
+
+def _hybrid_engine(flat: FlatDiagram):
+    """The hybrid engine's module when it can run ``flat``, else None."""
+    try:
+        from servocell.sim import hybrid
+    except ImportError:  # CasADi missing: numpy only
+        return None
+    return hybrid if hybrid.usable(flat) else None

@@ -1,0 +1,296 @@
+"""The hybrid engine: discrete blocks stepped in Python, the continuous part as native code.
+
+For a diagram whose Python-only leaves (no ``sym_*`` form: a camera that projects and
+undistorts, a law that fits poses with an SVD) are all *discrete*. Between two
+sample instants every discrete leaf's outputs are held in ``z``, so the continuous
+dynamics there, and every recorded output (taken with the held values), are
+symbolic functions of ``(t, x, z, u, p)`` (:class:`servocell.sim.compiled._Lowering`
+with ``sampling=False`` never calls a discrete leaf's ``sym_*``). This engine
+
+- compiles one **segment** function (:mod:`servocell.sim.codegen`, its on-disk
+  cache): ``g`` classical RK4 steps with the held ``z`` as a parameter, ``g`` the
+  greatest common divisor of the sample and output spacings in steps, each step
+  checked against ``bound`` and a failing run frozen, as in
+  :func:`servocell.sim.integrate.simulate`; and one **output** function, the
+  recorded ports at an instant. Both are mapped over the batch (one call per
+  segment for every run);
+- runs the discrete updates between segments in numpy, with the numpy engine's own
+  code (:meth:`servocell.sim.run._Run.update`: the same blocks, the same random
+  draws from the same seeds), and its checks (a non-finite ``z`` freezes a run);
+- records the states and outputs as the numpy engine does: at a sample instant
+  after the update, a frozen run's non-finite outputs replaced by its last finite
+  ones (0 before any).
+
+The only differences from the numpy engine are those of evaluating the continuous
+blocks' derivatives as compiled expressions instead of numpy (a few units in the
+last place per step; the tests bound the difference on the 6-DOF cell). What ran is
+noted as ``"c+numpy"`` (``"interpreter+numpy"`` without a C compiler).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import weakref
+
+import casadi as ca
+import numpy as np
+
+from servocell.sim import engines
+from servocell.sim.compiled import Layout, _layout, _Lowering, param_matrix, step_inputs
+from servocell.sim.diagram import Diagram, FlatDiagram
+
+__all__ = ["Segments", "build", "run", "usable"]
+
+
+def usable(flat: FlatDiagram) -> bool:
+    """True when every leaf of ``flat`` without a symbolic form is a discrete block."""
+    return all(leaf.block.symbolic or leaf.block.period is not None for leaf in flat.leaves)
+
+
+@dataclasses.dataclass(frozen=True)
+class Segments:
+    """The compiled continuous part of a diagram on one grid.
+
+    Attributes
+    ----------
+    segment : servocell.sim.codegen.CompiledFunction
+        One run over ``g`` steps: ``(acc (nx + 3, 1), u (2 nu, g + 1), pz (n_p + nz, 1))
+        -> acc``, with ``acc = [x; alive; diverged_at; step index]`` and ``pz`` the
+        parameters then the held discrete states.
+    output : servocell.sim.codegen.CompiledFunction
+        ``(t, x, z, u (nu, 1), p) -> y (ny, 1)``: the reported ports.
+    layout : Layout
+        Where inputs, parameters and outputs sit (no random draws: only discrete
+        leaves take them, and they run in numpy).
+    g : int
+        Steps per segment.
+    """
+
+    segment: object
+    output: object
+    layout: Layout
+    g: int
+
+
+def _segment_function(f: ca.Function, nx: int, nz: int, nu: int, n_p: int, dt, g, bound):
+    """``g`` RK4 steps of ``f(t, x, z, u, p)`` with ``z`` held, as one CasADi function."""
+    n_acc = nx + 3
+    acc = ca.SX.sym("acc", n_acc)
+    u_k, u_next = ca.SX.sym("u", 2 * nu), ca.SX.sym("u_next", 2 * nu)
+    pz = ca.SX.sym("pz", n_p + nz)
+    p, z = pz[:n_p], pz[n_p:]
+    x, alive, t_div, k = acc[:nx], acc[nx], acc[nx + 1], acc[nx + 2]
+    # the operations of servocell.sim.integrate.rk4_step and simulate, in their order:
+    # t = step dt; stages at t, t + 0.5 dt (twice), t + dt
+    t = k * dt
+    half = 0.5 * dt
+    u_start, u_mid, u_end = u_k[:nu], u_k[nu:], u_next[:nu]
+    k1 = f(t, x, z, u_start, p)
+    k2 = f(t + half, x + half * k1, z, u_mid, p)
+    k3 = f(t + half, x + half * k2, z, u_mid, p)
+    k4 = f(t + dt, x + dt * k3, z, u_end, p)
+    x_new = ca.cse(((k2 + k3) * 2.0 + k1 + k4) * (dt / 6.0) + x)
+    # NaN fails the comparison: counting entries in bound covers "finite and in bound"
+    ok = ca.sum1(ca.fabs(x_new) <= bound) == nx if nx else ca.SX(1)
+    alive_new = alive * ok
+    step = ca.Function(
+        "step",
+        [acc, u_k, u_next, pz],
+        [
+            ca.vertcat(
+                ca.if_else(alive_new, x_new, x),
+                alive_new,
+                ca.if_else(alive - alive_new, t + dt, t_div),
+                k + 1,
+            )
+        ],
+    )
+    many = step.fold(g)
+    A, U, PZ = ca.MX.sym("acc", n_acc), ca.MX.sym("u", 2 * nu, g + 1), ca.MX.sym("pz", n_p + nz)
+    return ca.Function(
+        _SEGMENT_NAME,
+        [A, U, PZ],
+        [many(A, U[:, :g], U[:, 1:], ca.repmat(PZ, 1, g))],
+        ["acc", "u", "pz"],
+        ["acc_next"],
+    )
+
+
+_SEGMENT_NAME = "servocell_segment"
+_OUTPUT_NAME = "servocell_output"
+_BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def build(
+    diagram: Diagram,
+    flat: FlatDiagram,
+    report: dict[str, tuple[int, str]],
+    steps: dict[int, int],
+    dt: float,
+    g: int,
+    bound: float,
+) -> Segments:
+    """Lowered and compiled (kept per diagram object and grid for this process).
+
+    Parameters
+    ----------
+    diagram, flat
+        The diagram and its flattened form (every non-symbolic leaf discrete).
+    report : dict
+        Reported name -> (leaf index, port).
+    steps : dict of int to int
+        Each discrete leaf's period in steps.
+    dt : float
+        Step, s.
+    g : int
+        Steps per segment.
+    bound : float
+        A continuous state beyond this freezes its run.
+
+    Returns
+    -------
+    Segments
+    """
+    from servocell.sim.codegen import cache_dir, compile_function
+
+    where = (str(cache_dir()), os.environ.get("CC"), os.environ.get("PATH"))
+    key = (dt, g, bound, tuple(report.items()), where)
+    per_diagram = _BUILT.setdefault(diagram, {})
+    if key not in per_diagram:
+        full = _layout(flat, report)
+        # the random draws go to discrete leaves only, which run in numpy
+        nu = sum(s.stop - s.start for s in full.inputs.values())
+        layout = dataclasses.replace(full, noise={}, nu=nu)
+        low = _Lowering(flat, layout, steps, dt)
+        t = ca.SX.sym("t")
+        x, z = ca.SX.sym("x", flat.nx), ca.SX.sym("z", flat.nz)
+        u, p = ca.SX.sym("u", nu), ca.SX.sym("p", layout.n_p)
+        args, names = [t, x, z, u, p], ["t", "x", "z", "u", "p"]
+        f = ca.Function("f", args, [low.derivative(t, x, z, u, p)], names, ["xdot"])
+        out = ca.Function(_OUTPUT_NAME, args, [low.report(t, x, z, u, p, report)], names, ["y"])
+        seg = _segment_function(f, flat.nx, flat.nz, nu, layout.n_p, dt, g, bound)
+        per_diagram[key] = Segments(compile_function(seg), compile_function(out), layout, g)
+    return per_diagram[key]
+
+
+def _batch(fn: ca.Function, B: int, threads: int) -> ca.Function:
+    if B == 1:
+        return fn
+    if threads > 1:
+        return fn.map(B, "thread", threads)
+    return fn.map(B, "serial")
+
+
+def run(
+    diagram,
+    flat,
+    report,
+    in_fns,
+    per_leaf,
+    noise,
+    steps,
+    x0,
+    seeds,
+    dt,
+    n_steps,
+    every,
+    bound,
+    threads,
+):
+    """Simulate ``flat`` on the hybrid engine (called by :func:`servocell.sim.simulate`)."""
+    from servocell.sim.integrate import Trajectory
+    from servocell.sim.run import _Run
+
+    B, nx, nz = x0.shape[0], flat.nx, flat.nz
+    sampled = bool(steps)
+    period_steps = math.gcd(*steps.values()) if sampled else every
+    g = math.gcd(every, period_steps)
+    built = build(diagram, flat, report, steps, dt, g, bound)
+    layout = built.layout
+    nu = layout.nu
+    U = step_inputs(in_fns, layout, B, n_steps, dt)
+    P = param_matrix(per_leaf, layout, B)
+    numpy_run = _Run(flat, in_fns, per_leaf, noise, steps, dt, B, report)
+    segment = _batch(built.segment.function, B, threads)
+    output = _batch(built.output.function, B, threads)
+
+    n_out = n_steps // every + 1
+    xs = np.empty((n_out, B, nx))
+    y_rows = built.output.function.size1_out(0)
+    ys = np.empty((n_out, B, y_rows))
+    x = np.array(x0, dtype=float)
+    z = np.zeros((B, nz))
+    alive = np.ones(B, dtype=bool)
+    diverged_at = np.full(B, np.inf)
+
+    def record(k: int, t: float) -> None:
+        xs[k] = x
+        u_t = U[:, round(t / dt), :nu] if nu else np.zeros((B, 0))
+        y = np.asarray(output(np.full((1, B), t), x.T, z.T, u_t.T, P.T), dtype=float).T.reshape(
+            B, y_rows
+        )
+        finite = np.isfinite(y)
+        if not finite.all():
+            # a diverged run reports the outputs of its frozen (last finite) state
+            if k:
+                y = np.where(finite, y, ys[k - 1])
+            y = np.where(np.isfinite(y), y, 0.0)
+        ys[k] = y
+
+    if sampled:
+        z = numpy_run.update(0.0, x, z)
+    record(0, 0.0)
+    acc = np.empty((B, nx + 3))
+    for seg in range(n_steps // g):
+        first = seg * g
+        acc[:, :nx], acc[:, nx], acc[:, nx + 1], acc[:, nx + 2] = x, alive, diverged_at, first
+        u_seg = U[:, first : first + g + 1].reshape(B * (g + 1), 2 * nu).T
+        res = np.asarray(segment(acc.T, u_seg, np.hstack([P, z]).T), dtype=float).T
+        x = res[:, :nx].copy()
+        alive = res[:, nx] > 0.5
+        diverged_at = res[:, nx + 1].copy()
+        last = first + g - 1  # the segment's last step
+        t = last * dt  # as the numpy engine computes the instant after it: t + dt
+        if sampled and (last + 1) % period_steps == 0:
+            z_new = numpy_run.update(t + dt, x, z)
+            with np.errstate(invalid="ignore"):
+                finite = np.all(np.isfinite(z_new), axis=1)
+            if not finite.all():
+                # a discrete state gone non-finite diverges its run, frozen at its
+                # last finite values, even when no continuous state shows it yet
+                bad = alive & ~finite
+                diverged_at[bad] = t + dt
+                alive &= ~bad
+            z = np.where(alive[:, None], z_new, z)
+        if (last + 1) % every == 0:
+            record((last + 1) // every, t + dt)
+
+    outputs = {}
+    for name, s in layout.outputs.items():
+        i, port = report[name]
+        shape = flat.leaves[i].block.outputs[port].shape
+        outputs[name] = ys[:, :, s].reshape(n_out, B, *shape).swapaxes(0, 1)
+    traj = Trajectory(
+        t=np.arange(n_out) * (every * dt),
+        x=xs.swapaxes(0, 1),
+        outputs=outputs,
+        stable=alive.copy(),
+        diverged_at=diverged_at,
+        mode="sampled" if sampled else "continuous",
+        dt=dt,
+        blocks={leaf.path: leaf.x for leaf in flat.leaves if leaf.block.nx},
+        seeds=seeds,
+    )
+    used = {built.segment.engine, built.output.engine, "numpy"}
+    traj.engine = engines.describe(used)
+    traj.build = {
+        "cache_hit": built.segment.cache_hit and built.output.cache_hit,
+        "compile_s": built.segment.compile_s + built.output.compile_s,
+        "load_s": built.segment.load_s + built.output.load_s,
+        "key": built.segment.key,
+    }
+    for e in used:
+        engines.note(e)
+    return traj
