@@ -20,6 +20,7 @@ import frame_pipeline
 import inner_loop
 import iso9283
 import sweep_throughput
+import vs_6dof_hybrid
 from servocell.io import atomic_write_json
 
 BENCHMARKS = {
@@ -30,6 +31,7 @@ BENCHMARKS = {
     "sweep_throughput": sweep_throughput.run,
     "cell_pipeline": cell_pipeline.run,
     "iso9283": iso9283.run,
+    "vs_6dof_hybrid": vs_6dof_hybrid.run,
 }
 
 

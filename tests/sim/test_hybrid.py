@@ -1,4 +1,4 @@
-"""The hybrid engine (Python discrete blocks, compiled continuous part) against the numpy engine."""
+"""The hybrid engine (Python discrete blocks, compiled continuous part) against numpy."""
 
 import control as ct
 import numpy as np
@@ -64,7 +64,7 @@ def _loop():
 def _deviation(a, b) -> float:
     """Largest difference of the outputs and states, relative to each one's range."""
     pairs = [(a.outputs[k], b.outputs[k]) for k in a.outputs] + [(a.x, b.x)]
-    return max(float(np.max(np.abs(q - p))) / (float(np.max(np.abs(p))) + 1e-300) for p, q in pairs)
+    return max(float(np.max(np.abs(q - p)) / (np.max(np.abs(p)) + 1e-300)) for p, q in pairs)
 
 
 def _both(system, *args, _simulate=sim.simulate, **kw):
@@ -102,41 +102,38 @@ def test_hybrid_equals_numpy_with_a_python_discrete_block_and_diverging_runs():
     assert all(np.all(np.isfinite(v)) for v in b.outputs.values())
     assert _deviation(a, b) <= 1e-12
     # the noise is the runs' own: another seed changes the answer
-    c = sim.simulate(
-        loop, 1.2, 1e-3, output_dt=6e-3, inputs={"r": 1.0}, seed=8, engine="hybrid"
-    )
-    d = sim.simulate(
-        loop, 1.2, 1e-3, output_dt=6e-3, inputs={"r": 1.0}, seed=9, engine="hybrid"
-    )
+    c = sim.simulate(loop, 1.2, 1e-3, output_dt=6e-3, inputs={"r": 1.0}, seed=8, engine="hybrid")
+    d = sim.simulate(loop, 1.2, 1e-3, output_dt=6e-3, inputs={"r": 1.0}, seed=9, engine="hybrid")
     assert np.max(np.abs(c.outputs["u"] - d.outputs["u"])) > 1e-3
+
+
+def test_auto_runs_the_hybrid_and_threads_change_no_bit():
+    loop, kw = _loop(), {"inputs": {"r": 1.0}, "seed": np.array([1, 2, 3])}
+    serial = sim.simulate(loop, 0.4, 1e-3, **kw)
+    assert serial.engine in ("c+numpy", "interpreter+numpy")
+    threaded = sim.simulate(loop, 0.4, 1e-3, threads=2, engine="hybrid", **kw)
+    for k in serial.outputs:
+        np.testing.assert_array_equal(serial.outputs[k], threaded.outputs[k])
 
 
 def test_hybrid_refuses_a_python_only_continuous_block():
     f = sim.Function(lambda u: 2.0 * u, inputs={"u": ()}, outputs={"y": ()}, name="f")
     loop = sim.Diagram([f], inputs={"u": "f.u"}, outputs={"y": "f.y"})
     assert not usable(flatten(loop))
-    with pytest.raises(InputError, match="engine: .*no symbolic form for f"):
+    with pytest.raises(InputError, match=r"engine: .*no symbolic form for f"):
         sim.simulate(loop, 0.1, 1e-2, inputs={"u": 1.0}, engine="hybrid")
     with pytest.raises(InputError, match="'hybrid'"):
         sim.simulate(loop, 0.1, 1e-2, inputs={"u": 1.0}, engine="fast")
 
 
-def test_hybrid_equals_numpy_on_the_vs_6dof_cell(monkeypatch):
+def test_hybrid_equals_numpy_on_the_vs_6dof_cell():
     from servocell.scenarios import vs_6dof
 
     p = dict(vs_6dof.VS_6DOF_PARAMS, horizon_s=0.3)
     env = vs_6dof._setup(p)
-    stage = vs_6dof._stage3(p, env)
-    runs = {}
-
-    def both_engines(diagram, *args, **kw):
-        assert kw.pop("engine") == "hybrid"  # what the scenario runs
-        runs["pair"] = _both(diagram, *args, **kw)
-        return runs["pair"][1]
-
-    monkeypatch.setattr(vs_6dof.sim, "simulate", both_engines)
-    vs_6dof._simulate(p, env, stage)
-    a, b = runs["pair"]
+    diagram, kw = vs_6dof._simulation(p, env, vs_6dof._stage3(p, env))
+    assert kw.pop("engine") == "hybrid"  # what the scenario runs
+    a, b = _both(diagram, **kw)
     assert b.x.shape == (len(vs_6dof.LAWS), 31, 42)
     assert np.all(b.stable)
     assert np.ptp(b.outputs["q_link"], axis=1).max() > 1e-3  # the robot moved

@@ -100,7 +100,7 @@ class Stage2Result:
     inner_loop : str
         ``"joints"`` (the real joint loops on the robot plant) or ``"designed"`` (T_in).
     engine : str
-        The simulator's engine (``"c"``, ``"interpreter"`` or ``"numpy"``).
+        The simulator's engine (``"c"``, ``"interpreter"``, ``"c+numpy"`` or ``"numpy"``).
     """
 
     t: np.ndarray

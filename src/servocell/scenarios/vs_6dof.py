@@ -293,7 +293,8 @@ def _stage3(p, env):
     }
 
 
-def _simulate(p, env, stage):
+def _simulation(p, env, stage) -> tuple[sim.Diagram, dict[str, Any]]:
+    """The stage's diagram and the arguments of its :func:`servocell.sim.simulate` call."""
     robot = stage["model"].robot
     dyn = Dynamics(robot, env["dyn_params"][stage["robot"]])
     period = 1.0 / env["scene"].frame_rate_hz
@@ -324,18 +325,22 @@ def _simulate(p, env, stage):
     )
     q0 = np.array([r["q0"] for r in stage["runs"]])
     n = len(laws)
-    return sim.simulate(
-        diagram,
-        p["horizon_s"],
-        p["dt_s"],
-        output_dt=p["output_dt_s"],
-        params={"joint_loop.plant.q0": q0},
-        x0={"integ": q0},
-        seed=np.arange(n) + 1000 * int(p["seed"]),
+    return diagram, {
+        "t_final": p["horizon_s"],
+        "dt": p["dt_s"],
+        "output_dt": p["output_dt_s"],
+        "params": {"joint_loop.plant.q0": q0},
+        "x0": {"integ": q0},
+        "seed": np.arange(n) + 1000 * int(p["seed"]),
         # the camera, the laws and the joint-rate map are Python (discrete, at the
         # frame rate); the joint loops and the plant between frames run compiled
-        engine="hybrid",
-    )
+        "engine": "hybrid",
+    }
+
+
+def _simulate(p, env, stage):
+    diagram, kw = _simulation(p, env, stage)
+    return sim.simulate(diagram, **kw)
 
 
 def _straightness(path: np.ndarray, floor_m: float) -> float | None:

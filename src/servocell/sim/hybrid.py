@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from servocell.sim import engines
-from servocell.sim.compiled import Layout, _layout, _Lowering, param_matrix, step_inputs
+from servocell.sim.compiled import Layout, _layout, _Lowering, param_matrix
 from servocell.sim.diagram import Diagram, FlatDiagram
 
 __all__ = ["Segments", "build", "run", "usable"]
@@ -56,7 +56,7 @@ class Segments:
     Attributes
     ----------
     segment : servocell.sim.codegen.CompiledFunction
-        One run over ``g`` steps: ``(acc (nx + 3, 1), u (2 nu, g + 1), pz (n_p + nz, 1))
+        One run over ``g`` steps: ``(acc (nx + 3, 1), u (3 nu, g), pz (n_p + nz, 1))
         -> acc``, with ``acc = [x; alive; diverged_at; step index]`` and ``pz`` the
         parameters then the held discrete states.
     output : servocell.sim.codegen.CompiledFunction
@@ -78,7 +78,7 @@ def _segment_function(f: ca.Function, nx: int, nz: int, nu: int, n_p: int, dt, g
     """``g`` RK4 steps of ``f(t, x, z, u, p)`` with ``z`` held, as one CasADi function."""
     n_acc = nx + 3
     acc = ca.SX.sym("acc", n_acc)
-    u_k, u_next = ca.SX.sym("u", 2 * nu), ca.SX.sym("u_next", 2 * nu)
+    u_k = ca.SX.sym("u", 3 * nu)  # u at t, t + dt/2 and t + dt
     pz = ca.SX.sym("pz", n_p + nz)
     p, z = pz[:n_p], pz[n_p:]
     x, alive, t_div, k = acc[:nx], acc[nx], acc[nx + 1], acc[nx + 2]
@@ -86,7 +86,7 @@ def _segment_function(f: ca.Function, nx: int, nz: int, nu: int, n_p: int, dt, g
     # t = step dt; stages at t, t + 0.5 dt (twice), t + dt
     t = k * dt
     half = 0.5 * dt
-    u_start, u_mid, u_end = u_k[:nu], u_k[nu:], u_next[:nu]
+    u_start, u_mid, u_end = u_k[:nu], u_k[nu : 2 * nu], u_k[2 * nu :]
     k1 = f(t, x, z, u_start, p)
     k2 = f(t + half, x + half * k1, z, u_mid, p)
     k3 = f(t + half, x + half * k2, z, u_mid, p)
@@ -97,7 +97,7 @@ def _segment_function(f: ca.Function, nx: int, nz: int, nu: int, n_p: int, dt, g
     alive_new = alive * ok
     step = ca.Function(
         "step",
-        [acc, u_k, u_next, pz],
+        [acc, u_k, pz],
         [
             ca.vertcat(
                 ca.if_else(alive_new, x_new, x),
@@ -108,11 +108,11 @@ def _segment_function(f: ca.Function, nx: int, nz: int, nu: int, n_p: int, dt, g
         ],
     )
     many = step.fold(g)
-    A, U, PZ = ca.MX.sym("acc", n_acc), ca.MX.sym("u", 2 * nu, g + 1), ca.MX.sym("pz", n_p + nz)
+    A, U, PZ = ca.MX.sym("acc", n_acc), ca.MX.sym("u", 3 * nu, g), ca.MX.sym("pz", n_p + nz)
     return ca.Function(
         _SEGMENT_NAME,
         [A, U, PZ],
-        [many(A, U[:, :g], U[:, 1:], ca.repmat(PZ, 1, g))],
+        [many(A, U, ca.repmat(PZ, 1, g))],
         ["acc", "u", "pz"],
         ["acc_next"],
     )
@@ -175,6 +175,34 @@ def build(
     return per_diagram[key]
 
 
+def _inputs_at(in_fns, layout: Layout, B: int, t: float) -> np.ndarray:
+    """The external inputs at ``t`` (s), ``(B, nu)``."""
+    u = np.zeros((B, layout.nu))
+    for name, fn in in_fns.items():
+        s = layout.inputs[name]
+        u[:, s] = np.broadcast_to(
+            np.asarray(fn(t), dtype=float).reshape(-1, s.stop - s.start), (B, s.stop - s.start)
+        )
+    return u
+
+
+def _stage_inputs(in_fns, layout: Layout, B: int, n_steps: int, dt: float) -> np.ndarray:
+    """``(B, n_steps, 3 nu)``: per step ``[u(t); u(t + 0.5 dt); u(t + dt)]``, ``t = k dt``.
+
+    The stage instants computed as :func:`servocell.sim.integrate.rk4_step` computes
+    them, so a callable input sees the same ``t`` bits as in the numpy engine.
+    """
+    U = np.zeros((B, n_steps, 3 * layout.nu))
+    if not in_fns:
+        return U
+    nu = layout.nu
+    for k in range(n_steps):
+        t = k * dt
+        for j, tt in enumerate((t, t + 0.5 * dt, t + dt)):
+            U[:, k, j * nu : (j + 1) * nu] = _inputs_at(in_fns, layout, B, tt)
+    return U
+
+
 def _batch(fn: ca.Function, B: int, threads: int) -> ca.Function:
     if B == 1:
         return fn
@@ -210,7 +238,7 @@ def run(
     built = build(diagram, flat, report, steps, dt, g, bound)
     layout = built.layout
     nu = layout.nu
-    U = step_inputs(in_fns, layout, B, n_steps, dt)
+    U = _stage_inputs(in_fns, layout, B, n_steps, dt)
     P = param_matrix(per_leaf, layout, B)
     numpy_run = _Run(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     segment = _batch(built.segment.function, B, threads)
@@ -227,7 +255,7 @@ def run(
 
     def record(k: int, t: float) -> None:
         xs[k] = x
-        u_t = U[:, round(t / dt), :nu] if nu else np.zeros((B, 0))
+        u_t = _inputs_at(in_fns, layout, B, t)
         y = np.asarray(output(np.full((1, B), t), x.T, z.T, u_t.T, P.T), dtype=float).T.reshape(
             B, y_rows
         )
@@ -246,7 +274,7 @@ def run(
     for seg in range(n_steps // g):
         first = seg * g
         acc[:, :nx], acc[:, nx], acc[:, nx + 1], acc[:, nx + 2] = x, alive, diverged_at, first
-        u_seg = U[:, first : first + g + 1].reshape(B * (g + 1), 2 * nu).T
+        u_seg = U[:, first : first + g].reshape(B * g, 3 * nu).T
         res = np.asarray(segment(acc.T, u_seg, np.hstack([P, z]).T), dtype=float).T
         x = res[:, :nx].copy()
         alive = res[:, nx] > 0.5

@@ -328,15 +328,19 @@ def simulate(
         The runs' seeds; required when the diagram holds random blocks.
     bound : float
         A run whose largest absolute continuous state exceeds it is unstable.
-    engine : {"auto", "compiled", "numpy"}
+    engine : {"auto", "compiled", "hybrid", "numpy"}
         ``"compiled"``: the whole run as native code (:mod:`servocell.sim.compiled`;
-        every block must have a symbolic form). ``"numpy"``: step by step in numpy.
-        ``"auto"`` (default): compiled when every block has a symbolic form and CasADi
-        is installed, else numpy. ``traj.engine`` says which ran (``"c"``,
-        ``"interpreter"`` for CasADi's interpreter without a C compiler, or
-        ``"numpy"``).
+        every block must have a symbolic form). ``"hybrid"``: the discrete blocks
+        stepped in numpy at their samples, the continuous part between them as native
+        code (:mod:`servocell.sim.hybrid`; every block without a symbolic form must be
+        discrete). ``"numpy"``: step by step in numpy. ``"auto"`` (default): compiled
+        when every block has a symbolic form and CasADi is installed, else hybrid when
+        the blocks without one are all discrete, else numpy. ``traj.engine`` says which
+        ran (``"c"``, ``"interpreter"`` for CasADi's interpreter without a C compiler,
+        ``"c+numpy"`` or ``"interpreter+numpy"`` for the hybrid, or ``"numpy"``).
     threads : int
-        Threads a compiled batch runs on (results are the same for any number).
+        Threads a compiled (or hybrid) batch runs on (results are the same for any
+        number).
 
     Returns
     -------
@@ -413,34 +417,8 @@ def simulate(
         raise InputError("engine", "'auto', 'compiled', 'hybrid' or 'numpy'", engine)
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise InputError("threads", "a positive integer", threads)
-    if engine == "hybrid":
-        hybrid = _hybrid_engine(flat)
-        if hybrid is None:
-            missing = [
-                lf.path for lf in flat.leaves if not lf.block.symbolic and lf.block.period is None
-            ]
-            raise InputError(
-                "engine",
-                "continuous blocks that all have a symbolic form (or engine='numpy')",
-                f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
-            )
-        return hybrid.run(
-            diagram,
-            flat,
-            report,
-            in_fns,
-            per_leaf,
-            noise,
-            steps,
-            x,
-            seeds,
-            dt,
-            n_steps,
-            every,
-            bound,
-            threads,
-        )
-    if engine != "numpy":
+    args = (diagram, flat, report, in_fns, per_leaf, noise, steps, x, seeds, dt)
+    if engine in ("auto", "compiled"):
         compiled = _compiled_engine(flat)
         if compiled is None and engine == "compiled":
             missing = [lf.path for lf in flat.leaves if not lf.block.symbolic]
@@ -450,22 +428,20 @@ def simulate(
                 f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
             )
         if compiled is not None:
-            return compiled.run(
-                diagram,
-                flat,
-                report,
-                in_fns,
-                per_leaf,
-                noise,
-                steps,
-                x,
-                seeds,
-                dt,
-                n_steps,
-                every,
-                bound,
-                threads,
+            return compiled.run(*args, n_steps, every, bound, threads)
+    if engine in ("auto", "hybrid"):
+        hybrid = _hybrid_engine(flat)
+        if hybrid is None and engine == "hybrid":
+            missing = [
+                lf.path for lf in flat.leaves if not lf.block.symbolic and lf.block.period is None
+            ]
+            raise InputError(
+                "engine",
+                "continuous blocks that all have a symbolic form (or engine='numpy')",
+                f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
             )
+        if hybrid is not None:
+            return hybrid.run(*args, n_steps, every, bound, threads)
     run_cls = _SampledRun if steps else _Run
     run = run_cls(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     if steps:
