@@ -23,6 +23,7 @@ import tempfile
 import time
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from servocell import sim
@@ -90,6 +91,7 @@ def _scenario(engine: str) -> float:
         return time.perf_counter() - t0
     finally:
         vs_6dof._simulation = real
+        plt.close("all")  # the scenario's figures
 
 
 def run(repeat: int = REPEAT) -> dict[str, Any]:
