@@ -130,6 +130,21 @@ def triangulate(
     if np.any(coeffs):
         lft = _undistort_named("left", lft, fu, fv, u0, v0, skew, coeffs)
         rgt = _undistort_named("right", rgt, fu, fv, u0, v0, skew, coeffs)
+    return _triangulate(lft, rgt, b, fu, fv, u0, v0, skew)
+
+
+def _triangulate(
+    lft: np.ndarray,
+    rgt: np.ndarray,
+    b: float,
+    fu: float,
+    fv: float,
+    u0: float,
+    v0: float,
+    skew: float,
+) -> np.ndarray:
+    """:func:`triangulate` of undistorted (N, 2) float arrays and checked intrinsics:
+    only the disparity is checked (what a law calls per frame on its own arrays)."""
     disparity = rgt[:, 0] - lft[:, 0]
     bad = np.flatnonzero(disparity <= 0.0)
     if bad.size:

@@ -138,10 +138,8 @@ def control_law(
         required for ``t > 0``; at ``t == 0`` it defaults to ``e1`` (``v(0) = 0``).
     """
     e1 = as_array("e1", e1, (6,))
-    lam = gain_value(gain, e1)
-    v = -lam * e1
     if smooth_start_mu is None:
-        return v
+        return _control_law(e1, gain)
     t = float(t)
     if not (math.isfinite(t) and t >= 0.0):
         raise InputError("t", "a time >= 0 (s)", t)
@@ -153,5 +151,20 @@ def control_law(
                 None,
             )
         e1_initial = e1
-    e10 = as_array("e1_initial", e1_initial, (6,))
-    return v + lam * e10 * math.exp(-smooth_start_mu * t)
+    return _control_law(e1, gain, smooth_start_mu, t, as_array("e1_initial", e1_initial, (6,)))
+
+
+def _control_law(
+    e1: np.ndarray,
+    gain: float | AdaptiveGain,
+    smooth_start_mu: float | None = None,
+    t: float = 0.0,
+    e1_initial: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`control_law` of checked arguments (``e1_initial`` given with a smooth
+    start): no checks, what a law calls per frame on the arrays it built."""
+    lam = gain_value(gain, e1)
+    v = -lam * e1
+    if smooth_start_mu is None:
+        return v
+    return v + lam * e1_initial * math.exp(-smooth_start_mu * t)

@@ -29,7 +29,7 @@ from servocell.camera.models import PinholeCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
 from servocell.control.ibvs import _check_camera, se3_exp
-from servocell.control.theta_u import _check_rotation, theta_u, theta_u_interaction
+from servocell.control.theta_u import _check_rotation, _theta_u, theta_u, theta_u_interaction
 from servocell.errors import InputError
 from servocell.transforms import apply, invert
 
@@ -54,7 +54,11 @@ def hybrid_interaction_matrix(xy: np.ndarray, depth: float, tu: np.ndarray) -> n
         ``e_dot = L @ (v, w)``, camera twist in the current camera frame (m/s, rad/s).
     """
     x, y = as_array("xy", xy, (2,))
-    Z = positive("depth", depth)
+    return _hybrid_interaction_matrix(x, y, positive("depth", depth), tu)
+
+
+def _hybrid_interaction_matrix(x: float, y: float, Z: float, tu: np.ndarray) -> np.ndarray:
+    """:func:`hybrid_interaction_matrix` of checked values (no checks: per frame)."""
     L = np.zeros((6, 6))
     L[:3, :3] = np.array([[-1.0, 0.0, x], [0.0, -1.0, y], [0.0, 0.0, -1.0]]) / Z
     L[:3, 3:] = [[x * y, -(1.0 + x * x), y], [1.0 + y * y, -x * y, -x], [-y, x, 0.0]]
@@ -127,7 +131,11 @@ class HybridController:
     def measure(self, T_camera_target: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """The law's inputs from a target pose: image point (2,) in the camera's unit,
         depth ``Z`` (m) and ``c*R_c`` (3, 3)."""
-        T = check_rigid("T_camera_target", T_camera_target)
+        return self._measure(check_rigid("T_camera_target", T_camera_target))
+
+    def _measure(self, T: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """:meth:`measure` of a rigid (4, 4) float pose the caller built (no rigidity
+        check: per frame)."""
         pc = apply(T, self.reference_point)
         if pc[2] <= 0.0:
             raise InputError("T_camera_target", "the reference point in front (Z > 0)", pc)
@@ -148,6 +156,15 @@ class HybridController:
         e = self.error(s, Z, R_desired_current)
         L = hybrid_interaction_matrix(self._xy(s), Z, e[3:])
         return np.linalg.solve(L, e)
+
+    def _e1(self, s: np.ndarray, Z: float, R_desired_current: np.ndarray) -> np.ndarray:
+        """:meth:`e1` of what :meth:`_measure` returns, without the per-call checks and
+        with ``s`` normalized once (the same operations; what a law calls per frame)."""
+        xy = self.camera.normalize(s[None])[0]
+        tu = _theta_u(R_desired_current)
+        e = np.concatenate([xy - self.desired_point, [np.log(Z / self.desired_depth)], tu])
+        x, y = xy
+        return np.linalg.solve(_hybrid_interaction_matrix(x, y, Z, e[3:]), e)
 
     def twist(
         self,

@@ -109,7 +109,11 @@ def normalized_interaction_matrix(xy: np.ndarray, depth: np.ndarray) -> np.ndarr
         ``(v, w)``, m/s and rad/s, in the camera frame. Units: 1/m for the linear
         columns, dimensionless (per rad) for the angular ones.
     """
-    xy, z = _check_points_depth(xy, depth)
+    return _normalized_interaction_matrix(*_check_points_depth(xy, depth))
+
+
+def _normalized_interaction_matrix(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """:func:`normalized_interaction_matrix` of checked (N, 2) and (N,) > 0 arrays."""
     x, y = xy[:, 0], xy[:, 1]
     inv_z = 1.0 / z
     zero = np.zeros_like(x)
@@ -165,10 +169,15 @@ def interaction_matrix(
         ``camera`` not a distortion-free :class:`PinholeCamera`.
     """
     camera = _check_camera(camera)
-    pts, z = _check_points_depth(points, depth)
+    return _interaction_matrix(*_check_points_depth(points, depth), camera)
+
+
+def _interaction_matrix(pts: np.ndarray, z: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """:func:`interaction_matrix` of checked points (N, 2), depths (N,) > 0 and a
+    distortion-free camera (no checks: what a law calls per frame)."""
     y = (pts[:, 1] - camera.v0) / camera.fv
     x = (pts[:, 0] - camera.u0 - camera.skew * y) / camera.fu
-    L_xy = normalized_interaction_matrix(np.column_stack([x, y]), z)
+    L_xy = _normalized_interaction_matrix(np.column_stack([x, y]), z)
     Lx, Ly = L_xy[0::2], L_xy[1::2]
     out = np.empty_like(L_xy)
     # Chain rule through u = fu x + skew y + u0, v = fv y + v0.

@@ -137,6 +137,22 @@ def resolve_joint_rates(
     lam = float(damping)
     if not (np.isfinite(lam) and lam >= 0.0):
         raise InputError("damping", "a damping >= 0", damping)
+    if limits is not None and (not isinstance(limits, JointLimits) or limits.n != n):
+        raise InputError("limits", f"JointLimits for {n} joints", limits)
+    return _resolve_joint_rates(J, xi, q, dt, limits, lam)
+
+
+def _resolve_joint_rates(
+    J: np.ndarray,
+    xi: np.ndarray,
+    q: np.ndarray,
+    dt: float,
+    limits: JointLimits | None,
+    lam: float,
+) -> tuple[np.ndarray, float]:
+    """:func:`resolve_joint_rates` of checked arguments (``limits`` for ``J``'s joints,
+    ``lam`` the float damping): no checks, what a block calls per frame."""
+    n = J.shape[1]
     if lam > 0.0:
         Jp = J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(6))
     else:
@@ -144,8 +160,6 @@ def resolve_joint_rates(
     qd = Jp @ xi
     if limits is None:
         return qd, 1.0
-    if not isinstance(limits, JointLimits) or limits.n != n:
-        raise InputError("limits", f"JointLimits for {n} joints", limits)
     if limits.avoidance_gain > 0.0:
         qd = qd - limits.avoidance_gain * (np.eye(n) - Jp @ J) @ limits.cost_gradient(q)
     scale = 1.0

@@ -41,7 +41,7 @@ from servocell.camera.models import PinholeCamera, StereoCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
 from servocell.control.ibvs import se3_exp
-from servocell.control.theta_u import skew, theta_u, theta_u_interaction
+from servocell.control.theta_u import _theta_u, _theta_u_interaction, skew
 from servocell.errors import InputError
 from servocell.transforms import invert
 
@@ -93,11 +93,26 @@ def pose_error(
     """
     T = check_rigid("T_camera_target", T_camera_target)
     Td = check_rigid("T_desired_camera_target", T_desired_camera_target)
-    _check_translation(translation)
+    return _pose_terms(T, Td, _check_translation(translation))[0]
+
+
+def _pose_terms(T: np.ndarray, Td: np.ndarray, translation: str) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`pose_error`, :func:`pose_interaction_matrix`) of checked rigid (4, 4)
+    poses: ``c*R_c`` and its ``theta u`` computed once for both (per frame)."""
     T_dc = _desired_from_current(T, Td)
-    tu = theta_u(T_dc[:3, :3])
+    tu = _theta_u(T_dc[:3, :3])
     e_t = T_dc[:3, 3] if translation == "camera" else T[:3, 3] - Td[:3, 3]
-    return np.concatenate([e_t, tu])
+    L = np.zeros((6, 6))
+    L[3:, 3:] = _theta_u_interaction(tu)
+    if translation == "camera":
+        # c*t_c changes with the camera's linear velocity, rotated into c*; a pure
+        # rotation about the camera's own centre leaves it alone.
+        L[:3, :3] = T_dc[:3, :3]
+    else:
+        # A static point seen from a moving camera: p_dot = -v - w x p = -v + [p]x w.
+        L[:3, :3] = -np.eye(3)
+        L[:3, 3:] = skew(T[:3, 3])
+    return np.concatenate([e_t, tu]), L
 
 
 def pose_interaction_matrix(
@@ -114,19 +129,7 @@ def pose_interaction_matrix(
     """
     T = check_rigid("T_camera_target", T_camera_target)
     Td = check_rigid("T_desired_camera_target", T_desired_camera_target)
-    _check_translation(translation)
-    T_dc = _desired_from_current(T, Td)
-    L = np.zeros((6, 6))
-    L[3:, 3:] = theta_u_interaction(theta_u(T_dc[:3, :3]))
-    if translation == "camera":
-        # c*t_c changes with the camera's linear velocity, rotated into c*; a pure
-        # rotation about the camera's own centre leaves it alone.
-        L[:3, :3] = T_dc[:3, :3]
-    else:
-        # A static point seen from a moving camera: p_dot = -v - w x p = -v + [p]x w.
-        L[:3, :3] = -np.eye(3)
-        L[:3, 3:] = skew(T[:3, 3])
-    return L
+    return _pose_terms(T, Td, _check_translation(translation))[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +173,12 @@ class PBVSController:
 
     def e1(self, T_camera_target: np.ndarray) -> np.ndarray:
         """``L^-1 (s - s*)`` (6,), m and rad."""
-        return np.linalg.solve(self.interaction(T_camera_target), self.error(T_camera_target))
+        return self._e1(check_rigid("T_camera_target", T_camera_target))
+
+    def _e1(self, T_camera_target: np.ndarray) -> np.ndarray:
+        """:meth:`e1` of a rigid (4, 4) float pose the caller built (no checks: per frame)."""
+        e, L = _pose_terms(T_camera_target, self.T_desired_camera_target, self.translation)
+        return np.linalg.solve(L, e)
 
     def twist(
         self,

@@ -48,7 +48,11 @@ def theta_u(R: np.ndarray) -> np.ndarray:
     vanishes) the axis comes from the symmetric part ``(R + R^T)/2 - cos(theta) I =
     (1 - cos(theta)) u u^T``, its sign from the antisymmetric part.
     """
-    R = _check_rotation("R", R)
+    return _theta_u(_check_rotation("R", R))
+
+
+def _theta_u(R: np.ndarray) -> np.ndarray:
+    """:func:`theta_u` of a rotation the caller built itself (no checks: per frame)."""
     a = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin(th) u
     s = float(np.linalg.norm(a))
     c = 0.5 * (np.trace(R) - 1.0)
@@ -93,7 +97,11 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     (3, 3) ndarray
         For the camera's angular velocity ``w`` (rad/s) in the current camera frame.
     """
-    tu = as_array("theta_u", tu, (3,))
+    return _theta_u_interaction(as_array("theta_u", tu, (3,)))
+
+
+def _theta_u_interaction(tu: np.ndarray) -> np.ndarray:
+    """:func:`theta_u_interaction` of a (3,) float array (no checks: per frame)."""
     th = float(np.linalg.norm(tu))
     W = skew(tu)  # theta [u]x
     if th < 1e-4:

@@ -49,13 +49,15 @@ import control as ct
 import numpy as np
 
 from servocell import transforms as tr
+from servocell._validate import positive
 from servocell.camera.models import StereoCamera
+from servocell.camera.stereo import _triangulate
 from servocell.control.eye_in_hand import EyeInHand
 from servocell.control.eye_to_hand import EyeToHand
-from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
+from servocell.control.gain import AdaptiveGain, _control_law, check_gain, check_mu, control_law
 from servocell.control.hybrid import HybridController
-from servocell.control.ibvs import interaction_matrix
-from servocell.control.joint_rates import JointLimits
+from servocell.control.ibvs import _check_points_depth, _interaction_matrix
+from servocell.control.joint_rates import JointLimits, _resolve_joint_rates
 from servocell.control.pbvs import PBVSController
 from servocell.control.theta_u import skew
 from servocell.errors import InputError
@@ -179,8 +181,14 @@ class _StereoLaw:
         from servocell.pipeline.sensing import kabsch
 
         # pbvs.pose_from_stereo without its input checks (called every frame)
+        return kabsch(self.points_target, self._triangulate(s))
+
+    def _triangulate(self, s: np.ndarray) -> np.ndarray:
+        """The stereo-frame points (N, 3) of the features (4N,): the law's camera has no
+        distortion, so only the disparity check of ``StereoCamera.triangulate`` is kept."""
         left, right = _split(s)
-        return kabsch(self.points_target, self.stereo.triangulate(left, right))
+        st = self.stereo
+        return _triangulate(left, right, st.baseline, *st.camera._intrinsics)
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The error in the twist space (6,), m and rad."""
@@ -192,6 +200,11 @@ class _StereoLaw:
         """Camera twist (6,), m/s and rad/s, stereo frame: ``-lambda(e1) e1``, plus
         ``lambda(e1) e1(0) exp(-mu t)`` with a smooth start (``e1_initial`` = ``e1(0)``)."""
         return control_law(self.e1(t, s, q), self.gain, self.smooth_start_mu, t, e1_initial)
+
+    def _command(self, t: float, e1: np.ndarray, e1_initial: np.ndarray | None) -> np.ndarray:
+        """:meth:`command` from this sample's ``e1`` (6,) (``e1_initial`` given with a
+        smooth start): no checks, what :class:`VSLawBlock` calls per frame."""
+        return _control_law(e1, self.gain, self.smooth_start_mu, t, e1_initial)
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,16 +220,26 @@ class StereoIBVS(_StereoLaw):
     def _setup(self) -> None:
         if self.depth not in ("current", "desired", "mean"):
             raise InputError("depth", "one of 'current', 'desired', 'mean'", self.depth)
+        st = self.stereo
+        # the cameras' twist transformations are constant: built once
+        object.__setattr__(self, "_V_left", camera_offset_twist(st.left_centre))
+        object.__setattr__(self, "_V_right", camera_offset_twist(st.right_centre))
         L_star = self.interaction(self._s_star, self._Z_star)
         object.__setattr__(self, "_L_star", L_star)
         object.__setattr__(self, "_L_star_pinv", np.linalg.pinv(L_star))
 
     def interaction(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """Stacked ``L`` (4N, 6) of the stereo features for the rig's twist."""
-        cam, st = self.stereo.camera, self.stereo
         left, right = _split(s)
-        Ll = interaction_matrix(left, Z, cam) @ camera_offset_twist(st.left_centre)
-        Lr = interaction_matrix(right, Z, cam) @ camera_offset_twist(st.right_centre)
+        left, Z = _check_points_depth(left, Z)
+        right, _ = _check_points_depth(right, Z)
+        return self._interaction(left, right, Z)
+
+    def _interaction(self, left: np.ndarray, right: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """:meth:`interaction` of the law's own arrays (no checks: per frame)."""
+        cam = self.stereo.camera
+        Ll = _interaction_matrix(left, Z, cam) @ self._V_left
+        Lr = _interaction_matrix(right, Z, cam) @ self._V_right
         L = np.empty((4 * left.shape[0], 6))
         L[0::4], L[1::4] = Ll[0::2], Ll[1::2]
         L[2::4], L[3::4] = Lr[0::2], Lr[1::2]
@@ -228,7 +251,7 @@ class StereoIBVS(_StereoLaw):
         if self.depth == "desired":
             return self._L_star_pinv @ e
         left, right = _split(s)
-        L = self.interaction(s, self.stereo.triangulate(left, right)[:, 2])
+        L = self._interaction(left, right, self._triangulate(s)[:, 2])
         if self.depth == "mean":
             L = 0.5 * (L + self._L_star)
         return np.linalg.pinv(L) @ e
@@ -246,7 +269,7 @@ class StereoPBVS(_StereoLaw):
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``L^-1 (s - s*)`` (6,) of the fitted pose."""
-        return self._law.e1(self.pose(s))
+        return self._law._e1(self.pose(s))
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,7 +287,7 @@ class StereoHybrid(_StereoLaw):
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``L^-1 e`` (6,) of the fitted pose."""
-        return self._law.e1(*self._law.measure(self.pose(s)))
+        return self._law._e1(*self._law._measure(self.pose(s)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -524,7 +547,14 @@ class VSLawBlock(Block):
         twist, e_q = np.zeros((B, 6)), np.zeros((B, u["q"].shape[1]))
         for b, law in enumerate(self.laws):
             s, q = u["s"][b], u["q"][b]
-            if law.kind == "twist":
+            if isinstance(law, _StereoLaw):
+                # e1 once per sample (the smooth start's e1(0) at the first one is it)
+                e1 = law.e1(t, s, q)
+                smooth = law.smooth_start_mu is not None
+                twist[b] = law._command(
+                    t, e1, (e1 if z[b, 0] == 0 else z[b, 1:7]) if smooth else None
+                )
+            elif law.kind == "twist":
                 twist[b] = law.command(t, s, q, self._e1_initial(law, t, z[b], s, q))
             else:
                 e_q[b] = law.command(t, s, q)
@@ -561,6 +591,8 @@ class JointRatesBlock(Block):
             raise InputError(f"{name}.cell", "an EyeInHand or EyeToHand", cell)
         self.cell, self.limits = cell, limits
         n = cell.robot.n
+        if limits is not None and (not isinstance(limits, JointLimits) or limits.n != n):
+            raise InputError(f"{name}.limits", f"JointLimits for {n} joints or None", limits)
         self._declare(
             name,
             {"twist": (6,), "q": (n,)},
@@ -568,14 +600,18 @@ class JointRatesBlock(Block):
             units={"q": "rad", "qd": "rad/s"},
             period=period,
         )
+        self._dt = positive(f"{name}.period", self.period)
 
     def output(self, t, x, z, u, p):
         B = u["twist"].shape[0]
         qd, scale = np.zeros((B, self.cell.robot.n)), np.ones(B)
         for b in range(B):
             if np.any(u["twist"][b]):
-                qd[b], scale[b] = self.cell.joint_rates(
-                    u["q"][b], u["twist"][b], self.period, self.limits
+                # cell.joint_rates without resolve_joint_rates' per-call checks (the
+                # limits are checked once, at construction)
+                q = u["q"][b]
+                qd[b], scale[b] = _resolve_joint_rates(
+                    self.cell.camera_jacobian(q), u["twist"][b], q, self._dt, self.limits, 0.0
                 )
         return {"qd": qd, "scale": scale}
 
