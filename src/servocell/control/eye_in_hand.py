@@ -33,9 +33,11 @@ __all__ = ["EyeInHand"]
 
 
 def _rotate_twist_jacobian(R: np.ndarray, J: np.ndarray) -> np.ndarray:
+    # R (..., 3, 3), J (..., 6, n): for one matrix exactly R.T @ J[:3], R.T @ J[3:]
+    Rt = np.swapaxes(R, -1, -2)
     out = np.empty_like(J)
-    out[:3] = R.T @ J[:3]
-    out[3:] = R.T @ J[3:]
+    out[..., :3, :] = Rt @ J[..., :3, :]
+    out[..., 3:, :] = Rt @ J[..., 3:, :]
     return out
 
 
@@ -74,10 +76,16 @@ class EyeInHand:
         return invert(self.camera_pose(q)) @ self.T_world_target
 
     def camera_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """``J_c`` (6, n): camera twist in the camera frame per joint rate."""
+        """``J_c`` (6, n): camera twist in the camera frame per joint rate.
+
+        ``q`` (n,) rad, or a stack (..., n) for (..., 6, n) (the same operations per
+        configuration).
+        """
         frames = self.robot.fkine_all(q)
-        T_wc = frames[-1] @ self.robot.tool @ self.T_tool_camera
-        return _rotate_twist_jacobian(T_wc[:3, :3], geometric_jacobian(frames, T_wc[:3, 3]))
+        T_wc = frames[..., -1, :, :] @ self.robot.tool @ self.T_tool_camera
+        return _rotate_twist_jacobian(
+            T_wc[..., :3, :3], geometric_jacobian(frames, T_wc[..., :3, 3])
+        )
 
     def joint_rates(
         self,

@@ -76,7 +76,10 @@ class EyeToHand:
         return invert(self.T_world_camera) @ self.target_pose(q)
 
     def camera_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """``J_eq`` (6, n): the equivalent camera twist (camera frame) per joint rate."""
+        """``J_eq`` (6, n): the equivalent camera twist (camera frame) per joint rate.
+
+        ``q`` (n,) rad, or a stack (..., n) for (..., 6, n).
+        """
         frames = self.robot.fkine_all(q)
         T_wc = self.T_world_camera
         return -_rotate_twist_jacobian(T_wc[:3, :3], geometric_jacobian(frames, T_wc[:3, 3]))

@@ -149,13 +149,15 @@ def _resolve_joint_rates(
     dt: float,
     limits: JointLimits | None,
     lam: float,
+    Jp: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """:func:`resolve_joint_rates` of checked arguments (``limits`` for ``J``'s joints,
-    ``lam`` the float damping): no checks, what a block calls per frame."""
+    ``lam`` the float damping; ``Jp`` the inverse if the caller has it): no checks,
+    what a block calls per frame."""
     n = J.shape[1]
-    if lam > 0.0:
+    if Jp is None and lam > 0.0:
         Jp = J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(6))
-    else:
+    elif Jp is None:
         Jp = np.linalg.pinv(J)
     qd = Jp @ xi
     if limits is None:

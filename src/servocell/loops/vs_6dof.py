@@ -120,7 +120,40 @@ def true_pose_function(
     error no model knows).
     """
     d = np.zeros(true_cell.robot.n) if joint_error is None else np.asarray(joint_error, float)
-    return lambda q: true_cell.relative_pose(np.asarray(q, float) + d)
+    return _TruePose(true_cell, d)
+
+
+class _TruePose:
+    """``q -> T_camera_target`` of :func:`true_pose_function`, with :meth:`batch` for
+    the runs of a batch at once (what :class:`StereoFeatureCamera` calls per frame)."""
+
+    def __init__(self, cell: Cell, d: np.ndarray) -> None:
+        self.cell, self.d = cell, d
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        return self.cell.relative_pose(np.asarray(q, float) + self.d)
+
+    def batch(self, qs: np.ndarray) -> np.ndarray:
+        """``T_camera_target`` (B, 4, 4) of the link angles (B, n).
+
+        The same operations as :meth:`__call__` run by run (stacked forward kinematics
+        and matrix products: numpy applies the same kernel to every matrix of a stack,
+        which the tests check bit for bit against the per-run poses).
+        """
+        cell, q = self.cell, np.asarray(qs, float) + self.d
+        if isinstance(cell, EyeInHand):
+            T_wc = cell.robot.fkine(q) @ cell.T_tool_camera
+            return _invert_stack(T_wc) @ cell.T_world_target
+        return tr.invert(cell.T_world_camera) @ (cell.robot.fkine(q) @ cell.T_tool_target)
+
+
+def _invert_stack(T: np.ndarray) -> np.ndarray:
+    """:func:`servocell.transforms.invert` of a stack of rigid transforms (B, 4, 4)."""
+    Rt = np.swapaxes(T[:, :3, :3], -1, -2)
+    out = np.broadcast_to(np.eye(4), T.shape).copy()
+    out[:, :3, :3] = Rt
+    out[:, :3, 3] = ((-Rt) @ T[:, :3, 3, None])[..., 0]
+    return out
 
 
 # -- laws (one run, numpy) --------------------------------------------------------------
@@ -455,7 +488,14 @@ class StereoFeatureCamera(Block):
             return self._cache[1]
         B, N, M, nf = z.shape[0], self.points.shape[0], self.M, self.nf
         qs = np.broadcast_to(u["q"], (B, u["q"].shape[-1]))
-        pc = np.concatenate([tr.apply(self.true_pose(q), self.points) for q in qs])
+        if isinstance(self.true_pose, _TruePose):
+            # every run's pose and points at once (tr.apply's operations, stacked)
+            T = self.true_pose.batch(qs)
+            pc = (self.points @ np.swapaxes(T[:, :3, :3], -1, -2) + T[:, None, :3, 3]).reshape(
+                B * N, 3
+            )
+        else:
+            pc = np.concatenate([tr.apply(self.true_pose(q), self.points) for q in qs])
         seen = self.stereo.in_view(pc).reshape(B, N).all(axis=1).astype(float)
         frames = stereo_features(self.stereo, pc).reshape(B, nf) + self.sigma * p["noise"]
         count = z[:, 0].astype(int)
@@ -605,13 +645,17 @@ class JointRatesBlock(Block):
     def output(self, t, x, z, u, p):
         B = u["twist"].shape[0]
         qd, scale = np.zeros((B, self.cell.robot.n)), np.ones(B)
-        for b in range(B):
-            if np.any(u["twist"][b]):
-                # cell.joint_rates without resolve_joint_rates' per-call checks (the
-                # limits are checked once, at construction)
-                q = u["q"][b]
+        twist, q = u["twist"], np.broadcast_to(u["q"], (B, self.cell.robot.n))
+        active = np.flatnonzero(np.any(twist != 0.0, axis=1))
+        if active.size:
+            # cell.joint_rates of every moving run: the Jacobians and their
+            # pseudo-inverses stacked (numpy's per-matrix kernels: the same bits, as the
+            # tests check), the limits checked once at construction
+            J = self.cell.camera_jacobian(q[active])
+            Jp = np.linalg.pinv(J)
+            for k, b in enumerate(active):
                 qd[b], scale[b] = _resolve_joint_rates(
-                    self.cell.camera_jacobian(q), u["twist"][b], q, self._dt, self.limits, 0.0
+                    J[k], twist[b], q[b], self._dt, self.limits, 0.0, Jp[k]
                 )
         return {"qd": qd, "scale": scale}
 
