@@ -140,11 +140,15 @@ class _TruePose:
         and matrix products: numpy applies the same kernel to every matrix of a stack,
         which the tests check bit for bit against the per-run poses).
         """
-        cell, q = self.cell, np.asarray(qs, float) + self.d
-        if isinstance(cell, EyeInHand):
-            T_wc = cell.robot.fkine(q) @ cell.T_tool_camera
-            return _invert_stack(T_wc) @ cell.T_world_target
-        return tr.invert(cell.T_world_camera) @ (cell.robot.fkine(q) @ cell.T_tool_target)
+        return _relative_poses(self.cell, np.asarray(qs, float) + self.d)
+
+
+def _relative_poses(cell: Cell, q: np.ndarray) -> np.ndarray:
+    """``cell.relative_pose`` of a stack of configurations (B, n): (B, 4, 4)."""
+    if isinstance(cell, EyeInHand):
+        T_wc = cell.robot.fkine(q) @ cell.T_tool_camera
+        return _invert_stack(T_wc) @ cell.T_world_target
+    return tr.invert(cell.T_world_camera) @ (cell.robot.fkine(q) @ cell.T_tool_target)
 
 
 def _invert_stack(T: np.ndarray) -> np.ndarray:
@@ -399,14 +403,14 @@ def image_joint_jacobian(
 ) -> np.ndarray:
     """``ds/dq`` (4N, n), image unit per rad, of the model at ``q`` (central differences)."""
     n = cell.robot.n
-    J = np.empty((4 * len(points_target), n))
-    for j in range(n):
-        dq = np.zeros(n)
-        dq[j] = h
-        fp = stereo_features(stereo, tr.apply(cell.relative_pose(q + dq), points_target))
-        fm = stereo_features(stereo, tr.apply(cell.relative_pose(q - dq), points_target))
-        J[:, j] = (fp - fm) / (2.0 * h)
-    return J
+    pts = np.asarray(points_target, float)
+    # the 2n shifted configurations at once: q + h e_j, then q - h e_j (the same
+    # additions, poses and projections as one column at a time)
+    D = h * np.eye(n)
+    T = _relative_poses(cell, np.concatenate([q + D, q - D]))
+    pc = pts @ np.swapaxes(T[:, :3, :3], -1, -2) + T[:, None, :3, 3]
+    f = stereo_features(stereo, pc.reshape(-1, 3)).reshape(2 * n, -1)
+    return ((f[:n] - f[n:]) / (2.0 * h)).T
 
 
 # -- blocks -----------------------------------------------------------------------------
