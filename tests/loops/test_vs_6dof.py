@@ -225,3 +225,131 @@ def test_law_block_keeps_e1_at_the_first_sample_for_the_smooth_start():
     want = control_law(PBVSController(T_DESIRED, 1.0).e1(T1), 2.0, 8.0, 0.04, e1_0)
     assert np.allclose(got, want, atol=1e-9)
     assert not np.allclose(got, control_law(PBVSController(T_DESIRED, 1.0).e1(T1), 2.0))
+
+
+# -- the blocks' fast paths: the same bits as the public, checked per-run calls ---------
+def _eye_in_hand():
+    from servocell.control.eye_in_hand import EyeInHand
+
+    robot = SCENE.camera_robot
+    T_wo = tr.homogeneous(None, SCENE.square_centre)
+    return EyeInHand(robot, np.asarray(SCENE.T_flange_camera, float), T_wo), SCENE.camera_home
+
+
+def _configurations(q0, B, spread, seed):
+    return q0 + np.random.default_rng(seed).uniform(-spread, spread, (B, q0.size))
+
+
+@pytest.mark.parametrize("make", [_eye_in_hand, _eye_to_hand])
+def test_stacked_true_poses_and_jacobians_are_bit_identical_to_the_per_run_ones(make):
+    cell, q0 = make()
+    qs = _configurations(q0, 12, 0.3, 3)
+    pose = true_pose_function(cell, np.full(6, 1e-3))
+    T = pose.batch(qs)
+    J = cell.camera_jacobian(qs)
+    for b, q in enumerate(qs):
+        assert np.array_equal(T[b], pose(q))
+        assert np.array_equal(J[b], cell.camera_jacobian(q))
+
+
+@pytest.mark.parametrize("make", [_eye_in_hand, _eye_to_hand])
+def test_image_joint_jacobian_is_the_column_by_column_central_difference(make):
+    from servocell.loops.vs_6dof import image_joint_jacobian
+
+    cell, q0 = make()
+    pts = POINTS if isinstance(cell, EyeToHand) else SCENE.reference_points - SCENE.square_centre
+    h = 1e-6
+    want = np.empty((4 * len(pts), 6))
+    for j in range(6):  # the definition, one column at a time
+        dq = np.zeros(6)
+        dq[j] = h
+        fp = stereo_features(STEREO, tr.apply(cell.relative_pose(q0 + dq), pts))
+        fm = stereo_features(STEREO, tr.apply(cell.relative_pose(q0 - dq), pts))
+        want[:, j] = (fp - fm) / (2.0 * h)
+    assert np.array_equal(image_joint_jacobian(cell, STEREO, pts, q0, h), want)
+
+
+@pytest.mark.parametrize("make", [_eye_in_hand, _eye_to_hand])
+def test_joint_rates_block_is_bit_identical_to_cell_joint_rates_per_run(make):
+    from servocell.control.joint_rates import JointLimits
+    from servocell.loops.vs_6dof import JointRatesBlock
+
+    cell, q0 = make()
+    limits = JointLimits(cell.robot.qlim, [1.0] * 6, margin=2 * _DEG)
+    block = JointRatesBlock(cell, limits, 0.02)
+    qs = _configurations(q0, 5, 0.2, 4)
+    rng = np.random.default_rng(5)
+    twist = rng.normal(size=(5, 6)) * [0.05, 0.05, 0.05, 0.2, 0.2, 0.2]
+    twist[1] = 0.0  # no command: no motion, scale 1
+    twist[3] *= 50.0  # clamped by the rated speeds
+    out = block.output(0.0, None, None, {"twist": twist, "q": qs}, {})
+    for b in range(5):
+        if b == 1:
+            assert np.all(out["qd"][b] == 0.0) and out["scale"][b] == 1.0
+            continue
+        qd, scale = cell.joint_rates(qs[b], twist[b], 0.02, limits)
+        assert np.array_equal(out["qd"][b], qd) and out["scale"][b] == scale
+    assert out["scale"][3] < 1.0
+
+
+def test_joint_rates_block_refuses_limits_of_another_robot_at_construction():
+    from servocell.control.joint_rates import JointLimits
+    from servocell.loops.vs_6dof import JointRatesBlock
+
+    cell, _ = _eye_to_hand()
+    with pytest.raises(InputError, match=r"joint_rates\.limits"):
+        JointRatesBlock(cell, JointLimits(cell.robot.qlim[:5]), 0.02)
+
+
+def test_law_block_is_bit_identical_to_each_law_s_public_command():
+    from servocell.loops.vs_6dof import VSLawBlock
+
+    laws = [
+        StereoIBVS(STEREO, POINTS, T_DESIRED, 1.5, depth=d) for d in ("current", "desired", "mean")
+    ] + [
+        StereoPBVS(STEREO, POINTS, T_DESIRED, 1.5, translation="target"),
+        StereoPBVS(STEREO, POINTS, T_DESIRED, 2.0, smooth_start_mu=8.0),
+        StereoHybrid(STEREO, POINTS, T_DESIRED, 1.5),
+    ]
+    block = VSLawBlock(laws, 4 * len(POINTS), 0.02)
+    s0 = stereo_features(STEREO, tr.apply(T_NOW, POINTS))
+    T1 = T_DESIRED @ se3_exp(np.array([0.01, -0.005, 0.01, 0.02, -0.02, 0.1]))
+    s1 = stereo_features(STEREO, tr.apply(T1, POINTS))
+    B, q = len(laws), np.zeros((len(laws), 6))
+    z = np.zeros((B, block.nz))
+    u0 = {"s": np.tile(s0, (B, 1)), "q": q}
+    first = block.output(0.0, None, z, u0, {})["twist"]
+    z = block.update(0.0, None, z, u0, {})
+    later = block.output(0.04, None, z, {"s": np.tile(s1, (B, 1)), "q": q}, {})["twist"]
+    for b, law in enumerate(laws):
+        e10 = law.e1(0.0, s0, None) if law.smooth_start_mu is not None else None
+        assert np.array_equal(first[b], law.command(0.0, s0, None, e10))
+        assert np.array_equal(later[b], law.command(0.04, s1, None, e10))
+
+
+def test_laws_e1_are_bit_identical_to_the_public_checked_functions():
+    from servocell.control.hybrid import HybridController
+    from servocell.control.ibvs import interaction_matrix
+    from servocell.control.pbvs import pose_error, pose_from_stereo, pose_interaction_matrix
+
+    s = stereo_features(STEREO, tr.apply(T_NOW, POINTS))
+    left, right = s.reshape(-1, 4)[:, :2], s.reshape(-1, 4)[:, 2:]
+    Z = STEREO.triangulate(left, right)[:, 2]
+    cam = STEREO.camera
+    L = np.empty((16, 6))
+    Ll = interaction_matrix(left, Z, cam) @ camera_offset_twist(STEREO.left_centre)
+    Lr = interaction_matrix(right, Z, cam) @ camera_offset_twist(STEREO.right_centre)
+    L[0::4], L[1::4], L[2::4], L[3::4] = Ll[0::2], Ll[1::2], Lr[0::2], Lr[1::2]
+    ibvs = StereoIBVS(STEREO, POINTS, T_DESIRED, 1.0, depth="current")
+    assert np.array_equal(ibvs.e1(0.0, s, None), np.linalg.pinv(L) @ (s - ibvs.desired_features))
+    T = pose_from_stereo(left, right, STEREO, POINTS)
+    for translation in ("camera", "target"):
+        law = StereoPBVS(STEREO, POINTS, T_DESIRED, 1.0, translation=translation)
+        want = np.linalg.solve(
+            pose_interaction_matrix(T, T_DESIRED, translation),
+            pose_error(T, T_DESIRED, translation),
+        )
+        assert np.array_equal(law.e1(0.0, s, None), want)
+    hybrid = HybridController(cam, T_DESIRED, 1.0, reference_point=POINTS.mean(axis=0))
+    got = StereoHybrid(STEREO, POINTS, T_DESIRED, 1.0).e1(0.0, s, None)
+    assert np.array_equal(got, hybrid.e1(*hybrid.measure(T)))
