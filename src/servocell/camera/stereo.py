@@ -143,21 +143,22 @@ def _triangulate(
     v0: float,
     skew: float,
 ) -> np.ndarray:
-    """:func:`triangulate` of undistorted (N, 2) float arrays and checked intrinsics:
-    only the disparity is checked (what a law calls per frame on its own arrays)."""
-    disparity = rgt[:, 0] - lft[:, 0]
+    """:func:`triangulate` of undistorted (..., N, 2) float arrays and checked intrinsics
+    (..., N, 3): only the disparity is checked (what a law calls per frame on its own
+    arrays; a stack gets the same operations per element)."""
+    disparity = rgt[..., 0] - lft[..., 0]
     bad = np.flatnonzero(disparity <= 0.0)
     if bad.size:
         i = bad[0]
         raise InputError(
             "right",
             "u_right - u_left > 0 (a point in front of the stereo pair)",
-            f"disparity {float(disparity[i])!r} at index {i}",
+            f"disparity {float(disparity.flat[i])!r} at index {i}",
         )
     Z = b * fu / disparity
-    Y = ((lft[:, 1] + rgt[:, 1]) / 2.0 - v0) * Z / fv
-    X = (((lft[:, 0] + rgt[:, 0]) / 2.0 - u0) * Z - skew * Y) / fu
-    return np.column_stack([X, Y, Z])
+    Y = ((lft[..., 1] + rgt[..., 1]) / 2.0 - v0) * Z / fv
+    X = (((lft[..., 0] + rgt[..., 0]) / 2.0 - u0) * Z - skew * Y) / fu
+    return np.stack([X, Y, Z], axis=-1)
 
 
 def _undistort_named(name, uv, fu, fv, u0, v0, skew, coeffs) -> np.ndarray:

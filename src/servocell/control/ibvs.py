@@ -113,16 +113,17 @@ def normalized_interaction_matrix(xy: np.ndarray, depth: np.ndarray) -> np.ndarr
 
 
 def _normalized_interaction_matrix(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """:func:`normalized_interaction_matrix` of checked (N, 2) and (N,) > 0 arrays."""
-    x, y = xy[:, 0], xy[:, 1]
+    """:func:`normalized_interaction_matrix` of checked (N, 2) and (N,) > 0 arrays, or
+    stacks (..., N, 2), (..., N) for (..., 2N, 6) (the same operations per element)."""
+    x, y = xy[..., 0], xy[..., 1]
     inv_z = 1.0 / z
     zero = np.zeros_like(x)
     # Chaumette & Hutchinson 2006, Eq. 11: derived from P_dot = -v - w x P.
-    row_x = np.stack([-inv_z, zero, x * inv_z, x * y, -(1.0 + x * x), y], axis=1)
-    row_y = np.stack([zero, -inv_z, y * inv_z, 1.0 + y * y, -x * y, -x], axis=1)
-    out = np.empty((2 * x.size, 6))
-    out[0::2] = row_x
-    out[1::2] = row_y
+    row_x = np.stack([-inv_z, zero, x * inv_z, x * y, -(1.0 + x * x), y], axis=-1)
+    row_y = np.stack([zero, -inv_z, y * inv_z, 1.0 + y * y, -x * y, -x], axis=-1)
+    out = np.empty((*x.shape[:-1], 2 * x.shape[-1], 6))
+    out[..., 0::2, :] = row_x
+    out[..., 1::2, :] = row_y
     return out
 
 
@@ -174,15 +175,16 @@ def interaction_matrix(
 
 def _interaction_matrix(pts: np.ndarray, z: np.ndarray, camera: PinholeCamera) -> np.ndarray:
     """:func:`interaction_matrix` of checked points (N, 2), depths (N,) > 0 and a
-    distortion-free camera (no checks: what a law calls per frame)."""
-    y = (pts[:, 1] - camera.v0) / camera.fv
-    x = (pts[:, 0] - camera.u0 - camera.skew * y) / camera.fu
-    L_xy = _normalized_interaction_matrix(np.column_stack([x, y]), z)
-    Lx, Ly = L_xy[0::2], L_xy[1::2]
+    distortion-free camera (no checks: what a law calls per frame); stacks (..., N, 2)
+    and (..., N) give (..., 2N, 6)."""
+    y = (pts[..., 1] - camera.v0) / camera.fv
+    x = (pts[..., 0] - camera.u0 - camera.skew * y) / camera.fu
+    L_xy = _normalized_interaction_matrix(np.stack([x, y], axis=-1), z)
+    Lx, Ly = L_xy[..., 0::2, :], L_xy[..., 1::2, :]
     out = np.empty_like(L_xy)
     # Chain rule through u = fu x + skew y + u0, v = fv y + v0.
-    out[0::2] = camera.fu * Lx + camera.skew * Ly
-    out[1::2] = camera.fv * Ly
+    out[..., 0::2, :] = camera.fu * Lx + camera.skew * Ly
+    out[..., 1::2, :] = camera.fv * Ly
     return out
 
 

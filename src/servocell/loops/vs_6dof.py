@@ -273,14 +273,32 @@ class StereoIBVS(_StereoLaw):
         return self._interaction(left, right, Z)
 
     def _interaction(self, left: np.ndarray, right: np.ndarray, Z: np.ndarray) -> np.ndarray:
-        """:meth:`interaction` of the law's own arrays (no checks: per frame)."""
+        """:meth:`interaction` of the law's own arrays (no checks: per frame); stacks
+        (..., N, 2), (..., N) give (..., 4N, 6)."""
         cam = self.stereo.camera
         Ll = _interaction_matrix(left, Z, cam) @ self._V_left
         Lr = _interaction_matrix(right, Z, cam) @ self._V_right
-        L = np.empty((4 * left.shape[0], 6))
-        L[0::4], L[1::4] = Ll[0::2], Ll[1::2]
-        L[2::4], L[3::4] = Lr[0::2], Lr[1::2]
+        L = np.empty((*left.shape[:-2], 4 * left.shape[-2], 6))
+        L[..., 0::4, :], L[..., 1::4, :] = Ll[..., 0::2, :], Ll[..., 1::2, :]
+        L[..., 2::4, :], L[..., 3::4, :] = Lr[..., 0::2, :], Lr[..., 1::2, :]
         return L
+
+    @staticmethod
+    def _e1_stack(laws: Sequence[StereoIBVS], S: np.ndarray) -> np.ndarray:
+        """:meth:`e1` (K, 6) of K laws on one rig with measured depths ("current" or
+        "mean") for their features (K, 4N): the same operations, stacked (numpy's
+        per-matrix kernels for the products and pseudo-inverses; tests check the bits)."""
+        first = laws[0]
+        f = np.asarray(S, float).reshape(S.shape[0], -1, 4)
+        left, right = f[..., :2], f[..., 2:]
+        st = first.stereo
+        Z = _triangulate(left, right, st.baseline, *st.camera._intrinsics)[..., 2]
+        L = first._interaction(left, right, Z)
+        for k, law in enumerate(laws):
+            if law.depth == "mean":
+                L[k] = 0.5 * (L[k] + law._L_star)
+        E = np.asarray(S, float) - np.array([law._s_star for law in laws])
+        return (np.linalg.pinv(L) @ E[..., None])[..., 0]
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``L^+ (s - s*)`` (6,)."""
@@ -568,6 +586,14 @@ class VSLawBlock(Block):
             getattr(law, "kind", None) not in ("twist", "joint_error") for law in self.laws
         ):
             raise InputError(f"{name}.laws", "one law (twist or joint_error kind) per run", laws)
+        # the IBVS runs on measured depths of one rig: their e1 stacked per frame
+        ibvs = [
+            b
+            for b, law in enumerate(self.laws)
+            if isinstance(law, StereoIBVS) and law.depth != "desired"
+        ]
+        rig = {self.laws[b].stereo for b in ibvs}
+        self._ibvs = ibvs if len(ibvs) > 1 and len(rig) == 1 else []
         # z: [samples taken, e1(0) (6,)] per run, for the smooth start
         self._declare(
             name,
@@ -589,11 +615,17 @@ class VSLawBlock(Block):
         if B != len(self.laws):
             raise InputError(f"{self.name}.laws", f"one law per run ({B} runs)", len(self.laws))
         twist, e_q = np.zeros((B, 6)), np.zeros((B, u["q"].shape[1]))
+        stacked = {}
+        if self._ibvs:
+            laws = [self.laws[b] for b in self._ibvs]
+            stacked = dict(
+                zip(self._ibvs, StereoIBVS._e1_stack(laws, u["s"][self._ibvs]), strict=True)
+            )
         for b, law in enumerate(self.laws):
             s, q = u["s"][b], u["q"][b]
             if isinstance(law, _StereoLaw):
                 # e1 once per sample (the smooth start's e1(0) at the first one is it)
-                e1 = law.e1(t, s, q)
+                e1 = stacked[b] if b in stacked else law.e1(t, s, q)
                 smooth = law.smooth_start_mu is not None
                 twist[b] = law._command(
                     t, e1, (e1 if z[b, 0] == 0 else z[b, 1:7]) if smooth else None
