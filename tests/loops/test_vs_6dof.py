@@ -313,6 +313,7 @@ def test_law_block_is_bit_identical_to_each_law_s_public_command():
     ]
     block = VSLawBlock(laws, 4 * len(POINTS), 0.02)
     assert block._ibvs == [0, 2]  # the measured-depth IBVS runs go through the stack
+    assert block._posed == [3, 4, 5]  # the PBVS and 2.5D poses too
     s0 = stereo_features(STEREO, tr.apply(T_NOW, POINTS))
     T1 = T_DESIRED @ se3_exp(np.array([0.01, -0.005, 0.01, 0.02, -0.02, 0.1]))
     s1 = stereo_features(STEREO, tr.apply(T1, POINTS))

@@ -98,3 +98,21 @@ def test_compiled_equals_numpy_and_linearized_fit_equals_kabsch(cell):
     # the documented linearized pose solve against the SVD fit, noise included
     assert np.max(np.abs(lin.tool_positions - svd.tool_positions)) < 1e-9
     assert np.array_equal(comp.in_view, svd.in_view)
+
+
+def test_stacked_kabsch_is_bit_identical_to_kabsch_per_measurement():
+    from scipy.spatial.transform import Rotation
+
+    from servocell.pipeline.sensing import _kabsch_stack
+
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(4, 3)) * 0.05
+    meas = []
+    for _ in range(9):
+        T = tr.homogeneous(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3))
+        meas.append(tr.apply(T, pts) + rng.normal(size=(4, 3)) * 1e-4)
+    meas.append(-meas[0])  # a mirrored measurement: the det(...) = -1 branch
+    meas = np.array(meas)
+    got = _kabsch_stack(pts, meas)
+    for k in range(len(meas)):
+        assert np.array_equal(got[k], kabsch(pts, meas[k]))

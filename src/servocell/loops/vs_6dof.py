@@ -220,6 +220,18 @@ class _StereoLaw:
         # pbvs.pose_from_stereo without its input checks (called every frame)
         return kabsch(self.points_target, self._triangulate(s))
 
+    @staticmethod
+    def _pose_stack(laws: Sequence[_StereoLaw], S: np.ndarray) -> np.ndarray:
+        """:meth:`pose` (K, 4, 4) of K laws on one rig and target model for their
+        features (K, 4N): the same operations, stacked."""
+        from servocell.pipeline.sensing import _kabsch_stack
+
+        first = laws[0]
+        f = np.asarray(S, float).reshape(S.shape[0], -1, 4)
+        st = first.stereo
+        P = _triangulate(f[..., :2], f[..., 2:], st.baseline, *st.camera._intrinsics)
+        return _kabsch_stack(first.points_target, P)
+
     def _triangulate(self, s: np.ndarray) -> np.ndarray:
         """The stereo-frame points (N, 3) of the features (4N,): the law's camera has no
         distortion, so only the disparity check of ``StereoCamera.triangulate`` is kept."""
@@ -324,7 +336,10 @@ class StereoPBVS(_StereoLaw):
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``L^-1 (s - s*)`` (6,) of the fitted pose."""
-        return self._law._e1(self.pose(s))
+        return self._e1_pose(self.pose(s))
+
+    def _e1_pose(self, T: np.ndarray) -> np.ndarray:
+        return self._law._e1(T)
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,7 +357,10 @@ class StereoHybrid(_StereoLaw):
 
     def e1(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``L^-1 e`` (6,) of the fitted pose."""
-        return self._law._e1(*self._law._measure(self.pose(s)))
+        return self._e1_pose(self.pose(s))
+
+    def _e1_pose(self, T: np.ndarray) -> np.ndarray:
+        return self._law._e1(*self._law._measure(T))
 
 
 @dataclass(frozen=True, eq=False)
@@ -594,6 +612,12 @@ class VSLawBlock(Block):
         ]
         rig = {self.laws[b].stereo for b in ibvs}
         self._ibvs = ibvs if len(ibvs) > 1 and len(rig) == 1 else []
+        # the PBVS and 2.5D runs of one rig and target model: their poses stacked
+        posed = [
+            b for b, law in enumerate(self.laws) if isinstance(law, StereoPBVS | StereoHybrid)
+        ]
+        model = {(self.laws[b].stereo, self.laws[b].points_target.tobytes()) for b in posed}
+        self._posed = posed if len(posed) > 1 and len(model) == 1 else []
         # z: [samples taken, e1(0) (6,)] per run, for the smooth start
         self._declare(
             name,
@@ -621,6 +645,11 @@ class VSLawBlock(Block):
             stacked = dict(
                 zip(self._ibvs, StereoIBVS._e1_stack(laws, u["s"][self._ibvs]), strict=True)
             )
+        if self._posed:
+            laws = [self.laws[b] for b in self._posed]
+            T = _StereoLaw._pose_stack(laws, u["s"][self._posed])
+            for k, (b, law) in enumerate(zip(self._posed, laws, strict=True)):
+                stacked[b] = law._e1_pose(T[k])
         for b, law in enumerate(self.laws):
             s, q = u["s"][b], u["q"][b]
             if isinstance(law, _StereoLaw):

@@ -94,6 +94,28 @@ def kabsch(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
     return tr.homogeneous(R, cb - R @ ca)
 
 
+def _kabsch_stack(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """:func:`kabsch` of one model (N, 3) onto a stack of measurements (K, N, 3): (K, 4, 4).
+
+    The same operations per measurement (numpy's per-matrix kernels for the products,
+    SVDs and determinants; the tests check the bits against :func:`kabsch`).
+    """
+    a, b = np.asarray(model, float), np.asarray(measured, float)
+    ca, cb = a.mean(axis=0), b.mean(axis=1)
+    H = (a - ca).T @ (b - cb[:, None, :])
+    U, _s, Vt = np.linalg.svd(H)
+    Vt_T, U_T = np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2)
+    D = np.zeros((b.shape[0], 3, 3))
+    D[:, 0, 0] = D[:, 1, 1] = 1.0
+    D[:, 2, 2] = np.sign(np.linalg.det(Vt_T @ U_T))
+    R = Vt_T @ D @ U_T
+    T = np.zeros((b.shape[0], 4, 4))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = cb - R @ ca
+    T[:, 3, 3] = 1.0
+    return T
+
+
 def move_duration(q0, q1, rated_speed_rad_s, t_min: float = 0.5) -> float:
     """Duration, s, of a synchronized quintic joint move at the rated axis speeds.
 
