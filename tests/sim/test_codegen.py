@@ -57,6 +57,42 @@ def test_compiled_equals_interpreter_bitwise(cache):
     assert record["casadi"] == ca.__version__ and "-ffp-contract=off" in record["flags"]
 
 
+def _cpuinfo_flags() -> set[str] | None:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    line = next((ln for ln in text.splitlines() if ln.startswith("flags")), None)
+    return None if line is None else set(line.split(":", 1)[1].split())
+
+
+def test_host_flags_follow_the_cpu():
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        assert codegen.host_flags() == ()  # an x86 flag given to another compiler fails
+        return
+    flags = _cpuinfo_flags()
+    if flags is None:
+        pytest.skip("the kernel's CPU flags (Linux) are the reference")
+    # the kernel lists avx only when the CPU has it and the OS saves its state
+    assert codegen.host_flags() == (("-mavx",) if "avx" in flags else ())
+    assert codegen.DEFAULT_FLAGS[: len(codegen._BASE_FLAGS)] == codegen._BASE_FLAGS
+
+
+@needs_cc
+@pytest.mark.skipif(codegen.host_flags() != ("-mavx",), reason="no AVX on this host")
+def test_avx_build_equals_sse2_build_bitwise(cache):
+    f = _function()
+    sse2 = compile_function(f, flags=codegen._BASE_FLAGS)
+    avx = compile_function(f, flags=(*codegen._BASE_FLAGS, "-mavx"))
+    assert sse2.key != avx.key and avx.engine == sse2.engine == "c"
+    rng = np.random.default_rng(1)
+    X, P = rng.normal(size=(3, 5000)), rng.uniform(0.1, 3.0, (1, 5000))
+    for a, b in zip(sse2.function.map(5000)(X, P), avx.function.map(5000)(X, P), strict=True):
+        assert np.array_equal(np.array(a), np.array(b))
+
+
 @needs_cc
 def test_second_call_hits_the_cache(cache):
     first = compile_function(_function())

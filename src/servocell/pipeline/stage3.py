@@ -303,14 +303,14 @@ def run_stage3_batch(
     # per-frame centroid noise: the markers' image size at the target (it changes
     # little over the final approach, where precision matters)
     pts_target = tr.apply(T_target, markers)
-    sig_px = np.array(
-        [
-            centroid_sigma(
-                scene, s, marker_radius_px(scene, T, pts_target, scene.tool_marker_radius)
-            )
-            for s, T in zip(sigma_grey, Tt, strict=True)
-        ]
-    )
+    # once per distinct camera: a batch of cells x cycles repeats each cell's
+    sig_of: dict[bytes, np.ndarray] = {}
+    keys = [s.tobytes() + T.tobytes() for s, T in zip(sigma_grey, Tt, strict=True)]
+    for key, s, T in zip(keys, sigma_grey, Tt, strict=True):
+        if key not in sig_of:
+            radius = marker_radius_px(scene, T, pts_target, scene.tool_marker_radius)
+            sig_of[key] = centroid_sigma(scene, s, radius)
+    sig_px = np.array([sig_of[key] for key in keys])
     sig_feat = np.repeat(sig_px, 4, axis=1) * (1.0 if noise else 0.0)
     period = 1.0 / scene.frame_rate_hz
     dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)

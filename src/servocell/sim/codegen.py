@@ -35,6 +35,13 @@ functions (the same ``libm`` in both here; the tests measure it).
 (``casadi_sq``, ``casadi_fabs``, ...) that ``-fPIC`` would otherwise call through the
 PLT (5 % on the Figure 11 run; the same results).
 
+On an x86-64 whose CPU and OS support AVX, ``-mavx`` is added (:func:`host_flags`):
+the same scalar IEEE operations, VEX-encoded. Measured on the ``iso9283`` stage-3
+batch (300 runs of 1500 steps): 0.64x the CPU time of the SSE2 build, the same bits
+(no FMA without ``-mfma``, and ``-ffp-contract=off`` in any case). The flag is part
+of the cache key, so a cache folder shared with a machine without AVX never hands
+it an AVX build.
+
 Without a compiler
 ------------------
 When no C compiler is found (``$CC`` names nothing, or ``cc`` is not on ``PATH``) or
@@ -52,6 +59,7 @@ import functools
 import hashlib
 import json
 import os
+import platform
 import shlex
 import shutil
 import subprocess
@@ -75,17 +83,42 @@ __all__ = [
     "compile_function",
     "compile_recipe",
     "find_compiler",
+    "host_flags",
     "recipe_key",
 ]
 
-#: Compile and link flags (see the module docstring for why no fast-math and no FMA).
-DEFAULT_FLAGS: tuple[str, ...] = (
+_BASE_FLAGS: tuple[str, ...] = (
     "-O2",
     "-fPIC",
     "-shared",
     "-ffp-contract=off",
     "-fno-semantic-interposition",
 )
+
+
+def host_flags() -> tuple[str, ...]:
+    """Code-generation flags for this machine's CPU: ``("-mavx",)`` or ``()``.
+
+    ``("-mavx",)`` on an x86-64 whose CPU and OS support AVX (as numpy's runtime
+    dispatch detects it), else ``()``: the VEX encoding of the same scalar operations
+    (module docstring).
+
+    Returns
+    -------
+    tuple of str
+    """
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return ()
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy's layout changed: no AVX claimed rather than a guess
+        return ()
+    return ("-mavx",) if features.get("AVX") else ()
+
+
+#: Compile and link flags (see the module docstring for why no fast-math and no FMA,
+#: and for the host's ``-mavx``).
+DEFAULT_FLAGS: tuple[str, ...] = _BASE_FLAGS + host_flags()
 
 _LIBS = ("-lm",)
 
