@@ -66,10 +66,16 @@ def test_camera_loop_reaches_the_poses_it_measures(mc):
                 assert pc.AP_p < 0.1e-3  # a +-0.5 deg joint offset is millimetres
 
 
-def test_studies_are_deterministic_under_the_seed(mc):
-    _, plan, cells, sigma, res, studies, _ = mc
-    again, _ = visual_servoing_studies(cells, plan, sigma, res, 11)
-    np.testing.assert_array_equal(again[1].positions, studies[1].positions)
+def test_studies_are_deterministic_under_the_seed_on_any_number_of_threads(mc):
+    _, plan, cells, sigma, res, studies, measured = mc
+    # the fixture ran on every available core; one thread and three give the same bits
+    for threads in (1, 3):
+        again, m = visual_servoing_studies(cells, plan, sigma, res, 11, threads=threads)
+        np.testing.assert_array_equal(m, measured)
+        for a, b in zip(again, studies, strict=True):
+            np.testing.assert_array_equal(a.positions, b.positions)
+            np.testing.assert_array_equal(a.orientations, b.orientations)
+            np.testing.assert_array_equal(a.stabilization_time_s[1.0], b.stabilization_time_s[1.0])
 
 
 def test_interval_against_numpy_percentiles():
@@ -92,3 +98,5 @@ def test_bad_inputs_raise_input_error():
         interval([1.0, 2.0], 1.5)
     with pytest.raises(InputError, match="cells"):
         draw_cells(default_scene(), 1, 0)
+    with pytest.raises(InputError, match="threads"):
+        draw_cells(default_scene(), 1, 1, threads=0)

@@ -38,6 +38,7 @@ from servocell.pipeline.scene import CellScene, true_mounting
 from servocell.pipeline.stage1 import pattern_search
 from servocell.pipeline.stage2 import link_scales, run_stage2_batch
 from servocell.pipeline.stage3 import run_stage3_batch
+from servocell.sim.native import available_cores
 
 __all__ = ["DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
 
@@ -71,12 +72,19 @@ class DrawnCells:
 
 
 def draw_cells(
-    scene: CellScene, seed: int, cells: int, *, stage2_horizon_s: float = 2.0
+    scene: CellScene,
+    seed: int,
+    cells: int,
+    *,
+    stage2_horizon_s: float = 2.0,
+    threads: int | None = None,
 ) -> DrawnCells:
     """Draw ``cells`` cells (module docstring); cell ``i`` uses stream ``i`` of ``seed``.
 
     Each cell's stream is split as :func:`~servocell.pipeline.run.run_pipeline` splits
     its seed (mounting, stage 1, stage 2, stage 3), and stages 2-3 draw in its order.
+    ``threads``: of the stage-2 batch (default every available core; the same
+    results for any number).
     """
     import time
 
@@ -84,6 +92,7 @@ def draw_cells(
         raise InputError("seed", "a non-negative int", seed)
     if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
         raise InputError("cells", "a positive int", cells)
+    threads = _threads(threads)
     streams = np.random.SeedSequence(int(seed)).spawn(int(cells))
     draws = []
     t0 = time.perf_counter()
@@ -110,6 +119,7 @@ def draw_cells(
         [d[3] for d in draws],
         scales=np.array([d[2] for d in draws]),
         horizon_s=stage2_horizon_s,
+        threads=threads,
     )
     t2 = time.perf_counter()
     setups = [
@@ -136,6 +146,7 @@ def visual_servoing_studies(
     settle_s: float = 1.0,
     stabilization_limit_m: float = 0.1e-3,
     label: str = "visual servoing",
+    threads: int | None = None,
 ) -> tuple[list[CubeStudy], np.ndarray]:
     """Every cell's unidirectional ISO 9283 study through stage 3, one batch per pose.
 
@@ -152,6 +163,9 @@ def visual_servoing_studies(
         Stage 3 horizon after its feedforward move, s.
     stabilization_limit_m : float
         Band of the stabilization time, m.
+    threads : int, optional
+        Threads each stage-3 batch runs on (default every available core,
+        :func:`servocell.sim.native.available_cores`; the same results for any number).
 
     Returns
     -------
@@ -168,6 +182,7 @@ def visual_servoing_studies(
     res = as_array("encoder_resolution_rad", encoder_resolution_rad, (6,))
     settle_s = positive("settle_s", settle_s)
     limit = positive("stabilization_limit_m", stabilization_limit_m)
+    threads = _threads(threads)
     C, n = len(cells.setups), plan.cycles
     scene = cells.setups[0].scene
     T_cmd = plan.cube.poses
@@ -199,6 +214,7 @@ def visual_servoing_studies(
             seeds[k].reshape(C * n),
             scales=scales,
             settle_s=settle_s,
+            threads=threads,
         )
         move[k] = runs[0].move_s
         for i in range(C):
@@ -239,6 +255,14 @@ def visual_servoing_studies(
             )
         )
     return studies, measured
+
+
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        return available_cores()
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise InputError("threads", "a positive int or None", threads)
+    return int(threads)
 
 
 def interval(values, level: float = 0.9, *, boot: int = 2000, seed: int = 0) -> dict:

@@ -252,6 +252,7 @@ def run_stage2_batch(
     output_dt: float = 0.01,
     inner: str | None = None,
     engine: str = "auto",
+    threads: int = 1,
 ) -> list[Stage2Result]:
     """Stage 2 for ``B`` cells at once (one simulation of the batch).
 
@@ -274,6 +275,9 @@ def run_stage2_batch(
         True link mass and inertia factors (default 1: the model is exact).
     noise, use_both_images, horizon_s, dt, output_dt, inner :
         As :func:`run_stage2`.
+    threads : int
+        Threads the compiled batch runs on (:func:`servocell.sim.simulate`; the same
+        results for any number).
     """
     robot, X_model = scene.camera_robot, scene.T_flange_camera
     q_v = np.atleast_2d(np.asarray(q_v, float))
@@ -324,6 +328,7 @@ def run_stage2_batch(
         x0=start["x0"],
         seed=np.asarray(seeds, dtype=np.int64).reshape(B),
         engine=engine,
+        threads=threads,
     )
     q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]
     results = []

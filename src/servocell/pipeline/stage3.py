@@ -268,6 +268,7 @@ def run_stage3_batch(
     inner: str | None = None,
     pose_solver: str = "linearized",
     engine: str = "auto",
+    threads: int = 1,
 ) -> list[Stage3Result]:
     """Stage 3 for ``B`` cells at once (one simulation of the batch).
 
@@ -287,6 +288,9 @@ def run_stage3_batch(
         As :func:`run_stage3`.
     pose_solver : {"linearized", "kabsch"}
         The tool pose fit (:class:`~servocell.pipeline.measurement.ToolPoseError`).
+    threads : int
+        Threads the compiled batch runs on (:func:`servocell.sim.simulate`; the same
+        results for any number).
     """
     robot = scene.tool_robot
     Tm = np.atleast_3d(np.asarray(T_world_camera_model, float)).reshape(-1, 4, 4)
@@ -340,6 +344,7 @@ def run_stage3_batch(
         x0=start["x0"],
         seed=np.asarray(seeds, dtype=np.int64).reshape(B),
         engine=engine,
+        threads=threads,
     )
     t = traj.t
     q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]

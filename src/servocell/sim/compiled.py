@@ -289,6 +289,31 @@ def _forward_fill(y: np.ndarray) -> np.ndarray:
     return y
 
 
+def _on_threads(whole: WholeRun, compiled, x0, z0, U, P, threads: int) -> dict:
+    """:meth:`WholeRun.evaluate`'s result, the runs shared among ``threads`` threads.
+
+    Through the library with ``ctypes`` (:mod:`servocell.sim.native`), which releases
+    the GIL per call; a CasADi thread ``map`` of the whole run would take about as
+    long to build as a 300-run batch takes to run. Single-run layouts as in
+    ``evaluate``: column-major ``(n, m)`` is C-order ``(m, n)``.
+    """
+    from servocell.sim.native import native_function
+
+    f = native_function(str(compiled.path), compiled.function.name())
+    B, K = x0.shape[0], len(whole.t)
+    args = [np.ascontiguousarray(a, dtype=float).reshape(B, -1) for a in (x0, z0, U, P)]
+    res = {
+        "x": np.empty((B, K, compiled.function.size1_out(0))),
+        "z": np.empty((B, K, whole.nz)),
+        "y": np.empty((B, K, whole.ny)),
+        "stable": np.empty(B),
+        "diverged_at": np.empty(B),
+    }
+    f.evaluate_runs(args, [r.reshape(B, -1) for r in res.values()], threads)
+    res["stable"] = res["stable"] > 0.5
+    return {"t": whole.t.copy(), **res}
+
+
 def run(
     diagram,
     flat,
@@ -336,15 +361,19 @@ def run(
             P[:, s] = np.broadcast_to(
                 per_leaf[i][name].reshape(per_leaf[i][name].shape[0], -1), (B, s.stop - s.start)
             )
-    res = whole.evaluate(
-        x0,
-        u=U,
-        p=P,
-        z0=np.zeros((B, flat.nz)),
-        function=compiled.function,
-        parallelization="thread" if threads > 1 and B > 1 else "serial",
-        threads=threads,
-    )
+    z0 = np.zeros((B, flat.nz))
+    if threads > 1 and B > 1 and compiled.engine == "c":
+        res = _on_threads(whole, compiled, x0, z0, U, P, threads)
+    else:
+        res = whole.evaluate(
+            x0,
+            u=U,
+            p=P,
+            z0=z0,
+            function=compiled.function,
+            parallelization="thread" if threads > 1 and B > 1 else "serial",
+            threads=threads,
+        )
     y = _forward_fill(res["y"])
     outputs = {}
     for name, s in layout.outputs.items():

@@ -1,0 +1,163 @@
+"""A compiled CasADi function called through ``ctypes``, on several threads at once.
+
+A library built by :mod:`servocell.sim.codegen` exports the CasADi C API of its
+function (``<name>(arg, res, iw, w, mem)``, ``<name>_work``, ``<name>_checkout``,
+...). CasADi's Python bindings hold the GIL while a function runs, and a CasADi
+``map`` over threads takes up to seconds to build for a whole-run function; calling
+the symbol through ``ctypes`` releases the GIL for the duration of each call, so
+plain Python threads evaluate runs of a batch side by side, with no build at all.
+Each thread has its own work vectors and memory slot; a run's numbers depend only on
+its inputs (the same bits on any number of threads).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from servocell.errors import InputError
+
+__all__ = ["NativeFunction", "available_cores", "native_function"]
+
+# the generated code's casadi_int (codegen's default; "long long int")
+_INT = ctypes.c_longlong
+_PTR = ctypes.c_void_p
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS tells it), >= 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+class NativeFunction:
+    """The function ``name`` of the shared library ``path``, evaluated run by run.
+
+    Parameters
+    ----------
+    path : path
+        A library of :func:`servocell.sim.codegen.compile_function` /
+        ``compile_recipe``.
+    name : str
+        The function's name (its symbol).
+
+    Attributes
+    ----------
+    n_in, n_out : int
+        Numbers of inputs and outputs.
+    """
+
+    def __init__(self, path: Path | str, name: str) -> None:
+        self.path, self.name = Path(path), str(name)
+        try:
+            lib = ctypes.CDLL(str(self.path))
+            self._eval = getattr(lib, self.name)
+            work = getattr(lib, f"{self.name}_work")
+            self._checkout = getattr(lib, f"{self.name}_checkout")
+            self._release = getattr(lib, f"{self.name}_release")
+            n_in = getattr(lib, f"{self.name}_n_in")
+            n_out = getattr(lib, f"{self.name}_n_out")
+        except (OSError, AttributeError) as exc:
+            raise InputError("library", f"a CasADi library exporting {name!r}", str(exc)) from None
+        self._lib = lib  # keeps the library loaded while the symbols are in use
+        self._eval.argtypes = [_PTR, _PTR, _PTR, _PTR, ctypes.c_int]
+        self._eval.restype = ctypes.c_int
+        self._checkout.argtypes, self._checkout.restype = [], ctypes.c_int
+        self._release.argtypes, self._release.restype = [ctypes.c_int], None
+        n_in.restype = n_out.restype = _INT
+        self.n_in, self.n_out = int(n_in()), int(n_out())
+        sizes = [_INT() for _ in range(4)]
+        work.argtypes = [ctypes.POINTER(_INT)] * 4
+        work(*sizes)
+        self._sz_arg, self._sz_res, self._sz_iw, self._sz_w = (int(s.value) for s in sizes)
+
+    def evaluate_runs(
+        self, args: list[np.ndarray], results: list[np.ndarray], threads: int = 1
+    ) -> None:
+        """Evaluate ``B`` runs: run ``b`` reads ``args[i][b]`` and writes ``results[j][b]``.
+
+        Parameters
+        ----------
+        args : list of (B, m_i) float64 ndarray
+            One C-contiguous array per input, run after run (CasADi's column-major
+            entries of the run's input flattened; ``m_i`` its number of entries).
+        results : list of (B, n_j) float64 ndarray
+            One C-contiguous array per output, written in place.
+        threads : int
+            Threads the runs are shared among (contiguous blocks of runs).
+
+        Raises
+        ------
+        InputError
+            Wrong number or layout of arrays, or ``threads`` not a positive int.
+        RuntimeError
+            The function reported an error for some run.
+        """
+        if len(args) != self.n_in or len(results) != self.n_out:
+            raise InputError(
+                "args", f"{self.n_in} inputs and {self.n_out} outputs", (len(args), len(results))
+            )
+        B = None
+        for a in (*args, *results):
+            if a.dtype != np.float64 or a.ndim != 2 or not a.flags.c_contiguous:
+                raise InputError("args", "C-contiguous (B, m) float64 arrays", a.shape)
+            if B is not None and a.shape[0] != B:
+                raise InputError("args", f"{B} runs in every array", a.shape[0])
+            B = a.shape[0]
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise InputError("threads", "a positive integer", threads)
+        if not all(r.flags.writeable for r in results):
+            raise InputError("results", "writeable arrays", "read-only")
+        B = B or 0
+        chunks = [c for c in np.array_split(np.arange(B), min(threads, max(B, 1))) if c.size]
+        errors: list[int] = []
+        if len(chunks) <= 1:
+            self._run_block(args, results, chunks[0] if chunks else np.arange(0), errors)
+        else:
+            workers = [
+                threading.Thread(target=self._run_block, args=(args, results, c, errors))
+                for c in chunks
+            ]
+            for w in workers:
+                w.start()
+            for w in workers:
+                w.join()
+        if errors:
+            raise RuntimeError(f"{self.name}: evaluation failed for run {min(errors)}")
+
+    def _run_block(self, args, results, runs: np.ndarray, errors: list[int]) -> None:
+        """Runs ``runs`` one after the other on this thread, with its own work vectors."""
+        arg = (_PTR * max(self._sz_arg, len(args)))()
+        res = (_PTR * max(self._sz_res, len(results)))()
+        iw = np.zeros(max(self._sz_iw, 1), dtype=np.int64)
+        w = np.zeros(max(self._sz_w, 1))
+        a_base = [a.ctypes.data for a in args]
+        a_step = [a.strides[0] for a in args]
+        r_base = [r.ctypes.data for r in results]
+        r_step = [r.strides[0] for r in results]
+        mem = self._checkout()
+        try:
+            for b in runs.tolist():
+                for i in range(len(args)):
+                    arg[i] = a_base[i] + b * a_step[i]
+                for j in range(len(results)):
+                    res[j] = r_base[j] + b * r_step[j]
+                # ctypes releases the GIL for the call: the other threads run meanwhile
+                if self._eval(arg, res, iw.ctypes.data, w.ctypes.data, mem):
+                    errors.append(b)
+                    return
+        finally:
+            self._release(mem)
+
+
+@functools.lru_cache(maxsize=64)
+def native_function(path: str, name: str) -> NativeFunction:
+    """:class:`NativeFunction` of ``path``'s ``name``, loaded once per process."""
+    return NativeFunction(path, name)
