@@ -13,6 +13,7 @@ from servocell.iso9283.robot_alone import (
     after_calibration,
     calibrate_joint_noise,
     configured_error,
+    joint_loop_filter,
     joint_response,
     run_robot_alone,
 )
@@ -126,6 +127,17 @@ def test_joint_response_matches_python_control_and_ends_at_the_command(setup):
         y = ct.forced_response(T_in, t, ref[:, j] - q[1][j]).outputs + q[1][j]
         np.testing.assert_allclose(qt[:, j], y, atol=1e-9)
     np.testing.assert_allclose(qt[-1], q[0], atol=1e-9)
+
+
+def test_joint_loop_filter_is_computed_once_read_only_with_unit_dc_gain():
+    b, a = joint_loop_filter(0.01, 1e-3)
+    again = joint_loop_filter(0.01, 1e-3)
+    assert again[0] is b and again[1] is a  # cached: 55 legs in the scenario share it
+    assert not b.flags.writeable and not a.flags.writeable
+    assert b.shape == (4,) and a.shape == (4,) and a[0] == 1.0
+    # T_in(0) = 1: the discrete filter passes a constant unchanged
+    assert np.sum(b) / np.sum(a) == pytest.approx(1.0, rel=1e-9)
+    assert joint_loop_filter(0.02, 1e-3)[0] is not b
 
 
 def test_bad_input_raises_input_errors(setup):

@@ -32,6 +32,7 @@ catalogues, the data sheet itself was not reachable here): :data:`ABB_IRB4600_RP
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -322,12 +323,22 @@ def joint_loop_filter(tau: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Discrete ``(b, a)`` of the inner joint loop ``T_in = (3 tau s + 1) / (tau s + 1)^3``.
 
     First-order hold (exact for an input linear between samples), step ``dt`` s; for
-    :func:`scipy.signal.lfilter` along the time axis.
+    :func:`scipy.signal.lfilter` along the time axis. Read-only arrays, computed once
+    per ``(tau, dt)`` (a study filters 5 legs per cell with the same loop, and the
+    hold's matrix exponential is most of a leg's cost).
     """
+    return _joint_loop_filter(float(tau), positive("dt", dt))
+
+
+@functools.lru_cache(maxsize=32)
+def _joint_loop_filter(tau: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     num = [3.0 * tau, 1.0]
     den = np.polymul(np.polymul([tau, 1.0], [tau, 1.0]), [tau, 1.0])
-    b, a, _ = cont2discrete((num, den), positive("dt", dt), method="foh")
-    return np.atleast_1d(np.squeeze(b)), a
+    b, a, _ = cont2discrete((num, den), dt, method="foh")
+    b, a = np.atleast_1d(np.squeeze(b)).copy(), np.asarray(a).copy()
+    b.setflags(write=False)
+    a.setflags(write=False)
+    return b, a
 
 
 def joint_response(cell: RobotAlone, q0, q1, fraction: float, settle_s: float = 0.5, dt=1e-3):
