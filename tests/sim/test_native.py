@@ -100,3 +100,19 @@ def test_simulate_gives_the_same_bits_on_any_number_of_threads(cache):
 def test_available_cores_is_a_positive_int():
     n = available_cores()
     assert isinstance(n, int) and 1 <= n <= (os.cpu_count() or n)
+
+
+@needs_cc
+def test_failures_on_worker_threads_reach_the_caller(cache):
+    native = NativeFunction(codegen.compile_function(_function()).path, "nat")
+    X, P, Y, S = np.zeros((6, 3)), np.zeros((6, 2)), np.zeros((6, 3)), np.zeros((6, 1))
+    native._eval = lambda *a: 1  # the C function's error status
+    with pytest.raises(RuntimeError, match="failed for run 0"):
+        native.evaluate_runs([X, P], [Y, S], threads=3)
+
+    def boom(*a):
+        raise MemoryError("from a worker")
+
+    native._eval = boom
+    with pytest.raises(MemoryError, match="from a worker"):
+        native.evaluate_runs([X, P], [Y, S], threads=3)

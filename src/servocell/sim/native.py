@@ -67,6 +67,7 @@ class NativeFunction:
         except (OSError, AttributeError) as exc:
             raise InputError("library", f"a CasADi library exporting {name!r}", str(exc)) from None
         self._lib = lib  # keeps the library loaded while the symbols are in use
+        self._lock = threading.Lock()
         self._eval.argtypes = [_PTR, _PTR, _PTR, _PTR, ctypes.c_int]
         self._eval.restype = ctypes.c_int
         self._checkout.argtypes, self._checkout.restype = [], ctypes.c_int
@@ -117,7 +118,8 @@ class NativeFunction:
             raise InputError("results", "writeable arrays", "read-only")
         B = B or 0
         chunks = [c for c in np.array_split(np.arange(B), min(threads, max(B, 1))) if c.size]
-        errors: list[int] = []
+        # per failed block: the run the function refused, or what a thread raised
+        errors: list[int | BaseException] = []
         if len(chunks) <= 1:
             self._run_block(args, results, chunks[0] if chunks else np.arange(0), errors)
         else:
@@ -129,11 +131,22 @@ class NativeFunction:
                 w.start()
             for w in workers:
                 w.join()
+        raised = [e for e in errors if isinstance(e, BaseException)]
+        if raised:
+            raise raised[0]
         if errors:
             raise RuntimeError(f"{self.name}: evaluation failed for run {min(errors)}")
 
-    def _run_block(self, args, results, runs: np.ndarray, errors: list[int]) -> None:
-        """Runs ``runs`` one after the other on this thread, with its own work vectors."""
+    def _run_block(self, args, results, runs: np.ndarray, errors: list) -> None:
+        """Runs ``runs`` one after the other on this thread (a thread's exception is
+        handed to the caller through ``errors``, never lost)."""
+        try:
+            self._run_runs(args, results, runs, errors)
+        except BaseException as exc:  # re-raised by evaluate_runs on the caller's thread
+            errors.append(exc)
+
+    def _run_runs(self, args, results, runs: np.ndarray, errors: list) -> None:
+        """Runs ``runs`` one after the other with this thread's own work vectors."""
         arg = (_PTR * max(self._sz_arg, len(args)))()
         res = (_PTR * max(self._sz_res, len(results)))()
         iw = np.zeros(max(self._sz_iw, 1), dtype=np.int64)
@@ -142,7 +155,8 @@ class NativeFunction:
         a_step = [a.strides[0] for a in args]
         r_base = [r.ctypes.data for r in results]
         r_step = [r.strides[0] for r in results]
-        mem = self._checkout()
+        with self._lock:  # the library's memory pool is not promised to be thread-safe
+            mem = self._checkout()
         try:
             for b in runs.tolist():
                 for i in range(len(args)):
@@ -154,7 +168,8 @@ class NativeFunction:
                     errors.append(b)
                     return
         finally:
-            self._release(mem)
+            with self._lock:
+                self._release(mem)
 
 
 @functools.lru_cache(maxsize=64)
