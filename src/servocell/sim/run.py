@@ -336,7 +336,9 @@ def simulate(
         ``"interpreter"`` for CasADi's interpreter without a C compiler, or
         ``"numpy"``).
     threads : int
-        Threads a compiled batch runs on (results are the same for any number).
+        Threads a compiled batch runs on (results are the same for any number): for a
+        C build, Python threads calling the library through ``ctypes``
+        (:mod:`servocell.sim.native`); for CasADi's interpreter, a thread ``map``.
 
     Returns
     -------
