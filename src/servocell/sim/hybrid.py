@@ -226,10 +226,14 @@ def run(
     every,
     bound,
     threads,
+    numpy_run,
 ):
-    """Simulate ``flat`` on the hybrid engine (called by :func:`servocell.sim.simulate`)."""
+    """Simulate ``flat`` on the hybrid engine (called by :func:`servocell.sim.simulate`).
+
+    ``numpy_run`` is the numpy engine's stepper of the same batch
+    (``servocell.sim.run._Run``): its ``update`` steps the discrete blocks.
+    """
     from servocell.sim.integrate import Trajectory
-    from servocell.sim.run import _Run
 
     B, nx, nz = x0.shape[0], flat.nx, flat.nz
     sampled = bool(steps)
@@ -240,7 +244,6 @@ def run(
     nu = layout.nu
     U = _stage_inputs(in_fns, layout, B, n_steps, dt)
     P = param_matrix(per_leaf, layout, B)
-    numpy_run = _Run(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     segment = _batch(built.segment.function, B, threads)
     output = _batch(built.output.function, B, threads)
 

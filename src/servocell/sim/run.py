@@ -442,7 +442,9 @@ def simulate(
                 f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
             )
         if hybrid is not None:
-            return hybrid.run(*args, n_steps, every, bound, threads)
+            # the discrete blocks step as on the numpy engine: its own stepper
+            stepper = _Run(flat, in_fns, per_leaf, noise, steps, dt, x.shape[0], report)
+            return hybrid.run(*args, n_steps, every, bound, threads, stepper)
     run_cls = _SampledRun if steps else _Run
     run = run_cls(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     if steps:
