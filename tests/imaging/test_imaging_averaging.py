@@ -14,6 +14,8 @@ from servocell.imaging import (
     find_markers,
     images_required,
     images_required_for_centroid,
+    mean_of_noisy_frames,
+    quantize,
     weighted_centroid,
 )
 
@@ -137,3 +139,37 @@ def test_centroid_std_scaling_and_threshold():
         centroid_std(1.0, 0.0, 5.0)
     with pytest.raises(InputError, match="half_window"):
         centroid_std(1.0, 10.0, 5.0, half_window=3)
+
+
+@pytest.mark.parametrize(
+    ("frames", "trials", "shape", "bits"),
+    [(1, 25, (35, 35), 8), (64, 3, (35, 35), 8), (7, 40, (20, 30), 8), (5, 6, (9, 13), 16)],
+)
+def test_mean_of_noisy_frames_is_the_quantized_average(frames, trials, shape, bits):
+    # the reference: one whole draw, quantize, average_images per trial
+    image = np.random.default_rng(3).uniform(-5.0, 260.0, shape)  # clipping both ends
+    ref_rng, rng = np.random.default_rng(11), np.random.default_rng(11)
+    noise = ref_rng.standard_normal((trials, frames, *shape), dtype=np.float32)
+    stack = quantize(image + 6.0 * noise, bits)
+    want = np.stack([average_images(s) for s in stack])
+    got = mean_of_noisy_frames(image, 6.0, frames, trials, rng, bits=bits)
+    assert got.dtype == np.float64 and got.shape == (trials, *shape)
+    assert np.array_equal(got, want)  # bit for bit
+    # the same draws: both generators continue alike
+    assert np.array_equal(rng.standard_normal(4), ref_rng.standard_normal(4))
+
+
+def test_mean_of_noisy_frames_errors():
+    rng = np.random.default_rng(0)
+    img = np.full((8, 8), 100.0)
+    for kwargs, field in (
+        ({"image": np.ones(8)}, "image"),
+        ({"sigma": -1.0}, "sigma"),
+        ({"frames": 0}, "frames"),
+        ({"trials": 2.5}, "trials"),
+        ({"rng": 3}, "rng"),
+        ({"bits": 12}, "bits"),
+    ):
+        args = {"image": img, "sigma": 2.0, "frames": 2, "trials": 2, "rng": rng} | kwargs
+        with pytest.raises(InputError, match=field):
+            mean_of_noisy_frames(**args)

@@ -8,7 +8,8 @@ Two tiers as elsewhere: pure ndarray functions, small frozen dataclasses on top.
 - :mod:`~servocell.imaging.noise`: seeded sensor noise (read noise varying with the
   pose, shot noise, 8/16-bit quantization) and :func:`estimate_noise_sigma`;
 - :mod:`~servocell.imaging.averaging`: Eq. 9 (:func:`images_required`), the pixel
-  noise to centroid precision mapping (:func:`centroid_std`), :func:`average_images`;
+  noise to centroid precision mapping (:func:`centroid_std`), :func:`average_images`,
+  :func:`mean_of_noisy_frames`;
 - :mod:`~servocell.imaging.features`: sub-pixel marker centroids, identification,
   camera pose by PnP;
 - :mod:`~servocell.imaging.calibration`: Zhang's planar calibration, stereo
@@ -23,6 +24,7 @@ from servocell.imaging.averaging import (
     centroid_std,
     images_required,
     images_required_for_centroid,
+    mean_of_noisy_frames,
 )
 from servocell.imaging.calibration import (
     CameraCalibration,
@@ -84,6 +86,7 @@ __all__ = [
     "images_required_for_centroid",
     "laplacian_noise_sigma",
     "look_at",
+    "mean_of_noisy_frames",
     "quantize",
     "reference_markers",
     "refine_centroids",

@@ -27,6 +27,7 @@ __all__ = [
     "centroid_std",
     "images_required",
     "images_required_for_centroid",
+    "mean_of_noisy_frames",
 ]
 
 
@@ -206,4 +207,92 @@ def average_images(stack: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     out = arr.mean(axis=0, dtype=np.float64)
     if not np.all(np.isfinite(out)):
         raise InputError("stack", "finite grey levels", "NaN or inf")
+    return out
+
+
+#: Largest noise block drawn and reduced at once (values): a few hundred kB, so the
+#: temporaries stay in cache and are reused instead of freshly mapped each draw.
+_BLOCK_VALUES = 1 << 16
+
+
+def mean_of_noisy_frames(
+    image: np.ndarray,
+    sigma: float,
+    frames: int,
+    trials: int,
+    rng: np.random.Generator,
+    *,
+    bits: int = 8,
+) -> np.ndarray:
+    """Means of ``frames`` quantized noisy frames of one view, for ``trials`` trials.
+
+    The same numbers, bit for bit, and the same draws from ``rng`` as::
+
+        noise = rng.standard_normal((trials, frames, H, W), dtype=np.float32)
+        stack = quantize(image + sigma * noise, bits)
+        means = np.stack([average_images(s) for s in stack])
+
+    computed in cache-sized blocks without the ``(trials, frames, H, W)``
+    temporaries: a quantized frame holds whole grey levels, so the sum over the
+    frames is exact in float64 whatever its order, and one division by ``frames``
+    gives :func:`average_images`' mean.
+
+    Parameters
+    ----------
+    image : (H, W) array_like
+        Noise-free grey levels, 8-bit scale (added in float64, the noise in float32
+        scaled by ``sigma`` first, as in the expression above).
+    sigma : float
+        Read-noise standard deviation, grey levels, >= 0.
+    frames : int
+        Frames averaged per trial, >= 1.
+    trials : int
+        Independent trials, >= 1.
+    rng : numpy.random.Generator
+        Random source (``trials * frames * H * W`` float32 standard normals drawn).
+    bits : {8, 16}
+        Quantization depth (see :func:`~servocell.imaging.noise.quantize`).
+
+    Returns
+    -------
+    (trials, H, W) ndarray of float64
+        Each trial's mean frame, in quantized grey levels (8-bit: 0..255; 16-bit:
+        0..65535).
+    """
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim != 2 or not np.all(np.isfinite(img)):
+        raise InputError("image", "a finite 2-D (H, W) image", f"shape {img.shape}")
+    s = finite_float("sigma", sigma)
+    if s < 0.0:
+        raise InputError("sigma", "a standard deviation >= 0", sigma)
+    for name, v in (("frames", frames), ("trials", trials)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise InputError(name, "a whole number >= 1", v)
+    if not isinstance(rng, np.random.Generator):
+        raise InputError("rng", "a numpy.random.Generator", rng)
+    if bits == 8:
+        scale, top = None, 255.0
+    elif bits == 16:
+        scale, top = 257.0, 65535.0
+    else:
+        raise InputError("bits", "8 or 16", bits)
+    n, T = int(frames), int(trials)
+    per_trial = n * img.size
+    block = max(1, min(T, _BLOCK_VALUES // per_trial))
+    noise = np.empty((block, n, *img.shape), np.float32)
+    level = np.empty((block, n, *img.shape), np.float64)
+    out = np.empty((T, *img.shape), np.float64)
+    for t0 in range(0, T, block):
+        k = min(block, T - t0)
+        z, x = noise[:k], level[:k]
+        # consecutive draws continue one stream: the values of one (T, n, H, W) draw
+        rng.standard_normal(dtype=np.float32, out=z)
+        np.multiply(z, s, out=z)  # sigma * noise in float32, as the expression
+        np.add(img, z, out=x)  # then added to the float64 image
+        if scale is not None:
+            np.multiply(x, scale, out=x)
+        np.rint(x, out=x)
+        np.clip(x, 0.0, top, out=x)
+        np.sum(x, axis=1, out=out[t0 : t0 + k])
+    out /= n
     return out

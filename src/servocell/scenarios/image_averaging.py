@@ -3,8 +3,9 @@
 Scenario ``image-averaging``. A 640x480 camera looks down at the four reference
 markers and three tool fiducials (rendered through its distortion, with
 vignetting). For each ``N`` in 1, 2, 4, ..., 64 and each of ``trials`` seeded
-trials, ``N`` noisy 8-bit frames are drawn, averaged (:func:`average_images` on the
-window crops: the crops are the only pixels the centroid reads), and the four
+trials, ``N`` noisy 8-bit frames are drawn, averaged (:func:`mean_of_noisy_frames`,
+the numbers of :func:`average_images` of the quantized frames, on the window crops:
+the crops are the only pixels the centroid reads), and the four
 reference markers' intensity-weighted centroids are measured in their windows (placed
 by detection on the noise-free frame, as the averaged frame's own detection places
 them at these sigmas). The scatter of the centroid across trials is compared with
@@ -31,12 +32,11 @@ from servocell import transforms
 from servocell.imaging import (
     QUANTIZATION_SIGMA,
     add_noise,
-    average_images,
     centroid_std,
     estimate_noise_sigma,
     find_markers,
     images_required,
-    quantize,
+    mean_of_noisy_frames,
     reference_markers,
     render_markers,
     tool_fiducials,
@@ -130,9 +130,9 @@ def run(params: Mapping[str, Any]) -> ScenarioResult:
             support = clean[k].support_radius
             for t0 in range(0, trials, chunk):
                 t1 = min(trials, t0 + chunk)
-                noise = rng.standard_normal((t1 - t0, n, *crop.shape), dtype=np.float32)
-                stack = quantize(crop + sigma * noise, 8)
-                avg = np.stack([average_images(s) for s in stack])
+                # the means of quantize(crop + sigma * noise, 8) per trial, the
+                # noise drawn as one (trials, n, h, w) float32 normal draw
+                avg = mean_of_noisy_frames(crop, sigma, n, t1 - t0, rng, bits=8)
                 cen, _, _ = weighted_centroid(avg, support)
                 errs[j, t0:t1] = cen + origin - scene.centroids[k]
         sd = errs.std(axis=1, ddof=1)  # (markers, 2)
