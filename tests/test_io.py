@@ -1,5 +1,6 @@
-"""Atomic output and the NaN guard."""
+"""Atomic output, the NaN guard and figure rendering."""
 
+import io
 import json
 import os
 from pathlib import Path
@@ -14,6 +15,7 @@ from servocell.io import (
     OutputFileError,
     atomic_write_json,
     ensure_writable_folder,
+    figure_png,
     merge_json,
     read_json_object,
     read_toml,
@@ -115,3 +117,54 @@ def test_a_file_as_out_is_refused(tmp_path):
 def test_a_non_finite_value_is_named_from_the_file_it_was_bound_for(tmp_path):
     with pytest.raises(NonFiniteOutputError, match=r"^summary\.failure_rate: expected a finite"):
         atomic_write_json(tmp_path / "summary.json", {"failure_rate": float("inf")})
+
+
+def _savefig_tight(fig, dpi=120) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def _figures():
+    """Figures of the kinds the scenarios draw, and a constrained-layout one."""
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    t = np.linspace(0.0, 3.0, 400)
+    fig1, ax = plt.subplots(3, 1, figsize=(7.5, 7.8))
+    for i, a in enumerate(ax):
+        a.plot(t, np.exp(-t) * np.sin(7 * t + i), label="$u_R$ (um)")
+        a.set_title(f"zeta = {0.5 + i:g}; a long title of the panel", fontsize=9)
+        a.legend(fontsize=7)  # loc="best": placed in the draw
+        a.set_ylabel("u (um on the image plane)")
+    ax[1].twinx().semilogy(t, 1.0 + t**3, "r")
+    fig1.suptitle("suptitle")
+    fig1.tight_layout()
+    fig2 = Figure(figsize=(7.5, 4.6))  # no pyplot canvas, as image-averaging draws
+    a = fig2.add_subplot(1, 1, 1)
+    a.loglog([1, 2, 4, 64], [1.0, 0.7, 0.5, 0.12], "o", label="simulated")
+    a.legend(fontsize=8, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    fig2.tight_layout()
+    fig3, a = plt.subplots(figsize=(5, 4))
+    im = a.imshow(np.random.default_rng(0).random((40, 60)))
+    a.set_aspect("equal")
+    fig3.colorbar(im, ax=a, label="grey level")
+    fig4, a = plt.subplots(figsize=(5, 3), layout="constrained")
+    a.plot(t, t**2)
+    a.set_xlabel("time (s)")
+    return [fig1, fig2, fig3, fig4]
+
+
+def test_figure_png_is_savefig_tight_byte_for_byte():
+    import matplotlib.pyplot as plt
+
+    for fig in _figures():
+        engine, dpi, canvas = fig.get_layout_engine(), fig.dpi, fig.canvas
+        want = _savefig_tight(fig)
+        got = figure_png(fig)
+        assert got[:8] == b"\x89PNG\r\n\x1a\n"
+        assert got == want
+        # the figure is left as it was: a second save (either way) is the same
+        assert fig.get_layout_engine() is engine and fig.dpi == dpi and fig.canvas is canvas
+        assert _savefig_tight(fig) == want
+        plt.close(fig)

@@ -212,12 +212,54 @@ def read_toml(
 
 
 def figure_png(fig, dpi: int = 120) -> bytes:
-    """A matplotlib figure as PNG bytes (how every saved figure is rendered)."""
+    """A matplotlib figure as PNG bytes (how every saved figure is rendered).
+
+    The bytes of ``fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")``,
+    laid out once instead of twice: for a figure without a live layout engine
+    (plain, or laid out by ``fig.tight_layout()``, which leaves a placeholder) the
+    tight box is measured here at ``dpi`` and handed to ``savefig``, which then
+    skips the measuring draw it makes before the real one. A figure with a live
+    engine (``layout="constrained"`` ...) is saved as above: its layout runs in
+    that first draw.
+    """
     import io as _io
 
+    import matplotlib as mpl
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
     buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    engine = fig.get_layout_engine()
+    live = engine is not None and not isinstance(engine, PlaceHolderLayoutEngine)
+    if live or mpl.rcParams["figure.autolayout"] or mpl.rcParams["figure.constrained_layout.use"]:
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+        return buf.getvalue()
+    bbox = _tight_bbox_inches(fig, dpi)
+    fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
+    try:
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
+    finally:
+        if engine is not None:
+            fig.set_layout_engine(engine)
     return buf.getvalue()
+
+
+def _tight_bbox_inches(fig, dpi: int):
+    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded)."""
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas
+    agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    old_dpi = fig.dpi
+    try:
+        fig.dpi = dpi  # the renderer savefig measures with: the whole figure at dpi
+        bbox = fig.get_tightbbox(agg.get_renderer())
+    finally:
+        fig.dpi = old_dpi
+        if agg is not canvas:
+            fig.set_canvas(canvas)
+    pad = mpl.rcParams["savefig.pad_inches"]
+    return bbox.padded(pad, pad)
 
 
 def save_figure(fig, path: Path | str, dpi: int = 120) -> None:
