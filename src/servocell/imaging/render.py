@@ -279,6 +279,32 @@ def _corner_grid(cam: PinholeCamera) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
+def _corner_planes(cam: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """The x and y planes (H+1, W+1) of :func:`_corner_grid`, each contiguous (cached).
+
+    Arithmetic on a plane runs along rows; on the grid's interleaved (..., 2) layout
+    every broadcast loop is two values long.
+    """
+    grid = _corner_grid(cam)
+    planes = (np.ascontiguousarray(grid[..., 0]), np.ascontiguousarray(grid[..., 1]))
+    for plane in planes:
+        plane.flags.writeable = False
+    return planes
+
+
+@functools.lru_cache(maxsize=8)
+def _subpixel_weights(ss: int) -> tuple[np.ndarray, ...]:
+    """Sample offsets ``a, b`` (1, ss*ss) in a pixel (u fastest), and ``1 - a, 1 - b``."""
+    c = (np.arange(ss) + 0.5) / ss
+    bb, aa = np.meshgrid(c, c, indexing="ij")
+    aa, bb = aa.ravel()[None, :], bb.ravel()[None, :]
+    weights = (aa, bb, 1 - aa, 1 - bb)
+    for w in weights:
+        w.flags.writeable = False
+    return weights
+
+
+@functools.lru_cache(maxsize=8)
 def _illumination(cam: PinholeCamera, vignetting: float) -> np.ndarray:
     w, h = _size(cam)
     v, u = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -327,7 +353,7 @@ Shader = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _supersample(
-    grid: np.ndarray,
+    planes: tuple[np.ndarray, np.ndarray],
     box: tuple[int, int, int, int],
     shade: Shader,
     ss: int,
@@ -336,6 +362,7 @@ def _supersample(
 ):
     """Mean of ``shade`` over each pixel of ``box`` = (r0, r1, c0, c1), half-open.
 
+    ``planes`` are the corner grid's x and y planes (:func:`_corner_planes`);
     ``shade(x, y)`` maps normalized coordinates to piecewise-constant values. Returns
     the (r1 - r0, c1 - c0) mean, and, if ``moments``, the sums of value * u and
     value * v over the box (for area centroids), else ``None``. ``dilate`` also
@@ -343,8 +370,9 @@ def _supersample(
     can bulge into a pixel between two corners; straight edges cannot).
     """
     r0, r1, c0, c1 = box
-    g = grid[r0 : r1 + 1, c0 : c1 + 1]
-    corner = shade(g[..., 0], g[..., 1])
+    gx = planes[0][r0 : r1 + 1, c0 : c1 + 1]
+    gy = planes[1][r0 : r1 + 1, c0 : c1 + 1]
+    corner = shade(gx, gy)
     out = corner[:-1, :-1].astype(np.float64)
     mixed = (
         (corner[:-1, :-1] != corner[1:, :-1])
@@ -356,22 +384,24 @@ def _supersample(
     iy, ix = np.nonzero(mixed)
     su = sv = None
     if moments:
-        vv, uu = np.mgrid[r0:r1, c0:c1]
-        keep = ~mixed
-        su = float(np.sum(out[keep] * uu[keep]))
-        sv = float(np.sum(out[keep] * vv[keep]))
+        # the unmixed pixels in C order, their values times their column / row
+        ky, kx = np.nonzero(~mixed)
+        flat = out[ky, kx]
+        su = float(np.sum(flat * (c0 + kx)))
+        sv = float(np.sum(flat * (r0 + ky)))
     if iy.size:
-        a = (np.arange(ss) + 0.5) / ss
-        bb, aa = np.meshgrid(a, a, indexing="ij")
-        aa, bb = aa.ravel()[None, :, None], bb.ravel()[None, :, None]
-        g00, g01 = g[iy, ix][:, None], g[iy, ix + 1][:, None]
-        g10, g11 = g[iy + 1, ix][:, None], g[iy + 1, ix + 1][:, None]
-        xy = (1 - bb) * ((1 - aa) * g00 + aa * g01) + bb * ((1 - aa) * g10 + aa * g11)
-        val = shade(xy[..., 0], xy[..., 1]).astype(np.float64)  # (n, ss*ss)
+        aa, bb, a1, b1 = _subpixel_weights(ss)
+
+        def lerp(g):  # bilinear between the pixel's corners, (n, ss*ss)
+            g00, g01 = g[iy, ix][:, None], g[iy, ix + 1][:, None]
+            g10, g11 = g[iy + 1, ix][:, None], g[iy + 1, ix + 1][:, None]
+            return b1 * (a1 * g00 + aa * g01) + bb * (a1 * g10 + aa * g11)
+
+        val = shade(lerp(gx), lerp(gy)).astype(np.float64)  # (n, ss*ss)
         out[iy, ix] = val.mean(axis=1)
         if moments:
-            us = (c0 + ix)[:, None] - 0.5 + aa[..., 0]
-            vs = (r0 + iy)[:, None] - 0.5 + bb[..., 0]
+            us = (c0 + ix)[:, None] - 0.5 + aa
+            vs = (r0 + iy)[:, None] - 0.5 + bb
             su += float(np.sum(val * us)) / ss**2
             sv += float(np.sum(val * vs)) / ss**2
     return out, su, sv
@@ -466,7 +496,7 @@ def render_markers(
         raise InputError("supersample", "an integer >= 1", supersample)
     markers = tuple(markers)
     w, h = _size(cam)
-    grid = _corner_grid(cam)
+    planes = _corner_planes(cam)
     cover = np.zeros((h, w), np.float64)
     m = len(markers)
     centroids = np.full((m, 2), np.nan)
@@ -501,7 +531,7 @@ def render_markers(
             d2 = t * t * (x * x + y * y + 1.0) - 2.0 * t * _dot(c, x, y) + cc
             return (t > 0.0) & (d2 <= r2)
 
-        cov, su, sv = _supersample(grid, box, shade, ss, moments=True)
+        cov, su, sv = _supersample(planes, box, shade, ss, moments=True)
         area = float(cov.sum())
         if area <= 0.0:
             continue
@@ -598,7 +628,7 @@ def render_checkerboard(
             return np.where(panel, np.where(pattern & dark, black, white), background)
 
         val, _, _ = _supersample(
-            _corner_grid(cam), box, shade, int(supersample), False, dilate=False
+            _corner_planes(cam), box, shade, int(supersample), False, dilate=False
         )
         r0, r1, c0, c1 = box
         image[r0:r1, c0:c1] = val
