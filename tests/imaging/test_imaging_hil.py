@@ -140,6 +140,39 @@ def test_hil_camera_input_errors():
         HILCamera(camera=siso_camera().to_pixels())
     with pytest.raises(InputError):
         HILCamera(readout_px=(8, 8))
+    for ss in (0, 2.5, True):
+        with pytest.raises(InputError, match="supersample"):
+            HILCamera(supersample=ss)
+
+
+def test_hil_frames_are_render_markers_frames():
+    # the sensor renders without render_markers' checks and with kept window
+    # cameras: the same images as the public renderer through a shifted camera
+    import dataclasses
+
+    from servocell.imaging import render_markers
+    from servocell.imaging.hil import siso_camera_pose, siso_reference_marker
+
+    cam = HILCamera(sigma_grey=4.0, readout_px=(160, 120))
+    for q in (-0.3, -0.05, 0.2):
+        window = cam.readout_window(cam.u_to_px(FU * math.tan(PHI + q)))
+        c0, r0, w, h = window
+        px = dataclasses.replace(
+            cam.pixel, u0=cam.pixel.u0 - c0, v0=cam.pixel.v0 - r0, image_size=(w, h)
+        )
+        marker = siso_reference_marker(PHI, cam.distance_m, cam.marker_radius_m)
+        ref = render_markers(
+            px,
+            siso_camera_pose(q),
+            [marker],
+            background=cam.background,
+            foreground=cam.foreground,
+            vignetting=0.0,
+            supersample=cam.supersample,
+        ).image
+        ref = ref * cam._illumination[r0 : r0 + h, c0 : c0 + w]
+        for _ in range(2):  # the second time through the kept window camera
+            assert np.array_equal(cam.render(PHI, q, window), ref)
 
 
 # ------------------------------------------------------------------ scenario

@@ -69,7 +69,7 @@ from servocell.errors import InputError
 from servocell.imaging.averaging import average_images, centroid_std
 from servocell.imaging.features import MarkerMeasurement, find_markers
 from servocell.imaging.noise import QUANTIZATION_SIGMA, add_noise, estimate_noise_sigma
-from servocell.imaging.render import Marker, pixel_camera, render_markers
+from servocell.imaging.render import Marker, _render_markers, pixel_camera, render_markers
 
 __all__ = [
     "HILCamera",
@@ -273,6 +273,7 @@ class HILCamera:
     readout_px: tuple[int, int] | None = None
     _pixel: PinholeCamera = field(init=False, repr=False)
     _illumination: np.ndarray = field(init=False, repr=False)
+    _windows: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, PinholeCamera) or self.camera.unit != "m":
@@ -290,6 +291,10 @@ class HILCamera:
         )
         if self.marker_radius_m >= self.distance_m:
             raise InputError("marker_radius_m", "a radius below distance_m", self.marker_radius_m)
+        ss = self.supersample
+        if isinstance(ss, bool) or not isinstance(ss, (int, np.integer)) or ss < 1:
+            raise InputError("supersample", "an integer >= 1", ss)
+        object.__setattr__(self, "supersample", int(ss))
         object.__setattr__(self, "gate_px", positive("gate_px", self.gate_px))
         object.__setattr__(
             self, "acquisition_gate_px", positive("acquisition_gate_px", self.acquisition_gate_px)
@@ -390,19 +395,31 @@ class HILCamera:
         illum = self._illumination
         if window is not None:
             c0, r0, w, h = window
-            # a pinhole window is the same camera with a shifted principal point
-            cam = dataclasses.replace(cam, u0=cam.u0 - c0, v0=cam.v0 - r0, image_size=(w, h))
+            cam = self._window_camera(window)
             illum = illum[r0 : r0 + h, c0 : c0 + w]
-        rendering = render_markers(
+        # the pose is rigid by construction: rendered without render_markers' checks
+        rendering = _render_markers(
             cam,
             siso_camera_pose(q_vf),
             (marker,),
-            background=self.background,
-            foreground=self.foreground,
-            vignetting=0.0,
-            supersample=self.supersample,
+            self.background,
+            self.foreground,
+            0.0,
+            self.supersample,
+            0.0,
         )
         return rendering.image * illum
+
+    def _window_camera(self, window: Window) -> PinholeCamera:
+        """The pixel camera of a readout window (one per window, kept)."""
+        cam = self._windows.get(window)
+        if cam is None:
+            c0, r0, w, h = window
+            # a pinhole window is the same camera with a shifted principal point
+            full = self._pixel
+            cam = dataclasses.replace(full, u0=full.u0 - c0, v0=full.v0 - r0, image_size=(w, h))
+            self._windows[window] = cam
+        return cam
 
     def frame(
         self,

@@ -494,7 +494,24 @@ def render_markers(
     ss = int(supersample)
     if ss < 1:
         raise InputError("supersample", "an integer >= 1", supersample)
-    markers = tuple(markers)
+    return _render_markers(cam, T, tuple(markers), background, foreground, vignetting, ss, blur_px)
+
+
+def _render_markers(
+    cam: PinholeCamera,
+    T: np.ndarray,
+    markers: tuple[Marker, ...],
+    background: float,
+    foreground: float,
+    vignetting: float,
+    ss: int,
+    blur_px: float,
+) -> Rendering:
+    """:func:`render_markers` on checked inputs: a pixel camera and a rigid (4, 4) pose.
+
+    For callers that build the pose themselves (the HIL sensor renders each frame
+    at a pose made by :func:`~servocell.imaging.hil.siso_camera_pose`).
+    """
     w, h = _size(cam)
     planes = _corner_planes(cam)
     cover = np.zeros((h, w), np.float64)
