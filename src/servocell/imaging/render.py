@@ -294,11 +294,14 @@ def _corner_planes(cam: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.lru_cache(maxsize=8)
 def _subpixel_weights(ss: int) -> tuple[np.ndarray, ...]:
-    """Sample offsets ``a, b`` (1, ss*ss) in a pixel (u fastest), and ``1 - a, 1 - b``."""
+    """Sample offsets in a pixel: ``a, b, 1 - a, 1 - b`` per row / column (ss,) ...
+
+    ... and their ``(1, ss*ss)`` layout over the samples (u fastest: sample
+    ``i ss + j`` is at ``(a_j, b_i)``), the last two of the six.
+    """
     c = (np.arange(ss) + 0.5) / ss
     bb, aa = np.meshgrid(c, c, indexing="ij")
-    aa, bb = aa.ravel()[None, :], bb.ravel()[None, :]
-    weights = (aa, bb, 1 - aa, 1 - bb)
+    weights = (c, c.copy(), 1 - c, 1 - c, aa.ravel()[None, :], bb.ravel()[None, :])
     for w in weights:
         w.flags.writeable = False
     return weights
@@ -390,12 +393,17 @@ def _supersample(
         su = float(np.sum(flat * (c0 + kx)))
         sv = float(np.sum(flat * (r0 + ky)))
     if iy.size:
-        aa, bb, a1, b1 = _subpixel_weights(ss)
+        a, b, a1, b1, aa, bb = _subpixel_weights(ss)
+        b, b1 = b[:, None], b1[:, None]  # (ss, 1): the rows of a pixel's samples
 
         def lerp(g):  # bilinear between the pixel's corners, (n, ss*ss)
             g00, g01 = g[iy, ix][:, None], g[iy, ix + 1][:, None]
             g10, g11 = g[iy + 1, ix][:, None], g[iy + 1, ix + 1][:, None]
-            return b1 * (a1 * g00 + aa * g01) + bb * (a1 * g10 + aa * g11)
+            # (1 - b) ((1 - a) g00 + a g01) + b ((1 - a) g10 + a g11): the inner
+            # terms depend on a only, so they are formed once per column (n, ss)
+            top = (a1 * g00 + a * g01)[:, None, :]
+            bottom = (a1 * g10 + a * g11)[:, None, :]
+            return (b1 * top + b * bottom).reshape(len(iy), ss * ss)
 
         val = shade(lerp(gx), lerp(gy)).astype(np.float64)  # (n, ss*ss)
         out[iy, ix] = val.mean(axis=1)
