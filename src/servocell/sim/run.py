@@ -340,7 +340,8 @@ def simulate(
         ``"c+numpy"`` or ``"interpreter+numpy"`` for the hybrid, or ``"numpy"``).
     threads : int
         Threads a compiled (or hybrid) batch runs on (results are the same for any
-        number).
+        number): for a C build, Python threads calling the library through ``ctypes``
+        (:mod:`servocell.sim.native`); for CasADi's interpreter, a thread ``map``.
 
     Returns
     -------
@@ -441,7 +442,9 @@ def simulate(
                 f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
             )
         if hybrid is not None:
-            return hybrid.run(*args, n_steps, every, bound, threads)
+            # the discrete blocks step as on the numpy engine: its own stepper
+            stepper = _Run(flat, in_fns, per_leaf, noise, steps, dt, x.shape[0], report)
+            return hybrid.run(*args, n_steps, every, bound, threads, stepper)
     run_cls = _SampledRun if steps else _Run
     run = run_cls(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     if steps:
