@@ -34,7 +34,12 @@ own search.
 
 The picture: the left camera's full 1280 x 1024 image of the four reference
 markers (:func:`servocell.imaging.render_markers`), 8-bit, with read noise from
-the scene's noise field at the camera pose (about 0.1 s per picture).
+the scene's noise field at the camera pose (about 60 ms per picture on one core: 5 ms
+rendering, 18 ms drawing the noise, 31 ms estimating it, 5 ms pricing). The search
+estimates a picture's noise in a worker thread while the next candidate's picture is
+rendered and drawn here (:func:`evaluate_viewpoints`); the draws are taken in stream
+order, so the result is the serial search's, bit for bit (1.11x measured on the
+default cell: a search batch holds at most four pictures).
 """
 
 from __future__ import annotations
