@@ -93,33 +93,58 @@ def test_a_workers_error_reaches_the_caller_with_its_text(tmp_path, error, text)
         scenarios.registry._REGISTRY.pop("test-fine")
 
 
-def test_ctrl_c_in_a_worker_stops_every_worker_and_leaves_no_partial_files(tmp_path):
+def test_ctrl_c_ends_every_worker_unwinding_its_task_and_leaves_no_partial_files(tmp_path):
     import multiprocessing as mp
+    import os
+    import signal
+    import threading
     import time
 
-    @register("test-interrupt", "raises KeyboardInterrupt", {})
-    def _interrupt(params):
-        raise KeyboardInterrupt
-
-    @register("test-slow", "sleeps", {})
-    def _slow(params):
-        time.sleep(30.0)
+    def sleep(params):
+        try:
+            time.sleep(30.0)
+        finally:  # the worker's SIGTERM unwinds the task: its clean-up runs
+            (tmp_path / f"unwound-{os.getpid()}").touch()
         return ScenarioResult({"value": 1.0}, {"": plt.figure()})
 
+    register("test-slow", "sleeps", {})(sleep)
+    register("test-slow-2", "sleeps", {})(sleep)
+
+    out = tmp_path / "out"
+    # Ctrl-C reaches the parent (the workers leave SIGINT to it)
+    timer = threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT))
     try:
         t0 = time.perf_counter()
+        timer.start()
         with pytest.raises(KeyboardInterrupt):
-            reproduce(["test-slow", "test-interrupt"], tmp_path, report=False, jobs=2)
-        # the sleeping worker was ended, not waited for
-        assert time.perf_counter() - t0 < 20.0
+            reproduce(["test-slow", "test-slow-2"], out, report=False, jobs=2)
+        assert time.perf_counter() - t0 < 20.0  # ended, not waited for
         assert not mp.active_children()
-        assert not list(tmp_path.glob("test-*")) and not list(tmp_path.glob(".*.tmp"))
-        metrics = (
-            json.loads((tmp_path / "metrics.json").read_text() or "{}")
-            if (tmp_path / "metrics.json").exists()
-            else {}
-        )
-        assert not metrics
+        assert len(list(tmp_path.glob("unwound-*"))) == 2
+        assert not list(out.glob("test-*")) and not list(out.glob(".*.tmp"))
+        assert not (out / "metrics.json").exists()
     finally:
-        scenarios.registry._REGISTRY.pop("test-interrupt")
+        timer.cancel()
         scenarios.registry._REGISTRY.pop("test-slow")
+        scenarios.registry._REGISTRY.pop("test-slow-2")
+
+
+def test_a_worker_that_dies_is_named_with_its_scenario(tmp_path):
+    import os
+
+    @register("test-dies", "exits hard", {})
+    def _dies(params):
+        os._exit(9)  # as the out-of-memory killer would end it
+
+    try:
+        with pytest.raises(ServocellError, match="worker process died while running test-dies"):
+            reproduce(["test-dies", "robot-calibration"], tmp_path, report=False, jobs=2)
+    finally:
+        scenarios.registry._REGISTRY.pop("test-dies")
+
+
+def test_without_fork_one_process_runs_them(monkeypatch):
+    import multiprocessing as mp
+
+    monkeypatch.setattr(mp, "get_all_start_methods", lambda: ["spawn"])
+    assert resolve_jobs(4, 5) == 1 and resolve_jobs("auto", 5) == 1

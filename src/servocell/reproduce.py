@@ -5,8 +5,10 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,7 +78,8 @@ def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
     """Worker processes for ``n_scenarios``: ``jobs``, or one per usable core (``"auto"``).
 
     Never more than the scenarios; 1 (this process) where processes cannot be forked
-    (the workers inherit the scenarios, which need not be picklable).
+    (the workers inherit the scenarios, which need not be picklable), and ``"auto"``
+    forks on Linux only.
 
     Raises
     ------
@@ -91,6 +94,8 @@ def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
         raise InputError("jobs", "a positive integer or 'auto'", jobs)
     if "fork" not in mp.get_all_start_methods():
         return 1
+    if jobs == "auto" and not sys.platform.startswith("linux"):
+        return 1  # macOS lists fork but calls it unsafe with system frameworks loaded
     return max(1, min(int(n or 1), n_scenarios))
 
 
@@ -138,8 +143,8 @@ def _run_parallel(
         initializer=worker_init,
         initargs=(True,),
     )
+    running: dict[cf.Future, int] = {}
     try:
-        running: dict[cf.Future, int] = {}
         while queue or running:
             while queue and len(running) < n_jobs:
                 i = queue.pop(0)
@@ -148,8 +153,17 @@ def _run_parallel(
                 running[pool.submit(_run_indexed, i)] = i
             done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
             for fut in sorted(done, key=running.get):
-                i = running.pop(fut)
-                finished(chosen[i], fut.result())
+                i = running[fut]
+                try:
+                    result = fut.result()
+                except BrokenProcessPool:
+                    ids = ", ".join(chosen[k].id for k in sorted(running.values()))
+                    raise ServocellError(
+                        f"a worker process died while running {ids} (out of memory, or "
+                        "killed); run them with --jobs 1 (less memory at once) to see"
+                    ) from None
+                del running[fut]
+                finished(chosen[i], result)
     except BaseException:  # Ctrl-C or a scenario's error: the others stop too
         stop_pool(pool)
         raise
@@ -173,6 +187,8 @@ def restore_order(
         keys += [k for k in data if k not in keys]
         return {k: data[k] for k in keys}
 
+    if not (out / "metrics.json").exists():  # nothing finished: nothing to order
+        return
     metrics = read_json_object(out / "metrics.json")
     atomic_write_json(out / "metrics.json", ordered(metrics, metrics_before))
     reorder_scenarios(out, lambda entries: ordered(entries, manifest_before))
@@ -295,8 +311,10 @@ def run_scenarios(
             list(read_json_object(out / "metrics.json")),
             list(read_json_object(out / MANIFEST_NAME).get("scenarios") or {}),
         )
-        _run_parallel(chosen, n_jobs, out, on_start, finished)
-        restore_order(out, [sc.id for sc in chosen], *before)
+        try:
+            _run_parallel(chosen, n_jobs, out, on_start, finished)
+        finally:  # also after an error or Ctrl-C: the finished ones in the given order
+            restore_order(out, [sc.id for sc in chosen], *before)
     if report:
         write_report(out)
     return written

@@ -6,6 +6,7 @@ import concurrent.futures as cf
 import os
 import pickle
 import signal
+import sys
 import threading
 import time
 
@@ -17,17 +18,29 @@ def _watch_parent(ppid: int, period_s: float = 0.5) -> None:
             os._exit(1)
 
 
+def _exit_on_terminate(signum, frame) -> None:
+    raise SystemExit(128 + signum)  # unwinds: ``finally`` blocks remove temporary files
+
+
 def worker_init(ignore_interrupt: bool = False) -> None:
     """Pool-worker start-up: exit as soon as the parent process dies.
 
-    A pool worker its killed parent leaves behind would otherwise hold its memory
-    until it finishes its task or is killed; a daemon thread polls ``os.getppid()``
-    (it changes when the parent dies, on every POSIX system). ``ignore_interrupt``:
-    Ctrl-C (SIGINT, sent to the whole process group) is left to the parent, which
-    stops the workers itself (:func:`stop_pool`), so no worker prints a traceback.
+    A worker left behind by a killed parent would otherwise hold its memory until
+    it finishes its task or is killed; a daemon thread polls ``os.getppid()`` (it
+    changes when the parent dies, on every POSIX system). The worker writes to the
+    process's own stdout and stderr, not to a stream object it inherited from the
+    parent (a progress display's, whose lock a fork may have copied held).
+
+    ``ignore_interrupt``: Ctrl-C (SIGINT, sent to the whole process group) is left
+    to the parent, which ends the workers itself (:func:`stop_pool`, SIGTERM, which
+    unwinds the worker's task), so no worker prints a traceback. The handler is a
+    Python one, not ``SIG_IGN``, so a program a worker starts (the C compiler)
+    still stops on Ctrl-C.
     """
+    sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
     if ignore_interrupt:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, lambda signum, frame: None)
+        signal.signal(signal.SIGTERM, _exit_on_terminate)
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
 
 
@@ -40,6 +53,9 @@ def stop_pool(pool: cf.ProcessPoolExecutor) -> None:
         proc.terminate()
     for proc in processes:
         proc.join(timeout=5.0)
+        if proc.is_alive():  # its task did not unwind in time
+            proc.kill()
+            proc.join(timeout=5.0)
 
 
 def survives_pickling(exc: BaseException) -> bool:

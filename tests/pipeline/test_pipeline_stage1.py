@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from servocell.imaging import NoiseField
+from servocell.imaging import NoiseField, estimate_noise_sigma
 from servocell.pipeline.scene import ClippedNoiseField, default_scene
 from servocell.pipeline.stage1 import (
     evaluate_viewpoint,
     evaluate_viewpoints,
     move_energy,
     pattern_search,
+    take_picture,
 )
 from servocell.robots.models.irb4600 import irb4600_dynamics
 
@@ -107,3 +108,9 @@ def test_the_threaded_search_is_the_serial_one():
         for name in ("sigma_true", "sigma_est", "cost", "energy_j", "time_s"):
             x, y = getattr(a, name), getattr(b, name)
             assert x == y or (math.isnan(x) and math.isnan(y)) or (x == y == math.inf), name
+    # and each estimate is that of the public picture taken from the same stream
+    rng = np.random.default_rng(3)
+    for v in batched:
+        if v.admissible:
+            image, _ = take_picture(sc, v.T_camera, v.sigma_true, rng)
+            assert estimate_noise_sigma(image) == v.sigma_est

@@ -116,3 +116,22 @@ def test_failures_on_worker_threads_reach_the_caller(cache):
     native._eval = boom
     with pytest.raises(MemoryError, match="from a worker"):
         native.evaluate_runs([X, P], [Y, S], threads=3)
+
+
+@needs_cc
+def test_arrays_of_the_wrong_width_are_refused_before_the_library_reads_them(cache):
+    # a sparse input and a matrix output as well: entries are counted from the pattern
+    x = ca.SX.sym("x", 3)
+    m = ca.SX.sym("m", ca.Sparsity.lower(3))
+    f = ca.Function("w", [x, m], [ca.mtimes(m, x), ca.repmat(x, 1, 2)])
+    native = NativeFunction(codegen.compile_function(f).path, "w")
+    assert native.in_sizes == [f.nnz_in(0), f.nnz_in(1)] == [3, 6]
+    assert native.out_sizes == [f.nnz_out(0), f.nnz_out(1)] == [3, 6]
+    X, M = np.ones((4, 3)), np.ones((4, 6))
+    Y, R = np.zeros((4, 3)), np.zeros((4, 6))
+    native.evaluate_runs([X, M], [Y, R])
+    assert np.array_equal(Y[0], [1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match=r"args\[0\]: expected 3 entries per run, got 1"):
+        native.evaluate_runs([np.ones((4, 1)), M], [Y, R])
+    with pytest.raises(InputError, match=r"results\[1\]: expected 6 entries per run"):
+        native.evaluate_runs([X, M], [Y, np.zeros((4, 5))])

@@ -231,7 +231,9 @@ def apply_noise(
     ``add_noise(image, sigma, rng)`` is ``apply_noise(image, sigma,
     rng.standard_normal(image.shape, dtype=np.float32))``: drawing apart from the
     arithmetic lets a caller take the draws in stream order and do the rest
-    elsewhere (another thread). Arguments are not checked again (see :func:`add_noise`).
+    elsewhere (another thread). Only shapes and the draws' type are checked (the
+    values are :func:`add_noise`'s to check); ``draws`` is overwritten, and with
+    ``bits=None`` it is the array returned.
 
     Parameters
     ----------
@@ -253,6 +255,13 @@ def apply_noise(
     """
     img = np.asarray(image)
     sig = np.asarray(sigma, dtype=float)
+    # cheap checks only (the arithmetic is the hot path; add_noise checks the values)
+    if draws.dtype != np.float32 or draws.shape[draws.ndim - img.ndim :] != img.shape:
+        raise InputError(
+            "draws", f"float32 draws of shape (..., {img.shape})", f"{draws.dtype} {draws.shape}"
+        )
+    if sig.ndim and sig.shape != img.shape:
+        raise InputError("sigma", f"a number or an array of shape {img.shape}", sig.shape)
     if shot_gain == 0.0 and sig.ndim == 0:
         # one read-noise level, no shot noise: sqrt(sigma^2 + 0 * image) is sigma^2's
         # root in every pixel, so a scalar gives the same products as the full map

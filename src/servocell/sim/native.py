@@ -37,6 +37,19 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _nnz(lib, symbol: str, i: int) -> int:
+    """Entries of input/output ``i`` from the library's sparsity pattern.
+
+    CasADi's pattern is ``[nrow, ncol, colind (ncol + 1), row (nnz)]``, or
+    ``[nrow, ncol, 1]`` for a dense one (a ``colind`` starts at 0, so the 1 tells).
+    """
+    fn = getattr(lib, symbol)
+    fn.argtypes, fn.restype = [_INT], ctypes.POINTER(_INT)
+    sp = fn(i)
+    nrow, ncol = int(sp[0]), int(sp[1])
+    return nrow * ncol if int(sp[2]) == 1 else int(sp[2 + ncol])
+
+
 class NativeFunction:
     """The function ``name`` of the shared library ``path``, evaluated run by run.
 
@@ -78,6 +91,8 @@ class NativeFunction:
         work.argtypes = [ctypes.POINTER(_INT)] * 4
         work(*sizes)
         self._sz_arg, self._sz_res, self._sz_iw, self._sz_w = (int(s.value) for s in sizes)
+        self.in_sizes = [_nnz(lib, f"{self.name}_sparsity_in", i) for i in range(self.n_in)]
+        self.out_sizes = [_nnz(lib, f"{self.name}_sparsity_out", j) for j in range(self.n_out)]
 
     def evaluate_runs(
         self, args: list[np.ndarray], results: list[np.ndarray], threads: int = 1
@@ -106,11 +121,17 @@ class NativeFunction:
                 "args", f"{self.n_in} inputs and {self.n_out} outputs", (len(args), len(results))
             )
         B = None
-        for a in (*args, *results):
+        sizes = [("args", i, m) for i, m in enumerate(self.in_sizes)]
+        sizes += [("results", j, m) for j, m in enumerate(self.out_sizes)]
+        for a, (kind, i, m) in zip((*args, *results), sizes, strict=True):
             if a.dtype != np.float64 or a.ndim != 2 or not a.flags.c_contiguous:
-                raise InputError("args", "C-contiguous (B, m) float64 arrays", a.shape)
+                raise InputError(f"{kind}[{i}]", "C-contiguous (B, m) float64 arrays", a.shape)
+            # the library reads and writes exactly m entries per run: anything else
+            # would read or write another run's memory
+            if a.shape[1] != m:
+                raise InputError(f"{kind}[{i}]", f"{m} entries per run", a.shape[1])
             if B is not None and a.shape[0] != B:
-                raise InputError("args", f"{B} runs in every array", a.shape[0])
+                raise InputError(f"{kind}[{i}]", f"{B} runs in every array", a.shape[0])
             B = a.shape[0]
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise InputError("threads", "a positive integer", threads)

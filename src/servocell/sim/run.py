@@ -340,8 +340,9 @@ def simulate(
         ``"c+numpy"`` or ``"interpreter+numpy"`` for the hybrid, or ``"numpy"``).
     threads : int
         Threads a compiled (or hybrid) batch runs on (results are the same for any
-        number): for a C build, Python threads calling the library through ``ctypes``
-        (:mod:`servocell.sim.native`); for CasADi's interpreter, a thread ``map``.
+        number): a compiled C build, Python threads calling the library through
+        ``ctypes`` (:mod:`servocell.sim.native`); CasADi's interpreter and the hybrid
+        engine's functions, a CasADi thread ``map``.
 
     Returns
     -------
