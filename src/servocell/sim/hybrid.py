@@ -233,7 +233,7 @@ def run(
     ``numpy_run`` is the numpy engine's stepper of the same batch
     (``servocell.sim.run._Run``): its ``update`` steps the discrete blocks.
     """
-    from servocell.sim.integrate import Trajectory
+    from servocell.sim.integrate import Trajectory, sampled_states
 
     B, nx, nz = x0.shape[0], flat.nx, flat.nz
     sampled = bool(steps)
@@ -285,16 +285,7 @@ def run(
         last = first + g - 1  # the segment's last step
         t = last * dt  # as the numpy engine computes the instant after it: t + dt
         if sampled and (last + 1) % period_steps == 0:
-            z_new = numpy_run.update(t + dt, x, z)
-            with np.errstate(invalid="ignore"):
-                finite = np.all(np.isfinite(z_new), axis=1)
-            if not finite.all():
-                # a discrete state gone non-finite diverges its run, frozen at its
-                # last finite values, even when no continuous state shows it yet
-                bad = alive & ~finite
-                diverged_at[bad] = t + dt
-                alive &= ~bad
-            z = np.where(alive[:, None], z_new, z)
+            z = sampled_states(numpy_run.update(t + dt, x, z), z, alive, diverged_at, t + dt)
         if (last + 1) % every == 0:
             record((last + 1) // every, t + dt)
 

@@ -146,6 +146,24 @@ def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarr
     return acc
 
 
+def sampled_states(
+    z_new: np.ndarray, z: np.ndarray, alive: np.ndarray, diverged_at: np.ndarray, t: float
+) -> np.ndarray:
+    """The discrete states after a sample at ``t``: ``z_new`` where the run lives on.
+
+    A discrete state gone non-finite diverges its run (``alive`` and
+    ``diverged_at`` are updated in place), frozen at its last finite values, even
+    when no continuous state shows it yet.
+    """
+    with np.errstate(invalid="ignore"):
+        finite = np.all(np.isfinite(z_new), axis=1)
+    if not finite.all():
+        bad = alive & ~finite
+        diverged_at[bad] = t
+        alive &= ~bad
+    return np.where(alive[:, None], z_new, z)
+
+
 def _grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
     t_end = positive("t_end", t_end)
     dt = positive("dt", dt)
@@ -272,17 +290,8 @@ def simulate(
             n_alive = int(alive.sum())
         if sampled and (step + 1) % period_steps == 0:
             # sample instants are recorded after the update (right limit), as at t = 0
-            z_new = system.update(t + dt, x, z)
-            with np.errstate(invalid="ignore"):
-                finite = np.all(np.isfinite(z_new), axis=1)
-            if not finite.all():
-                # a discrete state gone non-finite diverges its run, frozen at its
-                # last finite values, even when no continuous state shows it yet
-                bad = alive & ~finite
-                diverged_at[bad] = t + dt
-                alive &= ~bad
-                n_alive = int(alive.sum())
-            z = np.where(alive[:, None], z_new, z)
+            z = sampled_states(system.update(t + dt, x, z), z, alive, diverged_at, t + dt)
+            n_alive = int(alive.sum())
         if (step + 1) % every == 0:
             record((step + 1) // every, t + dt)
     return Trajectory(
