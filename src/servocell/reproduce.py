@@ -106,6 +106,10 @@ _WORKER_SCENARIOS: Sequence[Scenario] = ()
 def _run_indexed(i: int) -> _Finished:
     try:
         return _run_one(_WORKER_SCENARIOS[i])
+    except SystemExit as exc:
+        # stop_pool's SIGTERM, the task unwound (its clean-up ran): end the worker
+        # now rather than back in the pool's loop
+        os._exit(exc.code if isinstance(exc.code, int) else 1)
     except ServocellError as exc:
         if survives_pickling(exc):
             raise
