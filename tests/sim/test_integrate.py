@@ -127,6 +127,9 @@ def test_grid_errors_name_the_argument():
         simulate(sys, np.zeros((1, 2)), 1.0, 0.01, output_dt=0.015)
     with pytest.raises(InputError, match="x0"):
         simulate(sys, np.zeros((1, 3)), 1.0, 0.01)
+    # a subnormal step: the step count overflows an integer
+    with pytest.raises(InputError, match="dt: expected a step of at least"):
+        simulate(sys, np.zeros((1, 2)), 1.0, 5e-324)
 
 
 def test_diverged_outputs_match_the_frozen_state_with_coarse_output():

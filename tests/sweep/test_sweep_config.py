@@ -60,6 +60,8 @@ def _bad(**changes):
         ({"scenario": "fig99"}, "scenario", "one of camera-adjustment"),
         ({"settings__dt_s": -1.0}, "settings.dt_s", "greater than 0"),
         ({"settings__dt_s": 3e-4}, "settings.dt_s", "divides horizon_s"),
+        # a subnormal step: the step count overflows (found by the hostile-input test)
+        ({"settings__dt_s": 5e-324}, "settings.dt_s", "a step of at least"),
         ({"settings__camera": "pinhole"}, "settings.camera", "'ideal' or 'averaging'"),
         ({"settings__colour": 1}, "settings.colour", "no such field"),
         ({"nominal__frame_sigma_m": 1e-6}, "settings.camera", "'averaging'"),

@@ -167,6 +167,8 @@ def sampled_states(
 def _grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
     t_end = positive("t_end", t_end)
     dt = positive("dt", dt)
+    if not t_end / dt <= 1e12:  # a subnormal step: the count would not be an integer
+        raise InputError("dt", "a step of at least t_end / 1e12", dt)
     n_steps = round(t_end / dt)
     if not np.isclose(n_steps * dt, t_end, rtol=1e-9, atol=1e-12):
         raise InputError("dt", f"a step that divides t_end = {t_end} s", dt)

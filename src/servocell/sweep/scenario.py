@@ -222,6 +222,11 @@ class SweepScenario:
             self.check_extra(cfg, settings)
 
 
+#: More steps than any run could take (the cost check refuses far fewer); above it
+#: the step count is not even a finite integer.
+_MAX_GRID_STEPS = 1e12
+
+
 def check_time_grid(settings: BaseModel) -> None:
     """``dt_s`` and ``output_dt_s`` divide ``horizon_s``, and ``output_dt_s`` is a multiple
     of ``dt_s`` (for settings that have them); the simulator needs both.
@@ -239,7 +244,15 @@ def check_time_grid(settings: BaseModel) -> None:
     if dt > horizon:
         raise InputError("settings.dt_s", f"a step no longer than horizon_s = {horizon:g}", dt)
     for name, v in (("dt_s", dt), ("output_dt_s", out_dt)):
-        if v is not None and not math.isclose(round(horizon / v) * v, horizon, rel_tol=1e-9):
+        if v is None:
+            continue
+        # a step so small that the count overflows (a subnormal dt_s) is no grid either
+        steps = horizon / v
+        if not steps <= _MAX_GRID_STEPS:
+            raise InputError(
+                f"settings.{name}", f"a step of at least horizon_s / {_MAX_GRID_STEPS:g}", v
+            )
+        if not math.isclose(round(steps) * v, horizon, rel_tol=1e-9):
             raise InputError(f"settings.{name}", f"a step that divides horizon_s = {horizon:g}", v)
     if out_dt is not None:
         every = out_dt / dt
