@@ -130,18 +130,10 @@ def preflight(cell: Cell) -> None:
 
 
 def _load(cell: Cell, which: str):
-    from servocell.robots.catalog import load_robot
+    from servocell.robots.catalog import load_six_joint_robot
 
     spec = getattr(cell, f"{which}_robot").model
-    field = f"{which}_robot.model"
-    try:
-        robot, params = load_robot(spec)
-    except InputError as err:
-        raise ConfigError(field, err.expected, err.got) from None
-    if robot.n != 6:
-        raise ConfigError(field, "a 6-joint robot", f"{spec}: {robot.n} joints")
-    if params is None:
-        raise ConfigError(field, "a robot with link masses (dynamics)", f"{spec}: none")
+    robot, _ = load_six_joint_robot(spec, f"{which}_robot.model", ConfigError)
     return robot
 
 

@@ -25,6 +25,17 @@ from servocell.cell.scene import angle_of_view, in_file_unit
 
 __all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params"]
 
+#: The camera fields both SISO stages leave unused, and why (one metric image coordinate).
+_SISO_CAMERA = {
+    "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
+    "with camera.pixel_pitch_m set, the width sets the angle of view",
+    "camera.fv_m": "SISO: one image coordinate",
+    "camera.principal_point_px": "SISO: image coordinates from the optical axis",
+    "camera.skew": "SISO: one image coordinate",
+    "camera.distortion": "the SISO camera is a pinhole",
+    "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+}
+
 #: Cell fields (dotted, cell names) or whole sections a stage does not read, and why.
 UNUSED: dict[str, dict[str, str]] = {
     "joint_loop": {
@@ -59,13 +70,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "disturbances": "the SISO disturbance is camera_adjustment.d_deg "
         "(inner_loop = 'joint' reads link_mass_error)",
         "goals": "no tool-pose goal in the camera adjustment",
-        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
-        "with camera.pixel_pitch_m set, the width sets the angle of view",
-        "camera.fv_m": "SISO: one image coordinate",
-        "camera.principal_point_px": "SISO: image coordinates from the optical axis",
-        "camera.skew": "SISO: one image coordinate",
-        "camera.distortion": "the SISO camera is a pinhole",
-        "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+        **_SISO_CAMERA,
         "camera.frames_averaged": "the noise study compares camera_adjustment.noise_study_frames",
         "camera.latency_frames": "the SISO measurement has no latency (paper Section 6)",
         "camera.energy_per_frame_j": "no energy cost in the camera adjustment",
@@ -84,13 +89,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "disturbances": "the SISO disturbance is tool_manipulation.d_deg "
         "(inner_loop = 'joint' reads link_mass_error)",
         "goals": "the tool stage reports errors in joint angle, not a pose goal",
-        "camera.resolution_px": "SISO camera on the metric image plane (fu_m, angle of view); "
-        "with camera.pixel_pitch_m set, the width sets the angle of view",
-        "camera.fv_m": "SISO: one image coordinate",
-        "camera.principal_point_px": "SISO: image coordinates from the optical axis",
-        "camera.skew": "SISO: one image coordinate",
-        "camera.distortion": "the SISO camera is a pinhole",
-        "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+        **_SISO_CAMERA,
         "camera.frames_averaged": "the noise study compares tool_manipulation.noise_study_frames",
         "camera.latency_frames": "the SISO measurement has no latency (paper Section 7)",
         "camera.energy_per_frame_j": "no energy cost in the tool stage",

@@ -26,17 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from servocell.cell.model import STAGES  # the stages of a cell, as the report names them
 from servocell.report.format import format_number
 
-#: the stages of a configuration (``servocell.config.STAGES``), as the report names them
-STAGES = (
-    "joint_loop",
-    "camera_adjustment",
-    "tool_manipulation",
-    "pipeline",
-    "vs_6dof",
-    "iso9283",
-)
 #: the stages that run the whole 6-DOF cell (the layout figure belongs to them)
 SIX_DOF_STAGES = ("pipeline", "vs_6dof", "iso9283")
 

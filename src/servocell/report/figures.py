@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import base64
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from pathlib import Path
+from typing import Any
 
 
 def find_figures(out_dir: Path, known_ids: Iterable[str]) -> dict[str, list[tuple[str, Path]]]:
@@ -36,6 +37,26 @@ def listed_figures(out_dir: Path, sid: str, names: Sequence[str]) -> list[tuple[
         name = stem[len(sid) + 1 :] if stem.startswith(sid + "-") else ""
         out.append((name, Path(out_dir) / file_name))
     out.sort(key=lambda f: (f[0] != "", f[0]))
+    return out
+
+
+def scenario_figures(
+    out_dir: Path, entries: Mapping[str, Any], ids: Sequence[str]
+) -> dict[str, list[tuple[str, Path]]]:
+    """Each scenario's figures: those its manifest entry lists, else the files found by name.
+
+    ``entries`` are the manifest's scenario entries by id; ``ids`` every scenario of
+    the folder (with or without an entry).
+    """
+    by_name = find_figures(out_dir, ids)
+    out = {}
+    for sid in ids:
+        entry = entries.get(sid)
+        names = entry.get("figures") if isinstance(entry, Mapping) else None
+        if isinstance(names, list) and all(isinstance(n, str) for n in names):
+            out[sid] = listed_figures(out_dir, sid, names)
+        else:
+            out[sid] = by_name.get(sid, [])
     return out
 
 

@@ -29,7 +29,7 @@ from servocell import __version__
 from servocell.errors import ServocellError
 from servocell.io import atomic_write_bytes, read_json_object
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
-from servocell.report.figures import figures_html, find_figures, listed_figures
+from servocell.report.figures import figures_html, scenario_figures
 from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
 from servocell.report.tables import key_value_table, metrics_html
@@ -251,13 +251,10 @@ def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) 
     entries = _manifest_scenarios(manifest)
     undescribed = [k for k in data if k not in entries]
     all_ids = list(entries) + undescribed
-    by_name = find_figures(out_dir, all_ids)
+    figures = scenario_figures(out_dir, entries, all_ids)
 
     def figures_of(sid: str) -> list[tuple[str, Path]]:
-        names = entries.get(sid, {}).get("figures")
-        if isinstance(names, list) and all(isinstance(n, str) for n in names):
-            return listed_figures(out_dir, sid, names)
-        return by_name.get(sid, [])
+        return figures.get(sid, [])
 
     # the ledger is about the paper: shown for paper scenarios (and for old folders,
     # which were all written by `servocell reproduce`)

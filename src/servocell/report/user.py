@@ -22,7 +22,7 @@ from servocell.manifest import CONFIG_COPY
 from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
-from servocell.report.figures import figures_html, find_figures, listed_figures
+from servocell.report.figures import figures_html, scenario_figures
 from servocell.report.format import flatten, format_value
 from servocell.report.tables import metrics_html
 from servocell.report.tables import value_cell as _cell
@@ -166,13 +166,10 @@ def build_user_report(
     }
     ids = list(entries) + [k for k in data if k not in entries]
     findings = folder_findings(manifest, data)
-    by_name = find_figures(out_dir, ids)
+    figures = scenario_figures(out_dir, entries, ids)
 
     def figures_of(sid: str) -> list[tuple[str, Path]]:
-        names = entries.get(sid, {}).get("figures")
-        if isinstance(names, list) and all(isinstance(n, str) for n in names):
-            return listed_figures(out_dir, sid, names)
-        return by_name.get(sid, [])
+        return figures.get(sid, [])
 
     layout = next(((sid, f) for sid in ids for f in figures_of(sid) if f[0] == LAYOUT_NAME), None)
     name = _cell_name(out_dir, entries)

@@ -60,3 +60,33 @@ def load_robot(spec: str | Path) -> tuple[DHRobot | URDFRobot, DynamicParams | N
         f"one of {', '.join(BUILTIN)}, a DH table *.toml or a *.urdf / *.xacro file",
         text,
     )
+
+
+def load_six_joint_robot(
+    spec: str | Path, field: str, error: type[InputError] = InputError
+) -> tuple[DHRobot | URDFRobot, DynamicParams]:
+    """:func:`load_robot` for a stage that needs a 6-joint robot with masses.
+
+    Parameters
+    ----------
+    spec : str or path
+        As for :func:`load_robot`.
+    field : str
+        The configuration field every error names (e.g. ``"camera_robot.model"``).
+    error : type
+        The :class:`InputError` subclass raised (a file's ``ConfigError``).
+
+    Raises
+    ------
+    InputError
+        (``error``) The robot does not load, has not 6 joints, or has no masses.
+    """
+    try:
+        robot, params = load_robot(spec)
+    except InputError as err:
+        raise error(field, err.expected, err.got) from None
+    if robot.n != 6:
+        raise error(field, "a 6-joint robot", f"{spec}: {robot.n} joints")
+    if params is None:
+        raise error(field, "a robot with link masses (dynamics)", f"{spec}: none")
+    return robot, params

@@ -134,19 +134,12 @@ def siso_inner(p: Mapping[str, Any]) -> SisoInner:
         raise InputError("inner_loop", f"one of {INNER_LOOPS}", kind)
     if kind == "designed":
         return SisoInner(kind, float(p["tau_in_s"]))
-    from servocell.robots.catalog import load_robot
+    from servocell.robots.catalog import load_six_joint_robot
     from servocell.robots.dynamic_params import with_payload
     from servocell.robots.dynamics import Dynamics
 
     field = p.get("inner_robot_field", "inner_robot")
-    try:
-        robot, params = load_robot(p["inner_robot"])
-    except InputError as err:
-        raise InputError(field, err.expected, err.got) from None
-    if robot.n != 6:
-        raise InputError(field, "a 6-joint robot", f"{p['inner_robot']}: {robot.n} joints")
-    if params is None:
-        raise InputError(field, "a robot with link masses (dynamics)", f"{p['inner_robot']}: none")
+    robot, params = load_six_joint_robot(p["inner_robot"], field)
     hold = np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float))
     if hold.shape != (6,):
         raise InputError("inner_hold_deg", "6 joint angles, deg", p["inner_hold_deg"])
