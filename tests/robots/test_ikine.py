@@ -51,7 +51,30 @@ def test_round_trip_random_configurations(q):
     q = np.array(q)
     # at |sin q5| -> 0 q4 alone is undefined (tested separately)
     assume(abs(np.sin(q[4])) > 1e-4)
+    # with the wrist centre on axis 1 q1 alone is undefined (tested separately)
+    assume(_wrist_centre_radius(ROBOT, q) > 1e-6)
     _check_round_trip(ROBOT, q)
+
+
+def _wrist_centre_radius(robot, q) -> float:
+    """Distance of the wrist centre from the joint-1 axis, m."""
+    T = robot.fkine(q)
+    w = T[:3, 3] - robot.links[5].d * T[:3, 2]
+    return float(np.hypot(w[0], w[1]))
+
+
+def test_the_shoulder_singularity_gives_poses_that_reproduce_it():
+    # q2 = 0, q3 = -pi/2 puts the wrist centre on axis 1 (found by the random round
+    # trip): q1 trades off against q4 and q6, so the start need not be among the
+    # solutions, but every solution reaches the pose, within the limits
+    q = np.array([1.0, 0.0, -np.pi / 2, 0.0, 1.0, 0.0])
+    assert _wrist_centre_radius(ROBOT, q) < 1e-12
+    T = ROBOT.fkine(q)
+    S = ROBOT.ikine(T)
+    assert len(S) >= 1
+    dp, dr = _pose_errors(ROBOT, S, T)
+    assert dp.max() < 1e-9 and dr.max() < 1e-9
+    assert np.all(ROBOT.within_limits(S))
 
 
 def test_round_trip_seeded_batch_with_a_base():
