@@ -114,3 +114,21 @@ def test_the_threaded_search_is_the_serial_one():
         if v.admissible:
             image, _ = take_picture(sc, v.T_camera, v.sigma_true, rng)
             assert estimate_noise_sigma(image) == v.sigma_est
+
+
+def test_the_search_leaves_rng_where_a_serial_search_would():
+    # the noise of the pictures to come is drawn ahead in a thread; the draws never
+    # used are undone, so rng has advanced by exactly one block per picture taken
+    sc = default_scene()
+    rng = np.random.default_rng(5)
+    res = pattern_search(sc, rng)
+    pictures = [v for v in res.visited if v.admissible]
+    assert len(pictures) > 4  # more pictures than the blocks drawn ahead
+    serial = np.random.default_rng(5)
+    width, height = sc.stereo.camera.image_size
+    shape = (int(height), int(width))
+    for v in pictures:
+        image, _ = take_picture(sc, v.T_camera, v.sigma_true, serial)
+        assert image.shape == shape
+        assert estimate_noise_sigma(image) == v.sigma_est
+    assert rng.bit_generator.state == serial.bit_generator.state

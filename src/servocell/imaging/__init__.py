@@ -34,6 +34,7 @@ from servocell.imaging.calibration import (
     look_at,
     stereo_baseline,
 )
+from servocell.imaging.draw_ahead import DrawAhead
 from servocell.imaging.features import (
     MarkerMeasurement,
     MarkerNotFoundError,
@@ -66,6 +67,7 @@ __all__ = [
     "QUANTIZATION_SIGMA",
     "CameraCalibration",
     "Checkerboard",
+    "DrawAhead",
     "Marker",
     "MarkerMeasurement",
     "MarkerNotFoundError",

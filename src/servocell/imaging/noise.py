@@ -414,14 +414,17 @@ def estimate_noise_sigma(
     g, dg, gain = _gradient_kernels(smooth)
     gx = cv2.sepFilter2D(img, cv2.CV_32F, dg, g, borderType=cv2.BORDER_REFLECT)
     gy = cv2.sepFilter2D(img, cv2.CV_32F, g, dg, borderType=cv2.BORDER_REFLECT)
-    gx, gy = gx[1:-1, 1:-1], gy[1:-1, 1:-1]  # the interior only: the same values
-    mag2 = gx * gx + gy * gy
+    # gx * gx + gy * gy in place (the same float32 roundings, no 5 MB temporaries),
+    # then the interior only
+    np.multiply(gx, gx, out=gx)
+    np.multiply(gy, gy, out=gy)
+    mag2 = np.add(gx, gy, out=gx)[1:-1, 1:-1]
     size = 2 * (margin + 1) + 1
     kernel = np.ones((size, size), np.uint8)
     keep = np.ones(absr.shape, bool)
     for _ in range(2):
         thr = k_edge * gain * sigma
-        edges = (mag2 > thr * thr).astype(np.uint8)
+        edges = (mag2 > thr * thr).view(np.uint8)  # bool as 0/1 bytes, not copied
         keep = cv2.dilate(edges, kernel) == 0
         if not np.any(keep):  # all edges (or a noise-free image): keep the robust guess
             break

@@ -34,18 +34,21 @@ own search.
 
 The picture: the left camera's full 1280 x 1024 image of the four reference
 markers (:func:`servocell.imaging.render_markers`), 8-bit, with read noise from
-the scene's noise field at the camera pose (about 60 ms per picture on one core: 5 ms
-rendering, 18 ms drawing the noise, 31 ms estimating it, 5 ms pricing). The search
-estimates a picture's noise in a worker thread while the next candidate's picture is
-rendered and drawn here (:func:`evaluate_viewpoints`); the draws are taken in stream
-order, so the result is the serial search's, bit for bit (1.11x measured on the
-default cell: a search batch holds at most four pictures).
+the scene's noise field at the camera pose (about 37 ms of CPU per picture on a quiet
+machine: 4 ms rendering, 13 ms drawing the noise, 14 ms estimating it, 5 ms pricing).
+The search spreads that over three threads: a picture's noise estimate runs in one
+worker while the next candidate's picture is rendered here (:func:`evaluate_viewpoints`),
+and a second worker draws the noise of the pictures to come
+(:class:`~servocell.imaging.DrawAhead`). The draws come in stream order and those never
+used are undone, so the search, its pictures and ``rng``'s final state are the serial
+search's, bit for bit (tested).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +56,7 @@ import numpy as np
 from servocell import transforms as tr
 from servocell.errors import UnreachablePoseError
 from servocell.imaging import (
+    DrawAhead,
     Marker,
     add_noise,
     apply_noise,
@@ -236,6 +240,26 @@ def evaluate_viewpoints(
     ``rng`` in the same order), but with ``pool`` a picture's noise estimate runs
     there while the next picture is rendered and drawn here.
     """
+    return _evaluate(
+        scene,
+        views,
+        lambda shape: rng.standard_normal(shape, dtype=np.float32),
+        dynamics,
+        picture=picture,
+        pool=pool,
+    )
+
+
+def _evaluate(
+    scene: CellScene,
+    views: list[tuple[float, float]],
+    draw: Callable[[tuple[int, ...]], np.ndarray],
+    dynamics,
+    *,
+    picture: bool,
+    pool: cf.Executor | None,
+) -> list[Viewpoint]:
+    """:func:`evaluate_viewpoints` with ``draw(shape)`` giving each picture's normals."""
     out = [_locate(scene, az, el) for az, el in views]
     pending: dict[int, tuple[cf.Future | float, float]] = {}
     for i, vp in enumerate(out):
@@ -246,8 +270,7 @@ def evaluate_viewpoints(
             continue
         rendering = _render(scene, vp.T_camera)
         image = rendering.image
-        # add_noise's draws, taken here in stream order
-        draws = rng.standard_normal(np.shape(image), dtype=np.float32)
+        draws = draw(np.shape(image))  # add_noise's draws, in stream order
         r_min = float(np.nanmin(rendering.radii_px))
         job = (
             pool.submit(_estimate, image, vp.sigma_true, draws)
@@ -295,7 +318,7 @@ def pattern_search(
     def key(az: float, el: float) -> tuple[float, float]:
         return (round(az % 360.0, 6), round(el, 6))
 
-    def evaluate(views: list[tuple[float, float]], pool) -> list[Viewpoint]:
+    def evaluate(views: list[tuple[float, float]], pool, draws: DrawAhead) -> list[Viewpoint]:
         fresh, seen_keys = [], set()
         for v in views:
             k = key(*v)
@@ -304,19 +327,20 @@ def pattern_search(
                 seen_keys.add(k)
         for v, vp in zip(
             fresh,
-            evaluate_viewpoints(scene, fresh, rng, dyn, picture=picture, pool=pool),
+            _evaluate(scene, fresh, draws.take, dyn, picture=picture, pool=pool),
             strict=True,
         ):
             cache[key(*v)] = vp
             visited.append(vp)
         return [cache[key(*v)] for v in views]
 
-    # one worker: a picture's noise estimate overlaps the next one's rendering and
-    # draws (numpy's draws and OpenCV's filters release the GIL); the results are
-    # those of a serial search
-    with cf.ThreadPoolExecutor(max_workers=1) as pool:
+    # one worker estimates a picture's noise while the next is rendered here, another
+    # draws the noise of the pictures to come (numpy's draws and OpenCV's filters
+    # release the GIL); the draws come in stream order and the ones never used are
+    # undone, so the results and rng's final state are those of a serial search
+    with cf.ThreadPoolExecutor(max_workers=1) as pool, DrawAhead(rng) as draws:
         az, el = scene.start_view_deg
-        (current,) = evaluate([(az, el)], pool)
+        (current,) = evaluate([(az, el)], pool, draws)
         if not current.admissible:
             raise UnreachablePoseError(f"stage 1 start viewpoint (az, el) = {(az, el)} deg")
         s = float(step_deg)
@@ -327,6 +351,7 @@ def pattern_search(
                     for da, de in ((s, 0.0), (-s, 0.0), (0.0, s), (0.0, -s))
                 ],
                 pool,
+                draws,
             )
             best = min(cands, key=lambda v: v.cost)
             if best.cost < current.cost:
