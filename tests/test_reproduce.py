@@ -10,7 +10,7 @@ from golden.golden import differences, strip_wall_clock
 from servocell import scenarios
 from servocell.cli import app
 from servocell.errors import AlgebraicLoopError, InputError, ServocellError
-from servocell.reproduce import reproduce, resolve_jobs
+from servocell.reproduce import last_seconds, reproduce, resolve_jobs
 from servocell.scenarios.registry import ScenarioResult, register
 
 QUICK = ["robot-calibration", "fig17", "fig19"]
@@ -48,6 +48,26 @@ def test_longest_first_by_the_folders_last_times(tmp_path):
     reproduce(QUICK, tmp_path, report=False, jobs=2, on_start=started.append)
     # two start at once, the longest two; the shortest waits for a free worker
     assert started[:2] == ["fig17", "fig19"] and started[2] == "robot-calibration"
+
+
+def test_a_new_folder_is_ordered_by_the_cached_times(tmp_path, monkeypatch):
+    hint = tmp_path / "cache" / "scenario-seconds.json"
+    monkeypatch.setattr("servocell.reproduce.timings_path", lambda: hint)
+    hint.parent.mkdir()
+    hint.write_text(json.dumps({"fig19": 5.0, "robot-calibration": 4.0, "fig17": 0.1}))
+    out = tmp_path / "new"
+    started = []
+    reproduce(QUICK, out, report=False, jobs=2, on_start=started.append)
+    assert started[:2] == ["fig19", "robot-calibration"] and started[2] == "fig17"
+    # every run updates the hint with its own seconds (written by the parent)
+    recorded = json.loads(hint.read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    for sid in QUICK:
+        assert recorded[sid] == round(metrics[sid]["elapsed_s"], 3)
+    # the folder's own times win over the hint; a corrupt hint is no hint
+    hint.write_text("{not json")
+    assert last_seconds(out) == {sid: metrics[sid]["elapsed_s"] for sid in QUICK}
+    assert last_seconds(tmp_path / "empty") == {}
 
 
 def test_jobs_is_checked_and_capped():

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 from servocell import scenarios
 from servocell.errors import InputError, ServocellError
 from servocell.io import (
+    OutputFileError,
     atomic_write_bytes,
     atomic_write_json,
     figure_png,
@@ -38,8 +39,44 @@ from servocell.manifest import (
 )
 from servocell.report import write_report
 from servocell.scenarios.registry import Scenario
-from servocell.sim import engines
+from servocell.sim import codegen, engines
 from servocell.workers import stop_pool, survives_pickling, worker_init
+
+
+#: Each scenario's last seconds, kept beside the compiled builds so that a run into a
+#: new folder still starts the longest first. A scheduling hint only, never a result.
+TIMINGS_NAME = "scenario-seconds.json"
+
+
+def timings_path() -> Path:
+    """The scheduling hint's file: ``<build cache>/scenario-seconds.json``."""
+    return codegen.cache_dir() / TIMINGS_NAME
+
+
+def last_seconds(out: Path) -> dict[str, float]:
+    """Each scenario's last ``elapsed_s``: the folder's ``metrics.json``, else the hint.
+
+    The hint is :func:`timings_path`, written after every scenario; an unreadable
+    hint counts as none (it only orders the work).
+    """
+    try:
+        hint = read_json_object(timings_path())
+    except (OSError, OutputFileError):
+        hint = {}
+    seconds = {k: float(v) for k, v in hint.items() if isinstance(v, int | float)}
+    for k, entry in read_json_object(out / "metrics.json").items():
+        value = entry.get("elapsed_s") if isinstance(entry, dict) else None
+        if isinstance(value, int | float):
+            seconds[k] = float(value)
+    return seconds
+
+
+def _remember_seconds(scenario_id: str, elapsed: float) -> None:
+    """Record the hint; a cache folder that cannot be written only loses the hint."""
+    try:
+        merge_json(timings_path(), scenario_id, round(elapsed, 3))
+    except (OSError, OutputFileError):
+        pass
 
 
 def figure_path(out: Path, scenario_id: str, name: str) -> Path:
@@ -127,19 +164,13 @@ def _run_parallel(
     """Run ``chosen`` on ``n_jobs`` forked workers, longest first, ``finished`` as each ends.
 
     At most ``n_jobs`` are in flight, so ``on_start`` is called when a scenario
-    starts, not when it is queued. The longest (by the folder's last ``elapsed_s``,
-    when it has one) start first, so the last to finish is a short one.
+    starts, not when it is queued. The longest (by :func:`last_seconds`) start
+    first, so the last to finish is a short one.
     """
     global _WORKER_SCENARIOS
-    last = read_json_object(out / "metrics.json")
-
-    def seconds(sc: Scenario) -> float:
-        entry = last.get(sc.id)
-        value = entry.get("elapsed_s") if isinstance(entry, dict) else None
-        return float(value) if isinstance(value, int | float) else 0.0
-
+    last = last_seconds(out)
     # stable: without timings, the given order
-    queue = sorted(range(len(chosen)), key=lambda i: -seconds(chosen[i]))
+    queue = sorted(range(len(chosen)), key=lambda i: -last.get(chosen[i].id, 0.0))
     _WORKER_SCENARIOS = chosen
     pool = cf.ProcessPoolExecutor(
         max_workers=n_jobs,
@@ -302,6 +333,7 @@ def run_scenarios(
         for name, png in done.pngs.items():
             atomic_write_bytes(figure_path(out, sc.id, name), png)
         written[sc.id] = done.metrics
+        _remember_seconds(sc.id, done.elapsed)
         if on_done:
             on_done(sc.id, done.elapsed)
 
