@@ -42,7 +42,6 @@ from servocell.scenarios.registry import Scenario
 from servocell.sim import codegen, engines
 from servocell.workers import stop_pool, survives_pickling, worker_init
 
-
 #: Each scenario's last seconds, kept beside the compiled builds so that a run into a
 #: new folder still starts the longest first. A scheduling hint only, never a result.
 TIMINGS_NAME = "scenario-seconds.json"
