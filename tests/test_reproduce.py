@@ -176,3 +176,32 @@ def test_without_fork_one_process_runs_them(monkeypatch):
 
     monkeypatch.setattr(mp, "get_all_start_methods", lambda: ["spawn"])
     assert resolve_jobs(4, 5) == 1 and resolve_jobs("auto", 5) == 1
+
+
+def test_each_worker_gets_its_share_of_the_cores(tmp_path, monkeypatch):
+    import servocell.cores as cores
+
+    monkeypatch.delenv(cores.ENV, raising=False)
+    monkeypatch.setattr(cores, "_affinity", lambda: 6)  # inherited by the forked workers
+    monkeypatch.setattr(cores, "cgroup_cpu_limit", lambda: None)
+
+    @register("test-cores", "reports its cores", {})
+    def _cores(params):
+        import cv2
+
+        return ScenarioResult({"cores": cores.usable_cores(), "cv2": cv2.getNumThreads()})
+
+    @register("test-cores-2", "reports its cores", {})
+    def _cores2(params):
+        return ScenarioResult({"cores": cores.usable_cores()})
+
+    try:
+        reproduce(["test-cores", "test-cores-2"], tmp_path, report=False, jobs=2)
+    finally:
+        scenarios.registry._REGISTRY.pop("test-cores")
+        scenarios.registry._REGISTRY.pop("test-cores-2")
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    # 6 cores, 2 workers at once: 3 threads each (compiled batches, Monte Carlo, OpenCV)
+    assert metrics["test-cores"]["cores"] == metrics["test-cores-2"]["cores"] == 3
+    assert metrics["test-cores"]["cv2"] == 3
+    assert cores.usable_cores() == 6  # this process keeps its own count

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from servocell import scenarios
+from servocell.cores import usable_cores
 from servocell.errors import InputError, ServocellError
 from servocell.io import (
     OutputFileError,
@@ -111,7 +112,8 @@ def _run_one(sc: Scenario) -> _Finished:
 
 
 def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
-    """Worker processes for ``n_scenarios``: ``jobs``, or one per usable core (``"auto"``).
+    """Worker processes for ``n_scenarios``: ``jobs``, or one per usable core (``"auto"``,
+    :func:`servocell.cores.usable_cores`).
 
     Never more than the scenarios; 1 (this process) where processes cannot be forked
     (the workers inherit the scenarios, which need not be picklable), and ``"auto"``
@@ -123,7 +125,7 @@ def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
         ``jobs`` is neither a positive integer nor ``"auto"``.
     """
     if jobs == "auto":
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        n = usable_cores()
     elif isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1:
         n = jobs
     else:
@@ -175,7 +177,8 @@ def _run_parallel(
         max_workers=n_jobs,
         mp_context=mp.get_context("fork"),
         initializer=worker_init,
-        initargs=(True,),
+        # each worker's threads (compiled batches, Monte Carlo, OpenCV) get its share
+        initargs=(True, max(1, usable_cores() // n_jobs)),
     )
     running: dict[cf.Future, int] = {}
     try:

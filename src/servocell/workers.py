@@ -10,6 +10,8 @@ import sys
 import threading
 import time
 
+from servocell.cores import ENV
+
 
 def _watch_parent(ppid: int, period_s: float = 0.5) -> None:
     while True:
@@ -22,7 +24,7 @@ def _exit_on_terminate(signum, frame) -> None:
     raise SystemExit(128 + signum)  # unwinds: ``finally`` blocks remove temporary files
 
 
-def worker_init(ignore_interrupt: bool = False) -> None:
+def worker_init(ignore_interrupt: bool = False, cores: int | None = None) -> None:
     """Pool-worker start-up: exit as soon as the parent process dies.
 
     A worker left behind by a killed parent would otherwise hold its memory until
@@ -36,8 +38,16 @@ def worker_init(ignore_interrupt: bool = False) -> None:
     unwinds the worker's task), so no worker prints a traceback. The handler is a
     Python one, not ``SIG_IGN``, so a program a worker starts (the C compiler)
     still stops on Ctrl-C.
+
+    ``cores``: this worker's share of the machine, set as ``$SERVOCELL_CORES`` (which
+    :func:`servocell.cores.usable_cores` obeys) and as OpenCV's thread count, so that
+    workers running at once do not each start a thread per core.
     """
     sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
+    if cores is not None:
+        os.environ[ENV] = str(int(cores))
+        if "cv2" in sys.modules:
+            sys.modules["cv2"].setNumThreads(int(cores))
     if ignore_interrupt:
         signal.signal(signal.SIGINT, lambda signum, frame: None)
         signal.signal(signal.SIGTERM, _exit_on_terminate)

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import os
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from servocell.cores import usable_cores
 from servocell.errors import InputError
 
 __all__ = ["NativeFunction", "available_cores", "native_function"]
@@ -30,11 +30,8 @@ _PTR = ctypes.c_void_p
 
 
 def available_cores() -> int:
-    """Cores this process may run on (its CPU affinity where the OS tells it), >= 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
+    """Cores this process should keep busy, >= 1 (:func:`servocell.cores.usable_cores`)."""
+    return usable_cores()
 
 
 def _nnz(lib, symbol: str, i: int) -> int:

@@ -35,13 +35,13 @@ Semantics (those of :func:`servocell.sim.integrate.simulate`)
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from servocell._validate import positive
+from servocell.cores import usable_cores
 from servocell.errors import InputError
 
 __all__ = ["WholeRun", "rk4_whole_run", "whole_run_recipe"]
@@ -108,7 +108,7 @@ class WholeRun:
         key = (id(f), n_runs, parallelization, threads)
         if key not in self._maps:
             if parallelization == "thread":
-                mapped = f.map(n_runs, "thread", threads or os.cpu_count() or 1)
+                mapped = f.map(n_runs, "thread", threads or usable_cores())
             else:
                 mapped = f.map(n_runs, parallelization)
             self._maps[key] = (f, mapped)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import functools
-import os
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from servocell.cores import usable_cores
 from servocell.errors import InputError, SampleError, ServocellError
 from servocell.sweep.config import SweepConfig
 from servocell.sweep.registry import get_scenario
@@ -307,7 +307,7 @@ def run_sweep(
     from servocell.sweep.analysis import write_analysis
 
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = usable_cores()
     if workers < 1:
         raise InputError("--workers", "a whole number >= 1", workers)
     scenario = get_scenario(cfg.scenario).bind(cfg)
