@@ -5,10 +5,11 @@ through a blur whose kernel is the identity (checked on a delta first).
 """
 
 import numpy as np
-from imaging_scenes import CAMERA, looking_down, markers
+from imaging_scenes import CAMERA, IDEAL, looking_down, markers
 
+from servocell.camera import PinholeCamera
 from servocell.imaging import Marker, render_markers
-from servocell.imaging.render import _blur
+from servocell.imaging.render import _blur, _cross, _project, _render_markers
 
 NO_BLUR = 1e-6  # px: a one-tap Gaussian kernel, so the general path applies no blur
 
@@ -31,3 +32,29 @@ def test_the_box_path_is_the_full_frame_picture():
         assert np.array_equal(fast.centroids, full.centroids, equal_nan=True)
     # the border case was exercised: drawn in part, not wholly in view
     assert not fast.visible[-1] and np.isfinite(fast.centroids[-1]).all()
+
+
+def test_without_truth_the_image_and_radii_are_the_same():
+    mk = (*markers(), Marker((0.37, 0.0, 0.0), 0.02, "edge"))
+    T = looking_down(0.03, -0.02, 0.6, 0.15)
+    full = render_markers(CAMERA, T, mk, supersample=8)
+    lean = _render_markers(CAMERA, T, mk, 40.0, 200.0, 0.25, 8, 0.0, truth=False)
+    assert np.array_equal(lean.image, full.image)
+    assert np.array_equal(lean.radii_px, full.radii_px, equal_nan=True)
+    assert np.array_equal(lean.visible, full.visible)
+    assert np.isnan(lean.centroids).all() and np.isnan(lean.centres).all()
+    assert np.isfinite(full.centroids[:-1]).all()
+
+
+def test_the_renderers_unchecked_helpers_are_the_checked_ones():
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(-0.3, 0.3, (50, 2)), rng.uniform(0.2, 2.0, 50)])
+    skewed = PinholeCamera(600.0, 590.0, 320.0, 240.0, skew=1.5, image_size=(640, 480))
+    for cam in (CAMERA, IDEAL, skewed):
+        assert _project(cam, pts).tobytes() == cam.project(pts).tobytes()
+    # bit for bit, signed zeros included (the renderer's unit vectors have zeros)
+    cases = [*zip(rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), strict=True)]
+    cases += [(np.array([0.3, -0.0, 0.9]), np.array([1.0, 0.0, 0.0])),
+              (np.array([-0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]))]  # fmt: skip
+    for a, b in cases:
+        assert _cross(a, b).tobytes() == np.cross(a, b).tobytes()

@@ -274,6 +274,7 @@ class HILCamera:
     _pixel: PinholeCamera = field(init=False, repr=False)
     _illumination: np.ndarray = field(init=False, repr=False)
     _windows: dict = field(init=False, repr=False, default_factory=dict)
+    _markers: dict = field(init=False, repr=False, compare=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, PinholeCamera) or self.camera.unit != "m":
@@ -390,7 +391,7 @@ class HILCamera:
         -------
         (H, W) or (height, width) ndarray of float32
         """
-        marker = siso_reference_marker(phi, self.distance_m, self.marker_radius_m)
+        marker = self._marker(phi)
         cam = self._pixel
         illum = self._illumination
         if window is not None:
@@ -407,8 +408,17 @@ class HILCamera:
             0.0,
             self.supersample,
             0.0,
+            truth=False,  # dropped here anyway
         )
         return rendering.image * illum
+
+    def _marker(self, phi: float) -> Marker:
+        """The reference marker at bearing ``phi`` (one per bearing, kept)."""
+        marker = self._markers.get(phi)
+        if marker is None:
+            marker = siso_reference_marker(phi, self.distance_m, self.marker_radius_m)
+            self._markers[float(phi)] = marker
+        return marker
 
     def _window_camera(self, window: Window) -> PinholeCamera:
         """The pixel camera of a readout window (one per window, kept)."""

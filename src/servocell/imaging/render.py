@@ -38,7 +38,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from servocell import transforms
 from servocell._validate import as_array, positive
 from servocell.camera.models import PinholeCamera
 from servocell.errors import InputError
@@ -396,16 +395,23 @@ def _supersample(
         a, b, a1, b1, aa, bb = _subpixel_weights(ss)
         b, b1 = b[:, None], b1[:, None]  # (ss, 1): the rows of a pixel's samples
 
-        def lerp(g):  # bilinear between the pixel's corners, (n, ss*ss)
-            g00, g01 = g[iy, ix][:, None], g[iy, ix + 1][:, None]
-            g10, g11 = g[iy + 1, ix][:, None], g[iy + 1, ix + 1][:, None]
+        # the mixed pixels' top-left corners as flat indices into the whole planes
+        # (contiguous): four 1-D takes per plane instead of 2-D fancy indexing
+        stride = planes[0].shape[1]
+        i00 = (r0 + iy) * stride + (c0 + ix)
+        i10 = i00 + stride
+
+        def lerp(plane):  # bilinear between the pixel's corners, (n, ss*ss)
+            flat = plane.ravel()
+            g00, g01 = flat.take(i00)[:, None], flat.take(i00 + 1)[:, None]
+            g10, g11 = flat.take(i10)[:, None], flat.take(i10 + 1)[:, None]
             # (1 - b) ((1 - a) g00 + a g01) + b ((1 - a) g10 + a g11): the inner
             # terms depend on a only, so they are formed once per column (n, ss)
             top = (a1 * g00 + a * g01)[:, None, :]
             bottom = (a1 * g10 + a * g11)[:, None, :]
             return (b1 * top + b * bottom).reshape(len(iy), ss * ss)
 
-        val = shade(lerp(gx), lerp(gy)).astype(np.float64)  # (n, ss*ss)
+        val = shade(lerp(planes[0]), lerp(planes[1])).astype(np.float64)  # (n, ss*ss)
         out[iy, ix] = val.mean(axis=1)
         if moments:
             us = (c0 + ix)[:, None] - 0.5 + aa
@@ -413,6 +419,46 @@ def _supersample(
             su += float(np.sum(val * us)) / ss**2
             sv += float(np.sum(val * vs)) / ss**2
     return out, su, sv
+
+
+#: The 72 directions of a marker's boundary circle, (72, 1) cosines and sines.
+_RIM_COS, _RIM_SIN = (
+    f(np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False))[:, None] for f in (np.cos, np.sin)
+)
+_RIM_COS.flags.writeable = False
+_RIM_SIN.flags.writeable = False
+
+
+def _cross(a, b) -> np.ndarray:
+    """``np.cross`` of two 3-vectors: its products and differences, without its overhead."""
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+@functools.lru_cache(maxsize=8)
+def _coefficients(cam: PinholeCamera) -> np.ndarray | None:
+    """The camera's 5 distortion coefficients, or None without distortion (cached)."""
+    from servocell.camera.distortion import as_coefficients
+
+    coeffs = as_coefficients("distortion", cam.distortion)
+    return coeffs if np.any(coeffs) else None
+
+
+def _project(cam: PinholeCamera, pts: np.ndarray) -> np.ndarray:
+    """``cam.project(pts)`` for (N, 3) points known to be in front, without its checks.
+
+    The same operations as :func:`servocell.camera.pinhole.project`.
+    """
+    from servocell.camera.distortion import _distort
+
+    xy = pts[:, :2] / pts[:, 2:3]
+    coeffs = _coefficients(cam)
+    if coeffs is not None:
+        xy = _distort(xy, coeffs)
+    return np.column_stack(
+        [cam.fu * xy[:, 0] + cam.skew * xy[:, 1] + cam.u0, cam.fv * xy[:, 1] + cam.v0]
+    )
 
 
 def _ray_param(x, y, point, normal):
@@ -434,7 +480,7 @@ def _box(cam: PinholeCamera, boundary_cam: np.ndarray, pad: int = 2):
     """Pixel box (r0, r1, c0, c1) around projected boundary points, clipped; None if out."""
     if np.any(boundary_cam[:, 2] <= 1e-9):
         return None, False
-    uv = cam.project(boundary_cam)
+    uv = _project(cam, boundary_cam)
     w, h = _size(cam)
     inside = bool(
         np.all(uv[:, 0] >= -0.5) and np.all(uv[:, 0] <= w - 0.5)
@@ -514,11 +560,14 @@ def _render_markers(
     vignetting: float,
     ss: int,
     blur_px: float,
+    truth: bool = True,
 ) -> Rendering:
     """:func:`render_markers` on checked inputs: a pixel camera and a rigid (4, 4) pose.
 
     For callers that build the pose themselves (the HIL sensor renders each frame
-    at a pose made by :func:`~servocell.imaging.hil.siso_camera_pose`).
+    at a pose made by :func:`~servocell.imaging.hil.siso_camera_pose`). ``truth=False``
+    skips what only the ground truth needs (projected centres, area centroids: NaN);
+    the image and the radii are the same.
     """
     w, h = _size(cam)
     planes = _corner_planes(cam)
@@ -528,21 +577,21 @@ def _render_markers(
     centres = np.full((m, 2), np.nan)
     radii = np.full(m, np.nan)
     visible = np.zeros(m, bool)
-    theta = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
     boxes: list[tuple[int, int, int, int]] = []
+    R, t0 = T[:3, :3], T[:3, 3]
     for k, mk in enumerate(markers):
-        c = transforms.apply(T, np.asarray(mk.centre))
+        c = R @ np.asarray(mk.centre) + t0  # transforms.apply's arithmetic, unchecked
         if mk.normal is None:
             n = -c / np.linalg.norm(c)
         else:
-            n = T[:3, :3] @ np.asarray(mk.normal)
-        if c[2] > 0:
-            centres[k] = cam.project(c[None])[0]
+            n = R @ np.asarray(mk.normal)
+        if truth and c[2] > 0:
+            centres[k] = _project(cam, c[None])[0]
         # boundary circle, slightly enlarged so the box surely contains the disc
-        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 = _cross(n, (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0))
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(n, e1)
-        rim = c + 1.02 * mk.radius * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
+        e2 = _cross(n, e1)
+        rim = c + 1.02 * mk.radius * (_RIM_COS * e1 + _RIM_SIN * e2)
         box, inside = _box(cam, rim)
         if box is None:
             continue
@@ -556,7 +605,7 @@ def _render_markers(
             d2 = t * t * (x * x + y * y + 1.0) - 2.0 * t * _dot(c, x, y) + cc
             return (t > 0.0) & (d2 <= r2)
 
-        cov, su, sv = _supersample(planes, box, shade, ss, moments=True)
+        cov, su, sv = _supersample(planes, box, shade, ss, moments=truth)
         area = float(cov.sum())
         if area <= 0.0:
             continue
@@ -564,7 +613,8 @@ def _render_markers(
         region = cover[r0:r1, c0:c1]
         np.maximum(region, cov, out=region)  # overlapping markers do not add up
         boxes.append(box)
-        centroids[k] = (su / area, sv / area)
+        if truth:
+            centroids[k] = (su / area, sv / area)
         radii[k] = np.sqrt(area / np.pi)
         visible[k] = inside
     if float(blur_px) == 0.0:
