@@ -1,5 +1,6 @@
 """The hybrid engine (Python discrete blocks, compiled continuous part) against numpy."""
 
+import casadi as ca
 import control as ct
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from servocell import sim
 from servocell.errors import InputError
 from servocell.sim.block import Block
 from servocell.sim.diagram import flatten
-from servocell.sim.hybrid import usable
+from servocell.sim.hybrid import _batch, _Bound, usable
 
 PERIOD = 0.004
 
@@ -138,3 +139,18 @@ def test_hybrid_equals_numpy_on_the_vs_6dof_cell():
     assert np.all(b.stable)
     assert np.ptp(b.outputs["q_link"], axis=1).max() > 1e-3  # the robot moved
     assert _deviation(a, b) <= 1e-9
+
+
+def test_bound_calls_give_the_dm_calls_numbers():
+    # the engine binds numpy memory (B, n) as CasADi's (n, B): the same numbers as
+    # calling on DM copies of the transposes, for a mapped function, a (n, B g) input
+    # passed as a non-contiguous (B, g, n) slice and an empty input
+    a, u, e = ca.SX.sym("a", 3), ca.SX.sym("u", 2, 4), ca.SX.sym("e", 0)
+    f = ca.Function("f", [a, u, e], [ca.vertcat(ca.sin(a) * ca.sum2(u)[0], ca.sum1(ca.sum2(u)))])
+    B = 5
+    rng = np.random.default_rng(0)
+    A, U, E = rng.normal(size=(B, 3)), rng.normal(size=(B, 7, 2)), np.zeros((B, 0))
+    mapped = _batch(f, B, 1)
+    want = np.asarray(mapped(A.T, U[:, 2:6].reshape(B * 4, 2).T, E.T)).T
+    got = _Bound(mapped)(np.empty((B, 4)), A, U[:, 2:6], E)
+    assert got.tobytes() == want.tobytes()

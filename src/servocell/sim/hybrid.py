@@ -211,6 +211,31 @@ def _batch(fn: ca.Function, B: int, threads: int) -> ca.Function:
     return fn.map(B, "serial")
 
 
+class _Bound:
+    """A CasADi function of one result called on numpy memory (no DM copies).
+
+    CasADi is column-major and a batch is concatenated run after run, so an argument
+    ``(n, B)`` is exactly the C-order ``(B, n)`` array, and likewise the result: the
+    arrays are bound in place (``casadi.FunctionBuffer``, as
+    :meth:`servocell.sim.whole_run.WholeRun.evaluate` does). The same evaluation as
+    calling the function on ``DM`` copies of them, without the conversions, which
+    cost more than a short segment's arithmetic.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self._buf, self._trigger = fn.buffer()
+
+    def __call__(self, out: np.ndarray, *args: np.ndarray) -> np.ndarray:
+        """Evaluate into ``out`` (C-contiguous float64, filled); returns ``out``."""
+        # contiguous float64 copies where needed, held here until the call returns
+        held = [np.ascontiguousarray(a, dtype=float) for a in args]
+        for i, a in enumerate(held):
+            self._buf.set_arg(i, memoryview(a.reshape(-1)))
+        self._buf.set_res(0, memoryview(out.reshape(-1)))
+        self._trigger()
+        return out
+
+
 def run(
     diagram,
     flat,
@@ -241,11 +266,10 @@ def run(
     g = math.gcd(every, period_steps)
     built = build(diagram, flat, report, steps, dt, g, bound)
     layout = built.layout
-    nu = layout.nu
     U = _stage_inputs(in_fns, layout, B, n_steps, dt)
     P = param_matrix(per_leaf, layout, B)
-    segment = _batch(built.segment.function, B, threads)
-    output = _batch(built.output.function, B, threads)
+    segment = _Bound(_batch(built.segment.function, B, threads))
+    output = _Bound(_batch(built.output.function, B, threads))
 
     n_out = n_steps // every + 1
     xs = np.empty((n_out, B, nx))
@@ -259,9 +283,7 @@ def run(
     def record(k: int, t: float) -> None:
         xs[k] = x
         u_t = _inputs_at(in_fns, layout, B, t)
-        y = np.asarray(output(np.full((1, B), t), x.T, z.T, u_t.T, P.T), dtype=float).T.reshape(
-            B, y_rows
-        )
+        y = output(np.empty((B, y_rows)), np.full(B, t), x, z, u_t, P)
         finite = np.isfinite(y)
         if not finite.all():
             # a diverged run reports the outputs of its frozen (last finite) state
@@ -274,11 +296,11 @@ def run(
         z = numpy_run.update(0.0, x, z)
     record(0, 0.0)
     acc = np.empty((B, nx + 3))
+    res = np.empty((B, nx + 3))
     for seg in range(n_steps // g):
         first = seg * g
         acc[:, :nx], acc[:, nx], acc[:, nx + 1], acc[:, nx + 2] = x, alive, diverged_at, first
-        u_seg = U[:, first : first + g].reshape(B * g, 3 * nu).T
-        res = np.asarray(segment(acc.T, u_seg, np.hstack([P, z]).T), dtype=float).T
+        segment(res, acc, U[:, first : first + g], np.hstack([P, z]))
         x = res[:, :nx].copy()
         alive = res[:, nx] > 0.5
         diverged_at = res[:, nx + 1].copy()
