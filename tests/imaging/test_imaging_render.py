@@ -9,7 +9,7 @@ from imaging_scenes import CAMERA, IDEAL, looking_down, markers
 
 from servocell.camera import PinholeCamera
 from servocell.imaging import Marker, render_markers
-from servocell.imaging.render import _blur, _cross, _project, _render_markers
+from servocell.imaging.render import _blur, _cross, _even, _project, _render_markers
 
 NO_BLUR = 1e-6  # px: a one-tap Gaussian kernel, so the general path applies no blur
 
@@ -58,3 +58,10 @@ def test_the_renderers_unchecked_helpers_are_the_checked_ones():
               (np.array([-0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]))]  # fmt: skip
     for a, b in cases:
         assert _cross(a, b).tobytes() == np.cross(a, b).tobytes()
+
+
+def test_the_checkerboards_parity_is_the_remainders():
+    k = np.concatenate([np.arange(-3000.0, 3000.0), [2.0**52, 2.0**52 + 1, -(2.0**52) - 1]])
+    assert np.array_equal(_even(k), k % 2 == 0)
+    with np.errstate(invalid="ignore"):
+        assert not _even(np.array([np.nan]))[0]

@@ -634,6 +634,16 @@ def _render_markers(
     return Rendering(image, centroids, centres, radii, visible, tuple(mk.name for mk in markers))
 
 
+def _even(k: np.ndarray) -> np.ndarray:
+    """``k % 2 == 0`` for whole-number floats ``k``, without ``np.remainder``'s cost.
+
+    ``floor(k / 2) * 2 == k`` is exact for whole numbers below 2**53 (halving and
+    doubling are exact); NaN gives False as ``%`` does (infinities, True, are never
+    inside the pattern where the caller uses the answer).
+    """
+    return np.floor(k * 0.5) * 2.0 == k
+
+
 def render_checkerboard(
     camera: PinholeCamera,
     T_camera_board: np.ndarray,
@@ -691,16 +701,24 @@ def render_checkerboard(
     box, _ = _box(cam, rim @ R.T + t)
     if box is not None:
         tex, tey = float(t @ ex), float(t @ ey)
+        levels = np.array([background, white, black], dtype=np.float64)
 
         def shade(x, y):
             s = _ray_param(x, y, t, n)
-            bx = s * _dot(ex, x, y) - tex
-            by = s * _dot(ey, x, y) - tey
+            bx = s * _dot(ex, x, y)
+            bx -= tex
+            by = s * _dot(ey, x, y)
+            by -= tey
             panel = (s > 0) & (bx >= -m) & (bx <= nx * sq + m) & (by >= -m) & (by <= ny * sq + m)
             pattern = (bx >= 0) & (bx < nx * sq) & (by >= 0) & (by < ny * sq)
             with np.errstate(invalid="ignore"):
-                dark = (np.floor(bx / sq) + np.floor(by / sq)) % 2 == 0
-            return np.where(panel, np.where(pattern & dark, black, white), background)
+                k = np.floor(bx / sq)
+                k += np.floor(by / sq)
+                dark = _even(k)
+            # 0 background, 1 white (panel), 2 black: the levels of the nested where
+            code = panel.astype(np.uint8)
+            code += panel & pattern & dark
+            return levels.take(code)
 
         val, _, _ = _supersample(
             _corner_planes(cam), box, shade, int(supersample), False, dilate=False
