@@ -703,21 +703,41 @@ def render_checkerboard(
         tex, tey = float(t @ ex), float(t @ ey)
         levels = np.array([background, white, black], dtype=np.float64)
 
+        nt = float(n @ t)
+        lo, hi_x, hi_y = -m, nx * sq + m, ny * sq + m
+        w_x, w_y = nx * sq, ny * sq
+
         def shade(x, y):
-            s = _ray_param(x, y, t, n)
-            bx = s * _dot(ex, x, y)
-            bx -= tex
-            by = s * _dot(ey, x, y)
-            by -= tey
-            panel = (s > 0) & (bx >= -m) & (bx <= nx * sq + m) & (by >= -m) & (by <= ny * sq + m)
-            pattern = (bx >= 0) & (bx < nx * sq) & (by >= 0) & (by < ny * sq)
+            # _ray_param and _dot's operations, into three buffers instead of a fresh
+            # array per operation (the corner grid is a whole image's worth)
+            s, bx, by = np.multiply(x, n[0]), np.multiply(x, ex[0]), np.multiply(x, ey[0])
+            tmp = np.multiply(y, n[1])
+            s += tmp
+            s += n[2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                np.divide(nt, s, out=s)
+                for b, e, off in ((bx, ex, tex), (by, ey, tey)):
+                    np.multiply(y, e[1], out=tmp)
+                    b += tmp
+                    b += e[2]
+                    b *= s
+                    b -= off
+            flag = np.empty(x.shape, bool)
+            panel = s > 0
+            for b, lower, upper in ((bx, lo, hi_x), (by, lo, hi_y)):
+                panel &= np.greater_equal(b, lower, out=flag)
+                panel &= np.less_equal(b, upper, out=flag)
+            pattern = np.greater_equal(bx, 0, out=np.empty(x.shape, bool))
+            pattern &= np.less(bx, w_x, out=flag)
+            pattern &= np.greater_equal(by, 0, out=flag)
+            pattern &= np.less(by, w_y, out=flag)
             with np.errstate(invalid="ignore"):
-                k = np.floor(bx / sq)
-                k += np.floor(by / sq)
-                dark = _even(k)
+                k = np.floor(np.divide(bx, sq, out=bx), out=bx)
+                k += np.floor(np.divide(by, sq, out=by), out=by)
+                pattern &= _even(k)
             # 0 background, 1 white (panel), 2 black: the levels of the nested where
             code = panel.astype(np.uint8)
-            code += panel & pattern & dark
+            code += panel & pattern
             return levels.take(code)
 
         val, _, _ = _supersample(
