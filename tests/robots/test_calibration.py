@@ -152,3 +152,20 @@ def test_bad_inputs_name_the_argument(call, field):
     with pytest.raises(InputError) as err:
         call()
     assert err.value.field == field
+
+
+def test_the_jacobian_is_tool_positions_central_differences_bit_for_bit():
+    # the chain up to the moved link and the other links are formed once: the same
+    # factors in the same order as tool_positions, so the same numbers exactly
+    true = cal.perturbed(NOMINAL, 5)  # Hayati betas on the parallel links too
+    q = cal.random_configurations(NOMINAL, 9, 6)
+    tp, P, h = (0.01, -0.02, 0.15), cal.parameter_table(true), 1e-7
+    idx = list(range(P.size))
+    want = []
+    for k in idx:
+        Pp, Pm = P.copy(), P.copy()
+        Pp.flat[k] += h
+        Pm.flat[k] -= h
+        d = cal.tool_positions(true, q, tp, Pp) - cal.tool_positions(true, q, tp, Pm)
+        want.append(d.ravel() / (2 * h))
+    assert cal._jacobian(true, q, tp, P, idx, h).tobytes() == np.column_stack(want).tobytes()

@@ -107,8 +107,13 @@ def tool_positions(robot: DHRobot, q, tool_point=(0.0, 0.0, 0.0), table=None) ->
     P = parameter_table(robot) if table is None else np.asarray(table, dtype=float)
     T = np.broadcast_to(robot.base, (len(q), 4, 4))
     for i in range(robot.n):
-        T = T @ dh_transform(q[:, i] + P[i, 3], P[i, 0], P[i, 1], P[i, 2], P[i, 4])
+        T = T @ _link(q, P, i)
     return T[:, :3, :3] @ tp + T[:, :3, 3]
+
+
+def _link(q: np.ndarray, P: np.ndarray, i: int) -> np.ndarray:
+    """Link ``i``'s transforms (N, 4, 4) at the configurations ``q`` (N, n), table ``P``."""
+    return dh_transform(q[:, i] + P[i, 3], P[i, 0], P[i, 1], P[i, 2], P[i, 4])
 
 
 def random_configurations(robot: DHRobot, count: int, seed, margin: float = 0.05) -> np.ndarray:
@@ -172,13 +177,35 @@ def _candidates(robot: DHRobot, hayati: bool) -> list[int]:
 
 
 def _jacobian(robot, q, tool_point, P, idx, h=1e-7) -> np.ndarray:
-    """d positions / d parameters (3N, len(idx)) by central differences."""
+    """d positions / d parameters (3N, len(idx)) by central differences.
+
+    The differences of :func:`tool_positions` at ``P`` with one entry moved by
+    ``+-h``. A parameter of link ``i`` leaves the other links' transforms and the
+    chain up to link ``i`` as they are: those are formed once, and each moved
+    position multiplies the same factors in the same order (bit for bit
+    :func:`tool_positions`' numbers, a sixth of its link transforms).
+    """
+    q = as_array("q", q, (None, robot.n))
+    tp = as_array("tool_point", tool_point, (3,))
+    P = np.asarray(P, dtype=float)
+    links = [_link(q, P, i) for i in range(robot.n)]
+    prefix = [np.broadcast_to(robot.base, (len(q), 4, 4))]  # base A_0 ... A_(i-1)
+    for A in links[:-1]:
+        prefix.append(prefix[-1] @ A)
+
+    def moved(Pk: np.ndarray, i: int) -> np.ndarray:
+        T = prefix[i] @ _link(q, Pk, i)
+        for A in links[i + 1 :]:
+            T = T @ A
+        return T[:, :3, :3] @ tp + T[:, :3, 3]
+
     cols = []
     for k in idx:
         Pp, Pm = P.copy(), P.copy()
         Pp.flat[k] += h
         Pm.flat[k] -= h
-        diff = tool_positions(robot, q, tool_point, Pp) - tool_positions(robot, q, tool_point, Pm)
+        i = k // P.shape[1]
+        diff = moved(Pp, i) - moved(Pm, i)
         cols.append(diff.ravel() / (2 * h))
     return np.column_stack(cols)
 
