@@ -66,11 +66,14 @@ def test_camera_loop_reaches_the_poses_it_measures(mc):
                 assert pc.AP_p < 0.1e-3  # a +-0.5 deg joint offset is millimetres
 
 
-def test_studies_are_deterministic_under_the_seed_on_any_number_of_threads(mc):
+def test_studies_are_deterministic_under_the_seed_on_any_threads_and_batches(mc):
     _, plan, cells, sigma, res, studies, measured = mc
-    # the fixture ran on every available core; one thread and three give the same bits
-    for threads in (1, 3):
-        again, m = visual_servoing_studies(cells, plan, sigma, res, 11, threads=threads)
+    # the fixture ran on every available core, the 4 runs of a pose in one batch;
+    # one thread and three, batches of 3 + 1 runs (across a cell) give the same bits
+    for threads, batch_runs in ((1, 60), (3, 60), (1, 3)):
+        again, m = visual_servoing_studies(
+            cells, plan, sigma, res, 11, threads=threads, batch_runs=batch_runs
+        )
         np.testing.assert_array_equal(m, measured)
         for a, b in zip(again, studies, strict=True):
             np.testing.assert_array_equal(a.positions, b.positions)
@@ -100,3 +103,9 @@ def test_bad_inputs_raise_input_error():
         draw_cells(default_scene(), 1, 0)
     with pytest.raises(InputError, match="threads"):
         draw_cells(default_scene(), 1, 1, threads=0)
+
+
+def test_bad_batch_size_raises_input_error(mc):
+    _, plan, cells, sigma, res, *_ = mc
+    with pytest.raises(InputError, match="batch_runs"):
+        visual_servoing_studies(cells, plan, sigma, res, 11, batch_runs=0)

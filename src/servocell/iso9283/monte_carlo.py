@@ -4,9 +4,10 @@ A *cell* is one draw of the configured uncertainties: the hand-eye error (the
 camera's true mounting), stage 2's compliance, link mass factors and image noise,
 and stage 3's fixed joint offset ``d0`` (the arm's kinematic error as stage 3 sees
 it), link mass factors and image noise. Every cell runs stage 2 (one batch for all
-cells) and then the ISO 9283 cycles through stage 3: for each pose of the cube one
-:func:`~servocell.pipeline.stage3.run_stage3_batch` over all cells and cycles (the
-build depends on the pose through its feedforward move, not on the cell).
+cells) and then the ISO 9283 cycles through stage 3: for each pose of the cube
+:func:`~servocell.pipeline.stage3.run_stage3_batch` over all cells and cycles, in
+batches of :data:`BATCH_RUNS` runs (the build depends on the pose through
+its feedforward move, not on the cell).
 
 Stage 1 (the camera viewpoint and the number of frames averaged) runs once, on
 the first cell's stream, and every cell uses its result: it is the cell's design,
@@ -40,9 +41,17 @@ from servocell.pipeline.stage2 import link_scales, run_stage2_batch
 from servocell.pipeline.stage3 import run_stage3_batch
 from servocell.sim.native import available_cores
 
-__all__ = ["DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
+__all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
 
 _DEG = np.pi / 180.0
+
+#: Stage-3 runs per simulation in :func:`visual_servoing_studies`. A run's inputs on
+#: the step grid take about 0.3 MB (a settle of 1 s); a 300-run batch allocates about
+#: 90 MB of them, plus its kinematics, fresh each time, and the kernel's page faults
+#: cost about 1 s of system CPU per study on the shared 2-core machine. At about 60
+#: runs the arrays stay small enough for the allocator to reuse them (system time
+#: 0.2 s instead of 3.5 s over 3 studies of 10 cells x 30 cycles; the same bits).
+BATCH_RUNS = 60
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,8 +156,9 @@ def visual_servoing_studies(
     stabilization_limit_m: float = 0.1e-3,
     label: str = "visual servoing",
     threads: int | None = None,
+    batch_runs: int = BATCH_RUNS,
 ) -> tuple[list[CubeStudy], np.ndarray]:
-    """Every cell's unidirectional ISO 9283 study through stage 3, one batch per pose.
+    """Every cell's unidirectional ISO 9283 study through stage 3, batched per pose.
 
     Parameters
     ----------
@@ -166,6 +176,9 @@ def visual_servoing_studies(
     threads : int, optional
         Threads each stage-3 batch runs on (default every available core,
         :func:`servocell.sim.native.available_cores`; the same results for any number).
+    batch_runs : int
+        Runs per stage-3 simulation (default :data:`BATCH_RUNS`): the same results
+        for any value, only the memory and the time differ.
 
     Returns
     -------
@@ -183,6 +196,12 @@ def visual_servoing_studies(
     settle_s = positive("settle_s", settle_s)
     limit = positive("stabilization_limit_m", stabilization_limit_m)
     threads = _threads(threads)
+    if (
+        isinstance(batch_runs, bool)
+        or not isinstance(batch_runs, (int, np.integer))
+        or batch_runs < 1
+    ):
+        raise InputError("batch_runs", "a positive int", batch_runs)
     C, n = len(cells.setups), plan.cycles
     scene = cells.setups[0].scene
     T_cmd = plan.cube.poses
@@ -203,19 +222,25 @@ def visual_servoing_studies(
     orientations = np.zeros((C, 5, n, 3, 3))
     pst, pso, move = np.zeros((C, 5)), np.zeros((C, 5)), np.zeros(5)
     measured = np.zeros((C, 5), dtype=int)
+    d = d.reshape(5, C * n, 6)
+    seeds = seeds.reshape(5, C * n)
     for k in range(5):
-        runs = run_stage3_batch(
-            dataclasses.replace(scene, tool_target=T_cmd[k]),
-            Tm,
-            Tt,
-            M,
-            sg,
-            d[k].reshape(C * n, 6),
-            seeds[k].reshape(C * n),
-            scales=scales,
-            settle_s=settle_s,
-            threads=threads,
-        )
+        scene_k = dataclasses.replace(scene, tool_target=T_cmd[k])
+        runs = []
+        for start in range(0, C * n, int(batch_runs)):
+            b = slice(start, start + int(batch_runs))
+            runs += run_stage3_batch(
+                scene_k,
+                Tm[b],
+                Tt[b],
+                M[b],
+                sg[b],
+                d[k, b],
+                seeds[k, b],
+                scales=scales[b],
+                settle_s=settle_s,
+                threads=threads,
+            )
         move[k] = runs[0].move_s
         for i in range(C):
             for c in range(n):
