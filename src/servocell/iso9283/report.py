@@ -126,7 +126,9 @@ def study_figure(studies: Mapping[str, CubeStudy]) -> Figure:
             ax.plot(d[:, 0], d[:, 1], ".", ms=3, color=c, label=side)
             ax.plot(rp * np.cos(ang), rp * np.sin(ang), "-", lw=0.8, color=c)
         ax.plot(0.0, 0.0, "k+", ms=8)
-        ax.set_title(f"P{k + 1}", fontsize=9)
+        # y = 1 is where the automatic placement puts a title over an axes without
+        # ticks on top; given, it spares a y-axis layout per axes at every draw
+        ax.set_title(f"P{k + 1}", fontsize=9, y=1.0)
         ax.set_xlabel("x - barycentre (um)", fontsize=8)
         if k == 0:
             ax.set_ylabel("y - barycentre (um)", fontsize=8)
@@ -146,7 +148,7 @@ def study_figure(studies: Mapping[str, CubeStudy]) -> Figure:
         ax.set_xticks(idx + 0.4 - width / 2, [f"P{k + 1}" for k in idx])
         ax.set_ylabel("mm")
         ax.set_yscale("log")
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=9, y=1.0)
         ax.grid(True, axis="y", which="both", alpha=0.3)
         ax.legend(fontsize=7)
     n = next(iter(studies.values())).positions.shape[1]
