@@ -227,6 +227,7 @@ def calibrate_joint_noise(
         for q in qs
     ]
 
+    @functools.cache  # brentq starts from the bracket's ends, already evaluated
     def excess(sigma: float) -> float:
         # cov(sigma) = sigma^2 (J J^T) + encoder part
         rps = [
