@@ -1,7 +1,7 @@
 """Benchmark ``iso9283``: the ISO 9283 study of one cell (5 poses x 30 cycles) and 100 cells.
 
-Ours: :mod:`servocell.iso9283.monte_carlo`, stage 3 compiled and batched (one
-simulation per pose over cells x cycles). The baseline, side by side in this
+Ours: :mod:`servocell.iso9283.monte_carlo`, stage 3 compiled and batched (per pose
+over cells x cycles, in batches of ``BATCH_RUNS`` runs). The baseline, side by side in this
 process: the same cell's study with one stage-3 simulation per pose and cycle
 (:func:`servocell.iso9283.visual_servoing.visual_servoing_study`, compiled too), so
 the ratio is what batching gives. Their answers differ in their random draws (the
