@@ -202,6 +202,7 @@ def visual_servoing_studies(
         or batch_runs < 1
     ):
         raise InputError("batch_runs", "a positive int", batch_runs)
+    per = int(batch_runs)
     C, n = len(cells.setups), plan.cycles
     scene = cells.setups[0].scene
     T_cmd = plan.cube.poses
@@ -227,8 +228,8 @@ def visual_servoing_studies(
     for k in range(5):
         scene_k = dataclasses.replace(scene, tool_target=T_cmd[k])
         runs = []
-        for start in range(0, C * n, int(batch_runs)):
-            b = slice(start, start + int(batch_runs))
+        for start in range(0, C * n, per):
+            b = slice(start, start + per)
             runs += run_stage3_batch(
                 scene_k,
                 Tm[b],
