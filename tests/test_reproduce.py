@@ -187,9 +187,7 @@ def test_each_worker_gets_its_share_of_the_cores(tmp_path, monkeypatch):
 
     @register("test-cores", "reports its cores", {})
     def _cores(params):
-        import cv2
-
-        return ScenarioResult({"cores": cores.usable_cores(), "cv2": cv2.getNumThreads()})
+        return ScenarioResult({"cores": cores.usable_cores()})
 
     @register("test-cores-2", "reports its cores", {})
     def _cores2(params):
@@ -201,7 +199,6 @@ def test_each_worker_gets_its_share_of_the_cores(tmp_path, monkeypatch):
         scenarios.registry._REGISTRY.pop("test-cores")
         scenarios.registry._REGISTRY.pop("test-cores-2")
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    # 6 cores, 2 workers at once: 3 threads each (compiled batches, Monte Carlo, OpenCV)
+    # 6 cores, 2 workers at once: 3 threads each (compiled batches, Monte Carlo)
     assert metrics["test-cores"]["cores"] == metrics["test-cores-2"]["cores"] == 3
-    assert metrics["test-cores"]["cv2"] == 3
     assert cores.usable_cores() == 6  # this process keeps its own count

@@ -40,14 +40,13 @@ def worker_init(ignore_interrupt: bool = False, cores: int | None = None) -> Non
     still stops on Ctrl-C.
 
     ``cores``: this worker's share of the machine, set as ``$SERVOCELL_CORES`` (which
-    :func:`servocell.cores.usable_cores` obeys) and as OpenCV's thread count, so that
-    workers running at once do not each start a thread per core.
+    :func:`servocell.cores.usable_cores` obeys), so that workers running at once do
+    not each start a thread per core. (OpenCV's own pool is left alone: changing its
+    size in a forked child whose parent had started it hangs in ``setNumThreads``.)
     """
     sys.stdout, sys.stderr = sys.__stdout__, sys.__stderr__
     if cores is not None:
         os.environ[ENV] = str(int(cores))
-        if "cv2" in sys.modules:
-            sys.modules["cv2"].setNumThreads(int(cores))
     if ignore_interrupt:
         signal.signal(signal.SIGINT, lambda signum, frame: None)
         signal.signal(signal.SIGTERM, _exit_on_terminate)
