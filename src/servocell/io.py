@@ -221,10 +221,16 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     skips the measuring draw it makes before the real one. A figure with a live
     engine (``layout="constrained"`` ...) is saved as above: its layout runs in
     that first draw.
+
+    On an Agg canvas the draw also reuses the measuring renderer (resized to the
+    saved box, as ``savefig`` would make a new one): matplotlib caches text metrics
+    and parsed mathtext per renderer object, so the draw does not lay out again
+    every label the measure has just laid out at the same ``dpi``.
     """
     import io as _io
 
     import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.layout_engine import PlaceHolderLayoutEngine
 
     buf = _io.BytesIO()
@@ -233,33 +239,72 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     if live or mpl.rcParams["figure.autolayout"] or mpl.rcParams["figure.constrained_layout.use"]:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         return buf.getvalue()
-    bbox = _tight_bbox_inches(fig, dpi)
+    bbox, renderer = _tight_bbox_inches(fig, dpi)
     fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
+    canvas = fig.canvas
+    reuse = isinstance(canvas, FigureCanvasAgg)
+    if reuse:
+        had_renderer = "renderer" in vars(canvas)
+        previous = vars(canvas).get("renderer")
+        canvas.get_renderer = _renderer_reuser(canvas, renderer)
     try:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
     finally:
+        if reuse:
+            del canvas.get_renderer
+            # the canvas keeps no renderer of the saved box's size under its own key
+            if had_renderer:
+                canvas.renderer = previous
+            else:
+                vars(canvas).pop("renderer", None)
         if engine is not None:
             fig.set_layout_engine(engine)
     return buf.getvalue()
 
 
-def _tight_bbox_inches(fig, dpi: int):
-    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded)."""
-    import matplotlib as mpl
+def _renderer_reuser(canvas, renderer):
+    """``canvas.get_renderer`` for one ``savefig``: ``renderer`` re-made at the saved size.
+
+    ``RendererAgg.__init__`` on the same object (what its ``__setstate__`` does) gives a
+    fresh buffer of the size ``savefig`` asks for, so the pixels are those of a new
+    renderer, while matplotlib's per-renderer caches (text metrics, keyed by the
+    object; the mathtext parser, kept) still hold what the measure computed.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    def get_renderer():
+        if canvas.figure.dpi != renderer.dpi:  # not the save measured for
+            return FigureCanvasAgg.get_renderer(canvas)
+        w, h = canvas.get_width_height(physical=True)
+        parser = renderer.mathtext_parser
+        renderer.__init__(w, h, renderer.dpi)
+        renderer.mathtext_parser = parser
+        return renderer
+
+    return get_renderer
+
+
+def _tight_bbox_inches(fig, dpi: int):
+    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded),
+    and the renderer it was measured with (the whole figure at ``dpi``)."""
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 
     canvas = fig.canvas
     agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     old_dpi = fig.dpi
     try:
         fig.dpi = dpi  # the renderer savefig measures with: the whole figure at dpi
-        bbox = fig.get_tightbbox(agg.get_renderer())
+        w, h = agg.get_width_height(physical=True)
+        # a renderer of its own (not the canvas's cached one): the draw reuses it
+        renderer = RendererAgg(w, h, dpi)
+        bbox = fig.get_tightbbox(renderer)
     finally:
         fig.dpi = old_dpi
         if agg is not canvas:
             fig.set_canvas(canvas)
     pad = mpl.rcParams["savefig.pad_inches"]
-    return bbox.padded(pad, pad)
+    return bbox.padded(pad, pad), renderer
 
 
 def save_figure(fig, path: Path | str, dpi: int = 120) -> None:
