@@ -155,6 +155,38 @@ def _figures():
     return [fig1, fig2, fig3, fig4]
 
 
+def _log_figure(seed: int):
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0.0, 2.0, 300)
+    fig, ax = plt.subplots(2, 1, figsize=(7.5, 4.8))
+    decay = np.exp(-(3.0 + seed) * t)
+    ax[0].semilogy(t, 1e2 * decay + 1e-4, label="error (mm)")
+    ax[0].legend(fontsize=7)
+    ax[1].loglog(t[1:], 1.0 / t[1:] ** (1 + seed))
+    ax[1].set_title("the same $10^k$ tick labels as the panel above")
+    fig.tight_layout()
+    return fig
+
+
+def test_figures_in_a_row_each_give_savefigs_bytes():
+    """One figure after another (the measuring renderer re-made for the draw, one
+    mathtext parser for every figure): each PNG is still savefig's, and each canvas
+    keeps a renderer of its own figure's size."""
+    import matplotlib.pyplot as plt
+
+    figs = [_log_figure(seed) for seed in (0, 1, 0)]
+    wants = [_savefig_tight(f) for f in figs]
+    for fig, want in zip(figs, wants, strict=True):
+        assert figure_png(fig) == want
+        assert figure_png(fig) == want  # twice: nothing of the first save is left
+    assert wants[0] == wants[2] != wants[1]
+    for fig in figs:
+        r = fig.canvas.get_renderer()
+        assert (r.width, r.height) == fig.canvas.get_width_height(physical=True)
+        plt.close(fig)
+
+
 def test_figure_png_is_savefig_tight_byte_for_byte():
     import matplotlib.pyplot as plt
 

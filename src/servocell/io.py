@@ -284,6 +284,22 @@ def _renderer_reuser(canvas, renderer):
     return get_renderer
 
 
+#: the mathtext parser of every renderer figure_png makes (see _shared_mathtext_parser)
+_MATHTEXT_PARSER: list = []
+
+
+def _shared_mathtext_parser(renderer):
+    """One mathtext parser for all the figures this process renders.
+
+    matplotlib caches parsed expressions (its last 50) per parser, and each renderer
+    makes its own: with one parser, a tick label such as ``$10^{-2}$`` of the next
+    log axis is not parsed again (a few ms each). The parser holds no other state.
+    """
+    if not _MATHTEXT_PARSER:
+        _MATHTEXT_PARSER.append(renderer.mathtext_parser)
+    return _MATHTEXT_PARSER[0]
+
+
 def _tight_bbox_inches(fig, dpi: int):
     """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded),
     and the renderer it was measured with (the whole figure at ``dpi``)."""
@@ -298,6 +314,7 @@ def _tight_bbox_inches(fig, dpi: int):
         w, h = agg.get_width_height(physical=True)
         # a renderer of its own (not the canvas's cached one): the draw reuses it
         renderer = RendererAgg(w, h, dpi)
+        renderer.mathtext_parser = _shared_mathtext_parser(renderer)
         bbox = fig.get_tightbbox(renderer)
     finally:
         fig.dpi = old_dpi

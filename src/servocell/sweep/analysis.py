@@ -189,7 +189,10 @@ def plot_distributions(cfg: SweepConfig, columns: Mapping[str, np.ndarray], summ
         factor, label = scale.get(m, (1.0, m.replace("_", " ")))
         v = v * factor
         if v.size:
-            axes[0, j].hist(v, bins=min(60, max(5, int(np.sqrt(v.size)))), color="C0")
+            counts, edges = np.histogram(v, bins=min(60, max(5, int(np.sqrt(v.size)))))
+            # hist's bars (no edges, side by side) as one filled outline: the same
+            # pixels, one patch to build and draw instead of one per bin
+            axes[0, j].stairs(counts, edges, fill=True, color="C0")
             xs = np.sort(v)
             axes[1, j].step(xs, np.arange(1, xs.size + 1) / xs.size, where="post", color="C1")
         axes[0, j].set_title(f"{label} (n = {v.size})", fontsize=9)
