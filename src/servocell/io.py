@@ -300,6 +300,22 @@ def _shared_mathtext_parser(renderer):
     return _MATHTEXT_PARSER[0]
 
 
+def use_shared_mathtext(fig) -> None:
+    """Make the renderer ``fig``'s Agg canvas lays out with use :func:`figure_png`'s parser.
+
+    ``fig.tight_layout()`` measures with the canvas's renderer (at the figure's own
+    dpi); made here, at the figure's final size, it is the one the canvas keeps, and
+    with the shared parser the ``$10^k$`` tick labels of one figure's layout are
+    parsed once per process, not once per figure. Nothing changes in the pixels: a
+    parser holds no state but its cache. A canvas other than Agg is left alone.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if isinstance(fig.canvas, FigureCanvasAgg):
+        renderer = fig.canvas.get_renderer()
+        renderer.mathtext_parser = _shared_mathtext_parser(renderer)
+
+
 def _tight_bbox_inches(fig, dpi: int):
     """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded),
     and the renderer it was measured with (the whole figure at ``dpi``)."""
