@@ -222,10 +222,11 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     engine (``layout="constrained"`` ...) is saved as above: its layout runs in
     that first draw.
 
-    On an Agg canvas the draw also reuses the measuring renderer (resized to the
-    saved box, as ``savefig`` would make a new one): matplotlib caches text metrics
-    and parsed mathtext per renderer object, so the draw does not lay out again
-    every label the measure has just laid out at the same ``dpi``.
+    The draw also reuses the measuring renderer (re-made at the saved box's size,
+    where ``savefig`` would make a new one): matplotlib caches text metrics and
+    parsed mathtext per renderer object, so the draw does not lay out again every
+    label the measure has just laid out at the same ``dpi``. A figure without an Agg
+    canvas is saved through a temporary one, as ``savefig`` would for a PNG.
     """
     import io as _io
 
@@ -239,24 +240,26 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     if live or mpl.rcParams["figure.autolayout"] or mpl.rcParams["figure.constrained_layout.use"]:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         return buf.getvalue()
-    bbox, renderer = _tight_bbox_inches(fig, dpi)
-    fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
     canvas = fig.canvas
-    reuse = isinstance(canvas, FigureCanvasAgg)
-    if reuse:
-        had_renderer = "renderer" in vars(canvas)
-        previous = vars(canvas).get("renderer")
-        canvas.get_renderer = _renderer_reuser(canvas, renderer)
+    # a figure made without pyplot (matplotlib.figure.Figure) is saved through an Agg
+    # canvas, as savefig would make one for a PNG, and gets its own canvas back after
+    agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    had_renderer = "renderer" in vars(agg)
+    previous = vars(agg).get("renderer")
     try:
+        bbox, renderer = _tight_bbox_inches(fig, dpi)
+        fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
+        agg.get_renderer = _renderer_reuser(agg, renderer)
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
     finally:
-        if reuse:
-            del canvas.get_renderer
-            # the canvas keeps no renderer of the saved box's size under its own key
-            if had_renderer:
-                canvas.renderer = previous
-            else:
-                vars(canvas).pop("renderer", None)
+        vars(agg).pop("get_renderer", None)
+        # the canvas keeps no renderer of the saved box's size under its own key
+        if had_renderer:
+            agg.renderer = previous
+        else:
+            vars(agg).pop("renderer", None)
+        if agg is not canvas:
+            fig.set_canvas(canvas)
         if engine is not None:
             fig.set_layout_engine(engine)
     return buf.getvalue()
@@ -317,25 +320,21 @@ def use_shared_mathtext(fig) -> None:
 
 
 def _tight_bbox_inches(fig, dpi: int):
-    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded),
-    and the renderer it was measured with (the whole figure at ``dpi``)."""
+    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` (on an Agg canvas) at ``dpi``,
+    inches (padded), and the renderer it was measured with (the whole figure at ``dpi``)."""
     import matplotlib as mpl
-    from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+    from matplotlib.backends.backend_agg import RendererAgg
 
-    canvas = fig.canvas
-    agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     old_dpi = fig.dpi
     try:
         fig.dpi = dpi  # the renderer savefig measures with: the whole figure at dpi
-        w, h = agg.get_width_height(physical=True)
+        w, h = fig.canvas.get_width_height(physical=True)
         # a renderer of its own (not the canvas's cached one): the draw reuses it
         renderer = RendererAgg(w, h, dpi)
         renderer.mathtext_parser = _shared_mathtext_parser(renderer)
         bbox = fig.get_tightbbox(renderer)
     finally:
         fig.dpi = old_dpi
-        if agg is not canvas:
-            fig.set_canvas(canvas)
     pad = mpl.rcParams["savefig.pad_inches"]
     return bbox.padded(pad, pad), renderer
 
