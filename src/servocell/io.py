@@ -221,10 +221,17 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     skips the measuring draw it makes before the real one. A figure with a live
     engine (``layout="constrained"`` ...) is saved as above: its layout runs in
     that first draw.
+
+    The draw also reuses the measuring renderer (re-made at the saved box's size,
+    where ``savefig`` would make a new one): matplotlib caches text metrics and
+    parsed mathtext per renderer object, so the draw does not lay out again every
+    label the measure has just laid out at the same ``dpi``. A figure without an Agg
+    canvas is saved through a temporary one, as ``savefig`` would for a PNG.
     """
     import io as _io
 
     import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.layout_engine import PlaceHolderLayoutEngine
 
     buf = _io.BytesIO()
@@ -233,33 +240,103 @@ def figure_png(fig, dpi: int = 120) -> bytes:
     if live or mpl.rcParams["figure.autolayout"] or mpl.rcParams["figure.constrained_layout.use"]:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         return buf.getvalue()
-    bbox = _tight_bbox_inches(fig, dpi)
-    fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
+    canvas = fig.canvas
+    # a figure made without pyplot (matplotlib.figure.Figure) is saved through an Agg
+    # canvas, as savefig would make one for a PNG, and gets its own canvas back after
+    agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    had_renderer = "renderer" in vars(agg)
+    previous = vars(agg).get("renderer")
     try:
+        bbox, renderer = _tight_bbox_inches(fig, dpi)
+        fig.set_layout_engine(None)  # savefig draws to measure whenever an engine is set
+        agg.get_renderer = _renderer_reuser(agg, renderer)
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
     finally:
+        vars(agg).pop("get_renderer", None)
+        # the canvas keeps no renderer of the saved box's size under its own key
+        if had_renderer:
+            agg.renderer = previous
+        else:
+            vars(agg).pop("renderer", None)
+        if agg is not canvas:
+            fig.set_canvas(canvas)
         if engine is not None:
             fig.set_layout_engine(engine)
     return buf.getvalue()
 
 
-def _tight_bbox_inches(fig, dpi: int):
-    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` at ``dpi``, inches (padded)."""
-    import matplotlib as mpl
+def _renderer_reuser(canvas, renderer):
+    """``canvas.get_renderer`` for one ``savefig``: ``renderer`` re-made at the saved size.
+
+    ``RendererAgg.__init__`` on the same object (what its ``__setstate__`` does) gives a
+    fresh buffer of the size ``savefig`` asks for, so the pixels are those of a new
+    renderer, while matplotlib's per-renderer caches (text metrics, keyed by the
+    object; the mathtext parser, kept) still hold what the measure computed.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    canvas = fig.canvas
-    agg = canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    def get_renderer():
+        if canvas.figure.dpi != renderer.dpi:  # not the save measured for
+            return FigureCanvasAgg.get_renderer(canvas)
+        w, h = canvas.get_width_height(physical=True)
+        parser = renderer.mathtext_parser
+        renderer.__init__(w, h, renderer.dpi)
+        renderer.mathtext_parser = parser
+        return renderer
+
+    return get_renderer
+
+
+#: the mathtext parser of every renderer figure_png makes (see _shared_mathtext_parser)
+_MATHTEXT_PARSER: list = []
+
+
+def _shared_mathtext_parser(renderer):
+    """One mathtext parser for all the figures this process renders.
+
+    matplotlib caches parsed expressions (its last 50) per parser, and each renderer
+    makes its own: with one parser, a tick label such as ``$10^{-2}$`` of the next
+    log axis is not parsed again (a few ms each). The parser holds no other state.
+    """
+    if not _MATHTEXT_PARSER:
+        _MATHTEXT_PARSER.append(renderer.mathtext_parser)
+    return _MATHTEXT_PARSER[0]
+
+
+def use_shared_mathtext(fig) -> None:
+    """Make the renderer ``fig``'s Agg canvas lays out with use :func:`figure_png`'s parser.
+
+    ``fig.tight_layout()`` measures with the canvas's renderer (at the figure's own
+    dpi); made here, at the figure's final size, it is the one the canvas keeps, and
+    with the shared parser the ``$10^k$`` tick labels of one figure's layout are
+    parsed once per process, not once per figure. Nothing changes in the pixels: a
+    parser holds no state but its cache. A canvas other than Agg is left alone.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if isinstance(fig.canvas, FigureCanvasAgg):
+        renderer = fig.canvas.get_renderer()
+        renderer.mathtext_parser = _shared_mathtext_parser(renderer)
+
+
+def _tight_bbox_inches(fig, dpi: int):
+    """``savefig``'s ``bbox_inches="tight"`` box of ``fig`` (on an Agg canvas) at ``dpi``,
+    inches (padded), and the renderer it was measured with (the whole figure at ``dpi``)."""
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import RendererAgg
+
     old_dpi = fig.dpi
     try:
         fig.dpi = dpi  # the renderer savefig measures with: the whole figure at dpi
-        bbox = fig.get_tightbbox(agg.get_renderer())
+        w, h = fig.canvas.get_width_height(physical=True)
+        # a renderer of its own (not the canvas's cached one): the draw reuses it
+        renderer = RendererAgg(w, h, dpi)
+        renderer.mathtext_parser = _shared_mathtext_parser(renderer)
+        bbox = fig.get_tightbbox(renderer)
     finally:
         fig.dpi = old_dpi
-        if agg is not canvas:
-            fig.set_canvas(canvas)
     pad = mpl.rcParams["savefig.pad_inches"]
-    return bbox.padded(pad, pad)
+    return bbox.padded(pad, pad), renderer
 
 
 def save_figure(fig, path: Path | str, dpi: int = 120) -> None:
