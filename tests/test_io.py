@@ -200,3 +200,64 @@ def test_figure_png_is_savefig_tight_byte_for_byte():
         assert fig.get_layout_engine() is engine and fig.dpi == dpi and fig.canvas is canvas
         assert _savefig_tight(fig) == want
         plt.close(fig)
+
+
+def _math_figure():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(3.0, 2.0))
+    ax.set_title(r"$x_{a} + \sin y$")
+    ax.plot([1.0, 2.0])
+    return fig
+
+
+def test_the_shared_parser_follows_the_mathtext_settings():
+    """A parse is cached by expression, dpi and font only: after a figure under the
+    default settings, one under another ``mathtext.default`` is still savefig's."""
+    import matplotlib as mpl
+    import matplotlib.pyplot as plt
+
+    first = _math_figure()
+    figure_png(first)
+    with mpl.rc_context({"mathtext.default": "regular"}):
+        fig = _math_figure()
+        want = _savefig_tight(fig)
+        assert figure_png(fig) == want
+    assert want != _savefig_tight(first)  # the setting shows in the pixels
+    plt.close("all")
+
+
+def test_a_thread_does_not_draw_with_another_threads_parses():
+    """matplotlib keeps FreeType fonts per thread; a parse holds the fonts it used, so
+    the parser figure_png shares is one per thread."""
+    import threading
+
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import RendererAgg
+
+    from servocell.io import _shared_mathtext_parser
+
+    fig = _math_figure()
+    figure_png(fig)
+    mine = _shared_mathtext_parser(RendererAgg(1, 1, 72))
+    other = []
+    t = threading.Thread(
+        target=lambda: other.append(_shared_mathtext_parser(RendererAgg(1, 1, 72)))
+    )
+    t.start()
+    t.join()
+    assert other[0] is not mine
+    assert _shared_mathtext_parser(RendererAgg(1, 1, 72)) is mine
+    plt.close(fig)
+
+
+def test_a_draw_event_asking_for_the_renderer_keeps_the_drawing():
+    """A draw_event callback (a blitting widget's, say) calls canvas.get_renderer()
+    during the save: the renderer is re-made once per save, not wiped by that call."""
+    import matplotlib.pyplot as plt
+
+    fig = _math_figure()
+    fig.canvas.mpl_connect("draw_event", lambda event: event.canvas.get_renderer())
+    want = _savefig_tight(fig)
+    assert figure_png(fig) == want
+    plt.close(fig)

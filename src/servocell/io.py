@@ -6,6 +6,7 @@ import json
 import math
 import os
 import tempfile
+import threading
 import tomllib
 from contextlib import contextmanager
 from pathlib import Path
@@ -275,32 +276,58 @@ def _renderer_reuser(canvas, renderer):
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    made: list = []  # the size re-made at: later calls in the same save reuse it
+
     def get_renderer():
         if canvas.figure.dpi != renderer.dpi:  # not the save measured for
             return FigureCanvasAgg.get_renderer(canvas)
         w, h = canvas.get_width_height(physical=True)
-        parser = renderer.mathtext_parser
-        renderer.__init__(w, h, renderer.dpi)
-        renderer.mathtext_parser = parser
+        # once per save: a second call (a draw_event callback, copy_from_bbox) would
+        # otherwise wipe what the draw has drawn so far
+        if made != [(w, h)]:
+            parser = renderer.mathtext_parser
+            renderer.__init__(w, h, renderer.dpi)
+            renderer.mathtext_parser = parser
+            made[:] = [(w, h)]
         return renderer
 
     return get_renderer
 
 
-#: the mathtext parser of every renderer figure_png makes (see _shared_mathtext_parser)
-_MATHTEXT_PARSER: list = []
+#: the mathtext parsers figure_png's renderers share, per thread (see _shared_mathtext_parser)
+_MATHTEXT_PARSERS = threading.local()
+
+
+def _mathtext_settings() -> tuple:
+    """The rcParams a parse reads that its cache key does not hold (mathtext.*, kerning)."""
+    import matplotlib as mpl
+
+    if not _MATHTEXT_KEYS:
+        _MATHTEXT_KEYS.extend(
+            k
+            for k in sorted(mpl.rcParams)
+            if k.startswith("mathtext.") or k == "text.kerning_factor"
+        )
+    return tuple(str(mpl.rcParams[k]) for k in _MATHTEXT_KEYS)
+
+
+#: the rcParams names _mathtext_settings reads (listed once)
+_MATHTEXT_KEYS: list[str] = []
 
 
 def _shared_mathtext_parser(renderer):
-    """One mathtext parser for all the figures this process renders.
+    """One mathtext parser for the figures this thread renders with the same settings.
 
-    matplotlib caches parsed expressions (its last 50) per parser, and each renderer
-    makes its own: with one parser, a tick label such as ``$10^{-2}$`` of the next
-    log axis is not parsed again (a few ms each). The parser holds no other state.
+    matplotlib caches parsed expressions (its last 50) keyed by the parser, and each
+    renderer makes its own: with one parser, a tick label such as ``$10^{-2}$`` of
+    the next log axis is not parsed again (a few ms each). That cache is keyed on
+    the expression, dpi and font only, so a parser is shared only while the other
+    ``mathtext.*`` rcParams are the same, and only within one thread: a parse holds
+    the FreeType fonts of the thread that made it, which matplotlib keeps per
+    thread because drawing with them from two threads at once is not safe.
     """
-    if not _MATHTEXT_PARSER:
-        _MATHTEXT_PARSER.append(renderer.mathtext_parser)
-    return _MATHTEXT_PARSER[0]
+    parsers = vars(_MATHTEXT_PARSERS).setdefault("by_settings", {})
+    return parsers.setdefault(_mathtext_settings(), renderer.mathtext_parser)
 
 
 def use_shared_mathtext(fig) -> None:
@@ -309,8 +336,8 @@ def use_shared_mathtext(fig) -> None:
     ``fig.tight_layout()`` measures with the canvas's renderer (at the figure's own
     dpi); made here, at the figure's final size, it is the one the canvas keeps, and
     with the shared parser the ``$10^k$`` tick labels of one figure's layout are
-    parsed once per process, not once per figure. Nothing changes in the pixels: a
-    parser holds no state but its cache. A canvas other than Agg is left alone.
+    parsed once per thread and settings, not once per figure. Nothing changes in the
+    pixels (see :func:`_shared_mathtext_parser`). A canvas other than Agg is left alone.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

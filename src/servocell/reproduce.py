@@ -177,7 +177,7 @@ def _run_parallel(
         max_workers=n_jobs,
         mp_context=mp.get_context("fork"),
         initializer=worker_init,
-        # each worker's threads (compiled batches, Monte Carlo, OpenCV) get its share
+        # each worker's threads (compiled batches, Monte Carlo) get its share
         initargs=(True, max(1, usable_cores() // n_jobs)),
     )
     running: dict[cf.Future, int] = {}

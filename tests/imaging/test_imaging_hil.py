@@ -204,3 +204,12 @@ def test_fig16_hil_scenario_reports_three_camera_models():
         "hil": "sampled",
     }
     assert set(res.figures) == {"", "error"}
+
+
+def test_a_zero_d_array_bearing_renders_as_its_float_and_a_list_is_refused():
+    # the marker kept per bearing is looked up by phi: a 0-d array (unhashable) is
+    # its float, as siso_reference_marker takes it, and a list an InputError
+    cam = noise_free()
+    np.testing.assert_array_equal(cam.render(np.array(PHI), 0.0), cam.render(PHI, 0.0))
+    with pytest.raises(InputError, match=r"^phi: "):
+        cam.render([PHI], 0.0)

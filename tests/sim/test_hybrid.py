@@ -154,3 +154,19 @@ def test_bound_calls_give_the_dm_calls_numbers():
     want = np.asarray(mapped(A.T, U[:, 2:6].reshape(B * 4, 2).T, E.T)).T
     got = _Bound(mapped)(np.empty((B, 4)), A, U[:, 2:6], E)
     assert got.tobytes() == want.tobytes()
+
+
+def test_bound_places_a_structural_zero_and_refuses_a_wrong_out():
+    # a buffer holds only the structural nonzeros: a result with a structural zero
+    # is placed by casadi (DM call), and an out _Bound cannot fill in place is refused
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("f", [x], [ca.vertcat(ca.SX(1, 1), 2 * x[1], 3 * x[2])])
+    assert f.nnz_out(0) == 2
+    got = _Bound(f)(np.full(3, -9.0), np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(got, [0.0, 4.0, 9.0])
+    g = _Bound(ca.Function("g", [x], [2 * x]))
+    for out in (np.zeros((3, 2))[:, 0], np.zeros(3, np.float32), np.zeros(4)):
+        with pytest.raises(ValueError, match="out must be"):
+            g(out, np.ones(3))
+    with pytest.raises(ValueError, match="argument sizes"):
+        g(np.zeros(3), np.ones(4))

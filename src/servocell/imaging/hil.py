@@ -414,10 +414,11 @@ class HILCamera:
 
     def _marker(self, phi: float) -> Marker:
         """The reference marker at bearing ``phi`` (one per bearing, kept)."""
+        phi = finite_float("phi", phi)  # a hashable key; bad input an InputError
         marker = self._markers.get(phi)
         if marker is None:
             marker = siso_reference_marker(phi, self.distance_m, self.marker_radius_m)
-            self._markers[float(phi)] = marker
+            self._markers[phi] = marker
         return marker
 
     def _window_camera(self, window: Window) -> PinholeCamera:

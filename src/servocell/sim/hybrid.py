@@ -223,12 +223,34 @@ class _Bound:
     """
 
     def __init__(self, fn: ca.Function) -> None:
+        self._fn = fn
         self._buf, self._trigger = fn.buffer()
+        self._numel_in = [fn.numel_in(i) for i in range(fn.n_in())]
+        self._numel_out = fn.numel_out(0)
+        # a buffer holds the structural nonzeros only: a sparse argument or result
+        # (a block's structural zero) does not sit where the dense array has it
+        self._dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and (
+            fn.sparsity_out(0).is_dense()
+        )
 
     def __call__(self, out: np.ndarray, *args: np.ndarray) -> np.ndarray:
         """Evaluate into ``out`` (C-contiguous float64, filled); returns ``out``."""
+        # CasADi only checks that a buffer is large enough: a reshape copy of `out`
+        # would take the result silently, a larger argument be read in part
+        if out.dtype != np.float64 or not out.flags.c_contiguous or out.size != self._numel_out:
+            raise ValueError("_Bound: out must be C-contiguous float64 of the result's size")
         # contiguous float64 copies where needed, held here until the call returns
         held = [np.ascontiguousarray(a, dtype=float) for a in args]
+        if [a.size for a in held] != self._numel_in:
+            raise ValueError(
+                f"_Bound: argument sizes {[a.size for a in held]}, not {self._numel_in}"
+            )
+        if not self._dense:  # DM calls: casadi places the values by the sparsity
+            fn = self._fn
+            dms = [ca.DM(a.reshape(fn.size2_in(i), fn.size1_in(i)).T) for i, a in enumerate(held)]
+            res = np.asarray(ca.densify(fn(*dms)), dtype=float)
+            out.reshape(-1)[:] = res.T.reshape(-1)
+            return out
         for i, a in enumerate(held):
             self._buf.set_arg(i, memoryview(a.reshape(-1)))
         self._buf.set_res(0, memoryview(out.reshape(-1)))
