@@ -64,7 +64,7 @@ def test_usable_cores_takes_the_smallest(monkeypatch):
     assert cores.usable_cores() == 1
 
 
-@pytest.mark.parametrize("bad", ["0", "-1", "1.5", "two"])
+@pytest.mark.parametrize("bad", ["0", "-1", "1.5", "two", "²"])
 def test_a_bad_cap_names_the_variable(monkeypatch, bad):
     monkeypatch.setenv(cores.ENV, bad)
     with pytest.raises(InputError, match=r"^\$SERVOCELL_CORES: expected a whole number"):

@@ -104,7 +104,7 @@ def usable_cores() -> int:
         n = min(n, max(1, math.ceil(limit)))
     value = os.environ.get(ENV, "").strip()
     if value:
-        if not value.isdigit() or int(value) < 1:
+        if not (value.isascii() and value.isdigit()) or int(value) < 1:  # "²" is a digit
             raise InputError(f"${ENV}", "a whole number of cores >= 1", value)
         n = min(n, int(value))
     return n
