@@ -50,6 +50,20 @@ def test_v1_quota(tmp_path):
     assert cores.cgroup_cpu_limit(root, proc) is None
 
 
+def test_v1_quota_of_a_parent_group_binds(tmp_path):
+    root, proc = _tree(
+        tmp_path,
+        ["4:cpu,cpuacct:/docker/x"],
+        {
+            "cpu,cpuacct/docker/cpu.cfs_quota_us": "150000\n",
+            "cpu,cpuacct/docker/cpu.cfs_period_us": "100000\n",
+            "cpu,cpuacct/docker/x/cpu.cfs_quota_us": "-1\n",
+            "cpu,cpuacct/docker/x/cpu.cfs_period_us": "100000\n",
+        },
+    )
+    assert cores.cgroup_cpu_limit(root, proc) == pytest.approx(1.5)
+
+
 def test_usable_cores_takes_the_smallest(monkeypatch):
     monkeypatch.setattr(cores, "_affinity", lambda: 8)
     monkeypatch.setattr(cores, "cgroup_cpu_limit", lambda: 2.5)

@@ -41,21 +41,32 @@ def _quota(text: str) -> float | None:
     return quota / period if quota > 0 and period > 0 else None
 
 
+def _group_and_ancestors(mount: Path, rel: str) -> list[Path]:
+    """``mount/rel`` and each folder above it up to ``mount`` itself."""
+    d = mount / rel if rel else mount
+    return [d, *(p for p in d.parents if p.is_relative_to(mount))]
+
+
+def _read(path: Path) -> str | None:
+    try:
+        return path.read_text().strip()
+    except OSError:
+        return None
+
+
 def cgroup_cpu_limit(
     root: Path | str = "/sys/fs/cgroup", proc_cgroup: Path | str = "/proc/self/cgroup"
 ) -> float | None:
     """The CPU time this process's cgroup may use, in cores, or None without a limit.
 
-    Reads cgroup v2's ``cpu.max`` (``"max 100000"`` or ``"150000 100000"``) of the
-    process's own cgroup and its ancestors, else v1's ``cpu.cfs_quota_us`` /
-    ``cpu.cfs_period_us``; the tightest limit found wins. Unreadable files count as
-    no limit (the quota only narrows what the affinity mask allows).
+    Reads cgroup v2's ``cpu.max`` (``"max 100000"`` or ``"150000 100000"``), or v1's
+    ``cpu.cfs_quota_us`` / ``cpu.cfs_period_us``, of the process's own cgroup and
+    each of its ancestors (a parent's quota binds its children); the tightest limit
+    found wins. Unreadable files count as no limit (the quota only narrows what the
+    affinity mask allows).
     """
     root = Path(root)
-    try:
-        lines = Path(proc_cgroup).read_text().splitlines()
-    except OSError:
-        lines = []
+    lines = (_read(Path(proc_cgroup)) or "").splitlines()
     limits: list[float] = []
     for line in lines:
         parts = line.split(":", 2)
@@ -63,27 +74,18 @@ def cgroup_cpu_limit(
             continue
         controllers, rel = parts[1], parts[2].strip().lstrip("/")
         if controllers == "":  # v2: the unified hierarchy
-            dirs = [root / rel, *(root / rel).parents] if rel else [root]
-            for d in dirs:
-                if not d.is_relative_to(root):
-                    break
-                try:
-                    limit = _quota((d / "cpu.max").read_text())
-                except OSError:
-                    continue
-                if limit is not None:
-                    limits.append(limit)
+            texts = [_read(d / "cpu.max") for d in _group_and_ancestors(root, rel)]
         elif "cpu" in controllers.split(","):
-            for base in (root / controllers / rel, root / "cpu" / rel, root / "cpu"):
-                try:
-                    quota = (base / "cpu.cfs_quota_us").read_text().strip()
-                    period = (base / "cpu.cfs_period_us").read_text().strip()
-                except OSError:
-                    continue
-                limit = _quota(f"{quota} {period}")
-                if limit is not None:
-                    limits.append(limit)
-                break
+            # v1: the controller's own mount ("cpu,cpuacct"), or the usual "cpu" link
+            mounts = dict.fromkeys([root / controllers, root / "cpu"])
+            texts = [
+                f"{_read(d / 'cpu.cfs_quota_us')} {_read(d / 'cpu.cfs_period_us')}"
+                for m in mounts
+                for d in _group_and_ancestors(m, rel)
+            ]
+        else:
+            continue
+        limits.extend(q for t in texts if t and (q := _quota(t)) is not None)
     return min(limits) if limits else None
 
 
