@@ -47,3 +47,16 @@ def _fresh_compile_cache(tmp_path_factory):
         os.environ.pop("SERVOCELL_CACHE", None)
     else:
         os.environ["SERVOCELL_CACHE"] = old
+
+
+@pytest.fixture(scope="module")
+def interpreter_without_layout():
+    """For a module: no C compiler (compiled diagrams fall back to CasADi's interpreter,
+    the same results without the 2-6 s builds) and figures skip their layout pass (for
+    modules that check metrics only). Use with ``pytest.mark.usefixtures``."""
+    import matplotlib.figure
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CC", "/nonexistent/cc")
+        mp.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
+        yield

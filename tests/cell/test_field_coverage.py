@@ -43,18 +43,11 @@ from servocell.pipeline.scene import CellScene
 
 # CasADi's interpreter, not generated C: every changed constant is a new build, and a C
 # build takes 2-6 s (the interpreter gives the same results, slower per step)
-pytestmark = pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _cheap_runs():
-    """No C compiler (see above); the stages' figures skip their layout pass (metrics only)."""
-    import matplotlib.figure
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CC", "/nonexistent/cc")
-        mp.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
-        yield
+# no C compiler (see above); the stages' figures skip their layout pass (metrics only)
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),
+    pytest.mark.usefixtures("interpreter_without_layout"),
+]
 
 
 SISO = ("joint_loop", "camera_adjustment", "tool_manipulation")

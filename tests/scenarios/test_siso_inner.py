@@ -21,7 +21,11 @@ from servocell.cli import app
 from servocell.scenarios.siso_inner import link_scales, siso_inner
 from servocell.userrun import preflight, run_cost
 
-pytestmark = pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning")
+# no C compiler (see the module docstring); the figures skip their layout pass
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),
+    pytest.mark.usefixtures("interpreter_without_layout"),
+]
 
 STAGES = ("camera_adjustment", "tool_manipulation")
 
@@ -36,17 +40,6 @@ SMALL = {
     "tool_manipulation.horizon_s": 0.5,
     "tool_manipulation.noise_study_frames": (2,),
 }
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _interpreter():
-    """No C compiler (see the module docstring); the figures skip their layout pass."""
-    import matplotlib.figure
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CC", "/nonexistent/cc")
-        mp.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
-        yield
 
 
 _RUNS: dict = {}

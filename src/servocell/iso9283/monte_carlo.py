@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servocell._validate import as_array, positive
+from servocell.cores import usable_cores
 from servocell.errors import InputError
 from servocell.iso9283.characteristics import pose_characteristics
 from servocell.iso9283.cycle import CyclePlan
@@ -39,7 +40,6 @@ from servocell.pipeline.scene import CellScene, true_mounting
 from servocell.pipeline.stage1 import pattern_search
 from servocell.pipeline.stage2 import link_scales, run_stage2_batch
 from servocell.pipeline.stage3 import run_stage3_batch
-from servocell.sim.native import available_cores
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
 
@@ -175,7 +175,7 @@ def visual_servoing_studies(
         Band of the stabilization time, m.
     threads : int, optional
         Threads each stage-3 batch runs on (default every available core,
-        :func:`servocell.sim.native.available_cores`; the same results for any number).
+        :func:`servocell.cores.usable_cores`; the same results for any number).
     batch_runs : int
         Runs per stage-3 simulation (default :data:`BATCH_RUNS`): the same results
         for any value, only the memory and the time differ.
@@ -285,7 +285,7 @@ def visual_servoing_studies(
 
 def _threads(threads: int | None) -> int:
     if threads is None:
-        return available_cores()
+        return usable_cores()
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InputError("threads", "a positive int or None", threads)
     return int(threads)
