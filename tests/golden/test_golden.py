@@ -16,7 +16,7 @@ def test_every_registered_scenario_has_golden_results():
 @pytest.mark.parametrize("scenario_id", sorted(GOLDEN))
 def test_scenario_reproduces_its_golden_metrics(scenario_id, scenario_result):
     got = strip_wall_clock(to_jsonable(scenario_result(scenario_id).metrics, scenario_id))
-    diff = differences(GOLDEN[scenario_id], got)
+    diff = differences(GOLDEN[scenario_id], got, scenario_id)
     assert not diff, f"{len(diff)} golden differences:\n" + "\n".join(diff[:40])
 
 
