@@ -51,8 +51,10 @@ def test_fkine_and_jacobian_against_the_closed_form(arm):
 
 def test_xacro_expands_to_the_same_robot_and_takes_args(arm):
     q = np.array([0.3, -1.1])
-    np.testing.assert_allclose(load_urdf(XACRO).fkine(q), arm.fkine(q), atol=1e-15)
-    longer = load_urdf(XACRO, xacro_args={"l2": "0.5"})
+    np.testing.assert_allclose(
+        load_urdf(XACRO, allow_xacro=True).fkine(q), arm.fkine(q), atol=1e-15
+    )
+    longer = load_urdf(XACRO, xacro_args={"l2": "0.5"}, allow_xacro=True)
     np.testing.assert_allclose(longer.fkine(np.zeros(2))[:3, 3], [L1 + 0.5, 0.0, H], atol=1e-15)
 
 
@@ -71,7 +73,7 @@ def test_xacro_with_ros_packages_and_meshes(tmp_path):
         '<joint name="camera_mount" type="fixed"><parent link="tip"/><child link="camera"/>'
         "</joint></robot>"
     )
-    robot = load_urdf(top, tip="camera", packages={"my_arm_description": pkg})
+    robot = load_urdf(top, tip="camera", packages={"my_arm_description": pkg}, allow_xacro=True)
     q = np.array([0.2, 0.3])
     np.testing.assert_allclose(robot.fkine(q)[:3, 3], _tip(q), atol=1e-14)
 
@@ -165,7 +167,7 @@ def test_built_in_dh_tables_match_the_ros_urdf_geometry():
     """The IRB 4600 and UR5 DH models against ROS-I's URDF geometry, through Pinocchio."""
     rng = np.random.default_rng(6)
     q = rng.uniform(-3, 3, size=(10, 6))
-    irb = load_urdf(DATA / "irb4600_kinematics.urdf.xacro")  # tip: tool0
+    irb = load_urdf(DATA / "irb4600_kinematics.urdf.xacro", allow_xacro=True)  # tip: tool0
     np.testing.assert_allclose(irb.fkine(q), irb4600().fkine(q), rtol=0, atol=1e-14)
     np.testing.assert_allclose(irb.jacobian(q), irb4600().jacobian(q), rtol=0, atol=1e-14)
     rz_pi = np.diag([-1.0, -1.0, 1.0, 1.0])  # ROS's base_link -> base (the DH base)
@@ -242,5 +244,5 @@ def test_refusals_name_the_file_and_the_joint(tmp_path):
     bad_xacro = tmp_path / "bad.xacro"
     bad_xacro.write_text(XACRO.read_text().replace("${l1 / 2}", "${undefined_name}"))
     with pytest.raises(InputError) as err:
-        load_urdf(bad_xacro)
+        load_urdf(bad_xacro, allow_xacro=True)
     assert err.value.field == str(bad_xacro)

@@ -18,7 +18,7 @@ import numpy as np
 from servocell._validate import as_array
 from servocell.errors import InputError
 
-__all__ = ["Actuator", "DynamicParams", "LinkInertia", "with_payload"]
+__all__ = ["Actuator", "DynamicParams", "LinkInertia", "check_inertia", "with_payload"]
 
 
 def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
@@ -43,6 +43,31 @@ def _pos(name: str, value) -> float:
     if x == 0.0:
         raise InputError(name, "a positive number", value)
     return x
+
+
+def check_inertia(name: str, inertia: np.ndarray) -> np.ndarray:
+    """The principal moments of a physical inertia tensor, else an :class:`InputError`.
+
+    Parameters
+    ----------
+    name : str
+        What the error names.
+    inertia : (3, 3) ndarray
+        Finite tensor about the centre of mass, kg m^2.
+
+    Returns
+    -------
+    (3,) ndarray
+        The principal moments, ascending, kg m^2.
+    """
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * (1 + abs(inertia).max())):
+        raise InputError(name, "a symmetric (3, 3) tensor, kg m^2", inertia)
+    p = np.linalg.eigvalsh(inertia)
+    tol = 1e-12 * (1.0 + p.max())
+    # Principal moments of a real body: non-negative, each <= sum of the others.
+    if p.min() < -tol or p[2] > p[0] + p[1] + tol:
+        raise InputError(name, "a physical inertia (PSD, triangle inequality), kg m^2", inertia)
+    return p
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,15 +95,7 @@ class LinkInertia:
         object.__setattr__(self, "mass", _pos("mass", self.mass))
         object.__setattr__(self, "com", _frozen_array("com", self.com, (3,)))
         inertia = _frozen_array("inertia", self.inertia, (3, 3))
-        if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * (1 + abs(inertia).max())):
-            raise InputError("inertia", "a symmetric (3, 3) tensor, kg m^2", inertia)
-        p = np.linalg.eigvalsh(inertia)
-        tol = 1e-12 * (1.0 + p.max())
-        # Principal moments of a real body: non-negative, each <= sum of the others.
-        if p.min() < -tol or p[2] > p[0] + p[1] + tol:
-            raise InputError(
-                "inertia", "a physical inertia (PSD, triangle inequality), kg m^2", inertia
-            )
+        check_inertia("inertia", inertia)
         object.__setattr__(self, "inertia", inertia)
 
 

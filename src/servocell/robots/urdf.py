@@ -1,12 +1,15 @@
 """A user's robot from a URDF (or xacro) file, through Pinocchio.
 
-:func:`load_urdf` reads a URDF, or a xacro file expanded by ``xacrodoc`` (no ROS
-installation needed), and builds a Pinocchio model of its serial chain. The result,
-:class:`URDFRobot`, offers what :class:`~servocell.robots.dh.DHRobot` offers to the
-rest of the toolkit: ``fkine``, ``jacobian`` (same conventions), ``qlim``,
-``within_limits``, ``ikine`` (numeric, several starts: every solution found, not
-necessarily all) and, with :meth:`URDFRobot.dynamic_params`, the
-:class:`~servocell.robots.dynamics.Dynamics` of its ``<inertial>`` tags.
+:func:`load_urdf` reads a URDF, or (only when asked: ``allow_xacro``, it runs code
+from the file) a xacro file expanded by ``xacrodoc`` in a confined child process
+(:mod:`servocell.robots.xacro_sandbox`; no ROS installation needed), checks its
+values as data (:mod:`servocell.robots.urdf_check`) and builds a Pinocchio model of
+its serial chain. The result, :class:`URDFRobot`, offers what
+:class:`~servocell.robots.dh.DHRobot` offers to the rest of the toolkit: ``fkine``,
+``jacobian`` (same conventions), ``qlim``, ``within_limits``, ``ikine`` (numeric,
+several starts: every solution found, not necessarily all) and, with
+:meth:`URDFRobot.dynamic_params`, the :class:`~servocell.robots.dynamics.Dynamics`
+of its ``<inertial>`` tags.
 
 Only the kinematics are read: meshes are never opened, so ``package://`` URIs need
 not resolve. Supported joints: revolute and prismatic (one coordinate each) in one
@@ -24,34 +27,42 @@ import numpy as np
 import pinocchio as pin
 
 from servocell._validate import as_array
-from servocell.errors import InputError
+from servocell.errors import Described, InputError
 from servocell.robots.dynamic_params import Actuator, DynamicParams, LinkInertia
+from servocell.robots.urdf_check import MAX_URDF_BYTES, check_urdf_text
 from servocell.transforms import invert
 
 #: Pinocchio joint short names accepted (revolute about an axis, prismatic along one).
 _ONE_DOF = ("JointModelR", "JointModelP")
 
 
+#: What a *.xacro file without the opt-in is refused for (the CLI adds its flag).
+XACRO_REFUSED = (
+    "a plain URDF file: a *.xacro file is a program that runs code from the file; "
+    "expand it yourself (`xacro FILE.xacro > FILE.urdf`) or allow it explicitly "
+    "(--allow-xacro on the command line, allow_xacro=True in Python)"
+)
+
+
 def _read_xml(
-    path: Path, xacro_args: Mapping[str, str] | None, packages: Mapping[str, Path | str] | None
+    path: Path,
+    xacro_args: Mapping[str, str] | None,
+    packages: Mapping[str, Path | str] | None,
+    allow_xacro: bool,
 ) -> str:
     if not path.is_file():
         raise InputError("path", "an existing URDF or xacro file", str(path))
     if path.suffix == ".xacro":
-        from xacrodoc import XacroDoc
-        from xacrodoc import packages as xacro_packages
+        if not allow_xacro:
+            raise InputError(str(path), XACRO_REFUSED, Described("a *.xacro file"))
+        from servocell.robots.xacro_sandbox import expand_xacro
 
-        if packages:
-            # xacrodoc keeps one process-wide package table; entries only add or replace
-            xacro_packages.update_package_cache({k: str(v) for k, v in packages.items()})
-        try:
-            # meshes are never opened, so their package:// URIs are left unresolved
-            doc = XacroDoc.from_file(
-                str(path), subargs=dict(xacro_args or {}), resolve_packages=False
-            )
-            return doc.to_urdf_string()
-        except Exception as exc:  # xacro raises many kinds; the user needs the message
-            raise InputError(f"{path}", "a xacro file that expands to URDF", str(exc)) from None
+        return expand_xacro(path, str(path), xacro_args, packages)
+    size = path.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise InputError(
+            str(path), f"a URDF of at most {MAX_URDF_BYTES >> 20} MiB", f"{size:,} bytes"
+        )
     try:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -78,6 +89,7 @@ def load_urdf(
     xacro_args: Mapping[str, str] | None = None,
     packages: Mapping[str, Path | str] | None = None,
     name: str | None = None,
+    allow_xacro: bool = False,
 ) -> URDFRobot:
     """Load a serial robot from a URDF or xacro file.
 
@@ -98,6 +110,11 @@ def load_urdf(
         packages above the file's folder are found by themselves).
     name : str, optional
         Display name (default: the URDF's robot name).
+    allow_xacro : bool
+        Expand a ``*.xacro`` file. A xacro file is a program: this runs code from
+        the file, in a confined child process
+        (:func:`servocell.robots.xacro_sandbox.expand_xacro`). Without it a
+        ``*.xacro`` file is refused.
 
     Returns
     -------
@@ -106,11 +123,15 @@ def load_urdf(
     Raises
     ------
     InputError
-        Missing or malformed file (the field names the file), an unknown ``tip``, a
-        branching chain or an unsupported joint (named).
+        Missing or malformed file (the field names the file), a value out of the range
+        it has in a cell file (:mod:`servocell.robots.urdf_check`), a ``*.xacro`` file
+        without ``allow_xacro``, an unknown ``tip``, a branching chain or an
+        unsupported joint (named).
     """
     path = Path(path)
-    model = _build(_read_xml(path, xacro_args, packages), str(path))
+    text = _read_xml(path, xacro_args, packages, allow_xacro)
+    check_urdf_text(text, str(path))  # Pinocchio would replace or accept what is refused here
+    model = _build(text, str(path))
     return URDFRobot.from_model(model, tip=tip, base=base, tool=tool, name=name, source=str(path))
 
 

@@ -1,0 +1,193 @@
+"""Expand one xacro file in a confined child process (run by :mod:`servocell.robots.xacro`).
+
+A xacro file is a program (its ``${...}`` expressions are Python), so this script is
+run as ``python -I <this file>`` with an empty environment, a fresh temporary working
+directory and the request (JSON: ``path``, ``args``, ``packages``, the limits) on
+stdin. Before the file is read it
+
+1. sets its own OS limits (CPU seconds, address space, no file written, no core
+   dump, no new process) and, where the OS allows, moves into a new network
+   namespace with no interface (so no network);
+2. installs an audit hook that ends the process at once, with a fixed exit status,
+   when anything tries to run a command, fork, open a socket, load a C library,
+   write or delete a file, or read a file outside the xacro file's folder, the
+   given package folders and the Python installation.
+
+It imports nothing of servocell (so nothing of the parent's import path is needed)
+and writes the URDF text to stdout. Every failure is an exit status from
+:data:`EXIT`; the only text written on a failure is an exception class name, which
+the parent accepts only from a fixed list, so no file content or environment value
+can come back through an error.
+"""
+
+import json
+import os
+import resource
+import sys
+
+#: Exit statuses the parent maps to its messages (their names are its keys).
+EXIT = {
+    "failed": 3,  # the file does not expand (a xacro or Python error)
+    "command": 4,  # tried to run a command, fork or load a C library
+    "network": 5,  # tried to open a socket
+    "read": 6,  # tried to read a file outside the allowed folders
+    "write": 7,  # tried to write, create or delete a file
+    "setup": 8,  # the limits could not be set: nothing was expanded
+    "memory": 9,  # ran out of the address-space limit
+}
+
+_COMMAND = (
+    "os.system",
+    "os.exec",
+    "os.posix_spawn",
+    "os.spawn",
+    "os.fork",
+    "os.forkpty",
+    "os.kill",
+    "os.killpg",
+    "subprocess.Popen",
+    "pty.spawn",
+    "ctypes.dlopen",
+    "ctypes.dlsym",
+    "ctypes.cdata",
+    "ctypes.call_function",
+    "_posixsubprocess",
+    "sys.remote_exec",
+)
+_WRITE = (
+    "os.remove",
+    "os.unlink",
+    "os.rename",
+    "os.replace",
+    "os.rmdir",
+    "os.mkdir",
+    "os.chmod",
+    "os.chown",
+    "os.link",
+    "os.symlink",
+    "os.truncate",
+    "os.utime",
+    "shutil.",
+)
+_WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
+
+
+def _limit(which: int, value: int) -> None:
+    resource.setrlimit(which, (value, value))
+
+
+def _confine(limits: dict) -> None:
+    """The OS limits of this process (all before the file is read)."""
+    _limit(resource.RLIMIT_CPU, int(limits["cpu_s"]))
+    _limit(resource.RLIMIT_AS, int(limits["memory_bytes"]))
+    _limit(resource.RLIMIT_FSIZE, 0)
+    _limit(resource.RLIMIT_CORE, 0)
+    _limit(resource.RLIMIT_NPROC, 0)
+    _no_network()
+
+
+def _no_network() -> bool:
+    """Move into a new, empty network namespace if the OS allows (Linux; root or user ns)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        clone_newnet, clone_newuser = 0x40000000, 0x10000000
+        return libc.unshare(clone_newnet) == 0 or libc.unshare(clone_newuser | clone_newnet) == 0
+    except (OSError, AttributeError):  # not Linux, no libc symbol: the docs say so
+        return False
+
+
+def _roots(path: str, packages: dict) -> tuple[list[str], list[str]]:
+    """(folders whose files may be read, the xacro file's ancestors for package.xml)."""
+    import site
+    import sysconfig
+
+    here = os.path.dirname(os.path.realpath(path))
+    roots = [here, *(os.path.realpath(p) for p in packages.values())]
+    roots += [os.path.realpath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)]
+    roots += [os.path.realpath(p) for p in site.getsitepackages()]
+    roots += [os.path.realpath(p) for p in sysconfig.get_paths().values()]
+    roots += [os.path.realpath(p) for p in sys.path if p]
+    ancestors = []
+    while True:
+        ancestors.append(here)
+        parent = os.path.dirname(here)
+        if parent == here:
+            break
+        here = parent
+    return sorted(set(roots)), ancestors
+
+
+def _inside(path: str, roots: list[str]) -> bool:
+    return any(path == r or path.startswith(r.rstrip(os.sep) + os.sep) for r in roots)
+
+
+def _install_hook(roots: list[str], ancestors: list[str]) -> None:
+    def refuse(kind: str) -> None:
+        sys.stdout.flush()
+        os._exit(EXIT[kind])  # not an exception: the file cannot catch it
+
+    def hook(event: str, args: tuple) -> None:
+        if event.startswith(_COMMAND):
+            refuse("command")
+        if event.startswith("socket."):
+            refuse("network")
+        if event.startswith(_WRITE):
+            refuse("write")
+        if event == "open":
+            name, mode, flags = args
+            if isinstance(name, int):
+                return  # an already-open descriptor (stdin, stdout)
+            if (mode is not None and any(c in str(mode) for c in "wax+")) or (
+                isinstance(flags, int) and flags & _WRITE_FLAGS
+            ):
+                refuse("write")
+            real = os.path.realpath(os.fsdecode(name))
+            package_xml = os.path.basename(real) == "package.xml"
+            if not (_inside(real, roots) or (package_xml and os.path.dirname(real) in ancestors)):
+                refuse("read")
+
+    sys.addaudithook(hook)
+
+
+def _caused_by(exc: BaseException, kind: type) -> bool:
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__ or getattr(exc, "exc", None)
+    return False
+
+
+def main() -> int:
+    request = json.loads(sys.stdin.read())
+    try:
+        _confine(request["limits"])
+        roots, ancestors = _roots(request["path"], request["packages"])
+    except (OSError, ValueError, KeyError):
+        return EXIT["setup"]
+    _install_hook(roots, ancestors)
+    try:
+        from xacrodoc import XacroDoc
+        from xacrodoc import packages as xacro_packages
+
+        if request["packages"]:
+            xacro_packages.update_package_cache(request["packages"])
+        # meshes are never opened, so their package:// URIs are left unresolved
+        doc = XacroDoc.from_file(request["path"], subargs=request["args"], resolve_packages=False)
+        text = doc.to_urdf_string()
+    except BaseException as exc:  # xacro raises many kinds; only the class name goes back
+        if _caused_by(exc, MemoryError):  # xacro wraps what it catches in its own error
+            return EXIT["memory"]
+        sys.stdout.buffer.write(type(exc).__name__.encode("ascii", "replace"))
+        return EXIT["failed"]
+    sys.stdout.buffer.write(text.encode("utf-8"))
+    return 0
+
+
+if __name__ == "__main__":
+    status = main()
+    sys.stdout.flush()
+    os._exit(status)  # no interpreter clean-up code (atexit) of the file's runs
