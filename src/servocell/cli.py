@@ -266,6 +266,14 @@ def run(
         str,
         typer.Option("--jobs", help="Stages at once, in worker processes ('auto': one per core)."),
     ] = "auto",
+    allow_xacro: Annotated[
+        bool,
+        typer.Option(
+            "--allow-xacro",
+            help="Expand *.xacro robot models: this runs code from the file (in a confined "
+            "child process).",
+        ),
+    ] = False,
 ) -> None:
     """Run a user scenario from a configuration file (see `servocell schema`)."""
     from servocell.config import load_config
@@ -273,7 +281,7 @@ def run(
 
     # the whole file is validated and its cost estimated before anything runs or is written
     _run_and_report(
-        lambda: checked_scenarios(load_config(config), max_hours),
+        lambda: checked_scenarios(load_config(config, allow_xacro=allow_xacro), max_hours),
         out,
         quiet,
         interrupted=f"interrupted: finished stages' outputs in {out} are intact",

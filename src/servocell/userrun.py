@@ -133,7 +133,8 @@ def _load(cell: Cell, which: str):
     from servocell.robots.catalog import load_six_joint_robot
 
     spec = getattr(cell, f"{which}_robot").model
-    robot, _ = load_six_joint_robot(spec, f"{which}_robot.model", ConfigError)
+    # a cell's robot: check_cell refused a xacro model unless the runner allowed it
+    robot, _ = load_six_joint_robot(spec, f"{which}_robot.model", ConfigError, allow_xacro=True)
     return robot
 
 

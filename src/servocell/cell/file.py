@@ -195,8 +195,16 @@ def _describe_error(err: dict[str, Any]) -> ConfigError:
     return ConfigError(field, expected, err.get("input", "nothing"))
 
 
-def parse_cell(data: Any) -> m.Cell:
+def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
     """Validate an already-parsed configuration (a dict) into a :class:`Cell`.
+
+    Parameters
+    ----------
+    data : dict
+        The file's tables.
+    allow_xacro : bool
+        Accept a ``*.xacro`` robot model (:func:`check_cell`): the choice of whoever
+        runs the cell, never of the file.
 
     Raises
     ------
@@ -217,14 +225,23 @@ def parse_cell(data: Any) -> m.Cell:
             cfg.hand_eye.file,
         )
     cell = _to_cell(cfg)
-    check_cell(cell)
+    check_cell(cell, allow_xacro=allow_xacro)
     return cell
 
 
-def load_cell(path: Path | str) -> m.Cell:
+def load_cell(path: Path | str, *, allow_xacro: bool = False) -> m.Cell:
     """Read and validate a TOML cell file (see :func:`parse_cell`)."""
     data = read_toml(path, "CONFIG", error=ConfigError, readable="a readable UTF-8 TOML file")
-    return parse_cell(data)
+    return parse_cell(data, allow_xacro=allow_xacro)
+
+
+#: Why a cell's *.xacro robot model is refused without the opt-in.
+XACRO_REFUSED = (
+    "a built-in model, a DH table *.toml or a plain *.urdf file: a *.xacro file is a "
+    "program that runs code from the file, expanded only when whoever runs the cell "
+    "says so (`servocell run --allow-xacro`); or expand it yourself "
+    "(`xacro FILE.xacro > FILE.urdf`) and name the *.urdf"
+)
 
 
 def to_file_dict(cell: m.Cell) -> dict[str, Any]:
@@ -254,8 +271,16 @@ def _not_collinear(points: tuple, field: str, count: str) -> None:
         raise ConfigError(field, f"{count} points not on one line", [list(r) for r in points])
 
 
-def check_cell(cell: m.Cell) -> None:
+def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
     """The cross-field checks that need no robot or camera model.
+
+    Parameters
+    ----------
+    cell : Cell
+    allow_xacro : bool
+        Accept a ``*.xacro`` robot model (``camera_robot.model``, ``tool_robot.model``).
+        Without it one is refused: a xacro file is a program, and expanding it runs
+        code from the file (confined: :mod:`servocell.robots.xacro_sandbox`).
 
     Raises
     ------
@@ -299,6 +324,8 @@ def check_cell(cell: m.Cell) -> None:
                     "*.urdf / *.xacro file (relative to the working directory)",
                     spec,
                 )
+            if path.suffix == ".xacro" and not allow_xacro:
+                raise ConfigError(f"{section}.model", XACRO_REFUSED, spec)
         lim = getattr(cell, section).joint_limits_rad
         if lim is not None:
             for i, (lo, hi) in enumerate(lim):

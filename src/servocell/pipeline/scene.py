@@ -246,7 +246,8 @@ class CellScene:
                 if which == "camera"
                 else (self.tool_robot_model, self.tool_base, self.tool_joint_limits)
             )
-            robot, params = load_robot(spec)
+            # a cell's robot: check_cell refused a xacro model unless the runner allowed it
+            robot, params = load_robot(spec, allow_xacro=True)
             if params is None:
                 from servocell.errors import InputError
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from servocell.errors import InputError
+from servocell.errors import Described, InputError
 from servocell.robots.dh import DHRobot
 from servocell.robots.dynamics import DynamicParams
 from servocell.robots.urdf import URDFRobot
@@ -13,7 +13,13 @@ from servocell.robots.urdf import URDFRobot
 BUILTIN = ("irb4600", "ur5")
 
 
-def load_robot(spec: str | Path) -> tuple[DHRobot | URDFRobot, DynamicParams | None]:
+#: Pinocchio joints a 6-joint stage's dynamics take (revolute about a local x, y or z).
+_STAGE_JOINTS = ("JointModelRX", "JointModelRY", "JointModelRZ")
+
+
+def load_robot(
+    spec: str | Path, *, allow_xacro: bool = False
+) -> tuple[DHRobot | URDFRobot, DynamicParams | None]:
     """A robot and its dynamic parameters from a built-in name or a file.
 
     Parameters
@@ -23,6 +29,9 @@ def load_robot(spec: str | Path) -> tuple[DHRobot | URDFRobot, DynamicParams | N
         of mass, the rest ESTIMATED), a DH table ``*.toml``
         (:mod:`servocell.robots.dh_file`) or a ``*.urdf`` / ``*.xacro``
         (:mod:`servocell.robots.urdf`).
+    allow_xacro : bool
+        Expand a ``*.xacro`` file (it runs code from the file, confined:
+        :func:`servocell.robots.urdf.load_urdf`); without it one is refused.
 
     Returns
     -------
@@ -52,7 +61,7 @@ def load_robot(spec: str | Path) -> tuple[DHRobot | URDFRobot, DynamicParams | N
     if path.suffix in (".urdf", ".xacro"):
         from servocell.robots.urdf import load_urdf
 
-        robot = load_urdf(path)
+        robot = load_urdf(path, allow_xacro=allow_xacro)
         masses = robot.model.inertias.tolist()[1:]
         return robot, (robot.dynamic_params() if all(Y.mass > 0 for Y in masses) else None)
     raise InputError(
@@ -63,7 +72,11 @@ def load_robot(spec: str | Path) -> tuple[DHRobot | URDFRobot, DynamicParams | N
 
 
 def load_six_joint_robot(
-    spec: str | Path, field: str, error: type[InputError] = InputError
+    spec: str | Path,
+    field: str,
+    error: type[InputError] = InputError,
+    *,
+    allow_xacro: bool = False,
 ) -> tuple[DHRobot | URDFRobot, DynamicParams]:
     """:func:`load_robot` for a stage that needs a 6-joint robot with masses.
 
@@ -75,18 +88,46 @@ def load_six_joint_robot(
         The configuration field every error names (e.g. ``"camera_robot.model"``).
     error : type
         The :class:`InputError` subclass raised (a file's ``ConfigError``).
+    allow_xacro : bool
+        As for :func:`load_robot`.
 
     Raises
     ------
     InputError
-        (``error``) The robot does not load, has not 6 joints, or has no masses.
+        (``error``) The robot does not load, has not 6 joints, has a joint other than
+        revolute about its link's x, y or z axis (a URDF's prismatic, for instance),
+        or has no masses.
     """
     try:
-        robot, params = load_robot(spec)
+        robot, params = load_robot(spec, allow_xacro=allow_xacro)
     except InputError as err:
         raise error(field, err.expected, err.got) from None
     if robot.n != 6:
         raise error(field, "a 6-joint robot", f"{spec}: {robot.n} joints")
+    if isinstance(robot, URDFRobot):
+        _check_stage_joints(robot, spec, field, error)
     if params is None:
         raise error(field, "a robot with link masses (dynamics)", f"{spec}: none")
     return robot, params
+
+
+def _check_stage_joints(
+    robot: URDFRobot, spec: str | Path, field: str, error: type[InputError]
+) -> None:
+    """Every joint revolute about its link's x, y or z axis (what the stages simulate)."""
+    for j in range(1, robot.model.njoints):
+        kind = robot.model.joints[j].shortname()
+        if kind not in _STAGE_JOINTS:
+            what = (
+                "prismatic"
+                if kind.startswith("JointModelP")
+                else "revolute about an axis not along its link's x, y or z"
+                if kind.startswith("JointModelRevoluteUnaligned")
+                else kind
+            )
+            raise error(
+                field,
+                "a robot whose joints are all revolute about their link's x, y or z axis "
+                "(the stages' joint dynamics)",
+                Described(f"{spec}: joint {robot.model.names[j]} is {what}"),
+            )

@@ -22,6 +22,11 @@ The format (angles in degrees, lengths in metres, as in the configuration files)
 
 Every bad value raises :class:`~servocell.errors.InputError` naming the file and the
 key, e.g. ``arm.toml: joint[2].alpha_deg: expected a finite number, got 'ninety'``.
+Values get the ranges the same kinds of value have in a cell file
+(:mod:`servocell.robots.file_ranges`): ``d_m``, ``a_m`` and ``com_m`` those of a
+length, ``alpha_deg`` and ``offset_deg`` of an angle, ``limits_deg`` of
+``joint_limits_deg``, ``mass_kg`` of a mass (and > 0), the inertia's principal
+moments at most :data:`~servocell.robots.file_ranges.INERTIA_KG_M2`.
 """
 
 from __future__ import annotations
@@ -37,6 +42,14 @@ from servocell.errors import InputError
 from servocell.io import read_toml
 from servocell.robots.dh import DHLink, DHRobot
 from servocell.robots.dynamics import Actuator, DynamicParams, LinkInertia
+from servocell.robots.file_ranges import (
+    ANGLE_DEG,
+    INERTIA_KG_M2,
+    JOINT_LIMIT_DEG,
+    LENGTH_M,
+    MASS_KG,
+    within,
+)
 
 _KIN = ("d_m", "a_m", "alpha_deg", "offset_deg", "limits_deg")
 _DYN = ("mass_kg", "com_m", "inertia_kg_m2")
@@ -49,9 +62,23 @@ _DRIVE = (
 )
 
 
+#: The range (and unit) of each key with an inline equivalent.
+_RANGE = {
+    "d_m": (LENGTH_M, "m"),
+    "a_m": (LENGTH_M, "m"),
+    "com_m": (LENGTH_M, "m"),
+    "alpha_deg": (ANGLE_DEG, "deg"),
+    "offset_deg": (ANGLE_DEG, "deg"),
+    "limits_deg": (JOINT_LIMIT_DEG, "deg"),
+    "mass_kg": (MASS_KG, "kg"),
+}
+
+
 def _num(where: str, key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise InputError(f"{where}.{key}", "a finite number", value)
+    if key in _RANGE:
+        within(f"{where}.{key}", value, *_RANGE[key])
     return float(value)
 
 
@@ -82,17 +109,28 @@ def _vec(where: str, key: str, value: Any, sizes: tuple[int, ...]) -> np.ndarray
         raise InputError(f"{where}.{key}", f"a list of {' or '.join(map(str, sizes))}", value)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{where}.{key}", "finite numbers", value)
+    if key in _RANGE:
+        for k, v in enumerate(arr.ravel()):
+            within(f"{where}.{key}[{k}]", float(v), *_RANGE[key])
     return arr
 
 
 def _inertia(where: str, value: Any) -> np.ndarray:
     arr = _vec(where, "inertia_kg_m2", value, (3, 6, 9))
     if arr.shape == (3,):
-        return np.diag(arr)
-    if arr.shape == (6,):
+        tensor = np.diag(arr)
+    elif arr.shape == (6,):
         ixx, iyy, izz, ixy, ixz, iyz = arr
-        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    return arr.reshape(3, 3)
+        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    else:
+        tensor = arr.reshape(3, 3)
+    # physical (PSD, triangle inequality) is LinkInertia's check; the magnitude is here
+    largest = float(np.abs(tensor).max())
+    if largest > INERTIA_KG_M2:
+        raise InputError(
+            f"{where}.inertia_kg_m2", f"moments of at most {INERTIA_KG_M2:g} kg m^2", largest
+        )
+    return tensor
 
 
 def parse_dh_table(

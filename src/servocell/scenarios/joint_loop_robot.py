@@ -37,7 +37,9 @@ def _robot(p: Mapping[str, Any]):
     """
     field = p.get("robot_field", "tool_robot.model")
     try:
-        robot, params = load_robot(p["robot"])
+        # a cell's robot (or code's): check_cell refused a xacro model unless the
+        # runner allowed it
+        robot, params = load_robot(p["robot"], allow_xacro=True)
     except InputError as err:
         if err.field in ("robot", "path"):
             raise InputError(field, err.expected, err.got) from None

@@ -139,7 +139,8 @@ def siso_inner(p: Mapping[str, Any]) -> SisoInner:
     from servocell.robots.dynamics import Dynamics
 
     field = p.get("inner_robot_field", "inner_robot")
-    robot, params = load_six_joint_robot(p["inner_robot"], field)
+    # a cell's robot: check_cell refused a xacro model unless the runner allowed it
+    robot, params = load_six_joint_robot(p["inner_robot"], field, allow_xacro=True)
     hold = np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float))
     if hold.shape != (6,):
         raise InputError("inner_hold_deg", "6 joint angles, deg", p["inner_hold_deg"])
