@@ -17,6 +17,9 @@ import numpy as np
 from servocell.errors import InputError, ServocellError
 
 MAX_TOML_BYTES = 10_000_000  # a configuration or sweep file is a few kB; 10 MB is not one
+#: Deepest nesting of tables and arrays read from a TOML file (a cell file is 4 deep):
+#: the validators after the parser recurse once per level.
+MAX_TOML_DEPTH = 64
 
 
 class NonFiniteOutputError(ServocellError, ValueError):
@@ -204,12 +207,33 @@ def read_toml(
         text = raw.decode("utf-8").removeprefix("\ufeff")  # a byte-order mark is not syntax
     except (OSError, UnicodeDecodeError) as exc:
         raise error(field, readable, f"{path} ({exc})") from None
+    deep = f"TOML nested at most {MAX_TOML_DEPTH} levels deep"
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(field, "valid TOML", f"{path}: {exc}") from None
-    except RecursionError:
-        raise error(field, "TOML nested at most a few hundred levels deep", str(path)) from None
+    except RecursionError:  # inline arrays and tables: the parser recurses
+        raise error(field, deep, f"{path} (deeper than the parser's stack)") from None
+    # dotted headers ([a.a.a...]) nest without the parser recursing, but every
+    # validator after it would
+    if _depth(data) > MAX_TOML_DEPTH:
+        raise error(field, deep, f"{path} (more levels)")
+    return data
+
+
+def _depth(data: Any) -> int:
+    """Nesting depth of dicts and lists (a scalar 0), without recursion."""
+    deepest, stack = 0, [(data, 0)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, dict):
+            item = list(item.values())
+        if isinstance(item, list):
+            deepest = max(deepest, level + 1)
+            if level + 1 > MAX_TOML_DEPTH:
+                return level + 1  # no need to walk the rest
+            stack.extend((v, level + 1) for v in item)
+    return deepest
 
 
 def figure_png(fig, dpi: int = 120) -> bytes:

@@ -38,6 +38,14 @@ MAX_FRAMES_PER_MEASUREMENT = 100_000
 #: Frames the pipeline's outer loop may take to settle (its noise budget's horizon).
 MAX_SETTLING_FRAMES = 100_000
 
+#: Longest feature delay vs_6dof runs, s: the M-frame mean's (M - 1) / 2 frames plus
+#: the latency. Measured, not derived (default cell, 2.5 s): at 50 Hz M = 6 and 8
+#: (0.09 s) run, M = 10 (0.11 s), 12, 16, 32, 64 drive a law until the markers pass
+#: behind a camera, whatever control.wn_rad_s (5 and 10 fail alike); at 1000 Hz M = 100
+#: and 300 (0.15 s) run, M = 1000 (0.5 s) fails. The bound keeps the delays seen to run
+#: at both rates.
+MAX_VS_FEATURE_DELAY_S = 0.1
+
 _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 #: The SISO stages with an inner-loop option (``<stage>.inner_loop``).
 _SISO = ("camera_adjustment", "tool_manipulation")
@@ -125,8 +133,52 @@ def preflight(cell: Cell) -> None:
     for stage in stages & set(_SISO):
         if getattr(cell, stage).inner_loop == "joint":
             _check_siso_joint(cell, stage)
+    if "vs_6dof" in stages:
+        _check_vs_6dof(cell)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
+
+
+def _check_vs_6dof(cell: Cell) -> None:
+    """The camera timing the vs_6dof stage can simulate (it refused these mid-run).
+
+    - the frame period is a whole number of the stage's fixed integration steps
+      (``vs_6dof.VS_6DOF_PARAMS["dt_s"]``, 1 ms): its camera block samples on them;
+    - one frame of latency at most (its camera block models 0 or 1);
+    - the features' delay, half the M-frame mean's span plus the latency, within
+      :data:`MAX_VS_FEATURE_DELAY_S` (measured: longer delays drove a law until the
+      markers passed behind a camera).
+    """
+    from servocell.scenarios.vs_6dof import VS_6DOF_PARAMS
+
+    cam, dt = cell.camera, VS_6DOF_PARAMS["dt_s"]
+    period = 1.0 / cam.frame_rate_hz
+    k = round(period / dt)
+    if k < 1 or not math.isclose(k * dt, period, rel_tol=1e-9):
+        raise ConfigError(
+            "camera.frame_rate_hz",
+            f"a frame period that is a whole number of vs_6dof's {dt * 1e3:g} ms steps "
+            f"(a rate of {1 / dt:g} / k Hz: {1 / dt:g}, {0.5 / dt:g}, {1 / (3 * dt):.6g}, "
+            f"{0.25 / dt:g}, ..., 50, ...)",
+            cam.frame_rate_hz,
+        )
+    if cam.latency_frames > 1:
+        raise ConfigError(
+            "camera.latency_frames", "0 or 1 in the vs_6dof stage", cam.latency_frames
+        )
+    delay = ((cam.frames_averaged - 1) / 2 + cam.latency_frames) * period
+    if not delay <= MAX_VS_FEATURE_DELAY_S + 1e-12:
+        raise ConfigError(
+            "camera.frames_averaged",
+            "a mean of frames whose delay, ((M - 1) / 2 + camera.latency_frames) / "
+            f"camera.frame_rate_hz, is at most {MAX_VS_FEATURE_DELAY_S:g} s in the vs_6dof "
+            "stage (longer delays were seen to drive a law until the markers pass behind a "
+            "camera)",
+            Described(
+                f"{cam.frames_averaged} frames at {cam.frame_rate_hz:g} Hz with latency "
+                f"{cam.latency_frames} ({delay:.3g} s)"
+            ),
+        )
 
 
 def _load(cell: Cell, which: str):

@@ -24,69 +24,157 @@ refused naming the key. Every malformed file raises
 
 from __future__ import annotations
 
+import functools
+import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 
 from servocell.camera.calibrated import MODEL_SIZES, CalibratedCamera, CalibratedStereo, model_for
-from servocell.errors import InputError
+from servocell.errors import Described, InputError
+
+if TYPE_CHECKING:
+    from servocell.cell.quantity import Range
+
+#: Largest calibration or hand-eye file read, bytes: such files are a few kB; the size
+#: is checked before the file is read, so a huge file costs nothing.
+MAX_FILE_BYTES = 4 * 1024 * 1024
+#: Deepest YAML nesting read: a camera_info file is 3 levels deep, and PyYAML's
+#: composer recurses once per level (5,000 levels raise RecursionError).
+MAX_YAML_DEPTH = 64
+#: Most coefficients of OpenCV's distortion models (the tilted model has 14): a
+#: matrix declaring more is refused before OpenCV allocates it.
+MAX_DISTORTION_COEFFICIENTS = 14
 
 
-def _head(path: Path) -> str:
-    if not path.is_file():
-        raise InputError("path", "an existing calibration file", str(path))
+def shown(path: Path | str) -> str:
+    """A path as error messages name it (a very long one shortened in the middle)."""
+    text = str(path)
+    return text if len(text) <= 200 else f"{text[:80]}...{text[-80:]} ({len(text)} characters)"
+
+
+def read_text(path: Path, what: str, missing_field: str | None = None) -> str:
+    """The UTF-8 text of a calibration file (a leading byte-order mark removed).
+
+    Parameters
+    ----------
+    path : Path
+    what : str
+        What the file is, for the messages (``"calibration"``).
+    missing_field : str, optional
+        The field a missing file is reported under (default: the path).
+
+    Raises
+    ------
+    InputError
+        A missing, unreadable (a path too long, a folder, no permission), larger than
+        :data:`MAX_FILE_BYTES` or not UTF-8 file, naming the file.
+    """
+    field = shown(path)
     try:
-        return path.read_bytes()[:256].decode("utf-8", errors="replace").lstrip()
-    except OSError as exc:
-        raise InputError("path", "a readable calibration file", f"{path}: {exc}") from None
+        # stat before open: a FIFO would block and /dev/zero never ends
+        if not path.is_file():
+            gone = not path.exists()
+            raise InputError(
+                missing_field if missing_field and gone else field,
+                f"an existing {what} file",
+                Described("no such file" if gone else "not a regular file"),
+            )
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise InputError(field, f"a {what} file of at most 4 MiB", Described(f"{size} bytes"))
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:  # ENAMETOOLONG, EACCES, ELOOP, ...
+        raise InputError(
+            field, f"a readable {what} file", Described(exc.strerror or str(exc))
+        ) from None
+    if len(raw) > MAX_FILE_BYTES:  # grew since the stat
+        raise InputError(field, f"a {what} file of at most 4 MiB", Described("more bytes"))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(field, f"a UTF-8 text {what} file", Described(str(exc))) from None
+    return text.removeprefix("\ufeff")  # a byte-order mark is no syntax
 
 
-def _is_opencv(path: Path, head: str) -> bool:
+def _is_opencv(path: Path, text: str) -> bool:
+    head = text[:256].lstrip()
     return head.startswith(("%YAML", "<?xml", "<opencv_storage")) or path.suffix == ".xml"
 
 
 class _OpenCVFile:
-    """Keys of a ``cv2.FileStorage`` file, each read with the file and key in its errors."""
+    """Keys of a ``cv2.FileStorage`` file, each read with the file and key in its errors.
 
-    def __init__(self, path: Path) -> None:
+    Parsed from its text (read by :func:`read_text`: size-capped, byte-order mark
+    removed, which ``cv2.FileStorage`` itself cannot parse).
+    """
+
+    def __init__(self, path: Path, text: str) -> None:
         self.path = path
+        text = text.lstrip()
+        if text.startswith("<") and not text.startswith("<?xml"):
+            # in memory OpenCV tells XML from YAML by the declaration only
+            text = '<?xml version="1.0"?>\n' + text
         try:
-            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
         except (cv2.error, SystemError) as exc:
             # the binding sometimes wraps the parser's cv2.error in a SystemError
             cause = exc.__cause__ or exc.__context__ or exc
             msg = (str(cause).strip().splitlines() or ["unparsable"])[-1][:200]
-            raise InputError(str(path), "an OpenCV FileStorage YAML or XML file", msg) from None
+            raise InputError(shown(path), "an OpenCV FileStorage YAML or XML file", msg) from None
         if not fs.isOpened():
-            raise InputError(str(path), "an OpenCV FileStorage YAML or XML file", "unreadable")
+            raise InputError(shown(path), "an OpenCV FileStorage YAML or XML file", "unreadable")
         self.fs = fs
 
     def field(self, key: str) -> str:
-        return f"{self.path}: {key}"
+        return f"{shown(self.path)}: {key}"
 
     def has(self, key: str) -> bool:
         return not self.fs.getNode(key).empty()
 
-    def matrix(self, key: str, shape: tuple[int, ...] | None) -> np.ndarray:
+    def matrix(self, key: str, shape: tuple[int, ...] | None, most: int = 0) -> np.ndarray:
+        """The matrix under ``key``: of ``shape``, or (``shape`` None) of at most ``most`` values.
+
+        The size an ``opencv-matrix`` declares (``rows`` x ``cols``, or ``sizes``) is
+        checked before OpenCV reads it: OpenCV allocates what the header says (1e9 x
+        1e9 doubles: 8e18 bytes) whatever the data holds.
+        """
         node = self.fs.getNode(key)
         if node.empty():
             raise InputError(self.field(key), "a matrix (the key is required)", "nothing")
-        mat = (
-            node.mat()
-            if not node.isSeq()
-            else np.array([node.at(i).real() for i in range(node.size())])
-        )
-        if mat is None:
-            raise InputError(self.field(key), "an opencv-matrix", f"a {_node_kind(node)}")
+        want = int(np.prod(shape)) if shape is not None else most
+        expected = f"a {'x'.join(map(str, shape))} matrix" if shape else f"at most {most} values"
+        if node.isSeq():
+            if node.size() > want:
+                raise InputError(self.field(key), expected, Described(f"{node.size()} values"))
+            items = [node.at(i) for i in range(node.size())]
+            if not all(i.isReal() or i.isInt() for i in items):
+                kinds = [_node_kind(i) for i in items]
+                raise InputError(self.field(key), "a sequence of numbers", kinds)
+            mat = np.array([i.real() for i in items])
+        else:
+            declared = _declared_size(node)
+            if declared is not None and not declared <= want:
+                raise InputError(
+                    self.field(key), expected, Described(f"a matrix declaring {declared:g} values")
+                )
+            try:
+                mat = node.mat()
+            except (cv2.error, SystemError) as exc:  # the last line of defence
+                cause = exc.__cause__ or exc.__context__ or exc
+                msg = (str(cause).strip().splitlines() or ["unreadable"])[-1][:200]
+                raise InputError(self.field(key), "an opencv-matrix", msg) from None
+            if mat is None:
+                raise InputError(self.field(key), "an opencv-matrix", f"a {_node_kind(node)}")
         mat = np.asarray(mat, dtype=float)
         if shape is not None and mat.size == int(np.prod(shape)):
             mat = mat.reshape(shape)
         if shape is not None and mat.shape != shape:
-            raise InputError(
-                self.field(key), f"a {'x'.join(map(str, shape))} matrix", f"shape {mat.shape}"
-            )
+            raise InputError(self.field(key), expected, f"shape {mat.shape}")
         if not np.all(np.isfinite(mat)):
             raise InputError(self.field(key), "finite values", mat.tolist())
         return mat
@@ -100,9 +188,33 @@ class _OpenCVFile:
         if not (node.isInt() or node.isReal()):
             raise InputError(self.field(key), "a whole number of pixels", f"a {_node_kind(node)}")
         value = node.real()
-        if value <= 0 or value != int(value):
+        if not (math.isfinite(value) and value > 0 and value == int(value)):
             raise InputError(self.field(key), "a positive whole number of pixels", value)
         return int(value)
+
+
+def _declared_size(node: Any) -> float | None:
+    """The number of values an ``opencv-matrix`` (or ``opencv-nd-matrix``) map declares.
+
+    Read from the header keys alone (``rows``, ``cols``, ``sizes``), never from the
+    data; ``None`` for a node that declares no size (OpenCV refuses it itself). A
+    non-numeric or negative entry counts as infinite.
+    """
+    if not node.isMap():
+        return None
+    keys = set(node.keys())
+    if "sizes" in keys:
+        sizes = node.getNode("sizes")
+        dims = [sizes.at(i) for i in range(sizes.size())] if sizes.isSeq() else [sizes]
+    elif {"rows", "cols"} <= keys:
+        dims = [node.getNode("rows"), node.getNode("cols")]
+    else:
+        return None
+    total = 1.0
+    for d in dims:
+        v = d.real() if (d.isInt() or d.isReal()) else math.inf
+        total *= v if v >= 0 else math.inf
+    return total
 
 
 def _node_kind(node: Any) -> str:
@@ -118,6 +230,82 @@ def _node_kind(node: Any) -> str:
     return "node"
 
 
+@functools.cache
+def file_ranges() -> dict[str, Range]:
+    """The ranges of the values a calibration or hand-eye file gives, from the cell's.
+
+    One range source: each is the range of the cell field holding the same value
+    inline (:mod:`servocell.cell.model`); where the cell has no field for a file's
+    quantity the bound is derived from the related fields, as said below.
+
+    Returns
+    -------
+    dict
+        ``focal_px``, ``skew_px``, ``principal_point_px``, ``distortion``,
+        ``image_size_px``, ``baseline_m``, ``mounting_m``.
+    """
+    # lazy: servocell.cell imports the camera package
+    from servocell.cell import model as m
+    from servocell.cell.quantity import Range, declared_range
+
+    fu = declared_range(m.Camera, "fu_m", "camera")
+    pitch = declared_range(m.Camera, "pixel_pitch_m", "camera")
+    return {
+        # a file's fx, fy are px, the cell's fu_m, fv_m metres on a pitch: fx = fu_m /
+        # pixel_pitch_m, so the range is fu_m's over pixel_pitch_m's (both inclusive)
+        "focal_px": Range(
+            fu.lo / pitch.hi,
+            fu.hi / pitch.lo,
+            unit="px",
+            source="camera.fu_m / camera.pixel_pitch_m at their ranges",
+        ),
+        "skew_px": declared_range(m.Camera, "skew", "camera"),
+        # and inside the image, as check_cell asks of camera.principal_point_px
+        "principal_point_px": declared_range(m.Camera, "principal_point_px", "camera"),
+        # every coefficient, k4..k6 of rational_polynomial too (the cell holds five)
+        "distortion": declared_range(m.Camera, "distortion", "camera"),
+        "image_size_px": declared_range(m.Camera, "resolution_px", "camera"),
+        # a general stereo pose's |T| is the parallel pair's baseline
+        "baseline_m": declared_range(m.Stereo, "baseline_m", "stereo"),
+        "mounting_m": declared_range(m.HandEye, "xyz_m", "hand_eye"),
+    }
+
+
+def check_in_range(field: str, values: Any, name: str, what: str = "values") -> None:
+    """Refuse any of ``values`` outside ``file_ranges()[name]`` (NaN included).
+
+    Raises
+    ------
+    InputError
+        ``field``, expected ``what`` within the range (naming the cell field it comes
+        from), got the values.
+    """
+    rng = file_ranges()[name]
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    if not all(x in rng for x in arr.ravel()):
+        got = arr.tolist() if arr.size > 1 else float(arr.ravel()[0])
+        raise InputError(field, f"{what} {rng.describe()}", got)
+
+
+def _check_camera(cam: CalibratedCamera, where: Callable[[str], str], keys: dict) -> None:
+    """A loaded camera's numbers within the cell's ranges (the errors name the file's keys)."""
+    K = np.asarray(cam.K)
+    w, h = cam.image_size
+    size_field = where(keys["image_size"])
+    check_in_range(size_field, [w, h], "image_size_px", "an image width and height")
+    kfield = where(keys["K"])
+    check_in_range(f"{kfield} (fx, fy)", [K[0, 0], K[1, 1]], "focal_px", "focal lengths")
+    check_in_range(f"{kfield} (skew)", K[0, 1], "skew_px", "a skew")
+    cx, cy = K[0, 2], K[1, 2]
+    if not (0 < cx < w and 0 < cy < h):
+        raise InputError(
+            f"{kfield} (cx, cy)",
+            f"a principal point inside the {w} x {h} image (as camera.principal_point_px)",
+            [float(cx), float(cy)],
+        )
+    check_in_range(where(keys["distortion"]), cam.distortion, "distortion", "coefficients")
+
+
 def _camera(
     path: Path, key_prefix: str, K, D, size, model=None, name="camera"
 ) -> CalibratedCamera:
@@ -129,11 +317,13 @@ def _camera(
         "image_size": "image_width/image_height",
     }
     try:
-        return CalibratedCamera(K, D, size, model, name)
+        cam = CalibratedCamera(K, D, size, model, name)
     except InputError as err:
         raise InputError(
-            f"{path}: {keys.get(err.field, err.field)}", err.expected, err.got
+            f"{shown(path)}: {keys.get(err.field, err.field)}", err.expected, err.got
         ) from None
+    _check_camera(cam, lambda key: f"{shown(path)}: {key}", keys)
+    return cam
 
 
 def _check_count(field: str, D: np.ndarray) -> None:
@@ -145,11 +335,16 @@ def _check_count(field: str, D: np.ndarray) -> None:
         )
 
 
-def _load_opencv(path: Path) -> CalibratedCamera:
-    f = _OpenCVFile(path)
+def _distortion(f: _OpenCVFile, key: str) -> np.ndarray:
+    D = f.matrix(key, None, most=MAX_DISTORTION_COEFFICIENTS).ravel()
+    _check_count(f.field(key), D)
+    return D
+
+
+def _load_opencv(path: Path, text: str) -> CalibratedCamera:
+    f = _OpenCVFile(path, text)
     K = f.matrix("camera_matrix", (3, 3))
-    D = f.matrix("distortion_coefficients", None).ravel()
-    _check_count(f.field("distortion_coefficients"), D)
+    D = _distortion(f, "distortion_coefficients")
     size = (f.integer("image_width"), f.integer("image_height"))
     return _camera(path, "", K, D, size, name=path.stem)
 
@@ -158,16 +353,19 @@ def _load_opencv(path: Path) -> CalibratedCamera:
 
 
 def _ros_matrix(path: Path, data: dict, key: str, n: int | None) -> np.ndarray:
-    field = f"{path}: {key}"
+    field = f"{shown(path)}: {key}"
     if key not in data:
         raise InputError(field, "a value (the key is required)", "nothing")
     value = data[key]
     if isinstance(value, dict):  # ROS 1: {rows, cols, data}
         if "data" not in value:
             raise InputError(f"{field}.data", "a list of numbers (the key is required)", "nothing")
+        for dim in ("rows", "cols"):
+            if dim in value and not _is_whole(value[dim]):
+                raise InputError(f"{field}.{dim}", "a whole number", value[dim])
         rows, cols = value.get("rows"), value.get("cols")
         value = value["data"]
-        if isinstance(rows, int) and isinstance(cols, int) and isinstance(value, list):
+        if rows is not None and cols is not None and isinstance(value, list):
             if rows * cols != len(value):
                 raise InputError(
                     f"{field}.data", f"rows x cols = {rows * cols} values", len(value)
@@ -177,7 +375,10 @@ def _ros_matrix(path: Path, data: dict, key: str, n: int | None) -> np.ndarray:
         isinstance(v, int | float) and not isinstance(v, bool) for v in value
     ):
         raise InputError(field, "a list of numbers", value)
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except OverflowError:  # an integer beyond a double
+        raise InputError(field, "finite numbers", value) from None
     if n is not None and arr.size != n:
         raise InputError(field, f"{n} numbers", f"{arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -185,39 +386,54 @@ def _ros_matrix(path: Path, data: dict, key: str, n: int | None) -> np.ndarray:
     return arr
 
 
+def _is_whole(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def _ros_int(path: Path, data: dict, key: str) -> int:
     if key not in data:
         raise InputError(
-            f"{path}: {key}", "a whole number of pixels (the key is required)", "nothing"
+            f"{shown(path)}: {key}", "a whole number of pixels (the key is required)", "nothing"
         )
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise InputError(f"{path}: {key}", "a positive whole number of pixels", value)
+    if not _is_whole(value) or value <= 0:
+        raise InputError(f"{shown(path)}: {key}", "a positive whole number of pixels", value)
     return value
 
 
-def _load_ros(path: Path) -> CalibratedCamera:
-    data = _ros_yaml(path)
+def _ros_string(path: Path, data: dict, key: str, example: str) -> str | None:
+    """A string value (``None`` when absent): YAML may give a list or a map anywhere."""
+    value = data.get(key)
+    if value is not None and not isinstance(value, str):
+        raise InputError(f"{shown(path)}: {key}", f"a string such as {example}", value)
+    return value
+
+
+def _load_ros(path: Path, text: str) -> CalibratedCamera:
+    data = _ros_yaml(path, text)
     ros2 = "k" in data or "K" in data
     kkey, dkey = ("k", "d") if "k" in data else ("K", "D")
     if ros2:
         K = _ros_matrix(path, data, kkey, 9).reshape(3, 3)
         D = _ros_matrix(path, data, dkey, None)
-        size = (_ros_int(path, data, "width"), _ros_int(path, data, "height"))
+        wkey, hkey = "width", "height"
     else:
         kkey, dkey = "camera_matrix", "distortion_coefficients"
         K = _ros_matrix(path, data, kkey, 9).reshape(3, 3)
         D = _ros_matrix(path, data, dkey, None)
-        size = (_ros_int(path, data, "image_width"), _ros_int(path, data, "image_height"))
-    model = data.get("distortion_model", None)
+        wkey, hkey = "image_width", "image_height"
+    size = (_ros_int(path, data, wkey), _ros_int(path, data, hkey))
+    model = _ros_string(path, data, "distortion_model", "plumb_bob")
     if model is None and D.size:
         raise InputError(
-            f"{path}: distortion_model",
+            f"{shown(path)}: distortion_model",
             "plumb_bob or rational_polynomial (the key is required)",
             "nothing",
         )
     if model is not None and model not in MODEL_SIZES:
-        raise InputError(f"{path}: distortion_model", "plumb_bob or rational_polynomial", model)
+        raise InputError(
+            f"{shown(path)}: distortion_model", "plumb_bob or rational_polynomial", model
+        )
     # camera_calibration writes rational_polynomial with 8 values and plumb_bob with 5;
     # trailing zeros beyond the model's count carry no information.
     if (
@@ -226,18 +442,29 @@ def _load_ros(path: Path) -> CalibratedCamera:
         and not np.any(D[max(MODEL_SIZES[model]) :])
     ):
         D = D[: max(MODEL_SIZES[model])]
-    name = data.get("camera_name", path.stem)
+    name = _ros_string(path, data, "camera_name", "narrow_stereo") or path.stem
+    keys = {
+        "K": kkey,
+        "distortion": dkey,
+        "distortion_model": "distortion_model",
+        "image_size": f"{wkey}/{hkey}",
+    }
     try:
-        return CalibratedCamera(K, D, size, model, str(name))
+        cam = CalibratedCamera(K, D, size, model, name)
     except InputError as err:
-        keys = {"K": kkey, "distortion": dkey, "distortion_model": "distortion_model"}
         raise InputError(
-            f"{path}: {keys.get(err.field, err.field)}", err.expected, err.got
+            f"{shown(path)}: {keys.get(err.field, err.field)}", err.expected, err.got
         ) from None
+    _check_camera(cam, lambda key: f"{shown(path)}: {key}", keys)
+    return cam
 
 
 def load_calibration(path: Path | str) -> CalibratedCamera:
     """Read a camera calibration file (OpenCV YAML/XML or ROS 1/2 camera_info YAML).
+
+    Every number is held to the range of the same value written inline in a cell
+    (:func:`file_ranges`): the focal lengths, skew, principal point (inside the
+    image), distortion coefficients and image size.
 
     Parameters
     ----------
@@ -252,26 +479,67 @@ def load_calibration(path: Path | str) -> CalibratedCamera:
     Raises
     ------
     InputError
-        Missing, unreadable or malformed file, or an unsupported distortion model;
-        the field is ``<file>: <key>``.
+        Missing, unreadable, over :data:`MAX_FILE_BYTES`, nested deeper than
+        :data:`MAX_YAML_DEPTH`, malformed or out-of-range file, or an unsupported
+        distortion model; the field is ``<file>: <key>`` (``path`` for a missing file).
     """
     path = Path(path)
-    head = _head(path)
-    if _is_opencv(path, head):
-        return _load_opencv(path)
-    return _load_ros(path)
+    text = read_text(path, "calibration", missing_field="path")
+    if _is_opencv(path, text):
+        return _load_opencv(path, text)
+    return _load_ros(path, text)
 
 
-def _ros_yaml(path: Path) -> dict:
+def _ros_yaml(path: Path, text: str | None = None) -> dict:
     import yaml
 
+    if text is None:
+        text = read_text(path, "calibration")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), "a YAML camera_info file", str(exc).splitlines()[0]) from None
+        data = yaml.load(text, Loader=_loader_class())  # a SafeLoader
+    except yaml.YAMLError as exc:
+        raise InputError(
+            shown(path), "a YAML camera_info file", str(exc).splitlines()[0]
+        ) from None
+    except (_TooDeep, RecursionError):
+        raise InputError(
+            shown(path),
+            f"a YAML camera_info file nested at most {MAX_YAML_DEPTH} levels deep",
+            Described("deeper nesting"),
+        ) from None
     if not isinstance(data, dict):
-        raise InputError(str(path), "a YAML map of camera_info fields", type(data).__name__)
+        raise InputError(shown(path), "a YAML map of camera_info fields", type(data).__name__)
     return data
+
+
+class _TooDeep(Exception):
+    """A YAML document nested deeper than :data:`MAX_YAML_DEPTH`."""
+
+
+@functools.cache
+def _loader_class() -> type:
+    """PyYAML's ``SafeLoader`` with a depth limit (built on first use: yaml is imported lazily)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        """PyYAML's safe loader, refusing nesting deeper than :data:`MAX_YAML_DEPTH`.
+
+        Its composer recurses once per level (and the constructor after it), so the
+        depth is counted there, before either runs out of stack.
+        """
+
+        _depth = 0
+
+        def compose_node(self, parent, index):
+            self._depth += 1
+            try:
+                if self._depth > MAX_YAML_DEPTH:
+                    raise _TooDeep
+                return super().compose_node(parent, index)
+            finally:
+                self._depth -= 1
+
+    return Loader
 
 
 def _ros_rectification(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -282,11 +550,18 @@ def _ros_rectification(path: Path) -> tuple[np.ndarray, np.ndarray]:
     R = _ros_matrix(path, data, rkey, 9).reshape(3, 3)
     P = _ros_matrix(path, data, pkey, 12).reshape(3, 4)
     if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0:
-        raise InputError(f"{path}: {rkey}", "a rotation matrix (orthonormal, det +1)", R.tolist())
+        raise InputError(
+            f"{shown(path)}: {rkey}", "a rotation matrix (orthonormal, det +1)", R.tolist()
+        )
     if P[0, 0] <= 0 or P[1, 1] <= 0 or np.any(P[2] != [0.0, 0.0, 1.0, 0.0]):
         raise InputError(
-            f"{path}: {pkey}", "[[fx', 0, cx', Tx], [0, fy', cy', Ty], [0, 0, 1, 0]]", P.tolist()
+            f"{shown(path)}: {pkey}",
+            "[[fx', 0, cx', Tx], [0, fy', cy', Ty], [0, 0, 1, 0]]",
+            P.tolist(),
         )
+    check_in_range(
+        f"{shown(path)}: {pkey} (fx', fy')", [P[0, 0], P[1, 1]], "focal_px", "focal lengths"
+    )
     return R, P
 
 
@@ -307,11 +582,29 @@ def _ros_stereo(first: Path, second: Path) -> CalibratedStereo:
 
     R = R2.T @ R1
     T = R2.T @ (shift(P2) - shift(P1))
+    field = f"{shown(second)}: projection_matrix (Tx)"
+    _check_baseline(field, T)
     try:
         return CalibratedStereo(cams[0], cams[1], R, T)
     except InputError as err:
         where = second if err.field == "T" else first
-        raise InputError(f"{where}: projection_matrix (Tx)", err.expected, err.got) from None
+        raise InputError(
+            f"{shown(where)}: projection_matrix (Tx)", err.expected, err.got
+        ) from None
+
+
+def _check_baseline(field: str, T: np.ndarray) -> None:
+    """``|T|`` within the range of ``stereo.baseline_m`` (each component first: no overflow)."""
+    rng = file_ranges()["baseline_m"]
+    T = np.asarray(T, dtype=float).ravel()
+    if T.size == 3 and np.all(np.abs(T) <= rng.hi) and float(np.linalg.norm(T)) in rng:
+        return
+    norm = float(np.linalg.norm(T)) if np.all(np.abs(T) <= rng.hi) else math.inf
+    raise InputError(
+        field,
+        f"a translation of 3 values whose length (the baseline) is {rng.describe()}",
+        Described(f"{T.tolist()} (length {norm:g} m)") if T.size <= 6 else T,
+    )
 
 
 def load_stereo_calibration(
@@ -330,33 +623,40 @@ def load_stereo_calibration(
       rectification and projection matrices (``R = R2^T R1``, ``T = R2^T (t2 - t1)``
       with ``t_i = (Tx / fx', Ty / fy', 0)`` from ``P_i``).
 
+    Each camera is held to the ranges :func:`load_calibration` applies, ``|T|`` to
+    that of ``stereo.baseline_m``.
+
     Raises
     ------
     InputError
         Missing or malformed keys (the field is ``<file>: <key>``), ``R`` not a
-        rotation, ``T`` zero.
+        rotation, ``T`` zero or out of range.
     """
     if second is not None:
         return _ros_stereo(Path(path), Path(second))
     path = Path(path)
-    head = _head(path)
-    if not _is_opencv(path, head):
-        raise InputError(str(path), "an OpenCV FileStorage YAML or XML file", "another format")
-    f = _OpenCVFile(path)
+    text = read_text(path, "stereo calibration", missing_field="path")
+    if not _is_opencv(path, text):
+        raise InputError(shown(path), "an OpenCV FileStorage YAML or XML file", "another format")
+    f = _OpenCVFile(path, text)
     size = (f.integer("image_width"), f.integer("image_height"))
     cams = []
     for i in (1, 2):
         kkey = f"M{i}" if f.has(f"M{i}") or not f.has(f"K{i}") else f"K{i}"
         K = f.matrix(kkey, (3, 3))
-        D = f.matrix(f"D{i}", None).ravel()
-        _check_count(f.field(f"D{i}"), D)
+        D = _distortion(f, f"D{i}")
+        keys = {"K": kkey, "distortion": f"D{i}", "image_size": "image_width/image_height"}
         try:
-            cams.append(CalibratedCamera(K, D, size, name=f"camera {i}"))
+            cam = CalibratedCamera(K, D, size, name=f"camera {i}")
         except InputError as err:
-            key = {"K": kkey, "distortion": f"D{i}"}.get(err.field, err.field)
-            raise InputError(f.field(key), err.expected, err.got) from None
+            raise InputError(
+                f.field(keys.get(err.field, err.field)), err.expected, err.got
+            ) from None
+        _check_camera(cam, f.field, keys)
+        cams.append(cam)
     R = f.matrix("R", (3, 3))
-    T = f.matrix("T", None).ravel()
+    T = f.matrix("T", None, most=3).ravel()
+    _check_baseline(f.field("T"), T)
     try:
         return CalibratedStereo(cams[0], cams[1], R, T)
     except InputError as err:

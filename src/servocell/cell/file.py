@@ -268,8 +268,11 @@ def check_cell(cell: m.Cell) -> None:
         try:
             load_hand_eye(cell.hand_eye.file)
         except InputError as err:
+            # the file's key and range in the message, the user's field as the field
             raise ConfigError(
-                "hand_eye.file", "a readable hand-eye calibration file", str(err)
+                "hand_eye.file",
+                f"a usable hand-eye calibration file ({err.field}: {err.expected})",
+                err.got,
             ) from None
     cam = cell.camera
     if cam.pixel_pitch_m is not None and cam.angle_of_view_rad is not None:

@@ -108,3 +108,63 @@ def _scale(value: Any, k: float) -> Any:
     if isinstance(value, (list, tuple)):
         return tuple(_scale(v, k) for v in value)
     return value * k
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The range of a number: ``lo <= x <= hi`` (``<`` where the bound is open).
+
+    Built from a field's declaration (:func:`declared_range`), so a value read from a
+    file is held to the range of the same value written inline; ``source`` says
+    where the numbers come from, for the message.
+    """
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    source: str = ""
+
+    def __contains__(self, x: float) -> bool:
+        # NaN compares false everywhere, so it is outside every range
+        above = x > self.lo if self.lo_open else x >= self.lo
+        below = x < self.hi if self.hi_open else x <= self.hi
+        return bool(above and below)
+
+    def describe(self) -> str:
+        """``"within [0.1, 1e+07] px (from camera.fu_m / camera.pixel_pitch_m)"``."""
+        left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+        unit = f" {self.unit}" if self.unit else ""
+        source = f" ({self.source})" if self.source else ""
+        return f"within {left}{self.lo:g}, {self.hi:g}{right}{unit}{source}"
+
+
+def declared_range(cls: type, name: str, section: str) -> Range:
+    """The range a cell field declares (file units), as a :class:`Range`.
+
+    Parameters
+    ----------
+    cls : dataclass type
+        The section class (``servocell.cell.model.Camera``).
+    name : str
+        The field's (SI) name (``"fu_m"``).
+    section : str
+        The section's name in the file (``"camera"``), for the message.
+    """
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    q = f.metadata["quantity"]
+    lo, hi = (
+        q["gt"] if q["gt"] is not None else q["ge"],
+        q["lt"] if q["lt"] is not None else q["le"],
+    )
+    if lo is None or hi is None:
+        raise ValueError(f"{section}.{name} declares no closed range")
+    return Range(
+        float(lo),
+        float(hi),
+        lo_open=q["gt"] is not None,
+        hi_open=q["lt"] is not None,
+        unit=q["file_unit"] or q["unit"],
+        source=f"the range of {section}.{file_name(f)}",
+    )

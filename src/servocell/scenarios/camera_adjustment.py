@@ -31,7 +31,7 @@ from servocell.loops.camera_siso import (
     model_linearization_diagram,
 )
 from servocell.metrics import step_metrics
-from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios._plot import COLORS, figure, line_format
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.scenarios.siso_inner import SisoInner, siso_inner
 from servocell.sim.integrate import Trajectory
@@ -220,11 +220,12 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     for i, m in enumerate(p["noise_frames"]):
         rows = [r for r in runs if r["frames"] == m and r["steady_std_m"] is not None]
         std_um = p["noise_frame_sigma_m"] / np.sqrt(m) * 1e6
+        fmt, color = line_format(i)
         ax[0].plot(
             [r["zeta"] for r in rows],
             [r["steady_std_m"] * 1e6 for r in rows],
-            "o-",
-            color=COLORS[i],
+            fmt,
+            color=color,
             label=f"M = {m} (measurement std {std_um:.2f} um)",
         )
     ax[0].set_xlabel("zeta")
