@@ -40,11 +40,11 @@ MAX_SETTLING_FRAMES = 100_000
 
 #: Longest feature delay vs_6dof runs, s: the M-frame mean's (M - 1) / 2 frames plus
 #: the latency. Measured, not derived (default cell, 2.5 s): at 50 Hz M = 6 and 8
-#: (0.09 s) run, M = 10 (0.11 s), 12, 16, 32, 64 drive a law until the markers pass
+#: (0.09 s) run, M = 9 (0.1 s), 10, 12, 16, 32, 64 drive a law until the markers pass
 #: behind a camera, whatever control.wn_rad_s (5 and 10 fail alike); at 1000 Hz M = 100
 #: and 300 (0.15 s) run, M = 1000 (0.5 s) fails. The bound keeps the delays seen to run
 #: at both rates.
-MAX_VS_FEATURE_DELAY_S = 0.1
+MAX_VS_FEATURE_DELAY_S = 0.09
 
 _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 #: The SISO stages with an inner-loop option (``<stage>.inner_loop``).

@@ -1,0 +1,130 @@
+"""Hostile cell and sweep files: deep TOML, the noise study's 20 frame counts, and the
+vs_6dof camera timings refused before anything is written."""
+
+import pytest
+from typer.testing import CliRunner
+
+from servocell.cell import ConfigError, load_cell
+from servocell.cli import app
+from servocell.errors import InputError
+from servocell.io import MAX_TOML_DEPTH
+from servocell.sweep.config import load_sweep, parse_sweep
+
+runner = CliRunner()
+
+DEEP = {
+    "inline arrays": "a = " + "[" * 5000 + "]" * 5000 + "\n",
+    "inline tables": "a = " + "{b = " * 5000 + "1" + "}" * 5000 + "\n",
+    # tomllib parses this without recursing; the validators after it recursed
+    "dotted header": "[" + ".".join(["a"] * 5000) + "]\n",
+}
+
+
+@pytest.mark.parametrize("kind", DEEP)
+def test_a_cell_file_5000_levels_deep_is_a_clean_config_error(tmp_path, kind):
+    p = tmp_path / "deep.toml"
+    p.write_text(DEEP[kind])
+    with pytest.raises(ConfigError) as err:
+        load_cell(p)
+    assert err.value.field == "CONFIG" and f"at most {MAX_TOML_DEPTH} levels" in err.value.expected
+    assert str(p) in str(err.value.got)
+
+
+@pytest.mark.parametrize("kind", DEEP)
+def test_a_deep_sweep_file_and_settings_cell_are_refused(tmp_path, kind):
+    p = tmp_path / "deep.toml"
+    p.write_text(DEEP[kind])
+    with pytest.raises(InputError) as err:
+        load_sweep(p)
+    assert err.value.field == "SWEEP.toml" and "levels deep" in err.value.expected
+    data = {
+        "name": "s",
+        "scenario": "cell",
+        "samples": 2,
+        "seed": 1,
+        "settings": {"cell": str(p), "stage": "camera_adjustment"},
+        "parameters": {"control.wn_rad_s": {"distribution": "uniform", "low": 6.0, "high": 14.0}},
+    }
+    with pytest.raises(InputError) as err:
+        parse_sweep(data)
+    assert err.value.field == "settings.cell" and "levels deep" in err.value.expected
+
+
+def test_a_cell_nested_as_deep_as_a_cell_is_read():
+    # the limit leaves every real file alone: a cell file is 4 levels deep
+    from servocell.io import _depth
+
+    assert _depth({"a": {"b": [[1.0, 2.0]]}}) == 4
+    assert _depth(1.0) == 0
+
+
+# --- the noise study compares up to the schema's 20 frame counts -------------------------
+
+
+@pytest.mark.parametrize("count", [11, 20])
+def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
+    frames = ", ".join(str(i) for i in range(1, count + 1))
+    p = tmp_path / "cell.toml"
+    p.write_text(
+        'stages = ["camera_adjustment", "tool_manipulation"]\n'
+        "[camera_adjustment]\nhorizon_s = 0.2\nzetas = [1.0]\nzeta_sweep = [1.0]\n"
+        f"noise_study_frames = [{frames}]\n"
+        '[tool_manipulation]\nhorizon_s = 0.2\nzetas = [1.0]\ncontrollers = ["feedback_only"]\n'
+        f"noise_study_frames = [{frames}]\n"
+    )
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(p), "--out", str(out), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert (out / "cell-camera-adjustment-noise.png").is_file()
+    # the user's value is what ran, not a shortened copy
+    assert load_cell(out / "config.toml").camera_adjustment.noise_study_frames == tuple(
+        range(1, count + 1)
+    )
+
+
+# --- vs_6dof's camera timing: refused in the preflight, the folder never made ------------
+
+
+@pytest.mark.parametrize(
+    ("camera", "field", "words"),
+    [
+        ("frame_rate_hz = 2000", "camera.frame_rate_hz", "1 ms steps"),
+        ("frame_rate_hz = 30", "camera.frame_rate_hz", "1 ms steps"),
+        ("frame_rate_hz = 1000\nframes_averaged = 1000", "camera.frames_averaged", "0.09 s"),
+        ("frames_averaged = 12", "camera.frames_averaged", "0.09 s"),
+        ("latency_frames = 2", "camera.latency_frames", "0 or 1"),
+    ],
+)
+def test_vs_6dof_camera_timing_is_refused_before_anything_is_written(
+    tmp_path, camera, field, words
+):
+    p = tmp_path / "cell.toml"
+    p.write_text(f'stages = ["vs_6dof"]\n[camera]\n{camera}\n')
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(p), "--out", str(out), "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert f"{field}: expected" in result.output and words in result.output
+    assert not out.exists()
+
+
+def test_the_timings_seen_to_run_pass_the_preflight():
+    from servocell.cell import parse_cell
+    from servocell.userrun import _check_vs_6dof
+
+    for camera in (
+        {},
+        {"frames_averaged": 8},
+        {"frame_rate_hz": 1000.0, "frames_averaged": 100},
+        {"frame_rate_hz": 500.0},
+    ):
+        _check_vs_6dof(parse_cell({"stages": ["vs_6dof"], "camera": camera}))
+
+
+def test_a_hand_eye_path_too_long_is_not_blamed_on_out(tmp_path):
+    p = tmp_path / "cell.toml"
+    p.write_text(f'stages = ["pipeline"]\n[hand_eye]\nfile = "{"a" * 10_000}"\n')
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(p), "--out", str(out), "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert "hand_eye.file: expected" in result.output and "--out" not in result.output
+    assert not out.exists()
