@@ -217,17 +217,19 @@ def test_manifest_text_is_escaped_and_missing_figures_are_named(tmp_path):
         title="<script>alert(1)</script>",
         paper="Sec. <b>2</b> & more",
         params={"<p>": "</td><script>", "inf_bound": float("inf")},
-        figures=["<i>s</i>.png"],
+        figures=["<i>s</i>.png", "gone<i>.png"],
         source="config",
         config={"file": "<x>.toml", "sha256": "ab" * 32},
     )
     record_scenario(tmp_path, "<i>s</i>", entry)
-    page = write_report(tmp_path).read_text()
+    with pytest.warns(UserWarning, match="not a plain file name"):
+        page = write_report(tmp_path).read_text()
     assert "<script>" not in page and "<b>" not in page and "<i>" not in page
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert "Sec. &lt;b&gt;2&lt;/b&gt; &amp; more" in page
     assert "&lt;/td&gt;&lt;script&gt;" in page and "<td>inf</td>" in page
-    assert "is listed in manifest.json but is not in this folder" in page
+    assert "is listed in manifest.json but is not in this folder" in page  # gone<i>.png
+    assert "figure <code>&lt;i&gt;s&lt;/i&gt;.png</code> skipped" in page  # holds a '/'
     assert 'id="claims"' not in page  # no paper scenario here: no ledger
 
 

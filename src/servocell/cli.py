@@ -202,10 +202,22 @@ def report(
     ] = Path("out"),
 ) -> None:
     """Rebuild OUT/report.html from the files in OUT (a reproduction, a user cell, a sweep)."""
-    from servocell.report import write_report
+    import warnings
 
-    with _user_errors("a readable, writable folder"):
+    from rich.markup import escape
+
+    from servocell.report import write_report
+    from servocell.report.folder import SkippedFileWarning
+
+    with _user_errors("a readable, writable folder"), warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always", SkippedFileWarning)
         path = write_report(out)
+    # a received folder naming files outside itself: the page leaves them out, and says so
+    for w in seen:
+        if issubclass(w.category, SkippedFileWarning):
+            err.print(f"[bold yellow]warning:[/] {escape(str(w.message))}", highlight=False)
+        else:  # not ours: shown as Python would have
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     out_console.print(f"wrote {path}", highlight=False)
 
 

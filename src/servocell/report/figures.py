@@ -1,4 +1,9 @@
-"""The figure files of an output folder, and their HTML (embedded as data URIs)."""
+"""The figure files of an output folder, and their HTML (embedded as data URIs).
+
+Only the folder's own PNG files are embedded (:mod:`servocell.report.folder`): a
+name the manifest gives that is not a plain file name, a link out of the folder or
+a file that is no PNG is left out with a note and a warning.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,23 @@ import base64
 from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
+
+from servocell.report.folder import FolderFileRefused, check_plain_name, read_figure, skipped
+
+
+class Figure(NamedTuple):
+    """One figure of a scenario: its name (``""`` the main one) and file.
+
+    ``refused`` is set when the manifest's file name is not one the report may
+    read (``path`` is then the name as given); ``listed`` says the manifest named it
+    (rather than the file being found by its name).
+    """
+
+    name: str
+    path: Path
+    refused: FolderFileRefused | None = None
+    listed: bool = True
 
 
 def find_figures(out_dir: Path, known_ids: Iterable[str]) -> dict[str, list[tuple[str, Path]]]:
@@ -29,20 +50,28 @@ def find_figures(out_dir: Path, known_ids: Iterable[str]) -> dict[str, list[tupl
     return found
 
 
-def listed_figures(out_dir: Path, sid: str, names: Sequence[str]) -> list[tuple[str, Path]]:
+def listed_figure(out_dir: Path, name: str, file_name: str) -> Figure:
+    """The figure ``name`` the manifest lists as ``file_name`` (refused unless a plain name)."""
+    try:
+        return Figure(name, Path(out_dir) / check_plain_name(file_name))
+    except FolderFileRefused as err:
+        return Figure(name, Path(file_name), err)
+
+
+def listed_figures(out_dir: Path, sid: str, names: Sequence[str]) -> list[Figure]:
     """The figures a manifest lists for ``sid`` (file names), main figure first."""
     out = []
     for file_name in names:
         stem = Path(file_name).stem
         name = stem[len(sid) + 1 :] if stem.startswith(sid + "-") else ""
-        out.append((name, Path(out_dir) / file_name))
+        out.append(listed_figure(out_dir, name, file_name))
     out.sort(key=lambda f: (f[0] != "", f[0]))
     return out
 
 
 def scenario_figures(
     out_dir: Path, entries: Mapping[str, Any], ids: Sequence[str]
-) -> dict[str, list[tuple[str, Path]]]:
+) -> dict[str, list[Figure]]:
     """Each scenario's figures: those its manifest entry lists, else the files found by name.
 
     ``entries`` are the manifest's scenario entries by id; ``ids`` every scenario of
@@ -56,29 +85,34 @@ def scenario_figures(
         if isinstance(names, list) and all(isinstance(n, str) for n in names):
             out[sid] = listed_figures(out_dir, sid, names)
         else:
-            out[sid] = by_name.get(sid, [])
+            out[sid] = [Figure(n, p, listed=False) for n, p in by_name.get(sid, [])]
     return out
 
 
-def _data_uri(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+def _figure_html(sid: str, fig: Figure) -> str:
+    source = "manifest.json" if fig.listed else "folder"
+    if fig.refused is not None:
+        return skipped("figure", fig.refused, source)
+    try:
+        data = read_figure(fig.path.parent, fig.path.name)
+    except FileNotFoundError:
+        return (
+            f'<p class="missing">Figure <code>{escape(fig.path.name)}</code> is listed in '
+            "manifest.json but is not in this folder.</p>"
+        )
+    except FolderFileRefused as err:
+        return skipped("figure", err, source)
+    alt = f"{sid} figure" + (f" {fig.name}" if fig.name else "")
+    uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+    return (
+        f'<figure><img src="{uri}" alt="{escape(alt)}">'
+        f"<figcaption><code>{escape(fig.path.name)}</code></figcaption></figure>"
+    )
 
 
-def figures_html(sid: str, figures: Sequence[tuple[str, Path]]) -> str:
-    """Each figure as an ``<img>`` with a data URI; a listed file that is gone is said so."""
+def figures_html(sid: str, figures: Sequence[Figure]) -> str:
+    """Each figure as an ``<img>`` with a data URI; a listed file that is gone is said so,
+    one the report may not read (:mod:`servocell.report.folder`) is skipped with a note."""
     if not figures:
         return '<p class="muted">No figure in this folder.</p>'
-    parts = []
-    for name, path in figures:
-        if not path.is_file():
-            parts.append(
-                f'<p class="missing">Figure <code>{escape(path.name)}</code> is listed in '
-                "manifest.json but is not in this folder.</p>"
-            )
-            continue
-        alt = f"{sid} figure" + (f" {name}" if name else "")
-        parts.append(
-            f'<figure><img src="{_data_uri(path)}" alt="{escape(alt)}">'
-            f"<figcaption><code>{escape(path.name)}</code></figcaption></figure>"
-        )
-    return "".join(parts)
+    return "".join(_figure_html(sid, fig) for fig in figures)

@@ -29,12 +29,15 @@ from servocell import __version__
 from servocell.errors import ServocellError
 from servocell.io import atomic_write_bytes, read_json_object
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
-from servocell.report.figures import figures_html, scenario_figures
+from servocell.report.figures import Figure, figures_html, scenario_figures
+from servocell.report.folder import check_own_files
 from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
 from servocell.report.tables import key_value_table, metrics_html
 
 REPORT_NAME = "report.html"
+#: the files the report reads by their fixed names (besides figures and the config copy)
+DATA_FILES = ("metrics.json", MANIFEST_NAME, "summary.json", "index.json", "results.parquet")
 CLAIMS_RELPATH = Path("docs") / "paper-claims.md"
 
 
@@ -138,7 +141,7 @@ def _scenario_section(
     sid: str,
     entry: Mapping[str, Any] | None,
     metrics: Any,
-    figures: Sequence[tuple[str, Path]],
+    figures: Sequence[Figure],
     claim_refs: Sequence[tuple[str, str]],
 ) -> str:
     title = str(entry.get("title", "")) if entry is not None else _NO_ENTRY
@@ -237,6 +240,8 @@ def _folder_note(out_dir: Path, manifest: Mapping[str, Any] | None, missing: lis
 def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) -> str:
     """The report page for ``out_dir`` as a string (see ``write_report``)."""
     out_dir = Path(out_dir)
+    # a received folder's data files must be its own (figures are checked one by one)
+    check_own_files(out_dir, DATA_FILES)
     kind = folder_kind(out_dir)
     if kind == "sweep":
         from servocell.report.sweep import build_sweep_report
@@ -253,7 +258,7 @@ def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) 
     all_ids = list(entries) + undescribed
     figures = scenario_figures(out_dir, entries, all_ids)
 
-    def figures_of(sid: str) -> list[tuple[str, Path]]:
+    def figures_of(sid: str) -> list[Figure]:
         return figures.get(sid, [])
 
     # the ledger is about the paper: shown for paper scenarios (and for old folders,

@@ -19,7 +19,7 @@ from typing import Any
 
 from servocell import __version__
 from servocell.io import read_json_object
-from servocell.report.figures import figures_html
+from servocell.report.figures import figures_html, listed_figure
 from servocell.report.format import format_number, format_value
 from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
@@ -167,10 +167,14 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         figure_names = [f"{name}-distributions.png", f"{name}-sensitivity.png"]
         figure_names = [n for n in figure_names if (out_dir / n).is_file()]
     dist_figs = [
-        ("distributions", out_dir / n) for n in figure_names if n.endswith("-distributions.png")
+        listed_figure(out_dir, "distributions", n)
+        for n in figure_names
+        if n.endswith("-distributions.png")
     ]
     sens_figs = [
-        ("sensitivity", out_dir / n) for n in figure_names if n.endswith("-sensitivity.png")
+        listed_figure(out_dir, "sensitivity", n)
+        for n in figure_names
+        if n.endswith("-sensitivity.png")
     ]
     distributions = (
         '<section id="distributions"><h2>Distributions</h2>'

@@ -15,14 +15,16 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from html import escape
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from servocell import __version__
+from servocell.io import MAX_TOML_BYTES
 from servocell.manifest import CONFIG_COPY
 from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
-from servocell.report.figures import figures_html, scenario_figures
+from servocell.report.figures import Figure, figures_html, scenario_figures
+from servocell.report.folder import FolderFileRefused, read_folder_file, skipped
 from servocell.report.format import flatten, format_value
 from servocell.report.tables import metrics_html
 from servocell.report.tables import value_cell as _cell
@@ -98,18 +100,47 @@ def _verdict_word(verdicts: Sequence[Verdict]) -> tuple[str, str]:
     return f"not met ({sum(not v.met for v in verdicts)} of {len(verdicts)})", "unmet"
 
 
-def _config_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
+class _ConfigCopy(NamedTuple):
+    """The folder's copy of its configuration file, as the report may show it.
+
+    ``data`` is ``None`` when the copy is missing or ``refused``
+    (:mod:`servocell.report.folder`); ``note`` (HTML) then says which.
+    """
+
+    record: Mapping[str, Any] | None
+    name: str
+    data: bytes | None
+    note: str
+    refused: bool = False
+
+
+def _config_copy(out_dir: Path, manifest: Mapping[str, Any]) -> _ConfigCopy:
+    """Read the copy the manifest names (default ``config.toml``): the folder's own file only."""
     record = manifest.get("config") if isinstance(manifest.get("config"), Mapping) else None
-    copy = out_dir / (str(record.get("copy", CONFIG_COPY)) if record else CONFIG_COPY)
-    parts = ['<section id="configuration"><h2>Configuration</h2>']
-    if not copy.is_file():
-        parts.append(
-            f'<p class="missing">No copy of the configuration file (<code>{escape(copy.name)}'
-            "</code>) in this folder.</p></section>"
+    name = record.get("copy", CONFIG_COPY) if record else CONFIG_COPY
+    source = "manifest.json" if record and "copy" in record else "folder"
+    try:
+        data = read_folder_file(out_dir, name, max_bytes=MAX_TOML_BYTES)
+    except FolderFileRefused as err:
+        note = skipped("configuration copy", err, source)
+        return _ConfigCopy(record, str(name), None, note, refused=True)
+    except FileNotFoundError:
+        return _ConfigCopy(
+            record,
+            str(name),
+            None,
+            f'<p class="missing">No copy of the configuration file (<code>{escape(str(name))}'
+            "</code>) in this folder.</p>",
         )
-        return "".join(parts)
-    data = copy.read_bytes()
-    digest = hashlib.sha256(data).hexdigest()
+    return _ConfigCopy(record, name, data, "")
+
+
+def _config_section(copy: _ConfigCopy) -> str:
+    parts = ['<section id="configuration"><h2>Configuration</h2>']
+    if copy.data is None:
+        return "".join([*parts, copy.note, "</section>"])
+    digest = hashlib.sha256(copy.data).hexdigest()
+    record = copy.record
     if record is not None:
         same = digest == record.get("sha256")
         parts.append(
@@ -123,26 +154,28 @@ def _config_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
             )
             + "</p>"
         )
-    parts.append(
-        f'<pre class="config">{escape(data.decode("utf-8", errors="replace"))}</pre></section>'
-    )
+    text = copy.data.decode("utf-8", errors="replace")
+    parts.append(f'<pre class="config">{escape(text)}</pre></section>')
     return "".join(parts)
 
 
-def _params_section(out_dir: Path, manifest: Mapping[str, Any]) -> str:
-    record = manifest.get("config") if isinstance(manifest.get("config"), Mapping) else None
-    return cell_parameters_html(
-        out_dir, str(record.get("copy", CONFIG_COPY)) if record else CONFIG_COPY
-    )
+def _params_section(out_dir: Path, copy: _ConfigCopy) -> str:
+    if copy.refused:  # said once, with the reason, in the configuration section
+        return (
+            f'<section id="{_PARAMS_ID}"><h2>Cell parameters</h2><p class="missing">No '
+            "usable copy of the configuration file in this folder (see "
+            '<a href="#configuration">configuration</a>): the cell\'s parameters are '
+            "unknown here.</p></section>"
+        )
+    return cell_parameters_html(out_dir, copy.name)
 
 
-def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]]) -> str:
-    copy = out_dir / CONFIG_COPY
-    if copy.is_file():
+def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]], copy: _ConfigCopy) -> str:
+    if copy.data is not None:
         import tomllib
 
         try:
-            name = tomllib.loads(copy.read_text(encoding="utf-8")).get("name")
+            name = tomllib.loads(copy.data.decode("utf-8")).get("name")
         except (tomllib.TOMLDecodeError, UnicodeDecodeError):
             name = None
         if isinstance(name, str) and name:
@@ -168,11 +201,12 @@ def build_user_report(
     findings = folder_findings(manifest, data)
     figures = scenario_figures(out_dir, entries, ids)
 
-    def figures_of(sid: str) -> list[tuple[str, Path]]:
+    def figures_of(sid: str) -> list[Figure]:
         return figures.get(sid, [])
 
     layout = next(((sid, f) for sid in ids for f in figures_of(sid) if f[0] == LAYOUT_NAME), None)
-    name = _cell_name(out_dir, entries)
+    copy = _config_copy(out_dir, manifest)
+    name = _cell_name(out_dir, entries, copy)
 
     # summary table and all warnings
     rows, all_warnings, total = [], [], 0.0
@@ -285,7 +319,7 @@ def build_user_report(
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"
-        f"{summary}\n{layout_html}\n{_params_section(out_dir, manifest)}\n"
-        f"{_config_section(out_dir, manifest)}\n" + "\n".join(sections) + "\n</main>"
+        f"{summary}\n{layout_html}\n{_params_section(out_dir, copy)}\n"
+        f"{_config_section(copy)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )
