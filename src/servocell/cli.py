@@ -85,9 +85,15 @@ def reproduce(
 
 @contextmanager
 def _user_errors(folder: str = "a writable folder"):
-    """Turn the errors a user can cause (bad input, an unusable --out) into exit code 2."""
+    """Turn the errors a user can cause (bad input, an unusable --out) into exit code 2,
+    and a full disk into exit code 1 (the environment, not the input; no traceback)."""
+    from servocell.io import OutputWriteError
+
     try:
         yield
+    except OutputWriteError as exc:
+        err.print(f"[bold red]error:[/] {exc}", highlight=False)
+        raise typer.Exit(code=1) from None
     except ServocellError as exc:
         _fail(exc)
     except OSError as exc:
@@ -226,13 +232,22 @@ def sweep(
     config: Annotated[Path, typer.Argument(help="The sweep file (TOML).")],
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out/sweep"),
     workers: Annotated[
-        int | None, typer.Option("--workers", help="Local processes (default: all cores).")
+        int | None,
+        typer.Option("--workers", help="Local processes (default and most: the usable cores)."),
     ] = None,
     dask: Annotated[
         str | None, typer.Option("--dask", help="Dask scheduler address, or 'local'.")
     ] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Keep the finished samples of an interrupted run.")
+    ] = False,
+    replace: Annotated[
+        bool,
+        typer.Option("--replace", help="Remove another sweep's results in OUT and run this one."),
+    ] = False,
+    oversubscribe: Annotated[
+        bool,
+        typer.Option("--oversubscribe", help="Allow --workers above the usable cores."),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
     chunk_size: Annotated[
@@ -256,6 +271,8 @@ def sweep(
             workers=workers,
             dask=dask,
             resume=resume,
+            replace=replace,
+            oversubscribe=oversubscribe,
             quiet=quiet,
             chunk_size=chunk_size,
             max_hours=max_hours,

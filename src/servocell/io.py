@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -27,11 +28,44 @@ class OutputFileError(ServocellError, ValueError):
     """An existing output file cannot be merged into (corrupt or not a JSON object)."""
 
 
+class OutputWriteError(ServocellError, OSError):
+    """An output file could not be written for want of room (a full disk, a quota).
+
+    Not the user's input: the command line exits 1 with this message, which names
+    the file; the file is left as it was (see :func:`atomic_write_bytes`).
+    """
+
+    def __str__(self) -> str:  # the message alone, not OSError's "[Errno 28] ..."
+        return str(self.strerror)
+
+
+#: The errors of a full disk or quota: an environment failure, said as such.
+_NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT})
+
+
+def _no_room(path: Path, exc: OSError) -> OutputWriteError:
+    reason = (exc.strerror or os.strerror(exc.errno or 0)).lower()
+    return OutputWriteError(
+        exc.errno, f"{path}: could not be written: {reason}; free some space and run again"
+    )
+
+
 def atomic_write_bytes(path: Path | str, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder.
+
+    Raises
+    ------
+    OutputWriteError
+        The disk (or the quota) is full; ``path`` is left as it was.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        if exc.errno in _NO_ROOM:
+            raise _no_room(path, exc) from None
+        raise
     try:
         # mkstemp makes the file 0600; outputs get the usual umask-based mode
         umask = os.umask(0)
@@ -42,8 +76,10 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+            raise _no_room(path, exc) from None
         raise
 
 

@@ -163,6 +163,15 @@ def record_scenario(out_dir: Path | str, scenario_id: str, entry: Mapping[str, A
     _write(out_dir, data)
 
 
+def forget_entry(out_dir: Path | str, scenario_id: str) -> None:
+    """Remove one scenario's entry from ``out_dir/manifest.json`` (when it has one)."""
+    out_dir = Path(out_dir)
+    data = read_json_object(out_dir / MANIFEST_NAME)
+    scenarios = data.get("scenarios")
+    if isinstance(scenarios, dict) and scenarios.pop(scenario_id, None) is not None:
+        _write(out_dir, data)
+
+
 def reorder_scenarios(
     out_dir: Path | str, order: Callable[[dict[str, Any]], dict[str, Any]]
 ) -> None:

@@ -33,6 +33,7 @@ from servocell.io import (
 from servocell.manifest import (
     MANIFEST_NAME,
     copy_config,
+    forget_entry,
     record_folder,
     record_scenario,
     reorder_scenarios,
@@ -231,6 +232,22 @@ def restore_order(
     reorder_scenarios(out, lambda entries: ordered(entries, manifest_before))
 
 
+def forget_scenario(out: Path, scenario_id: str) -> None:
+    """Remove ``scenario_id`` from ``metrics.json`` and the manifest, as far as possible.
+
+    After its files failed to be written: the scenario did not finish in this folder.
+    A removal that fails too (the disk is still full) is left as it is: the error
+    that brought us here is the one to report.
+    """
+    try:
+        metrics = read_json_object(out / "metrics.json")
+        if metrics.pop(scenario_id, None) is not None:
+            atomic_write_json(out / "metrics.json", metrics)
+        forget_entry(out, scenario_id)
+    except (OSError, OutputFileError):
+        pass
+
+
 def _source(sc: Scenario, cfg_record: dict | None) -> str:
     """``"config"`` (a stage of a user file), ``"registry"`` (a paper scenario) or ``"api"``."""
     if cfg_record is not None:
@@ -320,9 +337,6 @@ def run_scenarios(
     written: dict[str, Any] = {}
 
     def finished(sc: Scenario, done: _Finished) -> None:
-        # the entry first, then its figures: a run killed in between leaves an entry
-        # whose figures are missing, never a figure without its entry
-        merge_json(out / "metrics.json", sc.id, done.metrics)
         entry = scenario_entry(
             title=sc.title,
             paper=sc.paper,
@@ -331,9 +345,17 @@ def run_scenarios(
             source=_source(sc, cfg_record),
             config=cfg_record,
         )
-        record_scenario(out, sc.id, entry)
-        for name, png in done.pngs.items():
-            atomic_write_bytes(figure_path(out, sc.id, name), png)
+        # its files first, the records that say it finished last: a write that fails
+        # (a full disk) or a run killed in between leaves figures without an entry,
+        # never an entry whose figures are missing
+        try:
+            for name, png in done.pngs.items():
+                atomic_write_bytes(figure_path(out, sc.id, name), png)
+            record_scenario(out, sc.id, entry)
+            merge_json(out / "metrics.json", sc.id, done.metrics)
+        except Exception:
+            forget_scenario(out, sc.id)  # a re-run's old records would claim these figures
+            raise
         written[sc.id] = done.metrics
         _remember_seconds(sc.id, done.elapsed)
         if on_done:

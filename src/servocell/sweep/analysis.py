@@ -247,7 +247,7 @@ def write_analysis(
     *,
     figures: bool = True,
 ) -> dict[str, Any]:
-    """Merge the chunks into ``results.parquet``; write ``summary.json`` and the figures."""
+    """Merge the chunks into ``results.parquet``; write the figures, then ``summary.json``."""
     import matplotlib.pyplot as plt
 
     table = store.read_results(index)
@@ -259,13 +259,19 @@ def write_analysis(
     if table is not None:
         store.write_results(table)
     summary = summarize(cfg, scenario, columns, list(index["failed"]))
-    atomic_write_json(store.root / "summary.json", summary)
+    # the figures before summary.json: a write that fails (a full disk) leaves no summary
+    # of a sweep whose figures are missing
     if columns and figures:
         fig = plot_distributions(cfg, columns, summary)
-        save_figure(fig, store.root / f"{cfg.name}-distributions.png")
-        plt.close(fig)
+        try:
+            save_figure(fig, store.root / f"{cfg.name}-distributions.png")
+        finally:
+            plt.close(fig)
         fig = plot_sensitivity(cfg, summary)
         if fig is not None:
-            save_figure(fig, store.root / f"{cfg.name}-sensitivity.png")
-            plt.close(fig)
+            try:
+                save_figure(fig, store.root / f"{cfg.name}-sensitivity.png")
+            finally:
+                plt.close(fig)
+    atomic_write_json(store.root / "summary.json", summary)
     return summary

@@ -39,8 +39,10 @@ its metrics are flattened to numbers by dotted metric path (``runs.0.overshoot_p
 ``zeta_opt``; booleans as 0/1, so their mean is a rate; ``None`` as NaN; text left
 out). ``metrics = [...]`` picks some; without it every number is collected (the
 names come from the first sample a process runs, or from one run of the base cell).
-A chosen path the stage does not have fails the first
-sample a process runs (with the close matches) and every later one at once.
+A chosen path the stage does not have is refused before the first sample
+(:meth:`CellSweepScenario.preflight`: one run of the base cell, with the close
+matches); were it to appear anyway, it fails the first sample a process runs and
+every later one at once.
 A sample is ``failed`` when one of its runs is not ``stable``.
 
 The cost of a sweep is :func:`servocell.userrun.run_cost` summed over the samples'
@@ -355,13 +357,13 @@ def _values_and_seeds(ctx: _Context, params: Mapping[str, np.ndarray], rngs) -> 
 
 
 def _check_metrics(ctx: _Context, row: Mapping[str, float]) -> None:
-    """The chosen metric paths against the first sample's (the stage's) numbers."""
-    for m in ctx.metrics or []:
+    """The chosen metric paths against one run's (the stage's) numbers."""
+    for i, m in enumerate(ctx.metrics or []):
         if m not in row:
             close = difflib.get_close_matches(m, list(row), n=5, cutoff=0.5)
             hint = f"; close matches: {', '.join(close)}" if close else ""
             ctx.metric_error = InputError(
-                "metrics", f"metric paths of the {ctx.settings.stage} stage{hint}", m
+                f"metrics[{i}]", f"metric paths of the {ctx.settings.stage} stage{hint}", m
             )
             raise ctx.metric_error
 
@@ -404,6 +406,28 @@ class CellSweepScenario(SweepScenario):
         """Validate ``cfg``: the base cell, the field paths and ranges, metrics, settings."""
         bound = self.bind(cfg)
         SweepScenario.check(bound, cfg)
+
+    def preflight(self, cfg) -> None:
+        """Chosen metric paths: checked against one run of the base cell, before any sample.
+
+        The paths a stage reports depend on the cell (how many runs, which of them),
+        so they are not declared; the base cell's run is what a sample runs, with the
+        base values (the cost estimate counts it). A path it lacks is refused here
+        (``metrics[i]``, with close matches) rather than failing every sample.
+        """
+        ctx = self.bind(cfg).context
+        if ctx.metrics is None or ctx.checked:
+            return
+        try:
+            row = run_sample(_cell_of(ctx.base, ctx.settings.stage, {}, {}, None))
+        except Exception:  # the base cell does not run: the samples report why
+            return
+        ctx.names = ctx.names or list(row)
+        try:
+            _check_metrics(ctx, row)
+        finally:
+            ctx.metric_error = None  # the sweep does not run: nothing is left to fail
+        ctx.checked = True
 
     def metric_names(self, cfg) -> list[str]:
         """The chosen ``metrics``, or every number of the stage."""
@@ -500,7 +524,8 @@ def _cost(ctx: _Context, cfg, chunk_size: int):
     if not costs:  # every priced sample refused: price the base cell
         costs = [run_cost(_cell_of(ctx.base, ctx.settings.stage, {}, {}, None))]
     scale = cfg.samples / len(costs)
-    probe = 0.0 if ctx.metrics is not None else costs[0].seconds  # the names' base run
+    # the base cell's run: the metric names (no ``metrics``) or the paths' check
+    probe = costs[0].seconds
     batch = min(chunk_size, cfg.samples)
     return Cost(
         steps=scale * sum(c.steps for c in costs),

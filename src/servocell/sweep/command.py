@@ -41,6 +41,8 @@ def sweep_command(
     console: Console,
     max_hours: float = DEFAULT_MAX_HOURS,
     dask_host: str = "127.0.0.1",
+    replace: bool = False,
+    oversubscribe: bool = False,
 ) -> int:
     """Validate, run and summarize a sweep, write its report; return the exit code (0, or 1 on
     failed chunks).
@@ -51,11 +53,14 @@ def sweep_command(
         For an invalid sweep file or option (the CLI exits with 2 before writing anything).
     """
     from servocell.sweep.config import load_sweep
-    from servocell.sweep.runner import run_sweep
+    from servocell.sweep.runner import check_workers, run_sweep
 
     cfg = load_sweep(config)  # before anything is written
-    if workers is not None and workers < 1:
-        raise InputError("--workers", "a whole number >= 1", workers)
+    check_workers(workers, oversubscribe=oversubscribe, dask=dask)
+    if resume and replace:
+        raise InputError(
+            "--replace", "not with --resume (one keeps the results, one removes them)", True
+        )
     if chunk_size is not None and chunk_size < 1:
         raise InputError("--chunk-size", "a whole number >= 1", chunk_size)
     check_max_hours(max_hours)
@@ -93,6 +98,7 @@ def sweep_command(
                 workers=workers,
                 dask=dask,
                 resume=resume,
+                replace=replace,
                 chunk_size=chunk_size,
                 max_hours=max_hours,
                 dask_host=dask_host,

@@ -72,6 +72,45 @@ def run_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarray]:
     return out
 
 
+def check_workers(
+    workers: int | None, *, oversubscribe: bool = False, dask: str | None = None
+) -> None:
+    """``--workers``: a whole number >= 1, at most the usable cores unless ``oversubscribe``.
+
+    More processes than cores make no sweep faster and each one holds its own
+    interpreter, models and chunks in memory (5000 workers for 300 samples started
+    1,442 processes and 5.8 GB in 30 s). A remote Dask scheduler's workers are its
+    own (``--workers`` only sizes the chunks there), so they are not counted.
+
+    Parameters
+    ----------
+    workers : int or None
+        The option's value (``None``: one per usable core).
+    oversubscribe : bool
+        Allow more workers than :func:`servocell.cores.usable_cores`.
+    dask : str, optional
+        The ``--dask`` address (``"local"``: a cluster on this machine, counted).
+
+    Raises
+    ------
+    InputError
+        ``--workers``.
+    """
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError("--workers", "a whole number >= 1", workers)
+    if dask not in (None, "local") or oversubscribe:
+        return
+    cores = usable_cores()
+    if workers > cores:
+        raise InputError(
+            "--workers",
+            f"at most {cores} (the usable cores; --oversubscribe allows more)",
+            workers,
+        )
+
+
 def plan_chunks(ranges: list[tuple[int, int]], chunk_size: int) -> list[tuple[int, int]]:
     """Split sample ranges into chunks of at most ``chunk_size`` samples."""
     chunks = []
@@ -249,6 +288,7 @@ def run_sweep(
     dask: str | None = None,
     dask_host: str = "127.0.0.1",
     resume: bool = False,
+    replace: bool = False,
     chunk_size: int | None = None,
     retries: int = 2,
     max_hours: float | None = None,
@@ -265,7 +305,9 @@ def run_sweep(
         Output folder (created).
     workers : int, optional
         Local processes (default: all cores); with ``dask = "local"``, the
-        LocalCluster's workers. ``1`` runs in this process.
+        LocalCluster's workers. ``1`` runs in this process. No more processes start
+        than there are chunks to run. The command line refuses more than the usable
+        cores (:func:`check_workers`); this function does not.
     dask : str, optional
         Scheduler address, or ``"local"`` for a LocalCluster.
     dask_host : str
@@ -273,6 +315,10 @@ def run_sweep(
     resume : bool
         Keep the finished chunks of an interrupted run of the same sweep (each is
         checked against its checksum and sample ids; a bad one is run again).
+    replace : bool
+        Run into a folder that holds another sweep's results, removing them
+        (without it such a folder is refused; the same sweep is run again from
+        scratch either way, unless ``resume``).
     chunk_size : int, optional
         Samples per ``simulate`` call (default: ``n / (2 workers)`` within 64..4096,
         smaller when the chunks in flight would not fit in a quarter of the memory
@@ -299,8 +345,9 @@ def run_sweep(
     Raises
     ------
     InputError
-        For a bad option, a sweep over the cost cap or an unreachable scheduler,
-        before anything in ``out`` is changed.
+        For a bad option, a sweep over the cost cap, a folder holding another sweep
+        (without ``replace``), a ``cell`` sweep's metric path its stage does not have
+        or an unreachable scheduler, before anything in ``out`` is changed.
     """
     import time
 
@@ -326,11 +373,16 @@ def run_sweep(
     store = SweepStore(out)
     # read and check the folder without changing it: a refused scheduler below
     # must leave a finished sweep where it is
-    plan = store.plan(scenario.digest(cfg), cfg.samples, resume)
+    plan = store.plan(scenario.digest(cfg), cfg.samples, resume, replace=replace)
     todo = plan_chunks(store.remaining(plan), chunk_size)
+    if todo:  # what needs a run of the scenario (a cell's metric paths): before any sample
+        scenario.preflight(cfg)
     backend: _LocalBackend | _DaskBackend | None = None
     if todo:
-        backend = _DaskBackend(dask, workers, dask_host) if dask else _LocalBackend(workers)
+        # never more processes than chunks to run (an upper bound, not the user's value
+        # replaced: the chunks, and so the numbers, are the same)
+        n_proc = min(workers, len(todo))
+        backend = _DaskBackend(dask, n_proc, dask_host) if dask else _LocalBackend(n_proc)
     try:
         index = store.start(plan)
     except BaseException:

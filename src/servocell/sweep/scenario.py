@@ -162,6 +162,18 @@ class SweepScenario:
         chosen = cfg.metrics if cfg.metrics is not None else list(self.default_metrics)
         return [m for m in self.metrics if m in chosen]
 
+    def preflight(self, cfg: SweepConfig) -> None:
+        """Checks that need the scenario itself, run once before the first sample.
+
+        Nothing for a scenario whose metrics are declared (:meth:`check` covers them);
+        the ``cell`` scenario runs its base cell once to check the metric paths.
+
+        Raises
+        ------
+        InputError
+            Naming the offending field.
+        """
+
     def check(self, cfg: SweepConfig) -> None:
         """Check a sweep against this scenario: names, domains, metrics, settings.
 
@@ -213,9 +225,9 @@ class SweepScenario:
                     f"values in [{lo:g}, {hi:g}]",
                 )
         known = ", ".join(self.metrics)
-        for m in cfg.metrics or []:
+        for i, m in enumerate(cfg.metrics or []):
             if m not in self.metrics:
-                raise InputError("metrics", f"names among {known}", m)
+                raise InputError(f"metrics[{i}]", f"names among {known}", m)
         settings = self.parse_settings(cfg.settings)
         check_time_grid(settings)
         if self.check_extra is not None:

@@ -28,7 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from servocell.errors import InputError
+from servocell.errors import Described, InputError
 from servocell.io import atomic_write_bytes, atomic_write_json
 
 INDEX_FORMAT = 1
@@ -71,20 +71,32 @@ class SweepStore:
             raise InputError("--out", f"an index.json of format {INDEX_FORMAT}", data)
         return data
 
-    def plan(self, digest: str, samples: int, resume: bool) -> dict[str, Any]:
+    def plan(
+        self, digest: str, samples: int, resume: bool, *, replace: bool = False
+    ) -> dict[str, Any]:
         """The index a run would start from, reading the folder without changing it.
 
         With ``resume``, the existing index with every finished chunk checked (the
         file exists, its SHA-256 is the recorded one, it holds exactly its sample
         ids): a chunk that fails a check is dropped from ``done`` and run again.
-        Otherwise (or when the folder holds no sweep) a fresh index.
+        Otherwise (or when the folder holds no sweep) a fresh index, which
+        :meth:`start` makes by removing the folder's sweep: refused when that is
+        another sweep (another digest: another file, seed or base cell), finished or
+        interrupted, unless ``replace``.
 
         Raises
         ------
         InputError
-            With ``resume``, when the folder holds a different sweep.
+            With ``resume``, when the folder holds a different sweep; without
+            ``resume`` or ``replace``, likewise (naming ``--out``).
         """
-        index = self.read_index() if resume else None
+        if resume:
+            index = self.read_index()
+        elif not replace:
+            self._refuse_another(digest)
+            index = None
+        else:
+            index = None
         if index is None:
             return {"format": INDEX_FORMAT, "digest": digest, "samples": samples, "done": [],
                     "failed": [], "fresh": True}  # fmt: skip
@@ -101,6 +113,40 @@ class SweepStore:
             (good if ok else bad).append(entry)
             at = int(entry[1]) if ok else at
         return {**index, "done": good, "failed": [], "rejected": bad}  # failed ones run again
+
+    def _refuse_another(self, digest: str) -> None:
+        """Refuse to run over the results of another sweep (or an unreadable index)."""
+        expected = (
+            "a folder without another sweep's results (--replace removes them, "
+            "--resume continues the same sweep)"
+        )
+        try:
+            index = self.read_index()
+        except InputError as err:  # cannot tell whose it is: not removed unasked either
+            raise InputError("--out", expected, Described(f"{self.root} ({err})")) from None
+        if index is not None and index.get("digest") != digest:
+            raise InputError(
+                "--out", expected, Described(f"{self.root}, which holds {self._describe(index)}")
+            )
+
+    def _describe(self, index: Mapping[str, Any]) -> str:
+        """The sweep an index belongs to, in words (name, seed, samples done)."""
+        from servocell.manifest import read_manifest
+
+        try:
+            entry = (read_manifest(self.root) or {}).get("sweep")
+        except ValueError:  # an unreadable manifest: the index alone
+            entry = None
+        entry = entry if isinstance(entry, Mapping) else {}
+        done = sum(int(e[1]) - int(e[0]) for e in index.get("done", []) if len(e) >= 2)
+        what = f"the sweep {entry['name']!r}" if "name" in entry else "another sweep"
+        seed = (
+            entry.get("seeds", {}).get("seed") if isinstance(entry.get("seeds"), Mapping) else None
+        )
+        return (
+            f"{what}{f' (seed {seed})' if seed is not None else ''}, {done} of "
+            f"{index.get('samples', '?')} samples, digest {str(index.get('digest'))[:12]}"
+        )
 
     def start(self, plan: dict[str, Any]) -> dict[str, Any]:
         """Open the folder for a run from :meth:`plan`: the index as it is written.
@@ -141,12 +187,33 @@ class SweepStore:
             return False
 
     def clear(self) -> None:
-        """Remove this sweep's own files (chunks, index, results); nothing else."""
+        """Remove the folder's sweep: chunks, index, results, summary and the figures its
+        manifest names (plain names in the folder only); nothing else."""
         if self.chunks.exists():
             for f in self.chunks.glob("samples-*.parquet"):
                 f.unlink()
-        for name in ("index.json", "results.parquet", "summary.json"):
+        for name in ("index.json", "results.parquet", "summary.json", *self._old_figures()):
             (self.root / name).unlink(missing_ok=True)
+
+    def _old_figures(self) -> list[str]:
+        """The figures the folder's manifest lists for its sweep (another name's too)."""
+        from servocell.manifest import read_manifest
+        from servocell.report.folder import FolderFileRefused, check_plain_name
+
+        try:
+            entry = (read_manifest(self.root) or {}).get("sweep")
+        except ValueError:
+            return []
+        names = entry.get("figures") if isinstance(entry, Mapping) else None
+        out = []
+        for name in names if isinstance(names, list) else []:
+            try:
+                name = check_plain_name(name)
+            except FolderFileRefused:  # never a file outside the folder
+                continue
+            if name.endswith(("-distributions.png", "-sensitivity.png")):
+                out.append(name)
+        return out
 
     @staticmethod
     def remaining(index: Mapping[str, Any]) -> list[tuple[int, int]]:
