@@ -127,16 +127,20 @@ def test_refused_sample_fails_alone_with_its_message(tiny_cell, tmp_path):
     assert err.value.field == "--resume"
 
 
-def test_unknown_metric_fails_the_samples_after_one_run(tiny_cell, tmp_path, monkeypatch):
+def test_unknown_metric_is_refused_after_one_run_of_the_base_cell(
+    tiny_cell, tmp_path, monkeypatch
+):
     from servocell.sweep import cell as cell_sweep
 
     runs = []
     real = cell_sweep.run_sample
     monkeypatch.setattr(cell_sweep, "run_sample", lambda c: runs.append(c) or real(c))
     cfg = _sweep(tiny_cell, samples=3, seed=11, metrics=["runs.0.final_eror_m"])
-    report = run_sweep(cfg, tmp_path / "out", workers=1, chunk_size=1, retries=0)
-    assert len(report.failed_chunks) == 3 and len(runs) == 1
-    assert all("close matches: runs.0.final_error_m" in f["error"] for f in report.failed_chunks)
+    with pytest.raises(InputError, match=r"close matches: runs\.0\.final_error_m") as err:
+        run_sweep(cfg, tmp_path / "out", workers=1, chunk_size=1, retries=0)
+    assert err.value.field == "metrics[0]"
+    assert len(runs) == 1  # the base cell, before any sample
+    assert not (tmp_path / "out" / "index.json").exists()
 
 
 def test_seed_per_sample_draws_distinct_seeds(tiny_cell):

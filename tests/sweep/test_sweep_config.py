@@ -56,7 +56,7 @@ def _bad(**changes):
             "parameters.frames.distribution",
             "whole-number",
         ),
-        ({"metrics": ["final_error_m", "speed"]}, "metrics", "names among"),
+        ({"metrics": ["final_error_m", "speed"]}, "metrics[1]", "names among"),
         ({"scenario": "fig99"}, "scenario", "one of camera-adjustment"),
         ({"settings__dt_s": -1.0}, "settings.dt_s", "greater than 0"),
         ({"settings__dt_s": 3e-4}, "settings.dt_s", "divides horizon_s"),

@@ -50,9 +50,8 @@ def drawing_scenario():
         scenarios.registry._REGISTRY.pop("test-draws")
 
 
-@pytest.fixture
-def full_disk_for_png(monkeypatch):
-    """Writing any ``*.png`` fails as on a full disk (ENOSPC from fsync)."""
+def _fill_disk_for_png(monkeypatch) -> None:
+    """From now on, writing any ``*.png`` fails as on a full disk (ENOSPC from fsync)."""
     real = os.fsync
 
     def fsync(fd):
@@ -61,6 +60,11 @@ def full_disk_for_png(monkeypatch):
         return real(fd)
 
     monkeypatch.setattr(os, "fsync", fsync)
+
+
+@pytest.fixture
+def full_disk_for_png(monkeypatch):
+    _fill_disk_for_png(monkeypatch)
 
 
 def _recorded(out: Path) -> tuple[dict, dict]:
@@ -89,14 +93,7 @@ def test_a_full_disk_on_a_rerun_forgets_the_old_records(tmp_path, drawing_scenar
     out = tmp_path / "out"
     reproduce([drawing_scenario], out, report=False)
     assert drawing_scenario in _recorded(out)[0]
-    real = os.fsync
-
-    def fsync(fd):
-        if ".png." in os.readlink(f"/proc/self/fd/{fd}"):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(fd)
-
-    monkeypatch.setattr(os, "fsync", fsync)
+    _fill_disk_for_png(monkeypatch)
     with pytest.raises(OSError, match="no space left on device"):
         reproduce([drawing_scenario], out, report=False)
     metrics, entries = _recorded(out)
