@@ -99,7 +99,7 @@ def test_outputs_follow_the_umask(tmp_path):
     assert mode == 0o666 & ~umask
 
 
-def test_a_run_killed_while_writing_figures_leaves_no_figure_without_its_entry(
+def test_a_run_killed_while_writing_figures_does_not_record_the_stage_as_finished(
     tmp_path, monkeypatch
 ):
     import matplotlib.pyplot as plt
@@ -129,8 +129,11 @@ def test_a_run_killed_while_writing_figures_leaves_no_figure_without_its_entry(
         with pytest.raises(KeyboardInterrupt):
             reproduce(["test-two-figures"], tmp_path, report=False)
         assert len(list(tmp_path.glob("test-two-figures*.png"))) == 1  # killed at the 2nd
-        assert (tmp_path / "metrics.json").exists(), "a figure without its metrics entry"
-        assert "test-two-figures" in json.loads((tmp_path / "metrics.json").read_text())
+        # the files first, the records last: no entry whose figures are missing
+        metrics = tmp_path / "metrics.json"
+        assert not metrics.exists() or "test-two-figures" not in json.loads(metrics.read_text())
+        manifest = json.loads((tmp_path / "manifest.json").read_text())
+        assert "test-two-figures" not in manifest.get("scenarios", {})
     finally:
         scenarios.registry._REGISTRY.pop("test-two-figures")
 

@@ -268,11 +268,12 @@ def reproduce(
     """Run scenarios; write ``out/<id>*.png``, metrics.json, manifest.json and the report.
 
     Every id is checked before anything runs, so a typo writes nothing. Each
-    scenario's files are written atomically once it has finished, and its entry in
-    ``metrics.json`` and in ``manifest.json`` (title, paper section, parameters,
-    seeds, figure names; see ``servocell.manifest``) is merged in, so an
-    interrupted run (``KeyboardInterrupt``)
-    keeps the finished ones and writes nothing of the interrupted one. Once all
+    scenario's figures are written atomically once it has finished, and then its
+    entry in ``manifest.json`` (title, paper section, parameters, seeds, figure
+    names; see ``servocell.manifest``) and last in ``metrics.json`` is merged in, so
+    an interrupted run (``KeyboardInterrupt``) or a full disk
+    (:class:`servocell.io.OutputWriteError`) keeps the finished ones and records
+    nothing of the one being written (a re-run's old entries are removed). Once all
     have finished, ``out/report.html`` is rebuilt from the whole folder
     (``servocell.report.write_report``).
 
@@ -353,7 +354,7 @@ def run_scenarios(
                 atomic_write_bytes(figure_path(out, sc.id, name), png)
             record_scenario(out, sc.id, entry)
             merge_json(out / "metrics.json", sc.id, done.metrics)
-        except Exception:
+        except BaseException:  # a full disk, or Ctrl-C between two files
             forget_scenario(out, sc.id)  # a re-run's old records would claim these figures
             raise
         written[sc.id] = done.metrics
