@@ -62,15 +62,15 @@ _DRIVE = (
 )
 
 
-#: The range (and unit) of each key with an inline equivalent.
+#: The range of each key with an inline equivalent.
 _RANGE = {
-    "d_m": (LENGTH_M, "m"),
-    "a_m": (LENGTH_M, "m"),
-    "com_m": (LENGTH_M, "m"),
-    "alpha_deg": (ANGLE_DEG, "deg"),
-    "offset_deg": (ANGLE_DEG, "deg"),
-    "limits_deg": (JOINT_LIMIT_DEG, "deg"),
-    "mass_kg": (MASS_KG, "kg"),
+    "d_m": LENGTH_M,
+    "a_m": LENGTH_M,
+    "com_m": LENGTH_M,
+    "alpha_deg": ANGLE_DEG,
+    "offset_deg": ANGLE_DEG,
+    "limits_deg": JOINT_LIMIT_DEG,
+    "mass_kg": MASS_KG,
 }
 
 
@@ -78,7 +78,7 @@ def _num(where: str, key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise InputError(f"{where}.{key}", "a finite number", value)
     if key in _RANGE:
-        within(f"{where}.{key}", value, *_RANGE[key])
+        within(f"{where}.{key}", value, _RANGE[key])
     return float(value)
 
 
@@ -111,7 +111,7 @@ def _vec(where: str, key: str, value: Any, sizes: tuple[int, ...]) -> np.ndarray
         raise InputError(f"{where}.{key}", "finite numbers", value)
     if key in _RANGE:
         for k, v in enumerate(arr.ravel()):
-            within(f"{where}.{key}[{k}]", float(v), *_RANGE[key])
+            within(f"{where}.{key}[{k}]", float(v), _RANGE[key])
     return arr
 
 

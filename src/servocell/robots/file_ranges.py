@@ -19,31 +19,27 @@ file is held to the range it would have inline:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from servocell.cell import model as _m
+from servocell.cell.quantity import Range, declared_range
 from servocell.errors import InputError
 
-
-def _inline(cls: type, name: str) -> tuple[float, float]:
-    q = next(f for f in dataclasses.fields(cls) if f.name == name).metadata["quantity"]
-    return float(q["ge"]), float(q["le"])
-
-
 #: Range of a length, m (as a robot base position).
-LENGTH_M = _inline(_m.ToolRobot, "base_xyz_m")
+LENGTH_M = declared_range(_m.ToolRobot, "base_xyz_m", "tool_robot")
 #: Range of a link mass, kg (as a payload; a link's must also be > 0).
-MASS_KG = _inline(_m.ToolRobot, "payload_kg")
+MASS_KG = declared_range(_m.ToolRobot, "payload_kg", "tool_robot")
 #: Range of a revolute joint limit, deg (as tool_robot.joint_limits_deg).
-JOINT_LIMIT_DEG = _inline(_m.ToolRobot, "joint_limits_rad")
+JOINT_LIMIT_DEG = declared_range(_m.ToolRobot, "joint_limits_rad", "tool_robot")
 #: Range of an angle of an origin's roll-pitch-yaw, deg (as tool_robot.base_rpy_deg).
-ANGLE_DEG = _inline(_m.ToolRobot, "base_rpy_rad")
+ANGLE_DEG = declared_range(_m.ToolRobot, "base_rpy_rad", "tool_robot")
 #: Largest principal moment of inertia, kg m^2: the largest mass at the largest length.
-INERTIA_KG_M2 = MASS_KG[1] * max(abs(v) for v in LENGTH_M) ** 2
+INERTIA_KG_M2 = MASS_KG.hi * max(abs(LENGTH_M.lo), abs(LENGTH_M.hi)) ** 2
+#: A rating or a loss (effort, velocity, damping, friction): finite and not negative.
+NON_NEGATIVE = Range(0.0, math.inf)
 
 
-def within(field: str, value: float, bounds: tuple[float, float], unit: str) -> float:
+def within(field: str, value: float, bounds: Range) -> float:
     """``value`` as a float if finite and within ``bounds``, else an :class:`InputError`.
 
     Parameters
@@ -51,12 +47,9 @@ def within(field: str, value: float, bounds: tuple[float, float], unit: str) -> 
     field : str
         What the error names (file and key).
     value : float
-    bounds : (float, float)
-        Inclusive lower and upper bound, in ``unit``.
-    unit : str
-        Unit of ``value`` for the message.
+        In ``bounds.unit``.
+    bounds : Range
     """
-    lo, hi = bounds
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise InputError(field, f"a finite number within [{lo:g}, {hi:g}] {unit}".rstrip(), value)
+    if not (math.isfinite(value) and value in bounds):
+        raise InputError(field, f"a finite number {bounds.describe()}", value)
     return float(value)

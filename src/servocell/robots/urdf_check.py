@@ -32,6 +32,7 @@ from servocell.robots.file_ranges import (
     JOINT_LIMIT_DEG,
     LENGTH_M,
     MASS_KG,
+    NON_NEGATIVE,
     within,
 )
 
@@ -110,9 +111,9 @@ def _vector(field: str, node: ET.Element | None, attr: str) -> np.ndarray:
 def _origin(where: str, node: ET.Element) -> None:
     origin = node.find("origin")
     for k, v in enumerate(_vector(f"{where}: <origin xyz>", origin, "xyz")):
-        within(f"{where}: <origin xyz>[{k}]", v, LENGTH_M, "m")
+        within(f"{where}: <origin xyz>[{k}]", v, LENGTH_M)
     for k, v in enumerate(_vector(f"{where}: <origin rpy>", origin, "rpy")):
-        within(f"{where}: <origin rpy>[{k}]", math.degrees(v), ANGLE_DEG, "deg")
+        within(f"{where}: <origin rpy>[{k}]", math.degrees(v), ANGLE_DEG)
 
 
 def _inertial(where: str, link: ET.Element) -> None:
@@ -126,7 +127,6 @@ def _inertial(where: str, link: ET.Element) -> None:
             f"{where}: <mass value>",
             _number(f"{where}: <mass value>", mass, "value", None),
             MASS_KG,
-            "kg",
         )
     tensor = inertial.find("inertia")
     if tensor is None:
@@ -164,17 +164,16 @@ def _joint(where: str, joint: ET.Element) -> None:
         )
         for k, v in (("lower", lower), ("upper", upper)):
             if prismatic:
-                within(f"{where}: <limit {k}>", v, LENGTH_M, "m")
+                within(f"{where}: <limit {k}>", v, LENGTH_M)
             else:
-                within(f"{where}: <limit {k}>", math.degrees(v), JOINT_LIMIT_DEG, "deg")
+                within(f"{where}: <limit {k}>", math.degrees(v), JOINT_LIMIT_DEG)
         if "lower" in limit.attrib and "upper" in limit.attrib and not lower < upper:
             raise InputError(f"{where}: <limit>", "lower < upper", [lower, upper])
         for k in ("effort", "velocity"):
             within(
                 f"{where}: <limit {k}>",
                 _number(f"{where}: <limit {k}>", limit, k, 0.0),
-                (0.0, math.inf),
-                "",
+                NON_NEGATIVE,
             )
     dynamics = joint.find("dynamics")
     if dynamics is not None:
@@ -182,8 +181,7 @@ def _joint(where: str, joint: ET.Element) -> None:
             within(
                 f"{where}: <dynamics {k}>",
                 _number(f"{where}: <dynamics {k}>", dynamics, k, 0.0),
-                (0.0, math.inf),
-                "",
+                NON_NEGATIVE,
             )
 
 
