@@ -69,12 +69,43 @@ def test_xacro_is_refused_without_the_opt_in_and_runs_nothing(tmp_path):
     assert not marker.exists()
 
 
+_OUTSIDE = "expression outside the arithmetic"
+
+
 def test_xacro_exploit_is_stopped_by_the_sandbox(tmp_path):
     marker = tmp_path / "MARKER"
     path = _exploit(tmp_path / "robot", marker)
-    with pytest.raises(InputError, match="tried to run a command") as err:
+    with pytest.raises(InputError, match=_OUTSIDE) as err:
         load_urdf(path, allow_xacro=True)
     assert err.value.field == str(path)
+    assert not marker.exists()
+
+
+# the review's bypass of the audit hook: a sub-interpreter has no hook of its own
+_SUBINTERPRETER = (
+    "python.vars(python.type(d))['__get__'](d, xacro.tokenize)['__builtins__']"
+    "['__import__']('_xxsubinterpreters').run_string(0, 'import os; os.system(1)')"
+)
+
+
+@pytest.mark.parametrize(
+    "expression",
+    [
+        _SUBINTERPRETER,
+        "python.type(1)",
+        "().__class__",
+        "'{0.__class__}'.format(1)",
+        "(lambda: 1)()",
+        "list(map(python.vars, [1]))",
+        "sorted([1], key=python.type)",
+    ],
+)
+def test_expressions_that_reach_code_are_refused_before_they_run(tmp_path, expression):
+    marker = tmp_path / "MARKER"
+    body = f'{_GLOBALS}<link name="l0"/><link name="${{{expression}}}"/>'
+    path = _xacro(tmp_path / "robot", body.replace("os.system(1)", f"os.system('touch {marker}')"))
+    with pytest.raises(InputError, match=_OUTSIDE):
+        load_urdf(path, allow_xacro=True)
     assert not marker.exists()
 
 
@@ -104,16 +135,59 @@ def test_files_outside_the_folder_are_not_read_nor_echoed(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("expression", "cause"), [("9**9**9", "s of CPU"), ("'a'*(10**10)", "GiB of memory")]
-)
-def test_runaway_expressions_end_with_a_limit_refusal(tmp_path, monkeypatch, expression, cause):
-    monkeypatch.setattr(xacro_sandbox, "CPU_SECONDS", 2)
+    "expression",
+    ["9**9**9", "'a'*(10**10)", "[0]*10**9", "len(list(range(10**12)))",
+     "[1 for i in range(10**4) for j in range(10**4)]"],
+)  # fmt: skip
+def test_runaway_expressions_are_refused_at_once(tmp_path, expression):
     path = _xacro(tmp_path, f'<link name="l${{{expression}}}"/>')
     start = time.monotonic()
-    with pytest.raises(InputError, match=cause) as err:
+    with pytest.raises(InputError, match=_OUTSIDE) as err:
         load_urdf(path, allow_xacro=True)
     assert time.monotonic() - start < 15.0
     assert err.value.field == str(path)
+
+
+# allowed expressions, each within the evaluator's bounds, that still exhaust a limit
+_SLOW = "${python.sum(python.sorted(python.range(9000000)))}"
+
+
+@pytest.mark.parametrize(
+    ("limit", "value", "body", "cause"),
+    [
+        ("CPU_SECONDS", 1, "".join(f'<link name="l{i}{_SLOW}"/>' for i in range(12)), "s of CPU"),
+        ("MEMORY_BYTES", 300 << 20, '<link name="l${len(list(range(9000000)))}"/>', "memory"),
+    ],
+)
+def test_the_os_limits_stop_what_the_bounds_allow(
+    tmp_path, monkeypatch, limit, value, body, cause
+):
+    monkeypatch.setattr(xacro_sandbox, limit, value)
+    path = _xacro(tmp_path, body)
+    start = time.monotonic()
+    with pytest.raises(InputError, match=cause):
+        load_urdf(path, allow_xacro=True)
+    assert time.monotonic() - start < 20.0
+
+
+def test_a_child_that_closes_its_output_and_waits_is_stopped(tmp_path, monkeypatch):
+    """The review's hang: output closed, then a sleep (no CPU) in the child."""
+    import subprocess
+    import sys
+
+    monkeypatch.setattr(xacro_sandbox, "WALL_SECONDS", 2.0)
+    script = tmp_path / "child.py"
+    script.write_text("import os, sys, time\nsys.stdin.read()\nos.close(1)\ntime.sleep(60)\n")
+    real = subprocess.Popen
+
+    def popen(args, **kw):
+        return real([sys.executable, str(script)], **kw)
+
+    monkeypatch.setattr(xacro_sandbox.subprocess, "Popen", popen)
+    start = time.monotonic()
+    with pytest.raises(InputError, match="took over 2 s"):
+        load_urdf(XACRO, allow_xacro=True)
+    assert time.monotonic() - start < 10.0
 
 
 def test_output_and_wall_clock_limits(tmp_path, monkeypatch):
@@ -142,7 +216,7 @@ def test_cli_refuses_a_xacro_model_without_the_flag_and_sandboxes_it_with(tmp_pa
     assert "tool_robot.model" in result.output and "--allow-xacro" in result.output
     result = runner.invoke(app, ["run", str(cell), "--out", str(out), "--allow-xacro"])
     assert result.exit_code == 2, result.output
-    assert "tried to run a command" in result.output
+    assert _OUTSIDE in result.output
     assert "Traceback" not in result.output
     assert not marker.exists() and not out.exists()
 

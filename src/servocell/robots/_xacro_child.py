@@ -34,6 +34,7 @@ EXIT = {
     "write": 7,  # tried to write, create or delete a file
     "setup": 8,  # the limits could not be set: nothing was expanded
     "memory": 9,  # ran out of the address-space limit
+    "expression": 10,  # an expression outside the evaluated subset (xacro_expressions)
 }
 
 _COMMAND = (
@@ -54,6 +55,11 @@ _COMMAND = (
     "_posixsubprocess",
     "sys.remote_exec",
 )
+#: Folder listings: allowed inside the readable folders only (imports list them).
+_LIST = ("os.listdir", "os.scandir", "glob.glob")
+#: Events that open another interpreter (one without this hook), a database or a
+#: memory map without an ``open`` event.
+_READ = ("cpython.PyInterpreterState_New", "sqlite3.connect", "mmap.__new__")
 _WRITE = (
     "os.remove",
     "os.unlink",
@@ -67,6 +73,8 @@ _WRITE = (
     "os.symlink",
     "os.truncate",
     "os.utime",
+    "os.setxattr",
+    "os.removexattr",
     "shutil.",
 )
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
@@ -135,6 +143,12 @@ def _install_hook(roots: list[str], ancestors: list[str]) -> None:
             refuse("network")
         if event.startswith(_WRITE):
             refuse("write")
+        if event.startswith(_READ):
+            refuse("read")
+        if event.startswith(_LIST):
+            where = args[0] if args and args[0] is not None else "."
+            if isinstance(where, int) or not _inside(os.path.realpath(os.fsdecode(where)), roots):
+                refuse("read")
         if event == "open":
             name, mode, flags = args
             if isinstance(name, int):
@@ -161,6 +175,18 @@ def _caused_by(exc: BaseException, kind: type) -> bool:
     return False
 
 
+def _load_expressions():
+    """``xacro_expressions`` beside this file, by path (``-I``: no servocell on the path)."""
+    import importlib.util
+
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "xacro_expressions.py")
+    spec = importlib.util.spec_from_file_location("servocell_xacro_expressions", here)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses and the like look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
 def main() -> int:
     request = json.loads(sys.stdin.read())
     try:
@@ -168,11 +194,19 @@ def main() -> int:
         roots, ancestors = _roots(request["path"], request["packages"])
     except (OSError, ValueError, KeyError):
         return EXIT["setup"]
-    _install_hook(roots, ancestors)
     try:
+        import xacro
+        from xacro import substitution_args
         from xacrodoc import XacroDoc
         from xacrodoc import packages as xacro_packages
 
+        expressions = _load_expressions()
+        expressions.install(xacro, substitution_args)
+        refused = expressions.Refused
+    except Exception:  # any failure here means nothing can be expanded
+        return EXIT["setup"]
+    _install_hook(roots, ancestors)
+    try:
         if request["packages"]:
             xacro_packages.update_package_cache(request["packages"])
         # meshes are never opened, so their package:// URIs are left unresolved
@@ -181,6 +215,8 @@ def main() -> int:
     except BaseException as exc:  # xacro raises many kinds; only the class name goes back
         if _caused_by(exc, MemoryError):  # xacro wraps what it catches in its own error
             return EXIT["memory"]
+        if _caused_by(exc, refused):
+            return EXIT["expression"]
         sys.stdout.buffer.write(type(exc).__name__.encode("ascii", "replace"))
         return EXIT["failed"]
     sys.stdout.buffer.write(text.encode("utf-8"))

@@ -56,6 +56,10 @@ _CAUSE = {
     "read": "the file tried to read a file outside its folder and the package folders (refused)",
     "write": "the file tried to write or delete a file (refused)",
     "setup": "the expansion's limits could not be set up (nothing was expanded)",
+    "expression": (
+        "the file has an expression outside the arithmetic servocell evaluates (refused; "
+        "see docs/configuration.md)"
+    ),
 }
 
 
@@ -99,6 +103,11 @@ def _run_child(request: bytes, cwd: str) -> tuple[int, bytes, str | None]:
             if len(out) > MAX_OUTPUT_BYTES:
                 stopped = "output"
                 break
+    if stopped is None:
+        try:  # its output closed, the child may still wait without using CPU
+            proc.wait(timeout=max(deadline - time.monotonic(), 0.0))
+        except subprocess.TimeoutExpired:
+            stopped = "wall"
     if stopped is not None:
         _kill(proc)
     proc.stdout.close()
@@ -133,9 +142,8 @@ def _cause(status: int, out: bytes, stopped: str | None) -> str:
         return f"the file does not expand ({name if known else 'an error'} in xacro)"
     if kind in _CAUSE:
         return str(_CAUSE[kind])
-    if status < 0:
-        return f"the expansion was ended by signal {-status}"
-    return f"the expansion ended with status {status}"
+    # the exit status is the child's choice (the file's, had it run code): not shown
+    return "the expansion ended unexpectedly"
 
 
 def expand_xacro(
