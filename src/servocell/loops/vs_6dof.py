@@ -537,19 +537,64 @@ class StereoFeatureCamera(Block):
         else:
             pc = np.concatenate([tr.apply(self.true_pose(q), self.points) for q in qs])
         seen = self.stereo.in_view(pc).reshape(B, N).all(axis=1).astype(float)
-        frames = stereo_features(self.stereo, pc).reshape(B, nf) + self.sigma * p["noise"]
+        frames = self._project(pc.reshape(B, N, 3)) + self.sigma * p["noise"]
         count = z[:, 0].astype(int)
         ring = z[:, 1 : 1 + M * nf].reshape(B, M, nf).copy()
         ring[np.arange(B), count % M] = frames
         filled = np.arange(M)[None, :] < np.minimum(count + 1, M)[:, None]
         avg = (ring * filled[..., None]).sum(axis=1) / filled.sum(axis=1)[:, None]
-        f = avg.reshape(B * N, 4)
-        cam = self.stereo.camera
-        if cam.distortion:
-            f = np.column_stack([cam.undistort(f[:, :2]), cam.undistort(f[:, 2:])])
-        out = (f.reshape(B, nf), seen, frames)
+        out = (self._undistort(avg), seen, frames)
         self._cache = (key, out)
         return out
+
+    def _project(self, pc: np.ndarray) -> np.ndarray:
+        """The features (B, 4N) of each run's stereo-frame points (B, N, 3).
+
+        A run with a point at or behind the rig has no image: its row is NaN, which
+        the simulator takes as that run's divergence (a non-finite discrete state ends
+        the run, ``stable: false``, at this frame) while the other runs go on.
+        """
+        B, N = pc.shape[:2]
+        front = np.all(pc[..., 2] > 0.0, axis=1)
+        if front.all():  # the whole batch in one projection
+            return stereo_features(self.stereo, pc.reshape(B * N, 3)).reshape(B, self.nf)
+        out = np.full((B, self.nf), np.nan)
+        if front.any():
+            rows = stereo_features(self.stereo, pc[front].reshape(-1, 3))
+            out[front] = rows.reshape(-1, self.nf)
+        return out
+
+    def _undistort(self, f: np.ndarray) -> np.ndarray:
+        """The undistorted features (B, 4N) of the means ``f`` (B, 4N).
+
+        A run whose mean is NaN (no image) stays NaN, and so does one whose features
+        lie beyond the fold of the lens model (no ray images there: the markers are
+        out of the lens's field), which ends that run as diverged.
+        """
+        cam = self.stereo.camera
+        if not cam.distortion:
+            return f
+
+        def undistorted(rows: np.ndarray) -> np.ndarray:
+            g = rows.reshape(-1, 4)
+            both = np.column_stack([cam.undistort(g[:, :2]), cam.undistort(g[:, 2:])])
+            return both.reshape(rows.shape)
+
+        finite = np.all(np.isfinite(f), axis=1)
+        try:
+            if finite.all():  # the whole batch in one undistortion
+                return undistorted(f)
+            out = np.full_like(f, np.nan)
+            out[finite] = undistorted(f[finite])
+            return out
+        except InputError:  # run by run: which runs' features are beyond the fold
+            out = np.full_like(f, np.nan)
+            for b in np.flatnonzero(finite):
+                try:
+                    out[b] = undistorted(f[b : b + 1])[0]
+                except InputError:
+                    pass
+            return out
 
     def output(self, t, x, z, u, p):
         s, seen, _ = self._sample(t, z, u, p)
@@ -639,18 +684,24 @@ class VSLawBlock(Block):
         if B != len(self.laws):
             raise InputError(f"{self.name}.laws", f"one law per run ({B} runs)", len(self.laws))
         twist, e_q = np.zeros((B, 6)), np.zeros((B, u["q"].shape[1]))
+        # a run without an image (NaN features: its markers behind the camera) commands
+        # NaN, which ends it as diverged; the laws run on the others
+        blind = ~np.all(np.isfinite(u["s"]), axis=1)
+        twist[blind], e_q[blind] = np.nan, np.nan
         stacked = {}
-        if self._ibvs:
-            laws = [self.laws[b] for b in self._ibvs]
-            stacked = dict(
-                zip(self._ibvs, StereoIBVS._e1_stack(laws, u["s"][self._ibvs]), strict=True)
-            )
-        if self._posed:
-            laws = [self.laws[b] for b in self._posed]
-            T = _StereoLaw._pose_stack(laws, u["s"][self._posed])
-            for k, (b, law) in enumerate(zip(self._posed, laws, strict=True)):
+        ibvs = [b for b in self._ibvs if not blind[b]]
+        if ibvs:
+            laws = [self.laws[b] for b in ibvs]
+            stacked = dict(zip(ibvs, StereoIBVS._e1_stack(laws, u["s"][ibvs]), strict=True))
+        posed = [b for b in self._posed if not blind[b]]
+        if posed:
+            laws = [self.laws[b] for b in posed]
+            T = _StereoLaw._pose_stack(laws, u["s"][posed])
+            for k, (b, law) in enumerate(zip(posed, laws, strict=True)):
                 stacked[b] = law._e1_pose(T[k])
         for b, law in enumerate(self.laws):
+            if blind[b]:
+                continue
             s, q = u["s"][b], u["q"][b]
             if isinstance(law, _StereoLaw):
                 # e1 once per sample (the smooth start's e1(0) at the first one is it)
@@ -668,7 +719,8 @@ class VSLawBlock(Block):
     def update(self, t, x, z, u, p):
         z = z.copy()
         for b, law in enumerate(self.laws):
-            if z[b, 0] == 0 and getattr(law, "smooth_start_mu", None) is not None:
+            smooth = getattr(law, "smooth_start_mu", None) is not None
+            if z[b, 0] == 0 and smooth and np.all(np.isfinite(u["s"][b])):
                 z[b, 1:7] = law.e1(t, u["s"][b], u["q"][b])
         z[:, 0] += 1
         return z

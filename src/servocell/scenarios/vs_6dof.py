@@ -355,10 +355,55 @@ def _straightness(path: np.ndarray, floor_m: float) -> float | None:
     return float(np.max(np.linalg.norm(off, axis=1)) / L)
 
 
+def _alive_samples(traj, b: int) -> int:
+    """How many recorded samples of run ``b`` precede its divergence (all of a stable run).
+
+    A diverged run is frozen at the instant it diverged (:mod:`servocell.sim.integrate`):
+    its later samples repeat that state, which no cell would hold, so the metrics and
+    figures stop at that instant.
+    """
+    if traj.stable[b]:
+        return len(traj.t)
+    return int(np.searchsorted(traj.t, traj.diverged_at[b], side="right"))
+
+
+def _divergence_reason(stage, q_last: np.ndarray, true_stereo: StereoCamera) -> str:
+    """Why a run diverged, from its last (frozen) link angles: what the camera saw there."""
+    pc = tr.apply(stage["true_pose"](q_last), stage["points"])
+    if np.any(pc[:, 2] <= 0.0):
+        return "the markers passed behind the camera"
+    if not np.all(true_stereo.in_view(pc)):
+        return "the markers left the camera's field (beyond the lens model's fold)"
+    return "the state became non-finite or unbounded"
+
+
+def _unstable_keys(env, stage, traj, b: int) -> dict[str, Any]:
+    """The keys only an unstable run's record has: when it diverged and why."""
+    if traj.stable[b]:
+        return {}
+    q_last = traj.outputs["q_link"][b][_alive_samples(traj, b) - 1]
+    return {
+        "diverged_at_s": float(traj.diverged_at[b]),
+        "unstable_reason": _divergence_reason(stage, q_last, env["true_stereo"]),
+    }
+
+
+#: The run metrics that need the whole horizon (None for a run that diverged).
+_WHOLE_HORIZON = (
+    "final_error_mm",
+    "final_error_deg",
+    "rms_tail_position_error_mm",
+    "rms_tail_orientation_error_deg",
+    "straightness",
+)
+
+
 def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
     run = stage["runs"][b]
-    t = traj.t
-    q = traj.outputs["q_link"][b]
+    # a diverged run's record stops at the instant it diverged (a stable run: all of it)
+    n = _alive_samples(traj, b)
+    t = traj.t[:n]
+    q = traj.outputs["q_link"][b][:n]
     # every sample at once: the batched kinematics do the same operations per sample
     T = stage["measure_pose"](q)
     G = stage["goal_pose"]
@@ -381,7 +426,7 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
     settling = max(m["settling_time_s"] for m in checks) if settled and checks else None
     tail = t >= t[-1] - p["tail_s"]
     dyn_params = env["dyn_params"][stage["robot"]]
-    qd, u = traj.outputs["qd"][b], traj.outputs["u"][b]
+    qd, u = traj.outputs["qd"][b][:n], traj.outputs["u"][b][:n]
     peak_speed = np.max(np.abs(qd), axis=0)
     peak_torque = np.max(np.abs(u), axis=0)
     axis = G[:3, 2]
@@ -400,7 +445,7 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
         "final_error_deg": float(ang[-1]),
         "rms_tail_position_error_mm": float(np.sqrt(np.mean(pos[tail] ** 2))),
         "rms_tail_orientation_error_deg": float(np.sqrt(np.mean(ang[tail] ** 2))),
-        "left_view": bool(np.any(traj.outputs["in_view"][b] < 0.5)),
+        "left_view": bool(np.any(traj.outputs["in_view"][b][:n] < 0.5)),
         "straightness": _straightness(T[:, :3, 3], p["settle_floor_mm"] * 1e-3),
         "retreat_mm": float(max(0.0, np.max(back))) if run["start"] != "offset" else None,
         "peak_joint_speed_rad_s": peak_speed.tolist(),
@@ -409,12 +454,17 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
         "peak_torque_over_rated": float(np.max(peak_torque / dyn_params.rated_torque)),
         "gain_rule_joint_speed_rad_s": float(run["v0"]),
         # what the law commanded at the first frame (noisy features): the rule's check
-        "peak_commanded_joint_speed_rad_s": float(np.max(np.abs(traj.outputs["qd_cmd"][b]))),
+        "peak_commanded_joint_speed_rad_s": float(np.max(np.abs(traj.outputs["qd_cmd"][b][:n]))),
         "initial_commanded_peak_joint_speed_rad_s": float(
             np.max(np.abs(traj.outputs["qd_cmd"][b, 0]))
         ),
-        "min_clamp_scale": float(np.min(traj.outputs["scale"][b])),
+        "min_clamp_scale": float(np.min(traj.outputs["scale"][b][:n])),
     }
+    if not stable:
+        # what only a whole horizon measures is None for a run that diverged
+        for key in _WHOLE_HORIZON:
+            out[key] = None
+        out |= _unstable_keys(env, stage, traj, b)
     gain = getattr(run["law_obj"], "gain", None)
     if isinstance(gain, AdaptiveGain):
         out["gain"] = {
@@ -424,7 +474,7 @@ def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
         }
     else:
         out["gain"] = gain
-    if "overshoot_pct" in mp and mp["overshoot_pct"] is not None and pos[0] > 1e-6:
+    if stable and "overshoot_pct" in mp and mp["overshoot_pct"] is not None and pos[0] > 1e-6:
         out["overshoot_pct"] = mp["overshoot_pct"]
     out["position_error_mm"] = pos
     out["orientation_error_deg"] = ang
@@ -442,6 +492,8 @@ def _verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
         youla = next(r for r in main if r["law"] == "youla")
         fastest = min(ok, key=lambda r: r["settling_time_s"]) if ok else None
         t_y = youla["settling_time_s"] if youla in ok else math.inf
+        # the tail of a diverged run is no precision (None): the stable runs rank
+        steady = [r for r in main if r["stable"]]
         out[f"stage{stage}"] = {
             "settled": [r["law"] for r in ok],
             "not_settled_or_left_view": [r["law"] for r in main if r not in ok],
@@ -449,11 +501,19 @@ def _verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "fastest_settling_time_s": None if fastest is None else fastest["settling_time_s"],
             "youla_settling_time_s": youla["settling_time_s"],
             "laws_faster_than_youla": [r["law"] for r in ok if r["settling_time_s"] < t_y],
-            "most_precise": min(main, key=lambda r: r["rms_tail_position_error_mm"])["law"],
-            "rms_tail_position_error_mm_range": [
-                min(r["rms_tail_position_error_mm"] for r in main),
-                max(r["rms_tail_position_error_mm"] for r in main),
-            ],
+            "most_precise": (
+                min(steady, key=lambda r: r["rms_tail_position_error_mm"])["law"]
+                if steady
+                else None
+            ),
+            "rms_tail_position_error_mm_range": (
+                [
+                    min(r["rms_tail_position_error_mm"] for r in steady),
+                    max(r["rms_tail_position_error_mm"] for r in steady),
+                ]
+                if steady
+                else None
+            ),
             "youla_peak_torque_over_rated": youla["peak_torque_over_rated"],
             "classical_peak_torque_over_rated_min": min(
                 r["peak_torque_over_rated"] for r in classical
@@ -482,6 +542,13 @@ def _verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out["rotation_settled"] = {
         k: [law for law, v in d.items() if v["settled"]] for k, d in rotations.items()
     }
+    unstable = [
+        {k: r.get(k) for k in ("stage", "start", "law", "diverged_at_s", "unstable_reason")}
+        for r in runs
+        if not r["stable"]
+    ]
+    if unstable:  # only then (a stable comparison's verdict has no such key)
+        out["unstable"] = unstable
     return out
 
 
@@ -551,12 +618,14 @@ def _plot_image(stage, traj, runs, key):
     fig, ax = figure(2, (len(main) + 1) // 2, width=13.0, height=2.6)
     s_star = stage["s_star"].reshape(-1, 4)
     for a, i in zip(ax, main, strict=False):
-        s = traj.outputs["s"][i].reshape(len(traj.t), -1, 4)
+        # a diverged run's path stops where it diverged (later samples repeat that state)
+        n = _alive_samples(traj, i)
+        s = traj.outputs["s"][i][:n].reshape(n, -1, 4)
         for k in range(s.shape[1]):
             a.plot(s[:, k, 0], s[:, k, 1], color=COLORS[k % len(COLORS)], lw=0.8)
             a.plot(s[0, k, 0], s[0, k, 1], "o", color=COLORS[k % len(COLORS)], ms=3)
             a.plot(s_star[k, 0], s_star[k, 1], "x", color="k", ms=5)
-        a.set_title(runs[i]["law"], fontsize=8)
+        a.set_title(runs[i]["law"] + ("" if runs[i]["stable"] else " (unstable)"), fontsize=8)
         a.invert_yaxis()
         a.set_aspect("equal", adjustable="datalim")
         a.tick_params(labelsize=6)
@@ -575,10 +644,13 @@ def _plot_comparison(traj, runs, key):
     for k, r in enumerate(main):
         style = "-" if k < 6 else "--" if k < 9 else ":"
         c = COLORS[k % len(COLORS)]
+        # a diverged run's curves stop at the instant it diverged
         pos = np.maximum(r["position_error_mm"], 1e-4)
-        ax[0].semilogy(traj.t, pos, style, color=c, lw=0.9, label=r["law"])
+        t = traj.t[: len(pos)]
+        label = r["law"] + ("" if r["stable"] else " (unstable)")
+        ax[0].semilogy(t, pos, style, color=c, lw=0.9, label=label)
         ang = np.maximum(r["orientation_error_deg"], 1e-5)
-        ax[1].semilogy(traj.t, ang, style, color=c, lw=0.9)
+        ax[1].semilogy(t, ang, style, color=c, lw=0.9)
     ax[0].set_ylabel("position error (mm)")
     ax[1].set_ylabel("orientation error (deg)")
     ax[1].set_xlabel("time (s)")
@@ -594,7 +666,8 @@ def _plot_comparison(traj, runs, key):
     if rot:
         for k, r in enumerate(rot):
             style = "-" if k < 6 else "--" if k < 9 else ":"
-            ax[3].plot(traj.t, r["backward_mm"], style, color=COLORS[k % len(COLORS)], lw=0.9)
+            back = r["backward_mm"]
+            ax[3].plot(traj.t[: len(back)], back, style, color=COLORS[k % len(COLORS)], lw=0.9)
         ax[3].set_ylabel("retreat (mm; < 0 advance)")
         ax[3].set_xlabel("time (s): 180 deg about the optical axis (colours as above)")
     ax[0].set_title(f"vs-6dof {key}: true pose error (noise, M-frame mean, latency)", fontsize=9)
