@@ -90,8 +90,6 @@ def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
     [
         ("frame_rate_hz = 2000", "camera.frame_rate_hz", "1 ms steps"),
         ("frame_rate_hz = 30", "camera.frame_rate_hz", "1 ms steps"),
-        ("frame_rate_hz = 1000\nframes_averaged = 1000", "camera.frames_averaged", "0.09 s"),
-        ("frames_averaged = 12", "camera.frames_averaged", "0.09 s"),
         ("latency_frames = 2", "camera.latency_frames", "0 or 1"),
     ],
 )
@@ -107,14 +105,19 @@ def test_vs_6dof_camera_timing_is_refused_before_anything_is_written(
     assert not out.exists()
 
 
-def test_the_timings_seen_to_run_pass_the_preflight():
+def test_the_timings_it_can_simulate_pass_the_preflight():
     from servocell.cell import parse_cell
     from servocell.userrun import _check_vs_6dof
 
+    # a long mean of frames may destabilise a law: a result (an unstable run), not a
+    # refusal (tests/scenarios/test_vs_6dof_unstable.py)
     for camera in (
         {},
         {"frames_averaged": 8},
+        {"frames_averaged": 16},
+        {"frames_averaged": 1000},
         {"frame_rate_hz": 1000.0, "frames_averaged": 100},
+        {"frame_rate_hz": 1000.0, "frames_averaged": 1000, "latency_frames": 1},
         {"frame_rate_hz": 500.0},
     ):
         _check_vs_6dof(parse_cell({"stages": ["vs_6dof"], "camera": camera}))

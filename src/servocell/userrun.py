@@ -38,14 +38,6 @@ MAX_FRAMES_PER_MEASUREMENT = 100_000
 #: Frames the pipeline's outer loop may take to settle (its noise budget's horizon).
 MAX_SETTLING_FRAMES = 100_000
 
-#: Longest feature delay vs_6dof runs, s: the M-frame mean's (M - 1) / 2 frames plus
-#: the latency. Measured, not derived (default cell, 2.5 s): at 50 Hz M = 6 and 8
-#: (0.09 s) run, M = 9 (0.1 s), 10, 12, 16, 32, 64 drive a law until the markers pass
-#: behind a camera, whatever control.wn_rad_s (5 and 10 fail alike); at 1000 Hz M = 100
-#: and 300 (0.15 s) run, M = 1000 (0.5 s) fails. The bound keeps the delays seen to run
-#: at both rates.
-MAX_VS_FEATURE_DELAY_S = 0.09
-
 _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 #: The SISO stages with an inner-loop option (``<stage>.inner_loop``).
 _SISO = ("camera_adjustment", "tool_manipulation")
@@ -144,10 +136,10 @@ def _check_vs_6dof(cell: Cell) -> None:
 
     - the frame period is a whole number of the stage's fixed integration steps
       (``vs_6dof.VS_6DOF_PARAMS["dt_s"]``, 1 ms): its camera block samples on them;
-    - one frame of latency at most (its camera block models 0 or 1);
-    - the features' delay, half the M-frame mean's span plus the latency, within
-      :data:`MAX_VS_FEATURE_DELAY_S` (measured: longer delays drove a law until the
-      markers passed behind a camera).
+    - one frame of latency at most (its camera block models 0 or 1).
+
+    The mean of many frames is not refused: a law its delay destabilises is a result
+    (the run is reported unstable), not an input error.
     """
     from servocell.scenarios.vs_6dof import VS_6DOF_PARAMS
 
@@ -165,19 +157,6 @@ def _check_vs_6dof(cell: Cell) -> None:
     if cam.latency_frames > 1:
         raise ConfigError(
             "camera.latency_frames", "0 or 1 in the vs_6dof stage", cam.latency_frames
-        )
-    delay = ((cam.frames_averaged - 1) / 2 + cam.latency_frames) * period
-    if not delay <= MAX_VS_FEATURE_DELAY_S + 1e-12:
-        raise ConfigError(
-            "camera.frames_averaged",
-            "a mean of frames whose delay, ((M - 1) / 2 + camera.latency_frames) / "
-            f"camera.frame_rate_hz, is at most {MAX_VS_FEATURE_DELAY_S:g} s in the vs_6dof "
-            "stage (longer delays were seen to drive a law until the markers pass behind a "
-            "camera)",
-            Described(
-                f"{cam.frames_averaged} frames at {cam.frame_rate_hz:g} Hz with latency "
-                f"{cam.latency_frames} ({delay:.3g} s)"
-            ),
         )
 
 
