@@ -1,8 +1,8 @@
 """Verdicts and warnings of a user run's stages, derived from their metrics alone.
 
 A *verdict* compares a stage's result with a goal the stage carries (the
-pipeline's tool accuracy goal, ISO 9283 targets). A *warning* says the result
-is not what a working cell gives:
+pipeline's tool accuracy goal, ISO 9283 targets, every vs_6dof run stable). A
+*warning* says the result is not what a working cell gives:
 
 - ``never_in_view``: the tool never enters the camera's view (the tool stage's
   visibility interval is empty, a run spent its whole horizon out of view, or
@@ -323,6 +323,32 @@ def _iso_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
     return out
 
 
+def _vs_6dof_verdicts(metrics: Mapping[str, Any]) -> list[Verdict]:
+    """Every law's run stable: a diverged run (``stable`` false) is the stage's failure."""
+    runs = metrics.get("runs")
+    if not isinstance(runs, list):
+        return []
+    records = [r for r in runs if isinstance(r, Mapping) and isinstance(r.get("stable"), bool)]
+    if not records:
+        return []
+    unstable = [r for r in records if r["stable"] is False]
+    measured = f"{len(records) - len(unstable)} of {len(records)} runs stable"
+    if unstable:
+        labels = []
+        for r in unstable:
+            t, why = _num(r.get("diverged_at_s")), r.get("unstable_reason")
+            when = f" at {format_number(t)} s" if t is not None else ""
+            labels.append(_label(r) + when + (f": {why}" if isinstance(why, str) else ""))
+        measured = f"unstable: {file_value(labels)} ({measured})"
+    return [
+        Verdict(
+            "every law's run stable (its markers stay in front of the cameras, its state finite)",
+            not unstable,
+            measured,
+        )
+    ]
+
+
 def stage_verdicts(stage: str | None, metrics: Any) -> list[Verdict]:
     """The verdicts of a stage against its goals (empty when the stage has none)."""
     if not isinstance(metrics, Mapping):
@@ -331,6 +357,8 @@ def stage_verdicts(stage: str | None, metrics: Any) -> list[Verdict]:
         return _pipeline_verdicts(metrics)
     if stage == "iso9283":
         return _iso_verdicts(metrics)
+    if stage == "vs_6dof":
+        return _vs_6dof_verdicts(metrics)
     return []
 
 

@@ -321,15 +321,19 @@ def run(
     res = np.empty((B, nx + 3))
     for seg in range(n_steps // g):
         first = seg * g
-        acc[:, :nx], acc[:, nx], acc[:, nx + 1], acc[:, nx + 2] = x, alive, diverged_at, first
-        segment(res, acc, U[:, first : first + g], np.hstack([P, z]))
-        x = res[:, :nx].copy()
-        alive = res[:, nx] > 0.5
-        diverged_at = res[:, nx + 1].copy()
         last = first + g - 1  # the segment's last step
         t = last * dt  # as the numpy engine computes the instant after it: t + dt
-        if sampled and (last + 1) % period_steps == 0:
-            z = sampled_states(numpy_run.update(t + dt, x, z), z, alive, diverged_at, t + dt)
+        # once every run has diverged the batch is frozen (a step or an update would
+        # keep each x and z): its remaining instants are only recorded
+        if alive.any():
+            acc[:, :nx], acc[:, nx], acc[:, nx + 1] = x, alive, diverged_at
+            acc[:, nx + 2] = first
+            segment(res, acc, U[:, first : first + g], np.hstack([P, z]))
+            x = res[:, :nx].copy()
+            alive = res[:, nx] > 0.5
+            diverged_at = res[:, nx + 1].copy()
+            if sampled and (last + 1) % period_steps == 0:
+                z = sampled_states(numpy_run.update(t + dt, x, z), z, alive, diverged_at, t + dt)
         if (last + 1) % every == 0:
             record((last + 1) // every, t + dt)
 

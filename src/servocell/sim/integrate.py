@@ -271,6 +271,12 @@ def simulate(
     n_alive = B
     for step in range(n_steps):
         t = step * dt
+        if not n_alive:
+            # every run has diverged: the batch is frozen (a step or an update would
+            # keep each x and z), its remaining instants are only recorded
+            if (step + 1) % every == 0:
+                record((step + 1) // every, t + dt)
+            continue
         if sampled:
             x_new = rk4_step(lambda tt, xx, zz=z: system.derivatives(tt, xx, zz), t, x, dt)
         else:
