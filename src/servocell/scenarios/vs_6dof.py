@@ -40,7 +40,7 @@ frame (:class:`servocell.loops.vs_6dof.StereoFeatureCamera`), its record says wh
 why, the others run on. The case seen: IBVS with ``L(s*)`` from the 180 deg rotation
 about the optical axis commands a pure forward translation (Chaumette 1998), so the
 camera drives at the target; the frame mean's delay decides whether it stops in front
-(12 mm from the markers at M = 4) or passes them (M = 16 at 50 Hz, 0.46 s).
+(about 12 mm from the markers at M = 4) or passes them (M = 16 at 50 Hz, 0.46 s).
 
 What is cut to fit the time budget: one seed, one start pose per stage (plus the two
 rotations of stage 2; none in stage 3), a 2.5 s horizon, the smooth start on two laws
