@@ -263,11 +263,24 @@ def test_urdf_values_get_the_inline_ranges(tmp_path, old, new, field):
 @given(mass=st.floats(allow_nan=True, allow_infinity=True))
 def test_a_urdf_mass_is_accepted_exactly_in_the_inline_range(tmp_path_factory, mass):
     path = _urdf(tmp_path_factory.mktemp("m"), '<mass value="2.0"/>', f'<mass value="{mass!r}"/>')
-    if math.isfinite(mass) and 0.0 <= mass <= 500.0:
+    if math.isfinite(mass) and 0.0 <= mass <= 1e5:
         assert load_urdf(path).model.inertias[1].mass == pytest.approx(mass, abs=1e-12)
     else:
         with pytest.raises(InputError, match="link link1: <mass value>"):
             load_urdf(path)
+
+
+def test_a_heavy_link_and_a_gazebo_block_are_a_real_robots(tmp_path):
+    """The review's wrong refusals: a 2 t link, an SDF joint inside <gazebo>."""
+    heavy = _urdf(tmp_path, '<mass value="2.0"/>', '<mass value="2000"/>')
+    assert load_urdf(heavy).model.inertias[1].mass == 2000.0
+    text = URDF.read_text().replace(
+        "</robot>",
+        '<gazebo><joint name="g" type="fixed"><axis><xyz>0 0 0</xyz></axis></joint>'
+        '<link name="sdf"><inertial><mass>nan</mass></inertial></link></gazebo></robot>',
+    )
+    (tmp_path / "gz.urdf").write_text(text)
+    assert load_urdf(tmp_path / "gz.urdf").n == load_urdf(URDF).n
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,9 @@ file is held to the range it would have inline:
 
 - lengths (a DH ``d_m`` / ``a_m``, a URDF joint ``<origin xyz>``, a centre of
   mass): within a robot base position's range (``tool_robot.base_xyz_m``), m;
-- masses: within the payload's range (``tool_robot.payload_kg``), and positive;
+- masses: positive and at most :data:`LINK_MASS_KG` (no cell field holds a link's
+  mass: a payload's 500 kg is lighter than the base or arm of a large industrial
+  robot, so the bound is 100 t, above any robot's link, and only stops nonsense);
 - joint limits: within ``tool_robot.joint_limits_deg``'s range, deg (a prismatic
   joint's in metres within the length range);
 - origin angles (a URDF ``<origin rpy>``): within a base orientation's range
@@ -27,8 +29,8 @@ from servocell.errors import InputError
 
 #: Range of a length, m (as a robot base position).
 LENGTH_M = declared_range(_m.ToolRobot, "base_xyz_m", "tool_robot")
-#: Range of a link mass, kg (as a payload; a link's must also be > 0).
-MASS_KG = declared_range(_m.ToolRobot, "payload_kg", "tool_robot")
+#: Range of a link mass, kg (no inline field: see the module docstring; > 0 too).
+MASS_KG = Range(0.0, 1e5, unit="kg", source="a link: 100 t at most")
 #: Range of a revolute joint limit, deg (as tool_robot.joint_limits_deg).
 JOINT_LIMIT_DEG = declared_range(_m.ToolRobot, "joint_limits_rad", "tool_robot")
 #: Range of an angle of an origin's roll-pitch-yaw, deg (as tool_robot.base_rpy_deg).

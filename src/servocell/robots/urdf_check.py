@@ -201,7 +201,9 @@ def check_urdf_text(text: str, source: str) -> None:
         Naming the file, the link or joint and the attribute.
     """
     root = _root(text, source)
-    for link in root.iter("link"):
+    # the robot's own links and joints: <gazebo>, <transmission> and other extensions
+    # hold elements of the same names in other formats (SDF axes, joint references)
+    for link in root.findall("link"):
         _inertial(f"{source}: link {link.get('name', '?')[:60]}", link)
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):
         _joint(f"{source}: joint {joint.get('name', '?')[:60]}", joint)
