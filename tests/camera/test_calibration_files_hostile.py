@@ -275,3 +275,13 @@ def test_any_focal_length_is_refused_exactly_outside_the_derived_range(tmp_path,
     else:
         with pytest.raises(InputError, match="fx, fy"):
             load_calibration(p)
+
+
+def test_a_rational_model_with_large_coefficients_is_a_real_calibration(tmp_path):
+    """The review's wrong refusal: the rational model's k1 and k4 both near 27."""
+    D = np.array([26.8, 9.5, 0.0004, -0.0002, 0.3, 27.2, 20.3, 1.4])
+    cam = load_calibration(_opencv(tmp_path / "cam.yml", D=D))
+    np.testing.assert_array_equal(cam.distortion, D)
+    D[5] = 1e200
+    with pytest.raises(InputError, match="distortion_coefficients"):
+        load_calibration(_opencv(tmp_path / "bad.yml", D=D))

@@ -48,6 +48,9 @@ MAX_YAML_DEPTH = 64
 #: Most coefficients of OpenCV's distortion models (the tilted model has 14): a
 #: matrix declaring more is refused before OpenCV allocates it.
 MAX_DISTORTION_COEFFICIENTS = 14
+#: Largest coefficient of a distortion model longer than the cell's five (see
+#: :func:`file_ranges`).
+RATIONAL_DISTORTION_BOUND = 1e4
 
 
 def shown(path: Path | str) -> str:
@@ -262,8 +265,17 @@ def file_ranges() -> dict[str, Range]:
         "skew_px": declared_range(m.Camera, "skew", "camera"),
         # and inside the image, as check_cell asks of camera.principal_point_px
         "principal_point_px": declared_range(m.Camera, "principal_point_px", "camera"),
-        # every coefficient, k4..k6 of rational_polynomial too (the cell holds five)
+        # the five-coefficient model, as the cell's camera.distortion holds it
         "distortion": declared_range(m.Camera, "distortion", "camera"),
+        # a longer model (rational, thin prism, tilted) has no cell field: its numerator
+        # and denominator coefficients can both be large while their ratio stays
+        # moderate (k1 = 26.8 with k4 = 27.2 is a real calibration), so only nonsense
+        # such as 1e200 is refused
+        "distortion_long": Range(
+            -RATIONAL_DISTORTION_BOUND,
+            RATIONAL_DISTORTION_BOUND,
+            source="a coefficient of a model longer than camera.distortion's five",
+        ),
         "image_size_px": declared_range(m.Camera, "resolution_px", "camera"),
         # a general stereo pose's |T| is the parallel pair's baseline
         "baseline_m": declared_range(m.Stereo, "baseline_m", "stereo"),
@@ -303,7 +315,9 @@ def _check_camera(cam: CalibratedCamera, where: Callable[[str], str], keys: dict
             f"a principal point inside the {w} x {h} image (as camera.principal_point_px)",
             [float(cx), float(cy)],
         )
-    check_in_range(where(keys["distortion"]), cam.distortion, "distortion", "coefficients")
+    D = np.atleast_1d(np.asarray(cam.distortion, dtype=float))
+    name = "distortion" if D.size <= 5 else "distortion_long"
+    check_in_range(where(keys["distortion"]), D, name, "coefficients")
 
 
 def _camera(
