@@ -260,6 +260,14 @@ def sweep(
         str,
         typer.Option("--dask-host", help="Interface a 'local' Dask cluster listens on."),
     ] = "127.0.0.1",
+    allow_xacro: Annotated[
+        bool,
+        typer.Option(
+            "--allow-xacro",
+            help="Expand a *.xacro robot model of the sweep's cell: this runs code from the "
+            "file (once, in a confined child process).",
+        ),
+    ] = False,
 ) -> None:
     """Run an uncertainty sweep (Monte Carlo) into OUT: results, summary.json, figures."""
     from servocell.sweep.command import sweep_command
@@ -278,6 +286,7 @@ def sweep(
             max_hours=max_hours,
             dask_host=dask_host,
             console=out_console,
+            allow_xacro=allow_xacro,
         )
     if code:
         raise typer.Exit(code=code)

@@ -129,24 +129,31 @@ def test_sweep_runs_a_xacro_robot_with_the_flag_expanding_it_once(tmp_path, expa
 
 
 def test_a_worker_never_expands_a_xacro_the_runner_did_not_allow(tmp_path, expansions):
-    sweep = _sweep_files(tmp_path, ARM6)
+    from servocell.sweep import cell as cell_sweep
+
+    sweep = _sweep_files(tmp_path, ARM6, samples=1)
     cfg = load_sweep(sweep, allow_xacro=True)
-    assert len(expansions()) == 1
-    # a chunk shipped without the parent's expansions is the runner's refusal
+    texts = cell_sweep.CELL.bind(cfg, allow_xacro=True).expanded_xacro()
+    assert len(expansions()) == 1 and len(texts) == 1
+    cell_sweep._BOUND.clear()  # a fresh worker process (a spawned Dask worker)
+    # a chunk shipped without the parent's texts is the runner's refusal: nothing runs
     with pytest.raises(ConfigError, match="allow-xacro"):
         run_chunk(cfg.model_dump_json(), 0, 1)
+    # with them, the worker loads the robot from the parent's text
+    out = run_chunk(cfg.model_dump_json(), 0, 1, texts)
+    assert np.isfinite(out["final_position_error_m"][0])
     assert len(expansions()) == 1
 
 
 def test_python_run_sweep_takes_the_flag(tmp_path, expansions):
     sweep = _sweep_files(tmp_path, ARM6, samples=1)
     cfg = load_sweep(sweep, allow_xacro=True)
-    with pytest.raises(ConfigError, match="allow_xacro|allow-xacro"):
+    with pytest.raises(ConfigError, match="allow-xacro"):
         run_sweep(cfg, tmp_path / "no", workers=1, figures=False)
     assert not (tmp_path / "no").exists()
     report = run_sweep(cfg, tmp_path / "out", workers=1, figures=False, allow_xacro=True)
     assert report.samples_run == 1 and not report.failed_chunks
-    assert len(expansions()) == 2  # load_sweep's, then run_sweep's own
+    assert len(expansions()) == 1  # load_sweep bound it: run_sweep reuses that expansion
 
 
 def test_sweep_with_the_flag_still_sandboxes_a_hostile_xacro(tmp_path):

@@ -154,6 +154,9 @@ def _tupled(value: Any) -> Any:
     return value
 
 
+#: The command a cell runs with, as the refusal of a xacro model names it.
+RUN_COMMAND = "servocell run CELL.toml"
+
 #: Keys of the configuration files before the typed cell, and where they went.
 MOVED = {
     "camera.frames_to_average": "camera_adjustment.noise_study_frames and "
@@ -195,7 +198,7 @@ def _describe_error(err: dict[str, Any]) -> ConfigError:
     return ConfigError(field, expected, err.get("input", "nothing"))
 
 
-def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
+def parse_cell(data: Any, *, allow_xacro: bool = False, command: str = RUN_COMMAND) -> m.Cell:
     """Validate an already-parsed configuration (a dict) into a :class:`Cell`.
 
     Parameters
@@ -205,6 +208,8 @@ def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
     allow_xacro : bool
         Accept a ``*.xacro`` robot model (:func:`check_cell`): the choice of whoever
         runs the cell, never of the file.
+    command : str
+        The command whose ``--allow-xacro`` the refusal of a xacro model names.
 
     Raises
     ------
@@ -225,7 +230,7 @@ def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
             cfg.hand_eye.file,
         )
     cell = _to_cell(cfg)
-    check_cell(cell, allow_xacro=allow_xacro)
+    check_cell(cell, allow_xacro=allow_xacro, command=command)
     return cell
 
 
@@ -235,13 +240,18 @@ def load_cell(path: Path | str, *, allow_xacro: bool = False) -> m.Cell:
     return parse_cell(data, allow_xacro=allow_xacro)
 
 
-#: Why a cell's *.xacro robot model is refused without the opt-in.
-XACRO_REFUSED = (
-    "a built-in model, a DH table *.toml or a plain *.urdf file: a *.xacro file is a "
-    "program that runs code from the file, expanded only when whoever runs the cell "
-    "says so (`servocell run --allow-xacro`); or expand it yourself "
-    "(`xacro FILE.xacro > FILE.urdf`) and name the *.urdf"
-)
+def xacro_refused(command: str) -> str:
+    """Why a cell's *.xacro robot model is refused without the opt-in of ``command``."""
+    return (
+        "a built-in model, a DH table *.toml or a plain *.urdf file: a *.xacro file is a "
+        "program that runs code from the file, expanded only when whoever runs the cell "
+        f"says so (`{command} --allow-xacro`); or expand it yourself "
+        "(`xacro FILE.xacro > FILE.urdf`) and name the *.urdf"
+    )
+
+
+#: Why a cell's *.xacro robot model is refused without ``servocell run``'s opt-in.
+XACRO_REFUSED = xacro_refused(RUN_COMMAND)
 
 
 def to_file_dict(cell: m.Cell) -> dict[str, Any]:
@@ -271,7 +281,7 @@ def _not_collinear(points: tuple, field: str, count: str) -> None:
         raise ConfigError(field, f"{count} points not on one line", [list(r) for r in points])
 
 
-def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
+def check_cell(cell: m.Cell, *, allow_xacro: bool = False, command: str = RUN_COMMAND) -> None:
     """The cross-field checks that need no robot or camera model.
 
     Parameters
@@ -281,6 +291,9 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
         Accept a ``*.xacro`` robot model (``camera_robot.model``, ``tool_robot.model``).
         Without it one is refused: a xacro file is a program, and expanding it runs
         code from the file (confined: :mod:`servocell.robots.xacro_sandbox`).
+    command : str
+        The command whose ``--allow-xacro`` that refusal names (``servocell sweep
+        SWEEP.toml`` for a sweep's cell).
 
     Raises
     ------
@@ -328,7 +341,7 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
                     spec,
                 )
             if path.suffix == ".xacro" and not allow_xacro:
-                raise ConfigError(f"{section}.model", XACRO_REFUSED, spec)
+                raise ConfigError(f"{section}.model", xacro_refused(command), spec)
         lim = getattr(cell, section).joint_limits_rad
         if lim is not None:
             for i, (lo, hi) in enumerate(lim):

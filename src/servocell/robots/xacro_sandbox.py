@@ -20,11 +20,18 @@ and is stopped after :data:`WALL_SECONDS` or once its output passes
 :data:`MAX_OUTPUT_BYTES`. Its errors are reported by a fixed text per cause: no
 message of the child (which could hold file contents or environment values) is
 ever shown.
+
+A program that runs one model many times (a sweep's worker processes) can be
+handed the text a parent process expanded: inside :func:`given_expansions`,
+:func:`expand_xacro` returns it for the same request (:func:`expansion_key`)
+instead of starting a child.
 """
 
 from __future__ import annotations
 
 import builtins
+import contextlib
+import contextvars
 import json
 import os
 import selectors
@@ -33,7 +40,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+import types
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 from servocell.errors import Described, InputError
@@ -57,6 +65,58 @@ _CAUSE = {
     "write": "the file tried to write or delete a file (refused)",
     "setup": "the expansion's limits could not be set up (nothing was expanded)",
 }
+
+
+#: Expansions handed over by whoever allowed them (:func:`given_expansions`): key -> text.
+_GIVEN: contextvars.ContextVar[Mapping[str, str]] = contextvars.ContextVar(
+    "servocell_xacro_given", default=types.MappingProxyType({})
+)
+
+
+def _request(
+    path: Path,
+    xacro_args: Mapping[str, str] | None,
+    packages: Mapping[str, Path | str] | None,
+) -> dict[str, object]:
+    return {
+        "path": str(Path(path).resolve()),
+        "args": {str(k): str(v) for k, v in (xacro_args or {}).items()},
+        "packages": {str(k): str(Path(v).resolve()) for k, v in (packages or {}).items()},
+    }
+
+
+def expansion_key(
+    path: Path | str,
+    xacro_args: Mapping[str, str] | None = None,
+    packages: Mapping[str, Path | str] | None = None,
+) -> str:
+    """What identifies one expansion: the resolved file, its args and package folders."""
+    return json.dumps(_request(Path(path), xacro_args, packages), sort_keys=True)
+
+
+@contextlib.contextmanager
+def given_expansions(texts: Mapping[str, str]) -> Iterator[None]:
+    """Within the block, :func:`expand_xacro` returns ``texts[key]`` without a child.
+
+    Parameters
+    ----------
+    texts : mapping of str to str
+        :func:`expansion_key` -> the URDF text :func:`expand_xacro` gave for it in
+        the process that was allowed to expand the file (a sweep's parent). The text
+        is still checked as data by whoever loads it (:func:`servocell.robots.load_urdf`).
+
+    Notes
+    -----
+    This does not allow a xacro file: the caller's ``allow_xacro`` still decides;
+    it only saves a worker from expanding what its parent already expanded. The
+    texts are held in a :class:`contextvars.ContextVar` (each thread of a Dask
+    worker sees its own).
+    """
+    token = _GIVEN.set({**_GIVEN.get(), **texts})
+    try:
+        yield
+    finally:
+        _GIVEN.reset(token)
 
 
 def _limits() -> dict[str, float]:
@@ -160,7 +220,8 @@ def expand_xacro(
     Returns
     -------
     str
-        The URDF text (still to be checked as data: it is the file's output).
+        The URDF text (still to be checked as data: it is the file's output), or
+        the one :func:`given_expansions` holds for this request.
 
     Raises
     ------
@@ -168,16 +229,12 @@ def expand_xacro(
         The file does not expand, or the child hit a limit or a refused operation;
         the message gives a fixed cause, never the child's own text.
     """
-    request = json.dumps(
-        {
-            "path": str(Path(path).resolve()),
-            "args": {str(k): str(v) for k, v in (xacro_args or {}).items()},
-            "packages": {str(k): str(Path(v).resolve()) for k, v in (packages or {}).items()},
-            "limits": _limits(),
-        }
-    ).encode("utf-8")
+    given = _GIVEN.get().get(expansion_key(path, xacro_args, packages))
+    if given is not None:  # expanded by the process that handed it over
+        return given
+    request = json.dumps({**_request(path, xacro_args, packages), "limits": _limits()})
     with tempfile.TemporaryDirectory(prefix="servocell-xacro-") as cwd:
-        status, out, stopped = _run_child(request, cwd)
+        status, out, stopped = _run_child(request.encode("utf-8"), cwd)
     if status != 0 or stopped is not None:
         raise InputError(field, _EXPECTED, Described(_cause(status, out, stopped)))
     try:

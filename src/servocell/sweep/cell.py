@@ -47,6 +47,15 @@ A sample is ``failed`` when one of its runs is not ``stable``.
 
 The cost of a sweep is :func:`servocell.userrun.run_cost` summed over the samples'
 cells (the first :data:`COST_SAMPLES` drawn, scaled to the whole sweep).
+
+A base cell whose robot (``camera_robot.model``, ``tool_robot.model``: text, so
+never swept) is a ``*.xacro`` file is refused unless the runner allows it
+(``servocell sweep SWEEP.toml --allow-xacro``, ``allow_xacro=True`` in
+:meth:`CellSweepScenario.bind`; never the sweep file). Allowed, each such file is
+expanded once when the sweep is bound, in the confined child of
+:mod:`servocell.robots.xacro_sandbox`; every sample of that process, and every
+worker it hands the texts to (:meth:`CellSweepScenario.expanded_xacro`), loads the
+robot from that text (:func:`~servocell.robots.xacro_sandbox.given_expansions`).
 """
 
 from __future__ import annotations
@@ -108,6 +117,10 @@ class CellSweepSettings(BaseModel):
     cell: str = Field(min_length=1)
     stage: str
     seed_per_sample: bool = True
+
+
+#: The command whose ``--allow-xacro`` a sweep's refused xacro robot names.
+SWEEP_COMMAND = "servocell sweep SWEEP.toml"
 
 
 @dataclass(frozen=True)
@@ -270,6 +283,10 @@ class _Context:
     fields: dict[str, CellField]
     nominal: dict[str, float]
     metrics: list[str] | None
+    # the runner's opt-in, and the URDF texts of the base cell's xacro robots (their
+    # expansion_key -> text), expanded once when the sweep was bound
+    allow_xacro: bool
+    xacro: dict[str, str]
     names: list[str] = dataclasses.field(default_factory=list)  # found by the first sample
     # a chosen metric the stage does not have: every later sample in this process
     # fails with it at once (all of them would)
@@ -277,31 +294,83 @@ class _Context:
     checked: bool = False
 
 
-def _read_base(settings: CellSweepSettings) -> dict[str, Any]:
+def _read_base(settings: CellSweepSettings, allow_xacro: bool) -> tuple[dict, dict[str, str]]:
+    """The base cell's tables, checked, and the URDF texts of its xacro robots."""
     from servocell.cell import STAGES
     from servocell.io import read_toml
+    from servocell.robots.xacro_sandbox import given_expansions
+    from servocell.userrun import preflight
 
     if settings.stage not in STAGES:
         raise InputError("settings.stage", f"one of {', '.join(STAGES)}", settings.stage)
     base = read_toml(settings.cell, "settings.cell", readable="a readable TOML cell file")
-    _cell_of(base, settings.stage, {}, {}, None)  # the base cell itself must be valid
-    return base
+    # the base cell itself must be valid: its fields first, then (a xacro robot
+    # expanded once, allowed) what needs the models
+    cell = _parsed(_sample_data(base, settings.stage, {}, {}, None), allow_xacro)
+    xacro = _expand_robots(cell)
+    with given_expansions(xacro):
+        preflight(cell)
+    return base, xacro
 
 
-def _cell_of(base, stage, fields: Mapping[str, CellField], values: Mapping[str, float], seed):
-    """The cell of one sample: ``base`` with ``values`` written in, one stage, validated."""
-    from servocell.cell import parse_cell
-    from servocell.userrun import preflight
+def _expand_robots(cell) -> dict[str, str]:
+    """The URDF text of each ``*.xacro`` robot model of ``cell``, by its expansion key.
 
+    Only reached for a cell :func:`_parsed` accepted, so a xacro model here is one the
+    runner allowed. In a worker the parent's texts are given
+    (:func:`~servocell.robots.xacro_sandbox.given_expansions`): nothing runs again.
+    """
+    from servocell.robots.xacro_sandbox import expand_xacro, expansion_key
+
+    out: dict[str, str] = {}
+    for section in ("camera_robot", "tool_robot"):
+        path = Path(getattr(cell, section).model)
+        if path.suffix == ".xacro" and expansion_key(path) not in out:
+            try:
+                out[expansion_key(path)] = expand_xacro(path, f"{section}.model")
+            except InputError as err:  # a cell field: the file's ConfigError
+                from servocell.cell import ConfigError
+
+                raise ConfigError(err.field, err.expected, err.got) from None
+    return out
+
+
+def _sample_data(base, stage, fields: Mapping[str, CellField], values, seed) -> dict[str, Any]:
+    """The file tables of one sample: ``base`` with ``values`` written in, one stage."""
     data = copy.deepcopy(dict(base))
     data["stages"] = [stage]
     for path, v in values.items():
         _write(data, fields[path], v, base)
     if seed is not None:
         data["seed"] = seed
-    cell = parse_cell(data)
-    preflight(cell)
+    return data
+
+
+def _parsed(data: dict[str, Any], allow_xacro: bool):
+    """``data`` validated as a cell file (a refused xacro robot names the sweep's flag)."""
+    from servocell.cell import parse_cell
+
+    return parse_cell(data, allow_xacro=allow_xacro, command=SWEEP_COMMAND)
+
+
+def _cell_of(ctx: _Context, values: Mapping[str, float], seed):
+    """The cell of one sample: the base with ``values`` written in, one stage, validated."""
+    from servocell.robots.xacro_sandbox import given_expansions
+    from servocell.userrun import preflight
+
+    data = _sample_data(ctx.base, ctx.settings.stage, ctx.fields, values, seed)
+    cell = _parsed(data, ctx.allow_xacro)
+    with given_expansions(ctx.xacro):
+        preflight(cell)
     return cell
+
+
+def _run_base(ctx: _Context) -> dict[str, float]:
+    """One run of the base cell (the metric paths a sample has), its metrics flattened."""
+    from servocell.robots.xacro_sandbox import given_expansions
+
+    with given_expansions(ctx.xacro):
+        return run_sample(_cell_of(ctx, {}, None))
 
 
 def flatten_metrics(metrics: Any, prefix: str = "") -> dict[str, float]:
@@ -369,18 +438,17 @@ def _check_metrics(ctx: _Context, row: Mapping[str, float]) -> None:
 
 
 def _evaluate(ctx: _Context, settings, params, rngs) -> dict[str, np.ndarray]:
-    s = ctx.settings
+    from servocell.robots.xacro_sandbox import given_expansions
+
     # every sample's cell first: a refused one fails the chunk before anything runs,
     # so the halves the runner retries run each good sample once
-    cells = [
-        _cell_of(ctx.base, s.stage, ctx.fields, values, seed)
-        for values, seed in _values_and_seeds(ctx, params, rngs)
-    ]
+    cells = [_cell_of(ctx, values, seed) for values, seed in _values_and_seeds(ctx, params, rngs)]
     rows = []
     for cell in cells:
         if ctx.metric_error is not None:  # known bad: fail without running the sample
             raise ctx.metric_error
-        rows.append(run_sample(cell))
+        with given_expansions(ctx.xacro):  # the robot's text, expanded when bound
+            rows.append(run_sample(cell))
         if not ctx.checked:
             ctx.names = ctx.names or list(rows[0])
             _check_metrics(ctx, rows[0])
@@ -398,9 +466,27 @@ class CellSweepScenario(SweepScenario):
 
     context: Any = None
 
-    def bind(self, cfg) -> CellSweepScenario:
-        """The scenario for ``cfg``: its fields resolved against the base cell (cached)."""
-        return _bound(self, cfg.model_dump_json())
+    def bind(self, cfg, *, allow_xacro: bool | None = None) -> CellSweepScenario:
+        """The scenario for ``cfg``: its fields resolved against the base cell (cached).
+
+        Parameters
+        ----------
+        cfg : SweepConfig
+        allow_xacro : bool, optional
+            Accept a base cell whose robot is a ``*.xacro`` file, expanded here once
+            (it runs code from the file, confined): the runner's choice
+            (``servocell sweep --allow-xacro``), never the sweep file's. Default: as
+            this scenario was bound (``False`` for the unbound one).
+        """
+        if allow_xacro is None:
+            allow_xacro = self.context is not None and self.context.allow_xacro
+        return _bound(self, cfg.model_dump_json(), bool(allow_xacro))
+
+    def expanded_xacro(self) -> dict[str, str]:
+        """The URDF texts of the base cell's xacro robots, expanded when bound (by
+        :func:`~servocell.robots.xacro_sandbox.expansion_key`); what a worker is
+        handed so that it never expands them again."""
+        return {} if self.context is None else dict(self.context.xacro)
 
     def check(self, cfg) -> None:
         """Validate ``cfg``: the base cell, the field paths and ranges, metrics, settings."""
@@ -419,7 +505,7 @@ class CellSweepScenario(SweepScenario):
         if ctx.metrics is None or ctx.checked:
             return
         try:
-            row = run_sample(_cell_of(ctx.base, ctx.settings.stage, {}, {}, None))
+            row = _run_base(ctx)
         except Exception:  # the base cell does not run: the samples report why
             return
         ctx.names = ctx.names or list(row)
@@ -438,7 +524,7 @@ class CellSweepScenario(SweepScenario):
             return list(ctx.metrics)
         if not ctx.names:  # no sample ran in this process: one run of the base cell
             try:
-                ctx.names = list(run_sample(_cell_of(ctx.base, ctx.settings.stage, {}, {}, None)))
+                ctx.names = list(_run_base(ctx))
             except Exception:  # reported by the samples themselves
                 return []
         return list(ctx.names)
@@ -451,14 +537,14 @@ class CellSweepScenario(SweepScenario):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _bind_cfg(scenario: CellSweepScenario, cfg) -> CellSweepScenario:
+def _bind_cfg(scenario: CellSweepScenario, cfg, allow_xacro: bool) -> CellSweepScenario:
     settings = scenario.parse_settings(cfg.settings)
-    base = _read_base(settings)
+    base, xacro = _read_base(settings, allow_xacro)
     fields = {}
     for where, paths in (("nominal", cfg.nominal), ("parameters", cfg.parameters)):
         for path in paths:
             fields[path] = cell_field(path, base, f"{where}.{path}")
-    ctx = _Context(settings, base, fields, dict(cfg.nominal), cfg.metrics)
+    ctx = _Context(settings, base, fields, dict(cfg.nominal), cfg.metrics, allow_xacro, xacro)
     metrics = {m: f"{settings.stage} metric {m}" for m in cfg.metrics or []}
     return dataclasses.replace(
         scenario,
@@ -473,26 +559,28 @@ def _bind_cfg(scenario: CellSweepScenario, cfg) -> CellSweepScenario:
 _BOUND: dict[str, CellSweepScenario] = {}
 
 
-def _bound(scenario: CellSweepScenario, cfg_json: str) -> CellSweepScenario:
+def _bound(scenario: CellSweepScenario, cfg_json: str, allow_xacro: bool) -> CellSweepScenario:
     from servocell.sweep.config import SweepConfig
 
     cfg = SweepConfig.model_validate_json(cfg_json)
-    # keyed on the cell file's bytes too: an edited cell file is read again
+    # keyed on the cell file's bytes too: an edited cell file is read again; and on
+    # the runner's opt-in, which a sweep bound without it must not inherit
+    key = cfg_json + str(allow_xacro)
     try:
-        key = (
-            cfg_json + hashlib.sha256(Path(str(cfg.settings.get("cell"))).read_bytes()).hexdigest()
-        )
+        key += hashlib.sha256(Path(str(cfg.settings.get("cell"))).read_bytes()).hexdigest()
     except OSError:
-        key = cfg_json  # unreadable: _bind_cfg raises the field's error
+        pass  # unreadable: _bind_cfg raises the field's error
     if key not in _BOUND:
         if len(_BOUND) > 8:
             _BOUND.clear()
-        _BOUND[key] = _bind_cfg(scenario, cfg)
+        _BOUND[key] = _bind_cfg(scenario, cfg, allow_xacro)
     return _BOUND[key]
 
 
-def sample_cells(cfg, indices: Sequence[int]) -> list:
+def sample_cells(cfg, indices: Sequence[int], *, allow_xacro: bool = False) -> list:
     """The cells of samples ``indices`` of a ``cell`` sweep (what each sample runs).
+
+    ``allow_xacro``: as for :meth:`CellSweepScenario.bind`.
 
     Returns
     -------
@@ -502,14 +590,14 @@ def sample_cells(cfg, indices: Sequence[int]) -> list:
     """
     from servocell.sweep.samplers import draw_parameters
 
-    bound = CELL.bind(cfg)
+    bound = CELL.bind(cfg, allow_xacro=allow_xacro)
     ctx = bound.context
     params, rngs = draw_parameters(cfg, bound.parameters, indices)
     swept = {k: v for k, v in params.items() if k in cfg.parameters}
     out = []
     for values, seed in _values_and_seeds(ctx, swept, rngs):
         try:
-            out.append(_cell_of(ctx.base, ctx.settings.stage, ctx.fields, values, seed))
+            out.append(_cell_of(ctx, values, seed))
         except InputError as err:
             out.append(err)
     return out
@@ -520,9 +608,10 @@ def _cost(ctx: _Context, cfg, chunk_size: int):
     from servocell.userrun import run_cost
 
     n = min(cfg.samples, COST_SAMPLES)
-    costs = [run_cost(c) for c in sample_cells(cfg, range(n)) if not isinstance(c, InputError)]
+    cells = sample_cells(cfg, range(n), allow_xacro=ctx.allow_xacro)
+    costs = [run_cost(c) for c in cells if not isinstance(c, InputError)]
     if not costs:  # every priced sample refused: price the base cell
-        costs = [run_cost(_cell_of(ctx.base, ctx.settings.stage, {}, {}, None))]
+        costs = [run_cost(_cell_of(ctx, {}, None))]
     scale = cfg.samples / len(costs)
     # the base cell's run: the metric names (no ``metrics``) or the paths' check
     probe = costs[0].seconds

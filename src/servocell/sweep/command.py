@@ -43,9 +43,13 @@ def sweep_command(
     dask_host: str = "127.0.0.1",
     replace: bool = False,
     oversubscribe: bool = False,
+    allow_xacro: bool = False,
 ) -> int:
     """Validate, run and summarize a sweep, write its report; return the exit code (0, or 1 on
     failed chunks).
+
+    ``allow_xacro``: accept a ``*.xacro`` robot in a ``cell`` sweep's base cell
+    (``--allow-xacro``; :func:`servocell.sweep.runner.run_sweep`).
 
     Raises
     ------
@@ -55,7 +59,7 @@ def sweep_command(
     from servocell.sweep.config import load_sweep
     from servocell.sweep.runner import check_workers, run_sweep
 
-    cfg = load_sweep(config)  # before anything is written
+    cfg = load_sweep(config, allow_xacro=allow_xacro)  # before anything is written
     check_workers(workers, oversubscribe=oversubscribe, dask=dask)
     if resume and replace:
         raise InputError(
@@ -104,6 +108,7 @@ def sweep_command(
                 dask_host=dask_host,
                 on_progress=on_progress,
                 config_path=config,
+                allow_xacro=allow_xacro,
             )
     except KeyboardInterrupt:
         console.print(

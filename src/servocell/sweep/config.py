@@ -167,8 +167,21 @@ class SweepConfig(_Strict):
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def parse_sweep(data: dict[str, Any], default_name: str = "sweep") -> SweepConfig:
+def parse_sweep(
+    data: dict[str, Any], default_name: str = "sweep", *, allow_xacro: bool = False
+) -> SweepConfig:
     """Validate a sweep given as a mapping (the parsed TOML).
+
+    Parameters
+    ----------
+    data : dict
+        The sweep's tables.
+    default_name : str
+        ``name`` when the sweep gives none.
+    allow_xacro : bool
+        Accept a ``cell`` sweep whose base cell's robot is a ``*.xacro`` file (it is
+        expanded, running code from the file in a confined child): the choice of
+        whoever runs the sweep (``servocell sweep --allow-xacro``), never of the file.
 
     Raises
     ------
@@ -186,12 +199,13 @@ def parse_sweep(data: dict[str, Any], default_name: str = "sweep") -> SweepConfi
         if err.get("type") == "missing":
             got = "nothing"
         raise InputError(field_path(err["loc"]), expected_text(err), got) from None
-    get_scenario(cfg.scenario).check(cfg)  # scenario-level checks: names, domains, settings
+    # scenario-level checks: names, domains, settings (a cell sweep's base cell)
+    get_scenario(cfg.scenario).bind(cfg, allow_xacro=allow_xacro).check(cfg)
     return cfg
 
 
-def load_sweep(path: Path | str) -> SweepConfig:
-    """Read and validate a sweep TOML file.
+def load_sweep(path: Path | str, *, allow_xacro: bool = False) -> SweepConfig:
+    """Read and validate a sweep TOML file (``allow_xacro``: see :func:`parse_sweep`).
 
     Raises
     ------
@@ -200,4 +214,4 @@ def load_sweep(path: Path | str) -> SweepConfig:
     """
     path = Path(path)
     data = read_toml(path, "SWEEP.toml")
-    return parse_sweep(data, default_name=path.stem)
+    return parse_sweep(data, default_name=path.stem, allow_xacro=allow_xacro)

@@ -19,16 +19,18 @@ from servocell.sweep.config import SweepConfig
 from servocell.sweep.registry import get_scenario
 
 
-def sweep_cost(cfg: SweepConfig, chunk_size: int) -> Cost:
+def sweep_cost(cfg: SweepConfig, chunk_size: int, *, allow_xacro: bool = False) -> Cost:
     """Estimate a sweep's CPU time and the memory of its largest chunk.
 
     Per sample ``horizon_s / dt_s`` steps at the scenario's measured
     ``step_cost_s``, plus ``call_step_cost_s`` per step of each ``simulate`` call
     (one per chunk, or the scenario's ``simulate_calls``); a chunk records
     ``horizon_s / output_dt_s + 1`` points of ``record_bytes`` per sample (and the
-    noise of a noisy camera).
+    noise of a noisy camera). ``allow_xacro``: as for
+    :meth:`~servocell.sweep.scenario.SweepScenario.bind` (a ``cell`` sweep prices its
+    samples' cells).
     """
-    scenario = get_scenario(cfg.scenario).bind(cfg)
+    scenario = get_scenario(cfg.scenario).bind(cfg, allow_xacro=allow_xacro)
     if scenario.cost is not None:  # the scenario estimates itself (cell: userrun.run_cost)
         return scenario.cost(cfg, chunk_size)
     s = scenario.parse_settings(cfg.settings)

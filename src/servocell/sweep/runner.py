@@ -12,6 +12,10 @@ a chunk that raises is split in halves down to single samples (so a bad sample
 fails alone, with its own error), a single sample is retried ``retries`` times,
 then recorded as failed (in the index and the summary), never dropped silently.
 Pool workers exit when the sweep process dies.
+
+A ``cell`` sweep's ``*.xacro`` robot runs only with the runner's ``allow_xacro``;
+the parent expands it once, and each chunk carries the URDF texts to its worker
+(``run_chunk``'s ``xacro``), which never expands a file itself.
 """
 
 from __future__ import annotations
@@ -42,7 +46,9 @@ def _parsed(config_json: str) -> SweepConfig:
     return SweepConfig.model_validate_json(config_json)
 
 
-def run_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarray]:
+def run_chunk(
+    config_json: str, start: int, stop: int, xacro: dict[str, str] | None = None
+) -> dict[str, np.ndarray]:
     """Evaluate samples ``start..stop-1`` of a sweep.
 
     Parameters
@@ -51,14 +57,21 @@ def run_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarray]:
         ``SweepConfig.model_dump_json()`` (picklable, cheap to ship to a worker).
     start, stop : int
         Global sample range.
+    xacro : dict of str to str, optional
+        Given only when the runner allowed ``*.xacro`` robots: the URDF texts the
+        parent expanded (:meth:`~servocell.sweep.scenario.SweepScenario.expanded_xacro`),
+        used instead of expanding the files here. ``None``: a xacro robot is refused.
 
     Returns
     -------
     dict of str to (stop - start,) ndarray
         ``sample`` (int64), each swept parameter, each collected metric and ``failed``.
     """
+    from servocell.robots.xacro_sandbox import given_expansions
+
     cfg = _parsed(config_json)
-    scenario = get_scenario(cfg.scenario).bind(cfg)
+    with given_expansions(xacro or {}):  # binding loads the base cell's robots
+        scenario = get_scenario(cfg.scenario).bind(cfg, allow_xacro=xacro is not None)
     settings = scenario.resolved_settings(cfg)
     indices = np.arange(start, stop, dtype=np.int64)
     params, rngs = draw_parameters(cfg, scenario.parameters, indices)
@@ -152,14 +165,16 @@ def _error_text(exc: BaseException) -> str:
     return (f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__)[:500]
 
 
-def guarded_chunk(config_json: str, start: int, stop: int) -> dict[str, np.ndarray]:
+def guarded_chunk(
+    config_json: str, start: int, stop: int, xacro: dict[str, str] | None = None
+) -> dict[str, np.ndarray]:
     """:func:`run_chunk`, with any error turned into a picklable :class:`SampleError`.
 
     A worker's own exception may not survive the trip back to the parent (one that
     cannot be unpickled breaks a whole process pool); its text always does.
     """
     try:
-        return run_chunk(config_json, start, stop)
+        return run_chunk(config_json, start, stop, xacro)
     except Exception as exc:
         raise SampleError(_error_text(exc)) from None
 
@@ -270,12 +285,12 @@ class _DaskBackend:
             self.cluster.close()
 
 
-def _chunk_fitting_memory(cfg: SweepConfig, workers: int) -> int:
+def _chunk_fitting_memory(cfg: SweepConfig, workers: int, allow_xacro: bool) -> int:
     """The largest chunk whose recording keeps ``workers`` chunks within the memory limit."""
     from servocell.cost import memory_limit_bytes
     from servocell.sweep.cost import sweep_cost
 
-    per_sample = sweep_cost(cfg, 1).memory_bytes
+    per_sample = sweep_cost(cfg, 1, allow_xacro=allow_xacro).memory_bytes
     # two chunks in flight per worker, and room for their temporaries
     return max(1, int(memory_limit_bytes() / (4 * workers * max(per_sample, 1.0))))
 
@@ -295,6 +310,7 @@ def run_sweep(
     on_progress: Callable[[int, int], None] | None = None,
     figures: bool = True,
     config_path: Path | str | None = None,
+    allow_xacro: bool = False,
 ) -> RunReport:
     """Run (or resume) a sweep into ``out`` and write its summary and figures.
 
@@ -337,6 +353,11 @@ def run_sweep(
     config_path : path, optional
         The sweep file, recorded (name and SHA-256) in ``DIR/manifest.json`` beside
         the validated sweep and its digest.
+    allow_xacro : bool
+        Accept a ``cell`` sweep whose base cell's robot is a ``*.xacro`` file: the
+        runner's choice (``servocell sweep --allow-xacro``), never the sweep file's.
+        It is expanded once, here, in a confined child
+        (:mod:`servocell.robots.xacro_sandbox`); the workers are handed its URDF text.
 
     Returns
     -------
@@ -357,19 +378,19 @@ def run_sweep(
         workers = usable_cores()
     if workers < 1:
         raise InputError("--workers", "a whole number >= 1", workers)
-    scenario = get_scenario(cfg.scenario).bind(cfg)
+    scenario = get_scenario(cfg.scenario).bind(cfg, allow_xacro=allow_xacro)
     scenario.check(cfg)
     if chunk_size is None:
         n_workers = workers if dask is None or dask == "local" else 8
         chunk_size = int(np.clip(-(-cfg.samples // (2 * n_workers)), 64, MAX_AUTO_CHUNK))
-        chunk_size = min(chunk_size, _chunk_fitting_memory(cfg, workers))
+        chunk_size = min(chunk_size, _chunk_fitting_memory(cfg, workers, allow_xacro))
     if chunk_size < 1:
         raise InputError("--chunk-size", "a whole number >= 1", chunk_size)
     if max_hours is not None:
         from servocell.cost import check_cost
         from servocell.sweep.cost import sweep_cost
 
-        check_cost(sweep_cost(cfg, chunk_size), max_hours)
+        check_cost(sweep_cost(cfg, chunk_size, allow_xacro=allow_xacro), max_hours)
     store = SweepStore(out)
     # read and check the folder without changing it: a refused scheduler below
     # must leave a finished sweep where it is
@@ -390,6 +411,8 @@ def run_sweep(
             backend.close(cancel=True)
         raise
     config_json = cfg.model_dump_json()
+    # what a worker loads a xacro robot from (None: the runner did not allow one)
+    xacro = scenario.expanded_xacro() if allow_xacro else None
     report = RunReport()
     finished = cfg.samples - sum(b - a for a, b in todo)
     if on_progress is not None:
@@ -406,7 +429,8 @@ def run_sweep(
                 while queue and len(pending) < backend.slots:
                     chunk = queue.pop()
                     attempts[chunk] = attempts.get(chunk, 0) + 1
-                    pending[backend.submit(guarded_chunk, config_json, *chunk)] = chunk
+                    fut = backend.submit(guarded_chunk, config_json, *chunk, xacro)
+                    pending[fut] = chunk
                 for fut in backend.wait_any(set(pending)):
                     chunk = pending.pop(fut)
                     exc = fut.exception()

@@ -129,10 +129,19 @@ class SweepScenario:
     simulate_calls: Callable[[SweepConfig, int], float] | None = field(default=None)
     cost: Callable[[SweepConfig, int], Any] | None = field(default=None)
 
-    def bind(self, cfg: SweepConfig) -> SweepScenario:
+    def bind(self, cfg: SweepConfig, *, allow_xacro: bool = False) -> SweepScenario:
         """The scenario as it runs ``cfg``: itself, or (for a scenario whose parameters
-        and metrics depend on the sweep file, such as ``cell``) a copy made for ``cfg``."""
+        and metrics depend on the sweep file, such as ``cell``) a copy made for ``cfg``.
+
+        ``allow_xacro``: the runner accepts a ``*.xacro`` robot file (only the ``cell``
+        scenario loads robot files; the others ignore it).
+        """
         return self
+
+    def expanded_xacro(self) -> dict[str, str]:
+        """URDF texts of xacro robots this bound sweep expanded, handed to its workers
+        (``cell``: :meth:`servocell.sweep.cell.CellSweepScenario.expanded_xacro`)."""
+        return {}
 
     def digest(self, cfg: SweepConfig) -> str:
         """What makes two runs the same sweep (``--resume`` refuses another one): the
