@@ -10,6 +10,7 @@ and the workers are handed the expanded URDF text.
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from typer.testing import CliRunner
 
 from servocell.cell import ConfigError
 from servocell.cli import app
+from servocell.errors import InputError
 from servocell.robots import xacro_sandbox
 from servocell.sweep import load_results, load_sweep, run_sweep
 from servocell.sweep.runner import run_chunk
@@ -154,6 +156,22 @@ def test_python_run_sweep_takes_the_flag(tmp_path, expansions):
     report = run_sweep(cfg, tmp_path / "out", workers=1, figures=False, allow_xacro=True)
     assert report.samples_run == 1 and not report.failed_chunks
     assert len(expansions()) == 1  # load_sweep bound it: run_sweep reuses that expansion
+
+
+@pytest.mark.parametrize("table", ["parameters", "nominal"])
+@pytest.mark.parametrize("field", ["tool_robot.model", "camera_robot.model"])
+def test_a_sweep_cannot_change_the_robot_file(tmp_path, table, field):
+    # the opt-in covers every robot a sweep loads: the base cell's, never a sample's own
+    from servocell.sweep import parse_sweep
+
+    sweep = _sweep_files(tmp_path, ARM6)
+    data = tomllib.loads(sweep.read_text())
+    data[table] = {
+        field: {"distribution": "uniform", "low": 0, "high": 1} if table == "parameters" else 1.0
+    }
+    with pytest.raises(InputError, match="not a number") as err:
+        parse_sweep(data, allow_xacro=True)
+    assert err.value.field == f"{table}.{field}"
 
 
 def test_sweep_with_the_flag_still_sandboxes_a_hostile_xacro(tmp_path):

@@ -250,10 +250,6 @@ def xacro_refused(command: str) -> str:
     )
 
 
-#: Why a cell's *.xacro robot model is refused without ``servocell run``'s opt-in.
-XACRO_REFUSED = xacro_refused(RUN_COMMAND)
-
-
 def to_file_dict(cell: m.Cell) -> dict[str, Any]:
     """The cell as the file's tables (file names and units; ``None`` fields left out)."""
     out: dict[str, Any] = {"name": cell.name, "seed": cell.seed, "stages": list(cell.stages)}
