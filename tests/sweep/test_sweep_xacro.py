@@ -185,3 +185,25 @@ def test_sweep_with_the_flag_still_sandboxes_a_hostile_xacro(tmp_path):
     assert "tool_robot.model" in text and "tried to run a command" in text
     assert "Traceback" not in result.output
     assert not marker.exists() and not out.exists()
+
+
+def test_dask_workers_load_the_parents_expansion_never_the_file(tmp_path):
+    # fresh (spawned) worker processes: were one to expand the file itself, it would
+    # meet the hostile text the file holds by then (the sandbox's refusal, or the marker)
+    pytest.importorskip("distributed")
+    sweep = _sweep_files(tmp_path, ARM6)
+    cfg = load_sweep(sweep, allow_xacro=True)
+    marker = tmp_path / "MARKER"
+    (tmp_path / "arm6.urdf.xacro").write_text(_EXPLOIT.replace("{marker}", str(marker)))
+    report = run_sweep(
+        cfg,
+        tmp_path / "out",
+        workers=2,
+        dask="local",
+        chunk_size=1,
+        figures=False,
+        allow_xacro=True,
+    )
+    assert report.samples_run == 2 and not report.failed_chunks, report.failed_chunks
+    assert np.all(np.isfinite(load_results(tmp_path / "out")["final_position_error_m"]))
+    assert not marker.exists()
