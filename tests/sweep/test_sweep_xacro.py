@@ -182,7 +182,8 @@ def test_sweep_with_the_flag_still_sandboxes_a_hostile_xacro(tmp_path):
     result = runner.invoke(app, args)
     assert result.exit_code == 2, result.output
     text = " ".join(result.output.split())
-    assert "tool_robot.model" in text and "tried to run a command" in text
+    # the sandbox (or, on newer code, the expression whitelist) refuses the file
+    assert "tool_robot.model" in text and "refused" in text and "expands to URDF" in text
     assert "Traceback" not in result.output
     assert not marker.exists() and not out.exists()
 
