@@ -2,11 +2,13 @@
 
 Reads ``summary.json`` (:mod:`servocell.sweep.analysis`), the manifest's
 ``sweep`` entry (units and descriptions of the parameters, the file's hash),
-the figures and, for the failed samples, ``results.parquet``. Sections: summary
+the figures and ``results.parquet`` (the samples). Sections: summary
 (samples, failure rate and its interval), the uncertain parameters and fixed
-values, the metrics' distributions (statistics and the distributions figure),
-the sensitivity of each metric to each parameter (tables and figure) and the
-failures (failed samples with their parameters, failed chunks with their error).
+values, the interactive plots (:mod:`servocell.report.sweep_plots`: a scatter
+matrix of the parameters against the metrics that brushes), the metrics'
+distributions (statistics and the distributions figure), the sensitivity of
+each metric to each parameter (tables and figure) and the failures (failed
+samples with their parameters, failed chunks with their error).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from typing import Any
 from servocell import __version__
 from servocell.io import read_json_object
 from servocell.report.figures import figures_html, listed_figure
+from servocell.report.folder import FolderFileRefused, skipped
 from servocell.report.format import format_number, format_value
+from servocell.report.sweep_plots import plots_section, read_results
 from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
 
@@ -45,14 +49,10 @@ def _distribution(d: Any) -> str:
     return f"{kind}(" + ", ".join(f"{k} = {format_value(v)}" for k, v in rest.items()) + ")"
 
 
-def _failed_samples(out_dir: Path, parameters: Sequence[str]) -> tuple[list[list[Any]], int]:
+def _failed_samples(table: Any, parameters: Sequence[str]) -> tuple[list[list[Any]], int]:
     """Rows (sample, flags, parameters) of the failed samples, and how many failed."""
-    path = out_dir / "results.parquet"
-    if not path.is_file():
+    if table is None:
         return [], 0
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(path)
     names = table.column_names
     if "failed" not in names or "sample" not in names:
         return [], 0
@@ -65,6 +65,14 @@ def _failed_samples(out_dir: Path, parameters: Sequence[str]) -> tuple[list[list
     data = {c: table.column(c).to_pylist() for c in cols}
     rows = [[data[c][i] for c in cols] for i in idx[:MAX_FAILED_ROWS]]
     return [cols, *rows], len(idx)
+
+
+def _results(out_dir: Path) -> tuple[Any, str]:
+    """The folder's results table (``None``: absent or refused) and the note of a refusal."""
+    try:
+        return read_results(out_dir), ""
+    except FolderFileRefused as err:
+        return None, skipped("results file", err, source="report")
 
 
 def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: str) -> str:
@@ -224,8 +232,12 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
     parts.append("</section>")
     sensitivity = "".join(parts)
 
+    # interactive plots (brushing a range of a factor)
+    table, refused_note = _results(out_dir)
+    plots = plots_section(table, s, unit, note=refused_note)
+
     # failures
-    failed_rows, n_failed = _failed_samples(out_dir, list(params))
+    failed_rows, n_failed = _failed_samples(table, list(params))
     chunks = s.get("failed_chunks") or []
     parts = ['<section id="failures"><h2>Failures</h2>']
     failures_n, completed = format_number(s.get("failures")), format_number(s.get("completed"))
@@ -262,6 +274,7 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
             for a, t in (
                 ("summary", "summary"),
                 ("parameters", "parameters"),
+                ("plots", "interactive plots"),
                 ("distributions", "distributions"),
                 ("sensitivity", "sensitivity"),
                 ("failures", "failures"),
@@ -283,6 +296,7 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         f"\u00b7 failure rate {escape(rate_text)}</p>"
         "<p>A Monte Carlo sweep run by <code>servocell sweep</code>; the numbers are those of "
         "<code>summary.json</code> in this folder.</p></header>\n"
-        f"{toc}\n{summary}\n{parameters}\n{distributions}\n{sensitivity}\n{failures}\n</main>"
+        f"{toc}\n{summary}\n{parameters}\n{plots}\n{distributions}\n{sensitivity}\n"
+        f"{failures}\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )

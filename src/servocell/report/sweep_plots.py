@@ -1,0 +1,445 @@
+"""The interactive plots of a sweep's report: a scatter matrix that brushes.
+
+Built from the folder's ``results.parquet`` (one row per completed sample), read
+through :func:`servocell.report.folder.read_folder_file` like every file of a
+folder. The figure is a grid drawn by Plotly (plotly.js, inlined once in the page
+with its MIT notice, so the page works offline):
+
+- one column per sampled factor (parameter), one row per numeric metric: the
+  samples' metric against the factor, the failing samples (the sweep's own
+  ``failed`` column) as red crosses, the others as blue dots;
+- above each column the histogram of its factor, right of each row the histogram of
+  its metric (all samples grey, the failing ones red, the brushed ones outlined);
+- a dashed goal line in a metric's row where the folder records the goal of that
+  metric (:data:`GOAL_COLUMNS`, the same value for every sample).
+
+Dragging across a factor's column (a scatter panel or its histogram) brushes that
+range of the factor: every panel highlights exactly the samples whose factor lies
+in it (:file:`sweep_plots.js`, beside this module) and the page lists the failing
+ones among them. Double-click clears the brush.
+
+The figure is plain data built here (:func:`figure_spec`); the script only puts
+the columns into the traces and links the panels.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from html import escape
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from servocell.report.folder import FolderFileRefused, read_folder_file
+
+RESULTS_NAME = "results.parquet"
+#: the largest results file the report reads, bytes (100k samples of 30 columns: ~25 MB)
+MAX_RESULTS_BYTES = 500_000_000
+#: factors and metrics drawn (the first ones of the summary's order); the rest are named
+MAX_FACTORS = 6
+MAX_METRICS = 6
+#: above this many samples the points are drawn with WebGL (scattergl), SVG is too slow
+MAX_SVG_SAMPLES = 5000
+
+#: metric -> (column holding its goal, factor from the goal's unit to the metric's);
+#: a goal bounds the metric's magnitude (the pipeline's verdict: |error| <= goal)
+GOAL_COLUMNS: dict[str, tuple[str, float]] = {
+    "stage3_tool_position_error_m": ("budget.goal_position_mm", 1e-3),
+    "stage3_tool_orientation_error_deg": ("budget.goal_orientation_deg", 1.0),
+}
+
+PASSED_COLOUR = "#1f5fa8"
+FAILED_COLOUR = "#c62828"
+ALL_COLOUR = "#b8c0c8"
+BRUSH_COLOUR = "#111111"
+
+
+@dataclass(frozen=True)
+class Column:
+    """One plotted variable: its name, unit and per-sample values (``None``: not finite)."""
+
+    name: str
+    unit: str
+    values: list[float | None]
+    goal: float | None = None
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """What the plots draw, per completed sample (rows of ``results.parquet``)."""
+
+    samples: list[int]
+    failed: list[bool]
+    factors: list[Column]
+    metrics: list[Column]
+    flags: dict[str, list[bool]]
+    left_out: list[str]
+
+
+def read_results(out_dir: Path) -> Any:
+    """``results.parquet`` of the folder as a pyarrow Table (``None`` when absent).
+
+    Raises
+    ------
+    FolderFileRefused
+        The file is not the folder's own, too large, or not a Parquet table.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        data = read_folder_file(out_dir, RESULTS_NAME, max_bytes=MAX_RESULTS_BYTES)
+    except FileNotFoundError:
+        return None
+    try:
+        return pq.read_table(pa.BufferReader(data))
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise FolderFileRefused(RESULTS_NAME, f"not a Parquet table ({exc})") from None
+
+
+def _finite(values: Sequence[Any]) -> list[float | None]:
+    out: list[float | None] = []
+    for v in values:
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        out.append(float(v) if ok else None)
+    return out
+
+
+def _numeric(table: Any, name: str) -> bool:
+    import pyarrow as pa
+
+    t = table.schema.field(name).type
+    return pa.types.is_integer(t) or pa.types.is_floating(t)
+
+
+def _goal(table: Any, metric: str) -> float | None:
+    """The goal of ``metric`` when the folder records one, the same for every sample."""
+    column, scale = GOAL_COLUMNS.get(metric, ("", 1.0))
+    if column not in table.column_names or not _numeric(table, column):
+        return None
+    goals = {v for v in _finite(table.column(column).to_pylist()) if v is not None}
+    return goals.pop() * scale if len(goals) == 1 else None
+
+
+def plot_data(
+    table: Any, summary: Mapping[str, Any], unit: Callable[[str], str]
+) -> PlotData | None:
+    """The factors and metrics to draw, ``None`` when the table has nothing to draw.
+
+    Factors are the summary's sampled parameters, metrics its numeric metrics with
+    at least one finite value, in the summary's order, each present and numeric in
+    the table; at most :data:`MAX_FACTORS` and :data:`MAX_METRICS` (the others are
+    listed in ``left_out``).
+    """
+    names = table.column_names
+    if "sample" not in names or "failed" not in names or table.num_rows == 0:
+        return None
+    params = summary.get("parameters")
+    metrics = summary.get("metrics")
+    params = list(params) if isinstance(params, Mapping) else []
+    metrics = metrics if isinstance(metrics, Mapping) else {}
+    factors = [p for p in params if p in names and _numeric(table, p)]
+    numeric = [
+        m
+        for m, st in metrics.items()
+        if isinstance(st, Mapping) and "mean" in st and m in names and _numeric(table, m)
+    ]
+    columns = {n: _finite(table.column(n).to_pylist()) for n in factors + numeric}
+    numeric = [m for m in numeric if any(v is not None for v in columns[m])]
+    if not factors or not numeric:
+        return None
+    left_out = factors[MAX_FACTORS:] + numeric[MAX_METRICS:]
+    flags = {
+        f: [bool(v) for v in table.column(f).to_pylist()]
+        for f, st in metrics.items()
+        if isinstance(st, Mapping) and "rate" in st and f in names and f != "failed"
+    }
+    return PlotData(
+        samples=[int(s) for s in table.column("sample").to_pylist()],
+        failed=[bool(f) for f in table.column("failed").to_pylist()],
+        factors=[Column(f, unit(f), columns[f]) for f in factors[:MAX_FACTORS]],
+        metrics=[Column(m, unit(m), columns[m], _goal(table, m)) for m in numeric[:MAX_METRICS]],
+        flags=flags,
+        left_out=left_out,
+    )
+
+
+def _plotly_text(text: str) -> str:
+    # plotly renders a few HTML tags (links among them) in titles: a name is text
+    return escape(text, quote=False)
+
+
+def _label(c: Column) -> str:
+    return _plotly_text(f"{c.name} ({c.unit})" if c.unit else c.name)
+
+
+def _domains(n: int, gap: float) -> list[tuple[float, float]]:
+    """``n`` equal spans of [0, 1] with ``gap`` between them (paper coordinates)."""
+    width = (1.0 - gap * (n - 1)) / n
+    return [(i * (width + gap), i * (width + gap) + width) for i in range(n)]
+
+
+def _bins(values: Sequence[float | None]) -> dict[str, float]:
+    """Histogram bins shared by a panel's traces (so the brushed bars align with the rest)."""
+    finite = [v for v in values if v is not None]
+    lo, hi = min(finite), max(finite)
+    if hi <= lo:
+        half = abs(lo) * 1e-6 or 0.5
+        lo, hi = lo - half, hi + half
+    n = max(5, min(40, round(math.sqrt(len(finite)))))
+    size = (hi - lo) / n
+    return {"start": lo, "end": hi + size * 1e-9, "size": size}
+
+
+def figure_spec(data: PlotData) -> dict[str, Any]:
+    """The figure as plain data: the layout, trace templates and the sample columns.
+
+    A trace template names its variables (``x``, ``y``: column names) and its
+    ``group`` (``passed``, ``failed``: the samples it draws; ``all``, ``failed``,
+    ``brushed`` for histograms); the page's script fills in the values. ``axis_factor``
+    maps an x axis (``x``, ``x2`` ...) to the factor it shows, which is what a brush
+    on that axis selects on.
+    """
+    nf, nm = len(data.factors), len(data.metrics)
+    cols, rows = _domains(nf + 1, 0.025), _domains(nm + 1, 0.04)[::-1]  # row 0 on top
+    layout: dict[str, Any] = {
+        "height": 170 * (nm + 1) + 90,
+        "margin": {"l": 80, "r": 20, "t": 20, "b": 70},
+        "dragmode": "select",
+        "selectdirection": "h",
+        "hovermode": "closest",
+        "barmode": "overlay",
+        "showlegend": False,
+        "font": {"size": 11},
+        "shapes": [],
+    }
+    traces: list[dict[str, Any]] = []
+    axis_factor: dict[str, str] = {}
+    kind = "scattergl" if len(data.samples) > MAX_SVG_SAMPLES else "scatter"
+
+    def axis_id(col: int, row: int) -> str:
+        k = row * (nf + 1) + col + 1
+        return "" if k == 1 else str(k)
+
+    def axes(col: int, row: int) -> tuple[str, str]:
+        k = axis_id(col, row)
+        x, y = f"x{k}", f"y{k}"
+        xaxis = {"domain": list(cols[col]), "anchor": y, "zeroline": False}
+        yaxis = {"domain": list(rows[row]), "anchor": x, "zeroline": False}
+        # the panels of a column share its factor's axis, those of a row its metric's
+        if row and col < nf:
+            xaxis["matches"] = f"x{axis_id(col, 0)}"
+        if row and col:
+            yaxis["matches"] = f"y{axis_id(0, row)}"
+        xaxis["showticklabels"] = row == nm or col == nf
+        yaxis["showticklabels"] = col == 0 or col == nf
+        layout[f"xaxis{k}"], layout[f"yaxis{k}"] = xaxis, yaxis
+        return x, y
+
+    def histogram(var: Column, x: str, y: str, horizontal: bool) -> None:
+        bins = _bins(var.values)
+        for group, style in (
+            ("all", {"marker": {"color": ALL_COLOUR}}),
+            ("failed", {"marker": {"color": FAILED_COLOUR}, "opacity": 0.75}),
+            (
+                "brushed",
+                {
+                    "marker": {
+                        "color": "rgba(0,0,0,0)",
+                        "line": {"color": BRUSH_COLOUR, "width": 2},
+                    }
+                },
+            ),
+        ):
+            t = {
+                "type": "histogram",
+                "xaxis": x,
+                "yaxis": y,
+                "group": group,
+                "name": group,
+                "hoverinfo": "skip" if group == "brushed" else "x+y",
+                **style,
+            }
+            if horizontal:
+                t.update(orientation="h", y=var.name, ybins=bins, hoverinfo="skip")
+            else:
+                t.update(x=var.name, xbins=bins)
+            traces.append(t)
+
+    for c, f in enumerate(data.factors):
+        x, y = axes(c, 0)
+        axis_factor[x] = f.name
+        histogram(f, x, y, horizontal=False)
+        if c == 0:
+            layout["yaxis"]["title"] = {"text": "samples"}
+        for r, m in enumerate(data.metrics, start=1):
+            x, y = axes(c, r)
+            axis_factor[x] = f.name
+            for group, colour, symbol in (
+                ("passed", PASSED_COLOUR, "circle"),
+                ("failed", FAILED_COLOUR, "x"),
+            ):
+                traces.append(
+                    {
+                        "type": kind,
+                        "mode": "markers",
+                        "xaxis": x,
+                        "yaxis": y,
+                        "x": f.name,
+                        "y": m.name,
+                        "group": group,
+                        "name": group,
+                        "marker": {"color": colour, "symbol": symbol, "size": 6},
+                        "selected": {"marker": {"opacity": 1.0}},
+                        "unselected": {"marker": {"opacity": 0.12}},
+                        "hovertemplate": f"sample %{{customdata}} ({group})<br>"
+                        f"{_plotly_text(f.name)} = %{{x:.4g}}<br>"
+                        f"{_plotly_text(m.name)} = %{{y:.4g}}<extra></extra>",
+                    }
+                )
+            if c == 0:
+                layout[f"yaxis{axis_id(0, r)}"]["title"] = {"text": _label(m)}
+            if m.goal is not None:
+                for level in (m.goal, -m.goal):
+                    layout["shapes"].append(
+                        {
+                            "type": "line",
+                            "xref": f"{x} domain",
+                            "yref": y,
+                            "x0": 0,
+                            "x1": 1,
+                            "y0": level,
+                            "y1": level,
+                            "line": {"color": FAILED_COLOUR, "dash": "dash", "width": 1.5},
+                        }
+                    )
+        layout[f"xaxis{axis_id(c, nm)}"]["title"] = {"text": _label(f)}
+    for r, m in enumerate(data.metrics, start=1):
+        x, y = axes(nf, r)
+        histogram(m, x, y, horizontal=True)
+    layout[f"xaxis{axis_id(nf, nm)}"]["title"] = {"text": "samples"}
+    columns = {c.name: c.values for c in data.factors + data.metrics}
+    return {
+        "layout": layout,
+        "traces": traces,
+        "config": {
+            "displaylogo": False,
+            "responsive": True,
+            "modeBarButtonsToRemove": ["lasso2d", "toImage"],
+        },
+        "samples": data.samples,
+        "failed": data.failed,
+        "columns": columns,
+        "flags": data.flags,
+        "factors": [{"name": f.name, "unit": f.unit} for f in data.factors],
+        "axis_factor": axis_factor,
+    }
+
+
+def _json_for_script(obj: Any) -> str:
+    """JSON that is safe inside ``<script type="application/json">`` (no ``</script>``)."""
+    text = json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def plotly_js() -> str:
+    """plotly.js as the plotly wheel ships it (its MIT license header kept)."""
+    from plotly.offline import get_plotlyjs
+
+    js = get_plotlyjs()
+    if "</script" in js.lower():  # it would end the inline script early
+        raise RuntimeError("plotly.min.js holds '</script': it cannot be inlined")
+    return js
+
+
+def _own_js() -> str:
+    return resources.files("servocell.report").joinpath("sweep_plots.js").read_text("utf-8")
+
+
+CSS = """
+#sweep-plot { width: 100%; min-height: 300px; }
+#sweep-selection { font-size: .9rem; }
+#sweep-selection .count { font-weight: 600; }
+.legend-dot { display: inline-block; width: .7em; height: .7em; border-radius: 50%;
+  margin: 0 .2em 0 .6em; }
+"""
+
+
+def plots_section(
+    table: Any, summary: Mapping[str, Any], unit: Callable[[str], str], note: str = ""
+) -> str:
+    """The ``plots`` section of a sweep's page (HTML, with its data and scripts).
+
+    Parameters
+    ----------
+    table : pyarrow.Table or None
+        ``results.parquet`` (:func:`read_results`); ``None`` when there is none.
+    summary : mapping
+        ``summary.json``.
+    unit : callable
+        The unit of a parameter or metric name.
+    note : str
+        HTML shown first (why the results file was left out).
+    """
+    head = '<section id="plots"><h2>Interactive plots</h2>' + note
+    if table is None:
+        return head + '<p class="muted">No results.parquet: no samples to plot.</p></section>'
+    data = plot_data(table, summary, unit)
+    if data is None:
+        return (
+            head + '<p class="muted">No sampled parameter with a numeric metric to plot.</p>'
+            "</section>"
+        )
+    spec = figure_spec(data)
+    goals = [m for m in data.metrics if m.goal is not None]
+    fr = summary.get("failure_rate")
+    definition = fr.get("definition") if isinstance(fr, Mapping) else None
+    notes = [
+        "Each sampled parameter against each metric, one point per completed sample: "
+        f'<span class="legend-dot" style="background:{PASSED_COLOUR}"></span>passed, '
+        f'<span style="color:{FAILED_COLOUR};font-weight:600">\u00d7</span> failed'
+        + (f" ({escape(str(definition))})" if definition else "")
+        + "; histograms above (parameters) and right (metrics), the failed samples in red. "
+        "<strong>Drag across a parameter's column</strong> to brush a range of it: every "
+        "panel highlights the samples in the range and the failing ones are listed below; "
+        "double-click clears the brush.",
+    ]
+    if goals:
+        notes.append(
+            "Dashed red lines: the goal of "
+            + ", ".join(f"<code>{escape(m.name)}</code> (\u00b1{m.goal:.4g})" for m in goals)
+            + "."
+        )
+    if data.left_out:
+        notes.append(
+            "Not drawn (the plots show the first "
+            f"{MAX_FACTORS} parameters and {MAX_METRICS} metrics): "
+            + ", ".join(f"<code>{escape(n)}</code>" for n in data.left_out)
+            + "."
+        )
+    return (
+        head
+        + "".join(f'<p class="meta">{n}</p>' for n in notes)
+        + f"<style>{CSS}</style>"
+        + '<div id="sweep-plot"></div>'
+        + '<div id="sweep-selection" aria-live="polite"><p class="muted">No brush: '
+        "drag across a parameter's column.</p></div>"
+        + f'<script type="application/json" id="sweep-plot-spec">{_json_for_script(spec)}'
+        "</script>"
+        # plotly.js is MIT-licensed; its header comment (the notice) is kept as shipped
+         + f"<script>{plotly_js()}</script>" + f"<script>{_own_js()}</script>" + "</section>"
+    )
+
+
+__all__ = [
+    "GOAL_COLUMNS",
+    "Column",
+    "PlotData",
+    "figure_spec",
+    "plot_data",
+    "plots_section",
+    "read_results",
+]
