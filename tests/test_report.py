@@ -304,6 +304,20 @@ def _sync_playwright():
     return sync_playwright
 
 
+def watch_page(page, problems: list[str]) -> None:
+    """Record the page's console errors and warnings, script errors and failed requests."""
+    page.on(
+        "console",
+        lambda m: (
+            problems.append(f"console {m.type}: {m.text}")
+            if m.type in {"error", "warning"}
+            else None
+        ),
+    )
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url[:80]}"))
+
+
 def test_report_renders_in_chromium_with_all_images_and_no_console_errors(report_dir, tmp_path):
     sync_playwright = _sync_playwright()
     problems: list[str] = []
@@ -317,16 +331,7 @@ def test_report_renders_in_chromium_with_all_images_and_no_console_errors(report
         )
         try:
             page = context.new_page()
-            page.on(
-                "console",
-                lambda m: (
-                    problems.append(f"console {m.type}: {m.text}")
-                    if m.type in {"error", "warning"}
-                    else None
-                ),
-            )
-            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-            page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url[:80]}"))
+            watch_page(page, problems)
             page.goto((report_dir / "report.html").as_uri(), wait_until="load")
             state = page.evaluate(
                 """() => {

@@ -84,7 +84,7 @@
       const tr = document.createElement("tr");
       tr.dataset.sample = String(spec.samples[i]);
       tr.append(cell(true, String(spec.samples[i])));
-      for (const f of flags) tr.append(cell(true, spec.flags[f][i] ? "true" : "false"));
+      for (const f of flags) tr.append(cell(true, spec.flags[f][i] === null ? "\u2014" : String(spec.flags[f][i])));
       for (const f of factors) tr.append(cell(true, format(spec.columns[f][i])));
       body.append(tr);
     }

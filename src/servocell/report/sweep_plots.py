@@ -75,7 +75,7 @@ class PlotData:
     failed: list[bool]
     factors: list[Column]
     metrics: list[Column]
-    flags: dict[str, list[bool]]
+    flags: dict[str, list[bool | None]]
     left_out: list[str]
 
 
@@ -134,8 +134,17 @@ def plot_data(
     the table; at most :data:`MAX_FACTORS` and :data:`MAX_METRICS` (the others are
     listed in ``left_out``).
     """
+    import pyarrow as pa
+
     names = table.column_names
     if "sample" not in names or "failed" not in names or table.num_rows == 0:
+        return None
+    # a received folder's table is data: ids are integers and the verdict a flag
+    if not pa.types.is_integer(table.schema.field("sample").type):
+        return None
+    if not pa.types.is_boolean(table.schema.field("failed").type):
+        return None
+    if table.column("sample").null_count or table.column("failed").null_count:
         return None
     params = summary.get("parameters")
     metrics = summary.get("metrics")
@@ -153,7 +162,7 @@ def plot_data(
         return None
     left_out = factors[MAX_FACTORS:] + numeric[MAX_METRICS:]
     flags = {
-        f: [bool(v) for v in table.column(f).to_pylist()]
+        f: [None if v is None else bool(v) for v in table.column(f).to_pylist()]
         for f, st in metrics.items()
         if isinstance(st, Mapping) and "rate" in st and f in names and f != "failed"
     }
