@@ -80,15 +80,25 @@
     const thead = document.createElement("thead");
     thead.append(head);
     const body = document.createElement("tbody");
-    for (const i of failing) {
+    for (const i of failing.slice(0, spec.max_listed)) {
       const tr = document.createElement("tr");
       tr.dataset.sample = String(spec.samples[i]);
       tr.append(cell(true, String(spec.samples[i])));
-      for (const f of flags) tr.append(cell(true, spec.flags[f][i] === null ? "\u2014" : String(spec.flags[f][i])));
+      for (const f of flags) {
+        const v = spec.flags[f][i];
+        tr.append(cell(true, v === null ? "\u2014" : String(v)));
+      }
       for (const f of factors) tr.append(cell(true, format(spec.columns[f][i])));
       body.append(tr);
     }
     table.append(thead, body);
+    if (failing.length > spec.max_listed) {
+      const more = document.createElement("p");
+      more.className = "muted";
+      more.textContent =
+        `The first ${spec.max_listed} of the ${failing.length} failing samples are listed.`;
+      out.append(more);
+    }
     const wrap = document.createElement("div");
     wrap.className = "scroll";
     wrap.append(table);
@@ -97,7 +107,9 @@
 
   const pointTraces = spec.traces.flatMap((t, k) => (t.type !== "histogram" ? [k] : []));
   const brushedOf = (axis) =>
-    spec.traces.flatMap((t, k) => (t.group === "brushed" && typeof t[axis] === "string" ? [k] : []));
+    spec.traces.flatMap((t, k) =>
+      t.group === "brushed" && typeof t[axis] === "string" ? [k] : []
+    );
   const brushedX = brushedOf("x"); // the factors' histograms
   const brushedY = brushedOf("y"); // the metrics' (horizontal) histograms
 
@@ -108,7 +120,8 @@
     const selectedpoints = pointTraces.map((k) =>
       on ? rowsOf[k].flatMap((i, j) => (chosen.has(i) ? [j] : [])) : null
     );
-    const bars = (traces, axis) => traces.map((k) => (on ? values(spec.traces[k][axis], state.rows) : []));
+    const bars = (traces, axis) =>
+      traces.map((k) => (on ? values(spec.traces[k][axis], state.rows) : []));
     showSelection();
     return Plotly.restyle(gd, { selectedpoints }, pointTraces)
       .then(() => Plotly.restyle(gd, { x: bars(brushedX, "x") }, brushedX))

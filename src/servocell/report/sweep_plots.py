@@ -41,6 +41,8 @@ MAX_RESULTS_BYTES = 500_000_000
 #: factors and metrics drawn (the first ones of the summary's order); the rest are named
 MAX_FACTORS = 6
 MAX_METRICS = 6
+#: failing samples listed under the plots for a brush (its count says how many in all)
+MAX_LISTED = 100
 #: above this many samples the points are drawn with WebGL (scattergl), SVG is too slow
 MAX_SVG_SAMPLES = 5000
 
@@ -157,6 +159,8 @@ def plot_data(
         if isinstance(st, Mapping) and "mean" in st and m in names and _numeric(table, m)
     ]
     columns = {n: _finite(table.column(n).to_pylist()) for n in factors + numeric}
+    # a column with no finite value has nothing to draw (nor histogram bins)
+    factors = [f for f in factors if any(v is not None for v in columns[f])]
     numeric = [m for m in numeric if any(v is not None for v in columns[m])]
     if not factors or not numeric:
         return None
@@ -203,6 +207,104 @@ def _bins(values: Sequence[float | None]) -> dict[str, float]:
     return {"start": lo, "end": hi + size * 1e-9, "size": size}
 
 
+def _histograms(var: Column, x: str, y: str, horizontal: bool) -> list[dict[str, Any]]:
+    """A variable's histogram: all samples, the failed ones, the brushed ones (outlined)."""
+    bins = _bins(var.values)
+    styles = (
+        ("all", {"marker": {"color": ALL_COLOUR}}),
+        ("failed", {"marker": {"color": FAILED_COLOUR}, "opacity": 0.75}),
+        (
+            "brushed",
+            {"marker": {"color": "rgba(0,0,0,0)", "line": {"color": BRUSH_COLOUR, "width": 2}}},
+        ),
+    )
+    out = []
+    for group, style in styles:
+        t: dict[str, Any] = {"type": "histogram", "xaxis": x, "yaxis": y, "group": group}
+        t.update(name=group, hoverinfo="skip" if group == "brushed" or horizontal else "x+y")
+        if horizontal:
+            t.update(orientation="h", y=var.name, ybins=bins)
+        else:
+            t.update(x=var.name, xbins=bins)
+        out.append(t | style)
+    return out
+
+
+def _points(f: Column, m: Column, x: str, y: str, kind: str) -> list[dict[str, Any]]:
+    """A metric against a factor: the passed samples (blue dots), the failed (red crosses)."""
+    fx, my = _plotly_text(f.name), _plotly_text(m.name)
+    hover = f"{fx} = %{{x:.4g}}<br>{my} = %{{y:.4g}}<extra></extra>"
+    return [
+        {
+            "type": kind,
+            "mode": "markers",
+            "xaxis": x,
+            "yaxis": y,
+            "x": f.name,
+            "y": m.name,
+            "group": group,
+            "name": group,
+            "marker": {"color": colour, "symbol": symbol, "size": 6},
+            "selected": {"marker": {"opacity": 1.0}},
+            "unselected": {"marker": {"opacity": 0.12}},
+            "hovertemplate": f"sample %{{customdata}} ({group})<br>{hover}",
+        }
+        for group, colour, symbol in (
+            ("passed", PASSED_COLOUR, "circle"),
+            ("failed", FAILED_COLOUR, "x"),
+        )
+    ]
+
+
+def _goal_lines(goal: float, x: str, y: str) -> list[dict[str, Any]]:
+    """Dashed lines at plus and minus a goal across a panel (the goal bounds |metric|)."""
+    return [
+        {
+            "type": "line",
+            "xref": f"{x} domain",
+            "yref": y,
+            "x0": 0,
+            "x1": 1,
+            "y0": level,
+            "y1": level,
+            "line": {"color": FAILED_COLOUR, "dash": "dash", "width": 1.5},
+        }
+        for level in (goal, -goal)
+    ]
+
+
+class _Grid:
+    """The axes of the matrix: row 0 the factors' histograms, column ``nf`` the metrics'."""
+
+    def __init__(self, nf: int, nm: int, layout: dict[str, Any]) -> None:
+        self.nf, self.nm, self.layout = nf, nm, layout
+        self.cols = _domains(nf + 1, 0.025)
+        self.rows = _domains(nm + 1, 0.04)[::-1]  # row 0 on top
+
+    def axis_id(self, col: int, row: int) -> str:
+        k = row * (self.nf + 1) + col + 1
+        return "" if k == 1 else str(k)
+
+    def panel(self, col: int, row: int) -> tuple[str, str]:
+        """Lay out the axes of a panel; its x and y axis names (``x4``, ``y4``)."""
+        k = self.axis_id(col, row)
+        x, y = f"x{k}", f"y{k}"
+        xaxis = {"domain": list(self.cols[col]), "anchor": y, "zeroline": False}
+        yaxis = {"domain": list(self.rows[row]), "anchor": x, "zeroline": False}
+        # the panels of a column share its factor's axis, those of a row its metric's
+        if row and col < self.nf:
+            xaxis["matches"] = f"x{self.axis_id(col, 0)}"
+        if row and col:
+            yaxis["matches"] = f"y{self.axis_id(0, row)}"
+        xaxis["showticklabels"] = row == self.nm or col == self.nf
+        yaxis["showticklabels"] = col in (0, self.nf)
+        self.layout[f"xaxis{k}"], self.layout[f"yaxis{k}"] = xaxis, yaxis
+        return x, y
+
+    def title(self, axis: str, col: int, row: int, text: str) -> None:
+        self.layout[f"{axis}axis{self.axis_id(col, row)}"]["title"] = {"text": text}
+
+
 def figure_spec(data: PlotData) -> dict[str, Any]:
     """The figure as plain data: the layout, trace templates and the sample columns.
 
@@ -213,124 +315,37 @@ def figure_spec(data: PlotData) -> dict[str, Any]:
     on that axis selects on.
     """
     nf, nm = len(data.factors), len(data.metrics)
-    cols, rows = _domains(nf + 1, 0.025), _domains(nm + 1, 0.04)[::-1]  # row 0 on top
     layout: dict[str, Any] = {
-        "height": 170 * (nm + 1) + 90,
+        "height": 170 * (nm + 1) + 90,  # px
         "margin": {"l": 80, "r": 20, "t": 20, "b": 70},
         "dragmode": "select",
-        "selectdirection": "h",
+        "selectdirection": "h",  # a brush is a range of the factor, over the whole panel
         "hovermode": "closest",
         "barmode": "overlay",
         "showlegend": False,
         "font": {"size": 11},
         "shapes": [],
     }
+    grid = _Grid(nf, nm, layout)
     traces: list[dict[str, Any]] = []
     axis_factor: dict[str, str] = {}
     kind = "scattergl" if len(data.samples) > MAX_SVG_SAMPLES else "scatter"
-
-    def axis_id(col: int, row: int) -> str:
-        k = row * (nf + 1) + col + 1
-        return "" if k == 1 else str(k)
-
-    def axes(col: int, row: int) -> tuple[str, str]:
-        k = axis_id(col, row)
-        x, y = f"x{k}", f"y{k}"
-        xaxis = {"domain": list(cols[col]), "anchor": y, "zeroline": False}
-        yaxis = {"domain": list(rows[row]), "anchor": x, "zeroline": False}
-        # the panels of a column share its factor's axis, those of a row its metric's
-        if row and col < nf:
-            xaxis["matches"] = f"x{axis_id(col, 0)}"
-        if row and col:
-            yaxis["matches"] = f"y{axis_id(0, row)}"
-        xaxis["showticklabels"] = row == nm or col == nf
-        yaxis["showticklabels"] = col == 0 or col == nf
-        layout[f"xaxis{k}"], layout[f"yaxis{k}"] = xaxis, yaxis
-        return x, y
-
-    def histogram(var: Column, x: str, y: str, horizontal: bool) -> None:
-        bins = _bins(var.values)
-        for group, style in (
-            ("all", {"marker": {"color": ALL_COLOUR}}),
-            ("failed", {"marker": {"color": FAILED_COLOUR}, "opacity": 0.75}),
-            (
-                "brushed",
-                {
-                    "marker": {
-                        "color": "rgba(0,0,0,0)",
-                        "line": {"color": BRUSH_COLOUR, "width": 2},
-                    }
-                },
-            ),
-        ):
-            t = {
-                "type": "histogram",
-                "xaxis": x,
-                "yaxis": y,
-                "group": group,
-                "name": group,
-                "hoverinfo": "skip" if group == "brushed" else "x+y",
-                **style,
-            }
-            if horizontal:
-                t.update(orientation="h", y=var.name, ybins=bins, hoverinfo="skip")
-            else:
-                t.update(x=var.name, xbins=bins)
-            traces.append(t)
-
     for c, f in enumerate(data.factors):
-        x, y = axes(c, 0)
+        x, y = grid.panel(c, 0)
         axis_factor[x] = f.name
-        histogram(f, x, y, horizontal=False)
-        if c == 0:
-            layout["yaxis"]["title"] = {"text": "samples"}
+        traces += _histograms(f, x, y, horizontal=False)
         for r, m in enumerate(data.metrics, start=1):
-            x, y = axes(c, r)
+            x, y = grid.panel(c, r)
             axis_factor[x] = f.name
-            for group, colour, symbol in (
-                ("passed", PASSED_COLOUR, "circle"),
-                ("failed", FAILED_COLOUR, "x"),
-            ):
-                traces.append(
-                    {
-                        "type": kind,
-                        "mode": "markers",
-                        "xaxis": x,
-                        "yaxis": y,
-                        "x": f.name,
-                        "y": m.name,
-                        "group": group,
-                        "name": group,
-                        "marker": {"color": colour, "symbol": symbol, "size": 6},
-                        "selected": {"marker": {"opacity": 1.0}},
-                        "unselected": {"marker": {"opacity": 0.12}},
-                        "hovertemplate": f"sample %{{customdata}} ({group})<br>"
-                        f"{_plotly_text(f.name)} = %{{x:.4g}}<br>"
-                        f"{_plotly_text(m.name)} = %{{y:.4g}}<extra></extra>",
-                    }
-                )
-            if c == 0:
-                layout[f"yaxis{axis_id(0, r)}"]["title"] = {"text": _label(m)}
+            traces += _points(f, m, x, y, kind)
             if m.goal is not None:
-                for level in (m.goal, -m.goal):
-                    layout["shapes"].append(
-                        {
-                            "type": "line",
-                            "xref": f"{x} domain",
-                            "yref": y,
-                            "x0": 0,
-                            "x1": 1,
-                            "y0": level,
-                            "y1": level,
-                            "line": {"color": FAILED_COLOUR, "dash": "dash", "width": 1.5},
-                        }
-                    )
-        layout[f"xaxis{axis_id(c, nm)}"]["title"] = {"text": _label(f)}
+                layout["shapes"] += _goal_lines(m.goal, x, y)
+        grid.title("x", c, nm, _label(f))
     for r, m in enumerate(data.metrics, start=1):
-        x, y = axes(nf, r)
-        histogram(m, x, y, horizontal=True)
-    layout[f"xaxis{axis_id(nf, nm)}"]["title"] = {"text": "samples"}
-    columns = {c.name: c.values for c in data.factors + data.metrics}
+        traces += _histograms(m, *grid.panel(nf, r), horizontal=True)
+        grid.title("y", 0, r, _label(m))
+    grid.title("y", 0, 0, "samples")
+    grid.title("x", nf, nm, "samples")
     return {
         "layout": layout,
         "traces": traces,
@@ -341,10 +356,11 @@ def figure_spec(data: PlotData) -> dict[str, Any]:
         },
         "samples": data.samples,
         "failed": data.failed,
-        "columns": columns,
+        "columns": {c.name: c.values for c in data.factors + data.metrics},
         "flags": data.flags,
         "factors": [{"name": f.name, "unit": f.unit} for f in data.factors],
         "axis_factor": axis_factor,
+        "max_listed": MAX_LISTED,
     }
 
 
@@ -356,9 +372,10 @@ def _json_for_script(obj: Any) -> str:
 
 def plotly_js() -> str:
     """plotly.js as the plotly wheel ships it (its MIT license header kept)."""
-    from plotly.offline import get_plotlyjs
+    import pkgutil
 
-    js = get_plotlyjs()
+    # what plotly.offline.get_plotlyjs() reads, without importing plotly's figure API (1 s)
+    js = pkgutil.get_data("plotly", "package_data/plotly.min.js").decode("utf-8")
     if "</script" in js.lower():  # it would end the inline script early
         raise RuntimeError("plotly.min.js holds '</script': it cannot be inlined")
     return js
@@ -372,6 +389,7 @@ CSS = """
 #sweep-plot { width: 100%; min-height: 300px; }
 #sweep-selection { font-size: .9rem; }
 #sweep-selection .count { font-weight: 600; }
+#sweep-selection .scroll { max-height: 24rem; overflow-y: auto; }
 .legend-dot { display: inline-block; width: .7em; height: .7em; border-radius: 50%;
   margin: 0 .2em 0 .6em; }
 """
