@@ -139,7 +139,15 @@ def test_goal_lines_where_the_folder_records_the_goal():
     assert [m.goal for m in data.metrics] == [pytest.approx(1e-4), None]
     spec = figure_spec(data)
     lines = spec["layout"]["shapes"]
-    assert sorted(s["y0"] for s in lines) == pytest.approx([-1e-4, 1e-4])
+    assert [s["y0"] for s in lines] == pytest.approx([1e-4])  # errors >= 0: no line below
+    signed = figure_spec(
+        plot_data(
+            pa.table({**cols, "stage3_tool_position_error_m": [-5e-5, 2e-4, 8e-5]}),
+            summary,
+            unit_of,
+        )
+    )
+    assert sorted(s["y0"] for s in signed["layout"]["shapes"]) == pytest.approx([-1e-4, 1e-4])
     # on the position error's panel, across its whole width
     panel = next(t for t in spec["traces"] if t.get("y") == "stage3_tool_position_error_m")
     assert {s["yref"] for s in lines} == {panel["yaxis"]}

@@ -256,8 +256,11 @@ def _points(f: Column, m: Column, x: str, y: str, kind: str) -> list[dict[str, A
     ]
 
 
-def _goal_lines(goal: float, x: str, y: str) -> list[dict[str, Any]]:
-    """Dashed lines at plus and minus a goal across a panel (the goal bounds |metric|)."""
+def _goal_lines(goal: float, signed: bool, x: str, y: str) -> list[dict[str, Any]]:
+    """Dashed lines at the goal across a panel, and at minus it for a ``signed`` metric.
+
+    The goal bounds the metric's magnitude.
+    """
     return [
         {
             "type": "line",
@@ -269,7 +272,7 @@ def _goal_lines(goal: float, x: str, y: str) -> list[dict[str, Any]]:
             "y1": level,
             "line": {"color": FAILED_COLOUR, "dash": "dash", "width": 1.5},
         }
-        for level in (goal, -goal)
+        for level in ((goal, -goal) if signed else (goal,))
     ]
 
 
@@ -339,7 +342,8 @@ def figure_spec(data: PlotData) -> dict[str, Any]:
             axis_factor[x] = f.name
             traces += _points(f, m, x, y, kind)
             if m.goal is not None:
-                layout["shapes"] += _goal_lines(m.goal, x, y)
+                signed = any(v is not None and v < 0 for v in m.values)
+                layout["shapes"] += _goal_lines(m.goal, signed, x, y)
         grid.title("x", c, nm, _label(f))
     for r, m in enumerate(data.metrics, start=1):
         traces += _histograms(m, *grid.panel(nf, r), horizontal=True)
@@ -436,8 +440,10 @@ def plots_section(
     ]
     if goals:
         notes.append(
-            "Dashed red lines: the goal of "
-            + ", ".join(f"<code>{escape(m.name)}</code> (\u00b1{m.goal:.4g})" for m in goals)
+            "Dashed red lines: the goal (a bound on the magnitude) of "
+            + ", ".join(
+                f"<code>{escape(m.name)}</code> at {m.goal:.4g} {escape(m.unit)}" for m in goals
+            )
             + "."
         )
     if data.left_out:
