@@ -87,7 +87,7 @@ def test_a_5000_digit_float_mantissa_is_refused_too(tmp_path):
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'stages = ["camera_adjustment"]\n[camera]\nfu_m = {BIG}.5\n')
-    with pytest.raises(ConfigError, match="camera.fu_m"):
+    with pytest.raises(ConfigError, match=r"camera\.fu_m"):
         load_cell(cfg)
 
 
@@ -185,7 +185,7 @@ def test_the_sweep_index_with_deep_json_is_an_input_error(tmp_path):
     from servocell.sweep.storage import SweepStore
 
     (tmp_path / "index.json").write_text("[" * 100_000 + "]" * 100_000)
-    with pytest.raises(InputError, match="index.json"):
+    with pytest.raises(InputError, match=r"index\.json"):
         SweepStore(tmp_path).read_index()
 
 

@@ -6,12 +6,14 @@ import errno
 import json
 import math
 import os
+import stat
 import tempfile
 import threading
 import tomllib
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -21,6 +23,11 @@ MAX_TOML_BYTES = 10_000_000  # a configuration or sweep file is a few kB; 10 MB 
 #: Deepest nesting of tables and arrays read from a TOML file (a cell file is 4 deep):
 #: the validators after the parser recurse once per level.
 MAX_TOML_DEPTH = 64
+#: The largest JSON file of an output folder read (metrics, manifest, summary, index),
+#: bytes: a full reproduction's metrics.json is 0.2-0.4 MB.
+MAX_FOLDER_JSON_BYTES = 64 * 2**20
+#: What a number over Python's int-conversion limit is called in a message.
+TOO_LONG = "a number too long (over Python's limit of 4300 digits for a whole number)"
 
 
 class NonFiniteOutputError(ServocellError, ValueError):
@@ -126,26 +133,114 @@ def atomic_write_json(path: Path | str, obj: Any, where: str | None = None) -> N
     atomic_write_bytes(path, text.encode())
 
 
-def read_json_object(path: Path | str) -> dict[str, Any]:
-    """The JSON object stored at ``path`` ({} when missing).
+@contextmanager
+def open_regular(path: Path | str, max_bytes: int, *, follow: bool = True) -> Iterator[IO[bytes]]:
+    """Open ``path`` for reading once it is known to be a regular file of at most ``max_bytes``.
+
+    The file is opened first (``O_NONBLOCK``: a FIFO does not block the open) and the
+    checks are made on the opened descriptor, so the file checked is the file read:
+    nothing can swap it between a check by name and the open.
+
+    Parameters
+    ----------
+    path : path
+    max_bytes : int
+        The largest size accepted, bytes.
+    follow : bool
+        Follow a symbolic link as the last component; ``False`` refuses one (``ELOOP``).
+
+    Raises
+    ------
+    OSError
+        Unreadable, not a regular file (a folder, FIFO or device: ``EINVAL``), or larger
+        than ``max_bytes`` (``EFBIG``); ``strerror`` says which.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(path, flags)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO, socket or device"
+            raise OSError(errno.EINVAL, f"not a regular file ({kind})")
+        if st.st_size > max_bytes:
+            raise OSError(errno.EFBIG, f"larger than {max_bytes:,} bytes ({st.st_size:,})")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        fh = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with fh:
+        yield fh
+
+
+def read_regular(path: Path | str, max_bytes: int, *, follow: bool = True) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (see :func:`open_regular`).
+
+    Raises
+    ------
+    OSError
+        As :func:`open_regular`; also when the file grew past ``max_bytes`` since opened.
+    """
+    with open_regular(path, max_bytes, follow=follow) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise OSError(errno.EFBIG, f"larger than {max_bytes:,} bytes")
+    return data
+
+
+def parse_json_object(data: bytes, where: str) -> dict[str, Any]:
+    """The JSON object in ``data`` (UTF-8; NaN and Infinity refused).
 
     Raises
     ------
     OutputFileError
-        If the file is not valid JSON or does not hold an object.
+        Not UTF-8, not JSON, nested deeper than the parser's stack, a number too long,
+        or not an object; the message starts with ``where`` (the file).
+    """
+    try:
+        parsed = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except RecursionError:
+        raise OutputFileError(
+            f"{where}: expected a JSON object, got JSON nested deeper than the parser's stack"
+        ) from None
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
+        got = TOO_LONG if is_too_long_number(exc) else f"unreadable JSON ({exc})"
+        raise OutputFileError(f"{where}: expected a JSON object, got {got}") from None
+    if not isinstance(parsed, dict):
+        raise OutputFileError(f"{where}: expected a JSON object, got a {type(parsed).__name__}")
+    return parsed
+
+
+def is_too_long_number(exc: BaseException) -> bool:
+    """``exc`` is Python's refusal of an integer over its int-conversion digit limit."""
+    return type(exc) is ValueError and "integer string conversion" in str(exc)
+
+
+def read_json_object(path: Path | str, max_bytes: int = MAX_FOLDER_JSON_BYTES) -> dict[str, Any]:
+    """The JSON object stored at ``path`` ({} when missing).
+
+    Read by :func:`read_regular`: a folder, FIFO or device, or a file over
+    ``max_bytes``, is refused, never waited on or read without end.
+
+    Raises
+    ------
+    OutputFileError
+        If the file is unreadable, not a regular file, too large, not valid JSON or
+        does not hold an object.
     """
     path = Path(path)
-    if not path.exists():
+    if not os.path.lexists(path):
         return {}
     try:
-        data = json.loads(path.read_text(), parse_constant=_no_constant)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+        data = read_regular(path, max_bytes)
+    except OSError as exc:
         raise OutputFileError(
-            f"{path}: expected a JSON object, got unreadable JSON ({exc})"
+            f"{path}: expected a regular file holding a JSON object, got {exc.strerror or exc}"
         ) from None
-    if not isinstance(data, dict):
-        raise OutputFileError(f"{path}: expected a JSON object, got a {type(data).__name__}")
-    return data
+    return parse_json_object(data, str(path))
 
 
 def _no_constant(name: str) -> Any:
@@ -233,27 +328,48 @@ def read_toml(
     """
     path = Path(path)
     try:
-        # stat, not open: a FIFO would block and a device (/dev/zero) never ends
-        if not path.is_file():
-            raise OSError(f"not a regular file{' (a folder)' if path.is_dir() else ''}")
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_TOML_BYTES + 1)
-        if len(raw) > MAX_TOML_BYTES:
-            raise OSError(f"larger than {MAX_TOML_BYTES // 1_000_000} MB")
+        raw = read_regular(path, MAX_TOML_BYTES)
         text = raw.decode("utf-8").removeprefix("\ufeff")  # a byte-order mark is not syntax
     except (OSError, UnicodeDecodeError) as exc:
-        raise error(field, readable, f"{path} ({exc})") from None
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise error(field, readable, f"{path} ({reason})") from None
+    return parse_toml(text, field, str(path), error=error)
+
+
+def parse_toml(
+    text: str, field: str, where: str, *, error: type[InputError] = InputError
+) -> dict[str, Any]:
+    """Parse TOML text, turning every way it can fail into ``error`` (no bare exception).
+
+    Parameters
+    ----------
+    text : str
+    field : str
+        The name the message gives the file (e.g. ``CONFIG``).
+    where : str
+        The file, for the message.
+    error : InputError subclass
+
+    Raises
+    ------
+    error
+        Invalid TOML, nested deeper than :data:`MAX_TOML_DEPTH`, or a number over
+        Python's int-conversion limit (``tomllib`` raises a bare ``ValueError``).
+    """
     deep = f"TOML nested at most {MAX_TOML_DEPTH} levels deep"
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise error(field, "valid TOML", f"{path}: {exc}") from None
+        raise error(field, "valid TOML", f"{where}: {exc}") from None
     except RecursionError:  # inline arrays and tables: the parser recurses
-        raise error(field, deep, f"{path} (deeper than the parser's stack)") from None
+        raise error(field, deep, f"{where} (deeper than the parser's stack)") from None
+    except ValueError as exc:  # a number over the int-conversion limit, or a bad value
+        got = TOO_LONG if is_too_long_number(exc) else str(exc)
+        raise error(field, "a TOML file", f"{where}: {got}") from None
     # dotted headers ([a.a.a...]) nest without the parser recursing, but every
     # validator after it would
     if _depth(data) > MAX_TOML_DEPTH:
-        raise error(field, deep, f"{path} (more levels)")
+        raise error(field, deep, f"{where} (more levels)")
     return data
 
 

@@ -133,15 +133,19 @@ def scenario_entry(
 def read_manifest(out_dir: Path | str) -> dict[str, Any] | None:
     """The manifest of ``out_dir``, or ``None`` when the folder has none (an older version).
 
+    Read as the folder's own regular file, size-capped
+    (:func:`servocell.report.folder.read_folder_json`): the folder may be someone else's.
+
     Raises
     ------
     OutputFileError
         If the file exists but is not a JSON object.
+    FolderFileRefused
+        If it is not a regular file of the folder (a link out, a loop, a FIFO, a folder).
     """
-    path = Path(out_dir) / MANIFEST_NAME
-    if not path.exists():
-        return None
-    return read_json_object(path)
+    from servocell.report.folder import read_folder_json  # the report imports this module
+
+    return read_folder_json(out_dir, MANIFEST_NAME)
 
 
 def _write(out_dir: Path, data: dict[str, Any]) -> None:

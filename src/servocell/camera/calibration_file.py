@@ -35,6 +35,7 @@ import numpy as np
 
 from servocell.camera.calibrated import MODEL_SIZES, CalibratedCamera, CalibratedStereo, model_for
 from servocell.errors import Described, InputError
+from servocell.io import TOO_LONG, is_too_long_number
 
 if TYPE_CHECKING:
     from servocell.cell.quantity import Range
@@ -507,6 +508,9 @@ def _ros_yaml(path: Path, text: str | None = None) -> dict:
             f"a YAML camera_info file nested at most {MAX_YAML_DEPTH} levels deep",
             Described("deeper nesting"),
         ) from None
+    except ValueError as exc:  # PyYAML's int() of a number over Python's digit limit
+        got = TOO_LONG if is_too_long_number(exc) else str(exc)
+        raise InputError(shown(path), "a YAML camera_info file", Described(got)) from None
     if not isinstance(data, dict):
         raise InputError(shown(path), "a YAML map of camera_info fields", type(data).__name__)
     return data

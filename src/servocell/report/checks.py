@@ -402,8 +402,8 @@ def summary_lines(findings: Mapping[str, tuple[list[Verdict], list[Finding]]]) -
 
 def folder_summary_lines(out_dir: Path | str) -> list[str]:
     """:func:`summary_lines` of the stages in an output folder (its metrics and manifest)."""
-    from servocell.io import read_json_object
     from servocell.manifest import read_manifest
+    from servocell.report.folder import read_folder_json
 
-    data = read_json_object(Path(out_dir) / "metrics.json")
+    data = read_folder_json(out_dir, "metrics.json") or {}
     return summary_lines(folder_findings(read_manifest(out_dir), data))

@@ -9,25 +9,33 @@ file the report reads on a manifest's word goes through :func:`read_folder_file`
   ``.`` or ``..``, not absolute, no drive (``:``), not empty, no NUL;
 - the file, links followed, is in the folder itself (a symlink pointing out is
   refused; one to a sibling in the folder is fine);
-- it is a regular file (not a folder, FIFO or device) of at most ``max_bytes``;
+- it is a regular file (not a folder, FIFO or device) of at most ``max_bytes``,
+  checked on the opened descriptor (:func:`open_folder_file`);
 - a figure's bytes start with the PNG signature (:func:`read_figure`): the report
   writes PNG only, and nothing else (SVG is text, and scriptable) is embedded.
 
-A refused file raises :class:`FolderFileRefused`; the report then writes the page
-without it, with a visible note, and warns (:class:`SkippedFileWarning`, which
+The data files read by fixed name (``metrics.json``, ``manifest.json``,
+``summary.json``, ``results.parquet``) go through the same reader
+(:func:`read_folder_json`, :func:`open_folder_file`); one refused stops the report
+(exit 2, naming the file). A refused figure or configuration copy raises
+:class:`FolderFileRefused`; the report then writes the page without it, with a
+visible note, and warns (:class:`SkippedFileWarning`, which
 ``servocell report`` prints on stderr).
 """
 
 from __future__ import annotations
 
+import errno
 import os
-import stat
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator
+from contextlib import contextmanager
 from html import escape
 from pathlib import Path
+from typing import IO, Any
 
 from servocell.errors import ServocellError
+from servocell.io import MAX_FOLDER_JSON_BYTES, open_regular, parse_json_object
 
 #: The first bytes of every PNG file.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -72,8 +80,40 @@ def check_plain_name(name: object) -> str:
     return name
 
 
-def read_folder_file(out_dir: Path | str, name: object, *, max_bytes: int) -> bytes:
-    """The bytes of ``out_dir/name``, once it is known to be the folder's own file.
+def _own_target(out_dir: Path | str, name: object) -> tuple[str, Path]:
+    """``(name, target)``: the plain ``name`` and the file it resolves to, in the folder.
+
+    Raises
+    ------
+    FolderFileRefused
+        Not a plain name, a symbolic-link loop, or a link to a file outside the folder.
+    FileNotFoundError
+        No such file (nor link) in the folder.
+    """
+    name = check_plain_name(name)
+    path = Path(out_dir) / name
+    if not os.path.lexists(path):
+        raise FileNotFoundError(path)
+    try:  # Python 3.11 raises RuntimeError on a loop, later versions OSError
+        folder = Path(out_dir).resolve()
+        target = path.resolve()
+    except (RuntimeError, OSError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else "a loop"
+        raise FolderFileRefused(
+            name, f"a symbolic link that does not resolve ({reason})"
+        ) from None
+    if target.parent != folder:
+        raise FolderFileRefused(name, f"a link to a file outside the folder ({target})")
+    return name, target
+
+
+@contextmanager
+def open_folder_file(out_dir: Path | str, name: object, *, max_bytes: int) -> Iterator[IO[bytes]]:
+    """``out_dir/name`` open for reading, once it is known to be the folder's own file.
+
+    The checks of the module docstring; the regular-file and size checks are made on
+    the opened descriptor (:func:`servocell.io.open_regular`, the resolved file opened
+    with ``O_NOFOLLOW``), so the file checked is the file read.
 
     Parameters
     ----------
@@ -89,53 +129,64 @@ def read_folder_file(out_dir: Path | str, name: object, *, max_bytes: int) -> by
     FolderFileRefused
         For any of the reasons in the module docstring, or a file that cannot be read.
     FileNotFoundError
-        The name is plain but no such file (or link target) exists.
+        The name is plain but no such file (or link) exists.
     """
-    name = check_plain_name(name)
-    folder = Path(out_dir).resolve()
-    path = Path(out_dir) / name
-    if not os.path.lexists(path):
-        raise FileNotFoundError(path)
-    target = path.resolve()
-    if target.parent != folder:
-        raise FolderFileRefused(name, f"a link to a file outside the folder ({target})")
-    try:
-        st = os.stat(target)
+    name, target = _own_target(out_dir, name)
+    try:  # an error reading it (in the caller's block) is the file's too
+        with open_regular(target, max_bytes, follow=False) as fh:
+            yield fh
     except OSError as exc:
-        raise FolderFileRefused(name, f"unreadable ({exc.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise FolderFileRefused(name, "not a regular file")
-    if st.st_size > max_bytes:
-        raise FolderFileRefused(name, f"larger than {max_bytes:,} bytes ({st.st_size:,})")
-    try:
-        with open(target, "rb") as fh:
-            data = fh.read(max_bytes + 1)
-    except OSError as exc:
-        raise FolderFileRefused(name, f"unreadable ({exc.strerror})") from None
-    if len(data) > max_bytes:  # grew since it was measured
-        raise FolderFileRefused(name, f"larger than {max_bytes:,} bytes")
+        raise FolderFileRefused(name, _reason(exc)) from None
+
+
+def _reason(exc: OSError) -> str:
+    if exc.errno in (errno.EINVAL, errno.EFBIG):  # open_regular's own: says it all
+        return str(exc.strerror)
+    return f"unreadable ({exc.strerror or exc})"
+
+
+def read_folder_file(out_dir: Path | str, name: object, *, max_bytes: int) -> bytes:
+    """The bytes of ``out_dir/name``, once it is known to be the folder's own file.
+
+    See :func:`open_folder_file` (parameters and errors).
+    """
+    with open_folder_file(out_dir, name, max_bytes=max_bytes) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:  # grew since it was opened
+        raise FolderFileRefused(str(name), f"larger than {max_bytes:,} bytes")
     return data
 
 
-def check_own_files(out_dir: Path | str, names: Sequence[str]) -> None:
-    """The data files the report reads by fixed name (``metrics.json`` ...) are the folder's.
+def read_folder_json(out_dir: Path | str, name: str) -> dict[str, Any] | None:
+    """The JSON object of a data file the report reads by its fixed name (``metrics.json``).
 
-    A file that does not exist passes (the report says what is missing).
+    Read by :func:`read_folder_file` (capped at :data:`~servocell.io.MAX_FOLDER_JSON_BYTES`).
+
+    Returns
+    -------
+    dict or None
+        ``None`` when the folder has no such file.
 
     Raises
     ------
     FolderFileRefused
-        One of them is a link to a file outside the folder.
+        Not the folder's own regular file (a link out, a loop, a FIFO, a folder) or too
+        large; the message names the file.
+    OutputFileError
+        Not a JSON object (:func:`servocell.io.parse_json_object`).
     """
-    folder = Path(out_dir).resolve()
-    for name in names:
-        path = Path(out_dir) / name
-        if path.is_symlink() and path.resolve().parent != folder:
-            raise FolderFileRefused(
-                f"{path}",
-                f"a link to a file outside the folder ({path.resolve()}); the "
-                "report reads only the folder's own files",
-            )
+    path = Path(out_dir) / name
+    try:
+        data = read_folder_file(out_dir, name, max_bytes=MAX_FOLDER_JSON_BYTES)
+    except FileNotFoundError:
+        return None
+    except FolderFileRefused as err:
+        raise FolderFileRefused(
+            str(path),
+            f"expected a regular file of the folder (the report reads only the folder's "
+            f"own files), got {err.reason}",
+        ) from None
+    return parse_json_object(data, str(path))
 
 
 def read_figure(out_dir: Path | str, name: object) -> bytes:

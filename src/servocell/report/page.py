@@ -19,6 +19,7 @@ text is HTML-escaped.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import re
 from collections.abc import Mapping, Sequence
 from html import escape
@@ -27,17 +28,15 @@ from typing import Any
 
 from servocell import __version__
 from servocell.errors import ServocellError
-from servocell.io import atomic_write_bytes, read_json_object
+from servocell.io import atomic_write_bytes
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.folder import check_own_files
+from servocell.report.folder import read_folder_json
 from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
 from servocell.report.tables import key_value_table, metrics_html
 
 REPORT_NAME = "report.html"
-#: the files the report reads by their fixed names (besides figures and the config copy)
-DATA_FILES = ("metrics.json", MANIFEST_NAME, "summary.json", "index.json", "results.parquet")
 CLAIMS_RELPATH = Path("docs") / "paper-claims.md"
 
 
@@ -83,7 +82,8 @@ def folder_kind(out_dir: Path | str) -> str:
             )
             kind = "user-cell" if from_file else "reproduction"
     needed = "summary.json" if kind == "sweep" else "metrics.json"
-    if not (out_dir / needed).is_file():
+    # a FIFO or a link loop by that name is refused by the reader, naming the file
+    if not os.path.lexists(out_dir / needed):
         raise _not_an_output_folder(out_dir, f"with no {needed}")
     return kind
 
@@ -240,14 +240,13 @@ def _folder_note(out_dir: Path, manifest: Mapping[str, Any] | None, missing: lis
 def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) -> str:
     """The report page for ``out_dir`` as a string (see ``write_report``)."""
     out_dir = Path(out_dir)
-    # a received folder's data files must be its own (figures are checked one by one)
-    check_own_files(out_dir, DATA_FILES)
+    # every file is read through servocell.report.folder: the folder's own, regular files
     kind = folder_kind(out_dir)
     if kind == "sweep":
         from servocell.report.sweep import build_sweep_report
 
         return build_sweep_report(out_dir, read_manifest(out_dir), _CSS)
-    data = read_json_object(out_dir / "metrics.json")
+    data = read_folder_json(out_dir, "metrics.json") or {}
     manifest = read_manifest(out_dir)
     if kind == "user-cell" and manifest is not None:
         from servocell.report.user import build_user_report

@@ -12,18 +12,31 @@ failures (failed samples with their parameters, failed chunks with their error).
 from __future__ import annotations
 
 import datetime as _dt
+import math
+import os
 from collections.abc import Mapping, Sequence
 from html import escape
 from pathlib import Path
 from typing import Any
 
 from servocell import __version__
-from servocell.io import read_json_object
+from servocell.io import OutputFileError
 from servocell.report.figures import figures_html, listed_figure
+from servocell.report.folder import (
+    FolderFileRefused,
+    check_plain_name,
+    open_folder_file,
+    read_folder_json,
+)
 from servocell.report.format import format_number, format_value
 from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
 
+#: the sweep's table of samples, in the folder
+RESULTS = "results.parquet"
+#: the largest results table read, bytes (10^8 samples, the most a sweep runs, of a
+#: dozen columns are a few GB): the bound that matters is the regular-file check
+MAX_RESULTS_BYTES = 16 * 2**30
 #: failed samples listed in the report (all of them are in results.parquet)
 MAX_FAILED_ROWS = 50
 
@@ -37,6 +50,36 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     )
 
 
+def _in_folder(out_dir: Path, name: str) -> bool:
+    """A file (or link) ``name`` is in the folder; never looked for elsewhere."""
+    try:
+        return os.path.lexists(Path(out_dir) / check_plain_name(name))
+    except FolderFileRefused:
+        return False
+
+
+def _squared(x: float | None) -> float | None:
+    return None if x is None else x * x
+
+
+def _last(stop: Any) -> Any:
+    """The last sample of a chunk ending before ``stop`` (``stop`` itself if no number)."""
+    return stop - 1 if isinstance(stop, int) and not isinstance(stop, bool) else stop
+
+
+def _map(value: Any) -> Mapping[str, Any]:
+    """``value`` if a JSON object, else ``{}`` (a received summary may hold anything)."""
+    return value if isinstance(value, Mapping) else {}
+
+
+def _num(value: Any) -> float | None:
+    """``value`` as a finite number, else ``None`` (``true`` is no number here)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    x = float(value)
+    return x if math.isfinite(x) else None
+
+
 def _distribution(d: Any) -> str:
     if not isinstance(d, Mapping):
         return format_value(d)
@@ -47,12 +90,20 @@ def _distribution(d: Any) -> str:
 
 def _failed_samples(out_dir: Path, parameters: Sequence[str]) -> tuple[list[list[Any]], int]:
     """Rows (sample, flags, parameters) of the failed samples, and how many failed."""
-    path = out_dir / "results.parquet"
-    if not path.is_file():
-        return [], 0
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
+    try:
+        with open_folder_file(out_dir, RESULTS, max_bytes=MAX_RESULTS_BYTES) as fh:
+            table = pq.read_table(fh)
+    except FileNotFoundError:
+        return [], 0
+    except FolderFileRefused as err:
+        raise FolderFileRefused(str(out_dir / RESULTS), err.reason) from None
+    except pa.ArrowException as exc:  # not a parquet file (ArrowIOError is an OSError too)
+        raise OutputFileError(
+            f"{out_dir / RESULTS}: expected a parquet table, got {str(exc)[:200]}"
+        ) from None
     names = table.column_names
     if "failed" not in names or "sample" not in names:
         return [], 0
@@ -69,7 +120,7 @@ def _failed_samples(out_dir: Path, parameters: Sequence[str]) -> tuple[list[list
 
 def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: str) -> str:
     """The page of a sweep folder (see the module docstring)."""
-    s = read_json_object(out_dir / "summary.json")
+    s = read_folder_json(out_dir, "summary.json") or {}
     entry = manifest.get("sweep") if isinstance(manifest, Mapping) else None
     entry = entry if isinstance(entry, Mapping) else {}
     units = entry.get("parameters") if isinstance(entry.get("parameters"), Mapping) else {}
@@ -81,9 +132,10 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         return unit_of(name)
 
     name = str(s.get("sweep", entry.get("name", out_dir.name)))
-    fr = s.get("failure_rate") if isinstance(s.get("failure_rate"), Mapping) else {}
-    ci = fr.get("ci95") or [None, None]
-    rate = fr.get("value")
+    fr = _map(s.get("failure_rate"))
+    ci = fr.get("ci95")
+    ci = [_num(c) for c in ci] if isinstance(ci, list) and len(ci) == 2 else [None, None]
+    rate = _num(fr.get("value"))
     rate_text = "n/a" if rate is None else f"{100 * rate:.2f} %"
     ci_text = (
         f"95 % interval [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}] % ({fr.get('method', '')})"
@@ -123,8 +175,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         rows.append(
             [p, _distribution(dist), unit(p), info.get("nominal"), info.get("description")]
         )
-    fixed = [[k, v, unit(k), "nominal"] for k, v in (s.get("nominal") or {}).items()] + [
-        [k, v, unit(k), "setting"] for k, v in (s.get("settings") or {}).items()
+    fixed = [[k, v, unit(k), "nominal"] for k, v in _map(s.get("nominal")).items()] + [
+        [k, v, unit(k), "setting"] for k, v in _map(s.get("settings")).items()
     ]
     parameters = (
         '<section id="parameters"><h2>Parameters</h2><h3>Uncertain (sampled)</h3>'
@@ -165,7 +217,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
     figure_names = entry.get("figures")
     if not (isinstance(figure_names, list) and all(isinstance(n, str) for n in figure_names)):
         figure_names = [f"{name}-distributions.png", f"{name}-sensitivity.png"]
-        figure_names = [n for n in figure_names if (out_dir / n).is_file()]
+        # the name is the summary's: only a plain name is looked for, in the folder
+        figure_names = [n for n in figure_names if _in_folder(out_dir, n)]
     dist_figs = [
         listed_figure(out_dir, "distributions", n)
         for n in figure_names
@@ -200,17 +253,17 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
             "or no uncertain parameter.</p>"
         )
     else:
-        method = next(iter(sens.values())).get("method", "")
+        method = _map(next(iter(sens.values()))).get("method", "")
         parts.append(f'<p class="meta">{escape(str(method))}.</p>')
         for metric, v in sens.items():
             if not isinstance(v, Mapping):
                 continue
-            first = v.get("first_order") or {}
-            src = v.get("src") or {}
-            ranking = v.get("ranking") or list(first)
+            first, src = _map(v.get("first_order")), _map(v.get("src"))
+            ranking = v.get("ranking") if isinstance(v.get("ranking"), list) else list(first)
             rows = [
-                [p, unit(p), first.get(p), src.get(p), None if src.get(p) is None else src[p] ** 2]
+                [p, unit(p), first.get(p), src.get(p), _squared(_num(src.get(p)))]
                 for p in ranking
+                if isinstance(p, str)
             ]
             parts.append(
                 f'<h3><code>{escape(metric)}</code> <span class="muted">(n = '
@@ -226,7 +279,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
 
     # failures
     failed_rows, n_failed = _failed_samples(out_dir, list(params))
-    chunks = s.get("failed_chunks") or []
+    chunks = s.get("failed_chunks")
+    chunks = [c for c in chunks if isinstance(c, Mapping)] if isinstance(chunks, list) else []
     parts = ['<section id="failures"><h2>Failures</h2>']
     failures_n, completed = format_number(s.get("failures")), format_number(s.get("completed"))
     parts.append(
@@ -246,7 +300,7 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
             _table(
                 ("first sample", "last sample", "attempts", "error"),
                 [
-                    [c.get("start"), c.get("stop", 0) - 1, c.get("attempts"), c.get("error")]
+                    [c.get("start"), _last(c.get("stop")), c.get("attempts"), c.get("error")]
                     for c in chunks
                 ],
             )

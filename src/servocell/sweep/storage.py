@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from servocell.errors import Described, InputError
-from servocell.io import atomic_write_bytes, atomic_write_json
+from servocell.io import OutputFileError, atomic_write_bytes, atomic_write_json, read_json_object
 
 INDEX_FORMAT = 1
 
@@ -61,13 +61,13 @@ class SweepStore:
     # -- index -----------------------------------------------------------------
     def read_index(self) -> dict[str, Any] | None:
         """The index, or None when the folder holds no sweep."""
-        if not self.index_path.exists():
+        if not os.path.lexists(self.index_path):
             return None
-        try:
-            data = json.loads(self.index_path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        try:  # a regular file, size-capped, any JSON failure a clean error
+            data = read_json_object(self.index_path)
+        except OutputFileError as exc:
             raise InputError("--out", "a folder with a readable index.json", str(exc)) from None
-        if not isinstance(data, dict) or data.get("format") != INDEX_FORMAT:
+        if data.get("format") != INDEX_FORMAT:
             raise InputError("--out", f"an index.json of format {INDEX_FORMAT}", data)
         return data
 
