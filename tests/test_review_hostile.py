@@ -331,6 +331,7 @@ def _page_without(out: Path, *names: str) -> str:
     page = build_report(out)
     page = re.sub(r"built \d{4}-\d\d-\d\d \d\d:\d\d UTC", "built T", page)
     page = page.replace(str(out), "OUT")
+    page = re.sub(r"sha256 [0-9a-f]{16}", "sha256 H", page)  # of the copy, names and all
     for n in names:
         page = page.replace(n, "NAME")
     return page

@@ -195,7 +195,7 @@ def _describe_error(err: dict[str, Any]) -> ConfigError:
     return ConfigError(field, expected, err.get("input", "nothing"))
 
 
-def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
+def parse_cell(data: Any, *, allow_xacro: bool = False, check_files: bool = True) -> m.Cell:
     """Validate an already-parsed configuration (a dict) into a :class:`Cell`.
 
     Parameters
@@ -205,6 +205,11 @@ def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
     allow_xacro : bool
         Accept a ``*.xacro`` robot model (:func:`check_cell`): the choice of whoever
         runs the cell, never of the file.
+    check_files : bool
+        Open and check the files the cell names (``hand_eye.file``, robot model
+        files; :func:`check_cell`). ``False`` validates the schema, types, ranges and
+        cross-field rules only, opening and stat'ing nothing: for a file that is only
+        described (the report of a received folder), never run.
 
     Raises
     ------
@@ -225,7 +230,7 @@ def parse_cell(data: Any, *, allow_xacro: bool = False) -> m.Cell:
             cfg.hand_eye.file,
         )
     cell = _to_cell(cfg)
-    check_cell(cell, allow_xacro=allow_xacro)
+    check_cell(cell, allow_xacro=allow_xacro, check_files=check_files)
     return cell
 
 
@@ -271,7 +276,7 @@ def _not_collinear(points: tuple, field: str, count: str) -> None:
         raise ConfigError(field, f"{count} points not on one line", [list(r) for r in points])
 
 
-def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
+def check_cell(cell: m.Cell, *, allow_xacro: bool = False, check_files: bool = True) -> None:
     """The cross-field checks that need no robot or camera model.
 
     Parameters
@@ -281,13 +286,16 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
         Accept a ``*.xacro`` robot model (``camera_robot.model``, ``tool_robot.model``).
         Without it one is refused: a xacro file is a program, and expanding it runs
         code from the file (confined: :mod:`servocell.robots.xacro_sandbox`).
+    check_files : bool
+        Load ``hand_eye.file`` and require the robot model files to exist. ``False``
+        checks only what the text says (a model file's suffix), opening nothing.
 
     Raises
     ------
     ConfigError
         Naming the field (dotted file path).
     """
-    if cell.hand_eye.file is not None:
+    if cell.hand_eye.file is not None and check_files:
         from servocell.camera.hand_eye_file import load_hand_eye
 
         try:
@@ -320,7 +328,9 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False) -> None:
         spec = getattr(cell, section).model
         if spec not in BUILTIN:
             path = Path(spec)
-            if path.suffix not in (".toml", ".urdf", ".xacro") or not path.is_file():
+            if path.suffix not in (".toml", ".urdf", ".xacro") or (
+                check_files and not path.is_file()
+            ):
                 raise ConfigError(
                     f"{section}.model",
                     f"one of {', '.join(BUILTIN)} or an existing DH table *.toml or "

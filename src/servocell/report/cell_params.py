@@ -4,22 +4,24 @@ The copy (``config.toml``, written by ``servocell run``) is parsed as a
 :class:`~servocell.cell.Cell`; each section of the file becomes a table of its
 keys (every key of :func:`servocell.cell.schema.fields`, in file order) with the
 value in the file's unit, the unit, and whether the file sets it or the default
-applies. Reads only the copy: a robot model file named in it is not opened
-(it is looked for relative to the run's working directory, not the folder).
+applies. Reads only the copy: a file it names (``hand_eye.file``, a robot model
+file) is neither opened nor looked for, and shown as written (it was the run's,
+relative to where it started, and the folder may be someone else's).
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
 from html import escape
 from pathlib import Path
 from typing import Any
 
-from servocell.cell.file import ConfigError, load_cell, parse_cell, to_file_dict
+from servocell.cell.file import ConfigError, parse_cell, to_file_dict
 from servocell.cell.model import SECTIONS, STAGES, Cell
 from servocell.cell.scene import angle_of_view, pixel_pitch
 from servocell.cell.schema import FieldInfo, fields
+from servocell.io import MAX_TOML_BYTES, parse_toml
+from servocell.report.folder import FolderFileRefused, read_folder_file
 from servocell.report.format import format_value
 from servocell.report.tables import value_cell
 
@@ -71,42 +73,34 @@ def _derived(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _robot_files(data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` with robot model files replaced by a built-in model (for validation only)."""
-    out = dict(data)
-    for section in ("camera_robot", "tool_robot"):
-        table = data.get(section)
-        if isinstance(table, dict) and isinstance(table.get("model"), str):
-            out[section] = {**table, "model": "irb4600"}
-    return out
+def cell_parameters(data: bytes, where: str = "config.toml") -> CellParameters:
+    """The cell of a config copy's bytes, validated as ``servocell run`` did, files aside.
 
+    The files the copy names (``hand_eye.file``, robot model files) are neither
+    opened nor looked for (:func:`~servocell.cell.file.parse_cell` with
+    ``check_files=False``): they were the run's, relative to where it started, and
+    the folder may be someone else's; the page shows them as written.
 
-def cell_parameters(copy: Path) -> CellParameters:
-    """The cell of a config copy, validated as ``servocell run`` did.
+    Parameters
+    ----------
+    data : bytes
+        The copy's bytes (read by :func:`servocell.report.folder.read_folder_file`).
+    where : str
+        The copy's name, for the messages.
 
     Raises
     ------
     ConfigError
-        The copy is not a valid cell file (changed after the run, or written by an
-        older servocell), naming the field.
+        The copy is not a valid cell file (changed after the run, written by an older
+        servocell, not UTF-8 TOML), naming the field.
     """
-    cell = None
     try:
-        cell = load_cell(copy)
-    except ConfigError as err:
-        if not err.field.endswith("_robot.model"):
-            raise
-    given = tomllib.loads(copy.read_text(encoding="utf-8-sig"))
-    if cell is None:
-        # the model file is relative to where the run started, not to this folder:
-        # validate the rest with a built-in model and keep the name the file gives
-        tables = {s: given.get(s) for s in ("camera_robot", "tool_robot")}
-        models = {
-            f"{s}.model": t["model"]
-            for s, t in tables.items()
-            if isinstance(t, dict) and isinstance(t.get("model"), str)
-        }
-        cell = parse_cell(_robot_files(given)).replace(**models)
+        text = data.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        raise ConfigError("CONFIG", "a UTF-8 TOML file", f"{where} ({exc})") from None
+    given = parse_toml(text, "CONFIG", where, error=ConfigError)
+    # a xacro model ran with --allow-xacro, or was refused before the run: described only
+    cell = parse_cell(given, allow_xacro=True, check_files=False)
     return CellParameters(cell, given)
 
 
@@ -136,19 +130,27 @@ def _table(rows: list[tuple[FieldInfo, Any, bool]], derived: dict[str, Any]) -> 
     )
 
 
-def cell_parameters_html(out_dir: Path, copy_name: str) -> str:
-    """The report section: a table per section of the cell (every key, value, unit, source)."""
-    copy = Path(out_dir) / copy_name
+def cell_parameters_html(out_dir: Path, copy_name: str, data: bytes | None = None) -> str:
+    """The report section: a table per section of the cell (every key, value, unit, source).
+
+    ``data`` is the copy's bytes when already read; else the folder's own file
+    ``copy_name`` is read (:func:`servocell.report.folder.read_folder_file`).
+    """
     parts = [f'<section id="{SECTION_ID}"><h2>Cell parameters</h2>']
-    if not copy.is_file():
-        parts.append(
-            f'<p class="missing">No copy of the configuration file (<code>{escape(copy_name)}'
-            "</code>) in this folder: the cell's parameters are unknown here.</p></section>"
-        )
-        return "".join(parts)
+    if data is None:
+        try:
+            data = read_folder_file(out_dir, copy_name, max_bytes=MAX_TOML_BYTES)
+        except (FileNotFoundError, FolderFileRefused) as err:
+            what = "No" if isinstance(err, FileNotFoundError) else "No usable"
+            parts.append(
+                f'<p class="missing">{what} copy of the configuration file (<code>'
+                f"{escape(copy_name)}</code>) in this folder: the cell's parameters are "
+                "unknown here.</p></section>"
+            )
+            return "".join(parts)
     try:
-        params = cell_parameters(copy)
-    except (ConfigError, tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as err:
+        params = cell_parameters(data, copy_name)
+    except ConfigError as err:
         parts.append(
             f'<p class="missing">The copy <code>{escape(copy_name)}</code> is not a valid '
             f"cell file for this servocell: {escape(str(err))}.</p></section>"

@@ -8,12 +8,31 @@ a file that is no PNG is left out with a note and a warning.
 from __future__ import annotations
 
 import base64
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from servocell.report.folder import FolderFileRefused, check_plain_name, read_figure, skipped
+from servocell.report.folder import (
+    FolderFileRefused,
+    SkippedFileWarning,
+    check_plain_name,
+    read_figure,
+    skipped,
+)
+
+#: The most figures one page embeds: a reproduction of every paper scenario has < 100,
+#: and a manifest listing a file 10^6 times must not make a page of 10^6 copies.
+MAX_FIGURES = 500
+
+
+class TooManyFigures(FolderFileRefused):
+    """Figures left out of a page for :data:`MAX_FIGURES` (``count`` of them)."""
+
+    def __init__(self, count: int) -> None:
+        super().__init__(f"{count:,} more", f"over the {MAX_FIGURES} figures a page embeds")
+        self.count = count
 
 
 class Figure(NamedTuple):
@@ -79,18 +98,36 @@ def scenario_figures(
     """
     by_name = find_figures(out_dir, ids)
     out = {}
+    budget = MAX_FIGURES  # for the whole page
     for sid in ids:
         entry = entries.get(sid)
         names = entry.get("figures") if isinstance(entry, Mapping) else None
         if isinstance(names, list) and all(isinstance(n, str) for n in names):
-            out[sid] = listed_figures(out_dir, sid, names)
+            figures = listed_figures(out_dir, sid, names[:budget])
+            over = len(names) - len(figures)
         else:
-            out[sid] = [Figure(n, p, listed=False) for n, p in by_name.get(sid, [])]
+            found = by_name.get(sid, [])
+            figures = [Figure(n, p, listed=False) for n, p in found[:budget]]
+            over = len(found) - len(figures)
+        budget -= len(figures)
+        if over:  # said once, in place of the figures left out
+            figures.append(Figure("", Path(), TooManyFigures(over)))
+        out[sid] = figures
     return out
 
 
 def _figure_html(sid: str, fig: Figure) -> str:
     source = "manifest.json" if fig.listed else "folder"
+    if isinstance(fig.refused, TooManyFigures):
+        warnings.warn(
+            f"{source}: {sid}: {fig.refused.name} figures not embedded: {fig.refused.reason}",
+            SkippedFileWarning,
+            2,
+        )
+        return (
+            f'<p class="missing">{escape(fig.refused.name)} figures not embedded: '
+            f"{escape(fig.refused.reason)}.</p>"
+        )
     if fig.refused is not None:
         return skipped("figure", fig.refused, source)
     try:

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from servocell import __version__
-from servocell.io import MAX_TOML_BYTES
+from servocell.errors import InputError
+from servocell.io import MAX_TOML_BYTES, parse_toml
 from servocell.manifest import CONFIG_COPY
 from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
@@ -167,16 +168,15 @@ def _params_section(out_dir: Path, copy: _ConfigCopy) -> str:
             '<a href="#configuration">configuration</a>): the cell\'s parameters are '
             "unknown here.</p></section>"
         )
-    return cell_parameters_html(out_dir, copy.name)
+    return cell_parameters_html(out_dir, copy.name, copy.data)
 
 
 def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]], copy: _ConfigCopy) -> str:
     if copy.data is not None:
-        import tomllib
-
         try:
-            name = tomllib.loads(copy.data.decode("utf-8")).get("name")
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+            text = copy.data.decode("utf-8").removeprefix("\ufeff")
+            name = parse_toml(text, "CONFIG", copy.name).get("name")
+        except (InputError, UnicodeDecodeError):
             name = None
         if isinstance(name, str) and name:
             return name
