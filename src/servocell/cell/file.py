@@ -198,7 +198,13 @@ def _describe_error(err: dict[str, Any]) -> ConfigError:
     return ConfigError(field, expected, err.get("input", "nothing"))
 
 
-def parse_cell(data: Any, *, allow_xacro: bool = False, command: str = RUN_COMMAND) -> m.Cell:
+def parse_cell(
+    data: Any,
+    *,
+    allow_xacro: bool = False,
+    command: str = RUN_COMMAND,
+    check_files: bool = True,
+) -> m.Cell:
     """Validate an already-parsed configuration (a dict) into a :class:`Cell`.
 
     Parameters
@@ -210,6 +216,11 @@ def parse_cell(data: Any, *, allow_xacro: bool = False, command: str = RUN_COMMA
         runs the cell, never of the file.
     command : str
         The command whose ``--allow-xacro`` the refusal of a xacro model names.
+    check_files : bool
+        Open and check the files the cell names (``hand_eye.file``, robot model
+        files; :func:`check_cell`). ``False`` validates the schema, types, ranges and
+        cross-field rules only, opening and stat'ing nothing: for a file that is only
+        described (the report of a received folder), never run.
 
     Raises
     ------
@@ -230,7 +241,7 @@ def parse_cell(data: Any, *, allow_xacro: bool = False, command: str = RUN_COMMA
             cfg.hand_eye.file,
         )
     cell = _to_cell(cfg)
-    check_cell(cell, allow_xacro=allow_xacro, command=command)
+    check_cell(cell, allow_xacro=allow_xacro, command=command, check_files=check_files)
     return cell
 
 
@@ -277,7 +288,13 @@ def _not_collinear(points: tuple, field: str, count: str) -> None:
         raise ConfigError(field, f"{count} points not on one line", [list(r) for r in points])
 
 
-def check_cell(cell: m.Cell, *, allow_xacro: bool = False, command: str = RUN_COMMAND) -> None:
+def check_cell(
+    cell: m.Cell,
+    *,
+    allow_xacro: bool = False,
+    command: str = RUN_COMMAND,
+    check_files: bool = True,
+) -> None:
     """The cross-field checks that need no robot or camera model.
 
     Parameters
@@ -290,13 +307,16 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False, command: str = RUN_CO
     command : str
         The command whose ``--allow-xacro`` that refusal names (``servocell sweep
         SWEEP.toml`` for a sweep's cell).
+    check_files : bool
+        Load ``hand_eye.file`` and require the robot model files to exist. ``False``
+        checks only what the text says (a model file's suffix), opening nothing.
 
     Raises
     ------
     ConfigError
         Naming the field (dotted file path).
     """
-    if cell.hand_eye.file is not None:
+    if cell.hand_eye.file is not None and check_files:
         from servocell.camera.hand_eye_file import load_hand_eye
 
         try:
@@ -329,7 +349,9 @@ def check_cell(cell: m.Cell, *, allow_xacro: bool = False, command: str = RUN_CO
         spec = getattr(cell, section).model
         if spec not in BUILTIN:
             path = Path(spec)
-            if path.suffix not in (".toml", ".urdf", ".xacro") or not path.is_file():
+            if path.suffix not in (".toml", ".urdf", ".xacro") or (
+                check_files and not path.is_file()
+            ):
                 raise ConfigError(
                     f"{section}.model",
                     f"one of {', '.join(BUILTIN)} or an existing DH table *.toml or "

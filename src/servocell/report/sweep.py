@@ -14,15 +14,21 @@ samples with their parameters, failed chunks with their error).
 from __future__ import annotations
 
 import datetime as _dt
+import math
+import os
 from collections.abc import Mapping, Sequence
 from html import escape
 from pathlib import Path
 from typing import Any
 
 from servocell import __version__
-from servocell.io import read_json_object
 from servocell.report.figures import figures_html, listed_figure
-from servocell.report.folder import FolderFileRefused, skipped
+from servocell.report.folder import (
+    FolderFileRefused,
+    check_plain_name,
+    read_folder_json,
+    skipped,
+)
 from servocell.report.format import format_number, format_value
 from servocell.report.sweep_plots import plots_section, read_results
 from servocell.report.tables import value_cell as _cell
@@ -39,6 +45,36 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
         '<div class="scroll"><table class="data">'
         f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
     )
+
+
+def _in_folder(out_dir: Path, name: str) -> bool:
+    """A file (or link) ``name`` is in the folder; never looked for elsewhere."""
+    try:
+        return os.path.lexists(Path(out_dir) / check_plain_name(name))
+    except FolderFileRefused:
+        return False
+
+
+def _squared(x: float | None) -> float | None:
+    return None if x is None else x * x
+
+
+def _last(stop: Any) -> Any:
+    """The last sample of a chunk ending before ``stop`` (``stop`` itself if no number)."""
+    return stop - 1 if isinstance(stop, int) and not isinstance(stop, bool) else stop
+
+
+def _map(value: Any) -> Mapping[str, Any]:
+    """``value`` if a JSON object, else ``{}`` (a received summary may hold anything)."""
+    return value if isinstance(value, Mapping) else {}
+
+
+def _num(value: Any) -> float | None:
+    """``value`` as a finite number, else ``None`` (``true`` is no number here)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    x = float(value)
+    return x if math.isfinite(x) else None
 
 
 def _distribution(d: Any) -> str:
@@ -77,7 +113,7 @@ def _results(out_dir: Path) -> tuple[Any, str]:
 
 def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: str) -> str:
     """The page of a sweep folder (see the module docstring)."""
-    s = read_json_object(out_dir / "summary.json")
+    s = read_folder_json(out_dir, "summary.json") or {}
     entry = manifest.get("sweep") if isinstance(manifest, Mapping) else None
     entry = entry if isinstance(entry, Mapping) else {}
     units = entry.get("parameters") if isinstance(entry.get("parameters"), Mapping) else {}
@@ -89,9 +125,10 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         return unit_of(name)
 
     name = str(s.get("sweep", entry.get("name", out_dir.name)))
-    fr = s.get("failure_rate") if isinstance(s.get("failure_rate"), Mapping) else {}
-    ci = fr.get("ci95") or [None, None]
-    rate = fr.get("value")
+    fr = _map(s.get("failure_rate"))
+    ci = fr.get("ci95")
+    ci = [_num(c) for c in ci] if isinstance(ci, list) and len(ci) == 2 else [None, None]
+    rate = _num(fr.get("value"))
     rate_text = "n/a" if rate is None else f"{100 * rate:.2f} %"
     ci_text = (
         f"95 % interval [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}] % ({fr.get('method', '')})"
@@ -131,8 +168,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
         rows.append(
             [p, _distribution(dist), unit(p), info.get("nominal"), info.get("description")]
         )
-    fixed = [[k, v, unit(k), "nominal"] for k, v in (s.get("nominal") or {}).items()] + [
-        [k, v, unit(k), "setting"] for k, v in (s.get("settings") or {}).items()
+    fixed = [[k, v, unit(k), "nominal"] for k, v in _map(s.get("nominal")).items()] + [
+        [k, v, unit(k), "setting"] for k, v in _map(s.get("settings")).items()
     ]
     parameters = (
         '<section id="parameters"><h2>Parameters</h2><h3>Uncertain (sampled)</h3>'
@@ -173,7 +210,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
     figure_names = entry.get("figures")
     if not (isinstance(figure_names, list) and all(isinstance(n, str) for n in figure_names)):
         figure_names = [f"{name}-distributions.png", f"{name}-sensitivity.png"]
-        figure_names = [n for n in figure_names if (out_dir / n).is_file()]
+        # the name is the summary's: only a plain name is looked for, in the folder
+        figure_names = [n for n in figure_names if _in_folder(out_dir, n)]
     dist_figs = [
         listed_figure(out_dir, "distributions", n)
         for n in figure_names
@@ -208,17 +246,17 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
             "or no uncertain parameter.</p>"
         )
     else:
-        method = next(iter(sens.values())).get("method", "")
+        method = _map(next(iter(sens.values()))).get("method", "")
         parts.append(f'<p class="meta">{escape(str(method))}.</p>')
         for metric, v in sens.items():
             if not isinstance(v, Mapping):
                 continue
-            first = v.get("first_order") or {}
-            src = v.get("src") or {}
-            ranking = v.get("ranking") or list(first)
+            first, src = _map(v.get("first_order")), _map(v.get("src"))
+            ranking = v.get("ranking") if isinstance(v.get("ranking"), list) else list(first)
             rows = [
-                [p, unit(p), first.get(p), src.get(p), None if src.get(p) is None else src[p] ** 2]
+                [p, unit(p), first.get(p), src.get(p), _squared(_num(src.get(p)))]
                 for p in ranking
+                if isinstance(p, str)
             ]
             parts.append(
                 f'<h3><code>{escape(metric)}</code> <span class="muted">(n = '
@@ -238,7 +276,8 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
 
     # failures
     failed_rows, n_failed = _failed_samples(table, list(params))
-    chunks = s.get("failed_chunks") or []
+    chunks = s.get("failed_chunks")
+    chunks = [c for c in chunks if isinstance(c, Mapping)] if isinstance(chunks, list) else []
     parts = ['<section id="failures"><h2>Failures</h2>']
     failures_n, completed = format_number(s.get("failures")), format_number(s.get("completed"))
     parts.append(
@@ -258,7 +297,7 @@ def build_sweep_report(out_dir: Path, manifest: Mapping[str, Any] | None, css: s
             _table(
                 ("first sample", "last sample", "attempts", "error"),
                 [
-                    [c.get("start"), c.get("stop", 0) - 1, c.get("attempts"), c.get("error")]
+                    [c.get("start"), _last(c.get("stop")), c.get("attempts"), c.get("error")]
                     for c in chunks
                 ],
             )
