@@ -186,6 +186,14 @@ def _judge_config(data: dict, touched: list[str]):
     return cfg
 
 
+def test_a_visibility_refusal_names_the_camera_skew_among_its_deciding_fields():
+    """Found by the property below: a skew of 2956 hides the tool markers, and the
+    refusal on tool_robot.markers_m must say that camera.skew decides it."""
+    assert (
+        _judge_config({"stages": ["pipeline"], "camera": {"skew": 2956}}, ["camera.skew"]) is None
+    )
+
+
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(stage_list=stages, edits=config_edits)
 def test_hostile_config_fields_are_refused_naming_the_field_or_cost_under_the_cap(

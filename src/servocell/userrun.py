@@ -256,8 +256,8 @@ def _check_six_dof(cell: Cell) -> None:
         raise ConfigError(
             "reference.points_m",
             "reference markers in view of both cameras from the stage-1 start viewpoint "
-            "(decided by the camera's fu_m, fv_m, principal_point_px, resolution_px and "
-            "pixel_pitch_m or angle_of_view_deg, the stereo baseline_m and "
+            "(decided by the camera's fu_m, fv_m, principal_point_px, skew, resolution_px "
+            "and pixel_pitch_m or angle_of_view_deg, the stereo baseline_m and "
             f"pipeline.sphere_radius_m = {scene.sphere_radius:g} m)",
             Described(f"{len(scene.reference_points)} markers, not all in both images"),
         )
@@ -304,8 +304,9 @@ def _check_tool_visible(cell: Cell, scene, seen) -> None:
         "tool_robot.markers_m",
         "tool markers that, at the target, some stage-1 viewpoint sees with the reference "
         "markers (decided by tool_robot.tool_point_m, markers_m, target.xyz_m, rpy_deg, the "
-        "camera's fu_m, fv_m, resolution_px, pixel_pitch_m or angle_of_view_deg, "
-        "stereo.baseline_m, pipeline.sphere_radius_m and elevation_range_deg)",
+        "camera's fu_m, fv_m, principal_point_px, skew, resolution_px, pixel_pitch_m or "
+        "angle_of_view_deg, stereo.baseline_m, pipeline.sphere_radius_m and "
+        "elevation_range_deg)",
         Described(f"none of the viewpoints at {lo:g}..{hi:g} deg elevation sees them"),
     )
 
