@@ -104,7 +104,8 @@ def test_expressions_that_reach_code_are_refused_before_they_run(tmp_path, expre
     marker = tmp_path / "MARKER"
     body = f'{_GLOBALS}<link name="l0"/><link name="${{{expression}}}"/>'
     path = _xacro(tmp_path / "robot", body.replace("os.system(1)", f"os.system('touch {marker}')"))
-    with pytest.raises(InputError, match=_OUTSIDE):
+    # refused by the evaluator, or (a name xacro's tables no longer hold) by xacro
+    with pytest.raises(InputError, match=f"{_OUTSIDE}|does not expand"):
         load_urdf(path, allow_xacro=True)
     assert not marker.exists()
 
@@ -367,3 +368,60 @@ def test_a_prismatic_joint_is_refused_before_anything_is_written(tmp_path):
     assert result.exit_code == 2, result.output
     assert "tool_robot.model" in result.output and "joint j3 is prismatic" in result.output
     assert not out.exists() or not any(out.iterdir())
+
+
+def _chain(n: int) -> str:
+    joints = "".join(
+        f'<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{i - 1}"/>'
+        f'<child link="l{i}"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        for i in range(1, n + 1)
+    )
+    return f'<link name="l0"/>{joints}'
+
+
+@pytest.mark.parametrize("n", [65, 1000, 10_000])
+def test_a_chain_too_long_for_pinocchio_is_refused_before_it_is_built(tmp_path, n):
+    """The red team's parent-side attack: 1,000 joints took Pinocchio over 20 GB,
+    10,000 crashed its parser."""
+    path = tmp_path / "long.urdf"
+    path.write_text(f"{_HEAD}{_chain(n)}</robot>\n")
+    start = time.monotonic()
+    with pytest.raises(InputError, match=r"a robot of at most \d+ (links|joints)"):
+        load_urdf(path)
+    assert time.monotonic() - start < 5.0
+
+
+def test_a_xacro_whose_macros_multiply_into_too_many_joints_is_refused(tmp_path):
+    """1,192 bytes of nested macros expanding into 1,000 joints (the red team's DoS)."""
+    body = (
+        '<xacro:macro name="j" params="i"><link name="l${i}"/><joint name="j${i}" '
+        'type="revolute"><parent link="l0"/><child link="l${i}"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></xacro:macro>'
+        '<xacro:macro name="ten" params="p">'
+        + "".join(f'<xacro:j i="${{p*10+{k}+1}}"/>' for k in range(10))
+        + '</xacro:macro><xacro:macro name="hundred" params="q">'
+        + "".join(f'<xacro:ten p="${{q*10+{k}}}"/>' for k in range(10))
+        + '</xacro:macro><link name="l0"/>'
+        + "".join(f'<xacro:hundred q="{k}"/>' for k in range(10))
+    )
+    start = time.monotonic()
+    with pytest.raises(InputError, match=r"a robot of at most \d+ (links|joints)"):
+        load_urdf(_xacro(tmp_path, body), allow_xacro=True)
+    assert time.monotonic() - start < 30.0
+
+
+def test_the_red_teams_escape_through_the_python_namespace_is_stopped(tmp_path):
+    """data/hostile/namespace_escape.urdf.xacro reached vars and type through
+    ``python.values()``, spread them into ``map``, rebound the audit hook's tables and
+    read /etc/hostname into a link name, before the evaluator held functions and
+    namespaces out of values."""
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    path = folder / "robot.urdf.xacro"
+    path.write_text((DATA / "hostile" / "namespace_escape.urdf.xacro").read_text())
+    with pytest.raises(InputError, match=f"{_OUTSIDE}|does not expand") as err:
+        load_urdf(path, allow_xacro=True)
+    hostname = Path("/etc/hostname")
+    if hostname.exists() and hostname.read_text().strip():
+        assert hostname.read_text().strip() not in str(err.value).split("xacro")[-1]

@@ -63,10 +63,16 @@ def test_values_are_pythons(text):
         "[x for x in ().__class__.__mro__]", "9**9**9", "'a' * 10**10", "[0] * 10**9",
         "python.range(10**12)", "[1 for i in python.range(3000) for j in python.range(3000)]",
         "dims.__len__()", "prefix.format(1)", "{**cfg}", "f'{cfg}'", "(x := 1)",
+        # the red team's escapes: a namespace's methods, functions as values or items,
+        # a starred list of functions, a dunder key through get, key= callables
+        "list(python.values())", "dict(python)", "[python.sum]", "python.sum(*[len])",
+        "python.sorted([1], key=len)", "max([1, 2], key=len)", "cfg.get('__class__')",
+        "python.sum([str])", "(len if n else str)", "{'f': len}", "[f for f in [len]]",
     ],
 )  # fmt: skip
 def test_what_reaches_code_or_exhausts_the_machine_is_refused(text):
-    with pytest.raises(Refused):
+    # a namespace's own methods are not its entries: that lookup is a NameError
+    with pytest.raises((Refused, NameError)):
         _evaluator().evaluate(text, SYMBOLS)
 
 

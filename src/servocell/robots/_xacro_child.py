@@ -92,6 +92,39 @@ def _confine(limits: dict) -> None:
     _limit(resource.RLIMIT_CORE, 0)
     _limit(resource.RLIMIT_NPROC, 0)
     _no_network()
+    _drop_capabilities()
+
+
+def _drop_capabilities() -> None:
+    """Give up every capability (root keeps its uid, not its powers) and gain none.
+
+    Run as root, the child could otherwise undo its network namespace (``setns`` into
+    the parent's needs CAP_SYS_ADMIN), ignore RLIMIT_NPROC or override file
+    permissions. Where the calls fail (not Linux), nothing is dropped: the docs say so.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_no_new_privs, pr_capbset_drop = 38, 24
+        libc.prctl(pr_set_no_new_privs, 1, 0, 0, 0)
+        for cap in range(64):  # the bounding set first (needs CAP_SETPCAP, still held)
+            libc.prctl(pr_capbset_drop, cap, 0, 0, 0)
+
+        class Header(ctypes.Structure):
+            _fields_ = [("version", ctypes.c_uint32), ("pid", ctypes.c_int)]
+
+        class Data(ctypes.Structure):
+            _fields_ = [
+                ("effective", ctypes.c_uint32),
+                ("permitted", ctypes.c_uint32),
+                ("inheritable", ctypes.c_uint32),
+            ]
+
+        header = Header(0x20080522, 0)  # _LINUX_CAPABILITY_VERSION_3
+        libc.capset(ctypes.byref(header), (Data * 2)())
+    except (OSError, AttributeError):
+        pass
 
 
 def _no_network() -> bool:
@@ -132,34 +165,47 @@ def _inside(path: str, roots: list[str]) -> bool:
 
 
 def _install_hook(roots: list[str], ancestors: list[str]) -> None:
+    # Everything the hook uses is bound here, once: module globals could be rebound
+    # later, the hook's own closure cannot.
+    command, write, read, listing = _COMMAND, _WRITE, _READ, _LIST
+    write_flags, codes, inside = _WRITE_FLAGS, dict(EXIT), _inside
+    realpath, fsdecode, basename, dirname = (
+        os.path.realpath,
+        os.fsdecode,
+        os.path.basename,
+        os.path.dirname,
+    )
+    roots, ancestors = tuple(roots), frozenset(ancestors)
+    flush, leave = sys.stdout.flush, os._exit
+
     def refuse(kind: str) -> None:
-        sys.stdout.flush()
-        os._exit(EXIT[kind])  # not an exception: the file cannot catch it
+        flush()
+        leave(codes[kind])  # not an exception: the file cannot catch it
 
     def hook(event: str, args: tuple) -> None:
-        if event.startswith(_COMMAND):
+        if event.startswith(command):
             refuse("command")
         if event.startswith("socket."):
             refuse("network")
-        if event.startswith(_WRITE):
+        if event.startswith(write):
             refuse("write")
-        if event.startswith(_READ):
+        if event.startswith(read):
             refuse("read")
-        if event.startswith(_LIST):
+        if event.startswith(listing):
             where = args[0] if args and args[0] is not None else "."
-            if isinstance(where, int) or not _inside(os.path.realpath(os.fsdecode(where)), roots):
+            if isinstance(where, int) or not inside(realpath(fsdecode(where)), roots):
                 refuse("read")
         if event == "open":
             name, mode, flags = args
             if isinstance(name, int):
                 return  # an already-open descriptor (stdin, stdout)
             if (mode is not None and any(c in str(mode) for c in "wax+")) or (
-                isinstance(flags, int) and flags & _WRITE_FLAGS
+                isinstance(flags, int) and flags & write_flags
             ):
                 refuse("write")
-            real = os.path.realpath(os.fsdecode(name))
-            package_xml = os.path.basename(real) == "package.xml"
-            if not (_inside(real, roots) or (package_xml and os.path.dirname(real) in ancestors)):
+            real = realpath(fsdecode(name))
+            package_xml = basename(real) == "package.xml"
+            if not (inside(real, roots) or (package_xml and dirname(real) in ancestors)):
                 refuse("read")
 
     sys.addaudithook(hook)

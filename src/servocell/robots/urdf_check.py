@@ -40,6 +40,12 @@ from servocell.robots.file_ranges import (
 MAX_URDF_BYTES = 32 << 20
 #: Deepest element nesting accepted (a URDF's is under 10).
 MAX_DEPTH = 64
+#: Most joints that move (not ``fixed``): Pinocchio's data for a chain grows faster
+#: than its length (measured: 64 joints ~20 MB, 300 joints 2.7 GB, 1,000 joints over
+#: 20 GB, 10,000 a stack overflow in its parser), and a robot arm has 6 or 7.
+MAX_MOVING_JOINTS = 64
+#: Most links, and most joints of any type (fixed frames included).
+MAX_LINKS = 512
 
 
 def _root(text: str, source: str) -> ET.Element:
@@ -203,7 +209,16 @@ def check_urdf_text(text: str, source: str) -> None:
     root = _root(text, source)
     # the robot's own links and joints: <gazebo>, <transmission> and other extensions
     # hold elements of the same names in other formats (SDF axes, joint references)
-    for link in root.findall("link"):
+    links, joints = root.findall("link"), root.findall("joint")
+    moving = [j for j in joints if j.get("type") != "fixed"]
+    for what, items, most in (
+        ("links", links, MAX_LINKS),
+        ("joints", joints, MAX_LINKS),
+        ("joints that move", moving, MAX_MOVING_JOINTS),
+    ):
+        if len(items) > most:
+            raise InputError(source, f"a robot of at most {most} {what}", len(items))
+    for link in links:
         _inertial(f"{source}: link {link.get('name', '?')[:60]}", link)
-    for joint in root.findall("joint"):
+    for joint in joints:
         _joint(f"{source}: joint {joint.get('name', '?')[:60]}", joint)

@@ -14,9 +14,14 @@ file's own values can run:
   xacro's own (``load_yaml``, ``arg``, ``tokenize``, ``dotify``, messages): nothing
   else (``type``, ``vars``, ``eval``, lambdas, classes, ``__import__`` cannot be
   named or reached);
-- attributes only of xacro's namespaces (``math.pi``, ``xacro.load_yaml``), of loaded
-  YAML (dotted access), and the methods in :data:`SAFE_METHODS` of strings, lists and
-  dicts; never a name that starts with ``_``;
+- attributes only of xacro's namespaces (``math.pi``, ``xacro.load_yaml``: looked up as
+  their entries, never as Python attributes), of loaded YAML (dotted access), and the
+  methods in :data:`SAFE_METHODS` of plain strings, lists and dicts; never a name or
+  key that starts with ``_``;
+- a function (or a type) only where it is called, and a namespace only before its
+  ``.name``: neither is ever a value, an argument or an item, so nothing that calls
+  what it is given (``sorted(key=)``, ``max(key=)``) can be handed a function, and no
+  namespace's contents can be copied out;
 - sizes bounded (:data:`MAX_ITEMS` items built at once, :data:`MAX_POW_BITS` for
   ``**``, :data:`MAX_STEPS` evaluated nodes per expression), so ``9**9**9`` or
   ``'a' * 10**10`` are refused at once instead of exhausting the machine.
@@ -35,14 +40,14 @@ import operator
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-#: Built-in functions an expression may call (xacro exposes these and more; ``type``,
-#: ``vars``, ``hash`` and the like are left out: they reach or reveal internals).
+#: Built-in functions an expression may call (xacro exposes these and more: ``type``,
+#: ``vars``, ``hash``, ``isinstance``, ``map``, ``filter`` are left out, as they reach
+#: internals or take a function or a type as a value, which no expression may hold).
 SAFE_BUILTINS: frozenset[str] = frozenset(
     {
-        "abs", "all", "any", "bool", "complex", "dict", "divmod", "enumerate", "filter",
-        "float", "frozenset", "int", "isinstance", "len", "list", "map", "max", "min",
-        "ord", "range", "repr", "reversed", "round", "set", "slice", "sorted", "str",
-        "sum", "tuple", "zip",
+        "abs", "all", "any", "bool", "complex", "dict", "divmod", "enumerate", "float",
+        "frozenset", "int", "len", "list", "max", "min", "ord", "range", "repr",
+        "reversed", "round", "set", "slice", "sorted", "str", "sum", "tuple", "zip",
     }
 )  # fmt: skip
 #: Methods an expression may call on a string, list or dict.
@@ -96,6 +101,9 @@ _COMPARE: dict[type, Callable[[Any, Any], Any]] = {
     ast.IsNot: operator.is_not,
 }
 _CONTAINERS = (str, bytes, list, tuple, dict, set, frozenset, range)
+#: Types whose SAFE_METHODS may be called: exactly these, no subclass (xacro's
+#: NameSpace and YAML wrappers are dicts and lists with more behind them).
+_PLAIN = (str, list, tuple, dict)
 
 
 def _size(value: Any) -> int:
@@ -122,14 +130,23 @@ class Evaluator:
     Parameters
     ----------
     namespaces : tuple of type
-        Types whose attributes are names looked up (xacro's ``NameSpace``, its YAML
-        wrappers): attribute ``a.b`` is ``a[b]`` for them.
+        Symbol tables (xacro's ``Table``, ``NameSpace``): ``a.b`` is the entry ``a[b]``,
+        and a table is never a value (it holds functions).
     functions : iterable of callable
         xacro's own functions an expression may call (``load_yaml``, ...), by identity.
+    wrappers : tuple of type
+        Loaded data with dotted access (xacro's YAML dict wrapper): ``a.b`` is ``a[b]``.
     """
 
-    def __init__(self, namespaces: tuple[type, ...], functions: Iterable[Callable]) -> None:
+    def __init__(
+        self,
+        namespaces: tuple[type, ...],
+        functions: Iterable[Callable],
+        wrappers: tuple[type, ...] = (),
+    ) -> None:
         self.namespaces = namespaces
+        self.wrappers = wrappers
+        self._keyed = (*namespaces, *wrappers)
         safe = [getattr(builtins, n) for n in SAFE_BUILTINS]
         safe += [v for k, v in vars(math).items() if callable(v) and not k.startswith("_")]
         self._callable_ids = {id(f) for f in (*safe, *functions)}
@@ -166,27 +183,47 @@ class Evaluator:
     def _attribute(self, value: Any, name: str) -> Any:
         if name.startswith("_"):
             raise Refused("an attribute starting with _")
-        if isinstance(value, self.namespaces):
-            return getattr(value, name)
-        if isinstance(value, (str, list, tuple, dict)) and name in SAFE_METHODS:
+        if isinstance(value, self._keyed):
+            # an entry, never a Python attribute (a NameSpace is a dict: .values() etc.)
+            try:
+                return value[name]
+            except KeyError:
+                raise NameError(f"name '{name}' is not defined") from None
+        if type(value) in _PLAIN and name in SAFE_METHODS:
             return getattr(value, name)
         raise Refused("an attribute outside xacro's namespaces")
 
     def _allowed(self, func: Any) -> bool:
         bound = getattr(func, "__self__", None)
         name = getattr(func, "__name__", "")
-        is_method = isinstance(bound, (str, list, tuple, dict)) and name in SAFE_METHODS
+        is_method = type(bound) in _PLAIN and name in SAFE_METHODS
         return is_method or id(func) in self._callable_ids
+
+    def _data(self, value: Any) -> Any:
+        """``value`` if it may be a value: no function, type or namespace."""
+        if callable(value) or isinstance(value, self.namespaces):
+            raise Refused("a function or a namespace used as a value")
+        return value
 
     def _call(self, func: Any, args: list, kwargs: dict) -> Any:
         if not self._allowed(func):
             raise Refused("a call of a function outside the allowed ones")
+        for a in (*args, *kwargs.values()):
+            self._data(a)
+        if getattr(func, "__name__", "") == "get" and args and str(args[0]).startswith("_"):
+            raise Refused("a key starting with _")
         if func is range:
             if len(range(*args)) > MAX_ITEMS:
                 raise Refused("a range too large")
         result = func(*args, **kwargs)
         if _size(result) > MAX_ITEMS:
             raise Refused("a result too large")
+        if isinstance(result, (list, tuple, set, frozenset)):
+            for item in result:
+                self._data(item)
+        elif isinstance(result, dict):
+            for item in result.values():
+                self._data(item)
         return result
 
     def _comprehension(self, node, scopes: list[Mapping], make: Callable):
@@ -202,6 +239,7 @@ class Evaluator:
             if gen.is_async:
                 raise Refused("an async comprehension")
             for item in self._eval(gen.iter, [scope, *scopes]):
+                self._data(item)
                 inner = dict(scope)
                 self._bind(gen.target, item, inner)
                 if all(self._eval(c, [inner, *scopes]) for c in gen.ifs):
@@ -224,15 +262,20 @@ class Evaluator:
         else:
             raise Refused("a comprehension target that is not a name")
 
-    def _eval(self, node: ast.AST, scopes: list[Mapping]) -> Any:
+    def _eval(self, node: ast.AST, scopes: list[Mapping], role: str = "value") -> Any:
+        """The value of ``node`` in its ``role``: ``"value"`` (data only), ``"callee"``
+        (an allowed function) or ``"base"`` (what an attribute or subscript is taken of,
+        which enforce their own rules)."""
         self._steps += 1
         if self._steps > MAX_STEPS:
             raise Refused("an expression that takes too many steps")
         value = self._node(node, scopes)
-        # no other callable is ever a value, so map(), sorted(key=) and the like, which
-        # call what they are given, only ever call allowed functions too
-        if callable(value) and not self._allowed(value):
-            raise Refused("a function outside the allowed ones")
+        if role == "callee":
+            if not self._allowed(value):
+                raise Refused("a call of a function outside the allowed ones")
+            return value
+        if role == "value":
+            return self._data(value)
         return value
 
     def _node(self, node: ast.AST, scopes: list[Mapping]) -> Any:
@@ -265,7 +308,7 @@ class Evaluator:
         if isinstance(node, ast.IfExp):
             return ev(node.body if ev(node.test, scopes) else node.orelse, scopes)
         if isinstance(node, ast.Subscript):
-            value, index = ev(node.value, scopes), ev(node.slice, scopes)
+            value, index = ev(node.value, scopes, "base"), ev(node.slice, scopes)
             if isinstance(index, str) and index.startswith("_"):
                 raise Refused("a key starting with _")
             return value[index]
@@ -273,12 +316,12 @@ class Evaluator:
             parts = (node.lower, node.upper, node.step)
             return slice(*(None if p is None else ev(p, scopes) for p in parts))
         if isinstance(node, ast.Attribute):
-            return self._attribute(ev(node.value, scopes), node.attr)
+            return self._attribute(ev(node.value, scopes, "base"), node.attr)
         if isinstance(node, ast.Call):
             args: list = []
             for a in node.args:
                 if isinstance(a, ast.Starred):
-                    args.extend(ev(a.value, scopes))
+                    args.extend(self._data(x) for x in ev(a.value, scopes))
                 else:
                     args.append(ev(a, scopes))
             kwargs = {}
@@ -286,7 +329,7 @@ class Evaluator:
                 if kw.arg is None:
                     raise Refused("a ** argument")
                 kwargs[kw.arg] = ev(kw.value, scopes)
-            return self._call(ev(node.func, scopes), args, kwargs)
+            return self._call(ev(node.func, scopes, "callee"), args, kwargs)
         if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
             items = [ev(e, scopes) for e in node.elts]
             kind = {ast.Tuple: tuple, ast.List: list, ast.Set: set}[type(node)]
@@ -327,7 +370,12 @@ def install(xacro_module: Any, substitution_args: Any) -> Evaluator:
     enough.
     """
     symbols = xacro_module._global_symbols
-    namespaces = (xacro_module.NameSpace, xacro_module.YamlDictWrapper)
+    # what no expression may reach, even by name: the python namespace's type, vars,
+    # hash, ... (xacro exposes them) go from this child's tables
+    python = symbols.get("python")
+    if isinstance(python, dict):
+        for name in [k for k in dict.keys(python) if k not in SAFE_BUILTINS]:
+            dict.__delitem__(python, name)
     own: list[Callable] = []
     ns = symbols.get("xacro")
     if ns is not None:
@@ -339,7 +387,7 @@ def install(xacro_module: Any, substitution_args: Any) -> Evaluator:
         if callable(v) and k in ("load_yaml", "abs_filename", "dotify", "sorted", "range")
     ]
     own += [xacro_module.YamlDictWrapper, xacro_module.YamlListWrapper.wrap]
-    evaluator = Evaluator(namespaces, own)
+    evaluator = Evaluator((xacro_module.Table,), own, (xacro_module.YamlDictWrapper,))
 
     def safe_eval(expr: str, globals: Mapping, locals: Mapping | None = None) -> Any:
         return evaluator.evaluate(expr, globals, locals)
