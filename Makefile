@@ -4,15 +4,27 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test bench lint format clean chromium
+.PHONY: install run test bench lint format clean chromium js
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml package.json package-lock.json js/three-entry.js
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install -e '.[dev]'
+	$(MAKE) js
 	touch $(STAMP)
+
+# The report's 3-D replay draws with three.js (npm, MIT): `npm ci` installs the locked
+# versions, esbuild bundles them into one script the report inlines (no network at
+# run time), and three.js's LICENSE is copied beside it (the page embeds it too).
+VENDOR := src/servocell/report/vendor
+js:
+	npm ci --ignore-scripts --no-audit --no-fund
+	mkdir -p $(VENDOR)
+	node_modules/.bin/esbuild js/three-entry.js --bundle --format=iife --global-name=THREE \
+	  --minify --legal-comments=none --log-level=warning --outfile=$(VENDOR)/three.bundle.js
+	cp node_modules/three/LICENSE $(VENDOR)/three.LICENSE
 
 run: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/servocell reproduce --out out

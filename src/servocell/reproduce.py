@@ -9,7 +9,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -87,11 +87,12 @@ def figure_path(out: Path, scenario_id: str, name: str) -> Path:
 
 @dataclass(frozen=True)
 class _Finished:
-    """One finished scenario, ready to write: metrics (JSON-ready), PNGs, seconds."""
+    """One finished scenario, ready to write: metrics (JSON-ready), PNGs, seconds, data files."""
 
     metrics: dict[str, Any]
     pngs: dict[str, bytes]
     elapsed: float
+    files: dict[str, bytes] = field(default_factory=dict)
 
 
 def _run_one(sc: Scenario) -> _Finished:
@@ -109,7 +110,7 @@ def _run_one(sc: Scenario) -> _Finished:
     finally:
         for fig in result.figures.values():
             plt.close(fig)
-    return _Finished(metrics, pngs, elapsed)
+    return _Finished(metrics, pngs, elapsed, dict(result.files))
 
 
 def resolve_jobs(jobs: int | str, n_scenarios: int) -> int:
@@ -352,6 +353,8 @@ def run_scenarios(
         try:
             for name, png in done.pngs.items():
                 atomic_write_bytes(figure_path(out, sc.id, name), png)
+            for name, data in done.files.items():
+                atomic_write_bytes(out / f"{sc.id}-{name}", data)
             record_scenario(out, sc.id, entry)
             merge_json(out / "metrics.json", sc.id, done.metrics)
         except BaseException:  # a full disk, or Ctrl-C between two files

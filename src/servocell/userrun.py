@@ -65,7 +65,7 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
             return vs_6dof.compare_laws(p, scene=scene())
         if stage == "iso9283":
             return iso9283.run_on(p, scene())
-        return pipeline.run_on(p, scene())
+        return pipeline.run_on(p, scene(), replay=True)
 
     if stage == next((s for s in cell.stages if s in _SIX_DOF), None):
         from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it

@@ -125,6 +125,10 @@ class Stage1Result:
         in turn -> best, one frame per picture, and the final ``M`` frames.
     trace_t, trace_pos : (K,), (K, 3) ndarray
         Camera position (model) at the start of each leg, for the timeline.
+    path_q : (K, 6) ndarray
+        The camera robot's joints, rad, at the end of each leg from ``trace_t[k - 1]``
+        (``path_q[0]`` is home): home, each pictured pose in turn, best (the replay's
+        moves, :mod:`servocell.replay`).
     """
 
     best: Viewpoint
@@ -132,6 +136,7 @@ class Stage1Result:
     duration_s: float
     trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    path_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
 
 def move_energy(dynamics, q0, q1, duration: float, n: int = 200) -> float:
@@ -371,4 +376,4 @@ def pattern_search(
         times.append(t)
     pos.append((robot.fkine(path[-1]) @ scene.T_flange_camera)[:3, 3])
     t += current.M / scene.frame_rate_hz
-    return Stage1Result(current, visited, t, np.array(times), np.array(pos))
+    return Stage1Result(current, visited, t, np.array(times), np.array(pos), np.array(path))

@@ -46,7 +46,7 @@ frames, one frame of processing latency (:mod:`servocell.pipeline.measurement`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -101,6 +101,11 @@ class Stage2Result:
         ``"joints"`` (the real joint loops on the robot plant) or ``"designed"`` (T_in).
     engine : str
         The simulator's engine (``"c"``, ``"interpreter"``, ``"c+numpy"`` or ``"numpy"``).
+    q_true : (K, 6) ndarray
+        The camera robot's true joints at each sample (the model's plus the
+        compliance), rad.
+    camera_poses : (K, 4, 4) ndarray
+        True camera pose at each sample, world, m.
     """
 
     t: np.ndarray
@@ -125,6 +130,8 @@ class Stage2Result:
     duration_s: float
     inner_loop: str = "joints"
     engine: str = "numpy"
+    q_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    camera_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
 def image_jacobian(scene: CellScene, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -369,6 +376,8 @@ def run_stage2_batch(
                 duration_s=float(traj.t[-1]),
                 inner_loop=inner,
                 engine=traj.engine,
+                q_true=q_all[b] + delta[b],
+                camera_poses=T_all,
             )
         )
     return results

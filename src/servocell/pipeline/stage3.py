@@ -118,6 +118,8 @@ class Stage3Result:
         ``"joints"`` or ``"designed"``.
     engine : str
         The simulator's engine.
+    q_true : (K, 6) ndarray
+        The tool robot's true joints at each sample (with the disturbance), rad.
     """
 
     t: np.ndarray
@@ -139,6 +141,7 @@ class Stage3Result:
     final_tool_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     inner_loop: str = "joints"
     engine: str = "numpy"
+    q_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
 
 def tool_pose_from_features(
@@ -381,6 +384,7 @@ def run_stage3_batch(
                 final_tool_pose=T_all[-1],
                 inner_loop=inner,
                 engine=traj.engine,
+                q_true=q_all[b] + d[b],
             )
         )
     return results

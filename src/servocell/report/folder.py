@@ -11,7 +11,10 @@ file the report reads on a manifest's word goes through :func:`read_folder_file`
   refused; one to a sibling in the folder is fine);
 - it is a regular file (not a folder, FIFO or device) of at most ``max_bytes``;
 - a figure's bytes start with the PNG signature (:func:`read_figure`): the report
-  writes PNG only, and nothing else (SVG is text, and scriptable) is embedded.
+  writes PNG only, and nothing else (SVG is text, and scriptable) is embedded;
+- a 3-D replay (``<id>-replay.json``, :func:`read_replay`) is at most
+  :data:`MAX_REPLAY_BYTES` and passes :func:`servocell.replay.check_replay` (format,
+  version, every shape, finite numbers); the page embeds it re-serialized, as data.
 
 A refused file raises :class:`FolderFileRefused`; the report then writes the page
 without it, with a visible note, and warns (:class:`SkippedFileWarning`, which
@@ -33,6 +36,8 @@ from servocell.errors import ServocellError
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: A figure the report embeds (base64) is at most this large, bytes; ours are < 1 MB.
 MAX_FIGURE_BYTES = 50_000_000
+#: A replay file is at most this large, bytes; a run's is a few hundred kB.
+MAX_REPLAY_BYTES = 8_000_000
 
 
 class FolderFileRefused(ServocellError, ValueError):
@@ -153,6 +158,26 @@ def read_figure(out_dir: Path | str, name: object) -> bytes:
     if not data.startswith(PNG_SIGNATURE):
         raise FolderFileRefused(str(name), "not a PNG image (the report embeds PNG figures only)")
     return data
+
+
+def read_replay(out_dir: Path | str, name: object) -> dict:
+    """A stage's 3-D replay data (:func:`read_folder_file`, then :func:`servocell.replay.decode`).
+
+    Raises
+    ------
+    FolderFileRefused
+        See :func:`read_folder_file`; also when the bytes are not a replay the viewer
+        can play (the reason names the first problem found).
+    FileNotFoundError
+        No such file.
+    """
+    from servocell.replay import ReplayError, decode
+
+    data = read_folder_file(out_dir, name, max_bytes=MAX_REPLAY_BYTES)
+    try:
+        return decode(data)
+    except ReplayError as err:
+        raise FolderFileRefused(str(name), f"not a replay file ({err})") from None
 
 
 def skipped(what: str, err: FolderFileRefused, source: str = "manifest.json") -> str:

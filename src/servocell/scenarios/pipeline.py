@@ -193,11 +193,13 @@ def run(params: Mapping[str, Any]) -> ScenarioResult:
     return run_on(params, scene_from_params(params))
 
 
-def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
+def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> ScenarioResult:
     """The procedure on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
 
     ``params`` gives ``seed``, ``stage2_horizon_s`` and ``stage3_settle_s``; the scene
-    overrides of :data:`PARAMS` are not read.
+    overrides of :data:`PARAMS` are not read. ``replay``: also the 3-D replay's data
+    (file ``replay.json``, :func:`servocell.replay.pipeline_replay`), computed after
+    the run from its results (it draws nothing random: the metrics are the same).
     """
     r = run_pipeline(
         scene,
@@ -205,4 +207,9 @@ def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
         stage2_horizon_s=float(params["stage2_horizon_s"]),
         stage3_settle_s=float(params["stage3_settle_s"]),
     )
-    return ScenarioResult(dict(r.metrics), {"": _plot_timeline(r), "stage1": _plot_stage1(r)})
+    result = ScenarioResult(dict(r.metrics), {"": _plot_timeline(r), "stage1": _plot_stage1(r)})
+    if replay:
+        from servocell import replay as rp
+
+        result.files[rp.REPLAY_FILE] = rp.encode(rp.pipeline_replay(r))
+    return result

@@ -25,10 +25,14 @@ class ScenarioResult:
         ``"runs"`` (see ``servocell.metrics``).
     figures : dict of str to matplotlib Figure
         ``""`` is written as ``<id>.png``; any other name as ``<id>-<name>.png``.
+    files : dict of str to bytes
+        Data files written beside the figures as ``<id>-<name>`` (a 6-DOF stage's
+        replay, ``replay.json``: :mod:`servocell.replay`); not metrics.
     """
 
     metrics: dict[str, Any]
     figures: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, bytes] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,389 @@
+"""The 3-D replay of a 6-DOF run: the data the report's viewer plays.
+
+``servocell run`` writes one file per 6-DOF stage, ``<id>-replay.json``, at run time,
+so that the report (``servocell report``) rebuilds the replay from the folder alone
+and the page needs no robot kinematics: every pose is computed here, from the run's
+own joint trajectories, and written as numbers.
+
+The file (JSON, :data:`FORMAT`, version :data:`VERSION`; lengths in m, times in s):
+
+``camera``
+    The stereo pair: ``width_px``, ``height_px``, ``fu_px``, ``fv_px``, ``u0_px``,
+    ``v0_px``, ``left_centre_m`` and ``right_centre_m`` (the lens centres in the
+    stereo frame), ``depth_m`` (where the drawn view frusta are cut).
+``references_m``, ``tool_markers_m``
+    The reference markers (world) and the tool markers (in the tool-point frame).
+``target``
+    The tool's target pose, a row-major 3 x 4 ``[R | p]`` (12 numbers).
+``robots``
+    Per robot (``camera``, ``tool``): ``name`` and ``tool_in_flange`` (3 x 4), the
+    flange-to-tool transform the viewer composes with the last link frame.
+``clips``
+    One per run replayed (a pipeline has one: stages 1-3 in turn). Each has ``name``,
+    ``phases`` (``name``, ``t0_s``, ``t1_s``), ``t_s`` (K,), and per frame: ``links``
+    (per robot, the world frames of the chain, base to flange, each 3 x 4),
+    ``camera_pose`` (the stereo frame, true, 3 x 4), ``reference_seen`` and
+    ``tool_seen`` (per marker ``1`` left camera sees it, ``2`` right, ``3`` both, ``0``
+    neither: the camera model's own test, as the run's camera block applies it), and
+    ``tool_in_view`` (the run's own flag, all tool markers seen by both cameras; ``null``
+    where the phase has none), ``final_tool_position_m`` (the run's recorded true tool
+    point at its end).
+
+Frames are subsampled to at most :data:`MAX_FRAMES` per clip and numbers rounded to
+:data:`DECIMALS` decimals (10 um, and 1e-5 in a rotation), so a run's file stays
+a few hundred kB.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from servocell import transforms as tr
+
+__all__ = [
+    "DECIMALS",
+    "FORMAT",
+    "MAX_FRAMES",
+    "REPLAY_FILE",
+    "VERSION",
+    "ReplayError",
+    "chain_frames",
+    "check_replay",
+    "decode",
+    "encode",
+    "pipeline_replay",
+    "seen_by_each",
+    "subsample",
+]
+
+FORMAT = "servocell-replay"
+VERSION = 1
+#: The name a stage's replay is written under: ``<id>-replay.json``.
+REPLAY_FILE = "replay.json"
+#: Frames per clip at most (the paper cell's six stages stay well under 20 MB).
+MAX_FRAMES = 240
+#: Decimals kept of every number (m, rad, s).
+DECIMALS = 5
+#: Frames of each pipeline stage at most (stage 1 moves, stage 2 adjusts, stage 3 servoes).
+PIPELINE_PHASE_FRAMES = (80, 60, 100)
+
+
+class ReplayError(ValueError):
+    """A replay's data is not one :func:`check_replay` accepts (the message says why)."""
+
+
+def subsample(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
+    """Indices of at most ``max_frames`` of ``n`` samples, evenly spread, first and last kept."""
+    if n <= 0:
+        return np.zeros(0, dtype=int)
+    k = min(n, max(2, int(max_frames))) if n > 1 else 1
+    return np.unique(np.round(np.linspace(0, n - 1, k)).astype(int))
+
+
+def chain_frames(robot, q) -> np.ndarray:
+    """World frames (..., m, 4, 4) of a robot's chain, base first, flange last.
+
+    A DH robot: its frames 0..n (:meth:`~servocell.robots.DHRobot.fkine_all`). A URDF
+    robot (Pinocchio): the base, each joint's frame, then the flange (tip) frame.
+    """
+    if hasattr(robot, "fkine_all"):
+        return np.asarray(robot.fkine_all(q), float)
+    import pinocchio as pin
+
+    q = np.asarray(q, float)
+    flat = q.reshape(-1, robot.n)
+    model, data = robot.model, robot.model.createData()
+    tip = model.getFrameId(robot.tip)
+    out = []
+    for qk in flat:
+        pin.framesForwardKinematics(model, data, qk)
+        frames = [np.asarray(robot.base, float)]
+        frames += [data.oMi[j].homogeneous for j in range(1, model.njoints)]
+        frames.append(data.oMf[tip].homogeneous)
+        out.append(frames)
+    arr = np.asarray(out, float)
+    return arr.reshape(*q.shape[:-1], *arr.shape[1:])
+
+
+def tool_in_flange(robot, q) -> np.ndarray:
+    """The flange-to-tool transform (4, 4): the chain's last frame to :meth:`fkine`."""
+    return tr.invert(chain_frames(robot, q)[-1]) @ np.asarray(robot.fkine(q), float)
+
+
+def seen_by_each(stereo, T_world_camera: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Per point (N,): 1 if the left camera sees it, 2 the right, 3 both, 0 neither.
+
+    The same test as the stereo pair's own (``StereoCamera.in_view`` is the two
+    cameras' masks and-ed), camera by camera.
+    """
+    pc = tr.apply(tr.invert(np.asarray(T_world_camera, float)), np.asarray(points, float))
+    left = stereo.camera.in_view(pc - stereo.left_centre)
+    right = stereo.camera.in_view(pc - stereo.right_centre)
+    return left.astype(int) + 2 * right.astype(int)
+
+
+def _pose12(T: np.ndarray) -> np.ndarray:
+    """Row-major ``[R | p]`` (..., 12) of homogeneous transforms (..., 4, 4)."""
+    T = np.asarray(T, float)
+    return T[..., :3, :4].reshape(*T.shape[:-2], 12)
+
+
+def _camera_record(scene) -> dict[str, Any]:
+    cam = scene.stereo.camera
+    w, h = cam.image_size if cam.image_size is not None else (2 * cam.u0, 2 * cam.v0)
+    return {
+        "width_px": float(w),
+        "height_px": float(h),
+        "fu_px": float(cam.fu),
+        "fv_px": float(cam.fv),
+        "u0_px": float(cam.u0),
+        "v0_px": float(cam.v0),
+        "left_centre_m": np.asarray(scene.stereo.left_centre, float),
+        "right_centre_m": np.asarray(scene.stereo.right_centre, float),
+        "depth_m": float(scene.sphere_radius),
+    }
+
+
+def _scene_record(scene, q_camera, q_tool) -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "camera": _camera_record(scene),
+        "references_m": np.asarray(scene.reference_points, float),
+        "tool_markers_m": np.asarray(scene.markers_in_tool, float),
+        "target": _pose12(scene.tool_target),
+        "robots": {
+            "camera": {
+                "name": getattr(scene.camera_robot, "name", "camera robot"),
+                "tool_in_flange": _pose12(tool_in_flange(scene.camera_robot, q_camera)),
+            },
+            "tool": {
+                "name": getattr(scene.tool_robot, "name", "tool robot"),
+                "tool_in_flange": _pose12(tool_in_flange(scene.tool_robot, q_tool)),
+            },
+        },
+    }
+
+
+def _stage1_joints(scene, s1, t: np.ndarray) -> np.ndarray:
+    """The camera robot's joints (len(t), 6) along stage 1's moves (quintic legs).
+
+    Leg ``k`` starts at ``trace_t[k - 1]``, moves ``path_q[k - 1] -> path_q[k]`` in
+    :func:`~servocell.pipeline.sensing.move_duration` and holds for the picture.
+    """
+    from servocell.pipeline.sensing import move_duration, quintic
+
+    path, starts = np.asarray(s1.path_q, float), np.asarray(s1.trace_t, float)
+    speed = scene.rated_speed("camera")
+    q = np.empty((len(t), 6))
+    for i, ti in enumerate(t):
+        k = int(np.clip(np.searchsorted(starts, ti, side="right"), 1, len(path) - 1))
+        dur = move_duration(path[k - 1], path[k], speed)
+        q[i] = quintic(path[k - 1], path[k], dur, ti - starts[k - 1])[0]
+    return q
+
+
+def pipeline_replay(result, max_frames: Sequence[int] = PIPELINE_PHASE_FRAMES) -> dict[str, Any]:
+    """The replay of a :class:`~servocell.pipeline.run.PipelineResult` (stages 1-3).
+
+    Stage 1: the camera robot's moves through the viewpoints it pictured (model
+    kinematics, the calibrated mounting); stage 2: its true joints and camera pose
+    while the reference features converge; stage 3: the tool robot's true joints
+    with the camera held. The tool robot stands at stage 3's start through stages 1-2.
+    """
+    scene, s1, s2, s3 = result.scene, result.stage1, result.stage2, result.stage3
+    n1, n2, n3 = (int(n) for n in max_frames)
+    t1 = float(s1.duration_s)
+    t2 = t1 + float(s2.duration_s)
+    tool_start_q = np.asarray(s3.q_true[0], float)
+    cam_end_q = np.asarray(s2.q_true[-1], float)
+
+    # stage 1: times evenly over the search
+    ta = np.linspace(0.0, t1, max(2, n1))
+    qa = _stage1_joints(scene, s1, ta)
+    Ta = scene.camera_robot.fkine(qa) @ np.asarray(scene.T_flange_camera, float)
+    ib = subsample(len(s2.t), n2)
+    ic = subsample(len(s3.t), n3)
+    t = np.concatenate([ta, t1 + s2.t[ib], t2 + s3.t[ic]])
+    q_cam = np.concatenate([qa, s2.q_true[ib], np.repeat(cam_end_q[None], len(ic), 0)])
+    q_tool = np.concatenate([np.repeat(tool_start_q[None], len(ta) + len(ib), 0), s3.q_true[ic]])
+    T_cam = np.concatenate(
+        [Ta, s2.camera_poses[ib], np.repeat(s2.camera_poses[-1][None], len(ic), 0)]
+    )
+    T_tool = np.asarray(scene.tool_robot.fkine(q_tool), float)
+    markers = np.asarray(scene.markers_in_tool, float)
+    ref_seen = [seen_by_each(scene.stereo, T, scene.reference_points) for T in T_cam]
+    tool_seen = [
+        seen_by_each(scene.stereo, Tc, tr.apply(Tt, markers))
+        for Tc, Tt in zip(T_cam, T_tool, strict=True)
+    ]
+    in_view: list[int | None] = [None] * (len(ta) + len(ib))
+    in_view += [int(v) for v in np.asarray(s3.in_view)[ic]]
+    clip = {
+        "name": "pipeline: stages 1-3",
+        "phases": [
+            {"name": "stage 1: camera pose search", "t0_s": 0.0, "t1_s": t1},
+            {"name": "stage 2: camera adjustment", "t0_s": t1, "t1_s": t2},
+            {"name": "stage 3: tool manipulation", "t0_s": t2, "t1_s": float(t[-1])},
+        ],
+        "t_s": t,
+        "links": {
+            "camera": _pose12(chain_frames(scene.camera_robot, q_cam)),
+            "tool": _pose12(chain_frames(scene.tool_robot, q_tool)),
+        },
+        "camera_pose": _pose12(T_cam),
+        "reference_seen": np.asarray(ref_seen, int),
+        "tool_seen": np.asarray(tool_seen, int),
+        "tool_in_view": in_view,
+        "final_tool_position_m": np.asarray(s3.final_tool_pose, float)[:3, 3],
+    }
+    record = _scene_record(scene, cam_end_q, tool_start_q)
+    record["clips"] = [clip]
+    return record
+
+
+# --- encoding and checks -----------------------------------------------------------
+
+
+def _rounded(value: Any) -> Any:
+    """JSON-ready ``value`` (:func:`servocell.io.to_jsonable`) with floats to :data:`DECIMALS`."""
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    if isinstance(value, float):
+        return round(value, DECIMALS) + 0.0  # no "-0.0"
+    return value
+
+
+def encode(replay: Mapping[str, Any]) -> bytes:
+    """The replay as compact JSON bytes (UTF-8), after :func:`check_replay`.
+
+    Raises
+    ------
+    ReplayError
+        A number that is not finite, or data :func:`check_replay` refuses.
+    """
+    from servocell.errors import ServocellError
+    from servocell.io import to_jsonable
+
+    try:
+        data = _rounded(to_jsonable(dict(replay), "replay"))
+    except ServocellError as err:
+        raise ReplayError(str(err)) from None
+    check_replay(data)
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+def _refuse_constant(name: str):
+    raise ReplayError(f"{name} is not a number the replay accepts")
+
+
+def decode(raw: bytes) -> dict[str, Any]:
+    """Parse and :func:`check_replay` a replay file's bytes.
+
+    Raises
+    ------
+    ReplayError
+        Not UTF-8 JSON (NaN and Infinity refused), or not a replay.
+    """
+    try:
+        data = json.loads(raw.decode("utf-8"), parse_constant=_refuse_constant)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ReplayError(f"not UTF-8 JSON ({exc})") from None
+    check_replay(data)
+    return data
+
+
+def _numbers(value: Any, shape: tuple[int | None, ...], what: str) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (None: any length)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ReplayError(f"{what}: not an array of numbers") from None
+    if arr.ndim != len(shape) or any(
+        n is not None and n != m for n, m in zip(shape, arr.shape, strict=True)
+    ):
+        raise ReplayError(f"{what}: shape {arr.shape}, expected {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ReplayError(f"{what}: a number that is not finite")
+    return arr
+
+
+def _check_clip(clip: Any, n_refs: int, n_markers: int, k: int) -> None:
+    where = f"clips[{k}]"
+    if not isinstance(clip, Mapping):
+        raise ReplayError(f"{where}: not an object")
+    if not isinstance(clip.get("name"), str):
+        raise ReplayError(f"{where}.name: not a string")
+    t = _numbers(clip.get("t_s"), (None,), f"{where}.t_s")
+    K = len(t)
+    if not 1 <= K <= MAX_FRAMES * 4:
+        raise ReplayError(f"{where}.t_s: {K} frames, expected 1 to {MAX_FRAMES * 4}")
+    if np.any(np.diff(t) < 0):
+        raise ReplayError(f"{where}.t_s: times not in order")
+    links = clip.get("links")
+    if not isinstance(links, Mapping) or set(links) != {"camera", "tool"}:
+        raise ReplayError(f"{where}.links: expected the camera and tool robots' frames")
+    for name, frames in links.items():
+        arr = _numbers(frames, (K, None, 12), f"{where}.links.{name}")
+        if not 2 <= arr.shape[1] <= 64:
+            raise ReplayError(f"{where}.links.{name}: {arr.shape[1]} frames, expected 2-64")
+    _numbers(clip.get("camera_pose"), (K, 12), f"{where}.camera_pose")
+    for key, n in (("reference_seen", n_refs), ("tool_seen", n_markers)):
+        arr = _numbers(clip.get(key), (K, n), f"{where}.{key}")
+        if not np.all(np.isin(arr, (0, 1, 2, 3))):
+            raise ReplayError(f"{where}.{key}: flags other than 0-3")
+    flags = clip.get("tool_in_view")
+    if not isinstance(flags, list) or len(flags) != K:
+        raise ReplayError(f"{where}.tool_in_view: not a list of {K} flags")
+    if any(f not in (None, 0, 1) or isinstance(f, float) for f in flags):
+        raise ReplayError(f"{where}.tool_in_view: flags other than 0, 1 and null")
+    _numbers(clip.get("final_tool_position_m"), (3,), f"{where}.final_tool_position_m")
+    phases = clip.get("phases")
+    if not isinstance(phases, list) or not all(
+        isinstance(p, Mapping) and isinstance(p.get("name"), str) for p in phases
+    ):
+        raise ReplayError(f"{where}.phases: not a list of named phases")
+    for j, p in enumerate(phases):
+        _numbers([p.get("t0_s"), p.get("t1_s")], (2,), f"{where}.phases[{j}] times")
+
+
+def check_replay(data: Any) -> None:
+    """Refuse (:class:`ReplayError`) data that is not a replay the viewer can play.
+
+    Checks the format and version, every shape (each clip's per-frame arrays have
+    one entry per time), that every number is finite, and the visibility flags.
+    """
+    if not isinstance(data, Mapping):
+        raise ReplayError("not a JSON object")
+    if data.get("format") != FORMAT or data.get("version") != VERSION:
+        raise ReplayError(f"not a {FORMAT} file of version {VERSION}")
+    cam = data.get("camera")
+    if not isinstance(cam, Mapping):
+        raise ReplayError("camera: not an object")
+    for key in ("width_px", "height_px", "fu_px", "fv_px", "u0_px", "v0_px", "depth_m"):
+        x = _numbers(cam.get(key), (), f"camera.{key}")
+        if key != "u0_px" and key != "v0_px" and not x > 0:
+            raise ReplayError(f"camera.{key}: not positive")
+    for key in ("left_centre_m", "right_centre_m"):
+        _numbers(cam.get(key), (3,), f"camera.{key}")
+    refs = _numbers(data.get("references_m"), (None, 3), "references_m")
+    markers = _numbers(data.get("tool_markers_m"), (None, 3), "tool_markers_m")
+    _numbers(data.get("target"), (12,), "target")
+    robots = data.get("robots")
+    if not isinstance(robots, Mapping) or set(robots) != {"camera", "tool"}:
+        raise ReplayError("robots: expected the camera and tool robots")
+    for name, robot in robots.items():
+        if not isinstance(robot, Mapping) or not isinstance(robot.get("name"), str):
+            raise ReplayError(f"robots.{name}: not a named robot")
+        _numbers(robot.get("tool_in_flange"), (12,), f"robots.{name}.tool_in_flange")
+    clips = data.get("clips")
+    if not isinstance(clips, list) or not 1 <= len(clips) <= 64:
+        raise ReplayError("clips: expected 1 to 64 clips")
+    for k, clip in enumerate(clips):
+        _check_clip(clip, len(refs), len(markers), k)

@@ -1,0 +1,183 @@
+"""The 3-D replay's data: written at run time, read back through the folder's checks."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from servocell import replay as rp
+from servocell import transforms as tr
+from servocell.cell import Cell, cell_scene, stage_params
+from servocell.pipeline.run import run_pipeline
+from servocell.report.folder import MAX_REPLAY_BYTES, FolderFileRefused, read_replay
+from servocell.scenarios import pipeline
+
+#: A pipeline short enough for a unit test (stages 2 and 3 a few tenths of a second).
+SHORT = {"pipeline.stage2_horizon_s": 0.3, "pipeline.stage3_settle_s": 0.3}
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return Cell().replace(**SHORT)
+
+
+@pytest.fixture(scope="module")
+def run(cell):
+    p = stage_params(cell, "pipeline")
+    scene = cell_scene(cell)
+    return run_pipeline(
+        scene,
+        int(p["seed"]),
+        stage2_horizon_s=float(p["stage2_horizon_s"]),
+        stage3_settle_s=float(p["stage3_settle_s"]),
+    )
+
+
+@pytest.fixture(scope="module")
+def data(run):
+    return json.loads(rp.encode(rp.pipeline_replay(run)))
+
+
+def _T(row12) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :4] = np.asarray(row12, float).reshape(3, 4)
+    return T
+
+
+def test_round_trip_through_the_folder(tmp_path, data):
+    path = tmp_path / "c-pipeline-replay.json"
+    path.write_bytes(rp.encode(data))
+    assert read_replay(tmp_path, path.name) == data
+
+
+def test_the_chain_ends_at_the_runs_recorded_tool_point(run, data):
+    """The last link frame composed with the tool offset is the run's own final tool point."""
+    clip = data["clips"][0]
+    flange = _T(clip["links"]["tool"][-1][-1])
+    tool = flange @ _T(data["robots"]["tool"]["tool_in_flange"])
+    recorded = np.asarray(run.stage3.final_tool_pose)[:3, 3]
+    assert np.allclose(clip["final_tool_position_m"], recorded, atol=1e-5)
+    # rounding to 10 um and 1e-5 in each rotation entry: within 0.1 mm
+    assert np.linalg.norm(tool[:3, 3] - recorded) < 1e-4
+    # and it is where the run said: its final error to the target
+    target = _T(data["target"])[:3, 3]
+    err = np.linalg.norm(tool[:3, 3] - target)
+    assert err == pytest.approx(run.stage3.final_position_error_m, abs=1e-4)
+
+
+def test_visibility_flags_are_the_camera_models_own(run, data):
+    scene = run.scene
+    clip = data["clips"][0]
+    for k in (0, len(clip["t_s"]) // 2, len(clip["t_s"]) - 1):
+        T_cam = _T(clip["camera_pose"][k])
+        both = scene.stereo.in_view(tr.apply(tr.invert(T_cam), scene.reference_points))
+        flags = np.asarray(clip["reference_seen"][k])
+        assert np.array_equal(flags == 3, both)
+    # stage 3: where the run's flag says every tool marker is seen by both cameras, the
+    # recorded per-marker flags agree (the flag is one frame old, so compare where the
+    # flag holds over two samples in a row)
+    flag = np.array([f if f is not None else -1 for f in clip["tool_in_view"]])
+    seen_all = np.all(np.asarray(clip["tool_seen"]) == 3, axis=1)
+    steady = (flag[1:] == 1) & (flag[:-1] == 1)
+    assert steady.any()
+    assert np.all(seen_all[1:][steady])
+
+
+def test_frames_are_subsampled_and_the_file_small(data):
+    clip = data["clips"][0]
+    K = len(clip["t_s"])
+    assert K <= sum(rp.PIPELINE_PHASE_FRAMES) <= rp.MAX_FRAMES
+    assert len(rp.encode(data)) < 600_000
+    assert np.all(np.diff(clip["t_s"]) >= 0)
+
+
+@given(st.integers(0, 5000), st.integers(2, 400))
+def test_subsample_keeps_first_and_last_and_at_most_max(n, k):
+    idx = rp.subsample(n, k)
+    assert len(idx) <= min(n, k)
+    if n:
+        assert idx[0] == 0 and idx[-1] == n - 1
+        assert np.all(np.diff(idx) > 0)
+
+
+def test_the_replay_does_not_change_the_metrics(cell, run):
+    """The same seed with and without the replay: the same metrics, to the last digit."""
+    with_replay = pipeline.run_on(stage_params(cell, "pipeline"), cell_scene(cell), replay=True)
+    assert set(with_replay.files) == {rp.REPLAY_FILE}
+    assert json.dumps(run.metrics, sort_keys=True, default=repr) == json.dumps(
+        with_replay.metrics, sort_keys=True, default=repr
+    )
+
+
+# --- the folder's checks ---------------------------------------------------------------
+
+
+def _broken(data, change):
+    bad = json.loads(json.dumps(data))
+    change(bad)
+    return json.dumps(bad).encode()
+
+
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        (lambda d: d.update(format="other"), "not a servocell-replay file"),
+        (lambda d: d.update(version=2), "of version 1"),
+        (lambda d: d["clips"][0]["t_s"].pop(), "links.camera: shape"),
+        (lambda d: d["clips"][0]["tool_seen"][0].__setitem__(0, 7), "flags other than 0-3"),
+        (lambda d: d["clips"][0]["tool_in_view"].__setitem__(-1, 0.5), "flags other than 0"),
+        (lambda d: d["camera"].update(fu_px=-1.0), "camera.fu_px: not positive"),
+        (lambda d: d["robots"].pop("tool"), "robots: expected"),
+        (lambda d: d.update(clips=[]), "clips: expected 1 to 64"),
+        (lambda d: d["clips"][0]["links"]["tool"][0].pop(), "links.tool: not an array"),
+        (
+            lambda d: d["clips"][0]["links"].update(tool=d["clips"][0]["links"]["tool"][:-1]),
+            "links.tool: shape",
+        ),
+        (
+            lambda d: d["clips"][0]["links"].update(
+                tool=[f[:1] for f in d["clips"][0]["links"]["tool"]]
+            ),
+            "1 frames, expected 2-64",
+        ),
+    ],
+)
+def test_a_broken_replay_is_refused_with_the_reason(tmp_path, data, change, reason):
+    (tmp_path / "r.json").write_bytes(_broken(data, change))
+    with pytest.raises(FolderFileRefused, match="not a replay file") as err:
+        read_replay(tmp_path, "r.json")
+    assert reason in err.value.reason
+
+
+def test_nan_and_non_json_are_refused(tmp_path, data):
+    text = json.dumps(data).replace('"depth_m":', '"depth_m":NaN,"x":', 1)
+    (tmp_path / "nan.json").write_text(text)
+    (tmp_path / "bin.json").write_bytes(b"\xff\x00")
+    for name in ("nan.json", "bin.json"):
+        with pytest.raises(FolderFileRefused, match="not a replay file"):
+            read_replay(tmp_path, name)
+    with pytest.raises(rp.ReplayError, match="expected a finite number"):
+        rp.encode({**data, "camera": {**data["camera"], "depth_m": float("nan")}})
+
+
+def test_the_folder_rules_hold_for_replays(tmp_path, data):
+    outside = tmp_path / "outside.json"
+    outside.write_bytes(rp.encode(data))
+    folder = tmp_path / "run"
+    folder.mkdir()
+    os.symlink(outside, folder / "x-replay.json")
+    with pytest.raises(FolderFileRefused, match="outside the folder"):
+        read_replay(folder, "x-replay.json")
+    for name in ("../outside.json", str(outside), ""):
+        with pytest.raises(FolderFileRefused, match="plain file name"):
+            read_replay(folder, name)
+    big = folder / "big-replay.json"
+    with open(big, "wb") as fh:
+        fh.truncate(MAX_REPLAY_BYTES + 1)
+    with pytest.raises(FolderFileRefused, match="larger than"):
+        read_replay(folder, big.name)
