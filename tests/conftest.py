@@ -60,3 +60,52 @@ def interpreter_without_layout():
         mp.setenv("CC", "/nonexistent/cc")
         mp.setattr(matplotlib.figure.Figure, "tight_layout", lambda self, *a, **k: None)
         yield
+
+
+# --- the report in a real browser -----------------------------------------------------
+
+#: Debian's chromium (``make test`` installs it); Playwright drives it.
+CHROMIUM = "/usr/bin/chromium"
+#: The machine has no network: without these chromium floods refused connections.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+]
+
+
+@pytest.fixture
+def offline_chromium(tmp_path):
+    """A Playwright context of a fresh, offline, headless Chromium (closed after the test).
+
+    Fails (does not skip) when Chromium or Playwright is missing, saying how to get it.
+    """
+    from pathlib import Path
+
+    if not Path(CHROMIUM).exists():
+        pytest.fail(
+            f"Chromium could not be had: {CHROMIUM} does not exist. `make test` installs "
+            "Debian's chromium (apt-get install chromium, as root); install it and rerun."
+        )
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        pytest.fail(f"Playwright for Python is missing ({exc}): pip install -e '.[dev]'")
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),  # a fresh user-data dir
+            executable_path=CHROMIUM,
+            headless=True,
+            args=CHROMIUM_ARGS,
+            offline=True,
+        )
+        try:
+            yield context
+        finally:
+            context.close()

@@ -101,7 +101,7 @@ def test_a_six_dof_stage_draws_the_layout_and_gets_a_verdict(tmp_path, monkeypat
         "stage3_tool_orientation_error_deg": 0.01,
         "stage3_entered_view_s": None,
     }
-    monkeypatch.setattr(pipeline, "run_on", lambda p, scene: ScenarioResult(metrics))
+    monkeypatch.setattr(pipeline, "run_on", lambda p, scene, **kw: ScenarioResult(metrics))
     cfg = tmp_path / "six.toml"
     cfg.write_text('name = "six"\nstages = ["pipeline"]\n')
     out = tmp_path / "out"

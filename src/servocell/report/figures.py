@@ -89,7 +89,8 @@ def scenario_figures(
     return out
 
 
-def _figure_html(sid: str, fig: Figure) -> str:
+def figure_html(sid: str, fig: Figure) -> str:
+    """One figure as an ``<img>`` with a data URI, or the note saying why it is not shown."""
     source = "manifest.json" if fig.listed else "folder"
     if fig.refused is not None:
         return skipped("figure", fig.refused, source)
@@ -115,4 +116,4 @@ def figures_html(sid: str, figures: Sequence[Figure]) -> str:
     one the report may not read (:mod:`servocell.report.folder`) is skipped with a note."""
     if not figures:
         return '<p class="muted">No figure in this folder.</p>'
-    return "".join(_figure_html(sid, fig) for fig in figures)
+    return "".join(figure_html(sid, fig) for fig in figures)

@@ -26,6 +26,7 @@ from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
 from servocell.report.figures import Figure, figures_html, scenario_figures
 from servocell.report.folder import FolderFileRefused, read_folder_file, skipped
 from servocell.report.format import flatten, format_value
+from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
 from servocell.report.tables import metrics_html
 from servocell.report.tables import value_cell as _cell
 from servocell.report.units import unit_of
@@ -42,6 +43,11 @@ td.set { font-weight: 600; }
 pre.config { background: var(--bg-alt); padding: .6rem .8rem; overflow-x: auto;
   font-size: .85rem; border: 1px solid var(--line); }
 """
+
+
+def _in_figures(fig: Figure) -> bool:
+    """Shown in the stage's figures: not the layout, nor the camera images the replay shows."""
+    return fig.name != LAYOUT_NAME and not fig.name.startswith(CAMERA_FIGURE_PREFIX)
 
 
 def _anchor(sid: str) -> str:
@@ -205,6 +211,7 @@ def build_user_report(
         return figures.get(sid, [])
 
     layout = next(((sid, f) for sid in ids for f in figures_of(sid) if f[0] == LAYOUT_NAME), None)
+    replay_html = replay_section(out_dir, ids, figures)
     copy = _config_copy(out_dir, manifest)
     name = _cell_name(out_dir, entries, copy)
 
@@ -242,6 +249,7 @@ def build_user_report(
         f'<p><a href="#{_PARAMS_ID}">cell parameters</a> \u00b7 '
         '<a href="#configuration">configuration</a>'
         + (' \u00b7 <a href="#layout">cell layout</a>' if layout else "")
+        + (' \u00b7 <a href="#replay">3-D replay</a>' if replay_html else "")
         + "</p>"
         "<h3>Warnings</h3>"
         f"{_warnings_html(all_warnings, with_stage=True)}</nav>"
@@ -281,7 +289,7 @@ def build_user_report(
         parts += ["<h3>Verdict</h3>", _verdicts_html(verdicts)]
         parts += ["<h3>Warnings</h3>", _warnings_html(warnings)]
         parts.append("<h3>Figures</h3>")
-        parts.append(figures_html(sid, [f for f in figures_of(sid) if f[0] != LAYOUT_NAME]))
+        parts.append(figures_html(sid, [f for f in figures_of(sid) if _in_figures(f)]))
         parts.append("<h3>Parameters</h3>")
         params = entry.get("params") if entry is not None else None
         if isinstance(params, Mapping) and params:
@@ -310,7 +318,7 @@ def build_user_report(
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         '<link rel="icon" href="data:,">'
         f"<title>{escape(name)}: servocell cell report</title>"
-        f"<style>{css}{USER_CSS}</style></head><body><main>\n"
+        f"<style>{css}{USER_CSS}{REPLAY_CSS if replay_html else ''}</style></head><body><main>\n"
         f"<header><h1>Cell <code>{escape(name)}</code></h1>"
         f'<p class="meta">servocell {escape(__version__)} \u00b7 folder '
         f"<code>{escape(str(out_dir))}</code> \u00b7 built {escape(now)} \u00b7 "
@@ -319,7 +327,7 @@ def build_user_report(
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"
-        f"{summary}\n{layout_html}\n{_params_section(out_dir, copy)}\n"
+        f"{summary}\n{layout_html}\n{replay_html}\n{_params_section(out_dir, copy)}\n"
         f"{_config_section(copy)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )
