@@ -28,6 +28,9 @@ The file (JSON, :data:`FORMAT`, version :data:`VERSION`; lengths in m, times in 
     ``tool_in_view`` (the run's own flag, all tool markers seen by both cameras; ``null``
     where the phase has none), ``final_tool_position_m`` (the run's recorded true tool
     point at its end).
+``snapshots`` (optional)
+    The instants of the stage's "what the camera saw" figures: ``figure`` (its name,
+    ``camera-<k>``), ``t_s`` and ``label``.
 
 Frames are subsampled to at most :data:`MAX_FRAMES` per clip and numbers rounded to
 :data:`DECIMALS` decimals (10 um, and 1e-5 in a rotation), so a run's file stays
@@ -382,6 +385,15 @@ def check_replay(data: Any) -> None:
         if not isinstance(robot, Mapping) or not isinstance(robot.get("name"), str):
             raise ReplayError(f"robots.{name}: not a named robot")
         _numbers(robot.get("tool_in_flange"), (12,), f"robots.{name}.tool_in_flange")
+    shots = data.get("snapshots", [])
+    if not isinstance(shots, list) or len(shots) > 64:
+        raise ReplayError("snapshots: expected a list of at most 64")
+    for k, shot in enumerate(shots):
+        if not isinstance(shot, Mapping) or not all(
+            isinstance(shot.get(key), str) for key in ("figure", "label")
+        ):
+            raise ReplayError(f"snapshots[{k}]: expected a figure's name and a label")
+        _numbers(shot.get("t_s"), (), f"snapshots[{k}].t_s")
     clips = data.get("clips")
     if not isinstance(clips, list) or not 1 <= len(clips) <= 64:
         raise ReplayError("clips: expected 1 to 64 clips")

@@ -154,6 +154,26 @@ def test_the_replay_plays_the_run_in_chromium_offline(short_run, offline_chromiu
     assert first["label"] != middle["label"]
     assert not np.allclose(first["camera"], middle["camera"])
     assert canvas.screenshot() != shot0
+    # what the camera saw: the stage's images beside the 3-D view; a click on one
+    # moves the replay to its instant
+    shots = page.evaluate(
+        """() => Array.from(document.querySelectorAll('.replay-side [data-replay-t]')).map(
+            d => ({t: Number(d.dataset.replayT), ok: d.querySelector('img').complete
+                   && d.querySelector('img').naturalWidth > 0}))"""
+    )
+    times = [s["t_s"] for s in data["snapshots"]]
+    assert [s["t"] for s in shots] == pytest.approx(times, rel=1e-5) and len(times) == 4
+    assert all(s["ok"] for s in shots)
+    assert len(list(short_run.glob("short-pipeline-camera-*.png"))) == 4
+    page.locator(".replay-side [data-replay-t]").last.click()
+    t_shown = page.evaluate(
+        "() => { const v = window.servocellReplay.viewers[0]; return v.clip.t_s[v.frame]; }"
+    )
+    assert t_shown == pytest.approx(times[-1], abs=1e-4)
+    # the camera figures are shown there, not again among the stage's figures
+    assert page.locator("#stage-short-pipeline img[alt*='camera-']").count() == 0
+    assert page.locator("#stage-short-pipeline img").count() == 2  # timeline, stage 1
+
     # play advances the frames
     slider.fill("0")
     page.locator(".replay-play").click()

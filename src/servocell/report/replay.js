@@ -228,7 +228,7 @@
       for (const name of ["camera", "tool"]) for (const j of this.joints[name]) box.expandByObject(j);
       const centre = box.getCenter(new THREE.Vector3());
       const size = box.getSize(new THREE.Vector3()).length();
-      this.camera.position.set(centre.x + 0.3 * size, centre.y - 1.1 * size, centre.z + 0.6 * size);
+      this.camera.position.set(centre.x + 0.25 * size, centre.y - 0.9 * size, centre.z + 0.5 * size);
       this.controls.target.copy(centre);
       this.controls.update();
     }

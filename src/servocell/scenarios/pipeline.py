@@ -198,8 +198,9 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
 
     ``params`` gives ``seed``, ``stage2_horizon_s`` and ``stage3_settle_s``; the scene
     overrides of :data:`PARAMS` are not read. ``replay``: also the 3-D replay's data
-    (file ``replay.json``, :func:`servocell.replay.pipeline_replay`), computed after
-    the run from its results (it draws nothing random: the metrics are the same).
+    (file ``replay.json``, :func:`servocell.replay.pipeline_replay`) and what the
+    camera saw (figures ``camera-1`` ..., :mod:`servocell.pipeline.camera_views`),
+    computed after the run from its results (nothing random: the metrics are the same).
     """
     r = run_pipeline(
         scene,
@@ -210,6 +211,10 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
     result = ScenarioResult(dict(r.metrics), {"": _plot_timeline(r), "stage1": _plot_stage1(r)})
     if replay:
         from servocell import replay as rp
+        from servocell.pipeline.camera_views import pipeline_camera_views
 
-        result.files[rp.REPLAY_FILE] = rp.encode(rp.pipeline_replay(r))
+        record = rp.pipeline_replay(r)
+        views, record["snapshots"] = pipeline_camera_views(r)
+        result.figures.update(views)
+        result.files[rp.REPLAY_FILE] = rp.encode(record)
     return result
