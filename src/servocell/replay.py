@@ -27,7 +27,8 @@ The file (JSON, :data:`FORMAT`, version :data:`VERSION`; lengths in m, times in 
     neither: the camera model's own test, as the run's camera block applies it), and
     ``tool_in_view`` (the run's own flag, all tool markers seen by both cameras; ``null``
     where the phase has none), ``final_tool_position_m`` (the run's recorded true tool
-    point at its end).
+    point at its end), and optionally ``target`` (the clip's own, 3 x 4: an ISO cube's
+    pose).
 ``snapshots`` (optional)
     The instants of the stage's "what the camera saw" figures: ``figure`` (its name,
     ``camera-<k>``), ``t_s`` and ``label``.
@@ -58,7 +59,10 @@ __all__ = [
     "check_replay",
     "decode",
     "encode",
+    "held",
+    "make_clip",
     "pipeline_replay",
+    "scene_replay",
     "seen_by_each",
     "subsample",
 ]
@@ -190,6 +194,81 @@ def _stage1_joints(scene, s1, t: np.ndarray) -> np.ndarray:
     return q
 
 
+def make_clip(
+    scene,
+    name: str,
+    phases: Sequence[tuple[str, float, float]],
+    t: np.ndarray,
+    q_camera: np.ndarray,
+    q_tool: np.ndarray,
+    T_camera: np.ndarray,
+    final_tool_position: np.ndarray,
+    *,
+    tool_in_view: Sequence[int | None] | None = None,
+    stereo=None,
+    target: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """One clip (see the module docstring) from the run's joints and camera poses.
+
+    Parameters
+    ----------
+    scene : CellScene
+    name : str
+    phases : sequence of (name, t0_s, t1_s)
+    t : (K,) ndarray, s
+    q_camera, q_tool : (K, 6) ndarray, rad
+        Each robot's (true) joints at each frame.
+    T_camera : (K, 4, 4) ndarray
+        The stereo frame's (true) pose at each frame, world, m.
+    final_tool_position : (3,) ndarray
+        The run's own record of its final tool point, world, m.
+    tool_in_view : sequence of 0, 1 or None, optional
+        The run's flag per frame (default None throughout).
+    stereo : StereoCamera, optional
+        The pair whose view decides the flags (default the scene's).
+    target : (4, 4) ndarray, optional
+        The clip's own target pose (an ISO cube's pose); default the scene's.
+    """
+    stereo = scene.stereo if stereo is None else stereo
+    T_tool = np.asarray(scene.tool_robot.fkine(q_tool), float)
+    markers = np.asarray(scene.markers_in_tool, float)
+    ref_seen = [seen_by_each(stereo, T, scene.reference_points) for T in T_camera]
+    tool_seen = [
+        seen_by_each(stereo, Tc, tr.apply(Tt, markers))
+        for Tc, Tt in zip(T_camera, T_tool, strict=True)
+    ]
+    flags = [None] * len(t) if tool_in_view is None else list(tool_in_view)
+    extra = {} if target is None else {"target": _pose12(target)}
+    return {
+        **extra,
+        "name": name,
+        "phases": [{"name": n, "t0_s": float(a), "t1_s": float(b)} for n, a, b in phases],
+        "t_s": np.asarray(t, float),
+        "links": {
+            "camera": _pose12(chain_frames(scene.camera_robot, q_camera)),
+            "tool": _pose12(chain_frames(scene.tool_robot, q_tool)),
+        },
+        "camera_pose": _pose12(T_camera),
+        "reference_seen": np.asarray(ref_seen, int),
+        "tool_seen": np.asarray(tool_seen, int),
+        "tool_in_view": [None if f is None else int(f) for f in flags],
+        "final_tool_position_m": np.asarray(final_tool_position, float),
+    }
+
+
+def scene_replay(scene, clips: list[dict[str, Any]], q_camera, q_tool) -> dict[str, Any]:
+    """A replay of ``clips`` in ``scene`` (``q_camera``, ``q_tool``: any joints, for the
+    robots' tool offsets)."""
+    record = _scene_record(scene, q_camera, q_tool)
+    record["clips"] = clips
+    return record
+
+
+def held(q: np.ndarray, n: int) -> np.ndarray:
+    """``q`` repeated for ``n`` frames: (n, *q.shape) (a robot or camera that stands still)."""
+    return np.repeat(np.asarray(q, float)[None], n, axis=0)
+
+
 def pipeline_replay(result, max_frames: Sequence[int] = PIPELINE_PHASE_FRAMES) -> dict[str, Any]:
     """The replay of a :class:`~servocell.pipeline.run.PipelineResult` (stages 1-3).
 
@@ -211,42 +290,24 @@ def pipeline_replay(result, max_frames: Sequence[int] = PIPELINE_PHASE_FRAMES) -
     Ta = scene.camera_robot.fkine(qa) @ np.asarray(scene.T_flange_camera, float)
     ib = subsample(len(s2.t), n2)
     ic = subsample(len(s3.t), n3)
+    n12 = len(ta) + len(ib)
     t = np.concatenate([ta, t1 + s2.t[ib], t2 + s3.t[ic]])
-    q_cam = np.concatenate([qa, s2.q_true[ib], np.repeat(cam_end_q[None], len(ic), 0)])
-    q_tool = np.concatenate([np.repeat(tool_start_q[None], len(ta) + len(ib), 0), s3.q_true[ic]])
-    T_cam = np.concatenate(
-        [Ta, s2.camera_poses[ib], np.repeat(s2.camera_poses[-1][None], len(ic), 0)]
-    )
-    T_tool = np.asarray(scene.tool_robot.fkine(q_tool), float)
-    markers = np.asarray(scene.markers_in_tool, float)
-    ref_seen = [seen_by_each(scene.stereo, T, scene.reference_points) for T in T_cam]
-    tool_seen = [
-        seen_by_each(scene.stereo, Tc, tr.apply(Tt, markers))
-        for Tc, Tt in zip(T_cam, T_tool, strict=True)
-    ]
-    in_view: list[int | None] = [None] * (len(ta) + len(ib))
-    in_view += [int(v) for v in np.asarray(s3.in_view)[ic]]
-    clip = {
-        "name": "pipeline: stages 1-3",
-        "phases": [
-            {"name": "stage 1: camera pose search", "t0_s": 0.0, "t1_s": t1},
-            {"name": "stage 2: camera adjustment", "t0_s": t1, "t1_s": t2},
-            {"name": "stage 3: tool manipulation", "t0_s": t2, "t1_s": float(t[-1])},
+    clip = make_clip(
+        scene,
+        "pipeline: stages 1-3",
+        [
+            ("stage 1: camera pose search", 0.0, t1),
+            ("stage 2: camera adjustment", t1, t2),
+            ("stage 3: tool manipulation", t2, float(t[-1])),
         ],
-        "t_s": t,
-        "links": {
-            "camera": _pose12(chain_frames(scene.camera_robot, q_cam)),
-            "tool": _pose12(chain_frames(scene.tool_robot, q_tool)),
-        },
-        "camera_pose": _pose12(T_cam),
-        "reference_seen": np.asarray(ref_seen, int),
-        "tool_seen": np.asarray(tool_seen, int),
-        "tool_in_view": in_view,
-        "final_tool_position_m": np.asarray(s3.final_tool_pose, float)[:3, 3],
-    }
-    record = _scene_record(scene, cam_end_q, tool_start_q)
-    record["clips"] = [clip]
-    return record
+        t,
+        np.concatenate([qa, s2.q_true[ib], held(cam_end_q, len(ic))]),
+        np.concatenate([held(tool_start_q, n12), s3.q_true[ic]]),
+        np.concatenate([Ta, s2.camera_poses[ib], held(s2.camera_poses[-1], len(ic))]),
+        np.asarray(s3.final_tool_pose, float)[:3, 3],
+        tool_in_view=[None] * n12 + [int(v) for v in np.asarray(s3.in_view)[ic]],
+    )
+    return scene_replay(scene, [clip], cam_end_q, tool_start_q)
 
 
 # --- encoding and checks -----------------------------------------------------------
@@ -347,6 +408,8 @@ def _check_clip(clip: Any, n_refs: int, n_markers: int, k: int) -> None:
     if any(f not in (None, 0, 1) or isinstance(f, float) for f in flags):
         raise ReplayError(f"{where}.tool_in_view: flags other than 0, 1 and null")
     _numbers(clip.get("final_tool_position_m"), (3,), f"{where}.final_tool_position_m")
+    if "target" in clip:
+        _numbers(clip["target"], (12,), f"{where}.target")
     phases = clip.get("phases")
     if not isinstance(phases, list) or not all(
         isinstance(p, Mapping) and isinstance(p.get("name"), str) for p in phases

@@ -62,9 +62,9 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
         if stage == "vs_6dof":
             from servocell.scenarios import vs_6dof
 
-            return vs_6dof.compare_laws(p, scene=scene())
+            return vs_6dof.compare_laws(p, scene=scene(), replay=True)
         if stage == "iso9283":
-            return iso9283.run_on(p, scene())
+            return iso9283.run_on(p, scene(), replay=True)
         return pipeline.run_on(p, scene(), replay=True)
 
     if stage == next((s for s in cell.stages if s in _SIX_DOF), None):

@@ -114,6 +114,49 @@ def test_the_replay_does_not_change_the_metrics(cell, run):
     )
 
 
+def _chain_tool_points(data, clip) -> np.ndarray:
+    """The tool point at each frame, from the recorded chain and the tool offset."""
+    tool = _T(data["robots"]["tool"]["tool_in_flange"])
+    return np.array([(_T(f[-1]) @ tool)[:3, 3] for f in clip["links"]["tool"]])
+
+
+@pytest.mark.parametrize(
+    ("stage", "short"),
+    [
+        ("vs_6dof", {"vs_6dof.horizon_s": 0.3}),
+        (
+            "iso9283",
+            {"iso9283.cells": 1, "iso9283.cycles": 2, "iso9283.stage3_settle_s": 0.2},
+        ),
+    ],
+)
+def test_vs_6dof_and_iso9283_replays_keep_the_metrics_and_end_where_the_runs_did(stage, short):
+    from servocell.scenarios import iso9283, vs_6dof
+
+    cell = Cell().replace(**short)
+    p = stage_params(cell, stage)
+    run = {
+        "vs_6dof": lambda replay: vs_6dof.compare_laws(p, scene=cell_scene(cell), replay=replay),
+        "iso9283": lambda replay: iso9283.run_on(p, cell_scene(cell), replay=replay),
+    }[stage]
+    plain, with_replay = run(False), run(True)
+    assert plain.files == {}
+    assert json.dumps(plain.metrics, sort_keys=True, default=repr) == json.dumps(
+        with_replay.metrics, sort_keys=True, default=repr
+    )
+    data = rp.decode(with_replay.files[rp.REPLAY_FILE])
+    moving = [c for c in data["clips"] if c["tool_in_view"][0] is not None]
+    assert moving  # the tool robot's runs (vs_6dof's stage 3, every iso9283 cycle)
+    for clip in moving:
+        ends = _chain_tool_points(data, clip)[-1]
+        assert np.linalg.norm(ends - clip["final_tool_position_m"]) < 1e-4, clip["name"]
+        assert len(clip["t_s"]) <= rp.MAX_FRAMES
+    if stage == "vs_6dof":  # every law, from the offset start of both stages
+        assert len(data["clips"]) == 2 * len(vs_6dof.LAWS)
+    else:  # one cycle per pose of the cube, each with its own target
+        assert len(data["clips"]) >= 5 and all("target" in c for c in data["clips"])
+
+
 # --- the folder's checks ---------------------------------------------------------------
 
 

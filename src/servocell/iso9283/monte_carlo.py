@@ -24,7 +24,7 @@ with its ``d0``, so both sides of a cell share its error.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -70,6 +70,8 @@ class DrawnCells:
         True camera pose against the model's after stage 2.
     stage_seconds : dict
         Wall-clock seconds of stage 1 and of the stage-2 batch.
+    q_camera : (C, 6) ndarray, rad
+        Each cell's camera robot's true joints after stage 2 (the 3-D replay's).
     """
 
     setups: list[CellSetup]
@@ -78,6 +80,7 @@ class DrawnCells:
     camera_error_mm: np.ndarray
     camera_error_deg: np.ndarray
     stage_seconds: dict
+    q_camera: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
 
 def draw_cells(
@@ -142,6 +145,7 @@ def draw_cells(
         camera_error_mm=np.array([r.final_position_error_mm for r in s2]),
         camera_error_deg=np.array([r.final_orientation_error_deg for r in s2]),
         stage_seconds={"stage1": t1 - t0, "stage2": t2 - t1},
+        q_camera=np.array([r.q_true[-1] for r in s2]),
     )
 
 
@@ -157,6 +161,7 @@ def visual_servoing_studies(
     label: str = "visual servoing",
     threads: int | None = None,
     batch_runs: int = BATCH_RUNS,
+    keep: dict | None = None,
 ) -> tuple[list[CubeStudy], np.ndarray]:
     """Every cell's unidirectional ISO 9283 study through stage 3, batched per pose.
 
@@ -179,6 +184,10 @@ def visual_servoing_studies(
     batch_runs : int
         Runs per stage-3 simulation (default :data:`BATCH_RUNS`): the same results
         for any value, only the memory and the time differ.
+    keep : dict, optional
+        Filled with the stage-3 results the 3-D replay shows, by ``(pose, cell,
+        cycle)`` (indices from 0): per pose, cell 0's first cycle and the first cycle
+        (cell-major) in which the tool never came into view, if any.
 
     Returns
     -------
@@ -243,6 +252,11 @@ def visual_servoing_studies(
                 threads=threads,
             )
         move[k] = runs[0].move_s
+        if keep is not None:
+            keep[(k, 0, 0)] = runs[0]
+            lost = next((j for j, r in enumerate(runs) if r.entered_view_s is None), None)
+            if lost is not None:
+                keep[(k, lost // n, lost % n)] = runs[lost]
         for i in range(C):
             for c in range(n):
                 r = runs[i * n + c]

@@ -198,7 +198,10 @@
         new THREE.MeshStandardMaterial({ color: COLOURS.target }),
       );
       star.name = "target";
-      star.applyMatrix4(target);
+      star.matrixAutoUpdate = false;
+      star.matrix.copy(target);
+      this.target = star;
+      this.sceneTarget = target;
       this.scene.add(star);
       this.buildPath();
     }
@@ -211,6 +214,9 @@
     }
 
     buildPath() {
+      // a clip may have its own target (an ISO cube's pose)
+      this.target.matrix.copy(this.clip.target ? pose(this.clip.target) : this.sceneTarget);
+      this.target.matrixWorldNeedsUpdate = true;
       if (this.path) this.scene.remove(this.path);
       const pts = this.clip.t_s.map((_, k) => this.toolAt(k));
       const geo = new THREE.BufferGeometry().setFromPoints(pts);

@@ -95,7 +95,10 @@ _KEY = (
 def _shots(sid: str, figures: Sequence[Figure], times: Mapping[str, float]) -> str:
     shots = [f for f in figures if f.name.startswith(CAMERA_FIGURE_PREFIX)]
     if not shots:
-        return '<p class="muted">No camera images recorded for this stage.</p>'
+        return (
+            '<p class="muted">No camera images recorded for this stage: it simulates '
+            "the markers' image features, not rendered images (its figures show them).</p>"
+        )
     parts = ["<h4>What the camera saw</h4>"]
     for fig in shots:
         t = times.get(fig.name)

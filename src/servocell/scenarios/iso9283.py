@@ -118,10 +118,12 @@ def run(params: Mapping[str, Any]) -> ScenarioResult:
     )
 
 
-def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
+def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> ScenarioResult:
     """The study on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
 
-    The scene overrides of :data:`PARAMS` are not read; the rest are.
+    The scene overrides of :data:`PARAMS` are not read; the rest are. ``replay``: also
+    the 3-D replay's data (file ``replay.json``, :func:`replay_of`), from the runs'
+    own results (nothing random is drawn: the metrics are the same).
     """
     seed = _int(params, "seed", 0, 2**63 - 1)
     cells = _int(params, "cells", 1, 1000)
@@ -143,8 +145,9 @@ def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
     )
 
     drawn = draw_cells(scene, seed, cells, stage2_horizon_s=float(params["stage2_horizon_s"]))
+    kept: dict | None = {} if replay else None
     vs, measured = visual_servoing_studies(
-        drawn, plan, sigma, res, seed, settle_s=float(params["stage3_settle_s"])
+        drawn, plan, sigma, res, seed, settle_s=float(params["stage3_settle_s"]), keep=kept
     )
     alone = [
         run_robot_alone(joint_offset_robot(scene, drawn.d0[i], sigma, res, ALONE), plan, seed + i)
@@ -198,4 +201,47 @@ def run_on(params: Mapping[str, Any], scene) -> ScenarioResult:
         "": study_figure(studies),
         "cells": _cells_figure(m_alone, m_vs, (target_ap * 1e3, target_rp * 1e3)),
     }
-    return ScenarioResult(metrics, figures)
+    result = ScenarioResult(metrics, figures)
+    if kept is not None:
+        from servocell import replay as rp
+
+        result.files[rp.REPLAY_FILE] = rp.encode(replay_of(scene, drawn, cube.poses, kept))
+    return result
+
+
+#: Frames of each cycle's stage-3 run in the replay.
+REPLAY_FRAMES = 80
+
+
+def replay_of(scene, drawn, poses: np.ndarray, kept: Mapping) -> dict[str, Any]:
+    """The 3-D replay (:mod:`servocell.replay`) of the kept cycles' stage-3 runs.
+
+    Per pose of the cube: cell 1's first cycle, and the first cycle in which the tool
+    never came into view (the camera loop never took over), if any
+    (:func:`~servocell.iso9283.monte_carlo.visual_servoing_studies`'s ``keep``). The
+    camera robot holds each cell's pose after stage 2; the tool robot's true joints.
+    """
+    from servocell import replay as rp
+
+    clips = []
+    for (k, i, c), r in sorted(kept.items()):
+        idx = rp.subsample(len(r.t), REPLAY_FRAMES)
+        t = r.t[idx]
+        lost = " \u2014 the tool never came into view" if r.entered_view_s is None else ""
+        name = f"P{k + 1}, cell {i + 1}, cycle {c + 1}{lost}"
+        clips.append(
+            rp.make_clip(
+                scene,
+                name,
+                [(name, 0.0, float(t[-1]))],
+                t,
+                rp.held(drawn.q_camera[i], len(t)),
+                r.q_true[idx],
+                rp.held(drawn.setups[i].T_camera_true, len(t)),
+                r.final_tool_pose[:3, 3],
+                tool_in_view=r.in_view[idx].astype(int).tolist(),
+                target=poses[k],
+            )
+        )
+    q_tool = next(iter(kept.values())).q_true[0]
+    return rp.scene_replay(scene, clips, drawn.q_camera[0], q_tool)

@@ -243,6 +243,7 @@ def _stage2(p, env):
         "robot": "camera",
         "measure_pose": lambda q: true.camera_pose(q + delta),
         "s_star": s_star,
+        "joint_error": delta,
     }
 
 
@@ -290,6 +291,7 @@ def _stage3(p, env):
         "robot": "tool",
         "measure_pose": lambda q: robot.fkine(q + d),
         "s_star": stereo_features(st, tr.apply(T_desired, points)),
+        "joint_error": d,
     }
 
 
@@ -496,7 +498,9 @@ def run_vs_6dof(p: Mapping[str, Any]) -> ScenarioResult:
     return compare_laws(p)
 
 
-def compare_laws(p: Mapping[str, Any], scene=None, dynamic_params=None) -> ScenarioResult:
+def compare_laws(
+    p: Mapping[str, Any], scene=None, dynamic_params=None, *, replay: bool = False
+) -> ScenarioResult:
     """The comparison on any cell (what a configuration stage calls).
 
     Parameters
@@ -509,6 +513,10 @@ def compare_laws(p: Mapping[str, Any], scene=None, dynamic_params=None) -> Scena
     dynamic_params : DynamicParams, optional
         The robots' dynamics (plant and nominal model; rated speeds and torques);
         default the IRB 4600's estimate.
+    replay : bool
+        Also the 3-D replay's data (file ``replay.json``, :func:`replay_of`): each
+        law's run from the offset start of both stages, from the simulations' own
+        outputs (nothing random is drawn: the metrics are the same).
     """
     env = _setup(p, scene, dynamic_params)
     results = {}
@@ -543,7 +551,67 @@ def compare_laws(p: Mapping[str, Any], scene=None, dynamic_params=None) -> Scena
         "mode": "sampled-data (camera, law and joint-rate blocks at the frame rate; "
         "RK4 on the plant and the joint loops)",
     }
-    return ScenarioResult(metrics, figures)
+    result = ScenarioResult(metrics, figures)
+    if replay:
+        from servocell import replay as rp
+
+        result.files[rp.REPLAY_FILE] = rp.encode(replay_of(env, results))
+    return result
+
+
+#: Frames of each law's run in the replay (24 runs: the file stays about 2 MB).
+REPLAY_FRAMES = 60
+
+
+def replay_of(env: Mapping[str, Any], results: Mapping[str, Any]) -> dict[str, Any]:
+    """The 3-D replay (:mod:`servocell.replay`) of each law's run from the offset start.
+
+    Stage 2 moves the camera robot (its true joints, the model's plus the compliance;
+    the true camera pose) with the tool robot parked at stage 3's start; stage 3 moves
+    the tool robot (true joints) under the camera held at the stage's viewpoint. The
+    markers' flags are the true (distorting) stereo pair's view; the run's own flag
+    (``in_view``: every feature seen) is kept in stage 3. A run that diverged (a
+    joint not finite) is left out.
+    """
+    from servocell import replay as rp
+
+    scene = env["scene"]
+    st2, st3 = results["stage2"][0], results["stage3"][0]
+    park = np.asarray(st3["runs"][0]["q0"], float)
+    clips = []
+    for key, (stage, traj, _) in results.items():
+        idx = rp.subsample(len(traj.t), REPLAY_FRAMES)
+        t = traj.t[idx]
+        for b, run in enumerate(stage["runs"]):
+            q = traj.outputs["q_link"][b][idx] + stage["joint_error"]
+            if run["start"] != "offset" or not np.all(np.isfinite(q)):
+                continue
+            if key == "stage2":
+                q_cam, q_tool = q, rp.held(park, len(t))
+                T_cam = stage["measure_pose"](traj.outputs["q_link"][b][idx])
+                final, flags, what = scene.tool_robot.fkine(park)[:3, 3], None, "eye-in-hand"
+            else:
+                q_cam, q_tool = rp.held(st2["q_goal"], len(t)), q
+                T_cam = rp.held(st2["goal_pose"], len(t))
+                final = stage["measure_pose"](traj.outputs["q_link"][b][-1])[:3, 3]
+                flags = (traj.outputs["in_view"][b][idx] > 0.5).astype(int).tolist()
+                what = "eye-to-hand"
+            name = f"{key.replace('stage', 'stage ')}: {run['law']}"
+            clips.append(
+                rp.make_clip(
+                    scene,
+                    name,
+                    [(f"{name} ({what})", 0.0, float(t[-1]))],
+                    t,
+                    q_cam,
+                    q_tool,
+                    T_cam,
+                    final,
+                    tool_in_view=flags,
+                    stereo=env["true_stereo"],
+                )
+            )
+    return rp.scene_replay(scene, clips, st2["q_goal"], park)
 
 
 def _plot_image(stage, traj, runs, key):
