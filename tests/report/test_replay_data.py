@@ -224,3 +224,51 @@ def test_the_folder_rules_hold_for_replays(tmp_path, data):
         fh.truncate(MAX_REPLAY_BYTES + 1)
     with pytest.raises(FolderFileRefused, match="larger than"):
         read_replay(folder, big.name)
+
+
+#: The three 6-DOF stages, each just long enough that every frame cap is reached.
+AT_THE_CAPS = """
+name = "caps"
+seed = 7
+stages = ["pipeline", "vs_6dof", "iso9283"]
+[pipeline]
+stage2_horizon_s = 0.8
+stage3_settle_s = 1.0
+[vs_6dof]
+horizon_s = 0.8
+[iso9283]
+cells = 1
+cycles = 2
+stage3_settle_s = 0.4
+"""
+
+
+def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path):
+    """The subsampling bounds the page: each run's frames stop at their cap.
+
+    The paper cell with all six stages (examples/paper_cell.toml) takes minutes; its
+    6-DOF stages write the same number of frames per run as these (the caps), with
+    at most 5 more iso9283 cycles (lost ones): docs/configuration.md states its size.
+    """
+    from typer.testing import CliRunner
+
+    from servocell.cli import app
+    from servocell.scenarios import iso9283, vs_6dof
+
+    cfg = tmp_path / "caps.toml"
+    cfg.write_text(AT_THE_CAPS)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["run", str(cfg), "--out", str(out), "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    caps = {
+        "caps-pipeline": [sum(rp.PIPELINE_PHASE_FRAMES)],
+        "caps-vs-6dof": [vs_6dof.REPLAY_FRAMES] * 2 * len(vs_6dof.LAWS),
+        "caps-iso9283": [iso9283.REPLAY_FRAMES] * 5,
+    }
+    for sid, frames in caps.items():
+        data = read_replay(out, f"{sid}-{rp.REPLAY_FILE}")
+        assert [len(c["t_s"]) for c in data["clips"]][: len(frames)] == frames, sid
+    size = (out / "report.html").stat().st_size
+    assert size < 10_000_000, f"{size:,} bytes"  # the paper cell, six stages: 6.4 MB
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert page.count("var THREE=") == 1  # three.js once, however many stages
