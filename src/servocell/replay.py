@@ -41,7 +41,8 @@ a few hundred kB.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,7 @@ __all__ = [
     "REPLAY_FILE",
     "VERSION",
     "ReplayError",
+    "ReplayWarning",
     "chain_frames",
     "check_replay",
     "decode",
@@ -62,6 +64,7 @@ __all__ = [
     "held",
     "make_clip",
     "pipeline_replay",
+    "replay_files",
     "scene_replay",
     "seen_by_each",
     "subsample",
@@ -341,6 +344,23 @@ def encode(replay: Mapping[str, Any]) -> bytes:
         raise ReplayError(str(err)) from None
     check_replay(data)
     return json.dumps(data, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+class ReplayWarning(UserWarning):
+    """A stage's replay could not be recorded (the run and its metrics are unaffected)."""
+
+
+def replay_files(build: Callable[[], Mapping[str, Any]]) -> dict[str, bytes]:
+    """``{REPLAY_FILE: encode(build())}``, or ``{}`` with a :class:`ReplayWarning`.
+
+    A run whose recorded poses are not finite (a diverged simulation) keeps its
+    metrics and figures; only its replay is left out, and the warning says why.
+    """
+    try:
+        return {REPLAY_FILE: encode(build())}
+    except ReplayError as err:
+        warnings.warn(f"no 3-D replay recorded: {err}", ReplayWarning, stacklevel=2)
+        return {}
 
 
 def _refuse_constant(name: str):

@@ -272,3 +272,44 @@ def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path
     assert size < 10_000_000, f"{size:,} bytes"  # the paper cell, six stages: 6.4 MB
     page = (out / "report.html").read_text(encoding="utf-8")
     assert page.count("var THREE=") == 1  # three.js once, however many stages
+
+
+def test_a_diverged_run_keeps_its_metrics_and_has_no_replay(data):
+    bad = json.loads(json.dumps(data))
+    bad["clips"][0]["t_s"][3] = float("nan")
+    with pytest.warns(rp.ReplayWarning, match="no 3-D replay recorded"):
+        assert rp.replay_files(lambda: bad) == {}
+
+
+def test_the_page_shows_a_refused_replay_as_a_note(tmp_path, data):
+    """A replay linked from outside the folder is not embedded; the page says why."""
+    import warnings
+
+    from servocell.report.folder import SkippedFileWarning
+    from servocell.report.replay_section import replay_section
+
+    outside = tmp_path / "elsewhere.json"
+    outside.write_bytes(rp.encode(data))
+    folder = tmp_path / "run"
+    folder.mkdir()
+    os.symlink(outside, folder / f"c-pipeline-{rp.REPLAY_FILE}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        html = replay_section(folder, ["c-pipeline"], {})
+    assert "replay <code>c-pipeline-replay.json</code> skipped" in html
+    assert "servocell-replay" not in html and "<script" not in html
+    assert any(issubclass(w.category, SkippedFileWarning) for w in caught)
+
+
+def test_without_the_bundled_three_js_the_page_says_so(tmp_path, data, monkeypatch):
+    from servocell.report import replay_section as section
+
+    (tmp_path / f"c-pipeline-{rp.REPLAY_FILE}").write_bytes(rp.encode(data))
+    real = section._asset
+    monkeypatch.setattr(section, "_asset", lambda n: None if n.startswith("vendor/") else real(n))
+    html = section.replay_section(tmp_path, ["c-pipeline"], {})
+    assert "The 3-D viewer is not installed" in html and "make js" in html
+    assert "var THREE=" not in html
+    monkeypatch.setattr(section, "_asset", real)
+    html = section.replay_section(tmp_path, ["c-pipeline"], {})
+    assert html.count("var THREE=") == 1 and "Permission is hereby granted" in html

@@ -205,7 +205,7 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
     if kept is not None:
         from servocell import replay as rp
 
-        result.files[rp.REPLAY_FILE] = rp.encode(replay_of(scene, drawn, cube.poses, kept))
+        result.files.update(rp.replay_files(lambda: replay_of(scene, drawn, cube.poses, kept)))
     return result
 
 

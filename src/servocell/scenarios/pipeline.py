@@ -214,7 +214,9 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
         from servocell.pipeline.camera_views import pipeline_camera_views
 
         record = rp.pipeline_replay(r)
-        views, record["snapshots"] = pipeline_camera_views(r)
-        result.figures.update(views)
-        result.files[rp.REPLAY_FILE] = rp.encode(record)
+        result.files.update(rp.replay_files(lambda: record))
+        if result.files:  # its poses are finite: the images can be drawn
+            views, record["snapshots"] = pipeline_camera_views(r)
+            result.figures.update(views)
+            result.files.update(rp.replay_files(lambda: record))
     return result

@@ -555,7 +555,7 @@ def compare_laws(
     if replay:
         from servocell import replay as rp
 
-        result.files[rp.REPLAY_FILE] = rp.encode(replay_of(env, results))
+        result.files.update(rp.replay_files(lambda: replay_of(env, results)))
     return result
 
 
