@@ -31,6 +31,20 @@ from servocell.report import (
 from servocell.reproduce import reproduce
 from servocell.scenarios.registry import register
 
+CHROMIUM = Path("/usr/bin/chromium")
+# the machine has no network: without these chromium floods refused connections
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+]
+
 runner = CliRunner()
 
 
@@ -277,37 +291,60 @@ def test_metrics_tables_number_format_and_markdown():
 # --- the page in a browser -----------------------------------------------------------
 
 
-def test_report_renders_in_chromium_with_all_images_and_no_console_errors(
-    report_dir, offline_chromium
-):
+def _sync_playwright():
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"Chromium could not be had: {CHROMIUM} does not exist. `make test` installs "
+            "Debian's chromium (apt-get install chromium, as root); install it and rerun."
+        )
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        pytest.fail(f"Playwright for Python is missing ({exc}): pip install -e '.[dev]'")
+    return sync_playwright
+
+
+def test_report_renders_in_chromium_with_all_images_and_no_console_errors(report_dir, tmp_path):
+    sync_playwright = _sync_playwright()
     problems: list[str] = []
-    page = offline_chromium.new_page()
-    page.on(
-        "console",
-        lambda m: (
-            problems.append(f"console {m.type}: {m.text}")
-            if m.type in {"error", "warning"}
-            else None
-        ),
-    )
-    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-    page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url[:80]}"))
-    page.goto((report_dir / "report.html").as_uri(), wait_until="load")
-    state = page.evaluate(
-        """() => {
-            const imgs = Array.from(document.images);
-            return {
-                title: document.title,
-                sections: Array.from(document.querySelectorAll('section'))
-                    .map(s => s.id),
-                images: imgs.map(i => ({alt: i.alt, complete: i.complete,
-                                       w: i.naturalWidth, h: i.naturalHeight,
-                                       shown: i.getBoundingClientRect().width})),
-                tables: document.querySelectorAll('table').length,
-                height: document.body.scrollHeight,
-            };
-        }"""
-    )
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),  # a fresh user-data dir
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            offline=True,
+        )
+        try:
+            page = context.new_page()
+            page.on(
+                "console",
+                lambda m: (
+                    problems.append(f"console {m.type}: {m.text}")
+                    if m.type in {"error", "warning"}
+                    else None
+                ),
+            )
+            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url[:80]}"))
+            page.goto((report_dir / "report.html").as_uri(), wait_until="load")
+            state = page.evaluate(
+                """() => {
+                    const imgs = Array.from(document.images);
+                    return {
+                        title: document.title,
+                        sections: Array.from(document.querySelectorAll('section'))
+                            .map(s => s.id),
+                        images: imgs.map(i => ({alt: i.alt, complete: i.complete,
+                                               w: i.naturalWidth, h: i.naturalHeight,
+                                               shown: i.getBoundingClientRect().width})),
+                        tables: document.querySelectorAll('table').length,
+                        height: document.body.scrollHeight,
+                    };
+                }"""
+            )
+        finally:
+            context.close()
     assert problems == []
     assert state["title"] == "servocell report"
     assert state["sections"] == ["sc-robot-calibration", "claims"]

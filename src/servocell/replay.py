@@ -379,6 +379,8 @@ def decode(raw: bytes) -> dict[str, Any]:
         data = json.loads(raw.decode("utf-8"), parse_constant=_refuse_constant)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ReplayError(f"not UTF-8 JSON ({exc})") from None
+    except RecursionError:  # arrays nested thousands deep: no replay, and no traceback
+        raise ReplayError("JSON nested too deeply") from None
     check_replay(data)
     return data
 

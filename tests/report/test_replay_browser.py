@@ -16,6 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from servocell.cli import app
+from test_report import CHROMIUM, CHROMIUM_ARGS, _sync_playwright
 
 #: A pipeline whose stages 2 and 3 last a few tenths of a second (seed chosen so that
 #: the tool enters the view during stage 3: markers are both unseen and seen).
@@ -111,6 +112,24 @@ _LINKS = """() => {
             camera: v.links.camera.map(l => Array.from(l.matrixWorld.elements)),
             tool: v.links.tool.map(l => Array.from(l.matrixWorld.elements))};
 }"""
+
+
+@pytest.fixture
+def offline_chromium(tmp_path):
+    """A fresh, offline, headless Chromium (Playwright), closed after the test."""
+    sync_playwright = _sync_playwright()
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),  # a fresh user-data dir
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            offline=True,
+        )
+        try:
+            yield context
+        finally:
+            context.close()
 
 
 def test_the_replay_plays_the_run_in_chromium_offline(short_run, offline_chromium):

@@ -201,7 +201,8 @@ def test_nan_and_non_json_are_refused(tmp_path, data):
     text = json.dumps(data).replace('"depth_m":', '"depth_m":NaN,"x":', 1)
     (tmp_path / "nan.json").write_text(text)
     (tmp_path / "bin.json").write_bytes(b"\xff\x00")
-    for name in ("nan.json", "bin.json"):
+    (tmp_path / "deep.json").write_text("[" * 200_000 + "]" * 200_000)
+    for name in ("nan.json", "bin.json", "deep.json"):
         with pytest.raises(FolderFileRefused, match="not a replay file"):
             read_replay(tmp_path, name)
     with pytest.raises(rp.ReplayError, match="expected a finite number"):

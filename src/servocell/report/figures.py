@@ -89,8 +89,7 @@ def scenario_figures(
     return out
 
 
-def figure_html(sid: str, fig: Figure) -> str:
-    """One figure as an ``<img>`` with a data URI, or the note saying why it is not shown."""
+def _figure_html(sid: str, fig: Figure) -> str:
     source = "manifest.json" if fig.listed else "folder"
     if fig.refused is not None:
         return skipped("figure", fig.refused, source)
@@ -116,4 +115,4 @@ def figures_html(sid: str, figures: Sequence[Figure]) -> str:
     one the report may not read (:mod:`servocell.report.folder`) is skipped with a note."""
     if not figures:
         return '<p class="muted">No figure in this folder.</p>'
-    return "".join(figure_html(sid, fig) for fig in figures)
+    return "".join(_figure_html(sid, fig) for fig in figures)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from servocell.replay import REPLAY_FILE
-from servocell.report.figures import Figure, figure_html
+from servocell.report.figures import Figure, figures_html
 from servocell.report.folder import FolderFileRefused, read_replay, skipped
 
 __all__ = ["CAMERA_FIGURE_PREFIX", "REPLAY_CSS", "SECTION_ID", "replay_section"]
@@ -103,7 +103,7 @@ def _shots(sid: str, figures: Sequence[Figure], times: Mapping[str, float]) -> s
     for fig in shots:
         t = times.get(fig.name)
         attr = f' data-replay-t="{t:.6g}"' if t is not None else ""
-        parts.append(f'<div class="replay-shot"{attr}>{figure_html(sid, fig)}</div>')
+        parts.append(f'<div class="replay-shot"{attr}>{figures_html(sid, [fig])}</div>')
     return "".join(parts)
 
 
