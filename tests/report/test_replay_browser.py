@@ -115,21 +115,14 @@ _LINKS = """() => {
 
 
 @pytest.fixture
-def offline_chromium(tmp_path):
-    """A fresh, offline, headless Chromium (Playwright), closed after the test."""
-    sync_playwright = _sync_playwright()
-    with sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(tmp_path / "profile"),  # a fresh user-data dir
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_ARGS,
-            offline=True,
-        )
+def offline_chromium():
+    """A new, offline context of a headless Chromium (Playwright), closed after the test."""
+    with _sync_playwright()() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:
-            yield context
+            yield browser.new_context(offline=True)
         finally:
-            context.close()
+            browser.close()
 
 
 def test_the_replay_plays_the_run_in_chromium_offline(short_run, offline_chromium):
