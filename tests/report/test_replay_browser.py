@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+from importlib import resources
 
 import numpy as np
 import pytest
@@ -36,6 +37,9 @@ _DRIVER_NOTE = re.compile(r"^\[\.WebGL-[0-9a-fx]+\]GL Driver Message \(OpenGL, P
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
+    bundle = resources.files("servocell.report").joinpath("vendor/three.bundle.js")
+    if not bundle.is_file():
+        pytest.fail(f"three.js is not bundled ({bundle} is missing): run `make js` (npm)")
     folder = tmp_path_factory.mktemp("replay")
     cfg = folder / "short.toml"
     cfg.write_text(SHORT_CELL)
