@@ -198,3 +198,21 @@ def test_the_replay_plays_the_run_in_chromium_offline(short_run, offline_chromiu
     assert problems == []
     page_url = (short_run / "report.html").as_uri()
     assert [u for u in requests if u != page_url and not u.startswith("data:")] == []
+
+
+def test_servocell_report_rebuilds_the_replay_from_a_copied_folder(short_run, tmp_path):
+    """The replay is the folder's data: a copy elsewhere rebuilds the same page section."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(short_run, copy)
+    (copy / "report.html").unlink()
+    result = CliRunner().invoke(app, ["report", "--out", str(copy)])
+    assert result.exit_code == 0, result.output
+    page = (copy / "report.html").read_text(encoding="utf-8")
+    data = json.loads((short_run / "short-pipeline-replay.json").read_text())
+    tag = '<script type="application/json" id="replay-data-0">'
+    embedded = re.search(re.escape(tag) + "(.*?)</script>", page)
+    assert embedded and json.loads(embedded.group(1)) == data
+    assert page.count("var THREE=") == 1 and 'id="replay"' in page
+    assert page.count('data-replay-t="') == 4  # the camera images beside the view
