@@ -222,9 +222,10 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     seen = {}
 
     def fake(stage):
-        def run(p, *rest, scene=None):
+        def run(p, *rest, scene=None, replay=False):
             seen[stage] = dict(p)
             seen[stage + "_scene"] = scene if scene is not None else (rest[0] if rest else None)
+            seen[stage + "_replay"] = replay
             return ScenarioResult({"ok": True})
 
         return run
@@ -258,8 +259,10 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
     assert seen["vs_6dof"]["stage3_offset_mm"] == [10.0, 0.0, -5.0]
     assert seen["iso9283"]["target_ap_mm"] == 0.2
-    # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate
+    # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate,
+    # recording their 3-D replay
     for stage in ("pipeline", "vs_6dof", "iso9283"):
+        assert seen[stage + "_replay"] is True
         scene = seen[stage + "_scene"]
         assert scene.stereo.baseline == 0.2 and scene.frame_rate_hz == 30.0
         assert scene.tau_in == 0.02 and scene.wn == 12.0
