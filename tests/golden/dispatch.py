@@ -128,21 +128,54 @@ def run_metrics(ids: list[str]) -> dict:
     return {sid: strip_wall_clock(to_jsonable(scenarios.get(sid)().metrics, sid)) for sid in ids}
 
 
-def metrics_at(level: str, ids: list[str], timeout: float = 900.0) -> dict:
-    """Run ``ids`` in a child process at ``level``; their golden views by id."""
+#: Rough seconds of the longer golden scenarios (the rest take about 2): only to share
+#: them out between the child processes of :func:`metrics_at`.
+_WEIGHT = {
+    "vs-6dof": 30,
+    "pipeline": 15,
+    "iso9283": 10,
+    "image-averaging": 8,
+    "fig16-hil": 6,
+    "camera-calibration": 6,
+}
+
+
+def metrics_at(level: str, ids: list[str], timeout: float = 900.0, jobs: int = 2) -> dict:
+    """Run ``ids`` at ``level`` in ``jobs`` child processes at once; golden views by id.
+
+    The test that calls it runs alone in its process, so the children use the cores
+    the test run leaves idle; each child's results are its own in-process run.
+    """
+    groups: list[list[str]] = [[] for _ in range(max(1, jobs))]
+    load = [0] * len(groups)
+    for sid in sorted(ids, key=lambda i: -_WEIGHT.get(i, 2)):
+        k = load.index(min(load))
+        groups[k].append(sid)
+        load[k] += _WEIGHT.get(sid, 2)
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "metrics.json"
-        proc = subprocess.run(
-            [sys.executable, str(Path(__file__)), "--dump", str(out), *ids],
-            env=level_env(level),
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            check=False,
-        )
-        if proc.returncode != 0:
-            raise RuntimeError(f"level {level}: exit {proc.returncode}\n{proc.stderr[-3000:]}")
-        return json.loads(out.read_text())
+        procs = []
+        for k, group in enumerate(g for g in groups if g):
+            out = Path(tmp) / f"metrics-{k}.json"
+            proc = subprocess.Popen(
+                [sys.executable, str(Path(__file__)), "--dump", str(out), *group],
+                env=level_env(level),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            procs.append((proc, out))
+        merged: dict = {}
+        for proc, out in procs:
+            try:
+                _, err = proc.communicate(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                for other, _ in procs:
+                    other.kill()
+                raise
+            if proc.returncode != 0:
+                raise RuntimeError(f"level {level}: exit {proc.returncode}\n{err[-3000:]}")
+            merged.update(json.loads(out.read_text()))
+        return merged
 
 
 def _measure() -> None:
