@@ -285,3 +285,26 @@ def test_a_rational_model_with_large_coefficients_is_a_real_calibration(tmp_path
     D[5] = 1e200
     with pytest.raises(InputError, match="distortion_coefficients"):
         load_calibration(_opencv(tmp_path / "bad.yml", D=D))
+
+
+def test_a_calibration_file_is_checked_on_the_descriptor_it_is_read_from(tmp_path, monkeypatch):
+    """No check by name then a second open (the review's TOCTOU): one os.open, non-blocking,
+    so a FIFO is refused at once instead of blocking."""
+    import os
+
+    fifo = tmp_path / "hand_eye.yml"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        load_hand_eye(fifo)
+    opened = []
+    real_open = os.open
+
+    def spy(path, flags, *args, **kwargs):
+        opened.append((str(path), flags))
+        return real_open(path, flags, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", spy)
+    good = _hand_eye(tmp_path / "good.yml")
+    load_hand_eye(good)
+    mine = [flags for path, flags in opened if path == str(good)]
+    assert len(mine) == 1 and mine[0] & os.O_NONBLOCK

@@ -24,6 +24,7 @@ refused naming the key. Every malformed file raises
 
 from __future__ import annotations
 
+import errno
 import functools
 import math
 from collections.abc import Callable
@@ -35,7 +36,7 @@ import numpy as np
 
 from servocell.camera.calibrated import MODEL_SIZES, CalibratedCamera, CalibratedStereo, model_for
 from servocell.errors import Described, InputError
-from servocell.io import TOO_LONG, is_too_long_number
+from servocell.io import TOO_LONG, is_too_long_number, read_regular
 
 if TYPE_CHECKING:
     from servocell.cell.quantity import Range
@@ -79,25 +80,25 @@ def read_text(path: Path, what: str, missing_field: str | None = None) -> str:
     """
     field = shown(path)
     try:
-        # stat before open: a FIFO would block and /dev/zero never ends
-        if not path.is_file():
-            gone = not path.exists()
+        # checked on the opened descriptor (io.read_regular): a FIFO cannot block the
+        # open, /dev/zero is no regular file, and the file checked is the file read
+        raw = read_regular(path, MAX_FILE_BYTES)
+    except OSError as exc:  # ENAMETOOLONG, EACCES, ELOOP, EINVAL (not regular), EFBIG
+        if exc.errno == errno.ENOENT:
             raise InputError(
-                missing_field if missing_field and gone else field,
-                f"an existing {what} file",
-                Described("no such file" if gone else "not a regular file"),
-            )
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputError(field, f"a {what} file of at most 4 MiB", Described(f"{size} bytes"))
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:  # ENAMETOOLONG, EACCES, ELOOP, ...
+                missing_field or field, f"an existing {what} file", Described("no such file")
+            ) from None
+        if exc.errno == errno.EFBIG:
+            raise InputError(
+                field, f"a {what} file of at most 4 MiB", Described(str(exc.strerror))
+            ) from None
+        if exc.errno == errno.EINVAL:
+            raise InputError(
+                field, f"an existing {what} file", Described("not a regular file")
+            ) from None
         raise InputError(
             field, f"a readable {what} file", Described(exc.strerror or str(exc))
         ) from None
-    if len(raw) > MAX_FILE_BYTES:  # grew since the stat
-        raise InputError(field, f"a {what} file of at most 4 MiB", Described("more bytes"))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
