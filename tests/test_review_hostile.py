@@ -173,12 +173,14 @@ def test_deep_json_in_a_sweep_summary_exits_2(tmp_path):
     (out / "index.json").write_text(json.dumps({"format": 1}))
     (out / "manifest.json").write_text(json.dumps({"format": 1, "kind": "sweep", "sweep": {}}))
     _clean_exit_2(_report(out), "summary.json")
+    assert not (out / "report.html").exists()
 
 
 def test_a_5000_digit_integer_in_metrics_json_exits_2(tmp_path):
     out = _folder(tmp_path)
     (out / "metrics.json").write_text(f'{{"demo": {{"value": {BIG}}}}}')
     _clean_exit_2(_report(out), "metrics.json")
+    assert not (out / "report.html").exists()
 
 
 def test_the_sweep_index_with_deep_json_is_an_input_error(tmp_path):
@@ -210,6 +212,7 @@ def test_a_folder_named_manifest_json_is_refused(tmp_path):
     (out / "manifest.json").unlink()
     (out / "manifest.json").mkdir()
     _clean_exit_2(_report(out), "manifest.json", "a regular file")
+    assert not (out / "report.html").exists()
 
 
 def test_an_oversized_metrics_json_is_refused_without_reading_it(tmp_path):
@@ -220,6 +223,7 @@ def test_an_oversized_metrics_json_is_refused_without_reading_it(tmp_path):
         fh.truncate(MAX_FOLDER_JSON_BYTES + 1)
     result = _report(out)
     _clean_exit_2(result, "metrics.json", "larger than")
+    assert not (out / "report.html").exists()
 
 
 def test_the_size_cap_is_far_above_a_real_folder():
@@ -258,6 +262,7 @@ def test_a_symlink_loop_as_metrics_json_exits_2(tmp_path):
     os.symlink("m2", out / "metrics.json")
     os.symlink("metrics.json", out / "m2")
     _clean_exit_2(_report(out), "metrics.json")
+    assert not (out / "report.html").exists()
 
 
 def test_a_symlink_loop_as_manifest_json_exits_2(tmp_path):
@@ -266,6 +271,7 @@ def test_a_symlink_loop_as_manifest_json_exits_2(tmp_path):
     os.symlink("x", out / "manifest.json")
     os.symlink("manifest.json", out / "x")
     _clean_exit_2(_report(out), "manifest.json")
+    assert not (out / "report.html").exists()
 
 
 def test_a_figure_in_a_symlink_loop_is_skipped_with_a_note(tmp_path):
