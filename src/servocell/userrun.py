@@ -129,6 +129,7 @@ def preflight(cell: Cell) -> None:
         _check_vs_6dof(cell)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
+        _check_stage_poses(cell, stages)
 
 
 def _check_vs_6dof(cell: Cell) -> None:
@@ -278,6 +279,141 @@ def _check_six_dof(cell: Cell) -> None:
             f"a threshold reached by averaging at most {MAX_FRAMES_PER_MEASUREMENT:,} frames",
             f"{scene.feature_threshold_px:g} px (about {vp.M:.3g} frames at the start view)",
         )
+
+
+def _reach(robot, T: np.ndarray, q_ref, field: str, what: str, decided_by: str) -> np.ndarray:
+    """The joint angles (rad) of ``robot`` at pose ``T``, or a ConfigError naming ``field``.
+
+    ``robot.ikine(T, q_ref=...)`` keeps to the robot's joint limits (the cell's
+    ``joint_limits_deg`` where set); :meth:`within_limits` is asked again so that a
+    solver that does not clamp cannot pass an out-of-limits solution.
+    """
+    from servocell.errors import UnreachablePoseError
+
+    where = Described(f"{what} at {np.round(T[:3, 3], 4).tolist()} m")
+    try:
+        q = robot.ikine(T, q_ref=q_ref)[0]
+    except UnreachablePoseError as exc:
+        raise ConfigError(
+            field,
+            f"a pose the robot reaches within its joint limits (decided by {decided_by})",
+            Described(f"{where}: {exc}"),
+        ) from None
+    if not robot.within_limits(q):
+        raise ConfigError(
+            field,
+            f"a pose the robot reaches within its joint limits (decided by {decided_by})",
+            Described(f"{where}: joint angles {np.round(np.rad2deg(q), 2).tolist()} deg"),
+        )
+    return q
+
+
+#: What places the tool robot's poses, for the messages of :func:`_reach`.
+_TOOL_PLACED_BY = (
+    ", ".join(
+        f"tool_robot.{f}" for f in ("model", "base_xyz_m", "base_rpy_deg", "joint_limits_deg")
+    )
+    + ", tool_robot.tool_point_m"
+)
+_CAMERA_PLACED_BY = (
+    ", ".join(
+        f"camera_robot.{f}" for f in ("model", "base_xyz_m", "base_rpy_deg", "joint_limits_deg")
+    )
+    + ", camera_robot.home_deg, hand_eye.xyz_m, hand_eye.rpy_deg"
+)
+
+
+def _check_stage_poses(cell: Cell, stages: set[str]) -> None:
+    """Every pose a 6-DOF stage solves inverse kinematics for, solved here first.
+
+    The same poses, from the same references, as the stages: iso9283's cube P1-P5
+    (each from the previous one, :meth:`TestCube.joint_solutions`), vs_6dof's stage-2
+    goal and start (camera robot) and stage-3 start and target (tool robot). The
+    pipeline's target and start are :func:`_check_six_dof`'s. Each refusal names the
+    field that moves the pose and the fields that decide the reach.
+    """
+    scene = cell_scene(cell)
+    if "iso9283" in stages:
+        _check_iso_cube(cell, scene)
+    if "vs_6dof" in stages:
+        _check_vs_6dof_poses(cell, scene)
+
+
+def _check_iso_cube(cell: Cell, scene) -> None:
+    from servocell.iso9283.cube import test_cube
+
+    T = scene.tool_target
+    cube = test_cube(T[:3, 3], cell.iso9283.cube_size_m, T[:3, :3], axes=scene.tool_base[:3, :3])
+    ref = None  # as the stage: each pose from the previous solution
+    for name, pose in zip(cube.names, cube.poses, strict=True):
+        ref = _reach(
+            scene.tool_robot,
+            pose,
+            ref,
+            "iso9283.cube_size_m",
+            f"ISO 9283 test cube pose {name} (cube of {cell.iso9283.cube_size_m:g} m centred "
+            "on target.xyz_m)",
+            f"iso9283.cube_size_m, target.xyz_m, target.rpy_deg, {_TOOL_PLACED_BY}",
+        )
+
+
+def _check_vs_6dof_poses(cell: Cell, scene) -> None:
+    """The poses of ``vs_6dof._stage2`` and ``_stage3``, with their references."""
+    from servocell import transforms as tr
+    from servocell.pipeline.scene import viewpoint_pose
+    from servocell.scenarios.vs_6dof import _pose_offset
+
+    p = stage_params(cell, "vs_6dof")
+    az, el = p["view_deg"]
+    T_goal = viewpoint_pose(
+        scene.square_centre, scene.sphere_radius, math.radians(az), math.radians(el)
+    )
+    X_inv = tr.invert(np.asarray(scene.T_flange_camera, float))
+    view_by = (
+        "pipeline.start_view_deg, pipeline.sphere_radius_m, reference.points_m, "
+        + _CAMERA_PLACED_BY
+    )
+    q_goal = _reach(
+        scene.camera_robot,
+        T_goal @ X_inv,
+        scene.camera_home,
+        "pipeline.start_view_deg",
+        "vs_6dof stage-2 goal viewpoint (camera robot)",
+        view_by,
+    )
+    T_start = T_goal @ _pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
+    _reach(
+        scene.camera_robot,
+        T_start @ X_inv,
+        q_goal,
+        "vs_6dof.stage2_offset_mm",
+        "vs_6dof stage-2 start (camera robot)",
+        f"vs_6dof.stage2_offset_mm, vs_6dof.stage2_rotation_deg, {view_by}",
+    )
+    T_target = np.asarray(scene.tool_target, float)
+    R = _pose_offset(np.zeros(3), p["stage3_rotation_deg"])[:3, :3]
+    T3 = tr.homogeneous(
+        R @ T_target[:3, :3],
+        T_target[:3, 3] + np.asarray(p["stage3_offset_mm"], float) * 1e-3,
+    )
+    q_neutral = np.radians([0.0, 0.0, 0.0, 0.0, 45.0, 0.0])  # vs_6dof._stage3's reference
+    q0 = _reach(
+        scene.tool_robot,
+        T3,
+        q_neutral,
+        "vs_6dof.stage3_offset_mm",
+        "vs_6dof stage-3 start (tool robot)",
+        "vs_6dof.stage3_offset_mm, vs_6dof.stage3_rotation_deg, target.xyz_m, "
+        f"target.rpy_deg, {_TOOL_PLACED_BY}",
+    )
+    _reach(
+        scene.tool_robot,
+        T_target,
+        q0,
+        "target.xyz_m",
+        "vs_6dof stage-3 target (tool robot)",
+        f"target.xyz_m, target.rpy_deg, {_TOOL_PLACED_BY}",
+    )
 
 
 def _check_tool_visible(cell: Cell, scene, seen) -> None:
