@@ -313,13 +313,25 @@ def run(
         ),
     ] = False,
 ) -> None:
-    """Run a user scenario from a configuration file (see `servocell schema`)."""
-    from servocell.config import load_config
-    from servocell.userrun import checked_scenarios
+    """Run a user scenario from a configuration file (see `servocell schema`).
 
-    # the whole file is validated and its cost estimated before anything runs or is written
+    Exit codes: 0 every stage ran; 2 bad input (refused before anything is written);
+    3 a stage failed while running (the other stages' outputs and the report are
+    written, the report marks it); 1 anything else (a full disk); 130 interrupted.
+    """
+    from servocell.config import load_config
+    from servocell.userrun import STAGE_FAILED_EXIT, checked_scenarios, failed_stages
+
+    ids: list[str] = []
+
+    def select():
+        # the whole file is validated and its cost estimated before anything runs or is written
+        chosen = checked_scenarios(load_config(config, allow_xacro=allow_xacro), max_hours)
+        ids.extend(sc.id for sc in chosen)
+        return chosen
+
     _run_and_report(
-        lambda: checked_scenarios(load_config(config, allow_xacro=allow_xacro), max_hours),
+        select,
         out,
         quiet,
         interrupted=f"interrupted: finished stages' outputs in {out} are intact",
@@ -331,6 +343,18 @@ def run(
 
         for line in folder_summary_lines(out):
             err.print(line, highlight=False, markup=False)
+    # a stage that failed mid-run: the others' outputs and the report are written
+    from rich.markup import escape
+
+    from servocell.report.folder import read_folder_json
+
+    failed = failed_stages(read_folder_json(out, "metrics.json") or {}, ids)
+    for sid, message in failed.items():
+        err.print(
+            f"[bold red]error:[/] stage {escape(sid)} failed: {escape(message)}", highlight=False
+        )
+    if failed:
+        raise typer.Exit(code=STAGE_FAILED_EXIT)
 
 
 @app.command()

@@ -136,3 +136,23 @@ def _batch(t: np.ndarray, y: np.ndarray, target: np.ndarray, band: float) -> dic
         "final_error": np.where(stable, final_error, np.nan),
         "stable": stable,
     }
+
+
+def tail_rms(t: np.ndarray, error: np.ndarray, fraction: float = 0.2) -> float:
+    """RMS of ``error`` over the last ``fraction`` of the horizon ``t[0] .. t[-1]``.
+
+    What a settled loop holds at the end of its run (its noise floor); well above
+    its goal, the loop oscillates or has not settled by the end of the horizon.
+
+    Parameters
+    ----------
+    t : (K,) array_like, s
+        Sample times, increasing.
+    error : (K,) array_like
+        The error at each sample (any unit; the RMS has it).
+    fraction : float
+        Of the horizon, in (0, 1].
+    """
+    t, error = np.asarray(t, float), np.asarray(error, float)
+    tail = t >= t[-1] - fraction * (t[-1] - t[0]) - 1e-12
+    return float(np.sqrt(np.mean(np.square(error[tail]))))

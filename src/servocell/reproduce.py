@@ -347,6 +347,8 @@ def run_scenarios(
             source=_source(sc, cfg_record),
             config=cfg_record,
         )
+        if isinstance(done.metrics.get("failed"), dict):  # a user stage kept its failure
+            entry["failed"] = done.metrics["failed"]
         # its files first, the records that say it finished last: a write that fails
         # (a full disk) or a run killed in between leaves figures without an entry,
         # never an entry whose figures are missing

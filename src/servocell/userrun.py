@@ -11,16 +11,17 @@ stage runs or anything is written.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from servocell._validate import joint_angles_within
-from servocell.cell import Cell, cell_scene, stage_params
+from servocell.cell import UNUSED, Cell, cell_scene, stage_params
 from servocell.config import ConfigError
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import Described, InputError, ServocellError
@@ -43,8 +44,128 @@ _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 _SISO = ("camera_adjustment", "tool_manipulation")
 
 
+#: The exit code of ``servocell run`` when a stage failed and the others were kept
+#: (2: bad input refused before anything ran; 1: the environment, a full disk).
+STAGE_FAILED_EXIT = 3
+#: Each stage's record of the cell fields it read, written as ``<id>-fields.json``.
+FIELDS_FILE = "fields.json"
+
+#: The end of a stage's horizon whose error RMS the report holds against the goal.
+TAIL_FRACTION = 0.2
+#: The robot sections a stage reads, when it reads their model.
+_ROBOTS = ("camera_robot", "tool_robot")
+
+
+def _unused(stage: str, cell: Cell) -> dict[str, str]:
+    """``UNUSED[stage]``, less what a SISO stage over the real joint reads of its robot."""
+    out = dict(UNUSED[stage])
+    if stage in _SISO and getattr(cell, stage).inner_loop == "joint":
+        robot = "camera_robot" if stage == "camera_adjustment" else "tool_robot"
+        # cell.stages._siso_joint: the robot's model, payload, limits (and the camera
+        # robot's home) and the link mass error
+        out.pop(robot, None)
+        out.pop("disturbances", None)
+        for f in dataclasses.fields(type(getattr(cell, robot))):
+            if f.name not in ("model", "payload_kg", "joint_limits_rad", "home_rad"):
+                out[f"{robot}.{f.name}"] = "the SISO joint loop turns one joint of the arm"
+        for f in dataclasses.fields(type(cell.disturbances)):
+            if f.name != "link_mass_error":
+                out[f"disturbances.{f.name}"] = UNUSED[stage]["disturbances"]
+    return out
+
+
+def fields_record(cell: Cell, stage: str) -> dict[str, Any]:
+    """What ``stage`` reads of the cell, for the report (``<id>-fields.json``).
+
+    Keys: ``stage``; ``read`` (the file paths of the fields the stage reads, schema
+    order); ``unused`` (file path to the reason, from :data:`servocell.cell.UNUSED`);
+    ``robots`` (per robot section the stage reads: the robot's ``name``, its URDF's
+    ``<robot name=...>`` or its table's name, and its ``source``, the model as the
+    cell names it).
+    """
+    from servocell.cell.schema import fields
+
+    unused = _unused(stage, cell)
+    read, skipped = [], {}
+    for f in fields():
+        section = f.cell_path.partition(".")[0]
+        why = unused.get(f.cell_path, unused.get(section) if "." in f.cell_path else None)
+        if why is None:
+            read.append(f.path)
+        else:
+            skipped[f.path] = why
+    robots = {}
+    for which in _ROBOTS:
+        if f"{which}.model" in read:
+            robots[which] = {
+                "name": str(_load(cell, which.removesuffix("_robot")).name),
+                "source": str(getattr(cell, which).model),
+            }
+    return {"stage": stage, "read": read, "unused": skipped, "robots": robots}
+
+
+def failure_record(exc: BaseException, stage: str) -> dict[str, Any]:
+    """A stage's failure as data: the exception's type and message (never a traceback).
+
+    A servocell error (bad input the up-front checks could not see, a pose the
+    stage cannot reach) keeps its field; any other exception is unexpected and says so.
+    """
+    expected = isinstance(exc, ServocellError)
+    message = str(exc) if expected else f"unexpected {type(exc).__name__}: {exc}"
+    return {
+        "stage": stage,
+        "type": type(exc).__name__,
+        "message": message or type(exc).__name__,
+        "field": getattr(exc, "field", None) if isinstance(exc, InputError) else None,
+        "unexpected": not expected,
+    }
+
+
+def _kept_on_failure(run: Callable, sid: str, stage: str, record: Mapping[str, Any]):
+    """``run`` whose exception becomes the stage's result (``metrics["failed"]``).
+
+    So the other stages' results, figures and the report are kept (issue 27, item 5).
+    Metrics that cannot be stored (NaN) are such a failure too, found here rather
+    than when the folder is written. ``KeyboardInterrupt`` (not an ``Exception``)
+    still ends the run. Every result carries ``record`` as ``<id>-fields.json``.
+    """
+    import json
+
+    import matplotlib.pyplot as plt
+
+    from servocell.io import to_jsonable
+    from servocell.scenarios.registry import ScenarioResult
+
+    def guarded(p: Mapping[str, Any]):
+        before = set(plt.get_fignums())
+        try:
+            result = run(p)
+            to_jsonable(result.metrics, sid)
+        except Exception as exc:  # any failure is the stage's: recorded, the run goes on
+            for num in set(plt.get_fignums()) - before:  # the failed stage's figures
+                plt.close(num)
+            result = ScenarioResult({"failed": failure_record(exc, stage)})
+        result.files[FIELDS_FILE] = json.dumps(record, indent=1).encode()
+        return result
+
+    return guarded
+
+
+def failed_stages(metrics: Mapping[str, Any], ids: Iterable[str]) -> dict[str, str]:
+    """The failure message of each of ``ids`` whose metrics record a failure."""
+    out = {}
+    for sid in ids:
+        entry = metrics.get(sid)
+        failed = entry.get("failed") if isinstance(entry, Mapping) else None
+        if isinstance(failed, Mapping):
+            out[sid] = str(failed.get("message", "failed"))
+    return out
+
+
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
-    def run(p: Mapping[str, Any]):
+    def run(params: Mapping[str, Any]):
+        # the figures' titles name the user's cell (not a key of the recorded parameters)
+        p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
         if stage == "joint_loop":
             return joint_loop_robot.run_joint_loop(p)
         if stage == "camera_adjustment":
@@ -74,14 +195,10 @@ def scenarios_for(cell: Cell) -> list[Scenario]:
     for stage in cell.stages:
         sid = f"{cell.name}-{stage.replace('_', '-')}"
         params = MappingProxyType(stage_params(cell, stage))
-        out.append(
-            Scenario(
-                sid,
-                f"{cell.name}: {stage.replace('_', ' ')}",
-                params,
-                _runner(stage, sid, cell, scene),
-            )
+        run = _kept_on_failure(
+            _runner(stage, sid, cell, scene), sid, stage, fields_record(cell, stage)
         )
+        out.append(Scenario(sid, f"{cell.name}: {stage.replace('_', ' ')}", params, run))
     return out
 
 

@@ -225,6 +225,7 @@ def _run_warnings(
                 ),
             )
         budget = metrics.get("budget")
+        out += _pipeline_tail_warnings(sid, metrics)
         if isinstance(budget, Mapping) and budget.get("budget_allows_goal") is False:
             out.append(
                 Finding(
@@ -239,6 +240,71 @@ def _run_warnings(
         blind = _iso_blind_cycles(metrics)
         if blind is not None:
             out.insert(0, Finding(sid, "never_in_view", blind))
+    return out
+
+
+#: The pipeline's tail RMS keys (``metrics["tail"]``) against its goals, per stage.
+_TAILS = (
+    (
+        "stage 2",
+        "camera",
+        "stage2_camera_position_error_mm",
+        "stage2_camera_orientation_error_deg",
+    ),
+    ("stage 3", "tool", "stage3_tool_position_error_mm", "stage3_tool_orientation_error_deg"),
+)
+
+
+def _pipeline_tail_warnings(sid: str, metrics: Mapping[str, Any]) -> list[Finding]:
+    """Stages 2-3 whose error at the end of the horizon is above the cell's goal.
+
+    The RMS of the error over the tail of each stage's horizon (``metrics["tail"]``,
+    the last ``fraction`` of it; an older folder: stage 3's ``*_rms_tail_*`` keys)
+    against ``goals.position_mm`` and ``orientation_deg`` (the budget's): above, the
+    loop oscillates or has not settled, whatever its final sample says.
+    """
+    budget = metrics.get("budget")
+    if not isinstance(budget, Mapping):
+        return []
+    goal_mm, goal_deg = (
+        _num(budget.get("goal_position_mm")),
+        _num(budget.get("goal_orientation_deg")),
+    )
+    if goal_mm is None or goal_deg is None:
+        return []
+    tail = metrics.get("tail")
+    if isinstance(tail, Mapping):
+        fraction = _num(tail.get("fraction"))
+        span = (
+            f"the last {format_number(100 * fraction)} % of its horizon"
+            if fraction
+            else "its tail"
+        )
+        rows = [(st, what, _num(tail.get(p)), _num(tail.get(a))) for st, what, p, a in _TAILS]
+    else:
+        m = _num(metrics.get("stage3_tool_position_rms_tail_m"))
+        span = "the end of its horizon"
+        rows = [
+            (
+                "stage 3",
+                "tool",
+                None if m is None else m * 1e3,
+                _num(metrics.get("stage3_tool_orientation_rms_tail_deg")),
+            ),
+        ]
+    out = []
+    for stage, what, mm, deg in rows:
+        if mm is None or deg is None or (mm <= goal_mm and deg <= goal_deg):
+            continue
+        out.append(
+            Finding(
+                sid,
+                "not_settled",
+                f"{stage}: the {what} error oscillates or has not settled by the end of the "
+                f"stage: RMS over {span} {format_number(mm)} mm, {format_number(deg)} deg "
+                f"against the goal {format_number(goal_mm)} mm, {format_number(goal_deg)} deg",
+            )
+        )
     return out
 
 
@@ -404,6 +470,10 @@ def folder_summary_lines(out_dir: Path | str) -> list[str]:
     """:func:`summary_lines` of the stages in an output folder (its metrics and manifest)."""
     from servocell.manifest import read_manifest
     from servocell.report.folder import read_folder_json
+    from servocell.report.user import truth_lines
 
     data = read_folder_json(out_dir, "metrics.json") or {}
-    return summary_lines(folder_findings(read_manifest(out_dir), data))
+    manifest = read_manifest(out_dir)
+    return summary_lines(folder_findings(manifest, data)) + truth_lines(
+        Path(out_dir), manifest or {}, data
+    )

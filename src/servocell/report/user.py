@@ -30,6 +30,17 @@ from servocell.report.format import flatten, format_value
 from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
 from servocell.report.tables import metrics_html
 from servocell.report.tables import value_cell as _cell
+from servocell.report.truths import (
+    UNREAD_ID,
+    failure_of,
+    failure_text,
+    fields_html,
+    robots_html,
+    set_paths,
+    stage_fields,
+    unread_fields,
+    unread_messages,
+)
 from servocell.report.units import unit_of
 
 #: the figure name (``<id>-layout.png``) of the cell's 3-D layout
@@ -41,6 +52,7 @@ ul.warnings li { color: #8a5a00; margin: .2rem 0; }
 td.met { color: #1a7f37; font-weight: 600; }
 td.unmet { color: #a4262c; font-weight: 600; }
 td.set { font-weight: 600; }
+p.failed { color: #a4262c; font-weight: 600; }
 pre.config { background: var(--bg-alt); padding: .6rem .8rem; overflow-x: auto;
   font-size: .85rem; border: 1px solid var(--line); }
 """
@@ -83,10 +95,14 @@ def _verdicts_html(verdicts: Sequence[Verdict]) -> str:
     )
 
 
-def _warnings_html(warnings: Sequence[Finding], *, with_stage: bool = False) -> str:
-    if not warnings:
+def _warnings_html(
+    warnings: Sequence[Finding], *, with_stage: bool = False, unread: Sequence[str] = ()
+) -> str:
+    """The warnings as a list; ``unread``: the lines on fields no stage read (linked)."""
+    if not warnings and not unread:
         return '<p class="muted">No warnings.</p>'
-    items = "".join(
+    extra = "".join(f'<li><a href="#{UNREAD_ID}">fields</a>: {escape(u)}</li>' for u in unread)
+    items = extra + "".join(
         "<li>"
         + (
             f'<a href="#{escape(_anchor(w.stage))}"><code>{escape(w.stage)}</code></a>: '
@@ -97,6 +113,22 @@ def _warnings_html(warnings: Sequence[Finding], *, with_stage: bool = False) -> 
         for w in warnings
     )
     return f'<ul class="warnings">{items}</ul>'
+
+
+def _unread_html(unread: Sequence[str] | None, copy_name: str) -> str:
+    """The fields the file sets that no stage read (or that it cannot be told)."""
+    head = (
+        f'<h3 id="{UNREAD_ID}">Fields set by <code>{escape(copy_name)}</code> and read by no '
+        "stage</h3>"
+    )
+    if unread is None:
+        return (
+            f'{head}<p class="missing">Cannot be told: the copy of the file, or a stage\'s '
+            "record of the fields it read, is missing from this folder.</p>"
+        )
+    if not unread:
+        return f'{head}<p class="muted">None: every field the file sets was read.</p>'
+    return head + "<p>" + ", ".join(f"<code>{escape(p)}</code>" for p in unread) + "</p>"
 
 
 def _verdict_word(verdicts: Sequence[Verdict]) -> tuple[str, str]:
@@ -177,20 +209,44 @@ def _params_section(out_dir: Path, copy: _ConfigCopy) -> str:
     return cell_parameters_html(out_dir, copy.name, copy.data)
 
 
+def _given(copy: _ConfigCopy) -> dict[str, Any] | None:
+    """The copy's TOML tables as written (what the file sets), or ``None``."""
+    if copy.data is None:
+        return None
+    try:
+        return parse_toml(copy.data.decode("utf-8").removeprefix("\ufeff"), "CONFIG", copy.name)
+    except (InputError, UnicodeDecodeError):
+        return None
+
+
 def _cell_name(out_dir: Path, entries: Mapping[str, Mapping[str, Any]], copy: _ConfigCopy) -> str:
-    if copy.data is not None:
-        try:
-            text = copy.data.decode("utf-8").removeprefix("\ufeff")
-            name = parse_toml(text, "CONFIG", copy.name).get("name")
-        except (InputError, UnicodeDecodeError):
-            name = None
-        if isinstance(name, str) and name:
-            return name
+    name = (_given(copy) or {}).get("name")
+    if isinstance(name, str) and name:
+        return name
     for entry in entries.values():
         title, sep, _ = str(entry.get("title", "")).partition(": ")
         if sep:
             return title
     return out_dir.name
+
+
+def _records(out_dir: Path, manifest: Mapping[str, Any], data: Mapping[str, Any]):
+    """The stage ids (manifest order, then metrics'), and each one's fields record."""
+    entries = manifest.get("scenarios")
+    ids = list(entries) if isinstance(entries, Mapping) else []
+    ids += [k for k in data if k not in ids]
+    return ids, {sid: stage_fields(out_dir, sid) for sid in ids}
+
+
+def truth_lines(out_dir: Path, manifest: Mapping[str, Any], data: Mapping[str, Any]) -> list[str]:
+    """The command line's warnings beyond the metrics: each field set that no stage read.
+
+    (A failed stage is the command's error, printed by ``servocell run`` itself.)
+    """
+    _, records = _records(out_dir, manifest, data)
+    copy = _config_copy(out_dir, manifest)
+    unread = unread_fields(_given(copy), records)
+    return [f"warning: {u}" for u in unread_messages(unread, copy.name)]
 
 
 def build_user_report(
@@ -214,6 +270,10 @@ def build_user_report(
     replay_html = replay_section(out_dir, ids, figures)
     copy = _config_copy(out_dir, manifest)
     name = _cell_name(out_dir, entries, copy)
+    given = _given(copy)
+    records = {sid: stage_fields(out_dir, sid) for sid in ids}  # ids: entries, then metrics
+    unread = unread_messages(unread_fields(given, records), copy.name)
+    failures = {sid: f for sid in ids if (f := failure_of(data.get(sid))) is not None}
 
     # summary table and all warnings
     rows, all_warnings, total = [], [], 0.0
@@ -226,6 +286,8 @@ def build_user_report(
             total += elapsed
         word, cls = _verdict_word(verdicts)
         status = "run" if metrics is not None else "no metrics (did not finish)"
+        if sid in failures:
+            status, word, cls = "FAILED", "failed", "unmet"
         stage = stage_of(sid, entries.get(sid)) or "\u2014"
         rows.append(
             f'<tr><td><a href="#{escape(_anchor(sid))}"><code>{escape(sid)}</code></a></td>'
@@ -252,7 +314,8 @@ def build_user_report(
         + (' \u00b7 <a href="#replay">3-D replay</a>' if replay_html else "")
         + "</p>"
         "<h3>Warnings</h3>"
-        f"{_warnings_html(all_warnings, with_stage=True)}</nav>"
+        f"{_warnings_html(all_warnings, with_stage=True, unread=unread)}"
+        f"{_unread_html(unread_fields(given, records), copy.name)}</nav>"
     )
 
     layout_html = ""
@@ -286,6 +349,12 @@ def build_user_report(
                 '<p class="missing">No entry in <code>metrics.json</code>: this stage did not '
                 "finish in this folder.</p>"
             )
+        if sid in failures:
+            parts.append(
+                f'<p class="failed">This stage failed while running: '
+                f"{escape(failure_text(failures[sid]))}</p>"
+            )
+        parts.append(robots_html(records.get(sid)))
         parts += ["<h3>Verdict</h3>", _verdicts_html(verdicts)]
         parts += ["<h3>Warnings</h3>", _warnings_html(warnings)]
         parts.append("<h3>Figures</h3>")
@@ -300,6 +369,7 @@ def build_user_report(
             parts.append(params_table(params))
         else:
             parts.append('<p class="missing">Not recorded in the manifest.</p>')
+        parts.append(fields_html(records.get(sid), set_paths(given or {})))
         if metrics is not None:
             parts.append("<h3>Metrics</h3>")
             parts.append(
@@ -311,7 +381,13 @@ def build_user_report(
         sections.append("\n".join(parts))
 
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    n_run = sum(1 for sid in ids if sid in data)
+    n_run = sum(1 for sid in ids if sid in data and sid not in failures)
+    n_warn = len(all_warnings) + len(unread)
+    failed_html = "".join(
+        f'<p class="failed">Stage <a href="#{escape(_anchor(sid))}"><code>{escape(sid)}</code>'
+        f"</a> failed: {escape(failure_text(f))}</p>"
+        for sid, f in failures.items()
+    )
     return (
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
@@ -322,8 +398,10 @@ def build_user_report(
         f"<header><h1>Cell <code>{escape(name)}</code></h1>"
         f'<p class="meta">servocell {escape(__version__)} \u00b7 folder '
         f"<code>{escape(str(out_dir))}</code> \u00b7 built {escape(now)} \u00b7 "
-        f"{n_run} of {len(ids)} stage{'s' if len(ids) != 1 else ''} run, {total:.1f} s in all"
-        f" \u00b7 {len(all_warnings)} warning{'s' if len(all_warnings) != 1 else ''}</p>"
+        f"{n_run} of {len(ids)} stage{'s' if len(ids) != 1 else ''} run"
+        + (f", {len(failures)} failed" if failures else "")
+        + f", {total:.1f} s in all"
+        f" \u00b7 {n_warn} warning{'s' if n_warn != 1 else ''}</p>{failed_html}"
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"

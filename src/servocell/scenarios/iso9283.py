@@ -80,20 +80,25 @@ def _int(params: Mapping[str, Any], name: str, low: int, high: int) -> int:
     return int(v)
 
 
-def _cells_figure(alone: np.ndarray, vs: np.ndarray, targets: tuple[float, float]) -> Figure:
+def _cells_figure(
+    alone: np.ndarray, vs: np.ndarray, targets: tuple[float, float], cell_name: str | None = None
+) -> Figure:
     fig = Figure(figsize=(9.0, 3.4))
     axes = fig.subplots(1, 2)
     idx = np.arange(alone.shape[0])
     for ax, j, name, target in zip(axes, (0, 1), ("mean AP_p", "mean RP_l"), targets, strict=True):
         ax.plot(idx, alone[:, j] * 1e3, "o", color="C0", label=ALONE)
         ax.plot(idx, vs[:, j] * 1e3, "s", color="C3", label=VS)
-        ax.axhline(target, color="k", ls=":", lw=0.8, label="target")
+        ax.axhline(target, color="k", ls=":", lw=0.8, label=f"target {target:.12g} mm")
         ax.set_yscale("log")
         ax.set_xlabel("cell")
         ax.set_ylabel(f"{name} over P1-P5 (mm)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(f"ISO 9283 over {alone.shape[0]} cells drawn from the uncertainties", fontsize=9)
+    where = "" if cell_name is None else f"Cell {cell_name}: "
+    fig.suptitle(
+        f"{where}ISO 9283 over {alone.shape[0]} cells drawn from the uncertainties", fontsize=9
+    )
     fig.tight_layout()
     return fig
 
@@ -199,7 +204,9 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
     }
     figures = {
         "": study_figure(studies),
-        "cells": _cells_figure(m_alone, m_vs, (target_ap * 1e3, target_rp * 1e3)),
+        "cells": _cells_figure(
+            m_alone, m_vs, (target_ap * 1e3, target_rp * 1e3), params.get("cell_name")
+        ),
     }
     result = ScenarioResult(metrics, figures)
     if kept is not None:

@@ -64,7 +64,7 @@ _SCENE_KEYS = {
 }
 
 
-def _plot_timeline(r: PipelineResult):
+def _plot_timeline(r: PipelineResult, cell_name: str | None = None):
     s1, s2, s3 = r.stage1, r.stage2, r.stage3
     t1 = s1.duration_s
     t2 = t1 + s2.duration_s
@@ -82,7 +82,13 @@ def _plot_timeline(r: PipelineResult):
     ax[1].set_yscale("log")
     ax[1].set_ylabel("reference image\nerror RMS (px)")
     ax[2].plot(t2 + s3.t, np.maximum(s3.position_error_m * 1e3, 1e-6), color=COLORS[2])
-    ax[2].axhline(r.scene.goal_position_mm, color="k", ls=":", lw=0.8, label="goal 0.1 mm")
+    ax[2].axhline(
+        r.scene.goal_position_mm,
+        color="k",
+        ls=":",
+        lw=0.8,
+        label=f"goal {r.scene.goal_position_mm:.12g} mm",
+    )
     out = ~s3.in_view
     if np.any(out):
         ax[2].fill_between(
@@ -115,13 +121,29 @@ def _plot_timeline(r: PipelineResult):
         )
     m = r.metrics
     fig.suptitle(
-        f"Cell of Figure 4 (seed {r.seed}): M = {m['stage1_images_to_average']}, tool error "
+        ("Cell of Figure 4" if cell_name is None else f"Cell {cell_name}")
+        + f" (seed {r.seed}): M = {m['stage1_images_to_average']}, tool error "
         f"{m['stage3_tool_position_error_m'] * 1e3:.4f} mm / "
         f"{m['stage3_tool_orientation_error_deg']:.4f} deg",
         fontsize=9,
     )
     fig.tight_layout()
     return fig
+
+
+def _tails(r: PipelineResult, fraction: float) -> dict[str, float]:
+    """Stages 2 and 3: RMS of each error over the last ``fraction`` of the stage's horizon."""
+    from servocell.metrics import tail_rms
+
+    s2, s3 = r.stage2, r.stage3
+    return {
+        "fraction": fraction,
+        "stage2_camera_position_error_mm": tail_rms(s2.t, s2.position_error_mm, fraction),
+        "stage2_camera_orientation_error_deg": tail_rms(s2.t, s2.orientation_error_deg, fraction),
+        "stage2_reference_error_px": tail_rms(s2.t, s2.reference_error_px, fraction),
+        "stage3_tool_position_error_mm": tail_rms(s3.t, s3.position_error_m * 1e3, fraction),
+        "stage3_tool_orientation_error_deg": tail_rms(s3.t, s3.orientation_error_deg, fraction),
+    }
 
 
 def _plot_stage1(r: PipelineResult):
@@ -208,7 +230,12 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
         stage2_horizon_s=float(params["stage2_horizon_s"]),
         stage3_settle_s=float(params["stage3_settle_s"]),
     )
-    result = ScenarioResult(dict(r.metrics), {"": _plot_timeline(r), "stage1": _plot_stage1(r)})
+    result = ScenarioResult(
+        dict(r.metrics),
+        {"": _plot_timeline(r, params.get("cell_name")), "stage1": _plot_stage1(r)},
+    )
+    if params.get("tail_fraction"):  # a user's cell: what the report's settling check reads
+        result.metrics["tail"] = _tails(r, float(params["tail_fraction"]))
     if replay:
         from servocell import replay as rp
         from servocell.pipeline.camera_views import pipeline_camera_views
