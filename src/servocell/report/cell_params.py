@@ -113,7 +113,7 @@ def _table(rows: list[tuple[FieldInfo, Any, bool]], derived: dict[str, Any]) -> 
     for f, value, is_set in rows:
         key = f.path.rpartition(".")[2]
         if value is not None:
-            shown = value_cell(value)
+            shown = value_cell(value, exact=True)  # the digits the file wrote
         elif f.path in derived:
             shown = f'<td class="null">unset: {escape(format_value(derived[f.path]))}</td>'
         else:

@@ -36,6 +36,30 @@ def format_number(value: Any) -> str:
     return str(value)
 
 
+def format_exact(value: Any) -> str:
+    """A value as written: floats to their shortest round-trip text, nothing rounded.
+
+    For the inputs the user wrote (a cell's fields, a stage's parameters): a
+    principal point of 1223.5 px stays ``1223.5`` where :func:`format_number` would
+    show ``1224``. Containers as :func:`format_value`; other scalars as there.
+    """
+    if isinstance(value, float) and math.isfinite(value):
+        if value == 0:
+            return "0"
+        text = repr(value)
+        if "e" in text:  # 1e-06 -> 1e-6, as format_number writes exponents
+            mantissa, exponent = text.split("e")
+            text = f"{mantissa}e{int(exponent)}"
+        return text.removesuffix(".0") if "e" not in text else text
+    if is_scalar(value):
+        return format_number(value)
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k}: {format_exact(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, Sequence):
+        return "[" + ", ".join(format_exact(v) for v in value) + "]"
+    return str(value)
+
+
 def is_scalar(value: Any) -> bool:
     """True for the JSON scalars (``None``, bool, int, float, str)."""
     return value is None or isinstance(value, (bool, int, float, str))

@@ -6,15 +6,18 @@ from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from typing import Any
 
-from servocell.report.format import flatten, format_value
+from servocell.report.format import flatten, format_exact, format_value
 
 #: tables other than ``runs`` with more rows than this are folded into <details>
 FOLD_ROWS = 30
 
 
-def _cell(value: Any) -> str:
-    """One escaped table cell, classed by kind so numbers align right."""
-    text = escape(format_value(value))
+def _cell(value: Any, *, exact: bool = False) -> str:
+    """One escaped table cell, classed by kind so numbers align right.
+
+    ``exact``: the value as written (:func:`format_exact`; an input, not a result).
+    """
+    text = escape(format_exact(value) if exact else format_value(value))
     if value is None:
         return f'<td class="null">{text}</td>'
     if isinstance(value, bool):

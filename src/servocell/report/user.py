@@ -73,7 +73,9 @@ def params_table(params: Mapping[str, Any]) -> str:
     for key, value in flatten(params).items():
         unit = unit_of(key)
         unit_cell = f"<td>{escape(unit)}</td>" if unit else '<td class="null">\u2014</td>'
-        rows.append(f'<tr><th class="key">{escape(key)}</th>{_cell(value)}{unit_cell}</tr>')
+        rows.append(
+            f'<tr><th class="key">{escape(key)}</th>{_cell(value, exact=True)}{unit_cell}</tr>'
+        )
     return (
         '<div class="scroll"><table class="kv"><thead><tr><th>parameter</th><th>value</th>'
         f"<th>unit</th></tr></thead><tbody>{''.join(rows)}</tbody></table></div>"
