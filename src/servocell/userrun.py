@@ -6,7 +6,14 @@ as the paper's scenarios, with the parameters :func:`servocell.cell.stage_params
 derives from the cell (the 6-DOF stages on :func:`servocell.cell.cell_scene`), so the
 outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
 same shape. :func:`preflight` runs every check that needs the models before any
-stage runs or anything is written.
+stage runs or anything is written, the reach of every pose a 6-DOF stage solves for
+included.
+
+A stage that fails while running (an error the checks could not foresee) becomes
+that stage's result, ``metrics["failed"]`` (:func:`failure_record`): the other stages,
+their figures and the report are kept, and ``servocell run`` exits
+:data:`STAGE_FAILED_EXIT`. Each stage also writes ``<id>-fields.json``
+(:func:`fields_record`): the cell fields it read and its robots' names, for the report.
 """
 
 from __future__ import annotations
@@ -229,7 +236,10 @@ def preflight(cell: Cell) -> None:
       :data:`MAX_SETTLING_FRAMES` frames; the tool robot reaches the target and the
       tool's start pose by inverse kinematics within its joint limits; the stage-1
       start viewpoint is reachable with the reference markers in view; the frames
-      stage 1 must average are not absurd.
+      stage 1 must average are not absurd;
+    - every pose a 6-DOF stage solves inverse kinematics for (:func:`_check_stage_poses`:
+      iso9283's cube P1-P5, vs_6dof's stage-2 and stage-3 poses) is reached within
+      the joint limits, from the stage's own starting guesses.
 
     Raises
     ------
