@@ -81,16 +81,27 @@ def _unused(stage: str, cell: Cell) -> dict[str, str]:
     return out
 
 
-def fields_record(cell: Cell, stage: str) -> dict[str, Any]:
+def _robot_name(cell: Cell, which: str) -> str:
+    """The name of the cell's ``which`` (``"camera"``, ``"tool"``) robot, as it loads."""
+    return str(_load(cell, which).name)
+
+
+def fields_record(
+    cell: Cell, stage: str, robot_name: Callable[[str], str] | None = None
+) -> dict[str, Any]:
     """What ``stage`` reads of the cell, for the report (``<id>-fields.json``).
 
     Keys: ``stage``; ``read`` (the file paths of the fields the stage reads, schema
     order); ``unused`` (file path to the reason, from :data:`servocell.cell.UNUSED`);
     ``robots`` (per robot section the stage reads: the robot's ``name``, its URDF's
     ``<robot name=...>`` or its table's name, and its ``source``, the model as the
-    cell names it).
+    cell names it). ``robot_name("camera" | "tool")``: the loaded robot's name (default:
+    loads it; :func:`scenarios_for` loads each robot once for all its stages).
     """
     from servocell.cell.schema import fields
+
+    if robot_name is None:
+        robot_name = functools.partial(_robot_name, cell)
 
     unused = _unused(stage, cell)
     read, skipped = [], {}
@@ -105,7 +116,7 @@ def fields_record(cell: Cell, stage: str) -> dict[str, Any]:
     for which in _ROBOTS:
         if f"{which}.model" in read:
             robots[which] = {
-                "name": str(_load(cell, which.removesuffix("_robot")).name),
+                "name": robot_name(which.removesuffix("_robot")),
                 "source": str(getattr(cell, which).model),
             }
     return {"stage": stage, "read": read, "unused": skipped, "robots": robots}
@@ -198,12 +209,13 @@ def scenarios_for(cell: Cell) -> list[Scenario]:
     """The stages of a cell as scenarios with ids ``<name>-<stage>``."""
     # one 6-DOF scene (robots loaded once) for every stage that needs it, built on first use
     scene = functools.cache(lambda: cell_scene(cell))
+    names = functools.cache(functools.partial(_robot_name, cell))  # each robot loaded once
     out = []
     for stage in cell.stages:
         sid = f"{cell.name}-{stage.replace('_', '-')}"
         params = MappingProxyType(stage_params(cell, stage))
         run = _kept_on_failure(
-            _runner(stage, sid, cell, scene), sid, stage, fields_record(cell, stage)
+            _runner(stage, sid, cell, scene), sid, stage, fields_record(cell, stage, names)
         )
         out.append(Scenario(sid, f"{cell.name}: {stage.replace('_', ' ')}", params, run))
     return out
