@@ -6,21 +6,29 @@ as the paper's scenarios, with the parameters :func:`servocell.cell.stage_params
 derives from the cell (the 6-DOF stages on :func:`servocell.cell.cell_scene`), so the
 outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
 same shape. :func:`preflight` runs every check that needs the models before any
-stage runs or anything is written.
+stage runs or anything is written, the reach of every pose a 6-DOF stage solves for
+included.
+
+A stage that fails while running (an error the checks could not foresee) becomes
+that stage's result, ``metrics["failed"]`` (:func:`failure_record`): the other stages,
+their figures and the report are kept, and ``servocell run`` exits
+:data:`STAGE_FAILED_EXIT`. Each stage also writes ``<id>-fields.json``
+(:func:`fields_record`): the cell fields it read and its robots' names, for the report.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from servocell._validate import joint_angles_within
-from servocell.cell import Cell, cell_scene, stage_params
+from servocell.cell import UNUSED, Cell, cell_scene, stage_params
 from servocell.config import ConfigError
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import Described, InputError, ServocellError
@@ -43,8 +51,139 @@ _SIX_DOF = ("pipeline", "vs_6dof", "iso9283")
 _SISO = ("camera_adjustment", "tool_manipulation")
 
 
+#: The exit code of ``servocell run`` when a stage failed and the others were kept
+#: (2: bad input refused before anything ran; 1: the environment, a full disk).
+STAGE_FAILED_EXIT = 3
+#: Each stage's record of the cell fields it read, written as ``<id>-fields.json``.
+FIELDS_FILE = "fields.json"
+
+#: The end of a stage's horizon whose error RMS the report holds against the goal.
+TAIL_FRACTION = 0.2
+#: The robot sections a stage reads, when it reads their model.
+_ROBOTS = ("camera_robot", "tool_robot")
+
+
+def _unused(stage: str, cell: Cell) -> dict[str, str]:
+    """``UNUSED[stage]``, less what a SISO stage over the real joint reads of its robot."""
+    out = dict(UNUSED[stage])
+    if stage in _SISO and getattr(cell, stage).inner_loop == "joint":
+        robot = "camera_robot" if stage == "camera_adjustment" else "tool_robot"
+        # cell.stages._siso_joint: the robot's model, payload, limits (and the camera
+        # robot's home) and the link mass error
+        out.pop(robot, None)
+        out.pop("disturbances", None)
+        for f in dataclasses.fields(type(getattr(cell, robot))):
+            if f.name not in ("model", "payload_kg", "joint_limits_rad", "home_rad"):
+                out[f"{robot}.{f.name}"] = "the SISO joint loop turns one joint of the arm"
+        for f in dataclasses.fields(type(cell.disturbances)):
+            if f.name != "link_mass_error":
+                out[f"disturbances.{f.name}"] = UNUSED[stage]["disturbances"]
+    return out
+
+
+def _robot_name(cell: Cell, which: str) -> str:
+    """The name of the cell's ``which`` (``"camera"``, ``"tool"``) robot, as it loads."""
+    return str(_load(cell, which).name)
+
+
+def fields_record(
+    cell: Cell, stage: str, robot_name: Callable[[str], str] | None = None
+) -> dict[str, Any]:
+    """What ``stage`` reads of the cell, for the report (``<id>-fields.json``).
+
+    Keys: ``stage``; ``read`` (the file paths of the fields the stage reads, schema
+    order); ``unused`` (file path to the reason, from :data:`servocell.cell.UNUSED`);
+    ``robots`` (per robot section the stage reads: the robot's ``name``, its URDF's
+    ``<robot name=...>`` or its table's name, and its ``source``, the model as the
+    cell names it). ``robot_name("camera" | "tool")``: the loaded robot's name (default:
+    loads it; :func:`scenarios_for` loads each robot once for all its stages).
+    """
+    from servocell.cell.schema import fields
+
+    if robot_name is None:
+        robot_name = functools.partial(_robot_name, cell)
+
+    unused = _unused(stage, cell)
+    read, skipped = [], {}
+    for f in fields():
+        section = f.cell_path.partition(".")[0]
+        why = unused.get(f.cell_path, unused.get(section) if "." in f.cell_path else None)
+        if why is None:
+            read.append(f.path)
+        else:
+            skipped[f.path] = why
+    robots = {}
+    for which in _ROBOTS:
+        if f"{which}.model" in read:
+            robots[which] = {
+                "name": robot_name(which.removesuffix("_robot")),
+                "source": str(getattr(cell, which).model),
+            }
+    return {"stage": stage, "read": read, "unused": skipped, "robots": robots}
+
+
+def failure_record(exc: BaseException, stage: str) -> dict[str, Any]:
+    """A stage's failure as data: the exception's type and message (never a traceback).
+
+    A servocell error (bad input the up-front checks could not see, a pose the
+    stage cannot reach) keeps its field; any other exception is unexpected and says so.
+    """
+    expected = isinstance(exc, ServocellError)
+    message = str(exc) if expected else f"unexpected {type(exc).__name__}: {exc}"
+    return {
+        "stage": stage,
+        "type": type(exc).__name__,
+        "message": message or type(exc).__name__,
+        "field": getattr(exc, "field", None) if isinstance(exc, InputError) else None,
+        "unexpected": not expected,
+    }
+
+
+def _kept_on_failure(run: Callable, sid: str, stage: str, record: Mapping[str, Any]):
+    """``run`` whose exception becomes the stage's result (``metrics["failed"]``).
+
+    So the other stages' results, figures and the report are kept (issue 27, item 5).
+    Metrics that cannot be stored (NaN) are such a failure too, found here rather
+    than when the folder is written. ``KeyboardInterrupt`` (not an ``Exception``)
+    still ends the run. Every result carries ``record`` as ``<id>-fields.json``.
+    """
+    import json
+
+    import matplotlib.pyplot as plt
+
+    from servocell.io import to_jsonable
+    from servocell.scenarios.registry import ScenarioResult
+
+    def guarded(p: Mapping[str, Any]):
+        before = set(plt.get_fignums())
+        try:
+            result = run(p)
+            to_jsonable(result.metrics, sid)
+        except Exception as exc:  # any failure is the stage's: recorded, the run goes on
+            for num in set(plt.get_fignums()) - before:  # the failed stage's figures
+                plt.close(num)
+            result = ScenarioResult({"failed": failure_record(exc, stage)})
+        result.files[FIELDS_FILE] = json.dumps(record, indent=1).encode()
+        return result
+
+    return guarded
+
+
+def failed_stages(metrics: Mapping[str, Any], ids: Iterable[str]) -> dict[str, str]:
+    """The failure message of each of ``ids`` whose metrics record a failure."""
+    out = {}
+    for sid in ids:
+        entry = metrics.get(sid)
+        failed = entry.get("failed") if isinstance(entry, Mapping) else None
+        if isinstance(failed, Mapping):
+            out[sid] = str(failed.get("message", "failed"))
+    return out
+
+
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any]):
-    def run(p: Mapping[str, Any]):
+    def run(params: Mapping[str, Any]):
+        # the figures' titles name the user's cell (not a key of the recorded parameters)
+        p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
         if stage == "joint_loop":
             return joint_loop_robot.run_joint_loop(p)
         if stage == "camera_adjustment":
@@ -70,18 +209,15 @@ def scenarios_for(cell: Cell) -> list[Scenario]:
     """The stages of a cell as scenarios with ids ``<name>-<stage>``."""
     # one 6-DOF scene (robots loaded once) for every stage that needs it, built on first use
     scene = functools.cache(lambda: cell_scene(cell))
+    names = functools.cache(functools.partial(_robot_name, cell))  # each robot loaded once
     out = []
     for stage in cell.stages:
         sid = f"{cell.name}-{stage.replace('_', '-')}"
         params = MappingProxyType(stage_params(cell, stage))
-        out.append(
-            Scenario(
-                sid,
-                f"{cell.name}: {stage.replace('_', ' ')}",
-                params,
-                _runner(stage, sid, cell, scene),
-            )
+        run = _kept_on_failure(
+            _runner(stage, sid, cell, scene), sid, stage, fields_record(cell, stage, names)
         )
+        out.append(Scenario(sid, f"{cell.name}: {stage.replace('_', ' ')}", params, run))
     return out
 
 
@@ -112,7 +248,10 @@ def preflight(cell: Cell) -> None:
       :data:`MAX_SETTLING_FRAMES` frames; the tool robot reaches the target and the
       tool's start pose by inverse kinematics within its joint limits; the stage-1
       start viewpoint is reachable with the reference markers in view; the frames
-      stage 1 must average are not absurd.
+      stage 1 must average are not absurd;
+    - every pose a 6-DOF stage solves inverse kinematics for (:func:`_check_stage_poses`:
+      iso9283's cube P1-P5, vs_6dof's stage-2 and stage-3 poses) is reached within
+      the joint limits, from the stage's own starting guesses.
 
     Raises
     ------
@@ -129,6 +268,7 @@ def preflight(cell: Cell) -> None:
         _check_vs_6dof(cell)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
+        _check_stage_poses(cell, stages)
 
 
 def _check_vs_6dof(cell: Cell) -> None:
@@ -278,6 +418,141 @@ def _check_six_dof(cell: Cell) -> None:
             f"a threshold reached by averaging at most {MAX_FRAMES_PER_MEASUREMENT:,} frames",
             f"{scene.feature_threshold_px:g} px (about {vp.M:.3g} frames at the start view)",
         )
+
+
+def _reach(robot, T: np.ndarray, q_ref, field: str, what: str, decided_by: str) -> np.ndarray:
+    """The joint angles (rad) of ``robot`` at pose ``T``, or a ConfigError naming ``field``.
+
+    ``robot.ikine(T, q_ref=...)`` keeps to the robot's joint limits (the cell's
+    ``joint_limits_deg`` where set); :meth:`within_limits` is asked again so that a
+    solver that does not clamp cannot pass an out-of-limits solution.
+    """
+    from servocell.errors import UnreachablePoseError
+
+    where = Described(f"{what} at {np.round(T[:3, 3], 4).tolist()} m")
+    try:
+        q = robot.ikine(T, q_ref=q_ref)[0]
+    except UnreachablePoseError as exc:
+        raise ConfigError(
+            field,
+            f"a pose the robot reaches within its joint limits (decided by {decided_by})",
+            Described(f"{where}: {exc}"),
+        ) from None
+    if not robot.within_limits(q):
+        raise ConfigError(
+            field,
+            f"a pose the robot reaches within its joint limits (decided by {decided_by})",
+            Described(f"{where}: joint angles {np.round(np.rad2deg(q), 2).tolist()} deg"),
+        )
+    return q
+
+
+#: What places the tool robot's poses, for the messages of :func:`_reach`.
+_TOOL_PLACED_BY = (
+    ", ".join(
+        f"tool_robot.{f}" for f in ("model", "base_xyz_m", "base_rpy_deg", "joint_limits_deg")
+    )
+    + ", tool_robot.tool_point_m"
+)
+_CAMERA_PLACED_BY = (
+    ", ".join(
+        f"camera_robot.{f}" for f in ("model", "base_xyz_m", "base_rpy_deg", "joint_limits_deg")
+    )
+    + ", camera_robot.home_deg, hand_eye.xyz_m, hand_eye.rpy_deg"
+)
+
+
+def _check_stage_poses(cell: Cell, stages: set[str]) -> None:
+    """Every pose a 6-DOF stage solves inverse kinematics for, solved here first.
+
+    The same poses, from the same references, as the stages: iso9283's cube P1-P5
+    (each from the previous one, :meth:`TestCube.joint_solutions`), vs_6dof's stage-2
+    goal and start (camera robot) and stage-3 start and target (tool robot). The
+    pipeline's target and start are :func:`_check_six_dof`'s. Each refusal names the
+    field that moves the pose and the fields that decide the reach.
+    """
+    scene = cell_scene(cell)
+    if "iso9283" in stages:
+        _check_iso_cube(cell, scene)
+    if "vs_6dof" in stages:
+        _check_vs_6dof_poses(cell, scene)
+
+
+def _check_iso_cube(cell: Cell, scene) -> None:
+    from servocell.iso9283.cube import test_cube
+
+    T = scene.tool_target
+    cube = test_cube(T[:3, 3], cell.iso9283.cube_size_m, T[:3, :3], axes=scene.tool_base[:3, :3])
+    ref = None  # as the stage: each pose from the previous solution
+    for name, pose in zip(cube.names, cube.poses, strict=True):
+        ref = _reach(
+            scene.tool_robot,
+            pose,
+            ref,
+            "iso9283.cube_size_m",
+            f"ISO 9283 test cube pose {name} (cube of {cell.iso9283.cube_size_m:g} m centred "
+            "on target.xyz_m)",
+            f"iso9283.cube_size_m, target.xyz_m, target.rpy_deg, {_TOOL_PLACED_BY}",
+        )
+
+
+def _check_vs_6dof_poses(cell: Cell, scene) -> None:
+    """The poses of ``vs_6dof._stage2`` and ``_stage3``, with their references."""
+    from servocell import transforms as tr
+    from servocell.pipeline.scene import viewpoint_pose
+    from servocell.scenarios.vs_6dof import _pose_offset
+
+    p = stage_params(cell, "vs_6dof")
+    az, el = p["view_deg"]
+    T_goal = viewpoint_pose(
+        scene.square_centre, scene.sphere_radius, math.radians(az), math.radians(el)
+    )
+    X_inv = tr.invert(np.asarray(scene.T_flange_camera, float))
+    view_by = (
+        "pipeline.start_view_deg, pipeline.sphere_radius_m, reference.points_m, "
+        + _CAMERA_PLACED_BY
+    )
+    q_goal = _reach(
+        scene.camera_robot,
+        T_goal @ X_inv,
+        scene.camera_home,
+        "pipeline.start_view_deg",
+        "vs_6dof stage-2 goal viewpoint (camera robot)",
+        view_by,
+    )
+    T_start = T_goal @ _pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
+    _reach(
+        scene.camera_robot,
+        T_start @ X_inv,
+        q_goal,
+        "vs_6dof.stage2_offset_mm",
+        "vs_6dof stage-2 start (camera robot)",
+        f"vs_6dof.stage2_offset_mm, vs_6dof.stage2_rotation_deg, {view_by}",
+    )
+    T_target = np.asarray(scene.tool_target, float)
+    R = _pose_offset(np.zeros(3), p["stage3_rotation_deg"])[:3, :3]
+    T3 = tr.homogeneous(
+        R @ T_target[:3, :3],
+        T_target[:3, 3] + np.asarray(p["stage3_offset_mm"], float) * 1e-3,
+    )
+    q_neutral = np.radians([0.0, 0.0, 0.0, 0.0, 45.0, 0.0])  # vs_6dof._stage3's reference
+    q0 = _reach(
+        scene.tool_robot,
+        T3,
+        q_neutral,
+        "vs_6dof.stage3_offset_mm",
+        "vs_6dof stage-3 start (tool robot)",
+        "vs_6dof.stage3_offset_mm, vs_6dof.stage3_rotation_deg, target.xyz_m, "
+        f"target.rpy_deg, {_TOOL_PLACED_BY}",
+    )
+    _reach(
+        scene.tool_robot,
+        T_target,
+        q0,
+        "target.xyz_m",
+        "vs_6dof stage-3 target (tool robot)",
+        f"target.xyz_m, target.rpy_deg, {_TOOL_PLACED_BY}",
+    )
 
 
 def _check_tool_visible(cell: Cell, scene, seen) -> None:
