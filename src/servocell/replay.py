@@ -17,7 +17,13 @@ The file (JSON, :data:`FORMAT`, version :data:`VERSION`; lengths in m, times in 
     The tool's target pose, a row-major 3 x 4 ``[R | p]`` (12 numbers).
 ``robots``
     Per robot (``camera``, ``tool``): ``name`` and ``tool_in_flange`` (3 x 4), the
-    flange-to-tool transform the viewer composes with the last link frame.
+    flange-to-tool transform the viewer composes with the last link frame. A URDF
+    robot also has ``shapes`` (:mod:`servocell.replay_meshes`): per shape its
+    ``link``, ``source`` (mesh file or solid), ``frame`` (index into the clip's chain
+    frames: 0 the base), ``placement`` (3 x 4, in that frame), ``vertices`` (flat,
+    m), ``faces`` (flat vertex indices, three per triangle) and ``colour`` (RGB);
+    and ``shape_notes``, what was left out or simplified. Without shapes the viewer
+    draws solids along the chain.
 ``clips``
     One per run replayed (a pipeline has one: stages 1-3 in turn). Each has ``name``,
     ``phases`` (``name``, ``t0_s``, ``t1_s``), ``t_s`` (K,), and per frame: ``links``
@@ -48,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from servocell import transforms as tr
+from servocell.replay_meshes import MAX_TRIANGLES, robot_shapes
 
 __all__ = [
     "DECIMALS",
@@ -167,16 +174,34 @@ def _scene_record(scene, q_camera, q_tool) -> dict[str, Any]:
         "tool_markers_m": np.asarray(scene.markers_in_tool, float),
         "target": _pose12(scene.tool_target),
         "robots": {
-            "camera": {
-                "name": getattr(scene.camera_robot, "name", "camera robot"),
-                "tool_in_flange": _pose12(tool_in_flange(scene.camera_robot, q_camera)),
-            },
-            "tool": {
-                "name": getattr(scene.tool_robot, "name", "tool robot"),
-                "tool_in_flange": _pose12(tool_in_flange(scene.tool_robot, q_tool)),
-            },
+            "camera": _robot_record(scene.camera_robot, q_camera, "camera robot"),
+            "tool": _robot_record(scene.tool_robot, q_tool, "tool robot"),
         },
     }
+
+
+def _robot_record(robot, q, default_name: str) -> dict[str, Any]:
+    record = {
+        "name": getattr(robot, "name", default_name),
+        "tool_in_flange": _pose12(tool_in_flange(robot, q)),
+    }
+    drawn = robot_shapes(robot)
+    if drawn.shapes:
+        record["shapes"] = [
+            {
+                "link": s.link,
+                "source": s.source,
+                "frame": s.frame,
+                "placement": _pose12(s.placement),
+                "vertices": np.asarray(s.vertices, float).ravel(),
+                "faces": [int(i) for i in np.asarray(s.faces).ravel()],
+                "colour": list(s.colour),
+            }
+            for s in drawn.shapes
+        ]
+    if drawn.notes:
+        record["shape_notes"] = list(drawn.notes)
+    return record
 
 
 def _stage1_joints(scene, s1, t: np.ndarray) -> np.ndarray:
@@ -470,6 +495,14 @@ def check_replay(data: Any) -> None:
         if not isinstance(robot, Mapping) or not isinstance(robot.get("name"), str):
             raise ReplayError(f"robots.{name}: not a named robot")
         _numbers(robot.get("tool_in_flange"), (12,), f"robots.{name}.tool_in_flange")
+        _check_shapes(robot.get("shapes", []), f"robots.{name}")
+        notes = robot.get("shape_notes", [])
+        if (
+            not isinstance(notes, list)
+            or len(notes) > 1024
+            or not all(isinstance(n, str) for n in notes)
+        ):
+            raise ReplayError(f"robots.{name}.shape_notes: expected a list of texts")
     shots = data.get("snapshots", [])
     if not isinstance(shots, list) or len(shots) > 64:
         raise ReplayError("snapshots: expected a list of at most 64")
@@ -484,3 +517,42 @@ def check_replay(data: Any) -> None:
         raise ReplayError("clips: expected 1 to 64 clips")
     for k, clip in enumerate(clips):
         _check_clip(clip, len(refs), len(markers), k)
+    for name, robot in robots.items():
+        n_frames = min(len(clip["links"][name][0]) for clip in clips)
+        for j, shape in enumerate(robot.get("shapes", [])):
+            if not 0 <= shape["frame"] < n_frames:
+                raise ReplayError(
+                    f"robots.{name}.shapes[{j}].frame: {shape['frame']}, "
+                    f"expected 0 to {n_frames - 1} (the chain's frames)"
+                )
+
+
+def _check_shapes(shapes: Any, where: str) -> None:
+    """A robot's drawn shapes: finite vertices, triangles indexing them, a chain frame."""
+    if not isinstance(shapes, list) or len(shapes) > 1024:
+        raise ReplayError(f"{where}.shapes: expected a list of at most 1024 shapes")
+    triangles = 0
+    for j, shape in enumerate(shapes):
+        at = f"{where}.shapes[{j}]"
+        if not isinstance(shape, Mapping) or not all(
+            isinstance(shape.get(key), str) for key in ("link", "source")
+        ):
+            raise ReplayError(f"{at}: expected an object with its link and source")
+        frame = shape.get("frame")
+        if not isinstance(frame, int) or isinstance(frame, bool):
+            raise ReplayError(f"{at}.frame: not a whole number")
+        _numbers(shape.get("placement"), (12,), f"{at}.placement")
+        v = _numbers(shape.get("vertices"), (None,), f"{at}.vertices")
+        f = _numbers(shape.get("faces"), (None,), f"{at}.faces")
+        colour = _numbers(shape.get("colour"), (3,), f"{at}.colour")
+        if len(v) % 3 or len(f) % 3 or not len(f):
+            raise ReplayError(f"{at}: vertices and faces must come in threes")
+        if np.any(f != np.round(f)) or f.min() < 0 or f.max() >= len(v) // 3:
+            raise ReplayError(f"{at}.faces: not indices of its {len(v) // 3} vertices")
+        if np.any((colour < 0) | (colour > 1)):
+            raise ReplayError(f"{at}.colour: RGB outside [0, 1]")
+        triangles += len(f) // 3
+    if triangles > 2 * MAX_TRIANGLES:
+        raise ReplayError(
+            f"{where}.shapes: {triangles:,} triangles, at most {2 * MAX_TRIANGLES:,}"
+        )

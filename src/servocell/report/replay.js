@@ -6,7 +6,8 @@
 //
 // For tests and the curious, window.servocellReplay.viewers[i] exposes the scene,
 // the camera, the renderer, setFrame(k), setTime(t), frame (the frame shown), and
-// the drawn objects (toolPoint, referenceMarkers, toolMarkers, links).
+// the drawn objects (toolPoint, referenceMarkers, toolMarkers, links, shapes: a URDF
+// robot's link meshes, each placed in one of its chain's frames).
 (function () {
   "use strict";
   const THREE = window.THREE;
@@ -146,6 +147,7 @@
       const d = this.data;
       this.links = {};
       this.joints = {};
+      this.shapes = {};
       for (const name of ["camera", "tool"]) {
         const m = this.clip.links[name][0].length;
         this.links[name] = [];
@@ -166,6 +168,12 @@
         t.name = `${name}-tool`;
         this.scene.add(t);
         this.links[name].push(t);
+        this.shapes[name] = (d.robots[name].shapes || []).map((s, i) => this.shapeMesh(s, `${name}-shape-${i}`));
+        if (this.shapes[name].length) {
+          // the robot's own shapes replace the solids along its chain (the tool rod stays)
+          for (const r of this.links[name].slice(0, -1)) r.userData.hidden = true;
+          for (const j of this.joints[name]) j.visible = false;
+        }
       }
       this.toolInFlange = { camera: pose(d.robots.camera.tool_in_flange), tool: pose(d.robots.tool.tool_in_flange) };
       this.toolPoint = sphere(0.012, COLOURS.tool);
@@ -204,6 +212,21 @@
       this.sceneTarget = target;
       this.scene.add(star);
       this.buildPath();
+    }
+
+    /** One of a URDF robot's shapes (a link mesh or solid), placed in a chain frame. */
+    shapeMesh(s, name) {
+      const geo = new THREE.BufferGeometry();
+      geo.setAttribute("position", new THREE.Float32BufferAttribute(s.vertices, 3));
+      geo.setIndex(s.faces);
+      geo.computeVertexNormals();
+      const colour = new THREE.Color(s.colour[0], s.colour[1], s.colour[2]);
+      const mesh = new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ color: colour, side: THREE.DoubleSide }));
+      mesh.name = name;
+      mesh.matrixAutoUpdate = false;
+      mesh.userData = { frame: s.frame, placement: pose(s.placement), link: s.link };
+      this.scene.add(mesh);
+      return mesh;
     }
 
     /** The tool point's world position at frame k: the chain's last frame, then the tool. */
@@ -250,6 +273,11 @@
           pose(frames[frames.length - 1]).multiply(this.toolInFlange[name]),
         );
         placeBetween(this.links[name][pts.length - 1], pts[pts.length - 1], tip);
+        for (const r of this.links[name]) if (r.userData.hidden) r.visible = false;
+        for (const m of this.shapes[name]) {
+          m.matrix.multiplyMatrices(pose(frames[m.userData.frame]), m.userData.placement);
+          m.matrixWorldNeedsUpdate = true;
+        }
       }
       const T_tool = pose(c.links.tool[k][c.links.tool[k].length - 1]).multiply(this.toolInFlange.tool);
       this.toolPoint.position.setFromMatrixPosition(T_tool);
