@@ -24,8 +24,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from servocell.cell import model as m
-from servocell.cell.quantity import file_name, from_si, significant, to_si
-from servocell.errors import InputError
+from servocell.cell.quantity import declared_range, file_name, from_si, significant, to_si
+from servocell.errors import Described, InputError
 from servocell.io import read_toml
 
 __all__ = [
@@ -35,7 +35,9 @@ __all__ = [
     "file_value",
     "load_cell",
     "parse_cell",
+    "resolve_paths",
     "to_file_dict",
+    "with_files",
 ]
 
 
@@ -218,7 +220,8 @@ def parse_cell(
         The command whose ``--allow-xacro`` the refusal of a xacro model names.
     check_files : bool
         Open and check the files the cell names (``hand_eye.file``, robot model
-        files; :func:`check_cell`). ``False`` validates the schema, types, ranges and
+        files; :func:`check_cell`) and take the camera's values from ``camera.file``
+        or ``stereo.file`` (:func:`with_files`). ``False`` validates the schema, types, ranges and
         cross-field rules only, opening and stat'ing nothing: for a file that is only
         described (the report of a received folder), never run.
 
@@ -233,6 +236,32 @@ def parse_cell(
         cfg = CellConfig.model_validate(data)
     except ValidationError as exc:
         raise _describe_error(exc.errors(include_url=False)[0]) from None
+    _refuse_given_twice(cfg)
+    cell = _to_cell(cfg)
+    if check_files:
+        cell = with_files(cell)
+    check_cell(cell, allow_xacro=allow_xacro, command=command, check_files=check_files)
+    return cell
+
+
+#: The ``[camera]`` keys a calibration file (``camera.file``, ``stereo.file``) sets.
+FILE_CAMERA_KEYS = ("resolution_px", "fu_m", "fv_m", "principal_point_px", "skew", "distortion")
+
+#: The path fields of a cell file, ``(section, key)``: relative to the file's folder.
+PATH_FIELDS = (
+    ("camera_robot", "model"),
+    ("tool_robot", "model"),
+    ("camera", "file"),
+    ("stereo", "file"),
+    ("hand_eye", "file"),
+)
+
+#: The suffixes of a robot ``model`` that is a file (anything else is a built-in name).
+ROBOT_FILE_SUFFIXES = (".toml", ".urdf", ".xacro")
+
+
+def _refuse_given_twice(cfg: BaseModel) -> None:
+    """A value given both by a calibration file and beside it is refused, naming both."""
     hand_eye = cfg.hand_eye.model_fields_set
     if "file" in hand_eye and hand_eye & {"xyz_m", "rpy_deg"}:
         raise ConfigError(
@@ -240,15 +269,134 @@ def parse_cell(
             "a file or hand_eye.xyz_m / rpy_deg, not both (the file gives the mounting)",
             cfg.hand_eye.file,
         )
-    cell = _to_cell(cfg)
-    check_cell(cell, allow_xacro=allow_xacro, command=command, check_files=check_files)
-    return cell
+    camera, stereo = cfg.camera.model_fields_set, cfg.stereo.model_fields_set
+    # with a file the focal lengths and the width give the angle of view
+    beside = [f"camera.{k}" for k in (*FILE_CAMERA_KEYS, "angle_of_view_deg") if k in camera]
+    if "file" in stereo:
+        both = ["stereo.baseline_m"] * ("baseline_m" in stereo)
+        both += ["camera.file"] * ("file" in camera) + beside
+        if both:
+            raise ConfigError(
+                "stereo.file",
+                f"a stereo calibration file or {', '.join(both)}, not both (the file gives "
+                "the baseline and both cameras)",
+                cfg.stereo.file,
+            )
+    if "file" in camera and beside:
+        raise ConfigError(
+            "camera.file",
+            f"a calibration file or {', '.join(beside)}, not both (the file gives them)",
+            cfg.camera.file,
+        )
+
+
+def resolve_paths(data: Any, base_dir: Path | str) -> Any:
+    """The file tables with each relative path field joined to ``base_dir`` (a copy).
+
+    The path fields are :data:`PATH_FIELDS` (a robot ``model`` only when it names a
+    file: a :data:`ROBOT_FILE_SUFFIXES` suffix); absolute paths and values that are no
+    string are left as they are (the schema refuses the latter).
+
+    Parameters
+    ----------
+    data : dict
+        A cell file's tables, as parsed.
+    base_dir : path-like
+        The folder of the file the tables were read from.
+    """
+    if not isinstance(data, dict):
+        return data
+    out = dict(data)
+    for section, key in PATH_FIELDS:
+        table = out.get(section)
+        value = table.get(key) if isinstance(table, dict) else None
+        if not isinstance(value, str) or not value or Path(value).is_absolute():
+            continue
+        if key == "model" and Path(value).suffix not in ROBOT_FILE_SUFFIXES:
+            continue
+        out[section] = {**table, key: str(Path(base_dir) / value)}
+    return out
 
 
 def load_cell(path: Path | str, *, allow_xacro: bool = False) -> m.Cell:
-    """Read and validate a TOML cell file (see :func:`parse_cell`)."""
+    """Read and validate a TOML cell file (see :func:`parse_cell`).
+
+    Its relative paths (robot model files, ``camera.file``, ``stereo.file``,
+    ``hand_eye.file``) are relative to the file's folder (:func:`resolve_paths`); the
+    cell holds them resolved.
+    """
     data = read_toml(path, "CONFIG", error=ConfigError, readable="a readable UTF-8 TOML file")
-    return parse_cell(data, allow_xacro=allow_xacro)
+    return parse_cell(resolve_paths(data, Path(path).resolve().parent), allow_xacro=allow_xacro)
+
+
+def _load_file(field: str, what: str, load: Any, path: str) -> Any:
+    """``load(path)``, its error re-raised as the cell field's (the file's key kept)."""
+    try:
+        return load(path)
+    except InputError as err:
+        from servocell.camera.calibration_file import shown
+
+        where = shown(path) if err.field == "path" else err.field
+        # the file's key and range in the message, the user's field as the field
+        raise ConfigError(
+            field, f"a usable {what} file ({where}: {err.expected})", err.got
+        ) from None
+
+
+def with_files(cell: m.Cell) -> m.Cell:
+    """The cell with the values its calibration files give (``stereo.file``, ``camera.file``).
+
+    ``load_cell`` and ``parse_cell`` apply it; a cell built in Python that names a file
+    needs it before it runs (:func:`check_cell` refuses one whose fields are not the
+    file's). The focal lengths are the file's (px) times ``camera.pixel_pitch_m``,
+    held to the ranges of ``camera.fu_m`` and ``camera.fv_m``.
+
+    Raises
+    ------
+    ConfigError
+        ``camera.file`` / ``stereo.file`` for a file refused (its key in the message),
+        ``camera.pixel_pitch_m`` when it is unset.
+    """
+    from servocell.camera.calibration_file import load_cell_camera, load_cell_stereo, shown
+
+    cam, changes = cell.camera, {}
+    if cell.stereo.file is not None:
+        source, path = "stereo.file", cell.stereo.file
+        rig = _load_file(source, "stereo calibration", load_cell_stereo, path)
+        got, changes["stereo.baseline_m"] = rig.camera, rig.baseline_m
+    elif cam.file is not None:
+        source, path = "camera.file", cam.file
+        got = _load_file(source, "calibration", load_cell_camera, path)
+    else:
+        return cell
+    pitch = cam.pixel_pitch_m
+    if pitch is None:
+        raise ConfigError(
+            "camera.pixel_pitch_m",
+            f"a pixel pitch, m: {source} gives the focal lengths in px (fu_m = fx * "
+            "pixel_pitch_m, fv_m = fy * pixel_pitch_m)",
+            Described("nothing"),
+        )
+    for name, px, key in (("fx", got.fx_px, "fu_m"), ("fy", got.fy_px, "fv_m")):
+        rng = declared_range(m.Camera, key, "camera")
+        if px * pitch not in rng:
+            raise ConfigError(
+                source,
+                f"a focal length {name} of {shown(path)} that, times camera.pixel_pitch_m "
+                f"= {pitch:g} m, is {rng.describe()}",
+                Described(f"{name} = {px:g} px: {px * pitch:g} m"),
+            )
+    changes.update(
+        {
+            "camera.resolution_px": got.resolution_px,
+            "camera.fu_m": got.fx_px * pitch,
+            "camera.fv_m": got.fy_px * pitch,
+            "camera.principal_point_px": got.principal_point_px,
+            "camera.skew": got.skew_px,
+            "camera.distortion": got.distortion,
+        }
+    )
+    return cell.replace(**changes)
 
 
 def xacro_refused(command: str) -> str:
@@ -269,12 +417,23 @@ def to_file_dict(cell: m.Cell) -> dict[str, Any]:
         table = {}
         for f in dataclasses.fields(sec):
             value = getattr(sec, f.name)
-            if name == "hand_eye" and sec.file is not None and f.name in ("xyz_m", "rpy_rad"):
-                continue  # the file gives the mounting
+            if f.name in _given_by_a_file(cell, name):
+                continue  # written once: by the file
             if value is not None:
                 table[file_name(f)] = file_value(from_si(f, value))
         out[name] = table
     return out
+
+
+def _given_by_a_file(cell: m.Cell, section: str) -> tuple[str, ...]:
+    """The fields (cell names) of ``section`` that a calibration file of the cell gives."""
+    if section == "hand_eye" and cell.hand_eye.file is not None:
+        return ("xyz_m", "rpy_rad")
+    if section == "camera" and (cell.camera.file or cell.stereo.file) is not None:
+        return FILE_CAMERA_KEYS
+    if section == "stereo" and cell.stereo.file is not None:
+        return ("baseline_m",)
+    return ()
 
 
 def _path(section: str, cls: type, name: str) -> str:
@@ -308,8 +467,10 @@ def check_cell(
         The command whose ``--allow-xacro`` that refusal names (``servocell sweep
         SWEEP.toml`` for a sweep's cell).
     check_files : bool
-        Load ``hand_eye.file`` and require the robot model files to exist. ``False``
-        checks only what the text says (a model file's suffix), opening nothing.
+        Load ``hand_eye.file``, ``camera.file`` and ``stereo.file`` (the camera's
+        fields must be the file's: :func:`with_files`) and require the robot model
+        files to exist. ``False`` checks only what the text says (a model file's
+        suffix), opening nothing.
 
     Raises
     ------
@@ -319,15 +480,15 @@ def check_cell(
     if cell.hand_eye.file is not None and check_files:
         from servocell.camera.hand_eye_file import load_hand_eye
 
-        try:
-            load_hand_eye(cell.hand_eye.file)
-        except InputError as err:
-            # the file's key and range in the message, the user's field as the field
-            raise ConfigError(
-                "hand_eye.file",
-                f"a usable hand-eye calibration file ({err.field}: {err.expected})",
-                err.got,
-            ) from None
+        _load_file("hand_eye.file", "hand-eye calibration", load_hand_eye, cell.hand_eye.file)
+    if check_files and with_files(cell) != cell:
+        source = "stereo.file" if cell.stereo.file is not None else "camera.file"
+        raise ConfigError(
+            source,
+            "a cell whose camera fields are the file's (load_cell applies the file; a cell "
+            "built in Python: servocell.cell.file.with_files(cell))",
+            getattr(cell, source.split(".")[0]).file,
+        )
     cam = cell.camera
     if cam.pixel_pitch_m is not None and cam.angle_of_view_rad is not None:
         raise ConfigError(
@@ -355,7 +516,7 @@ def check_cell(
                 raise ConfigError(
                     f"{section}.model",
                     f"one of {', '.join(BUILTIN)} or an existing DH table *.toml or "
-                    "*.urdf / *.xacro file (relative to the working directory)",
+                    "*.urdf / *.xacro file (relative to the cell file)",
                     spec,
                 )
             if path.suffix == ".xacro" and not allow_xacro:

@@ -46,7 +46,7 @@ def _robot_model(default: str):
     return quantity(
         default,
         "robot model: irb4600, ur5, a DH table *.toml or a *.urdf / *.xacro file "
-        "(relative to the working directory)",
+        "(relative to the cell file)",
     )
 
 
@@ -138,6 +138,12 @@ class ToolRobot:
 class Camera:
     """One camera of the stereo pair (both are alike): sensor, lens, timing, noise."""
 
+    file: str | None = quantity(
+        None,
+        "calibration file (OpenCV YAML/XML, ROS 1/2 camera_info; relative to the cell file): "
+        "sets resolution_px, fu_m, fv_m, principal_point_px, skew and distortion (fx, fy "
+        "times pixel_pitch_m, then required); unset: those fields",
+    )
     resolution_px: tuple[int, int] = quantity(
         (1280, 1024), "image width and height", "px", ge=16, le=20000, length=2
     )
@@ -206,6 +212,12 @@ class Stereo:
     baseline_m: float = quantity(
         0.12, "distance between the two optical centres", "m", ge=0.001, le=2
     )
+    file: str | None = quantity(
+        None,
+        "stereo calibration (OpenCV stereoCalibrate YAML/XML: M1/K1, D1, M2/K2, D2, R, T; "
+        "relative to the cell file): sets baseline_m = |T| and the camera fields camera.file "
+        "sets (two alike cameras with parallel axes, else refused); unset: them",
+    )
 
 
 @dataclass(frozen=True)
@@ -232,7 +244,8 @@ class HandEye:
     file: str | None = quantity(
         None,
         "hand-eye calibration result (OpenCV YAML/XML: T_flange_camera, or "
-        "R_cam2gripper and t_cam2gripper); replaces xyz_m and rpy_deg; unset: them",
+        "R_cam2gripper and t_cam2gripper; relative to the cell file); replaces xyz_m and "
+        "rpy_deg; unset: them",
     )
     error_m: float = quantity(
         1.9e-4,

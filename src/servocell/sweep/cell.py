@@ -8,7 +8,7 @@ lists, in the file's units)::
     samples = 200
 
     [settings]
-    cell = "examples/paper_cell.toml"   # relative to the working directory
+    cell = "paper_cell.toml"   # relative to this sweep file (or absolute)
     stage = "camera_adjustment"
     seed_per_sample = true              # each sample's cell.seed from its own stream
 
@@ -102,8 +102,10 @@ class CellSweepSettings(BaseModel):
     Attributes
     ----------
     cell : str
-        The base cell file (TOML), relative to the working directory (where
-        ``servocell sweep`` runs), or absolute.
+        The base cell file (TOML): as read from the sweep file, relative to that
+        file (:func:`servocell.sweep.load_sweep` joins it to the file's folder), or
+        absolute; a sweep given as a mapping (``parse_sweep``), relative to the
+        working directory.
     stage : str
         The one stage each sample runs (one of ``servocell.cell.STAGES``).
     seed_per_sample : bool
@@ -303,7 +305,11 @@ def _read_base(settings: CellSweepSettings, allow_xacro: bool) -> tuple[dict, di
 
     if settings.stage not in STAGES:
         raise InputError("settings.stage", f"one of {', '.join(STAGES)}", settings.stage)
+    from servocell.cell.file import resolve_paths
+
     base = read_toml(settings.cell, "settings.cell", readable="a readable TOML cell file")
+    # the base cell's own paths are relative to the base cell file
+    base = resolve_paths(base, Path(settings.cell).resolve().parent)
     # the base cell itself must be valid: its fields first, then (a xacro robot
     # expanded once, allowed) what needs the models
     cell = _parsed(_sample_data(base, settings.stage, {}, {}, None), allow_xacro)

@@ -214,4 +214,21 @@ def load_sweep(path: Path | str, *, allow_xacro: bool = False) -> SweepConfig:
     """
     path = Path(path)
     data = read_toml(path, "SWEEP.toml")
-    return parse_sweep(data, default_name=path.stem, allow_xacro=allow_xacro)
+    return parse_sweep(
+        _cell_relative_to(data, path.resolve().parent),
+        default_name=path.stem,
+        allow_xacro=allow_xacro,
+    )
+
+
+def _cell_relative_to(data: Any, folder: Path) -> Any:
+    """``data`` with a relative ``settings.cell`` joined to the sweep file's ``folder`` (a copy).
+
+    As the paths in a cell file are relative to that file; anything but a relative
+    string path is left for the validation to judge.
+    """
+    settings = data.get("settings") if isinstance(data, dict) else None
+    cell = settings.get("cell") if isinstance(settings, dict) else None
+    if not isinstance(cell, str) or not cell or Path(cell).is_absolute():
+        return data
+    return {**data, "settings": {**settings, "cell": str(folder / cell)}}
