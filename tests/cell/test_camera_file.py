@@ -259,8 +259,10 @@ def test_the_schema_describes_camera_file():
 def test_the_docs_describe_camera_file():
     text = (Path(__file__).parents[2] / "docs" / "configuration.md").read_text(encoding="utf-8")
     block = text.split("## Calibration files")[1].split("\n## ")[0]
-    assert "camera.file" in block and "stereo.file" in block
-    assert "relative to the" in block
+    assert "**`camera.file`**" in block and "**`stereo.file`**" in block
+    assert "pixel_pitch_m" in block and "rational_polynomial" in block
+    paths = text.split("## Paths are relative to the file")[1].split("\n## ")[0]
+    assert "`camera.file`" in paths and "`stereo.file`" in paths
 
 
 @settings(max_examples=25, deadline=None)
