@@ -51,6 +51,7 @@ def _stereo_calibration(
     rotation_deg=(0.1, -0.15, 0.05),
     T=(-BASELINE, 0.0005, -0.0003),
     K2=K_TRUE,
+    lens2=D_TRUE,
     keys=("M1", "D1", "M2", "D2"),
 ) -> Path:
     """Calibrate a synthetic stereo rig with OpenCV and write its result with FileStorage."""
@@ -64,7 +65,7 @@ def _stereo_calibration(
         rvec_b = _rvec(rng.uniform(-25, 25, 3))
         tvec_b = np.array([[rng.uniform(-0.3, 0.3) * z], [rng.uniform(-0.25, 0.25) * z], [z]])
         p1 = _corners(K_TRUE, D_TRUE, _rvec((0, 0, 0)), np.zeros((3, 1)), obj, rvec_b, tvec_b)
-        p2 = _corners(K2, D_TRUE, rvec2, tvec2, obj, rvec_b, tvec_b)
+        p2 = _corners(K2, lens2, rvec2, tvec2, obj, rvec_b, tvec_b)
         inside = [np.all((p >= 0) & (p <= (W, H))) for p in (p1.reshape(-1, 2), p2.reshape(-1, 2))]
         if not all(inside):
             continue
@@ -166,6 +167,15 @@ def test_cameras_that_differ_are_refused(tmp_path):
     e = err.value
     assert e.field == "stereo.file"
     assert "unlike.yml: M2" in e.expected and "focal" in e.expected
+
+
+def test_lenses_that_differ_are_refused(tmp_path):
+    path = _stereo_calibration(tmp_path / "lenses.yml", lens2=D_TRUE * np.array([1.5, 1, 1, 1, 1]))
+    with pytest.raises(ConfigError) as err:
+        load_cell(_cell(tmp_path, {"file": path.name}))
+    e = err.value
+    assert e.field == "stereo.file"
+    assert "lenses.yml: D2" in e.expected and "px" in str(e.got)
 
 
 @pytest.mark.parametrize(

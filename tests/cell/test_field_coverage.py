@@ -35,7 +35,7 @@ import pytest
 
 from servocell.cell import UNUSED, Cell, cell_scene, check_cell, parse_cell, stage_params
 from servocell.cell import model as m
-from servocell.cell.file import to_file_dict
+from servocell.cell.file import to_file_dict, with_files
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
 from servocell.cell.schema import fields
@@ -94,7 +94,11 @@ SPECIAL: dict[str, Any] = {
     "camera.pixel_pitch_m": 2.0 * 2.8e-3 * math.tan(math.radians(50.0)) / 1280,
     "camera.principal_point_px": (650.0, 520.0),
     "hand_eye.file": str(Path(__file__).parents[1] / "camera" / "data" / "hand_eye.yml"),
+    "camera.file": str(Path(__file__).parents[1] / "camera" / "data" / "camera_info.yaml"),
+    "stereo.file": str(Path(__file__).parents[1] / "camera" / "data" / "stereo.yml"),
 }
+#: A calibration file gives focal lengths in px: the cell needs the pitch beside it.
+WITH_FILE_PITCH = {"camera.pixel_pitch_m": 7.4e-6}
 
 
 def _field(path: str) -> dataclasses.Field:
@@ -168,7 +172,16 @@ def nearby(cell: Cell, path: str) -> Any:
 
 
 PATHS = [info.cell_path for info in fields()]
-CHANGED = {path: BASE.replace(**{path: nearby(BASE, path)}) for path in PATHS}
+
+
+def _changed(path: str) -> Cell:
+    """BASE with ``path`` changed; a calibration file's values taken (as load_cell does)."""
+    if path in ("camera.file", "stereo.file"):
+        return with_files(BASE.replace(**{path: nearby(BASE, path)}, **WITH_FILE_PITCH))
+    return BASE.replace(**{path: nearby(BASE, path)})
+
+
+CHANGED = {path: _changed(path) for path in PATHS}
 
 
 def _listed_unused(stage: str, path: str) -> bool:

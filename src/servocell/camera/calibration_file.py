@@ -715,8 +715,11 @@ STEREO_AXIS_TOLERANCE_RAD = math.radians(2.0)
 STEREO_FOCAL_TOLERANCE = 0.02
 #: Largest difference of the two principal points, as a fraction of the image width.
 STEREO_PRINCIPAL_POINT_TOLERANCE = 0.02
-#: Largest difference of the two lenses' distortion anywhere in the image, px.
+#: Largest difference of the two lenses' distortion anywhere in the image: this many px,
+#: or this fraction of the lens's own largest distortion if that is more (a wide lens's
+#: polynomial is steep at the corners: 0.001 of k1 moves them 3 px at 118 deg).
 STEREO_DISTORTION_TOLERANCE_PX = 3.0
+STEREO_DISTORTION_TOLERANCE_RELATIVE = 0.05
 
 
 @dataclass(frozen=True)
@@ -854,27 +857,35 @@ def _check_parallel_pair(rig: CalibratedStereo, where: Callable[[str], str], key
             f"({STEREO_PRINCIPAL_POINT_TOLERANCE:.0%} of the width)",
             Described(f"{K2[:2, 2].tolist()} px against {K1[:2, 2].tolist()} px"),
         )
-    apart = _distortion_difference_px(rig.first, rig.second)
-    if apart > STEREO_DISTORTION_TOLERANCE_PX:
+    apart, own = _distortion_difference_px(rig.first, rig.second)
+    limit = max(STEREO_DISTORTION_TOLERANCE_PX, STEREO_DISTORTION_TOLERANCE_RELATIVE * own)
+    if apart > limit:
         raise InputError(
             where("D2"),
-            f"camera 2's lens distortion within {STEREO_DISTORTION_TOLERANCE_PX:g} px of "
-            "camera 1's across the image (the cell's two cameras are alike)",
+            f"camera 2's lens distortion within {limit:.3g} px of camera 1's across the "
+            f"image ({STEREO_DISTORTION_TOLERANCE_PX:g} px or "
+            f"{STEREO_DISTORTION_TOLERANCE_RELATIVE:.0%} of camera 1's largest distortion, "
+            f"{own:.3g} px; the cell's two cameras are alike)",
             Described(f"{apart:.3g} px apart"),
         )
 
 
-def _distortion_difference_px(first: CalibratedCamera, second: CalibratedCamera) -> float:
-    """Largest difference, px, of the two lenses' distortion of the rays of camera 1's image.
+def _distortion_difference_px(
+    first: CalibratedCamera, second: CalibratedCamera
+) -> tuple[float, float]:
+    """How far apart the two lenses put camera 1's rays, and camera 1's own distortion, px.
 
     A 9 x 9 grid of pixels (corners included) is undistorted by camera 1, and each
     ray distorted by both lenses at camera 1's focal lengths: a difference of
-    coefficients that moves no pixel does not count.
+    coefficients that moves no pixel does not count. Returns the largest difference
+    and the largest distortion of camera 1 (distorted against ideal pixel).
     """
     w, h = first.image_size
     u, v = np.meshgrid(np.linspace(0, w, 9), np.linspace(0, h, 9))
     rays = first.normalize(np.column_stack([u.ravel(), v.ravel()]))
     d1 = distort_rational(rays, first.coefficients)
     d2 = distort_rational(rays, second.coefficients)
-    K = np.asarray(first.K)
-    return float(np.max(np.hypot(K[0, 0] * (d2 - d1)[:, 0], K[1, 1] * (d2 - d1)[:, 1])))
+    f = np.diag(np.asarray(first.K))[:2]
+    return float(np.max(np.linalg.norm((d2 - d1) * f, axis=1))), float(
+        np.max(np.linalg.norm((d1 - rays) * f, axis=1))
+    )
