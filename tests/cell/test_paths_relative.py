@@ -148,3 +148,34 @@ def test_the_config_copy_of_a_run_still_parses(elsewhere, tmp_path):
     load_cell(elsewhere / "cell.toml")
     params = cell_parameters(text.encode("utf-8"))
     assert params.cell.hand_eye.file == "he.yml"  # shown as written
+
+
+def test_servocell_run_from_elsewhere_with_a_camera_file_and_its_report(elsewhere):
+    """A cell folder with its calibration files, run from another directory: runs, and the
+    report (re-read from the folder's copy, files not opened) is written."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from servocell.cli import app
+
+    shutil.copy(ROOT / "tests" / "camera" / "data" / "camera_info.yaml", elsewhere / "cam.yaml")
+    (elsewhere / "cell.toml").write_text(
+        'name = "rel"\nstages = ["camera_adjustment"]\n'
+        '[camera]\nfile = "cam.yaml"\npixel_pitch_m = 7.4e-6\nframe_rate_hz = 15.0\n'
+        "[camera_adjustment]\nzetas = [1.0]\nzeta_sweep = [1.0]\nhorizon_s = 0.5\n"
+        "noise_study_frames = [1]\n",
+        encoding="utf-8",
+    )
+    out = Path.cwd() / "out"
+    result = CliRunner().invoke(
+        app, ["run", str(elsewhere / "cell.toml"), "--out", str(out), "--quiet"]
+    )
+    assert result.exit_code == 0, result.output
+    assert (out / "report.html").is_file()
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    params = manifest["scenarios"]["rel-camera-adjustment"]["params"]
+    # the file's fx (380.25 px) at the pitch: the stage ran on the file's camera
+    assert any(
+        isinstance(v, float) and abs(v - 380.25 * 7.4e-6) < 1e-15 for v in params.values()
+    ), params

@@ -63,7 +63,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera_robot": "the SISO camera joint of Section 6 (phi, d) stands for the arm "
         "(camera_adjustment.inner_loop = 'joint' reads its model, payload, limits and home)",
         "tool_robot": "no tool in the camera adjustment",
-        "stereo": "one camera (SISO)",
+        "stereo.baseline_m": "one camera (SISO)",
         "hand_eye": "the SISO geometry has the camera on the joint axis",
         "reference": "one reference point at angle phi",
         "target": "the SISO target is the image centre",
@@ -82,7 +82,7 @@ UNUSED: dict[str, dict[str, str]] = {
         "camera_robot": "a static camera at q_v (Section 7)",
         "tool_robot": "the SISO tool joint of Section 7 (L_m, L_t_m) stands for the arm "
         "(tool_manipulation.inner_loop = 'joint' reads its model, payload and limits)",
-        "stereo": "one camera (SISO)",
+        "stereo.baseline_m": "one camera (SISO)",
         "hand_eye": "the static camera's angle is tool_manipulation.q_v_deg",
         "reference": "the tool loop servoes the tool tip, not reference markers",
         "target": "the SISO target is tool_manipulation.target_deg",
