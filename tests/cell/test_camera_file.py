@@ -286,3 +286,15 @@ def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
     assert "1e-06" in calib.read_text(encoding="utf-8")
     cell = load_cell(_cell_file(tmp_path, {"file": calib.name, "pixel_pitch_m": PITCH}))
     assert cell.camera.distortion[:2] == (1e-06, -2e-05)
+
+
+@pytest.mark.parametrize("section", ["camera", "stereo", "hand_eye"])
+@pytest.mark.parametrize("path", ["a\x00b.yaml", ""])
+def test_a_nul_or_empty_path_is_refused_naming_the_field(section, path):
+    """A NUL character ended in Python's ValueError (a traceback) before."""
+    data = {"stages": ["pipeline"], section: {"file": path}, "camera": {"pixel_pitch_m": PITCH}}
+    if section == "camera":
+        data["camera"]["file"] = path
+    with pytest.raises(ConfigError) as err:
+        parse_cell(data)
+    assert err.value.field == f"{section}.file"

@@ -87,6 +87,10 @@ def read_text(path: Path, what: str, missing_field: str | None = None) -> str:
         :data:`MAX_FILE_BYTES` or not UTF-8 file, naming the file.
     """
     field = shown(path)
+    if "\x00" in str(path):  # no system call takes it (Python raises ValueError)
+        raise InputError(
+            missing_field or field, f"a {what} file path", Described("a path with a NUL character")
+        )
     try:
         # checked on the opened descriptor (io.read_regular): a FIFO cannot block the
         # open, /dev/zero is no regular file, and the file checked is the file read

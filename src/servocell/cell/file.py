@@ -331,6 +331,8 @@ def load_cell(path: Path | str, *, allow_xacro: bool = False) -> m.Cell:
 
 def _load_file(field: str, what: str, load: Any, path: str) -> Any:
     """``load(path)``, its error re-raised as the cell field's (the file's key kept)."""
+    if not path:
+        raise ConfigError(field, f"a {what} file path", path)
     try:
         return load(path)
     except InputError as err:
