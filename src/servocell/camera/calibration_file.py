@@ -16,6 +16,11 @@
 ``R``, ``T`` and ``image_width``/``image_height``; or the two ROS camera_info files of
 a stereo calibration (pose from their rectification and projection matrices).
 
+:func:`load_cell_camera` and :func:`load_cell_stereo` give a file as the cell's
+camera fields (``camera.file``, ``stereo.file``; :func:`servocell.cell.file.with_files`):
+the cell's five-coefficient lens, and for a rig two alike cameras with parallel axes
+within the ``STEREO_*`` tolerances (else refused naming the key and the figure).
+
 Distortion models other than ``plumb_bob`` and ``rational_polynomial`` (fisheye
 ``equidistant``, OpenCV's 12- and 14-coefficient thin-prism/tilted models) are
 refused naming the key. Every malformed file raises
