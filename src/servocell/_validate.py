@@ -71,6 +71,13 @@ def finite_float(name: str, value: Any) -> float:
     return x
 
 
+def whole_frames(name: str, value: Any) -> int:
+    """Return ``value`` as an int >= 0 (a count of frames: a latency), refusing bools."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InputError(name, "a whole number of frames >= 0", value)
+    return int(value)
+
+
 def joint_angles_within(
     section: str,
     angles_deg: dict[str, Sequence[float]],

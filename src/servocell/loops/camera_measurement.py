@@ -10,15 +10,21 @@ adds white noise of std ``sigma`` per frame (drawn from the run's own stream,
 - ``averaging="sliding"``: at every frame the mean of the last ``M`` frames (of
   the frames so far while fewer than ``M`` have been taken).
 
+With ``latency`` ``L`` frames of processing, each measurement is published ``L``
+frame periods after the frame that completes it (a shift register of ``L``
+measurements in the discrete state): a step of the true feature at a frame shows at
+the output exactly ``L`` frames later.
+
 Before the first frame the camera holds one average taken before the start (the
 feature at t = 0 plus noise of std ``sigma / sqrt(M)``), so the loop starts from a
-measurement, not from zero. ``M`` and ``sigma`` are per-run parameters (``frames``
-and ``sigma``), so one build serves a sweep over them.
+measurement, not from zero; with latency, that average is also what the camera
+publishes until its first frame comes out of processing. ``M`` and ``sigma`` are
+per-run parameters (``frames`` and ``sigma``), so one build serves a sweep over them.
 
 Ports: ``u`` (the true feature, from a projection block) and ``in_view`` (1 where
 the feature is inside the image, else 0) -> ``y`` (the published measurement, the
-unit of ``u``) and ``seen`` (the in-view flag of the last frame). A frame taken out
-of view restarts the block (its value is not averaged in).
+unit of ``u``) and ``seen`` (the in-view flag of the last frame published). A frame
+taken out of view restarts the block (its value is not averaged in).
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from servocell._validate import positive
+from servocell._validate import positive, whole_frames
 from servocell.errors import InputError
 from servocell.sim.block import Block
 
@@ -45,6 +51,9 @@ class CameraMeasurement(Block):
     averaging : {"block", "sliding"}
     max_frames : int, optional
         Sliding window capacity (default the largest ``frames``).
+    latency : int, optional
+        ``L``, frames of processing between a frame and its measurement's output
+        (default 0: published at the frame it completes).
     name : str
     """
 
@@ -58,6 +67,7 @@ class CameraMeasurement(Block):
         *,
         averaging: str = "block",
         max_frames: int | None = None,
+        latency: int = 0,
         name: str = "camera",
     ) -> None:
         frame_rate = positive(f"{name}.frame_rate", frame_rate)
@@ -75,8 +85,11 @@ class CameraMeasurement(Block):
             raise InputError(
                 f"{name}.max_frames", f">= the largest frames ({frames.max():g})", max_frames
             )
-        # z: [total, count, held, started] (block) or [ring (window), filled, held, started]
-        nz = 4 if averaging == "block" else self.window + 3
+        self.latency = whole_frames(f"{name}.latency", latency)
+        # z: [total, count] (block) or [ring (window), filled], then held, started, and
+        # the shift register of the last L published (measurement, seen) pairs
+        self._core = 2 if averaging == "block" else self.window + 1
+        nz = self._core + 2 + 2 * self.latency
         self._declare(
             name,
             {"u": (), "in_view": ()},
@@ -100,9 +113,10 @@ class CameraMeasurement(Block):
         """(new z, published y, seen) for frame inputs; ``xp`` numpy or the CasADi shim."""
         M, sigma, w = p["frames"], p["sigma"], p["noise"]
         frame, seen = u["u"] + sigma * w[..., 0], u["in_view"] > 0.5
-        started = z[..., -1] > 0.5
+        c = self._core
+        started = z[..., c + 1] > 0.5
         before = u["u"] + sigma / xp.sqrt(M) * w[..., 1]
-        held = xp.where(started, z[..., -2], before)
+        held = xp.where(started, z[..., c], before)
         if self.averaging == "block":
             total = xp.where(seen, z[..., 0] + frame, 0.0)
             count = xp.where(seen, z[..., 1] + 1.0, 0.0)
@@ -120,7 +134,22 @@ class CameraMeasurement(Block):
                 total = total + xp.where(i < filled, ring[i], 0.0)
             held = xp.where(filled > 0.5, total / xp.maximum(filled, 1.0), held)
             new = [*ring, filled]
-        return [*new, held, held * 0.0 + 1.0], held, xp.where(seen, 1.0, 0.0)
+        flag = xp.where(seen, 1.0, 0.0)
+        register, y, seen_out = self._delay(z, started, before, held, flag, xp)
+        return [*new, held, held * 0.0 + 1.0, *register], y, seen_out
+
+    def _delay(self, z, started, before, held, flag, xp):
+        """(new register, published measurement, published flag): ``L`` frames late.
+
+        The register holds the last ``L`` (measurement, flag) pairs, newest first;
+        before the first frame it is full of the average taken before the start.
+        """
+        L, r0 = self.latency, self._core + 2
+        if L == 0:
+            return [], held, flag
+        vals = [xp.where(started, z[..., r0 + i], before) for i in range(L)]
+        flags = [xp.where(started, z[..., r0 + L + i], 1.0) for i in range(L)]
+        return [held, *vals[:-1], flag, *flags[:-1]], vals[-1], flags[-1]
 
     def output(self, t, x, z, u, p):
         _, y, seen = self._step(z, u, p, np)

@@ -1,0 +1,123 @@
+"""The camera's processing latency (``camera.latency_frames``) in the sampled measurement.
+
+Checked independently of the code: on the open block (a step of the true feature
+shows at the output exactly ``L`` frames later) and on a closed loop against
+python-control (the sampled loop with a ``z^-L`` delay in its feedback path).
+"""
+
+import control as ct
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from servocell import sim
+from servocell.errors import InputError
+from servocell.loops.camera_measurement import CameraMeasurement
+from servocell.sim.library import LTI, Constant, Gain, Sum
+
+RATE = 100.0  # Hz: frames every 10 ms
+DT = 1e-3
+
+
+def _open(cam, u, t_final=0.2, engine="auto"):
+    d = sim.Diagram(
+        [cam],
+        inputs={"u": "camera.u", "in_view": "camera.in_view"},
+        outputs={"y": "camera.y", "seen": "camera.seen"},
+    )
+    return sim.simulate(
+        d, t_final, DT, inputs={"u": u, "in_view": 1.0}, seed=np.array([1]), engine=engine
+    )
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+@pytest.mark.parametrize("latency", [0, 1, 2, 5])
+def test_a_step_shows_exactly_latency_frames_later(latency, engine):
+    step_frame = 3  # the true feature steps from 0 to 1 at frame 3 (t = 30 ms)
+    cam = CameraMeasurement(RATE, 1, 0.0, latency=latency)
+    traj = _open(cam, lambda t: np.full(1, float(t >= step_frame / RATE - 1e-12)), engine=engine)
+    frames = np.round(traj.t * RATE, 9)
+    at_frames = frames == np.round(frames)
+    y = traj.outputs["y"][0]
+    first = traj.t[at_frames][np.argmax(y[at_frames] > 0.5)]
+    assert first == pytest.approx((step_frame + latency) / RATE, abs=1e-12)
+    # held between frames: the output changes only at a frame instant
+    changes = traj.t[1:][np.diff(y) != 0]
+    assert np.allclose(changes * RATE, np.round(changes * RATE), atol=1e-9)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    latency=st.integers(0, 10),
+    frames=st.sampled_from([1, 2, 4]),
+    averaging=st.sampled_from(["block", "sliding"]),
+)
+def test_the_delayed_output_is_the_undelayed_one_shifted(latency, frames, averaging):
+    """Any latency, M and averaging: y_L(frame k) = y_0(frame k - L), noise included."""
+    kw = {"averaging": averaging}
+
+    def y(lat):
+        cam = CameraMeasurement(RATE, frames, 0.3, latency=lat, **kw)
+        traj = _open(cam, lambda t: np.full(1, np.sin(20.0 * t)), t_final=0.3, engine="numpy")
+        return traj.outputs["y"][0][:: round(1 / (RATE * DT))]
+
+    y0, yl = y(0), y(latency)
+    np.testing.assert_array_equal(yl[latency:], y0[: y0.size - latency])
+    # until its first frame is out, the camera publishes the average taken before the start
+    np.testing.assert_array_equal(yl[:latency], np.full(latency, yl[0]))
+
+
+def test_latency_is_a_whole_number_of_frames():
+    for bad in (-1, 1.5, True, "1"):
+        with pytest.raises(InputError, match=r"^camera\.latency"):
+            CameraMeasurement(RATE, 1, 0.0, latency=bad)
+
+
+def _closed_loop(latency: int, gain: float, plant: ct.TransferFunction) -> sim.Diagram:
+    """r = 1 -> (+ -) -> gain -> plant -> x, the camera (latency L) in the feedback path."""
+    return sim.Diagram(
+        [
+            Constant(1.0, name="r"),
+            Sum("+-", name="e"),
+            Gain(gain, name="k"),
+            LTI(plant, name="plant"),
+            CameraMeasurement(RATE, 1, 0.0, latency=latency, name="camera"),
+        ],
+        [
+            ("r.y", "e.in0"),
+            ("camera.y", "e.in1"),
+            ("e.y", "k.u"),
+            ("k.y", "plant.u"),
+            ("plant.y", "camera.u"),
+        ],
+        inputs={"in_view": "camera.in_view"},
+        outputs={"x": "plant.y"},
+    )
+
+
+@pytest.mark.parametrize("latency", [0, 1, 3])
+def test_closed_loop_matches_the_sampled_loop_with_a_z_delay(latency):
+    """At the frames, the simulation is python-control's ``feedback(H, z^-L)``.
+
+    The camera samples the plant output at each frame and holds the measurement
+    (zero-order hold), so from the error to the sampled output the loop is
+    ``H = c2d(k P, T, "zoh")``; the latency is ``z^-L`` in the feedback path.
+    """
+    T, k = 1.0 / RATE, 4.0
+    plant = ct.tf([1.0], [0.05, 1.0, 0.0])
+    dt = 1e-4  # RK4 on the plant between frames: exact to far below 1e-9 here
+    traj = sim.simulate(
+        _closed_loop(latency, k, plant), 1.0, dt, inputs={"in_view": 1.0}, seed=np.array([7])
+    )
+    H = ct.c2d(k * plant, T, "zoh")
+    delay = ct.tf([1.0], [1.0] + [0.0] * latency, dt=T)
+    n = round(1.0 / T)
+    want = ct.step_response(ct.feedback(H, delay), T=np.arange(n + 1) * T).outputs
+    got = traj.outputs["x"][0][:: round(T / dt)]
+    assert np.max(np.abs(np.squeeze(want))) > 0.5  # the loop moves
+    np.testing.assert_allclose(got, np.squeeze(want), rtol=0, atol=1e-9)
+    if latency:
+        # and the latency matters: the loop without it is another response
+        undelayed = ct.step_response(ct.feedback(H, 1), T=np.arange(n + 1) * T).outputs
+        assert np.max(np.abs(got - np.squeeze(undelayed))) > 1e-2
