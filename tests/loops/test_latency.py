@@ -121,3 +121,40 @@ def test_closed_loop_matches_the_sampled_loop_with_a_z_delay(latency):
         # and the latency matters: the loop without it is another response
         undelayed = ct.step_response(ct.feedback(H, 1), T=np.arange(n + 1) * T).outputs
         assert np.max(np.abs(got - np.squeeze(undelayed))) > 1e-2
+
+
+@pytest.mark.parametrize("latency", [1, 2])
+def test_feedback_linearization_sees_the_image_latency_frames_late(latency):
+    """Figure 14 with latency: the fed-back image is the true one, sampled, L frames late."""
+    from servocell.loops.camera_siso import CameraArm, feedback_linearization_diagram
+
+    arm = CameraArm(np.deg2rad([10.0]), np.deg2rad([2.0]))
+    d = feedback_linearization_diagram(arm, 0.1, frame_rate=RATE, latency=latency)
+    traj = sim.simulate(d, 0.15, DT, seed=np.array([3]))
+    every = round(1 / (RATE * DT))
+    # the frames until the point first leaves the view (the law, designed without
+    # latency, loses it): a frame out of view is not taken, the last one is held
+    seen = traj.outputs["in_view"][0][::every] == 1.0
+    n = int(np.argmin(seen)) if not seen.all() else seen.size
+    assert n > 5 + latency
+    u, measured = (traj.outputs[k][0][::every][:n] for k in ("u", "measured"))
+    np.testing.assert_array_equal(measured[latency:], u[:-latency])
+    assert np.max(np.abs(np.diff(u))) > 1e-5  # the image moves
+
+
+def test_feedback_linearization_latency_needs_a_frame_rate():
+    from servocell.loops.camera_siso import CameraArm, feedback_linearization_diagram
+
+    with pytest.raises(InputError, match=r"^frame_rate"):
+        feedback_linearization_diagram(CameraArm(np.zeros(1), np.zeros(1)), 0.1, latency=1)
+
+
+def test_tool_observer_is_slower_than_the_whole_measurement_latency():
+    """The switching controller's observer bound counts the processing frames too."""
+    from servocell.scenarios.tool_manipulation import COMMON, NOISE, _observer_time
+
+    p = {**COMMON, **NOISE, "latency_frames": 3, "observer_time_s": 1e-3}
+    age = 4 / (2 * 50.0) + 3 / 50.0  # M = 4 at 50 Hz: 40 ms of averaging, 60 ms processing
+    np.testing.assert_allclose(_observer_time(p, [4]), [4 * age])
+    # without latency, the paper's bound: 4 x the averaging latency alone
+    np.testing.assert_allclose(_observer_time({**p, "latency_frames": 0}, [4]), [4 * 0.04])

@@ -72,7 +72,6 @@ UNUSED: dict[str, dict[str, str]] = {
         "goals": "no tool-pose goal in the camera adjustment",
         **_SISO_CAMERA,
         "camera.frames_averaged": "the noise study compares camera_adjustment.noise_study_frames",
-        "camera.latency_frames": "the SISO measurement has no latency (paper Section 6)",
         "camera.energy_per_frame_j": "no energy cost in the camera adjustment",
         "control.zeta": "the dampings are camera_adjustment.zetas",
         "control.blend_time_s": "no bumpless switch in the SISO camera loop",
@@ -91,7 +90,6 @@ UNUSED: dict[str, dict[str, str]] = {
         "goals": "the tool stage reports errors in joint angle, not a pose goal",
         **_SISO_CAMERA,
         "camera.frames_averaged": "the noise study compares tool_manipulation.noise_study_frames",
-        "camera.latency_frames": "the SISO measurement has no latency (paper Section 7)",
         "camera.energy_per_frame_j": "no energy cost in the tool stage",
         "control.zeta": "the dampings are tool_manipulation.zetas",
         "control.inner_loop": "the 6-DOF stages' option: tool_manipulation.inner_loop",
@@ -207,6 +205,7 @@ def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
         "noise_frame_rate_hz": cam.frame_rate_hz,
         "noise_frames": list(study.noise_study_frames),
         "noise_horizon_s": on_grid(study.horizon_s + 1.0, out_dt),
+        "latency_frames": cam.latency_frames,
         "seed": cell.seed,
         "inner_loop": study.inner_loop,
     }

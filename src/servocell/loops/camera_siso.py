@@ -253,14 +253,20 @@ def _rate_alias(d: Diagram) -> dict[str, str]:
 
 
 def averaging_camera(
-    arm: CameraArm, frame_rate: float, frames, sigma, averaging: str = "block"
+    arm: CameraArm,
+    frame_rate: float,
+    frames,
+    sigma,
+    averaging: str = "block",
+    latency: int = 0,
 ) -> Diagram:
     """The arm's camera as a measurement: projection, then noisy frames averaged.
 
     :func:`_projection` into a
     :class:`~servocell.loops.camera_measurement.CameraMeasurement` (block ``frames``:
     frames at ``frame_rate`` Hz, per-frame noise ``sigma`` and ``frames`` per run,
-    block or sliding mean). Ports ``q`` -> ``y`` (the held measurement), ``u`` (the
+    block or sliding mean, published ``latency`` frames after the frame that
+    completes it). Ports ``q`` -> ``y`` (the held measurement), ``u`` (the
     true feature), ``in_view``, ``q_vf``. Every loop that uses it draws the noise of
     block ``camera.frames`` from the run's seed, so two loops given the same seeds see
     the same noise on every frame.
@@ -276,6 +282,7 @@ def averaging_camera(
                 np.broadcast_to(frames, (B,)),
                 np.broadcast_to(sigma, (B,)),
                 averaging=averaging,
+                latency=latency,
                 name="frames",
             ),
         ],
@@ -298,13 +305,16 @@ def averaged_model_linearization_diagram(
     sigma,
     averaging: str = "block",
     inner: Diagram | None = None,
+    latency: int = 0,
 ) -> Diagram:
     """Figure 15 measured by a noisy camera averaging ``frames`` frames (sampled data).
 
     The cascade of :func:`model_linearization_diagram` with :func:`averaging_camera`
-    as its measurement. Outputs ``u`` (the true feature), ``measured`` (the held
-    measurement), ``q_R``, ``q_vf``, ``in_view``, ``e``. Needs a seed per run
-    (``simulate(..., seed=...)``).
+    as its measurement (``latency`` frames of processing). Outputs ``u`` (the true
+    feature), ``measured`` (the held measurement), ``q_R``, ``q_vf``, ``in_view``,
+    ``e``. Needs a seed per run (``simulate(..., seed=...)``). With ``frames = 1``
+    and ``sigma = 0`` it is Figure 15 seen by a noise-free camera at ``frame_rate``
+    with ``latency`` frames of delay.
     """
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
@@ -312,7 +322,7 @@ def averaged_model_linearization_diagram(
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in),
         _outer(design.controller),
-        averaging_camera(design.arm, frame_rate, frames, sigma, averaging),
+        averaging_camera(design.arm, frame_rate, frames, sigma, averaging, latency),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
@@ -338,6 +348,9 @@ def feedback_linearization_diagram(
     tau_out: float,
     target: np.ndarray | float = 0.0,
     inner: Diagram | None = None,
+    *,
+    frame_rate: float | None = None,
+    latency: int = 0,
 ) -> Diagram:
     """Figure 14 as a cascade: state transformation, nonlinear interface, Youla on 1/s^2.
 
@@ -371,11 +384,20 @@ def feedback_linearization_diagram(
         :func:`servocell.loops.joint.single_joint_loop`. The state transformation
         and the interface stay those of the designed ``T_in`` (Eqs. 57-61): the law
         assumes the inner loop is ``T_in``.
+    frame_rate : float, optional
+        Hz; with ``latency``, the camera's frame rate.
+    latency : int
+        Frames of processing (default 0: the paper's continuous measurement). With
+        ``latency > 0`` the image (the fed-back ``u`` and the ``q_vf`` the states are
+        computed from) is sampled at ``frame_rate`` and reaches the law ``latency``
+        frames later (:func:`_delayed_image`); the rate ``q_rate`` stays the inner
+        loop's own. Then ``simulate`` needs a seed per run.
 
     Returns
     -------
     Diagram
-        Outputs ``u`` (image), ``q_vf``, ``q_R`` (rad), ``in_view`` (0/1), ``e``.
+        Outputs ``u`` (the true image), ``q_vf``, ``q_R`` (rad), ``in_view`` (0/1),
+        ``e``; ``measured`` (the delayed image) with ``latency``.
     """
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
@@ -389,9 +411,11 @@ def feedback_linearization_diagram(
     def estimate(q_rate, w, z, offset):
         return {"W": w + offset, "W1": z, "W2": (q_rate - z) / (3 * tau)}
 
+    delayed = _delayed_image(B, frame_rate, latency)
     measurement = Diagram(
         [
             _projection(arm),
+            *delayed,
             LTI(filt, name="filter_w"),
             LTI(filt, name="filter_z"),
             Constant(offset, name="offset", per_run=True),
@@ -407,13 +431,15 @@ def feedback_linearization_diagram(
             ("filter_w.y", "states.w"),
             ("filter_z.y", "states.z"),
             ("offset.y", "states.offset"),
+            *_delayed_wires(delayed),
         ],
         inputs={
-            "q": ["projection.q", "filter_w.u"],
+            "q": ["projection.q", "delay_q.u" if delayed else "filter_w.u"],
             "q_rate": ["filter_z.u", "states.q_rate"],
         },
         outputs={
-            "y": "projection.y",
+            "y": "delay_u.y" if delayed else "projection.y",
+            **({"u": "projection.y"} if delayed else {}),
             "in_view": "projection.in_view",
             "q_vf": "projection.q_vf",
             "W": "states.W",
@@ -460,4 +486,40 @@ def feedback_linearization_diagram(
         target=Constant(target, name="target", per_run=True),
         name="fl_loop",
     )
-    return _aliased(c, {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"})
+    names = {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
+    if delayed:
+        names |= {"u": "camera_u", "measured": "y"}
+    return _aliased(c, names)
+
+
+def _delayed_image(runs: int, frame_rate: float | None, latency: int) -> list:
+    """The noise-free frames of a delayed camera: ``delay_u`` (the image), ``delay_q``.
+
+    Both sample at ``frame_rate`` and publish ``latency`` frames later
+    (:class:`~servocell.loops.camera_measurement.CameraMeasurement` with one frame,
+    no noise); ``delay_q`` is the joint angle the image gives (``q_vf`` less the
+    known offset), so the law's state estimate is as late as its image. None for
+    ``latency = 0`` (the paper's continuous measurement).
+    """
+    from servocell.loops.camera_measurement import CameraMeasurement
+
+    if latency == 0:
+        return []
+    if frame_rate is None:
+        raise InputError("frame_rate", "a frame rate (Hz) with latency > 0", frame_rate)
+    return [
+        CameraMeasurement(frame_rate, np.ones(runs), np.zeros(runs), latency=latency, name=n)
+        for n in ("delay_u", "delay_q")
+    ]
+
+
+def _delayed_wires(delayed: list) -> list[tuple[str, str]]:
+    """The wires of :func:`_delayed_image`'s blocks inside the camera measurement."""
+    if not delayed:
+        return []
+    return [
+        ("projection.y", "delay_u.u"),
+        ("projection.in_view", "delay_u.in_view"),
+        ("projection.in_view", "delay_q.in_view"),
+        ("delay_q.y", "filter_w.u"),
+    ]

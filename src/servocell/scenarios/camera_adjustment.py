@@ -9,6 +9,11 @@ Each case runs, on the nonlinear camera model of Eq. 43:
 - a noisy variant: a camera at ``frame_rate_hz`` with white feature noise,
   averaging M frames (sampled-data mode), over a grid of zeta and M.
 
+``latency_frames`` (the cell's ``camera.latency_frames``; 0 in the paper's cases)
+delays every loop's measurement by that many frames of ``noise_frame_rate_hz`` (the
+camera's rate): the noise-free loops then see the image through a noise-free
+camera sampling at that rate, the noisy variant through its averaging camera.
+
 ``fig16`` also writes the robustness figure ``fig16-margins`` of the linear design.
 """
 
@@ -59,6 +64,8 @@ COMMON: dict[str, Any] = {
     "noise_horizon_s": 4.0,
     "noise_window_s": 2.0,
     "seed": 20261213,
+    # frames of processing between a frame and its measurement (the paper's: none)
+    "latency_frames": 0,
 }
 
 CASES = {
@@ -110,16 +117,24 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     ml = ModelLinearizationDesign(
         _arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
     )
-    t_ml = sim.simulate(
-        model_linearization_diagram(ml, inner.diagram()),
-        p["horizon_s"],
-        p["dt_s"],
-        output_dt=p["output_dt_s"],
-    )
+    latency, rate = p["latency_frames"], p["noise_frame_rate_hz"]
+    if latency:  # a noise-free camera at the frame rate, its image `latency` frames late
+        loop = averaged_model_linearization_diagram(
+            ml, rate, 1, 0.0, inner=inner.diagram(), latency=latency
+        )
+    else:  # the paper's continuous measurement
+        loop = model_linearization_diagram(ml, inner.diagram())
+    timing = {"output_dt": p["output_dt_s"], "seed": p["seed"] if latency else None}
+    t_ml = sim.simulate(loop, p["horizon_s"], p["dt_s"], **timing)
     fl = feedback_linearization_diagram(
-        _arm(p, 1), p["tau_out_s"], p["target_m"], inner=inner.diagram()
+        _arm(p, 1),
+        p["tau_out_s"],
+        p["target_m"],
+        inner=inner.diagram(),
+        frame_rate=rate,
+        latency=latency,
     )
-    t_fl = sim.simulate(fl, p["horizon_s"], p["dt_s"], output_dt=p["output_dt_s"])
+    t_fl = sim.simulate(fl, p["horizon_s"], p["dt_s"], **timing)
 
     label = {"phi_deg": p["phi_deg"], "d_deg": p["d_deg"]}
     runs = [
@@ -159,6 +174,9 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     }
     if inner.kind != "designed":  # the registered cases keep their metrics' keys
         metrics["inner_loop"] = {**inner.describe(), "engine": t_ml.engine}
+    if latency:
+        metrics["latency_frames"] = latency
+        metrics["latency_s"] = latency / rate
     figures = {"": _plot_case(t_ml, t_fl, p), "noise": noise["figure"]}
     if scenario_id in ("fig16", "fig17"):
         figures["zeta"] = _plot_zeta(sweep, metrics["zeta_opt"], p)
@@ -182,7 +200,12 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
     loop = ModelLinearizationDesign(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
     cam = averaged_model_linearization_diagram(
-        loop, p["noise_frame_rate_hz"], frames, sigma, inner=inner.diagram()
+        loop,
+        p["noise_frame_rate_hz"],
+        frames,
+        sigma,
+        inner=inner.diagram(),
+        latency=p["latency_frames"],
     )
     # one stream per run (the noise-free twins draw too, scaled by sigma = 0)
     seeds = np.random.SeedSequence(p["seed"]).generate_state(2 * n).astype(np.int64)

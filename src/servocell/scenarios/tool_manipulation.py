@@ -12,6 +12,13 @@ the paper's damping ratios, one batched (compiled) simulation per controller;
 :class:`~servocell.loops.camera_measurement.CameraMeasurement`, block means,
 sampled-data) to test the paper's argument that feedforward compensates the time
 the camera needs for its pictures.
+
+``latency_frames`` (the cell's ``camera.latency_frames``; 0 in the paper's
+scenarios) delays every loop's measurement by that many frames of
+``noise_frame_rate_hz`` (the camera's rate): the noise-free loops then see the tip
+through a noise-free camera at that rate, the noisy variant through its averaging
+camera; the switching controller's disturbance estimate is kept slower than the
+whole measurement latency (:func:`measurement_latency_s`).
 """
 
 from __future__ import annotations
@@ -48,6 +55,8 @@ COMMON: dict[str, Any] = {
     "horizon_s": 2.0,
     "dt_s": 5e-4,
     "output_dt_s": 1e-3,
+    # frames of processing between a frame and its measurement (the paper's: none)
+    "latency_frames": 0,
 }
 
 SCENARIOS = {
@@ -76,6 +85,35 @@ def _cell(p: Mapping[str, Any], n: int) -> ToolCell:
         tau_in=p["tau_in_s"],
         angle_of_view=p["angle_of_view_deg"] * _DEG,
         q_m0=p["q_m0_deg"] * _DEG,
+    )
+
+
+def measurement_latency_s(frames, frame_rate_hz: float, latency_frames: int):
+    """Mean age of a measurement, s: the averaging (``M / 2`` frames) plus the processing.
+
+    The switching controller's disturbance observer must be slower than it (a
+    stale measurement of a moving tool estimates the wrong disturbance): its time
+    constant is at least four times this.
+    """
+    return np.asarray(frames, dtype=float) / (2 * frame_rate_hz) + latency_frames / frame_rate_hz
+
+
+def _observer_time(p: Mapping[str, Any], frames) -> np.ndarray:
+    """The observer's time constant for runs averaging ``frames`` frames, s."""
+    age = measurement_latency_s(frames, p["noise_frame_rate_hz"], p["latency_frames"])
+    return np.maximum(p["observer_time_s"], 4 * age)
+
+
+def _delayed_camera(p: Mapping[str, Any], runs: int) -> CameraMeasurement | None:
+    """A noise-free camera publishing ``latency_frames`` late (None without latency)."""
+    if not p["latency_frames"]:
+        return None
+    return CameraMeasurement(
+        p["noise_frame_rate_hz"],
+        np.ones(runs),
+        np.zeros(runs),
+        latency=p["latency_frames"],
+        name="frames",
     )
 
 
@@ -124,6 +162,9 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
     inner = siso_inner(p)
 
+    latency = p["latency_frames"]
+    q = {**NOISE, **p}  # the camera's rate and seed, for the delayed camera
+
     def build(c, idx):
         return tool_loop(
             _cell(p, len(idx)),
@@ -131,11 +172,13 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
             np.array([grid[i][1] for i in idx]),
             c,
             blend_time=p["blend_time_s"],
-            observer_time=p["observer_time_s"],
+            observer_time=_observer_time(q, 1) if latency else p["observer_time_s"],
+            camera=_delayed_camera(q, len(idx)),
             inner=inner.diagram(),
         )
 
-    where = _by_controller(p, [g[0] for g in grid], build, p["horizon_s"])
+    seeds = np.full(len(grid), q["seed"], dtype=np.int64) if latency else None
+    where = _by_controller(p, [g[0] for g in grid], build, p["horizon_s"], seeds)
     target = p["target_deg"] * _DEG
     runs = [
         {"controller": c, "zeta": z, **_metrics(*where[i], target, p["output_dt_s"])}
@@ -154,6 +197,9 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     }
     if inner.kind != "designed":  # the registered scenarios keep their metrics' keys
         metrics["inner_loop"] = {**inner.describe(), "engine": where[0][0].engine}
+    if latency:
+        metrics["latency_frames"] = latency
+        metrics["latency_s"] = latency / q["noise_frame_rate_hz"]
     fig_q, fig_x = _plot(where, grid, p)
     second = p["figures"][1]
     figures = {"": fig_q, f"fig{second}" if isinstance(second, int) else str(second): fig_x}
@@ -203,7 +249,6 @@ def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     q = {**NOISE, **p}  # the noise defaults, never over a given value
     grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
     frames = np.array([g[1] for g in grid], dtype=float)
-    latency = frames / (2 * q["noise_frame_rate_hz"])
 
     def build(c, idx):
         return tool_loop(
@@ -212,10 +257,14 @@ def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
             q["noise_zeta"],
             c,
             blend_time=q["blend_time_s"],
-            # the disturbance estimate must be slower than the averaging latency
-            observer_time=np.maximum(q["observer_time_s"], 4 * latency[idx]),
+            # the disturbance estimate must be slower than the measurement's latency
+            observer_time=_observer_time(q, frames[idx]),
             camera=CameraMeasurement(
-                q["noise_frame_rate_hz"], frames[idx], q["noise_frame_sigma_m"], name="frames"
+                q["noise_frame_rate_hz"],
+                frames[idx],
+                q["noise_frame_sigma_m"],
+                latency=q["latency_frames"],
+                name="frames",
             ),
             inner=inner.diagram(),
         )
