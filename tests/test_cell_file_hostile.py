@@ -82,45 +82,25 @@ def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
     )
 
 
-# --- vs_6dof's camera timing: refused in the preflight, the folder never made ------------
-
-
-@pytest.mark.parametrize(
-    ("camera", "field", "words"),
-    [
-        ("frame_rate_hz = 2000", "camera.frame_rate_hz", "1 ms steps"),
-        ("frame_rate_hz = 30", "camera.frame_rate_hz", "1 ms steps"),
-        ("latency_frames = 2", "camera.latency_frames", "0 or 1"),
-    ],
-)
-def test_vs_6dof_camera_timing_is_refused_before_anything_is_written(
-    tmp_path, camera, field, words
-):
-    p = tmp_path / "cell.toml"
-    p.write_text(f'stages = ["vs_6dof"]\n[camera]\n{camera}\n')
-    out = tmp_path / "out"
-    result = runner.invoke(app, ["run", str(p), "--out", str(out), "--quiet"])
-    assert result.exit_code == 2, result.output
-    assert f"{field}: expected" in result.output and words in result.output
-    assert not out.exists()
+# --- vs_6dof's camera timing: any rate and latency pass the preflight (they run) --------
 
 
 def test_the_timings_it_can_simulate_pass_the_preflight():
     from servocell.cell import parse_cell
-    from servocell.userrun import _check_vs_6dof
+    from servocell.userrun import preflight
 
-    # a long mean of frames may destabilise a law: a result (an unstable run), not a
-    # refusal (tests/scenarios/test_vs_6dof_unstable.py)
+    # a long mean of frames or a long latency may destabilise a law: a result (an
+    # unstable run), not a refusal (tests/scenarios/test_vs_6dof_unstable.py); a rate
+    # whose period is no whole number of 1 ms steps runs on a shorter step
     for camera in (
         {},
-        {"frames_averaged": 8},
-        {"frames_averaged": 16},
         {"frames_averaged": 1000},
-        {"frame_rate_hz": 1000.0, "frames_averaged": 100},
         {"frame_rate_hz": 1000.0, "frames_averaged": 1000, "latency_frames": 1},
-        {"frame_rate_hz": 500.0},
+        {"frame_rate_hz": 2000.0},
+        {"frame_rate_hz": 30.0},
+        {"frame_rate_hz": 15.0, "latency_frames": 10},
     ):
-        _check_vs_6dof(parse_cell({"stages": ["vs_6dof"], "camera": camera}))
+        preflight(parse_cell({"stages": ["vs_6dof"], "camera": camera}))
 
 
 def test_a_hand_eye_path_too_long_is_not_blamed_on_out(tmp_path):

@@ -125,39 +125,8 @@ def preflight(cell: Cell) -> None:
     for stage in stages & set(_SISO):
         if getattr(cell, stage).inner_loop == "joint":
             _check_siso_joint(cell, stage)
-    if "vs_6dof" in stages:
-        _check_vs_6dof(cell)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
-
-
-def _check_vs_6dof(cell: Cell) -> None:
-    """The camera timing the vs_6dof stage can simulate (it refused these mid-run).
-
-    - the frame period is a whole number of the stage's fixed integration steps
-      (``vs_6dof.VS_6DOF_PARAMS["dt_s"]``, 1 ms): its camera block samples on them;
-    - one frame of latency at most (its camera block models 0 or 1).
-
-    The mean of many frames is not refused: a law its delay destabilises is a result
-    (the run is reported unstable), not an input error.
-    """
-    from servocell.scenarios.vs_6dof import VS_6DOF_PARAMS
-
-    cam, dt = cell.camera, VS_6DOF_PARAMS["dt_s"]
-    period = 1.0 / cam.frame_rate_hz
-    k = round(period / dt)
-    if k < 1 or not math.isclose(k * dt, period, rel_tol=1e-9):
-        raise ConfigError(
-            "camera.frame_rate_hz",
-            f"a frame period that is a whole number of vs_6dof's {dt * 1e3:g} ms steps "
-            f"(a rate of {1 / dt:g} / k Hz: {1 / dt:g}, {0.5 / dt:g}, {1 / (3 * dt):.6g}, "
-            f"{0.25 / dt:g}, ..., 50, ...)",
-            cam.frame_rate_hz,
-        )
-    if cam.latency_frames > 1:
-        raise ConfigError(
-            "camera.latency_frames", "0 or 1 in the vs_6dof stage", cam.latency_frames
-        )
 
 
 def _load(cell: Cell, which: str):

@@ -287,6 +287,7 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import vs_6dof
 
     v, cam = cell.vs_6dof, cell.camera
+    grid = {**vs_6dof.VS_6DOF_PARAMS, "horizon_s": v.horizon_s}
     return {
         **vs_6dof.VS_6DOF_PARAMS,
         "seed": cell.seed,
@@ -300,7 +301,8 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
         "distortion": list(cam.distortion),
         "latency_frames": cam.latency_frames,
         "joint_margin_deg": _deg(v.joint_margin_rad),
-        "horizon_s": v.horizon_s,
+        # steps, output samples and horizon on the frame period (any frame rate)
+        **vs_6dof.on_frame_grid(grid, cam.frame_rate_hz),
         # the robots carry camera_robot.payload_kg and tool_robot.payload_kg (the
         # registered vs-6dof keeps the unloaded robots of its golden results)
         "payloads": True,

@@ -14,7 +14,7 @@ plant (:func:`servocell.loops.joint.inner_joint_loop`)::
   models do not know) -> both images of the N points through the camera model
   (distortion included) -> per-frame Gaussian centroid noise (the block's own
   ``noise_shape``, drawn from the run's seed) -> the mean of the last ``M`` frames ->
-  undistorted -> optionally one frame of processing latency.
+  undistorted -> ``latency_frames`` frames of processing latency.
 - ``law`` (:class:`VSLawBlock`, same rate): one law object per run (the runs of a
   batch may use different laws): the classical laws command the camera twist
   (:mod:`servocell.control.ibvs`, :mod:`~servocell.control.pbvs`,
@@ -49,7 +49,7 @@ import control as ct
 import numpy as np
 
 from servocell import transforms as tr
-from servocell._validate import positive
+from servocell._validate import positive, whole_frames
 from servocell.camera.models import StereoCamera
 from servocell.camera.stereo import _triangulate
 from servocell.control.eye_in_hand import EyeInHand
@@ -471,8 +471,9 @@ class StereoFeatureCamera(Block):
         ``M`` frames averaged (a sliding mean, so ``s`` updates every frame).
     period : float
         Frame period, s.
-    latency_frames : {0, 1}
-        1: ``s`` reaches the law one frame later (processing).
+    latency_frames : int
+        ``L >= 0``: the mean of frame ``k`` reaches the law at frame ``k + L``
+        (processing); until frame ``L`` the law sees the first frame's mean.
     n_joints : int
     name : str
     """
@@ -501,18 +502,17 @@ class StereoFeatureCamera(Block):
             raise InputError(f"{name}.sigma", "standard deviations >= 0", sigma)
         if isinstance(frames, bool) or int(frames) != frames or frames < 1:
             raise InputError(f"{name}.frames", "an integer M >= 1", frames)
-        if latency_frames not in (0, 1):
-            raise InputError(f"{name}.latency_frames", "0 or 1", latency_frames)
-        self.M, self.latency = int(frames), int(latency_frames)
+        self.M = int(frames)
+        self.latency = whole_frames(f"{name}.latency_frames", latency_frames)
         self.law_camera = dataclasses.replace(stereo.camera, distortion=None)
         self.noise_shape = (nf,)
-        # z: [frames taken, ring of the last M raw frames, the previous output]
+        # z: [frames taken, ring of the last M raw frames, ring of the last L means]
         self._declare(
             name,
             {"q": (n_joints,)},
             {"s": (nf,), "in_view": ()},
             units={"q": "rad"},
-            nz=1 + self.M * nf + nf,
+            nz=1 + self.M * nf + self.latency * nf,
             period=period,
         )
 
@@ -596,11 +596,19 @@ class StereoFeatureCamera(Block):
                     pass
             return out
 
+    def _delayed(self, count: np.ndarray) -> np.ndarray:
+        """Column indices (B, 4N) in ``z`` of the mean frame ``count`` overwrites (k mod L)."""
+        start = 1 + self.M * self.nf + (count % self.latency) * self.nf
+        return start[:, None] + np.arange(self.nf)
+
     def output(self, t, x, z, u, p):
         s, seen, _ = self._sample(t, z, u, p)
         if self.latency:
-            # the previous frame's mean; the very first frame passes straight through
-            s = np.where(z[:, :1] > 0, z[:, -self.nf :], s)
+            # frame k - L's mean (in the slot frame k overwrites); before frame L, the
+            # first frame's (slot 0), and the very first frame passes straight through
+            count = z[:, 0].astype(int)
+            slot = self._delayed(np.where(count >= self.latency, count, 0))
+            s = np.where(count[:, None] > 0, np.take_along_axis(z, slot, axis=1), s)
         return {"s": s, "in_view": seen}
 
     def update(self, t, x, z, u, p):
@@ -611,8 +619,9 @@ class StereoFeatureCamera(Block):
         for b in range(z.shape[0]):
             k = count[b] % M
             z[b, 1 + k * nf : 1 + (k + 1) * nf] = frames[b]
+        if self.latency:
+            np.put_along_axis(z, self._delayed(count), s, axis=1)
         z[:, 0] = count + 1
-        z[:, -nf:] = s
         return z
 
 

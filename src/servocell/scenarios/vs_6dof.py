@@ -77,7 +77,7 @@ from servocell.loops.vs_6dof import (
     vs_cell_diagram,
 )
 from servocell.metrics import step_metrics
-from servocell.pipeline.cascade import outer_controller
+from servocell.pipeline.cascade import outer_controller, time_grid
 from servocell.pipeline.scene import default_scene, true_mounting, viewpoint_pose
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
 from servocell.robots.dynamic_params import with_payload
@@ -561,6 +561,17 @@ def _verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def on_frame_grid(p: Mapping[str, Any], frame_rate_hz: float) -> dict[str, float]:
+    """``dt_s``, ``output_dt_s`` and ``horizon_s`` of ``p`` fitted to the frame period.
+
+    Any frame rate runs: the step shrinks to a whole fraction of the frame period,
+    the output spacing and the horizon become whole steps (the pipeline's
+    :func:`~servocell.pipeline.cascade.time_grid`); 50 and 100 Hz keep 1 ms.
+    """
+    dt, out, horizon = time_grid(1.0 / frame_rate_hz, p["dt_s"], p["output_dt_s"], p["horizon_s"])
+    return {"dt_s": dt, "output_dt_s": out, "horizon_s": horizon}
+
+
 @register(
     "vs-6dof",
     "6-DOF IBVS/PBVS/2.5D against the Youla cascade on the dynamic cell (stages 2 and 3)",
@@ -593,6 +604,7 @@ def compare_laws(
         outputs (nothing random is drawn: the metrics are the same).
     """
     env = _setup(p, scene, dynamic_params)
+    p = {**p, **on_frame_grid(p, env["scene"].frame_rate_hz)}
     results = {}
     runs: list[dict[str, Any]] = []
     for key, build, eih in (("stage2", _stage2, True), ("stage3", _stage3, False)):
