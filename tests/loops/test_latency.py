@@ -158,3 +158,54 @@ def test_tool_observer_is_slower_than_the_whole_measurement_latency():
     np.testing.assert_allclose(_observer_time(p, [4]), [4 * age])
     # without latency, the paper's bound: 4 x the averaging latency alone
     np.testing.assert_allclose(_observer_time({**p, "latency_frames": 0}, [4]), [4 * 0.04])
+
+
+# -- the 6-DOF stereo camera (vs_6dof) ---------------------------------------------------
+
+
+def _stereo_camera_outputs(latency: int, frames: int = 2, sigma: float = 0.3) -> np.ndarray:
+    """``s`` (K, 4N) at each frame of the stereo camera watching a turning tool."""
+    from servocell.control.eye_to_hand import EyeToHand
+    from servocell.loops.vs_6dof import StereoFeatureCamera, true_pose_function
+    from servocell.pipeline.scene import default_scene, viewpoint_pose
+
+    scene = default_scene()
+    robot = scene.tool_robot
+    T_wc = viewpoint_pose(scene.square_centre, scene.sphere_radius, np.pi, np.deg2rad(45.0))
+    q0 = robot.ikine(scene.tool_target, q_ref=np.deg2rad([0, 0, 0, 0, 45, 0]))[0]
+    cell = EyeToHand(robot, T_wc, np.eye(4))
+    period = 0.02
+    cam = StereoFeatureCamera(
+        true_pose_function(cell),
+        scene.stereo,
+        scene.markers_in_tool,
+        sigma,
+        frames,
+        period,
+        latency_frames=latency,
+    )
+    d = sim.Diagram([cam], inputs={"q": "camera.q"}, outputs={"s": "camera.s"}, name="cam")
+    traj = sim.simulate(
+        d,
+        0.3,
+        period,
+        inputs={"q": lambda t: q0 + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5 * t])},
+        seed=5,
+        engine="numpy",
+    )
+    return traj.outputs["s"][0]
+
+
+@pytest.mark.parametrize("latency", [2, 5, 10])
+def test_the_stereo_camera_delays_by_any_latency(latency):
+    """Frame k's mean reaches the law at frame k + L; before frame L, the first frame's."""
+    s0, sl = _stereo_camera_outputs(0), _stereo_camera_outputs(latency)
+    np.testing.assert_array_equal(sl[latency:], s0[: s0.shape[0] - latency])
+    np.testing.assert_array_equal(sl[:latency], np.broadcast_to(s0[0], sl[:latency].shape))
+    assert np.max(np.abs(np.diff(s0, axis=0))) > 0  # the features move
+
+
+def test_the_stereo_camera_refuses_a_latency_that_is_no_frame_count():
+    for bad in (-1, 0.5, True):
+        with pytest.raises(InputError, match=r"latency_frames"):
+            _stereo_camera_outputs(bad)
