@@ -24,6 +24,10 @@ Blocks::
   feature noise and averages ``M`` of them (sampled-data: the measurement is held
   between averages).
 
+A camera's processing latency (``latency`` frames) delays the measurement of
+either design: the averaging camera's, or (:func:`feedback_linearization_diagram`)
+a noise-free camera sampling the image at the frame rate.
+
 Each is a diagram built by :func:`servocell.loops.cascade`, batched: per-run arrays
 of ``phi``, ``d`` and the tuning; every block has a symbolic form, so each compiles.
 """
@@ -498,7 +502,7 @@ def _delayed_image(runs: int, frame_rate: float | None, latency: int) -> list:
     Both sample at ``frame_rate`` and publish ``latency`` frames later
     (:class:`~servocell.loops.camera_measurement.CameraMeasurement` with one frame,
     no noise); ``delay_q`` is the joint angle the image gives (``q_vf`` less the
-    known offset), so the law's state estimate is as late as its image. None for
+    known offset), so the law's state estimate is as late as its image. Empty for
     ``latency = 0`` (the paper's continuous measurement).
     """
     from servocell.loops.camera_measurement import CameraMeasurement
