@@ -7,7 +7,9 @@ each law the outer loop of :func:`servocell.loops.vs_6dof.vs_cell_diagram` over 
 IRB 4600's inner joint loops (rigid plant, nominal model exact, Figure 10 Youla joint
 controllers), sampled at the camera's 50 fps with per-frame centroid noise, the mean of
 ``M`` frames, one frame of processing latency, a distorting lens undistorted before
-the law, joint-limit and rated-speed clamping of the joint rates.
+the law, joint-limit and rated-speed clamping of the joint rates. A user's cell
+sets the frame rate (any: the steps follow the frame period, :func:`on_frame_grid`)
+and the latency (``latency_frames``, 0 .. 10).
 
 Laws: IBVS with the current, desired and mean interaction matrices, each with a
 constant and ViSP's adaptive gain; PBVS with the camera-frame and the target-frame
