@@ -39,6 +39,9 @@ SMALL = {
     "tool_manipulation.controllers": ("feedforward_feedback", "switching"),
     "tool_manipulation.horizon_s": 0.5,
     "tool_manipulation.noise_study_frames": (2,),
+    # the measured gaps below are the inner loop's alone: no camera latency (the
+    # cell's default of 1 frame now delays the SISO measurement; test_latency.py)
+    "camera.latency_frames": 0,
 }
 
 
