@@ -371,6 +371,9 @@ def check_cell(
                     )
     _not_collinear(cell.tool_robot.markers_m, "tool_robot.markers_m", "3 or more")
     _not_collinear(cell.reference.points_m, "reference.points_m", "4 or more")
+    lo, hi = cell.lighting.noise_range_grey
+    if not lo <= hi:
+        raise ConfigError("lighting.noise_range_grey", "lowest <= highest", [lo, hi])
     lo, hi = cell.pipeline.elevation_range_rad
     if not lo < hi:
         raise ConfigError(

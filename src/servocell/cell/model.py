@@ -197,6 +197,21 @@ class Camera:
     energy_per_frame_j: float = quantity(
         5.0, "energy per frame taken (camera, lighting, processing)", "J", ge=0, le=1e4
     )
+    calibration_error_fu_rel: float = quantity(
+        0.0,
+        "error of the calibrated focal lengths, relative (true = model x (1 +- this), "
+        "seeded sign, like hand_eye.error_mm)",
+        "",
+        ge=0,
+        le=0.2,
+    )
+    calibration_error_pp_px: float = quantity(
+        0.0,
+        "error of the calibrated principal point (true minus model), seeded direction",
+        "px",
+        ge=0,
+        le=500,
+    )
 
 
 @dataclass(frozen=True)
@@ -205,6 +220,54 @@ class Stereo:
 
     baseline_m: float = quantity(
         0.12, "distance between the two optical centres", "m", ge=0.001, le=2
+    )
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """The lamp over the reference markers: the pixel noise it causes, by camera pose.
+
+    The camera's auto-gain amplifies the read noise where the lamp lights less (far from
+    it), and the dark noise grows with the temperature (with height); the result is
+    clipped to ``noise_range_grey``. The pictures' noise adds ``camera.read_noise_grey``
+    (the sensor's own floor) in quadrature. The defaults are the paper cell's lamp.
+    """
+
+    lamp_distance_m: float = quantity(
+        0.45, "lamp distance from the reference markers' centre", "m", gt=0, le=100
+    )
+    lamp_direction_rad: tuple[float, float] = quantity(
+        _deg(215.0, 65.0),
+        "lamp direction from the reference markers' centre (azimuth, elevation)",
+        "rad",
+        file_unit="deg",
+        ge=-360,
+        le=360,
+        length=2,
+    )
+    noise_near_lamp_grey: float = quantity(
+        1.0,
+        "lighting noise at reference_distance_m from the lamp (8-bit grey levels)",
+        "grey",
+        gt=0,
+        le=50,
+    )
+    reference_distance_m: float = quantity(
+        0.1, "lamp distance of noise_near_lamp_grey", "m", gt=0, le=100
+    )
+    lamp_reach_m: float = quantity(
+        0.1, "distance over which the lamp's illuminance halves", "m", gt=0, le=100
+    )
+    temperature_gradient_k_per_m: float = quantity(
+        1.0, "temperature rise per metre of height (dark noise)", "K/m", ge=-100, le=100
+    )
+    noise_range_grey: tuple[float, float] = quantity(
+        (1.0, 8.0),
+        "the lighting noise's range (lowest, highest): the auto-gain's limits",
+        "grey",
+        ge=0,
+        le=255,
+        length=2,
     )
 
 
@@ -599,6 +662,7 @@ class Cell:
     tool_robot: ToolRobot = ToolRobot()
     camera: Camera = Camera()
     stereo: Stereo = Stereo()
+    lighting: Lighting = Lighting()
     hand_eye: HandEye = HandEye()
     reference: Reference = Reference()
     target: Target = Target()

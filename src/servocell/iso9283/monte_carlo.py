@@ -36,7 +36,14 @@ from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
 from servocell.iso9283.visual_servoing import CellSetup
-from servocell.pipeline.scene import CellScene, true_mounting
+from servocell.pipeline.scene import (
+    CellScene,
+    camera_rng,
+    camera_vector,
+    stereo_with,
+    true_camera,
+    true_mounting,
+)
 from servocell.pipeline.stage1 import pattern_search
 from servocell.pipeline.stage2 import link_scales, run_stage2_batch
 from servocell.pipeline.stage3 import run_stage3_batch
@@ -112,13 +119,14 @@ def draw_cells(
     for i, s in enumerate(streams):
         r_mount, r1, r2, r3 = (np.random.default_rng(x) for x in s.spawn(4))
         X_true = true_mounting(scene, r_mount)
+        cam = true_camera(scene, camera_rng(s))
         if i == 0:
-            best = pattern_search(scene, r1).best
+            best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
         delta = r2.uniform(-1.0, 1.0, 6) * scene.compliance_deg * _DEG
         sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
         d0 = r3.uniform(-1.0, 1.0, 6) * scene.tool_disturbance_deg * _DEG
         sc3 = link_scales(scene, r3)
-        draws.append((X_true, delta, sc2, seed2, d0, sc3))
+        draws.append((X_true, delta, sc2, seed2, d0, sc3, cam))
     t1 = time.perf_counter()
     C = len(draws)
     s2 = run_stage2_batch(
@@ -132,11 +140,19 @@ def draw_cells(
         scales=np.array([d[2] for d in draws]),
         horizon_s=stage2_horizon_s,
         threads=threads,
+        camera=np.array([d[6] for d in draws]),
     )
     t2 = time.perf_counter()
     setups = [
-        CellSetup(scene, r.T_camera_model, r.T_camera_true, int(best.M), float(best.sigma_true))
-        for r in s2
+        CellSetup(
+            scene,
+            r.T_camera_model,
+            r.T_camera_true,
+            int(best.M),
+            float(best.sigma_true),
+            d[6],
+        )
+        for r, d in zip(s2, draws, strict=True)
     ]
     return DrawnCells(
         setups=setups,
@@ -227,6 +243,16 @@ def visual_servoing_studies(
     Tt = np.repeat(np.array([s.T_camera_true for s in cells.setups]), n, axis=0)
     M = np.repeat([s.M for s in cells.setups], n)
     sg = np.repeat([s.sigma_grey for s in cells.setups], n)
+    cams = np.repeat(
+        np.array(
+            [
+                camera_vector(scene.lens.camera) if s.camera is None else s.camera
+                for s in cells.setups
+            ]
+        ),
+        n,
+        axis=0,
+    )
     scales = np.repeat(cells.scales, n, axis=0)
     positions = np.zeros((C, 5, n, 3))
     orientations = np.zeros((C, 5, n, 3, 3))
@@ -250,6 +276,7 @@ def visual_servoing_studies(
                 scales=scales[b],
                 settle_s=settle_s,
                 threads=threads,
+                camera=cams[b],
             )
         move[k] = runs[0].move_s
         if keep is not None:

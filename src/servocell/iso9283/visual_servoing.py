@@ -59,6 +59,9 @@ class CellSetup:
         Frames averaged.
     sigma_grey : float
         Pixel noise at the camera pose, grey levels.
+    camera : (10,) ndarray or None
+        The true camera (:func:`servocell.pipeline.scene.true_camera`); None: the
+        calibrated lens.
     """
 
     scene: CellScene
@@ -66,10 +69,13 @@ class CellSetup:
     T_camera_true: np.ndarray
     M: int
     sigma_grey: float
+    camera: np.ndarray | None = None
 
 
 def cell_setup(result: PipelineResult) -> CellSetup:
     """The camera of a pipeline run (:func:`servocell.pipeline.run.run_pipeline`)."""
+    from servocell.pipeline.scene import camera_rng, true_camera
+
     best = result.stage1.best
     return CellSetup(
         result.scene,
@@ -77,6 +83,8 @@ def cell_setup(result: PipelineResult) -> CellSetup:
         result.stage2.T_camera_true,
         int(best.M),
         float(best.sigma_true),
+        # the run's draw: its seed's fifth stream (run_pipeline)
+        true_camera(result.scene, camera_rng(np.random.SeedSequence(result.seed))),
     )
 
 
@@ -154,6 +162,7 @@ def visual_servoing_study(
                 np.random.default_rng(streams[1 + k * n + c]),
                 settle_s=settle_s,
                 disturbance=d,
+                camera=setup.camera,
             )
             positions[k, c] = r.final_tool_pose[:3, 3]
             orientations[k, c] = r.final_tool_pose[:3, :3]

@@ -293,7 +293,7 @@ def budget_vs_distance(
             continue
         if len(sols) == 0:
             continue
-        sigma = float(scene.noise_field.sigma(T))
+        sigma = scene.pixel_noise(T)
         r_min = float(
             np.min(marker_radius_px(scene, T, scene.reference_points, scene.reference_radius))
         )

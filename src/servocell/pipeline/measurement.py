@@ -11,9 +11,17 @@ error computed at the previous frame. Timing, the same for both:
 - averaging: the **sliding mean** of the last ``M`` frames (``M`` per run, at most
   ``frames_max``), so the error updates at the frame rate with the averaging
   latency ``(M - 1) / (2 f)``; frames taken while out of view do not count;
-- processing latency: the error computed from frame ``k`` is output from frame
-  ``k + 1`` on (held in between). The outputs do not depend on the inputs at the
-  same instant (no direct feedthrough).
+- the real lens: the features are projected through the run's *true* camera
+  (parameter ``camera``: intrinsics and OpenCV distortion,
+  :func:`~servocell.pipeline.scene.camera_vector`), the noise is added to those
+  distorted pixels, and the estimator undistorts each frame with the *model* camera
+  (the calibration, ``lens`` at construction: a fixed number of Newton steps,
+  :func:`~servocell.pipeline.symbolic_geometry.undistort_features`) before it enters
+  the window; without lens distortion nothing is undistorted;
+- latency: the error computed from frame ``k`` is output from frame ``k + L`` on
+  (held in between), ``L = latency_frames >= 1`` (a shift register of the last ``L``
+  errors in ``z``; 1 is the processing of one frame). The outputs do not depend on
+  the inputs at the same instant (no direct feedthrough).
 
 :class:`ReferenceImageError` (stage 2) maps the stereo image error of the four
 reference points to joint coordinates through a fixed image-Jacobian
@@ -21,10 +29,11 @@ pseudo-inverse. :class:`ToolPoseError` (stage 3) triangulates the tool markers,
 fits the tool pose, and while the markers are out of view uses the model's
 estimate with the bumpless blend back to the measurement.
 
-Per-run values (joint errors, true and model camera poses, noise levels, ``M``,
-the Jacobian) are block parameters, so one compiled build serves a Monte Carlo.
-Both blocks compile when the camera has no lens distortion (and, for stage 3, the
-pose fit is the linearized solve); otherwise they run in numpy.
+Per-run values (joint errors, true and model camera poses, the true camera's
+intrinsics and distortion, noise levels, ``M``, the Jacobian) are block parameters,
+so one compiled build serves a Monte Carlo. Both blocks compile, lens distortion
+included (for stage 3 when the pose fit is the linearized solve); ``stereo`` itself
+is the model's distortion-free pinhole (its distortion, if any, runs in numpy).
 """
 
 from __future__ import annotations
@@ -37,17 +46,13 @@ from servocell.camera import StereoCamera
 from servocell.errors import InputError
 from servocell.loops.bumpless_switch import sampled_weight
 from servocell.pipeline import symbolic_geometry as sg
+from servocell.pipeline.scene import camera_vector, stereo_with
 from servocell.pipeline.sensing import kabsch
 from servocell.robots import DHRobot
 from servocell.robots.ikine import pose_error
 from servocell.sim.block import Block
 
 __all__ = ["ReferenceImageError", "ToolPoseError"]
-
-
-def _features(stereo: StereoCamera, pc: np.ndarray) -> np.ndarray:
-    left, right = stereo.project(pc)
-    return np.column_stack([left, right]).ravel()
 
 
 def _window_mean_numpy(window: np.ndarray, count: float, size: int) -> np.ndarray:
@@ -78,6 +83,33 @@ def _check_frames_max(name: str, frames_max: int) -> int:
     return int(frames_max)
 
 
+def _check_latency(name: str, latency_frames: int) -> int:
+    if isinstance(latency_frames, bool) or int(latency_frames) != latency_frames:
+        raise InputError(f"{name}.latency_frames", "a whole number >= 1", latency_frames)
+    if not 1 <= latency_frames <= 10:
+        raise InputError(f"{name}.latency_frames", "1 to 10 frames", latency_frames)
+    return int(latency_frames)
+
+
+class _Lens:
+    """The model camera's lens for a block: the default true camera and the undistortion."""
+
+    def __init__(self, stereo: StereoCamera, lens) -> None:
+        k = np.zeros(5) if lens is None else np.asarray(lens, float).reshape(5)
+        self.model = camera_vector(stereo.camera)
+        self.model[5:] = k
+        self.distorted = bool(np.any(k != 0.0))
+
+    def undistort(self, f):
+        """Measured pixels (numpy or SX, pairs ``(u, v)``) to the model's pinhole pixels."""
+        return sg.undistort_features(self.model, f) if self.distorted else f
+
+
+def _project(stereo: StereoCamera, camera, pc):
+    """Features (4N,) px of stereo-frame points ``pc`` (N, 3) through a camera vector (10,)."""
+    return sg.lens_features(np.asarray(camera, float), stereo.baseline, pc.T, symbolic=False)
+
+
 class ReferenceImageError(Block):
     """Stage 2's sensor path: reference points seen from the true camera, image error to joints.
 
@@ -103,6 +135,11 @@ class ReferenceImageError(Block):
         Longest window any run uses.
     period : float
         Frame period, s.
+    lens : (5,) array_like, optional
+        The model camera's distortion ``(k1, k2, p1, p2, k3)`` (the calibration's):
+        the estimator undistorts with it. None: no distortion.
+    latency_frames : int
+        Frames from an exposure to the output of its error (1 to 10).
     name : str
     """
 
@@ -115,19 +152,24 @@ class ReferenceImageError(Block):
         frames_max: int,
         period: float,
         *,
+        lens=None,
+        latency_frames: int = 1,
         name: str = "camera",
     ) -> None:
         self.robot, self.stereo = robot, stereo
         self.rows = np.asarray(rows, dtype=int)
         self.frames_max = _check_frames_max(name, frames_max)
+        self.latency = _check_latency(name, latency_frames)
+        self.lens = _Lens(stereo, lens)
         n, R = robot.n, self.rows.size
         self.size = R
+        # z = [window (R * frames_max), count, e of the last L frames (newest first)]
         self._declare(
             name,
             {"q": (n,)},
             {"e": (n,)},
             units={"q": "rad", "e": "rad"},
-            nz=R * self.frames_max + 1 + n,
+            nz=R * self.frames_max + 1 + n * self.latency,
             period=period,
             feedthrough=set(),
             params={
@@ -138,6 +180,7 @@ class ReferenceImageError(Block):
                 "J_pinv": np.zeros((n, R)),
                 "sigma": np.zeros(R),
                 "frames": np.array(1.0),
+                "camera": self.lens.model.copy(),
             },
         )
         self.noise_shape = (R,)
@@ -147,18 +190,19 @@ class ReferenceImageError(Block):
         return {"e": z[:, -self.robot.n :]}
 
     def update(self, t, x, z, u, p):
-        R, W = self.size, self.size * self.frames_max
+        R, W, n = self.size, self.size * self.frames_max, self.robot.n
         out = np.empty_like(z)
         for b in range(z.shape[0]):
             pb = {k: _run(v, b) for k, v in p.items()}
             T = self.robot.fkine(_run(u["q"], b) + pb["delta"]) @ pb["mounting"]
             pc = tr.apply(tr.invert(T), pb["points"])
-            f = _features(self.stereo, pc)[self.rows] + pb["sigma"] * pb["noise"]
-            window = np.concatenate([f, z[b, : W - R]])
+            f = _project(self.stereo, pb["camera"], pc)[self.rows] + pb["sigma"] * pb["noise"]
+            window = np.concatenate([self.lens.undistort(f), z[b, : W - R]])
             count = min(z[b, W] + 1.0, float(pb["frames"]))
             mean = _window_mean_numpy(window, count, R)
             out[b, :W], out[b, W] = window, count
-            out[b, W + 1 :] = pb["J_pinv"] @ (pb["p_ref"] - mean)
+            out[b, W + 1 : W + 1 + n] = pb["J_pinv"] @ (pb["p_ref"] - mean)
+            out[b, W + 1 + n :] = z[b, W + 1 : W + 1 + n * (self.latency - 1)]
         return out
 
     def sym_output(self, t, x, z, u, p):
@@ -173,13 +217,14 @@ class ReferenceImageError(Block):
             p["points"], 3, self.params["points"].shape[0]
         )  # C-order (N, 3) entries: columns are points
         pc = ca.mtimes(T[:3, :3].T, pts - ca.repmat(T[:3, 3], 1, pts.shape[1]))
-        feats = sg.stereo_features(self.stereo, pc)
+        feats = sg.lens_features(p["camera"], self.stereo.baseline, pc)
         f = ca.vertcat(*[feats[int(r)] for r in self.rows]) + p["sigma"] * p["noise"]
-        window = ca.vertcat(f, z[: W - R])
+        window = ca.vertcat(self.lens.undistort(f), z[: W - R])
         count = ca.fmin(z[W] + 1.0, p["frames"])
         mean = _window_mean_sym(window, count, R, self.frames_max)
         J = ca.reshape(p["J_pinv"], R, n).T
-        return ca.vertcat(window, count, ca.mtimes(J, p["p_ref"] - mean))
+        older = z[W + 1 : W + 1 + n * (self.latency - 1)]
+        return ca.vertcat(window, count, ca.mtimes(J, p["p_ref"] - mean), older)
 
 
 class ToolPoseError(Block):
@@ -219,6 +264,11 @@ class ToolPoseError(Block):
     pose_solver : {"linearized", "kabsch"}
     iterations : int
         Gauss-Newton iterations of the linearized solve.
+    lens : (5,) array_like, optional
+        The model camera's distortion (the estimator undistorts with it); None: none.
+    latency_frames : int
+        Frames from an exposure to the output of its error, ``in_view`` and ``blend``
+        (1 to 10).
     name : str
     """
 
@@ -233,11 +283,15 @@ class ToolPoseError(Block):
         *,
         pose_solver: str = "linearized",
         iterations: int = 3,
+        lens=None,
+        latency_frames: int = 1,
         name: str = "camera",
     ) -> None:
         if pose_solver not in ("linearized", "kabsch"):
             raise InputError(f"{name}.pose_solver", "'linearized' or 'kabsch'", pose_solver)
         self.robot, self.stereo = robot, stereo
+        self.latency = _check_latency(name, latency_frames)
+        self.lens = _Lens(stereo, lens)
         self.markers = np.asarray(markers, dtype=float)
         self.frames_max = _check_frames_max(name, frames_max)
         self.blend_step = float(period) / float(blend_time)
@@ -249,7 +303,7 @@ class ToolPoseError(Block):
             {"q": (n,), "q_ref": (n,)},
             {"e": (n,), "in_view": (), "blend": ()},
             units={"q": "rad", "q_ref": "rad", "e": "rad"},
-            nz=F * self.frames_max + 3 + n,
+            nz=F * self.frames_max + 1 + (n + 2) * self.latency,
             period=period,
             feedthrough=set(),
             params={
@@ -258,15 +312,17 @@ class ToolPoseError(Block):
                 "camera_model": np.eye(4),
                 "sigma": np.zeros(F),
                 "frames": np.array(1.0),
+                "camera": self.lens.model.copy(),
             },
         )
         self.noise_shape = (F,)
         self.symbolic = sg.symbolic_camera(stereo) and pose_solver == "linearized"
 
-    # z = [window (F * frames_max), count, w, in_view, e (n)]
+    # z = [window (F * frames_max), count, then per frame of the last L, newest first:
+    # (w, in_view, e (n))]; the outputs are the oldest's
     def output(self, t, x, z, u, p):
-        W = self.size * self.frames_max
-        return {"e": z[:, W + 3 :], "in_view": z[:, W + 2], "blend": z[:, W + 1]}
+        n = self.robot.n
+        return {"e": z[:, -n:], "in_view": z[:, -n - 1], "blend": z[:, -n - 2]}
 
     def update(self, t, x, z, u, p):
         F, W, robot = self.size, self.size * self.frames_max, self.robot
@@ -278,11 +334,12 @@ class ToolPoseError(Block):
             T_ref = robot.fkine(q_ref)
             pts = tr.apply(robot.fkine(q + pb["d"]), self.markers)
             pc = tr.apply(tr.invert(pb["camera_true"]), pts)
-            visible = bool(np.all(self.stereo.in_view(pc)))
+            visible = bool(np.all(stereo_with(self.stereo, pb["camera"]).in_view(pc)))
             e_x = pose_error(T_model, T_ref)
             count_prev, w_prev = z[b, W], z[b, W + 1]
             if visible:
-                f = _features(self.stereo, pc) + pb["sigma"] * pb["noise"]
+                f = _project(self.stereo, pb["camera"], pc) + pb["sigma"] * pb["noise"]
+                f = self.lens.undistort(f)
                 window = np.concatenate([f, z[b, : W - F]])
                 count = min(count_prev + 1.0, float(pb["frames"]))
                 mean = _window_mean_numpy(window, count, F).reshape(-1, 4)
@@ -298,13 +355,15 @@ class ToolPoseError(Block):
                 out[b, :W] = window
             else:
                 count, w = 0.0, sampled_weight(w_prev, count_prev, False, self.blend_step)
+            k = robot.n + 2
             out[b, W : W + 3] = count, w, float(visible)
-            out[b, W + 3 :] = np.linalg.solve(robot.jacobian(q), e_x)
+            out[b, W + 3 : W + 1 + k] = np.linalg.solve(robot.jacobian(q), e_x)
+            out[b, W + 1 + k :] = z[b, W + 1 : W + 1 + k * (self.latency - 1)]
         return out
 
     def sym_output(self, t, x, z, u, p):
-        W = self.size * self.frames_max
-        return {"e": z[W + 3 :], "in_view": z[W + 2], "blend": z[W + 1]}
+        n, N = self.robot.n, z.shape[0]
+        return {"e": z[N - n :], "in_view": z[N - n - 1], "blend": z[N - n - 2]}
 
     def sym_update(self, t, x, z, u, p):
         F, W, robot, stereo = self.size, self.size * self.frames_max, self.robot, self.stereo
@@ -315,8 +374,9 @@ class ToolPoseError(Block):
         pts = ca.mtimes(T_true[:3, :3], m) + ca.repmat(T_true[:3, 3], 1, m.shape[1])
         Tc = _pose_param(p, "camera_true", True)
         pc = ca.mtimes(Tc[:3, :3].T, pts - ca.repmat(Tc[:3, 3], 1, m.shape[1]))
-        visible = sg.stereo_in_view(stereo, pc)
-        f = sg.stereo_features(stereo, pc) + p["sigma"] * p["noise"]
+        feats = sg.lens_features(p["camera"], stereo.baseline, pc)
+        visible = sg.lens_in_view(stereo, pc, feats)
+        f = self.lens.undistort(feats + p["sigma"] * p["noise"])
         count_prev, w_prev = z[W], z[W + 1]
         window = ca.if_else(visible, ca.vertcat(f, z[: W - F]), z[:W])
         count = ca.if_else(visible, ca.fmin(count_prev + 1.0, p["frames"]), 0.0)
@@ -330,4 +390,5 @@ class ToolPoseError(Block):
         e_meas = ca.if_else(visible, sg.pose_error(T_hat, T_ref), e_est)
         e_x = w * e_meas + (1.0 - w) * e_est
         e_q = ca.solve(sg.jacobian(robot, q), e_x)
-        return ca.vertcat(window, count, w, visible, e_q)
+        older = z[W + 1 : W + 1 + (robot.n + 2) * (self.latency - 1)]
+        return ca.vertcat(window, count, w, visible, e_q, older)

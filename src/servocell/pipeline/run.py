@@ -2,8 +2,9 @@
 
 One seed drives everything through independent streams
 (``numpy.random.SeedSequence(seed).spawn``): hand-eye error, stage 1 pictures,
-stage 2 compliance and noise, stage 3 disturbance and noise. Changing a stage's
-settings does not change the random draws of the others.
+stage 2 compliance and noise, stage 3 disturbance and noise, and (a fifth stream,
+spawned after them) the camera calibration's error. Changing a stage's settings
+does not change the random draws of the others.
 """
 
 from __future__ import annotations
@@ -17,7 +18,14 @@ from typing import Any
 import numpy as np
 
 from servocell.pipeline.budget import budget_vs_distance, precision_budget, two_marker_case
-from servocell.pipeline.scene import CellScene, default_scene, true_mounting
+from servocell.pipeline.scene import (
+    CellScene,
+    camera_rng,
+    default_scene,
+    stereo_with,
+    true_camera,
+    true_mounting,
+)
 from servocell.pipeline.sensing import LEFT
 from servocell.pipeline.stage1 import Stage1Result, pattern_search
 from servocell.pipeline.stage2 import (
@@ -90,14 +98,23 @@ def run_pipeline(
     ss = np.random.SeedSequence(seed)
     r_mount, r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
     X_true = true_mounting(scene, r_mount)
+    cam_true = true_camera(scene, camera_rng(ss))
 
     t0 = time.perf_counter()
-    s1 = pattern_search(scene, r1)
+    s1 = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam_true))
     best = s1.best
     q_v = best.q
     t1 = time.perf_counter()
     s2 = run_stage2(
-        scene, q_v, best.M, best.sigma_true, X_true, r2, horizon_s=stage2_horizon_s, engine=engine
+        scene,
+        q_v,
+        best.M,
+        best.sigma_true,
+        X_true,
+        r2,
+        horizon_s=stage2_horizon_s,
+        engine=engine,
+        camera=cam_true,
     )
     t2 = time.perf_counter()
     s3 = run_stage3(
@@ -109,6 +126,7 @@ def run_pipeline(
         r3,
         settle_s=stage3_settle_s,
         engine=engine,
+        camera=cam_true,
     )
     t3 = time.perf_counter()
     budget = precision_budget(
@@ -204,13 +222,14 @@ def run_cells(
         ss = np.random.SeedSequence(int(seed))
         r_mount, r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
         X_true = true_mounting(scene, r_mount)
-        best = pattern_search(scene, r1).best
+        cam = true_camera(scene, camera_rng(ss))
+        best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
         # the draws of run_stage2 and run_stage3, in their order
         delta = r2.uniform(-1.0, 1.0, 6) * scene.compliance_deg * _DEG
         sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
         d = r3.uniform(-1.0, 1.0, 6) * scene.tool_disturbance_deg * _DEG
         sc3, seed3 = link_scales(scene, r3), int(r3.integers(2**63 - 1))
-        cells.append((seed, best, X_true, delta, sc2, seed2, d, sc3, seed3))
+        cells.append((seed, best, X_true, delta, sc2, seed2, d, sc3, seed3, cam))
     s2 = run_stage2_batch(
         scene,
         np.array([c[1].q for c in cells]),
@@ -222,6 +241,7 @@ def run_cells(
         scales=np.array([c[4] for c in cells]),
         horizon_s=stage2_horizon_s,
         engine=engine,
+        camera=np.array([c[9] for c in cells]),
     )
     s3 = run_stage3_batch(
         scene,
@@ -234,6 +254,7 @@ def run_cells(
         scales=np.array([c[7] for c in cells]),
         settle_s=stage3_settle_s,
         engine=engine,
+        camera=np.array([c[9] for c in cells]),
     )
     out = []
     for c, a, b in zip(cells, s2, s3, strict=True):

@@ -39,9 +39,15 @@ from servocell.robots.dynamics import Dynamics
 __all__ = [
     "CellScene",
     "ClippedNoiseField",
+    "camera_rng",
+    "camera_vector",
+    "cell_lighting",
     "cell_scene",
     "default_scene",
+    "lighting_field",
     "look_at",
+    "stereo_with",
+    "true_camera",
     "true_mounting",
     "viewpoint_pose",
 ]
@@ -139,7 +145,22 @@ class CellScene:
     camera_home : (6,) ndarray
         Camera robot joints before stage 1, rad.
     noise_field : object with ``sigma(pose) -> float``
-        Read-noise std (grey levels, 8-bit) at a camera pose.
+        The lighting's noise std (grey levels, 8-bit) at a camera pose (the lamp and
+        auto-gain model of ``[lighting]``); the picture's noise adds the sensor's
+        ``read_noise_grey`` in quadrature (:meth:`CellScene.pixel_noise`).
+    read_noise_grey : float
+        The sensor's own read noise, grey levels (8-bit), the floor under the lighting.
+    distortion : (5,) tuple
+        The lens's distortion ``(k1, k2, p1, p2, k3)`` (OpenCV's model), as calibrated:
+        the true images are distorted by it and the estimator undistorts with it.
+        ``stereo`` stays the distortion-free pinhole the estimator works in.
+    latency_frames : int
+        Frames between an exposure and the controller's use of its measurement (>= 1).
+    calibration_error_fu_rel, calibration_error_pp_px : float
+        Size of the camera calibration's error: the true focal lengths are the model's
+        times ``1 +- calibration_error_fu_rel`` (seeded sign), the true principal point
+        the model's plus ``calibration_error_pp_px`` px in a seeded direction
+        (:func:`true_camera`).
     feature_threshold_px : float
         Required std of a marker centroid after averaging, px.
     frame_rate_hz : float
@@ -229,6 +250,11 @@ class CellScene:
     camera_joint_limits: np.ndarray | None = None
     tool_joint_limits: np.ndarray | None = None
     tool_payload_kg: float = 0.0
+    read_noise_grey: float = 0.0
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    latency_frames: int = 1
+    calibration_error_fu_rel: float = 0.0
+    calibration_error_pp_px: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def replace(self, **changes) -> CellScene:
@@ -320,6 +346,26 @@ class CellScene:
         """Focal length, px."""
         return self.stereo.camera.fu
 
+    @property
+    def lens(self) -> StereoCamera:
+        """The model camera with its lens distortion (the calibration as a whole), px."""
+        cam = self.stereo.camera
+        return StereoCamera(
+            dataclasses.replace(cam, distortion=tuple(float(k) for k in self.distortion)),
+            self.stereo.baseline,
+        )
+
+    def pixel_noise(self, T_world_camera: np.ndarray) -> float:
+        """Pixel noise std, grey levels, of a picture taken at a camera pose (4, 4).
+
+        The sensor's read noise and the lighting's noise are independent, so their
+        variances add: ``hypot(read_noise_grey, noise_field.sigma(T))`` (with no read
+        noise, the lighting's value exactly).
+        """
+        return float(
+            math.hypot(self.read_noise_grey, float(self.noise_field.sigma(T_world_camera)))
+        )
+
 
 def true_mounting(scene: CellScene, rng: np.random.Generator) -> np.ndarray:
     """The true hand-eye mounting (4, 4): the model times a seeded small error.
@@ -338,6 +384,99 @@ def true_mounting(scene: CellScene, rng: np.random.Generator) -> np.ndarray:
     return np.asarray(scene.T_flange_camera) @ dT
 
 
+def camera_vector(camera) -> np.ndarray:
+    """The (10,) vector ``(fu, fv, u0, v0, skew, k1, k2, p1, p2, k3)`` of a pixel camera.
+
+    What the measurement blocks take as the per-run *true* camera parameter.
+    """
+    k = np.zeros(5) if camera.distortion is None else np.asarray(camera.distortion, float)
+    return np.concatenate([np.asarray(camera._intrinsics, float), k])
+
+
+def true_camera(scene: CellScene, rng: np.random.Generator | None) -> np.ndarray:
+    """The true camera (10,) (:func:`camera_vector`): the calibrated lens plus a seeded error.
+
+    The focal lengths are the model's times ``1 + s calibration_error_fu_rel`` with a
+    seeded sign ``s``; the principal point moves by exactly
+    ``calibration_error_pp_px`` px in a seeded direction. The draws (two uniforms) are
+    taken whatever the sizes, so a size changes nothing else; ``rng`` None: the model.
+    """
+    v = camera_vector(scene.lens.camera)
+    if rng is None:
+        return v
+    sign, angle = rng.uniform(-1.0, 1.0), rng.uniform(0.0, 2.0 * math.pi)
+    scale = 1.0 + math.copysign(scene.calibration_error_fu_rel, sign)
+    v[0:2] *= scale
+    v[2:4] += scene.calibration_error_pp_px * np.array([math.cos(angle), math.sin(angle)])
+    return v
+
+
+def stereo_with(stereo: StereoCamera, vector: np.ndarray) -> StereoCamera:
+    """``stereo`` with the camera of a vector (10,) (:func:`camera_vector`): the true camera.
+
+    Image size, angle of view and baseline are ``stereo``'s.
+    """
+    v = np.asarray(vector, float)
+    cam = dataclasses.replace(
+        stereo.camera,
+        fu=float(v[0]),
+        fv=float(v[1]),
+        u0=float(v[2]),
+        v0=float(v[3]),
+        skew=float(v[4]),
+        distortion=tuple(float(k) for k in v[5:10]),
+    )
+    return StereoCamera(cam, stereo.baseline)
+
+
+def camera_rng(ss: np.random.SeedSequence) -> np.random.Generator:
+    """The stream of the camera calibration's error: the fifth child of a run's seed.
+
+    Spawned after the four of :func:`~servocell.pipeline.run.run_pipeline`, so the
+    other streams are those of a run without it.
+    """
+    return np.random.default_rng(ss.spawn(1)[0])
+
+
+def lighting_field(
+    centre: np.ndarray,
+    *,
+    lamp_distance_m: float = 0.45,
+    lamp_az_el_deg: tuple[float, float] = (215.0, 65.0),
+    noise_at_lamp_grey: float = 1.0,
+    reference_distance_m: float = 0.1,
+    lamp_reach_m: float = 0.1,
+    temperature_gradient_k_per_m: float = 1.0,
+    dark_fraction: float = 0.3,
+    doubling_k: float = 6.0,
+    range_grey: tuple[float, float] = (1.0, 8.0),
+) -> ClippedNoiseField:
+    """The lighting's read-noise field about the reference markers' centre (m).
+
+    A lamp ``lamp_distance_m`` from the centre at the given azimuth and elevation;
+    noise ``noise_at_lamp_grey`` at ``reference_distance_m`` from it, growing with the
+    distance (auto-gain, ``lamp_reach_m``) and with height (temperature,
+    ``temperature_gradient_k_per_m``), clipped to ``range_grey``
+    (:class:`~servocell.imaging.NoiseField` for the model). The defaults are the
+    paper cell's field (:func:`default_lighting`).
+    """
+    centre = np.asarray(centre, float)
+    az, el = lamp_az_el_deg[0] * _DEG, lamp_az_el_deg[1] * _DEG
+    lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    lamp = centre + lamp_distance_m * lamp_dir
+    field_ = NoiseField(
+        read_sigma=noise_at_lamp_grey,
+        lamp_position=tuple(lamp),
+        lamp_reach=lamp_reach_m,
+        reference_distance=reference_distance_m,
+        temperature_gradient=temperature_gradient_k_per_m,
+        reference_height=float(lamp[2]),
+        dark_fraction=dark_fraction,
+        doubling_K=doubling_k,
+    )
+    return ClippedNoiseField(field_, float(range_grey[0]), float(range_grey[1]))
+
+
 def default_lighting(centre: np.ndarray) -> ClippedNoiseField:
     """The default read-noise field about the reference markers' centre (m).
 
@@ -346,21 +485,7 @@ def default_lighting(centre: np.ndarray) -> ClippedNoiseField:
     0.1 m) and a little with height (temperature, 1 K/m), clipped to 1..8 grey
     levels.
     """
-    centre = np.asarray(centre, float)
-    az, el = 215.0 * _DEG, 65.0 * _DEG
-    lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    lamp = centre + 0.45 * lamp_dir
-    field_ = NoiseField(
-        read_sigma=1.0,
-        lamp_position=tuple(lamp),
-        lamp_reach=0.1,
-        reference_distance=0.1,
-        temperature_gradient=1.0,
-        reference_height=float(lamp[2]),
-        dark_fraction=0.3,
-        doubling_K=6.0,
-    )
-    return ClippedNoiseField(field_, 1.0, 8.0)
+    return lighting_field(centre)
 
 
 def default_scene() -> CellScene:
@@ -390,8 +515,10 @@ def default_scene() -> CellScene:
     - 0.02 px feature threshold, 50 fps, 5 J per frame, cost weights 1 /s and
       0.01 /J (100 J weigh as much as 1 s).
     """
-    # one source of the defaults: the cell's (servocell.cell.model)
-    return cell_scene(Cell())
+    # one source of the defaults: the cell's (servocell.cell.model); the paper's
+    # camera: no lens distortion, the lighting's noise alone (no sensor floor on top),
+    # one frame of latency, an exact calibration (the registered scenarios' results)
+    return cell_scene(Cell()).replace(read_noise_grey=0.0, distortion=(0.0,) * 5, latency_frames=1)
 
 
 def hand_eye_pose(cell: Cell) -> np.ndarray:
@@ -403,15 +530,30 @@ def hand_eye_pose(cell: Cell) -> np.ndarray:
     return pose(cell.hand_eye.xyz_m, cell.hand_eye.rpy_rad)
 
 
+def cell_lighting(cell: Cell, centre: np.ndarray) -> ClippedNoiseField:
+    """The lighting field of a cell's ``[lighting]`` about the markers' centre (m)."""
+    lt = cell.lighting
+    return lighting_field(
+        centre,
+        lamp_distance_m=lt.lamp_distance_m,
+        lamp_az_el_deg=tuple(in_file_unit(a, "deg") for a in lt.lamp_direction_rad),
+        noise_at_lamp_grey=lt.noise_near_lamp_grey,
+        reference_distance_m=lt.reference_distance_m,
+        lamp_reach_m=lt.lamp_reach_m,
+        temperature_gradient_k_per_m=lt.temperature_gradient_k_per_m,
+        range_grey=lt.noise_range_grey,
+    )
+
+
 def cell_scene(cell: Cell) -> CellScene:
     """The 6-DOF scene (:class:`~servocell.pipeline.scene.CellScene`) of a cell.
 
-    The pipeline's lighting (the read-noise field of
-    :func:`~servocell.pipeline.scene.default_scene`, placed relative to the
-    reference markers) and the marker grey levels are the pipeline's own model, not
-    cell fields.
+    The lighting (``[lighting]``, :func:`lighting_field`) is placed relative to the
+    reference markers; the marker grey levels are the pipeline's own model, not cell
+    fields. The camera is the user's: lens distortion, read noise, latency and the
+    calibration's error.
     """
-    from servocell.pipeline.scene import CellScene, default_lighting
+    from servocell.pipeline.scene import CellScene
 
     def deg(x: float) -> float:
         return in_file_unit(x, "deg")
@@ -439,7 +581,12 @@ def cell_scene(cell: Cell) -> CellScene:
         tool_target=pose(cell.target.xyz_m, cell.target.rpy_rad),
         tool_start_offset=np.asarray(cell.target.start_offset_m, float),
         camera_home=np.asarray(cell.camera_robot.home_rad, float),
-        noise_field=default_lighting(refs.mean(axis=0)),
+        noise_field=cell_lighting(cell, refs.mean(axis=0)),
+        read_noise_grey=cell.camera.read_noise_grey,
+        distortion=tuple(float(k) for k in cell.camera.distortion),
+        latency_frames=int(cell.camera.latency_frames),
+        calibration_error_fu_rel=cell.camera.calibration_error_fu_rel,
+        calibration_error_pp_px=cell.camera.calibration_error_pp_px,
         feature_threshold_px=cell.goals.feature_threshold_px,
         frame_rate_hz=cell.camera.frame_rate_hz,
         frame_energy_j=cell.camera.energy_per_frame_j,

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from servocell import transforms as tr
+from servocell.camera import StereoCamera
 from servocell.errors import UnreachablePoseError
 from servocell.imaging import (
     DrawAhead,
@@ -156,11 +157,16 @@ def _reference_markers(scene: CellScene) -> list[Marker]:
     ]
 
 
-def _render(scene: CellScene, T_world_camera: np.ndarray):
-    """The noise-free left-camera rendering of the reference markers."""
-    left = T_world_camera @ tr.homogeneous(None, [scene.stereo.baseline / 2.0, 0.0, 0.0])
+def _render(scene: CellScene, T_world_camera: np.ndarray, stereo: StereoCamera | None = None):
+    """The noise-free left-camera rendering of the reference markers.
+
+    ``stereo``: the true camera (its lens distortion and intrinsics); default the
+    calibrated lens, :attr:`CellScene.lens`.
+    """
+    stereo = scene.lens if stereo is None else stereo
+    left = T_world_camera @ tr.homogeneous(None, [stereo.baseline / 2.0, 0.0, 0.0])
     return render_markers(
-        scene.stereo.camera,
+        stereo.camera,
         tr.invert(left),
         _reference_markers(scene),
         background=scene.marker_background,
@@ -169,10 +175,14 @@ def _render(scene: CellScene, T_world_camera: np.ndarray):
 
 
 def take_picture(
-    scene: CellScene, T_world_camera: np.ndarray, sigma: float, rng: np.random.Generator
+    scene: CellScene,
+    T_world_camera: np.ndarray,
+    sigma: float,
+    rng: np.random.Generator,
+    stereo: StereoCamera | None = None,
 ):
     """One 8-bit left-camera picture of the reference markers: ``(image, rendering)``."""
-    r = _render(scene, T_world_camera)
+    r = _render(scene, T_world_camera, stereo)
     return add_noise(r.image, sigma, rng), r
 
 
@@ -196,7 +206,7 @@ def _locate(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
         return vp
     vp.q = sols[0]
     vp.admissible = True
-    vp.sigma_true = float(scene.noise_field.sigma(vp.T_camera))
+    vp.sigma_true = scene.pixel_noise(vp.T_camera)
     return vp
 
 
@@ -238,12 +248,14 @@ def evaluate_viewpoints(
     *,
     picture: bool = True,
     pool: cf.Executor | None = None,
+    stereo: StereoCamera | None = None,
 ) -> list[Viewpoint]:
     """:func:`evaluate_viewpoint` of each ``(az_deg, el_deg)``, in order.
 
     The same as evaluating them one by one (the pictures' noise is drawn from
     ``rng`` in the same order), but with ``pool`` a picture's noise estimate runs
-    there while the next picture is rendered and drawn here.
+    there while the next picture is rendered and drawn here. ``stereo``: the true
+    camera that takes the pictures (default the calibrated lens).
     """
     return _evaluate(
         scene,
@@ -252,6 +264,7 @@ def evaluate_viewpoints(
         dynamics,
         picture=picture,
         pool=pool,
+        stereo=stereo,
     )
 
 
@@ -263,6 +276,7 @@ def _evaluate(
     *,
     picture: bool,
     pool: cf.Executor | None,
+    stereo: StereoCamera | None = None,
 ) -> list[Viewpoint]:
     """:func:`evaluate_viewpoints` with ``draw(shape)`` giving each picture's normals."""
     out = [_locate(scene, az, el) for az, el in views]
@@ -273,7 +287,7 @@ def _evaluate(
         if not picture:
             pending[i] = (vp.sigma_true, _true_r_min(scene, vp.T_camera))
             continue
-        rendering = _render(scene, vp.T_camera)
+        rendering = _render(scene, vp.T_camera, stereo)
         image = rendering.image
         draws = draw(np.shape(image))  # add_noise's draws, in stream order
         r_min = float(np.nanmin(rendering.radii_px))
@@ -314,8 +328,14 @@ def pattern_search(
     min_step_deg: float = 2.5,
     picture: bool = True,
     max_evaluations: int = 200,
+    stereo: StereoCamera | None = None,
 ) -> Stage1Result:
-    """The moving algorithm: compass search on the viewpoint sphere (module docstring)."""
+    """The moving algorithm: compass search on the viewpoint sphere (module docstring).
+
+    ``stereo``: the true camera that takes the pictures (its lens distortion and
+    calibration error, :func:`~servocell.pipeline.scene.stereo_with`); default the
+    calibrated lens.
+    """
     dyn = scene.camera_dynamics
     cache: dict[tuple[float, float], Viewpoint] = {}
     visited: list[Viewpoint] = []
@@ -332,7 +352,7 @@ def pattern_search(
                 seen_keys.add(k)
         for v, vp in zip(
             fresh,
-            _evaluate(scene, fresh, draws.take, dyn, picture=picture, pool=pool),
+            _evaluate(scene, fresh, draws.take, dyn, picture=picture, pool=pool, stereo=stereo),
             strict=True,
         ):
             cache[key(*v)] = vp

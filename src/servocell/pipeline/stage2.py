@@ -41,7 +41,7 @@ also removes the hand-eye calibration error: it drives the *true* camera pose to
 the model's ``FK(q_v) X_model``, whatever the joint or mounting error.
 
 Sensor timing as in stage 3: one frame per period, sliding mean of the last ``M``
-frames, one frame of processing latency (:mod:`servocell.pipeline.measurement`).
+frames, ``latency_frames`` of processing latency (:mod:`servocell.pipeline.measurement`).
 """
 
 from __future__ import annotations
@@ -53,9 +53,10 @@ import numpy as np
 from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
+from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.cascade import cell_cascade, inner_initial, reused, robot_key, time_grid
 from servocell.pipeline.measurement import ReferenceImageError
-from servocell.pipeline.scene import CellScene
+from servocell.pipeline.scene import CellScene, camera_vector
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
 
 __all__ = [
@@ -134,6 +135,21 @@ class Stage2Result:
     camera_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
+def _seen(scene: CellScene, camera: np.ndarray | None, T_world_camera: np.ndarray) -> np.ndarray:
+    """Noise-free reference features (16,) as the estimator sees them from a true pose.
+
+    Through the true camera (10,) and undistorted with the calibration; ``camera``
+    None and no lens distortion: the pinhole features of :func:`features`.
+    """
+    if camera is None and not any(scene.distortion):
+        return features(scene, T_world_camera, scene.reference_points)
+    cam = camera_vector(scene.lens.camera) if camera is None else camera
+    pc = tr.apply(tr.invert(T_world_camera), scene.reference_points)
+    f = sg.lens_features(cam, scene.stereo.baseline, pc.T, symbolic=False)
+    model = camera_vector(scene.lens.camera)
+    return sg.undistort_features(model, f) if any(scene.distortion) else f
+
+
 def image_jacobian(scene: CellScene, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
     """``dp/dq`` (16, 6), px/rad, of the reference points' stereo features at ``q``.
 
@@ -200,6 +216,8 @@ def stage2_diagram(
         inner,
         scene.camera_robot_model,
         scene.camera_payload_kg,
+        tuple(scene.distortion),
+        scene.latency_frames,
     )
 
     def build() -> sim.Diagram:
@@ -211,6 +229,8 @@ def stage2_diagram(
             rows,
             frames_max,
             period,
+            lens=scene.distortion,
+            latency_frames=scene.latency_frames,
             name="camera",
         )
         dyn = scene.camera_dynamics
@@ -260,6 +280,7 @@ def run_stage2_batch(
     inner: str | None = None,
     engine: str = "auto",
     threads: int = 1,
+    camera: np.ndarray | None = None,
 ) -> list[Stage2Result]:
     """Stage 2 for ``B`` cells at once (one simulation of the batch).
 
@@ -285,6 +306,9 @@ def run_stage2_batch(
     threads : int
         Threads the compiled batch runs on (:func:`servocell.sim.simulate`; the same
         results for any number).
+    camera : (B, 10) or (10,) ndarray, optional
+        Each cell's true camera (:func:`servocell.pipeline.scene.true_camera`); default
+        the calibrated lens (:attr:`CellScene.lens`).
     """
     robot, X_model = scene.camera_robot, scene.T_flange_camera
     q_v = np.atleast_2d(np.asarray(q_v, float))
@@ -323,6 +347,8 @@ def run_stage2_batch(
         "camera.frames": M.astype(float),
         **start["params"],
     }
+    if camera is not None:
+        params["camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
     if inner == "joints":
         params["inner.plant.mass_scale"] = scales[:, 0]
         params["inner.plant.inertia_scale"] = scales[:, 1]
@@ -338,6 +364,7 @@ def run_stage2_batch(
         threads=threads,
     )
     q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]
+    cam = [None] * B if camera is None else np.broadcast_to(np.asarray(camera, float), (B, 10))
     results = []
     for b in range(B):
         T_ref = T_model[b]
@@ -349,7 +376,7 @@ def run_stage2_batch(
         pos = np.linalg.norm(T_all[:, :3, 3] - T_ref[:3, 3], axis=1) * 1e3
         ang = np.degrees([tr.rotation_angle(T[:3, :3], T_ref[:3, :3]) for T in T_all])
         img = np.array(
-            [np.sqrt(np.mean((features(scene, T, refs)[rows] - p_R[b, rows]) ** 2)) for T in T_all]
+            [np.sqrt(np.mean((_seen(scene, cam[b], T)[rows] - p_R[b, rows]) ** 2)) for T in T_all]
         )
         Jt = twist_jacobian(scene, T_ref)
         results.append(
@@ -399,6 +426,7 @@ def run_stage2(
     compliance: np.ndarray | None = None,
     inner: str | None = None,
     engine: str = "auto",
+    camera: np.ndarray | None = None,
 ) -> Stage2Result:
     """Remove the camera pose error left by stage 1 (one cell; :func:`run_stage2_batch`).
 
@@ -429,6 +457,9 @@ def run_stage2(
         The inner loops (default ``scene.inner_loop``).
     engine : {"auto", "compiled", "numpy"}
         :func:`servocell.sim.simulate`'s engine.
+    camera : (10,) ndarray, optional
+        The true camera (:func:`servocell.pipeline.scene.true_camera`); default the
+        calibrated lens.
     """
     if compliance is None:
         if rng is None:
@@ -454,4 +485,5 @@ def run_stage2(
         output_dt=output_dt,
         inner=inner,
         engine=engine,
+        camera=None if camera is None else np.asarray(camera, float)[None],
     )[0]

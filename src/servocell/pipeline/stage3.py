@@ -32,8 +32,9 @@ longer double-count.
 
 Sensor timing: one frame per period; the feature is the mean of the last ``M``
 frames in view (a sliding window, so the error updates at the frame rate with the
-averaging latency ``(M - 1) / (2 f)``) and it reaches the controller one frame
-later (processing). The sensor path is the discrete block
+averaging latency ``(M - 1) / (2 f)``) and it reaches the controller
+``latency_frames`` frames later (processing; the cell's ``camera.latency_frames``).
+The sensor path is the discrete block
 :class:`~servocell.pipeline.measurement.ToolPoseError` in the diagram of
 :func:`stage3_diagram`.
 
@@ -217,6 +218,8 @@ def stage3_diagram(
         # the tool dynamics are built into the diagram (cell_cascade's dynamics=)
         scene.tool_robot_model,
         scene.tool_payload_kg,
+        tuple(scene.distortion),
+        scene.latency_frames,
     )
 
     def build() -> sim.Diagram:
@@ -229,6 +232,8 @@ def stage3_diagram(
             period,
             scene.blend_time,
             pose_solver=pose_solver,
+            lens=scene.distortion,
+            latency_frames=scene.latency_frames,
             name="camera",
         )
         zeros = np.zeros(6)
@@ -272,6 +277,7 @@ def run_stage3_batch(
     pose_solver: str = "linearized",
     engine: str = "auto",
     threads: int = 1,
+    camera: np.ndarray | None = None,
 ) -> list[Stage3Result]:
     """Stage 3 for ``B`` cells at once (one simulation of the batch).
 
@@ -294,6 +300,9 @@ def run_stage3_batch(
     threads : int
         Threads the compiled batch runs on (:func:`servocell.sim.simulate`; the same
         results for any number).
+    camera : (B, 10) or (10,) ndarray, optional
+        Each cell's true camera (:func:`servocell.pipeline.scene.true_camera`); default
+        the calibrated lens.
     """
     robot = scene.tool_robot
     Tm = np.atleast_3d(np.asarray(T_world_camera_model, float)).reshape(-1, 4, 4)
@@ -335,6 +344,8 @@ def run_stage3_batch(
         "cascade.camera.frames": M.astype(float),
         **start["params"],
     }
+    if camera is not None:
+        params["cascade.camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
     if inner == "joints":
         params["cascade.inner.plant.mass_scale"] = scales[:, 0]
         params["cascade.inner.plant.inertia_scale"] = scales[:, 1]
@@ -361,8 +372,9 @@ def run_stage3_batch(
         pos_err = np.linalg.norm(T_all[:, :3, 3] - T_target[:3, 3], axis=1)
         ang_err = ang_batch[b]
         vis = traj.outputs["camera_in_view"][b] > 0.5
-        # the block outputs the frame whose error it applies, one frame old
-        entered = float(t[np.argmax(vis)]) - period if vis.any() else None
+        # the block outputs the frame whose error it applies, latency_frames old
+        lag = scene.latency_frames * period
+        entered = float(t[np.argmax(vis)]) - lag if vis.any() else None
         results.append(
             Stage3Result(
                 t=t,
@@ -413,6 +425,7 @@ def run_stage3(
     inner: str | None = None,
     pose_solver: str = "linearized",
     engine: str = "auto",
+    camera: np.ndarray | None = None,
 ) -> Stage3Result:
     """Drive the tool from its start to the target with feedforward plus visual feedback.
 
@@ -449,6 +462,9 @@ def run_stage3(
     engine : {"auto", "compiled", "numpy"}
         :func:`servocell.sim.simulate`'s engine.
     pose_solver : {"linearized", "kabsch"}
+    camera : (10,) ndarray, optional
+        The true camera (:func:`servocell.pipeline.scene.true_camera`); default the
+        calibrated lens.
 
     Returns
     -------
@@ -480,4 +496,5 @@ def run_stage3(
         inner=inner,
         pose_solver=pose_solver,
         engine=engine,
+        camera=None if camera is None else np.asarray(camera, float)[None],
     )[0]

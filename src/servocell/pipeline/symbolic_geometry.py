@@ -6,6 +6,13 @@ and triangulation of a distortion-free camera (Eqs. 1-2), the rotation-vector po
 error, and a linearized (Gauss-Newton) rigid pose solve standing in for the
 SVD-based Kabsch fit, which has no symbolic form.
 
+The real lens: :func:`lens_features` projects through a camera given as a vector
+``(fu, fv, u0, v0, skew, k1, k2, p1, p2, k3)`` (the per-run *true* camera, a block
+parameter) with OpenCV's distortion in closed form, and :func:`undistort_features`
+maps measured pixels back to the distortion-free pinhole of the *model* camera by a
+fixed number of Newton steps on the distortion map (:data:`UNDISTORT_STEPS`). Both
+are plain arithmetic, so the same code runs on numpy arrays and CasADi SX alike.
+
 Signals are SX column vectors; 4 x 4 poses SX matrices; points ``(3, N)`` SX
 matrices (one column per point), m.
 """
@@ -19,9 +26,13 @@ from servocell.camera import StereoCamera
 from servocell.robots import DHRobot
 
 __all__ = [
+    "UNDISTORT_STEPS",
+    "distort_normalized",
     "exp_rotation",
     "fkine_frames",
     "jacobian",
+    "lens_features",
+    "lens_in_view",
     "linearized_pose",
     "linearized_pose_numpy",
     "pose_error",
@@ -29,7 +40,15 @@ __all__ = [
     "stereo_in_view",
     "stereo_triangulate",
     "symbolic_camera",
+    "undistort_features",
+    "undistort_normalized",
 ]
+
+#: Newton steps of :func:`undistort_normalized`. Measured on a grid over the whole
+#: 1280 x 1024, 120 deg image (tests/imaging/test_symbolic_undistort.py): k1 = -0.08,
+#: k2 = 0.012 (the cell's default lens) needs 5 steps to 1e-9 px; k1 = -0.415 (a strong
+#: barrel lens, inside the region it images) 6; two more steps for margin.
+UNDISTORT_STEPS = 8
 
 # below this squared angle (rad^2) the rotation series replace sin(x)/x and friends
 _SMALL = 1e-16
@@ -256,3 +275,124 @@ def linearized_pose_numpy(
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
     return T
+
+
+def distort_normalized(x, y, k):
+    """OpenCV's distortion of normalized coordinates ``(x, y)``: ``(x_d, y_d)``.
+
+    ``k`` = ``(k1, k2, p1, p2, k3)`` (numbers or SX); ``x``, ``y`` numpy arrays or SX.
+    As :func:`servocell.camera.distortion.distort`, the same operations.
+    """
+    k1, k2, p1, p2, k3 = (k[i] for i in range(5))
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd
+
+
+def undistort_normalized(xd, yd, k, steps: int = UNDISTORT_STEPS):
+    """Ideal normalized coordinates of distorted ones: ``steps`` Newton steps from ``(xd, yd)``.
+
+    Each step solves the 2 x 2 linearization of :func:`distort_normalized` in closed
+    form (the Jacobian of :func:`servocell.camera.distortion.distortion_jacobian`), a
+    fixed count so it compiles; :func:`servocell.camera.distortion.undistort` is the
+    iteration to convergence. Inside the lens's invertible region the steps converge
+    quadratically (:data:`UNDISTORT_STEPS`).
+    """
+    k1, k2, p1, p2, k3 = (k[i] for i in range(5))
+    x, y = xd, yd
+    for _ in range(int(steps)):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        off = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+        a = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+        d = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+        fx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+        fy = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+        det = a * d - off * off
+        x, y = x - (d * fx - off * fy) / det, y - (a * fy - off * fx) / det
+    return x, y
+
+
+def _stack(values: list, symbolic: bool):
+    """Per-point ``(u_l, v_l, u_r, v_r)`` lists as one (4N,) vector: SX or numpy."""
+    if symbolic:
+        return ca.vertcat(*values)
+    return np.column_stack(values).ravel()
+
+
+def lens_features(camera, baseline: float, pc, *, symbolic: bool = True):
+    """Stereo features (4N,) px of points ``pc`` (3, N) through a camera vector (10,).
+
+    ``camera`` = ``(fu, fv, u0, v0, skew, k1, k2, p1, p2, k3)`` (numbers or SX); each
+    camera of the pair distorts its own normalized coordinates (as
+    :meth:`servocell.camera.StereoCamera.project`). ``symbolic``: ``pc`` is SX and the
+    depth is guarded as in :func:`stereo_features`; else ``pc`` a numpy (3, N) of
+    points in front.
+    """
+    fu, fv, u0, v0, skew = (camera[i] for i in range(5))
+    k = [camera[5 + i] for i in range(5)]
+    half_b = 0.5 * float(baseline)
+    X, Y, Z = pc[0, :], pc[1, :], pc[2, :]
+    if symbolic:
+        Zs = ca.if_else(Z > 1e-9, Z, 1.0)
+    else:
+        Zs = Z
+    y = Y / Zs
+    cols = []
+    for xc in (X - half_b, X + half_b):  # left camera at +b/2, right at -b/2
+        xd, yd = distort_normalized(xc / Zs, y, k)
+        cols += [fu * xd + skew * yd + u0, fv * yd + v0]
+    if symbolic:
+        return ca.vertcat(*[cols[j][i] for i in range(pc.shape[1]) for j in range(4)])
+    return np.column_stack(cols).ravel()
+
+
+def undistort_features(camera: np.ndarray, feats, steps: int = UNDISTORT_STEPS):
+    """Distortion-free pixels (4N,) of measured features (4N,) px, with the model camera.
+
+    ``camera`` (10,) numbers, the calibration (:func:`servocell.pipeline.scene.camera_vector`):
+    each pixel goes to distorted normalized coordinates, :func:`undistort_normalized`,
+    and back through the same pinhole without distortion. ``feats`` SX or numpy.
+    """
+    fu, fv, u0, v0, skew = (float(c) for c in camera[:5])
+    k = [float(c) for c in camera[5:10]]
+    if isinstance(feats, np.ndarray):
+        f = feats.reshape(-1, 2)
+        u, v = f[:, 0], f[:, 1]
+    else:
+        u = ca.vertcat(*[feats[2 * i] for i in range(feats.shape[0] // 2)])
+        v = ca.vertcat(*[feats[2 * i + 1] for i in range(feats.shape[0] // 2)])
+    yd = (v - v0) / fv
+    xd = (u - u0 - skew * yd) / fu
+    x, y = undistort_normalized(xd, yd, k, steps)
+    uu, vv = fu * x + skew * y + u0, fv * y + v0
+    if isinstance(feats, np.ndarray):
+        return np.column_stack([uu, vv]).ravel()
+    return ca.vertcat(*[ca.vertcat(uu[i], vv[i]) for i in range(uu.shape[0])])
+
+
+def lens_in_view(stereo: StereoCamera, pc, feats):
+    """SX 1 when every point ``pc`` (3, N) is in both angles of view and its features
+    ``feats`` (4N,) (:func:`lens_features`, the distorted pixels) are in both images.
+
+    As :meth:`servocell.camera.StereoCamera.in_view` of the true camera.
+    """
+    cam = stereo.camera
+    half_b = 0.5 * float(stereo.baseline)
+    ok = ca.SX(1.0)
+    tan_half = None if cam.angle_of_view is None else float(np.tan(cam.angle_of_view / 2.0))
+    for i in range(pc.shape[1]):
+        X, Y, Z = pc[0, i], pc[1, i], pc[2, i]
+        for j, xc in enumerate((X - half_b, X + half_b)):
+            ok = ca.logic_and(ok, Z > 0.0)
+            if tan_half is not None:
+                ok = ca.logic_and(ok, ca.sqrt(xc**2 + Y**2) <= tan_half * Z)
+            if cam.image_size is not None:
+                w, h = (float(s) for s in cam.image_size)
+                u, v = feats[4 * i + 2 * j], feats[4 * i + 2 * j + 1]
+                ok = ca.logic_and(ok, ca.logic_and(ca.logic_and(u >= 0.0, u <= w), v >= 0.0))
+                ok = ca.logic_and(ok, v <= h)
+    return ok
