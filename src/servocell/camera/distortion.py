@@ -91,6 +91,7 @@ def undistort(
     *,
     tol: float = 1e-14,
     max_iter: int = 50,
+    outside: str = "raise",
 ) -> np.ndarray:
     """Invert :func:`distort` by Newton's method.
 
@@ -109,6 +110,11 @@ def undistort(
         (relative for coordinates larger than 1).
     max_iter : int
         Newton steps allowed.
+    outside : {"raise", "nan"}
+        What a point outside the invertible region gives: an ``InputError``, or NaN
+        coordinates (a renderer's pixels that no ray reaches); ``"nan"`` also refuses
+        a solution where the radial factor is not positive (the lens's image turned
+        inside out, beyond its fold).
 
     Returns
     -------
@@ -139,6 +145,13 @@ def undistort(
         ok = np.all(np.abs(residual) <= 1e3 * scale, axis=1)
         jac = _jacobian(xy, coeffs)
         ok &= jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0] > 0.0
+    if outside == "nan":
+        k1, k2, _p1, _p2, k3 = coeffs
+        r2 = np.sum(xy * xy, axis=1)
+        with np.errstate(all="ignore"):
+            ok &= 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)) > 0.0
+        xy[~ok] = np.nan
+        return xy
     if not np.all(ok):
         bad = np.flatnonzero(~ok)
         raise InputError(

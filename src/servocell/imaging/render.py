@@ -31,6 +31,7 @@ box of each projected shape is visited.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -271,10 +272,37 @@ def _corner_grid(cam: PinholeCamera) -> np.ndarray:
     """Normalized coordinates (H+1, W+1, 2) of the pixel corners (cached per camera)."""
     w, h = _size(cam)
     v, u = np.mgrid[0 : h + 1, 0 : w + 1].astype(float) - 0.5
-    xy = cam.normalize(np.column_stack([u.ravel(), v.ravel()]))
+    xy = _corner_rays(cam, np.column_stack([u.ravel(), v.ravel()]))
     grid = xy.reshape(h + 1, w + 1, 2)
     grid.flags.writeable = False
     return grid
+
+
+def _corner_rays(cam: PinholeCamera, pixels: np.ndarray) -> np.ndarray:
+    """Normalized coordinates (N, 2) of pixels; NaN where no ray reaches (beyond the fold).
+
+    A strong barrel lens (say k1 = -0.4 on a 120 deg view) folds: past some radius its
+    distortion map turns back, and the image corners are images of no ray. Those
+    pixels see nothing (the background), as a real sensor outside the lens's image
+    circle does, instead of refusing the camera.
+    """
+    from servocell.camera.distortion import undistort
+
+    coeffs = _coefficients(cam)
+    if coeffs is None:
+        return cam.normalize(pixels)
+    # a fold shows on the image's rim (the corners are the farthest from the centre);
+    # checking the rim first keeps the usual lens on cam.normalize's exact path
+    rim = (pixels[:, 0] == pixels[:, 0].min()) | (pixels[:, 0] == pixels[:, 0].max())
+    rim |= (pixels[:, 1] == pixels[:, 1].min()) | (pixels[:, 1] == pixels[:, 1].max())
+    try:
+        cam.normalize(pixels[rim])
+        return cam.normalize(pixels)
+    except InputError:
+        pass
+    ideal = dataclasses.replace(cam, distortion=None).normalize(pixels)
+    # a point inside the fold converges in a few steps from its distorted position
+    return undistort(ideal, coeffs, outside="nan", max_iter=20)
 
 
 @functools.lru_cache(maxsize=8)
