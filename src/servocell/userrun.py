@@ -127,6 +127,8 @@ def preflight(cell: Cell) -> None:
             _check_siso_joint(cell, stage)
     if "vs_6dof" in stages:
         _check_vs_6dof(cell)
+    if stages & {"pipeline", "iso9283"}:
+        _check_pipeline_camera(cell)
     if stages & set(_SIX_DOF):
         _check_six_dof(cell)
 
@@ -157,6 +159,24 @@ def _check_vs_6dof(cell: Cell) -> None:
     if cam.latency_frames > 1:
         raise ConfigError(
             "camera.latency_frames", "0 or 1 in the vs_6dof stage", cam.latency_frames
+        )
+
+
+def _check_pipeline_camera(cell: Cell) -> None:
+    """The camera latency the pipeline and iso9283 stages can simulate.
+
+    Their measurement is computed at a frame from that frame's image and applied from
+    a later frame on (a shift register of ``camera.latency_frames`` errors), so a
+    latency of 0 (the error applied at the instant of its own exposure) is refused.
+    """
+    stages = [s for s in cell.stages if s in ("pipeline", "iso9283")]
+    if cell.camera.latency_frames < 1:
+        raise ConfigError(
+            "camera.latency_frames",
+            f"1 to 10 frames in the {' and '.join(stages)} stage"
+            f"{'s' if len(stages) > 1 else ''} (a frame's error is applied from the next "
+            "frame on)",
+            cell.camera.latency_frames,
         )
 
 

@@ -340,6 +340,15 @@ OUTPUT_CHECKS = [
     ("pipeline", "camera.fu_m"),
     ("pipeline", "tool_robot.payload_kg"),  # the stage-3 diagram is rebuilt for it
     ("iso9283", "disturbances.tool_joint_rad"),
+    # the real camera in the pipeline's images and measurement (issue 27, item 3)
+    ("pipeline", "camera.distortion"),
+    ("pipeline", "camera.read_noise_grey"),
+    ("pipeline", "camera.latency_frames"),
+    ("pipeline", "camera.calibration_error_pp_px"),
+    ("pipeline", "lighting.noise_near_lamp_grey"),
+    ("iso9283", "camera.distortion"),
+    ("iso9283", "camera.read_noise_grey"),
+    ("iso9283", "camera.latency_frames"),
     ("vs_6dof", "tool_robot.base_xyz_m"),
     ("vs_6dof", "hand_eye.error_m"),
     ("vs_6dof", "disturbances.tool_joint_rad"),

@@ -34,6 +34,9 @@ _SISO_CAMERA = {
     "camera.skew": "SISO: one image coordinate",
     "camera.distortion": "the SISO camera is a pinhole",
     "camera.read_noise_grey": "the SISO noise is per feature (camera.frame_noise_m)",
+    "camera.calibration_error_fu_rel": "the SISO camera is the model (one metric coordinate)",
+    "camera.calibration_error_pp_px": "SISO: image coordinates from the optical axis",
+    "lighting": "the SISO noise is per feature (camera.frame_noise_m), not from images",
 }
 
 #: Cell fields (dotted, cell names) or whole sections a stage does not read, and why.
@@ -41,6 +44,7 @@ UNUSED: dict[str, dict[str, str]] = {
     "joint_loop": {
         "camera_robot": "the joint loop runs on the tool robot",
         "camera": "no camera in the joint loop",
+        "lighting": "no camera in the joint loop",
         "stereo": "no camera in the joint loop",
         "hand_eye": "no camera in the joint loop",
         "reference": "no camera in the joint loop",
@@ -97,16 +101,16 @@ UNUSED: dict[str, dict[str, str]] = {
         "control.inner_loop": "the 6-DOF stages' option: tool_manipulation.inner_loop",
     },
     "pipeline": {
-        "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
-        "camera.read_noise_grey": "the pipeline's read noise is its lighting field (1-8 grey)",
         "camera.frame_noise_m": "the pipeline measures rendered images, not noisy features",
         "camera.frames_averaged": "stage 1 chooses M from goals.feature_threshold_px",
-        "camera.latency_frames": "the pipeline's camera publishes at the end of each frame",
         "goals.iso_ap_m": "ISO 9283 goals are the iso9283 stage's",
         "goals.iso_rp_m": "ISO 9283 goals are the iso9283 stage's",
     },
     "vs_6dof": {
         "camera.frame_noise_m": "the laws measure centroids of noisy images",
+        "camera.calibration_error_fu_rel": "the laws' camera is the calibrated one",
+        "camera.calibration_error_pp_px": "the laws' camera is the calibrated one",
+        "lighting": "the laws' pixel noise is camera.read_noise_grey alone",
         "camera.energy_per_frame_j": "no energy cost in the law comparison",
         "target.start_offset_m": "the stage-3 start is vs_6dof.stage3_offset_mm",
         "control.blend_time_s": "the laws start with the tool in view",
@@ -121,11 +125,8 @@ UNUSED: dict[str, dict[str, str]] = {
         "pipeline.stage3_settle_s": "each stage runs vs_6dof.horizon_s",
     },
     "iso9283": {
-        "camera.distortion": "the pipeline's images are undistorted (its estimator's model)",
-        "camera.read_noise_grey": "the pipeline's read noise is its lighting field (1-8 grey)",
         "camera.frame_noise_m": "the pipeline measures rendered images, not noisy features",
         "camera.frames_averaged": "stage 1 chooses M from goals.feature_threshold_px",
-        "camera.latency_frames": "the pipeline's camera publishes at the end of each frame",
         "goals.position_m": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
         "goals.orientation_rad": "the ISO 9283 verdict is on AP_p and RP_l (goals.iso_*)",
         "pipeline.stage3_settle_s": "the cycles settle for iso9283.stage3_settle_s",
