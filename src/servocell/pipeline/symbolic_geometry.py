@@ -44,11 +44,12 @@ __all__ = [
     "undistort_normalized",
 ]
 
-#: Newton steps of :func:`undistort_normalized`. Measured on a grid over the whole
-#: 1280 x 1024, 120 deg image (tests/imaging/test_symbolic_undistort.py): k1 = -0.08,
-#: k2 = 0.012 (the cell's default lens) needs 5 steps to 1e-9 px; k1 = -0.415 (a strong
-#: barrel lens, inside the region it images) 6; two more steps for margin.
-UNDISTORT_STEPS = 8
+#: Newton steps of :func:`undistort_normalized`. Measured against cv2.undistortPoints to
+#: 1e-9 px on a grid over the whole 1280 x 1024, 120 deg image, inside the lens's first
+#: fold (tests/imaging/test_symbolic_undistort.py): the cell's default lens (k1 = -0.08,
+#: k2 = 0.012) needs 4-5 steps; k1 from -0.415 to +0.3 (with k2 = 0.012) at most 12, the
+#: most at k1 = -0.155, whose image corners lie where the lens almost folds.
+UNDISTORT_STEPS = 12
 
 # below this squared angle (rad^2) the rotation series replace sin(x)/x and friends
 _SMALL = 1e-16
