@@ -26,10 +26,10 @@ __all__ = ["camera_view_figure", "pipeline_camera_views"]
 
 
 def _image(scene, T_world_camera: np.ndarray, centre: np.ndarray, markers: list[Marker]):
-    """One camera's rendering (lens at ``centre`` in the stereo frame)."""
+    """One camera's rendering (lens at ``centre`` in the stereo frame), through its lens."""
     T_lens = T_world_camera @ tr.homogeneous(None, np.asarray(centre, float))
     return render_markers(
-        scene.stereo.camera,
+        scene.lens.camera,
         tr.invert(T_lens),
         markers,
         background=scene.marker_background,
@@ -40,11 +40,12 @@ def _image(scene, T_world_camera: np.ndarray, centre: np.ndarray, markers: list[
 def _projected(scene, T_world_camera: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, ...]:
     """Left and right pixels (N, 2) of world points; NaN where a camera does not see one."""
     pc = tr.apply(tr.invert(T_world_camera), points)
-    left, right = scene.stereo.project(pc)
+    lens = scene.lens  # the distorted pixels, where the rendering shows the markers
+    left, right = lens.project(pc)
     out = []
-    for uv, centre in ((left, scene.stereo.left_centre), (right, scene.stereo.right_centre)):
+    for uv, centre in ((left, lens.left_centre), (right, lens.right_centre)):
         uv = np.array(uv, float)
-        uv[~scene.stereo.camera.in_view(pc - centre)] = np.nan
+        uv[~lens.camera.in_view(pc - centre)] = np.nan
         out.append(uv)
     return tuple(out)
 
