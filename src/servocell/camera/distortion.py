@@ -134,17 +134,9 @@ def undistort(
     if not np.any(coeffs):
         return target.copy()
     scale = tol * np.maximum(1.0, np.abs(target))
-    xy = target.copy()  # the distortion is a perturbation of the identity
     with np.errstate(all="ignore"):  # diverging points are caught below, not warned
-        for _ in range(max_iter):
-            residual = _distort(xy, coeffs) - target
-            if np.all(np.abs(residual) <= scale):
-                break
-            xy = xy - _solve2(_jacobian(xy, coeffs), residual)
-        residual = _distort(xy, coeffs) - target
-        ok = np.all(np.abs(residual) <= 1e3 * scale, axis=1)
-        jac = _jacobian(xy, coeffs)
-        ok &= jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0] > 0.0
+        x, y, ok = _newton(target, coeffs, scale, max_iter)
+    xy = np.column_stack([x, y])
     if outside == "nan":
         k1, k2, _p1, _p2, k3 = coeffs
         r2 = np.sum(xy * xy, axis=1)
@@ -160,6 +152,50 @@ def undistort(
             f"{bad.size} point(s) outside it, the first at index {bad[0]}",
         )
     return xy
+
+
+def _newton(
+    target: np.ndarray, coeffs: np.ndarray, scale: np.ndarray, max_iter: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`undistort`'s Newton iteration on contiguous x and y arrays: ``x, y, ok``.
+
+    The operations of :func:`_distort` and :func:`_jacobian` and a closed-form 2 x 2
+    solve, in the order of the earlier (N, 2, 2) implementation (so the same bits),
+    without its temporaries: a renderer's 1.3 million pixel corners take a third of the
+    time. A singular Jacobian gives inf/NaN (flagged in ``ok``) instead of a
+    LinAlgError aborting the whole batch.
+    """
+    k1, k2, p1, p2, k3 = coeffs
+    tx, ty = np.ascontiguousarray(target[:, 0]), np.ascontiguousarray(target[:, 1])
+    sx, sy = np.ascontiguousarray(scale[:, 0]), np.ascontiguousarray(scale[:, 1])
+    x, y = tx.copy(), ty.copy()  # the distortion is a perturbation of the identity
+
+    def residual(x, y):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        rx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - tx
+        ry = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - ty
+        return r2, radial, rx, ry
+
+    def jacobian(x, y, r2, radial):
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        off = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+        a = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+        d = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+        return a, off, d
+
+    for _ in range(max_iter):
+        r2, radial, rx, ry = residual(x, y)
+        if np.all(np.abs(rx) <= sx) and np.all(np.abs(ry) <= sy):
+            break
+        a, off, d = jacobian(x, y, r2, radial)
+        det = a * d - off * off
+        x, y = x - (d * rx - off * ry) / det, y - (a * ry - off * rx) / det
+    r2, radial, rx, ry = residual(x, y)
+    ok = (np.abs(rx) <= 1e3 * sx) & (np.abs(ry) <= 1e3 * sy)
+    a, off, d = jacobian(x, y, r2, radial)
+    ok &= a * d - off * off > 0.0
+    return x, y, ok
 
 
 def _distort(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
@@ -185,14 +221,3 @@ def _jacobian(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     jac[:, 1, 0] = off
     jac[:, 1, 1] = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
     return jac
-
-
-def _solve2(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    # Closed-form 2x2 solve: a singular Jacobian gives inf/NaN (flagged by the caller)
-    # instead of LinAlgError aborting the whole batch.
-    a, b, c, d = jac[:, 0, 0], jac[:, 0, 1], jac[:, 1, 0], jac[:, 1, 1]
-    det = a * d - b * c
-    return (
-        np.column_stack([d * rhs[:, 0] - b * rhs[:, 1], a * rhs[:, 1] - c * rhs[:, 0]])
-        / det[:, None]
-    )

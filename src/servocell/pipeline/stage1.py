@@ -33,8 +33,10 @@ viewpoints cost infinity and take no picture. Replace :func:`pattern_search`'s
 own search.
 
 The picture: the left camera's full 1280 x 1024 image of the four reference
-markers (:func:`servocell.imaging.render_markers`), 8-bit, with read noise from
-the scene's noise field at the camera pose (about 37 ms of CPU per picture on a quiet
+markers (:func:`servocell.imaging.render_markers`) through the true camera's lens
+(distortion and calibration error), 8-bit, with the pixel noise at the camera pose
+(:meth:`~servocell.pipeline.scene.CellScene.pixel_noise`: the sensor's read noise and
+the lighting's in quadrature) (about 37 ms of CPU per picture on a quiet
 machine: 4 ms rendering, 13 ms drawing the noise, 14 ms estimating it, 5 ms pricing).
 The search spreads that over three threads: a picture's noise estimate runs in one
 worker while the next candidate's picture is rendered here (:func:`evaluate_viewpoints`),
