@@ -217,3 +217,19 @@ def test_pipeline_latency_zero_is_refused_up_front():
         preflight(cell)
     assert err.value.field == "camera.latency_frames"
     assert "pipeline" in str(err.value)
+
+
+def test_lighting_section_is_checked_like_any_cell_section():
+    from servocell.cell import parse_cell
+
+    cell = parse_cell({"stages": ["pipeline"], "lighting": {"lamp_direction_deg": [35.0, 65.0]}})
+    assert cell.lighting.lamp_direction_rad == pytest.approx((35.0 * _DEG, 65.0 * _DEG))
+    with pytest.raises(ConfigError) as err:
+        parse_cell({"stages": ["pipeline"], "lighting": {"noise_range_grey": [8.0, 1.0]}})
+    assert err.value.field == "lighting.noise_range_grey"
+    with pytest.raises(ConfigError) as err:
+        parse_cell({"stages": ["pipeline"], "lighting": {"noise_near_lamp_grey": float("nan")}})
+    assert err.value.field == "lighting.noise_near_lamp_grey"
+    with pytest.raises(ConfigError) as err:
+        parse_cell({"stages": ["pipeline"], "camera": {"calibration_error_pp_px": -1.0}})
+    assert err.value.field == "camera.calibration_error_pp_px"
