@@ -47,14 +47,6 @@ def _cv2(px: np.ndarray, k) -> np.ndarray:
     return out.reshape(-1, 2)
 
 
-def _fold_r2(k) -> float:
-    """Squared ideal radius of the lens's first fold: d(r radial(r)) / dr = 0 (radial part)."""
-    k1, k2, _p1, _p2, k3 = k
-    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0])
-    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real > 0.0)].real
-    return float(real.min()) if real.size else np.inf
-
-
 def _imaged(px: np.ndarray, k, ideal_px: np.ndarray) -> np.ndarray:
     """Mask of grid pixels that are images of a ray: cv2's answer distorts back to the
     pixel (to 1e-9 px) and lies inside the lens's first fold, at most 95 % of its radius
@@ -62,7 +54,7 @@ def _imaged(px: np.ndarray, k, ideal_px: np.ndarray) -> np.ndarray:
     xy = (ideal_px - [U0, V0]) / FU
     back = distort(xy, k) * FU + [U0, V0]
     r2 = np.sum(xy * xy, axis=1)
-    return (np.max(np.abs(back - px), axis=1) < 1e-9) & (r2 < 0.95**2 * _fold_r2(k))
+    return (np.max(np.abs(back - px), axis=1) < 1e-9) & (r2 < 0.95**2 * sg.fold_radius2(k))
 
 
 def _symbolic(model: np.ndarray, n: int) -> ca.Function:
@@ -103,6 +95,13 @@ def test_the_fixed_step_count_covers_the_cells_lenses():
     assert max(needed.values()) <= sg.UNDISTORT_STEPS, needed
     # the default lens: 4-5 steps (the margin is for stronger ones)
     assert _steps_needed(LENSES["cell default"]) <= 5
+    # a block takes its own lens's count, one above what the grid needs
+    for k in (LENSES["cell default"], LENSES["strong barrel"], (-0.155, 0.012, 0, 0, 0)):
+        model = np.concatenate([MODEL, k])
+        assert sg.undistort_steps(model, (1280, 1024)) == min(
+            _steps_needed(k) + 1, sg.UNDISTORT_STEPS
+        )
+    assert sg.undistort_steps(np.concatenate([MODEL, np.zeros(5)]), (1280, 1024)) == 0
 
 
 @settings(max_examples=40, deadline=None)

@@ -15,7 +15,8 @@ error computed at the previous frame. Timing, the same for both:
   (parameter ``camera``: intrinsics and OpenCV distortion,
   :func:`~servocell.pipeline.scene.camera_vector`), the noise is added to those
   distorted pixels, and the estimator undistorts each frame with the *model* camera
-  (the calibration, ``lens`` at construction: a fixed number of Newton steps,
+  (the calibration, ``lens`` at construction: a fixed number of Newton steps, those
+  its lens needs over the image, :func:`~servocell.pipeline.symbolic_geometry.undistort_steps`,
   :func:`~servocell.pipeline.symbolic_geometry.undistort_features`) before it enters
   the window; without lens distortion nothing is undistorted;
 - latency: the error computed from frame ``k`` is output from frame ``k + L`` on
@@ -99,10 +100,17 @@ class _Lens:
         self.model = camera_vector(stereo.camera)
         self.model[5:] = k
         self.distorted = bool(np.any(k != 0.0))
+        size = stereo.camera.image_size
+        # the Newton steps this lens needs over its image (a mild lens: a smaller build)
+        self.steps = (
+            sg.undistort_steps(self.model, size)
+            if self.distorted and size is not None
+            else sg.UNDISTORT_STEPS
+        )
 
     def undistort(self, f):
         """Measured pixels (numpy or SX, pairs ``(u, v)``) to the model's pinhole pixels."""
-        return sg.undistort_features(self.model, f) if self.distorted else f
+        return sg.undistort_features(self.model, f, self.steps) if self.distorted else f
 
 
 def _project(stereo: StereoCamera, camera, pc):

@@ -19,6 +19,8 @@ matrices (one column per point), m.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -30,6 +32,7 @@ __all__ = [
     "distort_normalized",
     "exp_rotation",
     "fkine_frames",
+    "fold_radius2",
     "jacobian",
     "lens_features",
     "lens_in_view",
@@ -42,13 +45,16 @@ __all__ = [
     "symbolic_camera",
     "undistort_features",
     "undistort_normalized",
+    "undistort_steps",
 ]
 
-#: Newton steps of :func:`undistort_normalized`. Measured against cv2.undistortPoints to
-#: 1e-9 px on a grid over the whole 1280 x 1024, 120 deg image, inside the lens's first
+#: Most Newton steps of :func:`undistort_normalized`. Measured against cv2.undistortPoints
+#: to 1e-9 px on a grid over the whole 1280 x 1024, 120 deg image, inside the lens's first
 #: fold (tests/imaging/test_symbolic_undistort.py): the cell's default lens (k1 = -0.08,
 #: k2 = 0.012) needs 4-5 steps; k1 from -0.415 to +0.3 (with k2 = 0.012) at most 12, the
-#: most at k1 = -0.155, whose image corners lie where the lens almost folds.
+#: most at k1 = -0.155, whose image corners lie where the lens almost folds. A block
+#: takes the steps its own lens needs (:func:`undistort_steps`), fewer for a mild lens
+#: (a smaller compiled build).
 UNDISTORT_STEPS = 12
 
 # below this squared angle (rad^2) the rotation series replace sin(x)/x and friends
@@ -317,13 +323,6 @@ def undistort_normalized(xd, yd, k, steps: int = UNDISTORT_STEPS):
     return x, y
 
 
-def _stack(values: list, symbolic: bool):
-    """Per-point ``(u_l, v_l, u_r, v_r)`` lists as one (4N,) vector: SX or numpy."""
-    if symbolic:
-        return ca.vertcat(*values)
-    return np.column_stack(values).ravel()
-
-
 def lens_features(camera, baseline: float, pc, *, symbolic: bool = True):
     """Stereo features (4N,) px of points ``pc`` (3, N) through a camera vector (10,).
 
@@ -397,3 +396,46 @@ def lens_in_view(stereo: StereoCamera, pc, feats):
                 ok = ca.logic_and(ok, ca.logic_and(ca.logic_and(u >= 0.0, u <= w), v >= 0.0))
                 ok = ca.logic_and(ok, v <= h)
     return ok
+
+
+def fold_radius2(k) -> float:
+    """Squared ideal radius of a lens's first fold (its radial part): inf if none.
+
+    Where ``d(r radial(r)) / dr = 1 + 3 k1 r^2 + 5 k2 r^4 + 7 k3 r^6`` first reaches 0:
+    beyond it the image folds back (several rays, or none, per pixel).
+    """
+    k1, k2, _p1, _p2, k3 = (float(c) for c in k)
+    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0])
+    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real > 0.0)].real
+    return float(real.min()) if real.size else math.inf
+
+
+def undistort_steps(camera: np.ndarray, image_size, tol_px: float = 1e-9) -> int:
+    """Newton steps :func:`undistort_features` needs for a camera (10,) over its image.
+
+    One more than the fewest that reach ``tol_px`` against the converged inversion
+    (:func:`servocell.camera.distortion.undistort`) on a 33 x 27 grid over the image,
+    inside 95 % of the lens's fold radius; at most :data:`UNDISTORT_STEPS`; 0 without
+    distortion.
+    """
+    from servocell.camera.distortion import undistort
+
+    fu, fv, u0, v0, skew = (float(c) for c in camera[:5])
+    k = np.asarray(camera[5:10], float)
+    if not np.any(k):
+        return 0
+    w, h = (float(s) for s in image_size)
+    u, v = np.meshgrid(np.linspace(0.0, w, 33), np.linspace(0.0, h, 27))
+    yd = (v.ravel() - v0) / fv
+    xd = (u.ravel() - u0 - skew * yd) / fu
+    exact = undistort(np.column_stack([xd, yd]), k, outside="nan")
+    keep = np.isfinite(exact[:, 0]) & (np.sum(exact**2, axis=1) < 0.95**2 * fold_radius2(k))
+    if not np.any(keep):
+        return UNDISTORT_STEPS
+    xd, yd, exact = xd[keep], yd[keep], exact[keep]
+    for steps in range(1, UNDISTORT_STEPS):
+        x, y = undistort_normalized(xd, yd, k, steps)
+        err = np.max(np.hypot((x - exact[:, 0]) * fu, (y - exact[:, 1]) * fv))
+        if err < tol_px:
+            return steps + 1
+    return UNDISTORT_STEPS
