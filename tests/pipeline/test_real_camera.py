@@ -233,3 +233,31 @@ def test_lighting_section_is_checked_like_any_cell_section():
     with pytest.raises(ConfigError) as err:
         parse_cell({"stages": ["pipeline"], "camera": {"calibration_error_pp_px": -1.0}})
     assert err.value.field == "camera.calibration_error_pp_px"
+
+
+def test_camera_stream_is_the_seeds_fifth_child_whatever_was_spawned():
+    """run_pipeline, run_cells, draw_cells and cell_setup draw the same true camera."""
+    from servocell.pipeline.scene import camera_rng
+
+    fresh = np.random.SeedSequence(20261213)
+    used = np.random.SeedSequence(20261213)
+    used.spawn(4)
+    want = np.random.default_rng(np.random.SeedSequence(20261213).spawn(5)[4]).uniform(size=3)
+    assert np.array_equal(camera_rng(fresh).uniform(size=3), want)
+    assert np.array_equal(camera_rng(used).uniform(size=3), want)
+
+
+def test_iso9283_cell_setup_has_the_runs_true_camera():
+    """The camera a pipeline run drew is the one iso9283's stage 3 gets from it."""
+    from servocell.iso9283.visual_servoing import cell_setup
+    from servocell.pipeline.run import PipelineResult
+    from servocell.pipeline.scene import camera_rng
+
+    sc = _scene(**{"camera.calibration_error_pp_px": 3.0})
+    seed = 11
+    drawn = true_camera(sc, camera_rng(np.random.SeedSequence(seed)))
+    stage1 = type("S1", (), {"best": type("B", (), {"M": 2, "sigma_true": 4.0})()})()
+    stage2 = type("S2", (), {"T_camera_model": np.eye(4), "T_camera_true": np.eye(4)})()
+    result = PipelineResult(sc, seed, stage1, stage2, None, {}, {}, {})
+    assert np.array_equal(cell_setup(result).camera, drawn)
+    assert not np.array_equal(drawn, camera_vector(sc.lens.camera))

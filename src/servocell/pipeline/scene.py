@@ -432,10 +432,14 @@ def stereo_with(stereo: StereoCamera, vector: np.ndarray) -> StereoCamera:
 def camera_rng(ss: np.random.SeedSequence) -> np.random.Generator:
     """The stream of the camera calibration's error: the fifth child of a run's seed.
 
-    Spawned after the four of :func:`~servocell.pipeline.run.run_pipeline`, so the
-    other streams are those of a run without it.
+    ``ss.spawn(5)[4]``, named by its spawn key (whatever ``ss`` has spawned already),
+    so the four streams of :func:`~servocell.pipeline.run.run_pipeline` are those of a
+    run without it and a run's draw can be taken again from its seed alone.
     """
-    return np.random.default_rng(ss.spawn(1)[0])
+    child = np.random.SeedSequence(
+        ss.entropy, spawn_key=(*ss.spawn_key, 4), pool_size=ss.pool_size
+    )
+    return np.random.default_rng(child)
 
 
 def lighting_field(
