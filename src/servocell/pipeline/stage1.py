@@ -37,7 +37,10 @@ markers (:func:`servocell.imaging.render_markers`) through the true camera's len
 (distortion and calibration error), 8-bit, with the pixel noise at the camera pose
 (:meth:`~servocell.pipeline.scene.CellScene.pixel_noise`: the sensor's read noise and
 the lighting's in quadrature) (about 37 ms of CPU per picture on a quiet
-machine: 4 ms rendering, 13 ms drawing the noise, 14 ms estimating it, 5 ms pricing).
+machine: 4 ms rendering, 13 ms drawing the noise, 14 ms estimating it, 5 ms pricing;
+a distorting lens adds, once per camera and process, the undistortion of its 1.3
+million pixel corners: 1.2 s for the cell's default lens, measured on a shared 2-core
+machine).
 The search spreads that over three threads: a picture's noise estimate runs in one
 worker while the next candidate's picture is rendered here (:func:`evaluate_viewpoints`),
 and a second worker draws the noise of the pictures to come
