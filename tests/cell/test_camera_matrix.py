@@ -9,10 +9,6 @@ field at two values and its metrics must differ.
 - ``camera.latency_frames`` changes camera_adjustment, tool_manipulation, pipeline,
   iso9283 and vs_6dof;
 - a lens (``camera.fu_m``) at a fixed pixel pitch changes every camera stage.
-
-The pipeline and iso9283 rows for distortion, read noise and latency need the
-real-images branch (another part of issue 27): marked ``xfail(strict=True)`` until
-it is merged.
 """
 
 from __future__ import annotations
@@ -63,19 +59,17 @@ OTHER: dict[str, Any] = {
     "camera.fu_m": 3.5e-3,
 }
 
-NEEDS_REAL_IMAGES = pytest.mark.xfail(strict=True, reason="needs the real-images branch")
-
 MATRIX = [
-    ("camera.distortion", "pipeline", NEEDS_REAL_IMAGES),
-    ("camera.distortion", "iso9283", NEEDS_REAL_IMAGES),
+    ("camera.distortion", "pipeline", None),
+    ("camera.distortion", "iso9283", None),
     ("camera.distortion", "vs_6dof", None),
-    ("camera.read_noise_grey", "pipeline", NEEDS_REAL_IMAGES),
-    ("camera.read_noise_grey", "iso9283", NEEDS_REAL_IMAGES),
+    ("camera.read_noise_grey", "pipeline", None),
+    ("camera.read_noise_grey", "iso9283", None),
     ("camera.read_noise_grey", "vs_6dof", None),
     ("camera.latency_frames", "camera_adjustment", None),
     ("camera.latency_frames", "tool_manipulation", None),
-    ("camera.latency_frames", "pipeline", NEEDS_REAL_IMAGES),
-    ("camera.latency_frames", "iso9283", NEEDS_REAL_IMAGES),
+    ("camera.latency_frames", "pipeline", None),
+    ("camera.latency_frames", "iso9283", None),
     ("camera.latency_frames", "vs_6dof", None),
     ("camera.fu_m", "camera_adjustment", None),
     ("camera.fu_m", "tool_manipulation", None),
