@@ -15,6 +15,7 @@ keeps its four columns; read ``beta`` from :attr:`DHRobot.beta`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -23,7 +24,7 @@ import numpy as np
 from servocell._validate import as_array
 from servocell.errors import InputError
 from servocell.robots.dh_math import dh_transform
-from servocell.robots.ik_solutions import ikine_multistart
+from servocell.robots.ik_solutions import IKSolutions, ikine_all, ikine_multistart
 from servocell.robots.ikine import analytic_geometry, ikine_analytic
 from servocell.robots.ikine_ur import ikine_ur, ur_geometry
 from servocell.robots.jacobian import geometric_jacobian
@@ -74,12 +75,15 @@ class DHRobot:
         Pose of the DH base frame in the world frame.
     tool : (4, 4) ndarray
         Pose of the tool frame in the flange (last DH) frame.
+    source : str
+        Where the table came from: ``"built-in"`` or the DH table file.
     """
 
     links: tuple[DHLink, ...]
     name: str = "robot"
     base: np.ndarray = field(default_factory=lambda: np.eye(4))
     tool: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = "built-in"
 
     @property
     def n(self) -> int:
@@ -139,14 +143,39 @@ class DHRobot:
             DHLink(float(d), float(a), float(al), float(off), lk.qlim, lk.beta)
             for (d, a, al, off), lk in zip(table, self.links, strict=True)
         )
-        return DHRobot(links, self.name, self.base, self.tool)
+        return DHRobot(links, self.name, self.base, self.tool, self.source)
 
     def with_links(self, links: Sequence[DHLink]) -> DHRobot:
         """A copy with the links replaced (same name, base and tool)."""
         links = tuple(links)
         if len(links) != self.n or not all(isinstance(lk, DHLink) for lk in links):
             raise InputError("links", f"{self.n} DHLink objects", links)
-        return DHRobot(links, self.name, self.base, self.tool)
+        return DHRobot(links, self.name, self.base, self.tool, self.source)
+
+    # --- the servocell.robots.Robot interface's copies and key -------------------------
+
+    def with_base(self, base) -> DHRobot:
+        """A copy with the base pose replaced by ``base`` (4, 4), m."""
+        return dataclasses.replace(self, base=np.array(as_array("base", base, (4, 4))))
+
+    def with_tool(self, tool) -> DHRobot:
+        """A copy with the tool pose (in the flange frame) replaced by ``tool`` (4, 4), m."""
+        return dataclasses.replace(self, tool=np.array(as_array("tool", tool, (4, 4))))
+
+    def with_qlim(self, qlim) -> DHRobot:
+        """A copy with the joint limits replaced by ``qlim`` (n, 2), rad (lower, upper)."""
+        lim = as_array("qlim", qlim, (self.n, 2))
+        return self.with_links(
+            dataclasses.replace(lk, qlim=(float(lo), float(hi)))
+            for lk, (lo, hi) in zip(self.links, lim, strict=True)
+        )
+
+    def structure_key(self) -> tuple[bytes, ...]:
+        """Bytes of the DH table, Hayati's ``beta``, base and tool (a diagram's cache key)."""
+        return tuple(
+            np.asarray(a, dtype=float).tobytes()
+            for a in (self.dh_array(), self.beta, self.base, self.tool)
+        )
 
     # --- Eq. 6, limits, Jacobian, inverse kinematics -------------------------------
 
@@ -232,3 +261,12 @@ class DHRobot:
         if ur_geometry(self) is None:
             return ikine_ur(self, T, q_ref=q_ref, **options)
         return ikine_multistart(self, T, q_ref=q_ref, **options)
+
+    def ik_solutions(self, T, q_ref=None, **options) -> IKSolutions:
+        """Every solution at ``T`` and how it was found (:func:`~servocell.robots.ikine_all`).
+
+        Closed form (``"analytic-spherical-wrist"``, ``"analytic-ur"``) where the DH
+        table has that geometry, else ``"numeric-multistart"`` (options ``starts``,
+        ``seed``).
+        """
+        return ikine_all(self, T, q_ref=q_ref, **options)

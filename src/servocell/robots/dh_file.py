@@ -31,6 +31,7 @@ moments at most :data:`~servocell.robots.file_ranges.INERTIA_KG_M2`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -215,7 +216,7 @@ def parse_dh_table(
                     raise
                 key = _FILE_KEY.get(err.field, err.field)
                 raise InputError(f"{where}.{key}", err.expected, err.got) from None
-    robot = DHRobot(tuple(links), name=name)
+    robot = DHRobot(tuple(links), name=name, source=source)
     if not inertias:
         return robot, None
     if len(inertias) != len(links):
@@ -238,4 +239,5 @@ def load_dh_table(path: Path | str) -> tuple[DHRobot, DynamicParams | None]:
         ``None`` when the file gives no masses.
     """
     path = Path(path)
-    return parse_dh_table(read_toml(path, str(path)), str(path.name))
+    robot, params = parse_dh_table(read_toml(path, str(path)), str(path.name))
+    return dataclasses.replace(robot, source=str(path)), params

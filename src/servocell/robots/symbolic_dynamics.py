@@ -87,12 +87,31 @@ def _skew(v: ca.SX) -> ca.SX:
     )
 
 
-def _axis_rotation(axis: int, c: ca.SX, s: ca.SX) -> ca.SX:
+def _axis_rotation(axis: int | np.ndarray, c: ca.SX, s: ca.SX) -> ca.SX:
+    if not isinstance(axis, int):  # a general unit axis: Rodrigues, I + s K + (1 - c) K^2
+        K = np.array(
+            [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]]
+        )
+        return ca.SX(np.eye(3)) + s * ca.SX(K) + (1.0 - c) * ca.SX(K @ K)
     if axis == 0:
         return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
     if axis == 1:
         return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _unit(axis: int | np.ndarray) -> ca.SX:
+    """The joint axis as an SX 3-vector (a unit vector of the joint frame)."""
+    if not isinstance(axis, int):
+        return ca.SX(axis)
+    e = ca.SX.zeros(3)
+    e[axis] = 1.0
+    return e
+
+
+def _along(v: ca.SX, axis: int | np.ndarray) -> ca.SX:
+    """The component of ``v`` along the joint axis (an entry when axis-aligned)."""
+    return v[axis] if isinstance(axis, int) else ca.dot(ca.SX(axis), v)
 
 
 def ldl_solve(M: ca.SX, b: ca.SX) -> ca.SX:
@@ -141,8 +160,10 @@ class SymbolicDynamics:
     Parameters
     ----------
     dynamics : Dynamics
-        The robot (its Pinocchio model: revolute joints about a local x, y or z axis
-        in a serial or branched tree; armature and damping as in :class:`Dynamics`).
+        The robot (its Pinocchio model: revolute joints about a local x, y or z axis,
+        or about any fixed unit axis (``JointModelRevoluteUnaligned``, a URDF's
+        general ``<axis>``), in a serial or branched tree; armature and damping as
+        in :class:`Dynamics`).
 
     Attributes
     ----------
@@ -173,9 +194,15 @@ class SymbolicDynamics:
         self._mass, self._com, self._Ic = [], [], []
         for i in range(1, model.njoints):
             kind = model.joints[i].shortname()
-            if kind not in _AXES:
-                raise InputError("dynamics", "revolute joints about x, y or z", kind)
-            self._axis.append(_AXES[kind])
+            if kind in _AXES:
+                self._axis.append(_AXES[kind])
+            elif kind == "JointModelRevoluteUnaligned":
+                a = np.asarray(model.joints[i].extract().axis, dtype=float)
+                self._axis.append(_snap_zero(a / np.linalg.norm(a), 1.0))
+            else:
+                raise InputError(
+                    "dynamics", "revolute joints (about x, y, z or any fixed axis)", kind
+                )
             self._parent.append(int(model.parents[i]) - 1)  # -1: the world
             placement = model.jointPlacements[i]
             self._R.append(_snap_rotation(np.array(placement.rotation)))
@@ -238,8 +265,7 @@ class SymbolicDynamics:
             else:
                 w_p, v_p, al_p, aa_p = w[par], v[par], a_lin[par], a_ang[par]
             Rt = R.T
-            axis = ca.SX.zeros(3)
-            axis[self._axis[i]] = 1.0
+            axis = _unit(self._axis[i])
             wi = ca.mtimes(Rt, w_p) + axis * qd[i]
             vi = ca.mtimes(Rt, v_p + ca.cross(w_p, p))
             # spatial acceleration: X a_parent + S qdd + v_i x (S qd)
@@ -261,7 +287,7 @@ class SymbolicDynamics:
             f_ang.append(fa)
         tau = [None] * n
         for i in reversed(range(n)):
-            tau[i] = f_ang[i][self._axis[i]]
+            tau[i] = _along(f_ang[i], self._axis[i])
             par = self._parent[i]
             if par >= 0:
                 R, p = Rs[i], ca.SX(self._p[i])
@@ -283,17 +309,17 @@ class SymbolicDynamics:
             m, h, I_O = comp[i]
             axis = self._axis[i]
             # F = I_c S_i with S_i = (0, e_axis): (e x h, I_O e)
-            e = ca.SX.zeros(3)
-            e[axis] = 1.0
-            fl, fa = ca.cross(e, h), I_O[:, axis]
-            M[i, i] = fa[axis] + self.armature[i]
+            e = _unit(axis)
+            fa = I_O[:, axis] if isinstance(axis, int) else ca.mtimes(I_O, e)
+            fl = ca.cross(e, h)
+            M[i, i] = _along(fa, axis) + self.armature[i]
             j = i
             while self._parent[j] >= 0:
                 R, p = Rs[j], ca.SX(self._p[j])
                 fl = ca.mtimes(R, fl)
                 fa = ca.mtimes(R, fa) + ca.cross(p, fl)
                 j = self._parent[j]
-                M[i, j] = fa[self._axis[j]]
+                M[i, j] = _along(fa, self._axis[j])
                 M[j, i] = M[i, j]
             par = self._parent[i]
             if par >= 0:

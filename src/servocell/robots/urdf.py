@@ -90,6 +90,7 @@ def load_urdf(
     packages: Mapping[str, Path | str] | None = None,
     name: str | None = None,
     allow_xacro: bool = False,
+    tip_field: str = "tip",
 ) -> URDFRobot:
     """Load a serial robot from a URDF or xacro file.
 
@@ -99,8 +100,10 @@ def load_urdf(
         ``*.urdf`` or ``*.xacro`` (expanded with ``xacrodoc``, ``xacro_args`` as its
         ``arg`` values).
     tip : str, optional
-        The link (or frame) whose pose is the flange. Default: ``tool0`` if the file
-        has it, else the last link of the chain.
+        The link (or frame) whose pose is the flange; every joint must move it.
+        Default (:func:`default_flange`): the chain's one leaf link after its last
+        joint; with several, ``tool0`` (the ROS-Industrial convention) if it is one
+        of them; otherwise refused, listing them.
     base, tool : (4, 4) array_like, optional
         Pose of the URDF root in the world, and of the tool in the tip frame, m.
     xacro_args : mapping of str to str, optional
@@ -115,6 +118,9 @@ def load_urdf(
         the file, in a confined child process
         (:func:`servocell.robots.xacro_sandbox.expand_xacro`). Without it a
         ``*.xacro`` file is refused.
+    tip_field : str
+        The field an unknown or missing ``tip`` is reported under (a cell's
+        ``tool_robot.flange_link``, for instance).
 
     Returns
     -------
@@ -132,12 +138,111 @@ def load_urdf(
     text = _read_xml(path, xacro_args, packages, allow_xacro)
     check_urdf_text(text, str(path))  # Pinocchio would replace or accept what is refused here
     model = _build(text, str(path))
-    return URDFRobot.from_model(model, tip=tip, base=base, tool=tool, name=name, source=str(path))
+    return URDFRobot.from_model(
+        model, tip=tip, base=base, tool=tool, name=name, source=str(path), tip_field=tip_field
+    )
+
+
+#: Local axis of Pinocchio's axis-aligned revolute joints.
+_ALIGNED_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0)}
+_ALIGNED_AXES["JointModelRZ"] = (0.0, 0.0, 1.0)
+
+
+def joint_axis(joint: pin.JointModel) -> np.ndarray:
+    """Unit axis (3,) of a revolute or prismatic Pinocchio joint, in its own frame."""
+    kind = joint.shortname()
+    if kind in _ALIGNED_AXES:
+        return np.array(_ALIGNED_AXES[kind])
+    if kind.startswith("JointModelP") and not kind.startswith("JointModelPlanar"):
+        last = kind[-1]
+        if last in "XYZ" and kind in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+            return np.eye(3)["XYZ".index(last)]
+    axis = np.asarray(joint.extract().axis, dtype=float)
+    return axis / np.linalg.norm(axis)
+
+
+def _z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation (3, 3) taking the z axis onto the unit vector ``axis``."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ axis)
+    if c > 1.0 - 1e-15:
+        return np.eye(3)
+    if c < -1.0 + 1e-15:
+        return np.diag([1.0, -1.0, -1.0])  # pi about x
+    v = np.cross(z, axis)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def flange_candidates(model: pin.Model) -> list[str]:
+    """Links a flange may be: the leaves of the tree hung on the last moving joint."""
+    last = model.njoints - 1
+    parents = {f.parentFrame for f in model.frames}
+    return [
+        f.name
+        for k, f in enumerate(model.frames)
+        if f.type == pin.FrameType.BODY and f.parentJoint == last and k not in parents
+    ]
+
+
+def default_flange(model: pin.Model, where: str, field: str = "flange_link") -> str:
+    """The flange link when none is named.
+
+    The chain's one leaf; with several, ``tool0`` (the ROS-Industrial convention)
+    when it is one of them; otherwise refused, listing the leaves.
+    """
+    leaves = flange_candidates(model)
+    if len(leaves) == 1:
+        return leaves[0]
+    if "tool0" in leaves:
+        return "tool0"
+    if not leaves:
+        return _last_body(model)
+    raise InputError(
+        field,
+        f"the flange link named: {where} has several leaf links after its last joint "
+        f"({', '.join(leaves)}) and none is tool0",
+        Described("no flange_link"),
+    )
+
+
+def _check_flange(model: pin.Model, tip: str, where: str, field: str) -> None:
+    if not model.existFrame(tip):
+        names = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        raise InputError(field, f"a link of {where} ({', '.join(names)})", tip)
+    if model.frames[model.getFrameId(tip)].parentJoint != model.njoints - 1:
+        raise InputError(
+            field,
+            f"a link every joint of {where} moves (after joint {model.names[-1]}: "
+            f"{', '.join(flange_candidates(model)) or model.names[-1]})",
+            tip,
+        )
+
+
+def _check_joints(model: pin.Model, where: str) -> None:
+    if model.njoints < 2:
+        raise InputError(where, "a robot with at least one movable joint", "no joints")
+    for j in range(1, model.njoints):
+        jm, jname = model.joints[j], model.names[j]
+        if jm.nq != 1 or jm.nv != 1 or not jm.shortname().startswith(_ONE_DOF):
+            raise InputError(
+                f"{where}: joint {jname}",
+                "a revolute (with limits) or prismatic joint",
+                f"{jm.shortname()} with {jm.nq} coordinates",
+            )
+        if model.parents[j] != j - 1:
+            raise InputError(
+                f"{where}: joint {jname}",
+                "a single chain (each joint the child of the previous one)",
+                f"parent {model.names[model.parents[j]]}",
+            )
 
 
 @dataclass(frozen=True, eq=False)
 class URDFRobot:
     """A serial robot held as a Pinocchio model (from :func:`load_urdf`).
+
+    Satisfies :class:`servocell.robots.interface.Robot`.
 
     Attributes
     ----------
@@ -151,6 +256,9 @@ class URDFRobot:
         As given to :func:`load_urdf`.
     source : str
         Where the model came from.
+    raw : pinocchio.Model or None
+        The model as read (no base, no tool frame; joint limits applied), from which
+        :meth:`with_base`, :meth:`with_tool` and :meth:`with_qlim` rebuild.
     """
 
     model: pin.Model
@@ -159,6 +267,7 @@ class URDFRobot:
     base: np.ndarray
     tool: np.ndarray
     source: str = ""
+    raw: pin.Model | None = field(default=None, repr=False)
     _data: pin.Data = field(init=False, repr=False)
     _fid: int = field(init=False, repr=False)
 
@@ -176,33 +285,27 @@ class URDFRobot:
         tool: np.ndarray | None = None,
         name: str | None = None,
         source: str = "",
+        qlim: np.ndarray | None = None,
+        tip_field: str = "tip",
     ) -> URDFRobot:
-        """Wrap a Pinocchio model of a serial chain (the model is copied)."""
+        """Wrap a Pinocchio model of a serial chain (the model is copied).
+
+        ``tip`` (the flange link) defaults to :func:`default_flange`; ``qlim`` (n, 2)
+        rad replaces the model's joint limits; ``tip_field`` is the field a bad or
+        missing ``tip`` is reported under (e.g. ``"tool_robot.flange_link"``).
+        """
         model = pin.Model(model)
         where = source or "model"
-        if model.njoints < 2:
-            raise InputError(where, "a robot with at least one movable joint", "no joints")
-        for j in range(1, model.njoints):
-            jm, jname = model.joints[j], model.names[j]
-            if jm.nq != 1 or jm.nv != 1 or not jm.shortname().startswith(_ONE_DOF):
-                raise InputError(
-                    f"{where}: joint {jname}",
-                    "a revolute (with limits) or prismatic joint",
-                    f"{jm.shortname()} with {jm.nq} coordinates",
-                )
-            if model.parents[j] != j - 1:
-                raise InputError(
-                    f"{where}: joint {jname}",
-                    "a single chain (each joint the child of the previous one)",
-                    f"parent {model.names[model.parents[j]]}",
-                )
+        _check_joints(model, where)
+        if qlim is not None:
+            lim = as_array("qlim", qlim, (model.nq, 2))
+            model.lowerPositionLimit, model.upperPositionLimit = lim[:, 0].copy(), lim[:, 1].copy()
+        raw = pin.Model(model)
         if tip is None:
-            tip = "tool0" if model.existFrame("tool0") else _last_body(model)
-        if not model.existFrame(tip):
-            names = sorted({f.name for f in model.frames})
-            raise InputError("tip", f"a link or frame of the URDF ({', '.join(names)})", tip)
-        base = np.eye(4) if base is None else as_array("base", base, (4, 4))
-        tool = np.eye(4) if tool is None else as_array("tool", tool, (4, 4))
+            tip = default_flange(model, where, tip_field)
+        _check_flange(model, tip, where, tip_field)
+        base = np.eye(4) if base is None else np.array(as_array("base", base, (4, 4)))
+        tool = np.eye(4) if tool is None else np.array(as_array("tool", tool, (4, 4)))
         # The base goes into the placements of everything hung on the universe, so that
         # oMf is already the world pose and gravity stays in the world frame.
         B = _se3(base)
@@ -224,7 +327,7 @@ class URDFRobot:
         )
         base.flags.writeable = False
         tool.flags.writeable = False
-        return cls(model, tip, name or model.name or "urdf robot", base, tool, source)
+        return cls(model, tip, name or model.name or "urdf robot", base, tool, source, raw)
 
     # --- the DHRobot-like surface ------------------------------------------------------
     @property
@@ -289,6 +392,49 @@ class URDFRobot:
         """The world frame seen from the tool, (4, 4)."""
         return invert(self.fkine(q))
 
+    def chain(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kinematic chain as constants: what the symbolic kinematics are built from.
+
+        Returns
+        -------
+        placements : (n, 4, 4) ndarray
+            Joint ``i``'s frame in joint ``i - 1``'s at zero (the world for the
+            first: the base is folded in), m.
+        axes : (n, 3) ndarray
+            Unit joint axes, each in its joint's frame.
+        flange : (4, 4) ndarray
+            The flange (``tip``) frame in the last joint's frame (no tool), m.
+        """
+        placements = np.array(
+            [self.model.jointPlacements[j].homogeneous for j in range(1, self.model.njoints)]
+        )
+        axes = np.array([joint_axis(self.model.joints[j]) for j in range(1, self.model.njoints)])
+        flange = self.model.frames[self.model.getFrameId(self.tip)].placement.homogeneous
+        return placements, axes, flange
+
+    def fkine_all(self, q) -> np.ndarray:
+        """The ``n + 1`` frames of :mod:`servocell.robots.interface`, (..., n + 1, 4, 4).
+
+        Frame ``i - 1`` is joint ``i``'s frame turned so that its z axis is the joint
+        axis (joint ``i`` turns about it, as in a DH table); frame ``n`` is the flange
+        (``tip``, the tool excluded). Revolute joints: a prismatic joint's column of
+        :func:`~servocell.robots.jacobian.geometric_jacobian` would be wrong.
+        """
+        q = self._check_q(q)
+        flat = np.ascontiguousarray(q.reshape(-1, self.n))
+        align = np.zeros((self.n, 4, 4))
+        align[:, 3, 3] = 1.0
+        for i in range(self.n):
+            align[i, :3, :3] = _z_to(joint_axis(self.model.joints[i + 1]))
+        tip = self.model.getFrameId(self.tip)
+        out = np.empty((len(flat), self.n + 1, 4, 4))
+        for k, qk in enumerate(flat):
+            pin.framesForwardKinematics(self.model, self._data, qk)
+            for i in range(self.n):
+                out[k, i] = self._data.oMi[i + 1].homogeneous @ align[i]
+            out[k, -1] = self._data.oMf[tip].homogeneous
+        return out.reshape(*q.shape[:-1], self.n + 1, 4, 4)
+
     def ikine(self, T, q_ref=None, **options) -> np.ndarray:
         """Joint solutions (k, n) found by damped least squares from several starts.
 
@@ -299,6 +445,44 @@ class URDFRobot:
         from servocell.robots.ik_solutions import ikine_multistart
 
         return ikine_multistart(self, T, q_ref=q_ref, **options)
+
+    def ik_solutions(self, T, q_ref=None, **options):
+        """Every solution found at ``T``, method ``"numeric-multistart"``, ``complete=False``.
+
+        A URDF's joint placements are general frames, not a DH table, so the closed
+        forms do not apply (:func:`~servocell.robots.ik_solutions.ikine_all`).
+        """
+        from servocell.robots.ik_solutions import ikine_all
+
+        return ikine_all(self, T, q_ref=q_ref, **options)
+
+    # --- copies (the Robot interface) ----------------------------------------------------
+    def _rebuilt(self, **changes) -> URDFRobot:
+        kw = {"tip": self.tip, "base": self.base, "tool": self.tool, "name": self.name}
+        kw.update(changes)
+        raw = self.raw if self.raw is not None else self.model
+        return URDFRobot.from_model(raw, source=self.source, **kw)
+
+    def with_base(self, base) -> URDFRobot:
+        """A copy with the base pose (the URDF root in the world) replaced, (4, 4) m."""
+        return self._rebuilt(base=as_array("base", base, (4, 4)))
+
+    def with_tool(self, tool) -> URDFRobot:
+        """A copy with the tool pose in the flange frame replaced, (4, 4) m."""
+        return self._rebuilt(tool=as_array("tool", tool, (4, 4)))
+
+    def with_qlim(self, qlim) -> URDFRobot:
+        """A copy with the joint limits replaced by ``qlim`` (n, 2), rad (lower, upper)."""
+        return self._rebuilt(qlim=as_array("qlim", qlim, (self.n, 2)))
+
+    def structure_key(self) -> tuple[bytes, ...]:
+        """Bytes of the joint placements, axes, flange and tool (a diagram's cache key)."""
+        placements, axes, flange = self.chain()
+        kinds = "|".join(self.model.joints[j].shortname() for j in range(1, self.model.njoints))
+        return (
+            kinds.encode(),
+            *(np.asarray(a, dtype=float).tobytes() for a in (placements, axes, flange, self.tool)),
+        )
 
     # --- dynamics ------------------------------------------------------------------------
     def dynamic_params(self, actuators=None, gravity=(0.0, 0.0, -9.81)):
