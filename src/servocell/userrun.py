@@ -163,9 +163,16 @@ def _check_vs_6dof(cell: Cell) -> None:
 def _load(cell: Cell, which: str):
     from servocell.robots.catalog import load_six_joint_robot
 
-    spec = getattr(cell, f"{which}_robot").model
+    section = getattr(cell, f"{which}_robot")
     # a cell's robot: check_cell refused a xacro model unless the runner allowed it
-    robot, _ = load_six_joint_robot(spec, f"{which}_robot.model", ConfigError, allow_xacro=True)
+    robot, _ = load_six_joint_robot(
+        section.model,
+        f"{which}_robot.model",
+        ConfigError,
+        allow_xacro=True,
+        flange_link=section.flange_link,
+        flange_field=f"{which}_robot.flange_link",
+    )
     return robot
 
 

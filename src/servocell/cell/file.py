@@ -360,6 +360,14 @@ def check_cell(
                 )
             if path.suffix == ".xacro" and not allow_xacro:
                 raise ConfigError(f"{section}.model", xacro_refused(command), spec)
+        flange = getattr(cell, section).flange_link
+        if flange is not None and Path(spec).suffix not in (".urdf", ".xacro"):
+            raise ConfigError(
+                f"{section}.flange_link",
+                f"unset for {section}.model = {spec!r} (a built-in robot or DH table's "
+                "flange is its last DH frame; flange_link names a link of a URDF file)",
+                flange,
+            )
         lim = getattr(cell, section).joint_limits_rad
         if lim is not None:
             for i, (lo, hi) in enumerate(lim):

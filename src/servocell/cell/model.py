@@ -50,6 +50,15 @@ def _robot_model(default: str):
     )
 
 
+def _flange_link():
+    return quantity(
+        None,
+        "a URDF robot's flange link (the tool and camera hang on it); unset: the chain's "
+        "one leaf link, or tool0 (ROS-Industrial) when there are several; refused for a "
+        "built-in robot or a DH table",
+    )
+
+
 def _base_xyz(default: Vec3):
     return quantity(
         default, "robot base position in the world (z up)", "m", ge=-20, le=20, length=3
@@ -87,6 +96,7 @@ class CameraRobot:
     """The robot that carries the stereo camera (paper Figure 4, left)."""
 
     model: str = _robot_model("irb4600")
+    flange_link: str | None = _flange_link()
     base_xyz_m: Vec3 = _base_xyz((0.0, 0.0, 0.0))
     base_rpy_rad: Vec3 = _base_rpy((0.0, 0.0, 0.0))
     joint_limits_rad: tuple[tuple[float, float], ...] | None = _joint_limits()
@@ -109,6 +119,7 @@ class ToolRobot:
     """The robot that holds the tool (paper Figure 4, right)."""
 
     model: str = _robot_model("irb4600")
+    flange_link: str | None = _flange_link()
     base_xyz_m: Vec3 = _base_xyz((2.5, 0.0, 0.0))
     base_rpy_rad: Vec3 = _base_rpy(_deg(0.0, 0.0, 180.0))
     joint_limits_rad: tuple[tuple[float, float], ...] | None = _joint_limits()

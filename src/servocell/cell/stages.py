@@ -177,6 +177,7 @@ def _joint_loop(cell: Cell) -> dict[str, Any]:
     return {
         **fig11.FIG11_PARAMS,
         "robot": robot.model,
+        **({"flange_link": robot.flange_link} if robot.flange_link is not None else {}),
         "payload_kg": robot.payload_kg,
         "joint_limits_deg": None if limits is None else [[_deg(a), _deg(b)] for a, b in limits],
         "q_start_deg": [_deg(q) for q in j.q_start_rad],
@@ -217,6 +218,7 @@ def _siso_joint(cell: Cell, robot, field: str, hold: tuple[float, ...]) -> dict[
     limits = robot.joint_limits_rad
     return {
         "inner_robot": robot.model,
+        **({"inner_flange_link": robot.flange_link} if robot.flange_link is not None else {}),
         "inner_robot_field": field,
         "inner_payload_kg": robot.payload_kg,
         "inner_hold_deg": [_deg(q) for q in hold],

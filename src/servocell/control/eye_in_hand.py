@@ -24,8 +24,7 @@ import numpy as np
 
 from servocell.camera.mounting import check_rigid
 from servocell.control.joint_rates import JointLimits, resolve_joint_rates
-from servocell.errors import InputError
-from servocell.robots.dh import DHRobot
+from servocell.robots.interface import Robot, check_robot
 from servocell.robots.jacobian import geometric_jacobian
 from servocell.transforms import invert
 
@@ -47,7 +46,8 @@ class EyeInHand:
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
+        A DH or URDF robot (:class:`servocell.robots.interface.Robot`).
         E.g. :func:`servocell.robots.irb4600`.
     T_tool_camera : (4, 4) array_like
         Camera pose in the tool frame, m (hand-eye calibration).
@@ -55,13 +55,12 @@ class EyeInHand:
         Static target pose, m.
     """
 
-    robot: DHRobot
+    robot: Robot
     T_tool_camera: np.ndarray
     T_world_target: np.ndarray
 
     def __post_init__(self) -> None:
-        if not isinstance(self.robot, DHRobot):
-            raise InputError("robot", "a DHRobot", self.robot)
+        check_robot("robot", self.robot)
         for name in ("T_tool_camera", "T_world_target"):
             T = check_rigid(name, getattr(self, name)).copy()
             T.flags.writeable = False

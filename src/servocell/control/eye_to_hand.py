@@ -33,8 +33,7 @@ import numpy as np
 from servocell.camera.mounting import check_rigid
 from servocell.control.eye_in_hand import _rotate_twist_jacobian
 from servocell.control.joint_rates import JointLimits, resolve_joint_rates
-from servocell.errors import InputError
-from servocell.robots.dh import DHRobot
+from servocell.robots.interface import Robot, check_robot
 from servocell.robots.jacobian import geometric_jacobian
 from servocell.transforms import invert
 
@@ -47,7 +46,8 @@ class EyeToHand:
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
+        A DH or URDF robot (:class:`servocell.robots.interface.Robot`).
         The robot carrying the target (the tool robot).
     T_world_camera : (4, 4) array_like
         Static camera pose, m.
@@ -55,13 +55,12 @@ class EyeToHand:
         Target (marker frame) pose in the tool frame, m.
     """
 
-    robot: DHRobot
+    robot: Robot
     T_world_camera: np.ndarray
     T_tool_target: np.ndarray
 
     def __post_init__(self) -> None:
-        if not isinstance(self.robot, DHRobot):
-            raise InputError("robot", "a DHRobot", self.robot)
+        check_robot("robot", self.robot)
         for name in ("T_world_camera", "T_tool_target"):
             T = check_rigid(name, getattr(self, name)).copy()
             T.flags.writeable = False

@@ -72,11 +72,12 @@ def reused(key: tuple, build: Callable[[], Diagram]) -> Diagram:
 
 
 def robot_key(robot) -> tuple:
-    """What of a DH robot a diagram's structure depends on (table, base, tool)."""
-    return tuple(
-        np.asarray(a, dtype=float).tobytes()
-        for a in (robot.dh_array(), robot.beta, robot.base, robot.tool)
-    )
+    """What of a robot a diagram's structure depends on (:meth:`Robot.structure_key`).
+
+    A DH robot: its table, Hayati's ``beta``, base and tool; a URDF robot: its joint
+    kinds, placements, axes, flange and tool.
+    """
+    return tuple(robot.structure_key())
 
 
 def outer_controller(tau_in: float, wn: float, zeta: float) -> ct.TransferFunction:

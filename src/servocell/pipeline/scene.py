@@ -32,9 +32,9 @@ from servocell.camera import StereoCamera
 from servocell.cell.model import Cell
 from servocell.cell.scene import camera_model, in_file_unit, pose
 from servocell.imaging import NoiseField
-from servocell.robots import DHRobot
 from servocell.robots.dynamic_params import DynamicParams, with_payload
 from servocell.robots.dynamics import Dynamics
+from servocell.robots.interface import Robot
 
 __all__ = [
     "CellScene",
@@ -186,6 +186,9 @@ class CellScene:
         Joint limits (lower, upper), rad, replacing the model's (``None``: the model's).
     tool_payload_kg : float
         Tool mass at the tool robot's flange, kg.
+    camera_flange_link, tool_flange_link : str or None
+        A URDF robot's flange link (``None``: the default of
+        :func:`servocell.robots.urdf.default_flange`).
     """
 
     camera_base: np.ndarray
@@ -229,47 +232,62 @@ class CellScene:
     camera_joint_limits: np.ndarray | None = None
     tool_joint_limits: np.ndarray | None = None
     tool_payload_kg: float = 0.0
+    camera_flange_link: str | None = None
+    tool_flange_link: str | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def replace(self, **changes) -> CellScene:
         """A copy with some fields changed (the derived robots are rebuilt)."""
         return dataclasses.replace(self, _cache={}, **changes)
 
-    def _model(self, which: str) -> tuple[DHRobot, DynamicParams]:
+    def _model(self, which: str) -> tuple[Robot, DynamicParams]:
         """The robot (base, joint limits and tool applied) and its unloaded parameters."""
         key = "model_" + which
         if key not in self._cache:
             from servocell.robots.catalog import load_robot
 
-            spec, base, limits = (
-                (self.camera_robot_model, self.camera_base, self.camera_joint_limits)
+            spec, base, limits, flange = (
+                (
+                    self.camera_robot_model,
+                    self.camera_base,
+                    self.camera_joint_limits,
+                    self.camera_flange_link,
+                )
                 if which == "camera"
-                else (self.tool_robot_model, self.tool_base, self.tool_joint_limits)
+                else (
+                    self.tool_robot_model,
+                    self.tool_base,
+                    self.tool_joint_limits,
+                    self.tool_flange_link,
+                )
             )
             # a cell's robot: check_cell refused a xacro model unless the runner allowed it
-            robot, params = load_robot(spec, allow_xacro=True)
+            robot, params = load_robot(
+                spec,
+                allow_xacro=True,
+                flange_link=flange,
+                flange_field=f"{which}_robot.flange_link",
+            )
             if params is None:
                 from servocell.errors import InputError
 
                 raise InputError(f"{which}_robot.model", "a robot with link masses", spec)
-            changes: dict = {"base": np.array(base, float)}
+            # with_* rebuild a URDF robot's model: a dataclass replace would not
+            robot = robot.with_base(np.array(base, float))
             if limits is not None:
-                changes["links"] = tuple(
-                    dataclasses.replace(lk, qlim=(float(lo), float(hi)))
-                    for lk, (lo, hi) in zip(robot.links, limits, strict=True)
-                )
+                robot = robot.with_qlim(np.asarray(limits, float))
             if which == "tool":
-                changes["tool"] = np.array(self.tool_flange_tool, float)
-            self._cache[key] = (dataclasses.replace(robot, **changes), params)
+                robot = robot.with_tool(np.array(self.tool_flange_tool, float))
+            self._cache[key] = (robot, params)
         return self._cache[key]
 
     @property
-    def camera_robot(self) -> DHRobot:
+    def camera_robot(self) -> Robot:
         """The camera robot (flange as its end frame)."""
         return self._model("camera")[0]
 
     @property
-    def tool_robot(self) -> DHRobot:
+    def tool_robot(self) -> Robot:
         """The tool robot with the tool point as its end frame (``fkine`` -> tool pose)."""
         return self._model("tool")[0]
 
@@ -277,18 +295,13 @@ class CellScene:
     def camera_dynamics(self) -> Dynamics:
         """Rigid-body dynamics of the camera robot with the camera as payload (model)."""
         robot, params = self._model("camera")
-        return Dynamics(
-            dataclasses.replace(robot, tool=np.eye(4)),
-            with_payload(params, self.camera_payload_kg),
-        )
+        return Dynamics(robot.with_tool(np.eye(4)), with_payload(params, self.camera_payload_kg))
 
     @property
     def tool_dynamics(self) -> Dynamics:
         """Rigid-body dynamics of the tool robot with the tool as payload (model)."""
         robot, params = self._model("tool")
-        return Dynamics(
-            dataclasses.replace(robot, tool=np.eye(4)), with_payload(params, self.tool_payload_kg)
-        )
+        return Dynamics(robot.with_tool(np.eye(4)), with_payload(params, self.tool_payload_kg))
 
     def robot_params(self, which: str) -> DynamicParams:
         """Dynamic parameters (model, no payload) of the ``"camera"`` or ``"tool"`` robot."""
@@ -464,4 +477,6 @@ def cell_scene(cell: Cell) -> CellScene:
         camera_joint_limits=limits["camera"],
         tool_joint_limits=limits["tool"],
         tool_payload_kg=cell.tool_robot.payload_kg,
+        camera_flange_link=cell.camera_robot.flange_link,
+        tool_flange_link=cell.tool_robot.flange_link,
     )

@@ -1,7 +1,7 @@
 """The cell's geometry as CasADi expressions of one run: what the measurement blocks compile.
 
 Each function mirrors a numpy one (named in its docstring) and is tested against it:
-forward kinematics and the geometric Jacobian of a DH robot, the stereo projection
+forward kinematics and the geometric Jacobian of a DH or URDF robot, the stereo projection
 and triangulation of a distortion-free camera (Eqs. 1-2), the rotation-vector pose
 error, and a linearized (Gauss-Newton) rigid pose solve standing in for the
 SVD-based Kabsch fit, which has no symbolic form.
@@ -16,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from servocell.camera import StereoCamera
-from servocell.robots import DHRobot
+from servocell.robots.dh_math import has_dh_table
+from servocell.robots.interface import Robot
 
 __all__ = [
     "exp_rotation",
@@ -51,11 +52,15 @@ def _dh(theta, d: float, a: float, alpha: float, beta: float):
     return T
 
 
-def fkine_frames(robot: DHRobot, q) -> list:
+def fkine_frames(robot: Robot, q) -> list:
     """Frames 0..n (each SX (4, 4)) in the world for joints ``q`` (n, 1) rad.
 
-    As :meth:`servocell.robots.DHRobot.fkine_all` (the last frame excludes the tool).
+    As :meth:`servocell.robots.interface.Robot.fkine_all` (the last frame excludes the
+    tool): a DH robot's DH frames, or a URDF robot's joint frames turned so that each
+    z axis is its joint's axis, then its flange.
     """
+    if not has_dh_table(robot):
+        return _chain_frames(robot, q)
     T = ca.SX(ca.DM(np.asarray(robot.base, float)))
     frames = [T]
     for i, lk in enumerate(robot.links):
@@ -64,13 +69,36 @@ def fkine_frames(robot: DHRobot, q) -> list:
     return frames
 
 
-def fkine(robot: DHRobot, q):
-    """Tool pose SX (4, 4) in the world (:meth:`DHRobot.fkine`)."""
+def _about(axis: np.ndarray, theta):
+    """SX (4, 4) rotation by ``theta`` about the unit ``axis`` (Rodrigues)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    R = ca.DM(np.eye(3)) + ca.sin(theta) * ca.DM(K) + (1.0 - ca.cos(theta)) * ca.DM(K @ K)
+    return ca.vertcat(ca.horzcat(R, ca.DM.zeros(3, 1)), ca.DM([[0.0, 0.0, 0.0, 1.0]]))
+
+
+def _chain_frames(robot: Robot, q) -> list:
+    """:func:`fkine_frames` of a robot given by its chain (a URDF robot's ``chain()``)."""
+    from servocell.robots.urdf import _z_to
+
+    placements, axes, flange = robot.chain()
+    T = ca.SX.eye(4)
+    frames = []
+    for i, (P, a) in enumerate(zip(placements, axes, strict=True)):
+        T = ca.mtimes(ca.mtimes(T, ca.DM(P)), _about(a, q[i]))
+        align = np.eye(4)
+        align[:3, :3] = _z_to(a)
+        frames.append(ca.mtimes(T, ca.DM(align)))
+    frames.append(ca.mtimes(T, ca.DM(flange)))
+    return frames
+
+
+def fkine(robot: Robot, q):
+    """Tool pose SX (4, 4) in the world (:meth:`Robot.fkine`)."""
     return ca.mtimes(fkine_frames(robot, q)[-1], ca.DM(np.asarray(robot.tool, float)))
 
 
-def jacobian(robot: DHRobot, q):
-    """Geometric Jacobian SX (6, n) of the tool point (:meth:`DHRobot.jacobian`)."""
+def jacobian(robot: Robot, q):
+    """Geometric Jacobian SX (6, n) of the tool point (:meth:`Robot.jacobian`)."""
     frames = fkine_frames(robot, q)
     p = ca.mtimes(frames[-1], ca.DM(np.asarray(robot.tool, float)))[:3, 3]
     cols = []

@@ -10,7 +10,6 @@ with the forward kinematics of the target.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -39,7 +38,12 @@ def _robot(p: Mapping[str, Any]):
     try:
         # a cell's robot (or code's): check_cell refused a xacro model unless the
         # runner allowed it
-        robot, params = load_robot(p["robot"], allow_xacro=True)
+        robot, params = load_robot(
+            p["robot"],
+            allow_xacro=True,
+            flange_link=p.get("flange_link"),
+            flange_field=field.rsplit(".", 1)[0] + ".flange_link",
+        )
     except InputError as err:
         if err.field in ("robot", "path"):
             raise InputError(field, err.expected, err.got) from None
@@ -51,13 +55,7 @@ def _robot(p: Mapping[str, Any]):
         raise InputError(field, f"a {n}-joint robot (q_start_deg, q_target_deg)", f"{robot.n}")
     if p.get("joint_limits_deg") is not None:
         lim = np.deg2rad(np.asarray(p["joint_limits_deg"], dtype=float))
-        robot = dataclasses.replace(
-            robot,
-            links=tuple(
-                dataclasses.replace(lk, qlim=(float(lo), float(hi)))
-                for lk, (lo, hi) in zip(robot.links, lim, strict=True)
-            ),
-        )
+        robot = robot.with_qlim(lim)
     params = with_payload(params, float(p.get("payload_kg", 0.0)))
     for key in ("q_start_deg", "q_target_deg"):
         q = np.deg2rad(np.asarray(p[key], dtype=float))

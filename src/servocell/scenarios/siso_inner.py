@@ -26,7 +26,6 @@ field errors name), ``inner_payload_kg``, ``inner_hold_deg`` (6,),
 
 from __future__ import annotations
 
-import dataclasses
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -140,20 +139,20 @@ def siso_inner(p: Mapping[str, Any]) -> SisoInner:
 
     field = p.get("inner_robot_field", "inner_robot")
     # a cell's robot: check_cell refused a xacro model unless the runner allowed it
-    robot, params = load_six_joint_robot(p["inner_robot"], field, allow_xacro=True)
+    robot, params = load_six_joint_robot(
+        p["inner_robot"],
+        field,
+        allow_xacro=True,
+        flange_link=p.get("inner_flange_link"),
+        flange_field=field.rsplit(".", 1)[0] + ".flange_link",
+    )
     hold = np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float))
     if hold.shape != (6,):
         raise InputError("inner_hold_deg", "6 joint angles, deg", p["inner_hold_deg"])
     hold[JOINT] = 0.0
     limits = p.get("inner_joint_limits_deg")
     if limits is not None:
-        robot = dataclasses.replace(
-            robot,
-            links=tuple(
-                dataclasses.replace(lk, qlim=(float(lo), float(hi)))
-                for lk, (lo, hi) in zip(robot.links, np.deg2rad(limits), strict=True)
-            ),
-        )
+        robot = robot.with_qlim(np.deg2rad(np.asarray(limits, dtype=float)))
     if not robot.within_limits(hold):
         lim = np.round(np.rad2deg(robot.qlim), 1).tolist()
         raise InputError(
@@ -162,8 +161,7 @@ def siso_inner(p: Mapping[str, Any]) -> SisoInner:
             lim,
         )
     dyn = Dynamics(
-        dataclasses.replace(robot, tool=np.eye(4)),
-        with_payload(params, float(p.get("inner_payload_kg", 0.0))),
+        robot.with_tool(np.eye(4)), with_payload(params, float(p.get("inner_payload_kg", 0.0)))
     )
     return SisoInner(
         kind,
