@@ -86,10 +86,8 @@ def joint_offset_robot(
     """The robot alone whose only kinematic error is the joint offset ``d0`` (6,) rad."""
     d0 = as_array("d0", d0, (6,))
     nominal = scene.tool_robot
-    P = cal.parameter_table(nominal)
-    P[:, 3] += d0  # theta = q + offset: true FK(q) = nominal FK(q + d0)
     return RobotAlone(
-        cal.with_parameters(nominal, P),
+        cal.joint_offset(nominal, d0),  # true FK(q) = nominal FK(q + d0)
         nominal,
         joint_sigma_rad=joint_sigma_rad,
         encoder_resolution_rad=encoder_resolution_rad,

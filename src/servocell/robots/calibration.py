@@ -38,10 +38,21 @@ flange origin (found numerically by :func:`identifiability`, and explained):
   translation would duplicate ``d1`` and its yaw ``offset1``; fix those then.
 
 Parameters are SI: m for ``d``, ``a``; rad for ``alpha``, ``offset``, ``beta``.
+
+A URDF robot
+------------
+A URDF's joint placements are general frames, not DH rows, so its model is its own:
+each joint placement is the file's times a small error ``Tr(x, y, z) Rot(r)``
+(:meth:`~servocell.robots.urdf.URDFRobot.with_placement_errors`), six parameters
+per joint (:data:`URDF_PARAMETERS`, m and rad). Many are not seen by positions (a
+rotation about the joint's own axis is a joint offset, a shift along it slides
+into the next placement, and so on); :func:`identifiability` finds them the same
+way and fixes them at nominal. The same functions take both kinds of robot.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -51,10 +62,56 @@ from scipy.optimize import least_squares
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
 from servocell.robots.dh import DHLink, DHRobot, dh_transform
+from servocell.robots.dh_math import has_dh_table
 
-#: Columns of a parameter table (n, 5).
+#: Columns of a DH robot's parameter table (n, 5).
 PARAMETERS: tuple[str, ...] = ("d", "a", "alpha", "offset", "beta")
-_LENGTH = {"d", "a"}
+#: Columns of a URDF robot's parameter table (n, 6): its joint placements' errors.
+URDF_PARAMETERS: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
+_LENGTH = {"d", "a", "x", "y", "z"}
+
+
+def columns(robot) -> tuple[str, ...]:
+    """The parameter table's columns: :data:`PARAMETERS` (DH) or :data:`URDF_PARAMETERS`."""
+    return PARAMETERS if has_dh_table(robot) else URDF_PARAMETERS
+
+
+@functools.lru_cache(maxsize=8)
+def _nominal_chain(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A URDF robot's chain without placement errors (placements, axes, flange)."""
+    return robot.with_placement_errors(np.zeros((robot.n, 6))).chain()
+
+
+def _rotations(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Rotations (N, 4, 4) by angles ``theta`` (N,) rad about the unit ``axis`` (3,)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
+    T = np.zeros((len(theta), 4, 4))
+    T[:, :3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def _error_transform(row: np.ndarray) -> np.ndarray:
+    """``Tr(x, y, z) Rot(r)`` (4, 4) of one row of URDF placement errors."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(row[3:]).as_matrix()
+    T[:3, 3] = row[:3]
+    return T
+
+
+def _start(robot, count: int) -> np.ndarray:
+    """The chain's first frame (count, 4, 4): a DH base; a URDF's base is in its placements."""
+    if has_dh_table(robot):
+        return np.broadcast_to(robot.base, (count, 4, 4))
+    return np.broadcast_to(np.eye(4), (count, 4, 4))
+
+
+def _end(robot, T: np.ndarray) -> np.ndarray:
+    """The flange frames from the last joint's (a DH chain ends at its flange)."""
+    return T if has_dh_table(robot) else T @ _nominal_chain(robot)[2]
 
 
 def _rng(seed) -> np.random.Generator:
@@ -65,13 +122,19 @@ def _rng(seed) -> np.random.Generator:
     return np.random.default_rng(int(seed))
 
 
-def parameter_table(robot: DHRobot) -> np.ndarray:
-    """The robot's parameters (n, 5): columns d (m), a (m), alpha, offset, beta (rad)."""
+def parameter_table(robot) -> np.ndarray:
+    """The robot's parameters: (n, 5) d (m), a (m), alpha, offset, beta (rad) of a DH
+    robot; (n, 6) placement errors x, y, z (m), rx, ry, rz (rad) of a URDF robot."""
+    if not has_dh_table(robot):
+        E = robot.placement_errors
+        return np.zeros((robot.n, 6)) if E is None else np.array(E, dtype=float)
     return np.column_stack([robot.dh_array(), robot.beta])
 
 
-def with_parameters(robot: DHRobot, table: np.ndarray) -> DHRobot:
-    """A copy of ``robot`` with the parameter table (n, 5) replaced (limits kept)."""
+def with_parameters(robot, table: np.ndarray):
+    """A copy of ``robot`` with the parameter table replaced (limits kept)."""
+    if not has_dh_table(robot):
+        return robot.with_placement_errors(as_array("table", table, (robot.n, 6)))
     table = as_array("table", table, (robot.n, 5))
     links = tuple(
         DHLink(float(d), float(a), float(al), float(off), lk.qlim, float(b))
@@ -80,9 +143,29 @@ def with_parameters(robot: DHRobot, table: np.ndarray) -> DHRobot:
     return robot.with_links(links)
 
 
-def parameter_names(n: int) -> list[str]:
-    """Names of the flattened (n, 5) table, row-major: ``d1, a1, alpha1, ..., beta6``."""
-    return [f"{p}{i + 1}" for i in range(n) for p in PARAMETERS]
+def parameter_names(n: int, cols: Sequence[str] = PARAMETERS) -> list[str]:
+    """Names of the flattened (n, len(cols)) table, row-major: ``d1, a1, ..., beta6``.
+
+    ``cols``: :func:`columns` of the robot (``x1, y1, ..., rz6`` for a URDF robot).
+    """
+    return [f"{p}{i + 1}" for i in range(n) for p in cols]
+
+
+def joint_offset(robot, d0) -> DHRobot:
+    """A copy of ``robot`` whose joint ``i`` reads ``d0[i]`` rad less than it turns.
+
+    The true forward kinematics of the copy at ``q`` are the robot's at ``q + d0``
+    (n,): a DH row's ``offset`` plus ``d0``; a URDF joint's placement turned by
+    ``d0`` about its axis (placement errors ``(0, 0, 0, d0 axis)``, added to any
+    there are).
+    """
+    d0 = as_array("d0", d0, (robot.n,))
+    P = parameter_table(robot)
+    if has_dh_table(robot):
+        P[:, 3] += d0  # theta = q + offset
+    else:
+        P[:, 3:] += d0[:, None] * _nominal_chain(robot)[1]
+    return with_parameters(robot, P)
 
 
 def parallel_links(robot: DHRobot, tol: float = 1e-6) -> tuple[int, ...]:
@@ -92,6 +175,8 @@ def parallel_links(robot: DHRobot, tol: float = 1e-6) -> tuple[int, ...]:
     twist ``alpha`` is 0 or pi. The last link carries no further joint axis and is
     never listed.
     """
+    if not has_dh_table(robot):
+        return ()  # no DH rows: a URDF robot's placement errors have no Hayati case
     al = robot.dh_array()[:, 2]
     return tuple(i for i in range(robot.n - 1) if abs(np.sin(al[i])) < tol)
 
@@ -105,14 +190,18 @@ def tool_positions(robot: DHRobot, q, tool_point=(0.0, 0.0, 0.0), table=None) ->
     q = as_array("q", q, (None, robot.n))
     tp = as_array("tool_point", tool_point, (3,))
     P = parameter_table(robot) if table is None else np.asarray(table, dtype=float)
-    T = np.broadcast_to(robot.base, (len(q), 4, 4))
+    T = _start(robot, len(q))
     for i in range(robot.n):
-        T = T @ _link(q, P, i)
+        T = T @ _link(robot, q, P, i)
+    T = _end(robot, T)
     return T[:, :3, :3] @ tp + T[:, :3, 3]
 
 
-def _link(q: np.ndarray, P: np.ndarray, i: int) -> np.ndarray:
+def _link(robot, q: np.ndarray, P: np.ndarray, i: int) -> np.ndarray:
     """Link ``i``'s transforms (N, 4, 4) at the configurations ``q`` (N, n), table ``P``."""
+    if not has_dh_table(robot):
+        placements, axes, _ = _nominal_chain(robot)
+        return placements[i] @ _error_transform(P[i]) @ _rotations(axes[i], q[:, i])
     return dh_transform(q[:, i] + P[i, 3], P[i, 0], P[i, 1], P[i, 2], P[i, 4])
 
 
@@ -144,6 +233,9 @@ def perturbed(
     angle_std = positive("angle_std", angle_std)
     rng = _rng(seed)
     P = parameter_table(robot)
+    if not has_dh_table(robot):  # placement errors: three lengths, three angles per joint
+        scale = np.array([length_std] * 3 + [angle_std] * 3)
+        return with_parameters(robot, P + rng.standard_normal(P.shape) * scale)
     scale = np.array([length_std, length_std, angle_std, angle_std, 0.0])
     dP = rng.standard_normal(P.shape) * scale
     if hayati:
@@ -165,14 +257,15 @@ def measure(robot: DHRobot, q, noise_std: float, seed, tool_point=(0.0, 0.0, 0.0
 def _candidates(robot: DHRobot, hayati: bool) -> list[int]:
     """Flat indices of the parameters the model may move."""
     par = set(parallel_links(robot)) if hayati else set()
+    cols = columns(robot)
     out = []
     for i in range(robot.n):
-        for j, name in enumerate(PARAMETERS):
+        for j, name in enumerate(cols):
             if name == "beta" and i not in par:
                 continue  # beta only on parallel links: elsewhere it duplicates d, offset
             if name == "d" and i in par:
                 continue  # Hayati: d of a parallel link is replaced by beta
-            out.append(5 * i + j)
+            out.append(len(cols) * i + j)
     return out
 
 
@@ -188,15 +281,16 @@ def _jacobian(robot, q, tool_point, P, idx, h=1e-7) -> np.ndarray:
     q = as_array("q", q, (None, robot.n))
     tp = as_array("tool_point", tool_point, (3,))
     P = np.asarray(P, dtype=float)
-    links = [_link(q, P, i) for i in range(robot.n)]
-    prefix = [np.broadcast_to(robot.base, (len(q), 4, 4))]  # base A_0 ... A_(i-1)
+    links = [_link(robot, q, P, i) for i in range(robot.n)]
+    prefix = [_start(robot, len(q))]  # base A_0 ... A_(i-1)
     for A in links[:-1]:
         prefix.append(prefix[-1] @ A)
 
     def moved(Pk: np.ndarray, i: int) -> np.ndarray:
-        T = prefix[i] @ _link(q, Pk, i)
+        T = prefix[i] @ _link(robot, q, Pk, i)
         for A in links[i + 1 :]:
             T = T @ A
+        T = _end(robot, T)
         return T[:, :3, :3] @ tp + T[:, :3, 3]
 
     cols = []
@@ -225,7 +319,7 @@ def identification_jacobian(
     """
     q = as_array("q", q, (None, robot.n))
     idx = _candidates(robot, hayati)
-    names = parameter_names(robot.n)
+    names = parameter_names(robot.n, columns(robot))
     return _jacobian(robot, q, tool_point, parameter_table(robot), idx), [names[k] for k in idx]
 
 
@@ -346,7 +440,7 @@ class CalibrationResult:
 
     def error(self, name: str) -> float:
         """Identified error of one parameter by name (``"d3"``, ``"beta2"``...)."""
-        names = parameter_names(self.robot.n)
+        names = parameter_names(self.robot.n, columns(self.robot))
         if name not in names:
             raise InputError("name", "a parameter name like 'd3' or 'beta2'", name)
         return float(self.errors.flat[names.index(name)])
@@ -393,7 +487,7 @@ def calibrate(
     tp = as_array("tool_point", tool_point, (3,))
     P0 = parameter_table(robot)
     idx = _candidates(robot, hayati)
-    names = parameter_names(robot.n)
+    names = parameter_names(robot.n, columns(robot))
     # more scalar measurements than candidate parameters, else the rank found below
     # would be limited by the data rather than by what positions can see
     if 3 * len(q) <= len(idx):

@@ -259,6 +259,10 @@ class URDFRobot:
     raw : pinocchio.Model or None
         The model as read (no base, no tool frame; joint limits applied), from which
         :meth:`with_base`, :meth:`with_tool` and :meth:`with_qlim` rebuild.
+    placement_errors : (n, 6) ndarray or None
+        Kinematic errors against the file (:meth:`with_placement_errors`): joint
+        ``i``'s placement is the file's times ``Tr(x, y, z) Rot(r)``, columns
+        ``x, y, z`` (m) and the rotation vector ``rx, ry, rz`` (rad); ``None``: none.
     """
 
     model: pin.Model
@@ -268,6 +272,7 @@ class URDFRobot:
     tool: np.ndarray
     source: str = ""
     raw: pin.Model | None = field(default=None, repr=False)
+    placement_errors: np.ndarray | None = field(default=None, repr=False)
     _data: pin.Data = field(init=False, repr=False)
     _fid: int = field(init=False, repr=False)
 
@@ -287,12 +292,14 @@ class URDFRobot:
         source: str = "",
         qlim: np.ndarray | None = None,
         tip_field: str = "tip",
+        placement_errors: np.ndarray | None = None,
     ) -> URDFRobot:
         """Wrap a Pinocchio model of a serial chain (the model is copied).
 
         ``tip`` (the flange link) defaults to :func:`default_flange`; ``qlim`` (n, 2)
         rad replaces the model's joint limits; ``tip_field`` is the field a bad or
-        missing ``tip`` is reported under (e.g. ``"tool_robot.flange_link"``).
+        missing ``tip`` is reported under (e.g. ``"tool_robot.flange_link"``);
+        ``placement_errors`` (n, 6) as the attribute of that name.
         """
         model = pin.Model(model)
         where = source or "model"
@@ -301,6 +308,13 @@ class URDFRobot:
             lim = as_array("qlim", qlim, (model.nq, 2))
             model.lowerPositionLimit, model.upperPositionLimit = lim[:, 0].copy(), lim[:, 1].copy()
         raw = pin.Model(model)
+        if placement_errors is not None:
+            placement_errors = np.array(
+                as_array("placement_errors", placement_errors, (model.nq, 6))
+            )
+            for j, (v, w) in enumerate(placement_errors.reshape(-1, 2, 3), start=1):
+                model.jointPlacements[j] = model.jointPlacements[j] * pin.SE3(pin.exp3(w), v)
+            placement_errors.flags.writeable = False
         if tip is None:
             tip = default_flange(model, where, tip_field)
         _check_flange(model, tip, where, tip_field)
@@ -327,7 +341,8 @@ class URDFRobot:
         )
         base.flags.writeable = False
         tool.flags.writeable = False
-        return cls(model, tip, name or model.name or "urdf robot", base, tool, source, raw)
+        name = name or model.name or "urdf robot"
+        return cls(model, tip, name, base, tool, source, raw, placement_errors)
 
     # --- the DHRobot-like surface ------------------------------------------------------
     @property
@@ -459,6 +474,7 @@ class URDFRobot:
     # --- copies (the Robot interface) ----------------------------------------------------
     def _rebuilt(self, **changes) -> URDFRobot:
         kw = {"tip": self.tip, "base": self.base, "tool": self.tool, "name": self.name}
+        kw["placement_errors"] = self.placement_errors
         kw.update(changes)
         raw = self.raw if self.raw is not None else self.model
         return URDFRobot.from_model(raw, source=self.source, **kw)
@@ -474,6 +490,16 @@ class URDFRobot:
     def with_qlim(self, qlim) -> URDFRobot:
         """A copy with the joint limits replaced by ``qlim`` (n, 2), rad (lower, upper)."""
         return self._rebuilt(qlim=as_array("qlim", qlim, (self.n, 2)))
+
+    def with_placement_errors(self, errors) -> URDFRobot:
+        """A copy whose joint placements are off the file's by ``errors`` (n, 6).
+
+        Columns ``x, y, z`` (m), ``rx, ry, rz`` (rad): joint ``i``'s placement becomes
+        the file's times ``Tr(x, y, z) Rot(r)`` (the attribute ``placement_errors``).
+        What kinematic calibration identifies for a URDF robot
+        (:mod:`servocell.robots.calibration`).
+        """
+        return self._rebuilt(placement_errors=as_array("errors", errors, (self.n, 6)))
 
     def structure_key(self) -> tuple[bytes, ...]:
         """Bytes of the joint placements, axes, flange and tool (a diagram's cache key)."""
