@@ -352,7 +352,16 @@ class Identifiability:
     rtol: float
 
 
-def identifiability(J: np.ndarray, names: Sequence[str], rtol: float = 1e-6) -> Identifiability:
+#: A URDF chain's columns smaller than this, relative to the largest, are not seen: its
+#: exact dependencies (a turn about the joint axis through the measured point) are
+#: composed of general frames and leave ~1e-10 relative of finite-difference rounding
+#: where a DH table's leave exact zeros.
+URDF_UNSEEN = 1e-8
+
+
+def identifiability(
+    J: np.ndarray, names: Sequence[str], rtol: float = 1e-6, unseen: float = 1e-12
+) -> Identifiability:
     """Split the parameters into identifiable ones and ones to fix at nominal.
 
     Columns are normalized first (so metres and radians compare). They are then
@@ -363,6 +372,8 @@ def identifiability(J: np.ndarray, names: Sequence[str], rtol: float = 1e-6) -> 
     angle of the same link) is identified, deterministically. ``rtol`` = 1e-6 sits
     far above the ~1e-9 that exact dependencies show through finite differences
     and far below the ~1e-1 of the weakest genuine parameter of the IRB 4600.
+    A column whose norm is at most ``unseen`` times the largest is left out first
+    (the parameter does not move the point; :data:`URDF_UNSEEN` for a URDF robot).
     """
     J = as_array("J", J, (None, len(names)))
     rtol = positive("rtol", rtol)
@@ -370,7 +381,7 @@ def identifiability(J: np.ndarray, names: Sequence[str], rtol: float = 1e-6) -> 
     basis: list[np.ndarray] = []
     keep: list[int] = []
     for k in range(J.shape[1]):
-        if norms[k] <= 1e-12 * max(norms.max(), 1e-300):
+        if norms[k] <= unseen * max(norms.max(), 1e-300):
             continue  # the parameter does not move the point at all
         c = J[:, k] / norms[k]
         for _ in range(2):
@@ -495,7 +506,8 @@ def calibrate(
             "q", f"more than {len(idx) // 3} poses for {len(idx)} candidate parameters", len(q)
         )
     J0 = _jacobian(robot, q, tp, P0, idx)
-    ident = identifiability(J0, [names[k] for k in idx], rtol)
+    unseen = 1e-12 if has_dh_table(robot) else URDF_UNSEEN
+    ident = identifiability(J0, [names[k] for k in idx], rtol, unseen)
     free = [k for k in idx if names[k] in ident.identifiable]
 
     def table(x):
