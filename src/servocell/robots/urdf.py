@@ -225,10 +225,14 @@ def _check_joints(model: pin.Model, where: str) -> None:
     for j in range(1, model.njoints):
         jm, jname = model.joints[j], model.names[j]
         if jm.nq != 1 or jm.nv != 1 or not jm.shortname().startswith(_ONE_DOF):
+            # a URDF continuous joint is Pinocchio's (cos, sin) pair: two coordinates
+            hint = " (a continuous joint: make it revolute with a <limit>)" if jm.nq == 2 else ""
             raise InputError(
                 f"{where}: joint {jname}",
                 "a revolute (with limits) or prismatic joint",
-                f"{jm.shortname()} with {jm.nq} coordinates",
+                Described(
+                    f"{where}: joint {jname} is {jm.shortname()} with {jm.nq} coordinates{hint}"
+                ),
             )
         if model.parents[j] != j - 1:
             raise InputError(
