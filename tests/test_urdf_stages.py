@@ -150,3 +150,51 @@ def test_a_flange_link_no_joint_moves_is_refused(cell):
         preflight(c)
     assert info.value.field == "tool_robot.flange_link"
     assert "every joint" in info.value.expected
+
+
+@pytest.mark.parametrize(
+    ("stage", "field"),
+    [
+        ("joint_loop", "tool_robot.flange_link"),
+        ("camera_adjustment", "camera_robot.flange_link"),
+        ("tool_manipulation", "tool_robot.flange_link"),
+        ("pipeline", "camera_robot.flange_link"),
+        ("pipeline", "tool_robot.flange_link"),
+        ("vs_6dof", "tool_robot.flange_link"),
+        ("iso9283", "tool_robot.flange_link"),
+    ],
+)
+def test_the_flange_link_reaches_every_stage_that_builds_the_robot(cell, stage, field):
+    """Its parameters (SISO, joint loop) or the scene's robot (6-DOF) follow the field.
+
+    (tests/cell/test_field_coverage.py cannot set it on its built-in robots.)
+    """
+    from servocell.cell import stage_params
+
+    base = cell.replace(**{"camera_robot.model": URDF})
+    changed = base.replace(**{field: "ee_link"})
+    if stage in ("joint_loop", "camera_adjustment", "tool_manipulation"):
+        p0, p1 = stage_params(base, stage), stage_params(changed, stage)
+        assert p0 != p1 and "ee_link" in p1.values()
+    else:
+        which = field.split("_")[0]
+        robots = [getattr(cell_scene(c), f"{which}_robot") for c in (base, changed)]
+        assert [r.tip for r in robots] == ["tool0", "ee_link"]
+
+
+def test_a_prismatic_joint_is_refused_before_anything_runs(cell, tmp_path):
+    text = (
+        Path(URDF)
+        .read_text(encoding="utf-8")
+        .replace(
+            '<joint name="elbow_joint" type="revolute">',
+            '<joint name="elbow_joint" type="prismatic">',
+        )
+    )
+    path = tmp_path / "ur5_prismatic.urdf"
+    path.write_text(text, encoding="utf-8")
+    c = cell.replace(stages=("vs_6dof",), **{"tool_robot.model": str(path)})
+    with pytest.raises(ConfigError) as info:
+        preflight(c)
+    assert info.value.field == "tool_robot.model"
+    assert f"{path}: joint elbow_joint is prismatic" in str(info.value.got)

@@ -167,7 +167,10 @@ def nearby(cell: Cell, path: str) -> Any:
     return (_number(f, first, isinstance(first, int)), *v[1:])
 
 
-PATHS = [info.cell_path for info in fields()]
+#: Fields only a URDF robot takes (refused with the base cell's built-in robots): their
+#: reach of every stage is tested on a URDF cell in tests/test_urdf_stages.py.
+URDF_ONLY = frozenset({"camera_robot.flange_link", "tool_robot.flange_link"})
+PATHS = [info.cell_path for info in fields() if info.cell_path not in URDF_ONLY]
 CHANGED = {path: BASE.replace(**{path: nearby(BASE, path)}) for path in PATHS}
 
 
