@@ -28,7 +28,7 @@ import numpy as np
 
 from servocell._validate import as_array, positive
 from servocell.errors import InputError, UnreachablePoseError
-from servocell.robots.dh import DHRobot
+from servocell.robots.interface import Robot
 
 __all__ = ["ISO_ORDER", "MEASURING_PLANES", "TestCube", "corners", "test_cube"]
 
@@ -118,7 +118,7 @@ class TestCube:
         """Length of the measuring plane's diagonal (= the cube's space diagonal), m."""
         return float(np.sqrt(3.0) * self.size)
 
-    def joint_solutions(self, robot: DHRobot, q_ref=None) -> np.ndarray:
+    def joint_solutions(self, robot: Robot, q_ref=None) -> np.ndarray:
         """One joint solution (5, n) rad per pose, each nearest the previous (or ``q_ref``).
 
         Raises

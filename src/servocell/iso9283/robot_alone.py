@@ -51,7 +51,7 @@ from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.pipeline.sensing import move_duration, quintic
 from servocell.robots import calibration as cal
-from servocell.robots.dh import DHRobot
+from servocell.robots.interface import Robot
 from servocell.robots.models.irb4600 import ESTIMATED_GEAR_RATIO, RATED_SPEED_DEG_S
 
 __all__ = [
@@ -101,9 +101,9 @@ class RobotAlone:
 
     Attributes
     ----------
-    true_robot : DHRobot
+    true_robot : Robot
         How the arm really moves (kinematic error included), with its tool.
-    model_robot : DHRobot
+    model_robot : Robot
         The controller's model (inverse kinematics for the commands).
     joint_sigma_rad : (6,) ndarray
         Per-cycle joint repeatability noise (std), rad.
@@ -119,8 +119,8 @@ class RobotAlone:
         Where the kinematic error comes from.
     """
 
-    true_robot: DHRobot
-    model_robot: DHRobot
+    true_robot: Robot
+    model_robot: Robot
     joint_sigma_rad: np.ndarray = field(default_factory=lambda: np.zeros(6))
     encoder_resolution_rad: np.ndarray = field(default_factory=default_encoder_resolution)
     backlash_rad: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -149,8 +149,8 @@ class RobotAlone:
 
 
 def after_calibration(
-    robot: DHRobot, seed, *, measure_tool_point: bool = False, **overrides
-) -> tuple[DHRobot, DHRobot]:
+    robot: Robot, seed, *, measure_tool_point: bool = False, **overrides
+) -> tuple[Robot, Robot]:
     """``(true, model)``: a perturbed robot and the model our calibration identifies.
 
     The procedure of the ``robot-calibration`` scenario (same defaults,
@@ -182,8 +182,8 @@ def after_calibration(
 
 
 def configured_error(
-    robot: DHRobot, seed, length_std: float = 1e-3, angle_std_deg: float = 0.1
-) -> tuple[DHRobot, DHRobot]:
+    robot: Robot, seed, length_std: float = 1e-3, angle_std_deg: float = 0.1
+) -> tuple[Robot, Robot]:
     """``(true, model)``: a robot off nominal by a seeded draw, the nominal model uncalibrated."""
     true = cal.perturbed(
         robot, cal._rng(seed), length_std, positive("angle_std_deg", angle_std_deg) * _DEG

@@ -38,8 +38,8 @@ from servocell.errors import InputError
 from servocell.loops.bumpless_switch import sampled_weight
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.sensing import kabsch
-from servocell.robots import DHRobot
 from servocell.robots.ikine import pose_error
+from servocell.robots.interface import Robot
 from servocell.sim.block import Block
 
 __all__ = ["ReferenceImageError", "ToolPoseError"]
@@ -93,7 +93,7 @@ class ReferenceImageError(Block):
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
         The camera robot (its flange as end frame).
     stereo : StereoCamera
     n_points : int
@@ -108,7 +108,7 @@ class ReferenceImageError(Block):
 
     def __init__(
         self,
-        robot: DHRobot,
+        robot: Robot,
         stereo: StereoCamera,
         n_points: int,
         rows: np.ndarray,
@@ -208,7 +208,7 @@ class ToolPoseError(Block):
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
         The tool robot with the tool point as its end frame.
     stereo : StereoCamera
     markers : (K, 3) ndarray
@@ -224,7 +224,7 @@ class ToolPoseError(Block):
 
     def __init__(
         self,
-        robot: DHRobot,
+        robot: Robot,
         stereo: StereoCamera,
         markers: np.ndarray,
         frames_max: int,

@@ -2,8 +2,9 @@
 
 Built-in robots: :func:`irb4600` and :func:`ur5`; a user's robot from a DH table
 (:func:`load_dh_table`) or a URDF/xacro file (:func:`load_urdf`); by name or file:
-:func:`load_robot`. :func:`ikine_all` gives every inverse-kinematics solution and says
-how it found them.
+:func:`load_robot`. Every stage takes any of them through one interface,
+:class:`Robot` (:mod:`servocell.robots.interface`). :func:`ikine_all` gives every
+inverse-kinematics solution and says how it found them.
 """
 
 from servocell.robots.catalog import load_robot
@@ -14,6 +15,7 @@ from servocell.robots.ikine import analytic_geometry, ikine_analytic, ikine_nume
 
 # (ikine_ur itself is not re-exported: it would shadow its module servocell.robots.ikine_ur)
 from servocell.robots.ikine_ur import ur_geometry
+from servocell.robots.interface import Robot
 from servocell.robots.jacobian import geometric_jacobian
 from servocell.robots.models.irb4600 import irb4600
 from servocell.robots.models.ur5 import ur5
@@ -23,6 +25,7 @@ __all__ = [
     "DHLink",
     "DHRobot",
     "IKSolutions",
+    "Robot",
     "URDFRobot",
     "analytic_geometry",
     "dh_transform",
