@@ -95,6 +95,21 @@ def test_vs_6dof_runs_with_a_urdf_tool_robot(cell):
     assert _finite(m) and m["runs"]
 
 
+def test_vs_6dof_runs_with_a_urdf_camera_robot(cell):
+    """Eye-in-hand on the URDF (vs_6dof refused it: "robot: expected a DHRobot")."""
+    # the UR5 reaches ~0.85 m: its base 0.6 m from the stage-1 start viewpoint
+    m = _run(
+        cell,
+        "vs_6dof",
+        **{
+            "camera_robot.model": URDF,
+            "camera_robot.base_xyz_m": (0.75, -0.4, 0.2),
+            "camera_robot.payload_kg": 1.0,
+        },
+    )
+    assert _finite(m) and m["runs"]
+
+
 def test_iso9283_runs_with_a_urdf_tool_robot_and_calibrates_it(cell):
     m = _run(cell, "iso9283")
     assert _finite(m)

@@ -100,7 +100,11 @@ def chain_frames(robot, q) -> np.ndarray:
     A DH robot: its frames 0..n (:meth:`~servocell.robots.DHRobot.fkine_all`). A URDF
     robot (Pinocchio): the base, each joint's frame, then the flange (tip) frame.
     """
-    if hasattr(robot, "fkine_all"):
+    from servocell.robots.dh_math import has_dh_table
+
+    # a URDF robot's fkine_all starts at its first joint (frames whose z is the joint
+    # axis, for the Jacobian): the replay draws from the base
+    if has_dh_table(robot):
         return np.asarray(robot.fkine_all(q), float)
     import pinocchio as pin
 
