@@ -23,7 +23,7 @@ from servocell.robots.urdf import load_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "examples" / "robots" / "example-robot-data"
-UR5 = PACKAGE / "robots" / "ur_description" / "urdf" / "ur5_robot.urdf"
+UR5 = ROOT / "examples" / "robots" / "ur5" / "ur5_robot.urdf"
 
 
 def _base() -> np.ndarray:

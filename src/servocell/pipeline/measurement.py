@@ -49,8 +49,8 @@ from servocell.loops.bumpless_switch import sampled_weight
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.scene import camera_vector, stereo_with
 from servocell.pipeline.sensing import kabsch
-from servocell.robots import DHRobot
 from servocell.robots.ikine import pose_error
+from servocell.robots.interface import Robot
 from servocell.sim.block import Block
 
 __all__ = ["ReferenceImageError", "ToolPoseError"]
@@ -133,7 +133,7 @@ class ReferenceImageError(Block):
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
         The camera robot (its flange as end frame).
     stereo : StereoCamera
     n_points : int
@@ -153,7 +153,7 @@ class ReferenceImageError(Block):
 
     def __init__(
         self,
-        robot: DHRobot,
+        robot: Robot,
         stereo: StereoCamera,
         n_points: int,
         rows: np.ndarray,
@@ -261,7 +261,7 @@ class ToolPoseError(Block):
 
     Parameters
     ----------
-    robot : DHRobot
+    robot : Robot
         The tool robot with the tool point as its end frame.
     stereo : StereoCamera
     markers : (K, 3) ndarray
@@ -282,7 +282,7 @@ class ToolPoseError(Block):
 
     def __init__(
         self,
-        robot: DHRobot,
+        robot: Robot,
         stereo: StereoCamera,
         markers: np.ndarray,
         frames_max: int,
