@@ -339,7 +339,7 @@ def run(
         jobs=jobs,
     )
     if not quiet:  # the verdicts and warnings of the report, on the terminal too
-        from servocell.report.checks import folder_summary_lines
+        from servocell.report.user import folder_summary_lines
 
         for line in folder_summary_lines(out):
             err.print(line, highlight=False, markup=False)

@@ -369,6 +369,10 @@ OUTPUT_CHECKS = [
     ("vs_6dof", "hand_eye.error_m"),
     ("vs_6dof", "disturbances.tool_joint_rad"),
     ("vs_6dof", "control.wn_rad_s"),
+    # the laws' frames see the lighting, and a true camera off its calibration
+    ("vs_6dof", "lighting.noise_near_lamp_grey"),
+    ("vs_6dof", "camera.calibration_error_pp_px"),
+    ("vs_6dof", "camera.calibration_error_fu_rel"),
 ]
 
 

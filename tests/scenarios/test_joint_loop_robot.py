@@ -15,6 +15,7 @@ from servocell.scenarios.fig11 import FIG11_PARAMS
 from servocell.scenarios.joint_loop_robot import run_joint_loop
 
 URDF = Path(__file__).parents[1] / "robots" / "data" / "two_link.urdf"
+UR5_URDF = Path(__file__).parents[2] / "examples" / "robots" / "ur5" / "ur5_robot.urdf"
 EXAMPLE = Path(__file__).parents[2] / "examples" / "ur5_joint_loop.toml"
 SHORT = {
     **FIG11_PARAMS,
@@ -31,9 +32,15 @@ def test_config_accepts_ur5_and_a_robot_file_and_refuses_others(tmp_path, monkey
     (sc,) = userrun.scenarios_for(cfg)
     assert sc.params["robot"] == "ur5"
     monkeypatch.chdir(tmp_path)  # a robot file is relative to the working directory
-    (tmp_path / "arm.urdf").write_text(URDF.read_text())
+    (tmp_path / "arm.urdf").write_text(UR5_URDF.read_text())
     cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "arm.urdf"}})
     assert userrun.scenarios_for(cfg)[0].params["robot"] == "arm.urdf"
+    # a robot of other than six joints is refused before the stage runs, naming the field
+    (tmp_path / "two.urdf").write_text(URDF.read_text())
+    cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "two.urdf"}})
+    with pytest.raises(ConfigError) as err:
+        userrun.scenarios_for(cfg)
+    assert err.value.field == "tool_robot.model" and "6-joint" in err.value.expected
     assert load_config(EXAMPLE).tool_robot.model == "ur5"
     for bad in ("kuka", "missing.urdf", "arm.step"):
         with pytest.raises(ConfigError) as err:

@@ -106,9 +106,6 @@ UNUSED: dict[str, dict[str, str]] = {
     },
     "vs_6dof": {
         "camera.frame_noise_m": "the laws measure centroids of noisy images",
-        "camera.calibration_error_fu_rel": "the laws' camera is the calibrated one",
-        "camera.calibration_error_pp_px": "the laws' camera is the calibrated one",
-        "lighting": "the laws' pixel noise is camera.read_noise_grey alone",
         "camera.energy_per_frame_j": "no energy cost in the law comparison",
         "target.start_offset_m": "the stage-3 start is vs_6dof.stage3_offset_mm",
         "control.blend_time_s": "the laws start with the tool in view",
@@ -301,6 +298,10 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
         "stage3_rotation_deg": [_deg(a) for a in v.stage3_rotation_rad],
         "frames_averaged": cam.frames_averaged,
         "sigma_grey": cam.read_noise_grey,
+        # the frames' pixel noise is the read noise and the cell's lighting at the pose
+        "lighting": True,
+        # the true camera differs from the laws' by the calibration's stated error
+        "calibration_error": True,
         "distortion": list(cam.distortion),
         "latency_frames": cam.latency_frames,
         "joint_margin_deg": _deg(v.joint_margin_rad),

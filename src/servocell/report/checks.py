@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from servocell.cell.model import STAGES  # the stages of a cell, as the report names them
@@ -464,16 +463,3 @@ def summary_lines(findings: Mapping[str, tuple[list[Verdict], list[Finding]]]) -
         for w in warnings:
             lines.append(f"warning: {sid}: {w.message}")
     return lines
-
-
-def folder_summary_lines(out_dir: Path | str) -> list[str]:
-    """:func:`summary_lines` of the stages in an output folder (its metrics and manifest)."""
-    from servocell.manifest import read_manifest
-    from servocell.report.folder import read_folder_json
-    from servocell.report.user import truth_lines
-
-    data = read_folder_json(out_dir, "metrics.json") or {}
-    manifest = read_manifest(out_dir)
-    return summary_lines(folder_findings(manifest, data)) + truth_lines(
-        Path(out_dir), manifest or {}, data
-    )

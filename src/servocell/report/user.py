@@ -23,9 +23,9 @@ from servocell.io import MAX_TOML_BYTES, parse_toml
 from servocell.manifest import CONFIG_COPY
 from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
-from servocell.report.checks import Finding, Verdict, folder_findings, stage_of
+from servocell.report.checks import Finding, Verdict, folder_findings, stage_of, summary_lines
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.folder import FolderFileRefused, read_folder_file, skipped
+from servocell.report.folder import FolderFileRefused, read_folder_file, read_folder_json, skipped
 from servocell.report.format import flatten, format_value
 from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
 from servocell.report.tables import metrics_html
@@ -410,4 +410,15 @@ def build_user_report(
         f"{summary}\n{layout_html}\n{replay_html}\n{_params_section(out_dir, copy)}\n"
         f"{_config_section(copy)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
+    )
+
+
+def folder_summary_lines(out_dir: Path | str) -> list[str]:
+    """:func:`summary_lines` of the stages in an output folder (its metrics and manifest)."""
+    from servocell.manifest import read_manifest
+
+    data = read_folder_json(out_dir, "metrics.json") or {}
+    manifest = read_manifest(out_dir)
+    return summary_lines(folder_findings(manifest, data)) + truth_lines(
+        Path(out_dir), manifest or {}, data
     )

@@ -80,7 +80,14 @@ from servocell.loops.vs_6dof import (
 )
 from servocell.metrics import step_metrics
 from servocell.pipeline.cascade import outer_controller, time_grid
-from servocell.pipeline.scene import default_scene, true_mounting, viewpoint_pose
+from servocell.pipeline.scene import (
+    camera_rng,
+    default_scene,
+    stereo_with,
+    true_camera,
+    true_mounting,
+    viewpoint_pose,
+)
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
 from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics
@@ -193,6 +200,10 @@ def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, A
         tool_params = with_payload(tool_params, scene.tool_payload_kg)
     rng = np.random.default_rng(p["seed"])
     true_st, law_st = _stereo(scene, p["distortion"])
+    if p.get("calibration_error"):  # a user's cell: the true camera is off the calibration
+        v = true_camera(scene, camera_rng(np.random.SeedSequence(p["seed"])))
+        v[5:10] = np.asarray(p["distortion"], float)
+        true_st = stereo_with(true_st, v)
     return {
         "scene": scene,
         "rng": rng,
@@ -200,6 +211,17 @@ def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, A
         "true_stereo": true_st,
         "stereo": law_st,
     }
+
+
+def _grey(p: Mapping[str, Any], scene, T_world_camera: np.ndarray) -> float:
+    """Pixel noise std (grey levels) of the frames taken at a camera pose.
+
+    A user's cell (``p["lighting"]``): the sensor's read noise and the scene's
+    lighting at that pose, as the pipeline's pictures have it
+    (:meth:`~servocell.pipeline.scene.CellScene.pixel_noise`). The registered
+    scenario keeps its fixed ``sigma_grey``.
+    """
+    return scene.pixel_noise(T_world_camera) if p.get("lighting") else p["sigma_grey"]
 
 
 def _stage2(p, env):
@@ -222,7 +244,7 @@ def _stage2(p, env):
     T_desired = model.relative_pose(q_goal)
     s_star = stereo_features(st, tr.apply(T_desired, points))
     r_px = marker_radius_px(scene, T_goal, scene.reference_points, scene.reference_radius)
-    sigma = np.repeat(centroid_sigma(scene, p["sigma_grey"], r_px), 4)
+    sigma = np.repeat(centroid_sigma(scene, _grey(p, scene, T_goal), r_px), 4)
     rated = np.asarray(env["dyn_params"]["camera"].rated_speed)
     runs, ff = [], []
     for start, q0 in starts.items():
@@ -278,7 +300,7 @@ def _stage3(p, env):
     v0 = 1.875 * float(np.max(np.abs(q_goal - q0))) / move_s
     T_desired = tr.invert(T_wc) @ T_target
     r_px = marker_radius_px(scene, T_wc, tr.apply(T_target, points), scene.tool_marker_radius)
-    sigma = np.repeat(centroid_sigma(scene, p["sigma_grey"], r_px), 4)
+    sigma = np.repeat(centroid_sigma(scene, _grey(p, scene, T_wc), r_px), 4)
     s0 = stereo_features(st, tr.apply(model.relative_pose(q0), points))
     runs = []
     for label, family, opts in LAWS:
