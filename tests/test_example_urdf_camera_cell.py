@@ -99,6 +99,13 @@ def test_all_six_stages_run_at_15_hz_and_write_the_report(run_folder):
     # the robot by its URDF name and file, the camera by its calibration file
     assert "ur5" in text and "ur5_robot.urdf" in text and "imx290_8mm.yaml" in text
     assert manifest
+    # the cell's parameters show the values the calibration file gave, with the file as
+    # their source (the config copy names only the file)
+    assert re.search(
+        r'distortion</th><td>\[-0.185, 0.11, 0.0004, -0.0002, 0\]</td>.*?'
+        r'<td class="set">camera.file</td>',
+        text,
+    )
 
 
 _SHAPES = """() => {

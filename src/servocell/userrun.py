@@ -119,7 +119,44 @@ def fields_record(
                 "name": robot_name(which.removesuffix("_robot")),
                 "source": str(getattr(cell, which).model),
             }
-    return {"stage": stage, "read": read, "unused": skipped, "robots": robots}
+    return {
+        "stage": stage,
+        "read": read,
+        "unused": skipped,
+        "robots": robots,
+        "from_files": file_values(cell),
+    }
+
+
+#: The fields a calibration file sets (cell.file.with_files), in the file's units (SI).
+_FILE_FIELDS = {
+    "camera.file": (
+        "camera.resolution_px",
+        "camera.fu_m",
+        "camera.fv_m",
+        "camera.principal_point_px",
+        "camera.skew",
+        "camera.distortion",
+    ),
+}
+_FILE_FIELDS["stereo.file"] = (*_FILE_FIELDS["camera.file"], "stereo.baseline_m")
+
+
+def file_values(cell: Cell) -> dict[str, dict[str, Any]]:
+    """The values the cell's calibration file gave, by field: ``{"value", "file"}``.
+
+    The report shows them in the cell's parameters (its config copy names only the
+    file, and the report reads nothing outside the output folder).
+    """
+    source = "stereo.file" if cell.stereo.file else "camera.file" if cell.camera.file else None
+    if source is None:
+        return {}
+    out = {}
+    for path in _FILE_FIELDS[source]:
+        section, _, key = path.partition(".")
+        value = getattr(getattr(cell, section), key)
+        out[path] = {"value": list(value) if isinstance(value, tuple) else value, "file": source}
+    return out
 
 
 def failure_record(exc: BaseException, stage: str) -> dict[str, Any]:

@@ -12,6 +12,7 @@ relative to where it started, and the folder may be someone else's).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from html import escape
 from pathlib import Path
 from typing import Any
@@ -108,10 +109,23 @@ def _unit(unit: str) -> str:
     return f"<td>{escape(unit)}</td>" if unit else '<td class="null">\u2014</td>'
 
 
-def _table(rows: list[tuple[FieldInfo, Any, bool]], derived: dict[str, Any]) -> str:
+def _table(
+    rows: list[tuple[FieldInfo, Any, bool]],
+    derived: dict[str, Any],
+    from_files: Mapping[str, Any],
+) -> str:
     body = []
     for f, value, is_set in rows:
         key = f.path.rpartition(".")[2]
+        given = from_files.get(f.path)
+        if isinstance(given, Mapping) and not is_set and "value" in given:
+            shown = value_cell(given["value"], exact=True)
+            source = f'<td class="set">{escape(str(given.get("file", "file")))}</td>'
+            body.append(
+                f'<tr><th class="key" title="{escape(f.doc)}">{escape(key)}</th>{shown}'
+                f"{_unit(f.unit)}{source}<td>{escape(f.doc)}</td></tr>"
+            )
+            continue
         if value is not None:
             shown = value_cell(value, exact=True)  # the digits the file wrote
         elif f.path in derived:
@@ -130,11 +144,18 @@ def _table(rows: list[tuple[FieldInfo, Any, bool]], derived: dict[str, Any]) -> 
     )
 
 
-def cell_parameters_html(out_dir: Path, copy_name: str, data: bytes | None = None) -> str:
+def cell_parameters_html(
+    out_dir: Path,
+    copy_name: str,
+    data: bytes | None = None,
+    from_files: Mapping[str, Any] | None = None,
+) -> str:
     """The report section: a table per section of the cell (every key, value, unit, source).
 
     ``data`` is the copy's bytes when already read; else the folder's own file
     ``copy_name`` is read (:func:`servocell.report.folder.read_folder_file`).
+    ``from_files``: the values a calibration file gave (the run's record,
+    :func:`servocell.userrun.file_values`), shown with the file as their source.
     """
     parts = [f'<section id="{SECTION_ID}"><h2>Cell parameters</h2>']
     if data is None:
@@ -177,6 +198,6 @@ def cell_parameters_html(out_dir: Path, copy_name: str, data: bytes | None = Non
             f'<h3 id="{SECTION_ID}-{escape(section or "top")}">{head}</h3>'
             f'<p class="meta">{escape(doc)} \u00b7 {k} of {len(rows)} set by the file</p>'
         )
-        parts.append(_table(rows, params.derived))
+        parts.append(_table(rows, params.derived, from_files or {}))
     parts.append("</section>")
     return "".join(parts)
