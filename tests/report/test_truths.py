@@ -159,3 +159,23 @@ def test_a_pipeline_not_settled_by_its_horizon_is_warned_with_the_users_goal():
     )
     assert unsettled, (tail_mm, verdict)
     assert "against the goal 0.05 mm" in unsettled[0].message
+
+
+def test_camera_defaults_that_now_reach_a_stage_are_noted():
+    """Issue 27: defaults the stages ignored before (distortion, read noise, latency)."""
+    from servocell.report.truths import newly_read_defaults
+
+    records = {
+        "c-pipeline": {
+            "stage": "pipeline",
+            "read": ["camera.distortion", "camera.latency_frames"],
+        },
+        "c-camera-adjustment": {"stage": "camera_adjustment", "read": ["camera.latency_frames"]},
+    }
+    notes = newly_read_defaults({"camera": {"latency_frames": 2}}, records)
+    # latency is the file's own value: no note; distortion's default reaches the pipeline
+    assert len(notes) == 1 and notes[0].startswith("camera.distortion is not set")
+    assert "reaches pipeline" in notes[0]
+    both = newly_read_defaults({"camera": {}}, records)
+    assert any("camera_adjustment, pipeline" in n for n in both) and len(both) == 2
+    assert newly_read_defaults(None, records) == []

@@ -21,8 +21,10 @@ from servocell.report.folder import FolderFileRefused, read_folder_json
 
 __all__ = [
     "FIELDS_SUFFIX",
+    "NEWLY_READ_DEFAULTS",
     "failure_of",
     "fields_html",
+    "newly_read_defaults",
     "robots_html",
     "set_paths",
     "stage_fields",
@@ -157,3 +159,43 @@ def unread_messages(unread: Sequence[str] | None, copy_name: str) -> list[str]:
         f"{copy_name} sets {path}, which no stage of this run read (see each stage's fields read)"
         for path in unread
     ]
+
+
+#: Cell defaults that stages used to ignore and read since issue 27: field -> those stages.
+NEWLY_READ_DEFAULTS: dict[str, tuple[str, ...]] = {
+    "camera.distortion": ("pipeline", "iso9283"),
+    "camera.read_noise_grey": ("pipeline", "iso9283"),
+    "camera.latency_frames": ("camera_adjustment", "tool_manipulation", "pipeline", "iso9283"),
+}
+
+
+def newly_read_defaults(
+    given: Mapping[str, Any] | None, records: Mapping[str, Mapping[str, Any] | None]
+) -> list[str]:
+    """One note per camera default the file leaves unset that now reaches a stage of the run.
+
+    Earlier versions ignored these fields in those stages, so a cell that never set them
+    now sees the default camera (lens distortion, read noise, one frame of latency).
+    """
+    if given is None:
+        return []
+    written = set(set_paths(given))
+    notes = []
+    for path, stages in NEWLY_READ_DEFAULTS.items():
+        if path in written:
+            continue
+        reached = sorted(
+            {
+                str(r.get("stage"))
+                for r in records.values()
+                if isinstance(r, Mapping)
+                and r.get("stage") in stages
+                and path in r.get("read", ())
+            }
+        )
+        if reached:
+            notes.append(
+                f"{path} is not set in the file: its default now reaches {', '.join(reached)} "
+                "(earlier versions ignored it there); set it to your camera's value"
+            )
+    return notes

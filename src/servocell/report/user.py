@@ -35,6 +35,7 @@ from servocell.report.truths import (
     failure_of,
     failure_text,
     fields_html,
+    newly_read_defaults,
     robots_html,
     set_paths,
     stage_fields,
@@ -131,6 +132,14 @@ def _unread_html(unread: Sequence[str] | None, copy_name: str) -> str:
     if not unread:
         return f'{head}<p class="muted">None: every field the file sets was read.</p>'
     return head + "<p>" + ", ".join(f"<code>{escape(p)}</code>" for p in unread) + "</p>"
+
+
+def _defaults_html(notes: Sequence[str]) -> str:
+    """The camera defaults the file leaves unset that now reach a stage (issue 27)."""
+    if not notes:
+        return ""
+    items = "".join(f"<li>{escape(n)}</li>" for n in notes)
+    return f'<h3>Defaults that now take effect</h3><ul class="notes">{items}</ul>'
 
 
 def _verdict_word(verdicts: Sequence[Verdict]) -> tuple[str, str]:
@@ -325,7 +334,8 @@ def build_user_report(
         + "</p>"
         "<h3>Warnings</h3>"
         f"{_warnings_html(all_warnings, with_stage=True, unread=unread)}"
-        f"{_unread_html(unread_fields(given, records), copy.name)}</nav>"
+        f"{_unread_html(unread_fields(given, records), copy.name)}"
+        f"{_defaults_html(newly_read_defaults(given, records))}</nav>"
     )
 
     layout_html = ""
