@@ -151,8 +151,16 @@ def test_vs_6dof_and_iso9283_replays_keep_the_metrics_and_end_where_the_runs_did
         ends = _chain_tool_points(data, clip)[-1]
         assert np.linalg.norm(ends - clip["final_tool_position_m"]) < 1e-4, clip["name"]
         assert len(clip["t_s"]) <= rp.MAX_FRAMES
-    if stage == "vs_6dof":  # every law, from the offset start of both stages
-        assert len(data["clips"]) == 2 * len(vs_6dof.LAWS)
+    if stage == "vs_6dof":  # every law's run of both stages, its rotations included
+        names = {c["name"] for c in data["clips"]}
+        expected = {
+            f"stage {r['stage']}: {r['law']}"
+            + ("" if r["start"] == "offset" else f" from {r['start']}")
+            for r in with_replay.metrics["runs"]
+            if "diverged_at_s" not in r  # a run whose joints went non-finite is left out
+        }
+        assert names == expected
+        assert any(" from rot" in n for n in names)
     else:  # one cycle per pose of the cube, each with its own target
         assert len(data["clips"]) >= 5 and all("target" in c for c in data["clips"])
 
@@ -263,7 +271,7 @@ def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path
     assert result.exit_code == 0, result.output
     caps = {
         "caps-pipeline": [sum(rp.PIPELINE_PHASE_FRAMES)],
-        "caps-vs-6dof": [vs_6dof.REPLAY_FRAMES] * 2 * len(vs_6dof.LAWS),
+        "caps-vs-6dof": [vs_6dof.REPLAY_FRAMES] * 2 * len(vs_6dof.LAWS),  # the first ones
         "caps-iso9283": [iso9283.REPLAY_FRAMES] * 5,
     }
     for sid, frames in caps.items():

@@ -669,12 +669,15 @@ def compare_laws(
     return result
 
 
-#: Frames of each law's run in the replay (24 runs: the file stays about 2 MB).
+#: Frames of each law's run in the replay (48 runs: the file stays about 4 MB).
 REPLAY_FRAMES = 60
 
 
 def replay_of(env: Mapping[str, Any], results: Mapping[str, Any]) -> dict[str, Any]:
-    """The 3-D replay (:mod:`servocell.replay`) of each law's run from the offset start.
+    """The 3-D replay (:mod:`servocell.replay`) of each law's runs.
+
+    Every run: each law from the offset start of both stages, and from stage 2's
+    pure rotations about the optical axis (``retreat_deg``, the retreat problem).
 
     Stage 2 moves the camera robot (its true joints, the model's plus the compliance;
     the true camera pose) with the tool robot parked at stage 3's start; stage 3 moves
@@ -694,7 +697,7 @@ def replay_of(env: Mapping[str, Any], results: Mapping[str, Any]) -> dict[str, A
         t = traj.t[idx]
         for b, run in enumerate(stage["runs"]):
             q = traj.outputs["q_link"][b][idx] + stage["joint_error"]
-            if run["start"] != "offset" or not np.all(np.isfinite(q)):
+            if not np.all(np.isfinite(q)):
                 continue
             if key == "stage2":
                 q_cam, q_tool = q, rp.held(park, len(t))
@@ -706,7 +709,8 @@ def replay_of(env: Mapping[str, Any], results: Mapping[str, Any]) -> dict[str, A
                 final = stage["measure_pose"](traj.outputs["q_link"][b][-1])[:3, 3]
                 flags = (traj.outputs["in_view"][b][idx] > 0.5).astype(int).tolist()
                 what = "eye-to-hand"
-            name = f"{key.replace('stage', 'stage ')}: {run['law']}"
+            start = "" if run["start"] == "offset" else f" from {run['start']}"
+            name = f"{key.replace('stage', 'stage ')}: {run['law']}{start}"
             clips.append(
                 rp.make_clip(
                     scene,
