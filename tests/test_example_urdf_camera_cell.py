@@ -102,7 +102,7 @@ def test_all_six_stages_run_at_15_hz_and_write_the_report(run_folder):
     # the cell's parameters show the values the calibration file gave, with the file as
     # their source (the config copy names only the file)
     assert re.search(
-        r'distortion</th><td>\[-0.185, 0.11, 0.0004, -0.0002, 0\]</td>.*?'
+        r"distortion</th><td>\[-0.185, 0.11, 0.0004, -0.0002, 0\]</td>.*?"
         r'<td class="set">camera.file</td>',
         text,
     )

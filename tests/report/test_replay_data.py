@@ -278,7 +278,7 @@ def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path
         data = read_replay(out, f"{sid}-{rp.REPLAY_FILE}")
         assert [len(c["t_s"]) for c in data["clips"]][: len(frames)] == frames, sid
     size = (out / "report.html").stat().st_size
-    assert size < 10_000_000, f"{size:,} bytes"  # the paper cell, six stages: 6.4 MB
+    assert size < 10_000_000, f"{size:,} bytes"  # the paper cell, six stages: 8.5 MB
     page = (out / "report.html").read_text(encoding="utf-8")
     assert page.count("var THREE=") == 1  # three.js once, however many stages
 
