@@ -4,8 +4,8 @@ vs_6dof camera timings refused before anything is written."""
 import pytest
 from typer.testing import CliRunner
 
-from servocell.cell import ConfigError, load_cell
 from servocell.cli import app
+from servocell.config import ConfigError, load_cell
 from servocell.errors import InputError
 from servocell.io import MAX_TOML_DEPTH
 from servocell.sweep.config import load_sweep, parse_sweep
@@ -86,7 +86,7 @@ def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
 
 
 def test_the_timings_it_can_simulate_pass_the_preflight():
-    from servocell.cell import parse_cell
+    from servocell.config import parse_cell
     from servocell.userrun import preflight
 
     # a long mean of frames or a long latency may destabilise a law: a result (an

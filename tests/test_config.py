@@ -354,13 +354,13 @@ def test_a_bom_at_the_start_of_a_config_is_accepted(tmp_path):
     ],
 )
 def test_a_key_of_the_old_layout_says_where_it_moved(data, field, moved):
-    from servocell.cell.file import MOVED
+    from servocell.config.file import MOVED
 
     with pytest.raises(ConfigError) as info:
         parse_config({"stages": ["pipeline"], **data})
     assert info.value.field == field and f"it moved to {moved}" in str(info.value)
     # every new place exists in the schema
-    from servocell.cell.schema import fields
+    from servocell.config.schema import fields
 
     paths = {f.path for f in fields()} | {f.path.split(".")[0] for f in fields()}
     for target in MOVED.values():

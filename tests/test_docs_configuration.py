@@ -6,9 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from servocell.cell import Cell, parse_cell
-from servocell.cell.schema import fields
-from servocell.cell.stages import sampled_step
+from servocell.cell import Cell
+from servocell.config import parse_cell
+from servocell.config.schema import fields
+from servocell.scenarios.cell_stages import sampled_step
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGE = DOCS / "configuration.md"

@@ -7,8 +7,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from servocell.cell import check_cell, load_cell
 from servocell.cell.scene import angle_of_view
+from servocell.config import check_cell, load_cell
 from servocell.userrun import preflight, scenarios_for
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ur5_cell.toml"
@@ -45,7 +45,7 @@ def test_it_validates_and_passes_the_preflight(cell):
 
 def test_the_preflight_refuses_the_papers_viewpoint_sphere_with_this_lens(cell):
     """The narrow 38 deg view from 0.35 m does not show all four markers in both cameras."""
-    from servocell.cell import ConfigError
+    from servocell.config import ConfigError
 
     with pytest.raises(ConfigError) as info:
         preflight(cell.replace(**{"pipeline.sphere_radius_m": 0.35}))

@@ -18,9 +18,9 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from servocell.cell import load_cell
 from servocell.cell.model import STAGES
 from servocell.cli import app
+from servocell.config import load_cell
 from test_report import CHROMIUM, CHROMIUM_ARGS, _sync_playwright
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -30,8 +30,8 @@ from typer.testing import CliRunner
 import servocell
 from servocell.cli import app
 from servocell.errors import InputError
+from servocell.folder import SkippedFileWarning
 from servocell.report import build_report
-from servocell.report.folder import SkippedFileWarning
 
 runner = CliRunner()
 BIG = "9" * 5000  # over Python's 4300-digit limit of int(str)
@@ -83,7 +83,7 @@ def test_a_sweep_file_with_a_5000_digit_integer_exits_2(tmp_path):
 
 def test_a_5000_digit_float_mantissa_is_refused_too(tmp_path):
     # 9999...9.5 is a float for TOML: it parses (to inf) and the range check refuses it
-    from servocell.cell.file import ConfigError, load_cell
+    from servocell.config.file import ConfigError, load_cell
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'stages = ["camera_adjustment"]\n[camera]\nfu_m = {BIG}.5\n')
@@ -236,7 +236,7 @@ def test_the_size_cap_is_far_above_a_real_folder():
 def test_a_folder_file_is_opened_without_following_a_swapped_link(tmp_path, monkeypatch):
     # the checks are made on the opened descriptor: the file is opened once, by
     # os.open with O_NOFOLLOW | O_NONBLOCK, never stat'ed and re-opened by path
-    from servocell.report.folder import read_folder_file
+    from servocell.folder import read_folder_file
 
     out = _folder(tmp_path)
     opened = []

@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from servocell.cell import ConfigError, cell_scene, check_cell, load_cell
+from servocell.config import ConfigError, check_cell, load_cell
+from servocell.pipeline.scene import cell_scene
 from servocell.robots import load_urdf
 from servocell.userrun import preflight, scenarios_for
 
@@ -184,7 +185,7 @@ def test_the_flange_link_reaches_every_stage_that_builds_the_robot(cell, stage, 
 
     (tests/cell/test_field_coverage.py cannot set it on its built-in robots.)
     """
-    from servocell.cell import stage_params
+    from servocell.scenarios.cell_stages import stage_params
 
     base = cell.replace(**{"camera_robot.model": URDF})
     changed = base.replace(**{field: "ee_link"})

@@ -93,7 +93,7 @@ def test_preflight_refuses_what_the_models_cannot_run(data, field, fragment):
 @pytest.mark.parametrize("rate", [30.0, 33.0, 60.0, 100.0, 400.0])
 def test_any_frame_rate_gives_steps_on_the_frames_and_output_grid(rate):
     """dt divides the output step, which divides the frame period (issue 15, item 3)."""
-    from servocell.cell import stage_params
+    from servocell.scenarios.cell_stages import stage_params
 
     cell = parse_config({"stages": ["camera_adjustment"], "camera": {"frame_rate_hz": rate}})
     preflight(cell)

@@ -65,7 +65,8 @@ def reproduce(
     ] = "auto",
 ) -> None:
     """Reproduce registered paper scenarios into OUT (figures, metrics.json, report.html)."""
-    from servocell import scenarios
+    # reproduce registers the example sweep beside the paper's scenarios
+    from servocell import reproduce, scenarios  # noqa: F401
 
     if list_:
         for sc in scenarios.all_scenarios():
@@ -212,8 +213,8 @@ def report(
 
     from rich.markup import escape
 
+    from servocell.folder import SkippedFileWarning
     from servocell.report import write_report
-    from servocell.report.folder import SkippedFileWarning
 
     with _user_errors("a readable, writable folder"), warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always", SkippedFileWarning)
@@ -346,7 +347,7 @@ def run(
     # a stage that failed mid-run: the others' outputs and the report are written
     from rich.markup import escape
 
-    from servocell.report.folder import read_folder_json
+    from servocell.folder import read_folder_json
 
     failed = failed_stages(read_folder_json(out, "metrics.json") or {}, ids)
     for sid, message in failed.items():
@@ -369,7 +370,7 @@ def schema(
 
         typer.echo(json.dumps(config_schema(), indent=2))
         return
-    from servocell.cell.schema import render
+    from servocell.config.schema import render
 
     typer.echo(render(), nl=False)
 

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from servocell import __version__
+from servocell.folder import read_folder_json
 from servocell.io import atomic_write_json, read_json_object
 
 MANIFEST_NAME = "manifest.json"
@@ -134,7 +135,7 @@ def read_manifest(out_dir: Path | str) -> dict[str, Any] | None:
     """The manifest of ``out_dir``, or ``None`` when the folder has none (an older version).
 
     Read as the folder's own regular file, size-capped
-    (:func:`servocell.report.folder.read_folder_json`): the folder may be someone else's.
+    (:func:`servocell.folder.read_folder_json`): the folder may be someone else's.
 
     Raises
     ------
@@ -143,8 +144,6 @@ def read_manifest(out_dir: Path | str) -> dict[str, Any] | None:
     FolderFileRefused
         If it is not a regular file of the folder (a link out, a loop, a FIFO, a folder).
     """
-    from servocell.report.folder import read_folder_json  # the report imports this module
-
     return read_folder_json(out_dir, MANIFEST_NAME)
 
 

@@ -49,17 +49,20 @@ from __future__ import annotations
 import json
 import warnings
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from servocell import transforms as tr
+from servocell.folder import FolderFileRefused, read_folder_file
 from servocell.replay_meshes import MAX_TRIANGLES, robot_shapes
 
 __all__ = [
     "DECIMALS",
     "FORMAT",
     "MAX_FRAMES",
+    "MAX_REPLAY_BYTES",
     "REPLAY_FILE",
     "VERSION",
     "ReplayError",
@@ -71,6 +74,7 @@ __all__ = [
     "held",
     "make_clip",
     "pipeline_replay",
+    "read_replay",
     "replay_files",
     "scene_replay",
     "seen_by_each",
@@ -212,9 +216,9 @@ def _stage1_joints(scene, s1, t: np.ndarray) -> np.ndarray:
     """The camera robot's joints (len(t), 6) along stage 1's moves (quintic legs).
 
     Leg ``k`` starts at ``trace_t[k - 1]``, moves ``path_q[k - 1] -> path_q[k]`` in
-    :func:`~servocell.pipeline.sensing.move_duration` and holds for the picture.
+    :func:`~servocell.geometry.move_duration` and holds for the picture.
     """
-    from servocell.pipeline.sensing import move_duration, quintic
+    from servocell.geometry import move_duration, quintic
 
     path, starts = np.asarray(s1.path_q, float), np.asarray(s1.trace_t, float)
     speed = scene.rated_speed("camera")
@@ -560,3 +564,25 @@ def _check_shapes(shapes: Any, where: str) -> None:
         raise ReplayError(
             f"{where}.shapes: {triangles:,} triangles, at most {2 * MAX_TRIANGLES:,}"
         )
+
+
+#: A replay file is at most this large, bytes; a run's is a few hundred kB.
+MAX_REPLAY_BYTES = 8_000_000
+
+
+def read_replay(out_dir: Path | str, name: object) -> dict:
+    """A stage's 3-D replay data (:func:`servocell.folder.read_folder_file`, then :func:`decode`).
+
+    Raises
+    ------
+    FolderFileRefused
+        See :func:`read_folder_file`; also when the bytes are not a replay the viewer
+        can play (the reason names the first problem found).
+    FileNotFoundError
+        No such file.
+    """
+    data = read_folder_file(out_dir, name, max_bytes=MAX_REPLAY_BYTES)
+    try:
+        return decode(data)
+    except ReplayError as err:
+        raise FolderFileRefused(str(name), f"not a replay file ({err})") from None

@@ -42,6 +42,7 @@ from servocell.manifest import (
 from servocell.report import write_report
 from servocell.scenarios.registry import Scenario
 from servocell.sim import codegen, engines
+from servocell.sweep import example as sweep_example  # noqa: F401  registers the example sweep
 from servocell.workers import stop_pool, survives_pickling, worker_init
 
 #: Each scenario's last seconds, kept beside the compiled builds so that a run into a

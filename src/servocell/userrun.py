@@ -2,8 +2,8 @@
 
 Each stage of the :class:`~servocell.cell.Cell` becomes an unregistered
 :class:`~servocell.scenarios.registry.Scenario` built from the same run functions
-as the paper's scenarios, with the parameters :func:`servocell.cell.stage_params`
-derives from the cell (the 6-DOF stages on :func:`servocell.cell.cell_scene`), so the
+as the paper's scenarios, with the parameters :func:`servocell.scenarios.cell_stages.stage_params`
+derives from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so the
 outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
 same shape. :func:`preflight` runs every check that needs the models before any
 stage runs or anything is written, the reach of every pose a 6-DOF stage solves for
@@ -28,10 +28,11 @@ from typing import Any
 import numpy as np
 
 from servocell._validate import joint_angles_within
-from servocell.cell import UNUSED, Cell, cell_scene, stage_params
+from servocell.cell import Cell
 from servocell.config import ConfigError
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import Described, InputError, ServocellError
+from servocell.pipeline.scene import cell_scene
 from servocell.scenarios import (
     camera_adjustment,
     iso9283,
@@ -39,6 +40,7 @@ from servocell.scenarios import (
     pipeline,
     tool_manipulation,
 )
+from servocell.scenarios.cell_stages import UNUSED, stage_params
 from servocell.scenarios.registry import Scenario
 
 #: Frames a pipeline measurement may average (stage 1's M); more is not a cell.
@@ -92,13 +94,14 @@ def fields_record(
     """What ``stage`` reads of the cell, for the report (``<id>-fields.json``).
 
     Keys: ``stage``; ``read`` (the file paths of the fields the stage reads, schema
-    order); ``unused`` (file path to the reason, from :data:`servocell.cell.UNUSED`);
+    order); ``unused`` (file path to the reason, from
+    :data:`servocell.scenarios.cell_stages.UNUSED`);
     ``robots`` (per robot section the stage reads: the robot's ``name``, its URDF's
     ``<robot name=...>`` or its table's name, and its ``source``, the model as the
     cell names it). ``robot_name("camera" | "tool")``: the loaded robot's name (default:
     loads it; :func:`scenarios_for` loads each robot once for all its stages).
     """
-    from servocell.cell.schema import fields
+    from servocell.config.schema import fields
 
     if robot_name is None:
         robot_name = functools.partial(_robot_name, cell)

@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from servocell.camera import load_calibration, load_stereo_calibration
 from servocell.camera.calibration_file import MAX_FILE_BYTES, file_ranges
 from servocell.camera.hand_eye_file import load_hand_eye
-from servocell.cell import ConfigError, parse_cell
 from servocell.cell import model as m
 from servocell.cell.quantity import declared_range
+from servocell.config import ConfigError, parse_cell
 from servocell.errors import InputError
 
 K = np.array([[612.5, 0.0, 318.2], [0.0, 610.1, 242.7], [0.0, 0.0, 1.0]])

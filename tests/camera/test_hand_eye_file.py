@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from servocell.camera.hand_eye_file import load_hand_eye
-from servocell.cell import ConfigError, parse_cell
+from servocell.config import ConfigError, parse_cell
 from servocell.errors import InputError
 from servocell.pipeline.scene import cell_scene
 

@@ -21,8 +21,8 @@ from servocell.camera.calibration_file import (
     STEREO_FOCAL_TOLERANCE,
     STEREO_ROTATION_TOLERANCE_RAD,
 )
-from servocell.cell import ConfigError, load_cell, parse_cell
-from servocell.cell.file import to_file_dict
+from servocell.config import ConfigError, load_cell, parse_cell
+from servocell.config.file import to_file_dict
 
 W, H = 1280, 1024
 PITCH = 3.45e-6

@@ -19,9 +19,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from servocell.cell import Cell, ConfigError, load_cell, parse_cell
-from servocell.cell.file import to_file_dict, with_files
-from servocell.cell.schema import fields
+from servocell.cell import Cell
+from servocell.config import ConfigError, load_cell, parse_cell
+from servocell.config.file import to_file_dict, with_files
+from servocell.config.schema import fields
 
 PITCH = 3.45e-6
 FX, FY, CX, CY, SKEW = 1000.5, 1001.25, 640.5, 510.75, 0.0
@@ -217,7 +218,7 @@ def test_a_missing_file_is_refused_naming_the_field_and_the_resolved_path(tmp_pa
 
 def test_the_file_values_reach_the_stages_camera(tmp_path):
     """The scene's camera (what every stage builds) is the file's, at the pitch."""
-    from servocell.cell.scene import camera_model
+    from servocell.camera.cell_camera import camera_model
 
     calib = _ros1(tmp_path / "camera.yaml")
     cell = load_cell(_cell_file(tmp_path, {"file": calib.name, "pixel_pitch_m": PITCH}))

@@ -1,6 +1,6 @@
 """The camera fields every stage must see (issue 27, "Done when"): a fixed matrix.
 
-Not derived from :data:`~servocell.cell.UNUSED` (that list could be wrong with the
+Not derived from :data:`~servocell.scenarios.cell_stages.UNUSED` (that list could be wrong with the
 stages): for each (field, stage) pair below, the stage runs on a small cell with the
 field at two values and its metrics must differ.
 
@@ -21,7 +21,9 @@ from typing import Any
 import matplotlib.pyplot as plt
 import pytest
 
-from servocell.cell import Cell, cell_scene, stage_params
+from servocell.cell import Cell
+from servocell.pipeline.scene import cell_scene
+from servocell.scenarios.cell_stages import stage_params
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),

@@ -1,17 +1,17 @@
 """Every cell field reaches every stage that can use it (issue 15, item 5).
 
-The fields come from the schema (:func:`servocell.cell.schema.fields`); each is
+The fields come from the schema (:func:`servocell.config.schema.fields`); each is
 changed alone to a valid nearby value (:func:`nearby`: a number x 1.1, another
 choice, a list item changed, an unset field set), from a base cell with tiny study
 settings. Per stage:
 
 - SISO stages and the joint loop take only their parameters
-  (:func:`~servocell.cell.stage_params`), so a field that leaves them unchanged
+  (:func:`~servocell.scenarios.cell_stages.stage_params`), so a field that leaves them unchanged
   cannot change the output; every field that changes them is run and the metrics
   compared exactly. A field changes the output <=> it is not in
-  :data:`~servocell.cell.UNUSED` for the stage.
+  :data:`~servocell.scenarios.cell_stages.UNUSED` for the stage.
 - The 6-DOF stages (seconds per run) take their parameters and the scene
-  (:func:`~servocell.cell.cell_scene`). One base run per stage on a scene that
+  (:func:`~servocell.pipeline.scene.cell_scene`). One base run per stage on a scene that
   records which attributes the stage reads; a field is *read* by the stage if it
   changes its parameters or a scene attribute the stage read. Read <=> not listed
   unused. A few fields are then run and their output compared (short horizons).
@@ -33,13 +33,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from servocell.cell import UNUSED, Cell, cell_scene, check_cell, parse_cell, stage_params
+from servocell.cell import Cell
 from servocell.cell import model as m
-from servocell.cell.file import to_file_dict, with_files
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
-from servocell.cell.schema import fields
-from servocell.pipeline.scene import CellScene
+from servocell.config import check_cell, parse_cell
+from servocell.config.file import to_file_dict, with_files
+from servocell.config.schema import fields
+from servocell.pipeline.scene import CellScene, cell_scene
+from servocell.scenarios.cell_stages import UNUSED, stage_params
 
 # CasADi's interpreter, not generated C: every changed constant is a new build, and a C
 # build takes 2-6 s (the interpreter gives the same results, slower per step)

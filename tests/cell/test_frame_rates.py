@@ -18,9 +18,11 @@ import matplotlib.pyplot as plt
 import pytest
 from typer.testing import CliRunner
 
-from servocell.cell import Cell, cell_scene, stage_params
+from servocell.cell import Cell
 from servocell.cell.model import STAGES
 from servocell.cli import app
+from servocell.pipeline.scene import cell_scene
+from servocell.scenarios.cell_stages import stage_params
 from servocell.userrun import preflight
 
 pytestmark = [

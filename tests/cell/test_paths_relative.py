@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from servocell.cell import ConfigError, load_cell, parse_cell
-from servocell.cell.file import resolve_paths
+from servocell.config import ConfigError, load_cell, parse_cell
+from servocell.config.file import resolve_paths
 from servocell.report.cell_params import cell_parameters
 
 ROOT = Path(__file__).parents[2]

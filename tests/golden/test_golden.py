@@ -3,7 +3,10 @@
 import pytest
 
 from golden.golden import differences, load, strip_wall_clock
-from servocell import scenarios
+from servocell import (
+    reproduce,  # noqa: F401  registers the example sweep
+    scenarios,
+)
 from servocell.io import to_jsonable
 
 GOLDEN = load()

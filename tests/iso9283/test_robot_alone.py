@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from servocell.errors import InputError
+from servocell.geometry import move_duration, quintic
 from servocell.iso9283 import cycle_plan, pose_characteristics, test_cube
 from servocell.iso9283.robot_alone import (
     ABB_IRB4600_RP_M,
@@ -18,7 +19,6 @@ from servocell.iso9283.robot_alone import (
     run_robot_alone,
 )
 from servocell.pipeline.scene import default_scene
-from servocell.pipeline.sensing import move_duration, quintic
 from servocell.scenarios.robot_calibration import PARAMS as CALIBRATION_SCENARIO
 
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from servocell import transforms as tr
+from servocell.geometry import kabsch
 from servocell.pipeline.budget import two_marker_case
 from servocell.pipeline.scene import default_scene, viewpoint_pose
-from servocell.pipeline.sensing import kabsch
 from servocell.pipeline.stage3 import pose_jacobian_rank, run_stage3
 
 _DEG = math.pi / 180.0
@@ -103,7 +103,7 @@ def test_compiled_equals_numpy_and_linearized_fit_equals_kabsch(cell):
 def test_stacked_kabsch_is_bit_identical_to_kabsch_per_measurement():
     from scipy.spatial.transform import Rotation
 
-    from servocell.pipeline.sensing import _kabsch_stack
+    from servocell.geometry import kabsch_stack
 
     rng = np.random.default_rng(7)
     pts = rng.normal(size=(4, 3)) * 0.05
@@ -113,6 +113,6 @@ def test_stacked_kabsch_is_bit_identical_to_kabsch_per_measurement():
         meas.append(tr.apply(T, pts) + rng.normal(size=(4, 3)) * 1e-4)
     meas.append(-meas[0])  # a mirrored measurement: the det(...) = -1 branch
     meas = np.array(meas)
-    got = _kabsch_stack(pts, meas)
+    got = kabsch_stack(pts, meas)
     for k in range(len(meas)):
         assert np.array_equal(got[k], kabsch(pts, meas[k]))

@@ -10,9 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from servocell import transforms as tr
+from servocell.geometry import kabsch
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.scene import default_scene, viewpoint_pose
-from servocell.pipeline.sensing import features, kabsch, seen, triangulate
+from servocell.pipeline.sensing import features, seen, triangulate
 from servocell.robots.ikine import pose_error
 
 _DEG = math.pi / 180.0

@@ -14,13 +14,14 @@ import pytest
 
 from servocell import sim
 from servocell import transforms as tr
-from servocell.cell import Cell, cell_scene
-from servocell.cell.file import ConfigError
+from servocell.cell import Cell
+from servocell.config.file import ConfigError
 from servocell.imaging import render_markers
 from servocell.imaging.render import Marker
 from servocell.pipeline.measurement import ReferenceImageError, ToolPoseError
 from servocell.pipeline.scene import (
     camera_vector,
+    cell_scene,
     default_lighting,
     default_scene,
     true_camera,
@@ -220,7 +221,7 @@ def test_pipeline_latency_zero_is_refused_up_front():
 
 
 def test_lighting_section_is_checked_like_any_cell_section():
-    from servocell.cell import parse_cell
+    from servocell.config import parse_cell
 
     cell = parse_cell({"stages": ["pipeline"], "lighting": {"lamp_direction_deg": [35.0, 65.0]}})
     assert cell.lighting.lamp_direction_rad == pytest.approx((35.0 * _DEG, 65.0 * _DEG))

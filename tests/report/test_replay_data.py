@@ -12,10 +12,13 @@ from hypothesis import strategies as st
 
 from servocell import replay as rp
 from servocell import transforms as tr
-from servocell.cell import Cell, cell_scene, stage_params
+from servocell.cell import Cell
+from servocell.folder import FolderFileRefused
 from servocell.pipeline.run import run_pipeline
-from servocell.report.folder import MAX_REPLAY_BYTES, FolderFileRefused, read_replay
+from servocell.pipeline.scene import cell_scene
+from servocell.replay import MAX_REPLAY_BYTES, read_replay
 from servocell.scenarios import pipeline
+from servocell.scenarios.cell_stages import stage_params
 
 #: A pipeline short enough for a unit test (stages 2 and 3 a few tenths of a second).
 SHORT = {"pipeline.stage2_horizon_s": 0.3, "pipeline.stage3_settle_s": 0.3}
@@ -294,7 +297,7 @@ def test_the_page_shows_a_refused_replay_as_a_note(tmp_path, data):
     """A replay linked from outside the folder is not embedded; the page says why."""
     import warnings
 
-    from servocell.report.folder import SkippedFileWarning
+    from servocell.folder import SkippedFileWarning
     from servocell.report.replay_section import replay_section
 
     outside = tmp_path / "elsewhere.json"

@@ -22,14 +22,14 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from servocell.cli import app
-from servocell.report import build_report
-from servocell.report.folder import (
+from servocell.folder import (
     PNG_SIGNATURE,
     FolderFileRefused,
     SkippedFileWarning,
     check_plain_name,
     read_folder_file,
 )
+from servocell.report import build_report
 
 runner = CliRunner()
 
@@ -200,7 +200,7 @@ def test_the_report_command_warns_on_stderr_and_still_writes_the_page(tmp_path, 
 
 
 def test_an_oversized_file_is_refused(tmp_path, monkeypatch):
-    from servocell.report import folder
+    from servocell import folder
 
     out = _folder(tmp_path, ["demo.png"])
     monkeypatch.setattr(folder, "MAX_FIGURE_BYTES", 10)

@@ -17,8 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from servocell.folder import SkippedFileWarning
 from servocell.report import write_report
-from servocell.report.folder import SkippedFileWarning
 from servocell.report.sweep_plots import (
     MAX_FACTORS,
     Column,

@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from servocell.cell import ConfigError, load_cell
 from servocell.cli import app
+from servocell.config import ConfigError, load_cell
 from servocell.errors import InputError
 from servocell.robots import load_robot, load_urdf, xacro_sandbox
 from servocell.robots.dh_file import parse_dh_table

@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from servocell.cell import Cell, parse_cell, stage_params
-from servocell.cell.file import ConfigError
+from servocell.cell import Cell
 from servocell.cli import app
+from servocell.config import parse_cell
+from servocell.config.file import ConfigError
+from servocell.scenarios.cell_stages import stage_params
 from servocell.scenarios.siso_inner import link_scales, siso_inner
 from servocell.userrun import preflight, run_cost
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servocell.cell import load_cell
+from servocell.config import load_cell
 from servocell.errors import InputError
 from servocell.sweep.config import parse_sweep
 from servocell.sweep.runner import load_results, run_sweep

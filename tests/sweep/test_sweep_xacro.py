@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from servocell.cell import ConfigError
 from servocell.cli import app
+from servocell.config import ConfigError
 from servocell.errors import InputError
 from servocell.robots import xacro_sandbox
 from servocell.sweep import load_results, load_sweep, run_sweep

@@ -17,7 +17,7 @@
 a stereo calibration (pose from their rectification and projection matrices).
 
 :func:`load_cell_camera` and :func:`load_cell_stereo` give a file as the cell's
-camera fields (``camera.file``, ``stereo.file``; :func:`servocell.cell.file.with_files`):
+camera fields (``camera.file``, ``stereo.file``; :func:`servocell.config.file.with_files`):
 the cell's five-coefficient lens, and for a rig two alike cameras with parallel axes
 within the ``STEREO_*`` tolerances (else refused naming the key and the figure).
 

@@ -1,7 +1,7 @@
 """The user's cell as frozen dataclasses of SI values (:class:`Cell`).
 
 One class per section of the configuration file, one field per quantity; the file
-(:mod:`servocell.cell.file`), the schema (``servocell schema``) and every stage read
+(:mod:`servocell.config.file`), the schema (``servocell schema``) and every stage read
 these fields and nothing else. Each field carries its documentation, range and
 file unit (:func:`~servocell.cell.quantity.quantity`); angles are radians and
 lengths metres here, degrees and metres (or mm where the name says so) in the
@@ -669,7 +669,7 @@ class Iso9283Study:
 class Cell:
     """A whole cell: robots, camera, layout, uncertainties, controllers, goals, stages.
 
-    Build one with :func:`servocell.cell.load_cell` (a TOML file) or directly
+    Build one with :func:`servocell.config.load_cell` (a TOML file) or directly
     (``Cell(camera=Camera(frame_rate_hz=30.0))``); :meth:`replace` changes fields by
     dotted path.
     """
@@ -704,7 +704,7 @@ class Cell:
         """A copy with fields changed by dotted path: ``cell.replace(**{"camera.fu_m": 4e-3})``.
 
         Values are SI (the cell's units). Unknown paths raise ``KeyError``; the
-        result is not validated (use :func:`servocell.cell.check_cell`).
+        result is not validated (use :func:`servocell.config.check_cell`).
         """
         out = self
         for path, value in changes.items():

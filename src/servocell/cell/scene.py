@@ -1,8 +1,10 @@
-"""What the stages build from a :class:`~servocell.cell.model.Cell`: cameras, poses, scene.
+"""The numbers every stage derives alike from a :class:`~servocell.cell.model.Cell`.
 
-Functions here (and :func:`servocell.pipeline.scene.cell_scene`, the 6-DOF scene)
-are the one place where the cell's numbers become models, so every stage sees the
-same camera and the same layout.
+Pixel pitch, angle of view and poses, pure functions of the cell's values; the
+models built from them (the camera, the 6-DOF scene) are
+:func:`servocell.pipeline.scene.camera_model` and
+:func:`servocell.pipeline.scene.cell_scene`, so every stage sees the same camera and
+the same layout.
 """
 
 from __future__ import annotations
@@ -13,11 +15,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from servocell import transforms as tr
-from servocell.camera import PinholeCamera
 from servocell.cell.model import Camera
 from servocell.cell.quantity import FILE_UNITS, significant
 
-__all__ = ["angle_of_view", "camera_model", "in_file_unit", "pixel_pitch", "pose"]
+__all__ = ["angle_of_view", "in_file_unit", "pixel_pitch", "pose"]
 
 #: The paper's lens: its angle of view when neither the pitch nor the angle is given.
 PAPER_ANGLE_OF_VIEW_RAD = math.radians(120.0)
@@ -50,31 +51,6 @@ def angle_of_view(cam: Camera) -> float:
     if cam.pixel_pitch_m is None:
         return PAPER_ANGLE_OF_VIEW_RAD
     return 2.0 * math.atan(cam.resolution_px[0] * cam.pixel_pitch_m / (2.0 * cam.fu_m))
-
-
-def camera_model(cam: Camera) -> PinholeCamera:
-    """One camera of the pair on the metric image plane (``unit="m"``); ``.to_pixels()`` for px.
-
-    Distortion is not part of this model (the stages that use it apply it to
-    their true images: :mod:`servocell.scenarios.vs_6dof`).
-    """
-    pitch = pixel_pitch(cam)
-    w, h = cam.resolution_px
-    u0, v0 = (w / 2.0, h / 2.0) if cam.principal_point_px is None else cam.principal_point_px
-    kwargs = {}
-    if cam.skew:
-        kwargs["skew"] = cam.skew * pitch
-    return PinholeCamera(
-        fu=cam.fu_m,
-        fv=cam.fu_m if cam.fv_m is None else cam.fv_m,
-        u0=u0 * pitch,
-        v0=v0 * pitch,
-        angle_of_view=angle_of_view(cam),
-        image_size=(w * pitch, h * pitch),
-        unit="m",
-        pixel_pitch=pitch,
-        **kwargs,
-    )
 
 
 def in_file_unit(value: float, unit: str) -> float:

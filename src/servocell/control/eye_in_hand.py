@@ -31,7 +31,7 @@ from servocell.transforms import invert
 __all__ = ["EyeInHand"]
 
 
-def _rotate_twist_jacobian(R: np.ndarray, J: np.ndarray) -> np.ndarray:
+def rotate_twist_jacobian(R: np.ndarray, J: np.ndarray) -> np.ndarray:
     # R (..., 3, 3), J (..., 6, n): for one matrix exactly R.T @ J[:3], R.T @ J[3:]
     Rt = np.swapaxes(R, -1, -2)
     out = np.empty_like(J)
@@ -82,7 +82,7 @@ class EyeInHand:
         """
         frames = self.robot.fkine_all(q)
         T_wc = frames[..., -1, :, :] @ self.robot.tool @ self.T_tool_camera
-        return _rotate_twist_jacobian(
+        return rotate_twist_jacobian(
             T_wc[..., :3, :3], geometric_jacobian(frames, T_wc[..., :3, 3])
         )
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servocell.camera.mounting import check_rigid
-from servocell.control.eye_in_hand import _rotate_twist_jacobian
+from servocell.control.eye_in_hand import rotate_twist_jacobian
 from servocell.control.joint_rates import JointLimits, resolve_joint_rates
 from servocell.robots.interface import Robot, check_robot
 from servocell.robots.jacobian import geometric_jacobian
@@ -81,7 +81,7 @@ class EyeToHand:
         """
         frames = self.robot.fkine_all(q)
         T_wc = self.T_world_camera
-        return -_rotate_twist_jacobian(T_wc[:3, :3], geometric_jacobian(frames, T_wc[:3, 3]))
+        return -rotate_twist_jacobian(T_wc[:3, :3], geometric_jacobian(frames, T_wc[:3, 3]))
 
     def joint_rates(
         self,

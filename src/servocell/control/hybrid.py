@@ -28,8 +28,13 @@ from servocell._validate import as_array, positive
 from servocell.camera.models import PinholeCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
-from servocell.control.ibvs import _check_camera, se3_exp
-from servocell.control.theta_u import _check_rotation, _theta_u, theta_u, theta_u_interaction
+from servocell.control.ibvs import check_camera, se3_exp
+from servocell.control.theta_u import (
+    check_rotation,
+    theta_u,
+    theta_u_interaction,
+    theta_u_unchecked,
+)
 from servocell.errors import InputError
 from servocell.transforms import apply, invert
 
@@ -73,7 +78,7 @@ def hybrid_error(
     xy = as_array("xy", xy, (2,))
     xy_star = as_array("xy_star", xy_star, (2,))
     Z, Zs = positive("depth", depth), positive("depth_star", depth_star)
-    tu = theta_u(_check_rotation("R_desired_current", R_desired_current))
+    tu = theta_u(check_rotation("R_desired_current", R_desired_current))
     return np.concatenate([xy - xy_star, [np.log(Z / Zs)], tu])
 
 
@@ -102,7 +107,7 @@ class HybridController:
     smooth_start_mu: float | None = None
 
     def __post_init__(self) -> None:
-        _check_camera(self.camera)
+        check_camera(self.camera)
         Td = check_rigid("T_desired_camera_target", self.T_desired_camera_target).copy()
         p = as_array("reference_point", self.reference_point, (3,)).copy()
         pc = apply(Td, p)
@@ -161,7 +166,7 @@ class HybridController:
         """:meth:`e1` of what :meth:`_measure` returns, without the per-call checks and
         with ``s`` normalized once (the same operations; what a law calls per frame)."""
         xy = self.camera.normalize(s[None])[0]
-        tu = _theta_u(R_desired_current)
+        tu = theta_u_unchecked(R_desired_current)
         e = np.concatenate([xy - self.desired_point, [np.log(Z / self.desired_depth)], tu])
         x, y = xy
         return np.linalg.solve(_hybrid_interaction_matrix(x, y, Z, e[3:]), e)
@@ -209,12 +214,12 @@ def simulate_hybrid(
         ``twist`` (K, 6) m/s, rad/s; ``completed`` 0-d bool (False when the reference
         point reached ``Z <= 0``).
     """
-    from servocell.control.pbvs import _check_sim_args
+    from servocell.control.pbvs import check_sim_args
 
     if not isinstance(controller, HybridController):
         raise InputError("controller", "a HybridController", controller)
     T_wt = check_rigid("T_world_target", T_world_target)
-    T, dt, steps = _check_sim_args(T_world_camera0, dt, steps)
+    T, dt, steps = check_sim_args(T_world_camera0, dt, steps)
     poses, rel, feats, errors, twists = [], [], [], [], []
     e1_initial = None
     completed = True

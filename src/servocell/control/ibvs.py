@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 
-def _check_camera(camera: PinholeCamera) -> PinholeCamera:
+def check_camera(camera: PinholeCamera) -> PinholeCamera:
     if not isinstance(camera, PinholeCamera):
         raise InputError("camera", "a PinholeCamera", camera)
     if camera.distortion is not None and any(camera.distortion):
@@ -169,7 +169,7 @@ def interaction_matrix(
         ``points`` not (N, 2) or non-finite; ``depth`` not (N,), non-finite or <= 0;
         ``camera`` not a distortion-free :class:`PinholeCamera`.
     """
-    camera = _check_camera(camera)
+    camera = check_camera(camera)
     return _interaction_matrix(*_check_points_depth(points, depth), camera)
 
 
@@ -288,7 +288,7 @@ class IBVSController:
     _L_desired: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        _check_camera(self.camera)
+        check_camera(self.camera)
         s_star, z_star = _check_points_depth(
             self.desired_features, self.desired_depth, "desired_features", "desired_depth"
         )

@@ -41,7 +41,7 @@ from servocell.camera.models import PinholeCamera, StereoCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
 from servocell.control.ibvs import se3_exp
-from servocell.control.theta_u import _theta_u, _theta_u_interaction, skew
+from servocell.control.theta_u import skew, theta_u_interaction_unchecked, theta_u_unchecked
 from servocell.errors import InputError
 from servocell.transforms import invert
 
@@ -100,10 +100,10 @@ def _pose_terms(T: np.ndarray, Td: np.ndarray, translation: str) -> tuple[np.nda
     """(:func:`pose_error`, :func:`pose_interaction_matrix`) of checked rigid (4, 4)
     poses: ``c*R_c`` and its ``theta u`` computed once for both (per frame)."""
     T_dc = _desired_from_current(T, Td)
-    tu = _theta_u(T_dc[:3, :3])
+    tu = theta_u_unchecked(T_dc[:3, :3])
     e_t = T_dc[:3, 3] if translation == "camera" else T[:3, 3] - Td[:3, 3]
     L = np.zeros((6, 6))
-    L[3:, 3:] = _theta_u_interaction(tu)
+    L[3:, 3:] = theta_u_interaction_unchecked(tu)
     if translation == "camera":
         # c*t_c changes with the camera's linear velocity, rotated into c*; a pure
         # rotation about the camera's own centre leaves it alone.
@@ -234,7 +234,7 @@ def pose_from_stereo(
 
     The markers are triangulated (:meth:`StereoCamera.triangulate`, baseline-centred
     stereo frame) and the target model is fitted to them in least squares (Kabsch,
-    :func:`servocell.pipeline.sensing.kabsch`). The stereo frame is the "camera" frame
+    :func:`servocell.geometry.kabsch`). The stereo frame is the "camera" frame
     of the PBVS law.
 
     Parameters
@@ -246,7 +246,7 @@ def pose_from_stereo(
     points_target : (N, 3) array_like
         The markers in the target frame, m.
     """
-    from servocell.pipeline.sensing import kabsch
+    from servocell.geometry import kabsch
 
     if not isinstance(stereo, StereoCamera):
         raise InputError("stereo", "a StereoCamera", stereo)
@@ -260,7 +260,7 @@ def pose_from_stereo(
     return kabsch(model, stereo.triangulate(left, right))
 
 
-def _check_sim_args(T_world_camera0, dt, steps):
+def check_sim_args(T_world_camera0, dt, steps):
     T = check_rigid("T_world_camera0", T_world_camera0)
     dt = positive("dt", dt)
     if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
@@ -307,7 +307,7 @@ def simulate_pbvs(
     if not isinstance(controller, PBVSController):
         raise InputError("controller", "a PBVSController", controller)
     T_wt = check_rigid("T_world_target", T_world_target)
-    T, dt, steps = _check_sim_args(T_world_camera0, dt, steps)
+    T, dt, steps = check_sim_args(T_world_camera0, dt, steps)
     poses, rel, errors, twists = [], [], [], []
     e1_initial = None
     for k in range(steps + 1):

@@ -33,7 +33,7 @@ def skew(w: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
-def _check_rotation(name: str, R: np.ndarray) -> np.ndarray:
+def check_rotation(name: str, R: np.ndarray) -> np.ndarray:
     R = as_array(name, R, (3, 3))
     if not (np.allclose(R.T @ R, np.eye(3), atol=1e-8) and abs(np.linalg.det(R) - 1.0) < 1e-8):
         raise InputError(name, "a rotation matrix (orthonormal, det +1)", R)
@@ -48,10 +48,10 @@ def theta_u(R: np.ndarray) -> np.ndarray:
     vanishes) the axis comes from the symmetric part ``(R + R^T)/2 - cos(theta) I =
     (1 - cos(theta)) u u^T``, its sign from the antisymmetric part.
     """
-    return _theta_u(_check_rotation("R", R))
+    return theta_u_unchecked(check_rotation("R", R))
 
 
-def _theta_u(R: np.ndarray) -> np.ndarray:
+def theta_u_unchecked(R: np.ndarray) -> np.ndarray:
     """:func:`theta_u` of a rotation the caller built itself (no checks: per frame)."""
     a = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin(th) u
     s = float(np.linalg.norm(a))
@@ -97,10 +97,10 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     (3, 3) ndarray
         For the camera's angular velocity ``w`` (rad/s) in the current camera frame.
     """
-    return _theta_u_interaction(as_array("theta_u", tu, (3,)))
+    return theta_u_interaction_unchecked(as_array("theta_u", tu, (3,)))
 
 
-def _theta_u_interaction(tu: np.ndarray) -> np.ndarray:
+def theta_u_interaction_unchecked(tu: np.ndarray) -> np.ndarray:
     """:func:`theta_u_interaction` of a (3,) float array (no checks: per frame)."""
     th = float(np.linalg.norm(tu))
     W = skew(tu)  # theta [u]x

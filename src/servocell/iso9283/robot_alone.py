@@ -41,6 +41,7 @@ from scipy.signal import cont2discrete, lfilter
 
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
+from servocell.geometry import move_duration, quintic
 from servocell.iso9283.characteristics import (
     PoseCharacteristics,
     expected_rp_gaussian,
@@ -49,7 +50,6 @@ from servocell.iso9283.characteristics import (
 )
 from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
-from servocell.pipeline.sensing import move_duration, quintic
 from servocell.robots import calibration as cal
 from servocell.robots.interface import Robot
 from servocell.robots.models.irb4600 import ESTIMATED_GEAR_RATIO, RATED_SPEED_DEG_S

@@ -48,9 +48,9 @@ from servocell.imaging.features import MarkerNotFoundError
 from servocell.imaging.hil import HILCamera
 from servocell.loops.camera_siso import (
     ModelLinearizationDesign,
-    _aliased,
-    _outer,
-    _projection,
+    outer_controller_block,
+    projection_diagram,
+    with_output_names,
 )
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram
@@ -287,7 +287,7 @@ def hil_model_linearization_diagram(
         name="hil",
     )
     measurement = Diagram(
-        [_projection(arm), hil],
+        [projection_diagram(arm), hil],
         [("projection.q_vf", "hil.q_vf")],
         inputs={"q": "projection.q"},
         outputs={
@@ -302,12 +302,12 @@ def hil_model_linearization_diagram(
     )
     c = cascade(
         designed_inner_loop(arm.tau_in),
-        _outer(loop.controller),
+        outer_controller_block(loop.controller),
         measurement,
         target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
-    return _aliased(
+    return with_output_names(
         c,
         {
             "measured": "y",

@@ -166,7 +166,7 @@ class ModelLinearizationDesign:
         object.__setattr__(self, "controller", LTIBlock.from_tf([designs[k] for k in keys]))
 
 
-def _projection(arm: CameraArm, name: str = "projection") -> Diagram:
+def projection_diagram(arm: CameraArm, name: str = "projection") -> Diagram:
     """The camera arm's image of the reference point: ``q_v -> u = fu tan(phi + q_vf)``.
 
     Outputs ``y`` (the feature, unit of ``fu``), ``in_view`` (1 inside the angle of
@@ -210,7 +210,7 @@ def _projection(arm: CameraArm, name: str = "projection") -> Diagram:
     )
 
 
-def _outer(ctl: LTIBlock, name: str = "outer") -> LTI:
+def outer_controller_block(ctl: LTIBlock, name: str = "outer") -> LTI:
     """A batch of SISO controller realizations (``LTIBlock``) as a per-run LTI block."""
     return LTI.from_matrices(
         ctl.A,
@@ -228,7 +228,7 @@ def model_linearization_diagram(
 
     Inner loop ``T_in`` (:func:`~servocell.loops.cascade_loop.designed_inner_loop`),
     outer controller each run's Youla design (Eq. 69), measurement the camera
-    projection ``u = fu tan(phi + q_vf)`` (:func:`_projection`), target each run's
+    projection ``u = fu tan(phi + q_vf)`` (:func:`projection_diagram`), target each run's
     ``u_bar``. Outputs ``u`` (image), ``q_R``, ``q_vf`` (rad), ``in_view`` (0/1),
     ``e``. Every block has a symbolic form: the loop compiles, one build for a batch.
 
@@ -242,13 +242,13 @@ def model_linearization_diagram(
     B = design.arm.batch
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in),
-        _outer(design.controller),
-        _projection(design.arm),
+        outer_controller_block(design.controller),
+        projection_diagram(design.arm),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
     names = {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"}
-    return _aliased(c, names | _rate_alias(c))
+    return with_output_names(c, names | _rate_alias(c))
 
 
 def _rate_alias(d: Diagram) -> dict[str, str]:
@@ -266,7 +266,7 @@ def averaging_camera(
 ) -> Diagram:
     """The arm's camera as a measurement: projection, then noisy frames averaged.
 
-    :func:`_projection` into a
+    :func:`projection_diagram` into a
     :class:`~servocell.loops.camera_measurement.CameraMeasurement` (block ``frames``:
     frames at ``frame_rate`` Hz, per-frame noise ``sigma`` and ``frames`` per run,
     block or sliding mean, published ``latency`` frames after the frame that
@@ -280,7 +280,7 @@ def averaging_camera(
     B = arm.batch
     return Diagram(
         [
-            _projection(arm),
+            projection_diagram(arm),
             CameraMeasurement(
                 frame_rate,
                 np.broadcast_to(frames, (B,)),
@@ -325,16 +325,16 @@ def averaged_model_linearization_diagram(
     B = design.arm.batch
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in),
-        _outer(design.controller),
+        outer_controller_block(design.controller),
         averaging_camera(design.arm, frame_rate, frames, sigma, averaging, latency),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
     names = {"measured": "y", "u": "camera_u", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
-    return _aliased(c, names | _rate_alias(c))
+    return with_output_names(c, names | _rate_alias(c))
 
 
-def _aliased(d: Diagram, names: dict[str, str]) -> Diagram:
+def with_output_names(d: Diagram, names: dict[str, str]) -> Diagram:
     """``d`` with some outputs under the names the camera scenarios read."""
     outputs = {k: v for k, v in d.output_map.items() if k not in names.values()}
     outputs |= {new: d.output_map[old] for new, old in names.items()}
@@ -418,7 +418,7 @@ def feedback_linearization_diagram(
     delayed = _delayed_image(B, frame_rate, latency)
     measurement = Diagram(
         [
-            _projection(arm),
+            projection_diagram(arm),
             *delayed,
             LTI(filt, name="filter_w"),
             LTI(filt, name="filter_z"),
@@ -493,7 +493,7 @@ def feedback_linearization_diagram(
     names = {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
     if delayed:
         names |= {"u": "camera_u", "measured": "y"}
-    return _aliased(c, names)
+    return with_output_names(c, names)
 
 
 def _delayed_image(runs: int, frame_rate: float | None, latency: int) -> list:

@@ -237,17 +237,17 @@ def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
     target each run's ``u*``. Outputs ``u`` (image unit), ``q_vf``, ``q_R`` (rad),
     ``joint_speed`` (``dq_v/dt``, rad/s), ``in_view`` (0/1), ``e``.
     """
-    from servocell.loops.camera_siso import _aliased, _projection
+    from servocell.loops.camera_siso import projection_diagram, with_output_names
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
         _law(design),
-        _projection(design.arm),
+        projection_diagram(design.arm),
         target=Constant(design.target, name="target", per_run=True),
         name="ibvs_loop",
     )
-    return _aliased(
+    return with_output_names(
         c,
         {
             "u": "y",
@@ -279,7 +279,7 @@ def averaged_ibvs_diagram(
     ``measured`` (the held measurement), ``joint_speed``, ``q_R``, ``q_vf``,
     ``in_view``, ``e``.
     """
-    from servocell.loops.camera_siso import _aliased, averaging_camera
+    from servocell.loops.camera_siso import averaging_camera, with_output_names
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
@@ -289,7 +289,7 @@ def averaged_ibvs_diagram(
         target=Constant(design.target, name="target", per_run=True),
         name="ibvs_loop",
     )
-    return _aliased(
+    return with_output_names(
         c,
         {
             "measured": "y",

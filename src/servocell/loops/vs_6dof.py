@@ -215,7 +215,7 @@ class _StereoLaw:
 
     def pose(self, s: np.ndarray) -> np.ndarray:
         """``T_camera_target`` (4, 4) fitted to the triangulated features (4N,)."""
-        from servocell.pipeline.sensing import kabsch
+        from servocell.geometry import kabsch
 
         # pbvs.pose_from_stereo without its input checks (called every frame)
         return kabsch(self.points_target, self._triangulate(s))
@@ -224,13 +224,13 @@ class _StereoLaw:
     def _pose_stack(laws: Sequence[_StereoLaw], S: np.ndarray) -> np.ndarray:
         """:meth:`pose` (K, 4, 4) of K laws on one rig and target model for their
         features (K, 4N): the same operations, stacked."""
-        from servocell.pipeline.sensing import _kabsch_stack
+        from servocell.geometry import kabsch_stack
 
         first = laws[0]
         f = np.asarray(S, float).reshape(S.shape[0], -1, 4)
         st = first.stereo
         P = _triangulate(f[..., :2], f[..., 2:], st.baseline, *st.camera._intrinsics)
-        return _kabsch_stack(first.points_target, P)
+        return kabsch_stack(first.points_target, P)
 
     def _triangulate(self, s: np.ndarray) -> np.ndarray:
         """The stereo-frame points (N, 3) of the features (4N,): the law's camera has no
@@ -383,7 +383,7 @@ class YoulaImageLaw:
     kind = "joint_error"
 
     def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        from servocell.pipeline.sensing import quintic
+        from servocell.geometry import quintic
 
         done = t >= self.duration
         if done and hasattr(self, "_final"):
@@ -425,7 +425,7 @@ class YoulaPoseLaw:
 
     def command(self, t: float, s: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``e_q`` (6,), rad."""
-        from servocell.pipeline.sensing import kabsch, quintic
+        from servocell.geometry import kabsch, quintic
 
         left, right = _split(s)
         T_ct = kabsch(self.points_target, self.stereo.triangulate(left, right))

@@ -45,10 +45,10 @@ import numpy as np
 from servocell import transforms as tr
 from servocell.camera import StereoCamera
 from servocell.errors import InputError
+from servocell.geometry import kabsch
 from servocell.loops.bumpless_switch import sampled_weight
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.scene import camera_vector, stereo_with
-from servocell.pipeline.sensing import kabsch
 from servocell.robots.ikine import pose_error
 from servocell.robots.interface import Robot
 from servocell.sim.block import Block

@@ -29,8 +29,9 @@ import numpy as np
 
 from servocell import transforms as tr
 from servocell.camera import StereoCamera
+from servocell.camera.cell_camera import camera_model
 from servocell.cell.model import Cell
-from servocell.cell.scene import camera_model, in_file_unit, pose
+from servocell.cell.scene import in_file_unit, pose
 from servocell.imaging import NoiseField
 from servocell.robots.dynamic_params import DynamicParams, with_payload
 from servocell.robots.dynamics import Dynamics

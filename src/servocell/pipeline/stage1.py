@@ -7,7 +7,7 @@ falls below the feature threshold (:func:`servocell.imaging.images_required_for_
 for the smallest marker image), and prices the pose:
 
 - time = the joint move from the camera robot's home joints to the pose
-  (:func:`~servocell.pipeline.sensing.move_duration`: a synchronized quintic at
+  (:func:`~servocell.geometry.move_duration`: a synchronized quintic at
   the rated axis speeds, the joint loop tracking it) + ``M / frame_rate``;
 - energy = ``integral sum_i |tau_i qd_i| dt`` over that move (``tau`` from the
   estimated IRB 4600 dynamics with the camera's payload, inverse dynamics at 200
@@ -61,6 +61,7 @@ import numpy as np
 from servocell import transforms as tr
 from servocell.camera import StereoCamera
 from servocell.errors import UnreachablePoseError
+from servocell.geometry import move_duration, quintic
 from servocell.imaging import (
     DrawAhead,
     Marker,
@@ -71,7 +72,7 @@ from servocell.imaging import (
     render_markers,
 )
 from servocell.pipeline.scene import CellScene, viewpoint_pose
-from servocell.pipeline.sensing import move_duration, quintic, seen
+from servocell.pipeline.sensing import seen
 
 __all__ = [
     "Stage1Result",

@@ -57,16 +57,11 @@ import numpy as np
 from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
+from servocell.geometry import kabsch, move_duration
 from servocell.pipeline.cascade import cell_cascade, inner_initial, reused, robot_key, time_grid
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
-from servocell.pipeline.sensing import (
-    centroid_sigma,
-    kabsch,
-    marker_radius_px,
-    move_duration,
-    triangulate,
-)
+from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, triangulate
 from servocell.pipeline.stage2 import link_scales
 
 __all__ = [

@@ -104,7 +104,7 @@ def _about(axis: np.ndarray, theta):
 
 def _chain_frames(robot: Robot, q) -> list:
     """:func:`fkine_frames` of a robot given by its chain (a URDF robot's ``chain()``)."""
-    from servocell.robots.urdf import _z_to
+    from servocell.robots.urdf import rotation_z_to
 
     placements, axes, flange = robot.chain()
     T = ca.SX.eye(4)
@@ -112,7 +112,7 @@ def _chain_frames(robot: Robot, q) -> list:
     for i, (P, a) in enumerate(zip(placements, axes, strict=True)):
         T = ca.mtimes(ca.mtimes(T, ca.DM(P)), _about(a, q[i]))
         align = np.eye(4)
-        align[:3, :3] = _z_to(a)
+        align[:3, :3] = rotation_z_to(a)
         frames.append(ca.mtimes(T, ca.DM(align)))
     frames.append(ca.mtimes(T, ca.DM(flange)))
     return frames

@@ -2,7 +2,7 @@
 
 The copy (``config.toml``, written by ``servocell run``) is parsed as a
 :class:`~servocell.cell.Cell`; each section of the file becomes a table of its
-keys (every key of :func:`servocell.cell.schema.fields`, in file order) with the
+keys (every key of :func:`servocell.config.schema.fields`, in file order) with the
 value in the file's unit, the unit, and whether the file sets it or the default
 applies. Reads only the copy: a file it names (``hand_eye.file``, a robot model
 file) is neither opened nor looked for, and shown as written (it was the run's,
@@ -17,12 +17,12 @@ from html import escape
 from pathlib import Path
 from typing import Any
 
-from servocell.cell.file import ConfigError, parse_cell, to_file_dict
 from servocell.cell.model import SECTIONS, STAGES, Cell
 from servocell.cell.scene import angle_of_view, pixel_pitch
-from servocell.cell.schema import FieldInfo, fields
+from servocell.config.file import ConfigError, parse_cell, to_file_dict
+from servocell.config.schema import FieldInfo, fields
+from servocell.folder import FolderFileRefused, read_folder_file
 from servocell.io import MAX_TOML_BYTES, parse_toml
-from servocell.report.folder import FolderFileRefused, read_folder_file
 from servocell.report.format import format_value
 from servocell.report.tables import value_cell
 
@@ -78,14 +78,14 @@ def cell_parameters(data: bytes, where: str = "config.toml") -> CellParameters:
     """The cell of a config copy's bytes, validated as ``servocell run`` did, files aside.
 
     The files the copy names (``hand_eye.file``, robot model files) are neither
-    opened nor looked for (:func:`~servocell.cell.file.parse_cell` with
+    opened nor looked for (:func:`~servocell.config.file.parse_cell` with
     ``check_files=False``): they were the run's, relative to where it started, and
     the folder may be someone else's; the page shows them as written.
 
     Parameters
     ----------
     data : bytes
-        The copy's bytes (read by :func:`servocell.report.folder.read_folder_file`).
+        The copy's bytes (read by :func:`servocell.folder.read_folder_file`).
     where : str
         The copy's name, for the messages.
 
@@ -153,7 +153,7 @@ def cell_parameters_html(
     """The report section: a table per section of the cell (every key, value, unit, source).
 
     ``data`` is the copy's bytes when already read; else the folder's own file
-    ``copy_name`` is read (:func:`servocell.report.folder.read_folder_file`).
+    ``copy_name`` is read (:func:`servocell.folder.read_folder_file`).
     ``from_files``: the values a calibration file gave (the run's record,
     :func:`servocell.userrun.file_values`), shown with the file as their source.
     """

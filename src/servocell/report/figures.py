@@ -1,6 +1,6 @@
 """The figure files of an output folder, and their HTML (embedded as data URIs).
 
-Only the folder's own PNG files are embedded (:mod:`servocell.report.folder`): a
+Only the folder's own PNG files are embedded (:mod:`servocell.folder`): a
 name the manifest gives that is not a plain file name, a link out of the folder or
 a file that is no PNG is left out with a note and a warning.
 """
@@ -14,7 +14,7 @@ from html import escape
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from servocell.report.folder import (
+from servocell.folder import (
     FolderFileRefused,
     SkippedFileWarning,
     check_plain_name,
@@ -149,7 +149,7 @@ def _figure_html(sid: str, fig: Figure) -> str:
 
 def figures_html(sid: str, figures: Sequence[Figure]) -> str:
     """Each figure as an ``<img>`` with a data URI; a listed file that is gone is said so,
-    one the report may not read (:mod:`servocell.report.folder`) is skipped with a note."""
+    one the report may not read (:mod:`servocell.folder`) is skipped with a note."""
     if not figures:
         return '<p class="muted">No figure in this folder.</p>'
     return "".join(_figure_html(sid, fig) for fig in figures)

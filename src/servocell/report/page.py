@@ -28,10 +28,10 @@ from typing import Any
 
 from servocell import __version__
 from servocell.errors import ServocellError
+from servocell.folder import read_folder_json
 from servocell.io import atomic_write_bytes
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.folder import read_folder_json
 from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
 from servocell.report.tables import key_value_table, metrics_html
@@ -240,7 +240,7 @@ def _folder_note(out_dir: Path, manifest: Mapping[str, Any] | None, missing: lis
 def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) -> str:
     """The report page for ``out_dir`` as a string (see ``write_report``)."""
     out_dir = Path(out_dir)
-    # every file is read through servocell.report.folder: the folder's own, regular files
+    # every file is read through servocell.folder: the folder's own, regular files
     kind = folder_kind(out_dir)
     if kind == "sweep":
         from servocell.report.sweep import build_sweep_report

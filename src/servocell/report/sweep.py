@@ -22,13 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from servocell import __version__
+from servocell.folder import FolderFileRefused, check_plain_name, read_folder_json, skipped
 from servocell.report.figures import figures_html, listed_figure
-from servocell.report.folder import (
-    FolderFileRefused,
-    check_plain_name,
-    read_folder_json,
-    skipped,
-)
 from servocell.report.format import format_number, format_value
 from servocell.report.sweep_plots import plots_section, read_results
 from servocell.report.tables import value_cell as _cell

@@ -1,7 +1,7 @@
 """The interactive plots of a sweep's report: a scatter matrix that brushes.
 
 Built from the folder's ``results.parquet`` (one row per completed sample), read
-through :func:`servocell.report.folder.read_folder_file` like every file of a
+through :func:`servocell.folder.read_folder_file` like every file of a
 folder. The figure is a grid drawn by Plotly (plotly.js, inlined once in the page
 with its MIT notice, so the page works offline):
 
@@ -33,7 +33,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from servocell.report.folder import FolderFileRefused, read_folder_file
+from servocell.folder import FolderFileRefused, read_folder_file
 
 RESULTS_NAME = "results.parquet"
 #: the largest results file the report reads, bytes (100k samples of 30 columns: ~25 MB)

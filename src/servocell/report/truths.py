@@ -16,8 +16,8 @@ from html import escape
 from pathlib import Path
 from typing import Any
 
+from servocell.folder import FolderFileRefused, read_folder_json
 from servocell.io import OutputFileError
-from servocell.report.folder import FolderFileRefused, read_folder_json
 
 __all__ = [
     "FIELDS_SUFFIX",

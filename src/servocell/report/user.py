@@ -19,13 +19,13 @@ from typing import Any, NamedTuple
 
 from servocell import __version__
 from servocell.errors import InputError
+from servocell.folder import FolderFileRefused, read_folder_file, read_folder_json, skipped
 from servocell.io import MAX_TOML_BYTES, parse_toml
 from servocell.manifest import CONFIG_COPY
 from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of, summary_lines
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.folder import FolderFileRefused, read_folder_file, read_folder_json, skipped
 from servocell.report.format import flatten, format_value
 from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
 from servocell.report.tables import metrics_html
@@ -154,7 +154,7 @@ class _ConfigCopy(NamedTuple):
     """The folder's copy of its configuration file, as the report may show it.
 
     ``data`` is ``None`` when the copy is missing or ``refused``
-    (:mod:`servocell.report.folder`); ``note`` (HTML) then says which.
+    (:mod:`servocell.folder`); ``note`` (HTML) then says which.
     """
 
     record: Mapping[str, Any] | None

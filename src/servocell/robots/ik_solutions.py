@@ -21,7 +21,7 @@ import numpy as np
 from servocell._validate import positive
 from servocell.errors import InputError, UnreachablePoseError
 from servocell.robots.dh_math import has_dh_table
-from servocell.robots.ikine import _check_pose, analytic_geometry, ikine_analytic, ikine_numeric
+from servocell.robots.ikine import analytic_geometry, check_pose, ikine_analytic, ikine_numeric
 from servocell.robots.ikine_ur import ikine_ur, ur_geometry
 
 #: Solutions closer than this (rad, max over joints) are the same solution.
@@ -111,7 +111,7 @@ def ikine_multistart(
     UnreachablePoseError
         No start converged.
     """
-    T = _check_pose(T)
+    T = check_pose(T)
     if not isinstance(starts, int | np.integer) or isinstance(starts, bool) or starts < 1:
         raise InputError("starts", "a positive integer", starts)
     if q_ref is not None:

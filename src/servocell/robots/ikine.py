@@ -80,7 +80,7 @@ def analytic_geometry(robot: DHRobot) -> str | None:
     return None
 
 
-def _check_pose(T) -> np.ndarray:
+def check_pose(T) -> np.ndarray:
     T = as_array("T", T, (4, 4))
     R = T[:3, :3]
     if (
@@ -92,18 +92,18 @@ def _check_pose(T) -> np.ndarray:
     return T
 
 
-def _check_ref(robot: DHRobot, q_ref) -> np.ndarray | None:
+def check_q_ref(robot: DHRobot, q_ref) -> np.ndarray | None:
     if q_ref is None:
         return None
     return as_array("q_ref", q_ref, (robot.n,))
 
 
-def _wrap(x: np.ndarray) -> np.ndarray:
+def wrap_angle(x: np.ndarray) -> np.ndarray:
     """Angles wrapped to (-pi, pi]."""
     return np.pi - np.mod(np.pi - x, 2.0 * np.pi)
 
 
-def _copies(qj: float, lo: float, hi: float) -> list[float]:
+def joint_copies_in_limits(qj: float, lo: float, hi: float) -> list[float]:
     """All ``qj + 2 pi k`` inside ``[lo, hi]`` (with a rounding slack), clipped."""
     two_pi = 2.0 * np.pi
     k_lo = int(np.ceil((lo - _LIMIT_TOL - qj) / two_pi))
@@ -143,8 +143,8 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
     why = analytic_geometry(robot)
     if why is not None:
         raise InputError("robot", "an elbow arm with a spherical wrist", why)
-    T = _check_pose(T)
-    q_ref = _check_ref(robot, q_ref)
+    T = check_pose(T)
+    q_ref = check_q_ref(robot, q_ref)
     p = robot.dh_array()
     d, a, al, off = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
     sa = np.sin(al)
@@ -214,8 +214,8 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
 
     sols: list[np.ndarray] = []
     for q in raw:
-        q = _wrap(q)
-        choices = [_copies(q[j], *qlim[j]) for j in range(6)]
+        q = wrap_angle(q)
+        choices = [joint_copies_in_limits(q[j], *qlim[j]) for j in range(6)]
         if abs(np.sin(q[4] + off[4])) < _SINGULAR_S5:
             # singular wrist: q4 is the held value itself, not any of its 2 pi copies
             held = q_ref[3] if q_ref is not None else 0.0
@@ -228,7 +228,7 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
     if not sols:
         raise UnreachablePoseError(
             f"{robot.name}: pose within reach but all {len(raw)} solutions break a joint "
-            f"limit, e.g. q = {np.round(np.rad2deg(_wrap(raw[0])), 2).tolist()} deg "
+            f"limit, e.g. q = {np.round(np.rad2deg(wrap_angle(raw[0])), 2).tolist()} deg "
             f"against limits {np.round(np.rad2deg(qlim), 1).tolist()} deg"
         )
     out = np.array(sols)
@@ -300,7 +300,7 @@ def ikine_numeric(
         No convergence within ``max_iter`` (out of reach, or a local minimum at a
         joint limit: try another ``q0``).
     """
-    T = _check_pose(T)
+    T = check_pose(T)
     tol = positive("tol", tol)
     damping = positive("damping", damping)
     lim = robot.qlim

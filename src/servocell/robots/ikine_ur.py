@@ -36,7 +36,7 @@ import numpy as np
 
 from servocell.errors import InputError, UnreachablePoseError
 from servocell.robots.dh_math import dh_transform, has_dh_table
-from servocell.robots.ikine import _check_pose, _check_ref, _copies, _wrap
+from servocell.robots.ikine import check_pose, check_q_ref, joint_copies_in_limits, wrap_angle
 from servocell.transforms import invert
 
 if TYPE_CHECKING:  # the robot calls its solvers: they must not import it
@@ -157,8 +157,8 @@ def ikine_ur(robot: DHRobot, T, *, q_ref=None, all_turns: bool = True) -> np.nda
     why = ur_geometry(robot)
     if why is not None:
         raise InputError("robot", "a UR-type arm (three parallel axes, offset wrist)", why)
-    T = _check_pose(T)
-    q_ref = _check_ref(robot, q_ref)
+    T = check_pose(T)
+    q_ref = check_q_ref(robot, q_ref)
     p = robot.dh_array()
     d, a, al, off = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
     qlim = robot.qlim
@@ -172,14 +172,14 @@ def ikine_ur(robot: DHRobot, T, *, q_ref=None, all_turns: bool = True) -> np.nda
     # are then distinct by construction, so the expansion needs no pairwise search.
     configs: list[np.ndarray] = []
     for q in raw:
-        q = _wrap(q)
+        q = wrap_angle(q)
         if abs(np.sin(q[4] + off[4])) < _SINGULAR_S5:
             q[5] = held  # singular wrist: q6 is the held value itself, not a 2 pi copy
-        if not any(np.max(np.abs(_wrap(q - c))) < 1e-9 for c in configs):
+        if not any(np.max(np.abs(wrap_angle(q - c))) < 1e-9 for c in configs):
             configs.append(q)
     blocks: list[np.ndarray] = []
     for q in configs:
-        choices = [_copies(q[j], *qlim[j]) for j in range(6)]
+        choices = [joint_copies_in_limits(q[j], *qlim[j]) for j in range(6)]
         if abs(np.sin(q[4] + off[4])) < _SINGULAR_S5:
             choices[5] = [held] if qlim[5, 0] <= held <= qlim[5, 1] else []
         if not all_turns:
@@ -194,7 +194,7 @@ def ikine_ur(robot: DHRobot, T, *, q_ref=None, all_turns: bool = True) -> np.nda
     if not sols:
         raise UnreachablePoseError(
             f"{robot.name}: pose within reach but all {len(raw)} solutions break a joint "
-            f"limit, e.g. q = {np.round(np.rad2deg(_wrap(raw[0])), 2).tolist()} deg"
+            f"limit, e.g. q = {np.round(np.rad2deg(wrap_angle(raw[0])), 2).tolist()} deg"
         )
     out = np.concatenate(sols)
     if q_ref is not None:

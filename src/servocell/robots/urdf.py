@@ -161,7 +161,7 @@ def joint_axis(joint: pin.JointModel) -> np.ndarray:
     return axis / np.linalg.norm(axis)
 
 
-def _z_to(axis: np.ndarray) -> np.ndarray:
+def rotation_z_to(axis: np.ndarray) -> np.ndarray:
     """A rotation (3, 3) taking the z axis onto the unit vector ``axis``."""
     z = np.array([0.0, 0.0, 1.0])
     c = float(z @ axis)
@@ -444,7 +444,7 @@ class URDFRobot:
         align = np.zeros((self.n, 4, 4))
         align[:, 3, 3] = 1.0
         for i in range(self.n):
-            align[i, :3, :3] = _z_to(joint_axis(self.model.joints[i + 1]))
+            align[i, :3, :3] = rotation_z_to(joint_axis(self.model.joints[i + 1]))
         tip = self.model.getFrameId(self.tip)
         out = np.empty((len(flat), self.n + 1, 4, 4))
         for k, qk in enumerate(flat):

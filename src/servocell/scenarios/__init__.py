@@ -25,7 +25,6 @@ from servocell.scenarios import vs_6dof  # noqa: F401  Section 3 against Section
 from servocell.scenarios import tool_manipulation  # noqa: F401  Section 7.3, Figs. 23-26
 from servocell.scenarios import pipeline  # noqa: F401  Section 4, Figures 4-9, whole cell
 from servocell.scenarios import iso9283  # noqa: F401  the cell as ISO 9283 measures it (ours)
-from servocell.scenarios import sweep_example  # noqa: F401  uncertainty sweep (ours)
 
 # isort: on
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from servocell.scenarios.camera_adjustment import _run_metrics
+from servocell.scenarios.camera_adjustment import camera_run_metrics
 from servocell.sim.integrate import Trajectory
 
 __all__ = ["best_row", "interp_gain", "run_metrics"]
@@ -23,7 +23,7 @@ def run_metrics(traj: Trajectory, b: int, p: Mapping[str, Any]) -> dict[str, Any
     The effort is the peak of the loop's output ``joint_speed`` (``dq_v/dt``, rad/s).
     """
     target = p["target_m"]
-    m = _run_metrics(traj, b, target)
+    m = camera_run_metrics(traj, b, target)
     valid = traj.valid()[b]
     e = np.abs(traj.outputs["u"][b] - target)
     distance = abs(traj.outputs["u"][b, 0] - target)

@@ -76,7 +76,7 @@ CASES = {
 }
 
 
-def _arm(p: Mapping[str, Any], n: int) -> CameraArm:
+def camera_arm(p: Mapping[str, Any], n: int) -> CameraArm:
     return CameraArm(
         np.full(n, p["phi_deg"] * _DEG),
         np.full(n, p["d_deg"] * _DEG),
@@ -86,7 +86,7 @@ def _arm(p: Mapping[str, Any], n: int) -> CameraArm:
     )
 
 
-def _run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
+def camera_run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
     m = step_metrics(traj.t, traj.outputs["u"][b], target)
     stable = bool(traj.stable[b]) and m["stable"]
     return {
@@ -101,7 +101,7 @@ def _run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
     }
 
 
-def _zeta_opt(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None:
+def best_zeta(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None:
     ok = [r for r in sweep if r["stable"] and r["settled"] and r["overshoot_pct"] <= max_overshoot]
     return min(ok, key=lambda r: r["settling_time_s"])["zeta"] if ok else None
 
@@ -115,7 +115,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     inner = siso_inner(p)
     zetas = list(p["zetas"]) + list(p["zeta_sweep"])
     ml = ModelLinearizationDesign(
-        _arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
+        camera_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
     )
     latency, rate = p["latency_frames"], p["noise_frame_rate_hz"]
     if latency:  # a noise-free camera at the frame rate, its image `latency` frames late
@@ -127,7 +127,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     timing = {"output_dt": p["output_dt_s"], "seed": p["seed"] if latency else None}
     t_ml = sim.simulate(loop, p["horizon_s"], p["dt_s"], **timing)
     fl = feedback_linearization_diagram(
-        _arm(p, 1),
+        camera_arm(p, 1),
         p["tau_out_s"],
         p["target_m"],
         inner=inner.diagram(),
@@ -142,7 +142,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
             "method": "model_linearization",
             "zeta": z,
             **label,
-            **_run_metrics(t_ml, b, p["target_m"]),
+            **camera_run_metrics(t_ml, b, p["target_m"]),
         }
         for b, z in enumerate(p["zetas"])
     ]
@@ -151,18 +151,18 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
             "method": "feedback_linearization",
             "zeta": None,
             **label,
-            **_run_metrics(t_fl, 0, p["target_m"]),
+            **camera_run_metrics(t_fl, 0, p["target_m"]),
         }
     )
     n0 = len(p["zetas"])
     sweep = [
-        {"zeta": z, **_run_metrics(t_ml, n0 + i, p["target_m"])}
+        {"zeta": z, **camera_run_metrics(t_ml, n0 + i, p["target_m"])}
         for i, z in enumerate(p["zeta_sweep"])
     ]
     noise = _noise_variant(p, inner)
     metrics: dict[str, Any] = {
         "runs": runs,
-        "zeta_opt": _zeta_opt(sweep, p["zeta_opt_max_overshoot_pct"]),
+        "zeta_opt": best_zeta(sweep, p["zeta_opt_max_overshoot_pct"]),
         "zeta_sweep": [
             {k: r[k] for k in ("zeta", "overshoot_pct", "settling_time_s", "stable")}
             for r in sweep
@@ -198,7 +198,7 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     zetas = np.array([g[0] for g in grid] * 2)
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
     sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
-    loop = ModelLinearizationDesign(_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
+    loop = ModelLinearizationDesign(camera_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
     cam = averaged_model_linearization_diagram(
         loop,
         p["noise_frame_rate_hz"],
@@ -216,7 +216,7 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     u = traj.outputs["u"]
     runs = []
     for b, (z, m) in enumerate(grid):
-        clean = _run_metrics(traj, n + b, p["target_m"])
+        clean = camera_run_metrics(traj, n + b, p["target_m"])
         stable = bool(traj.stable[b]) and clean["stable"]
         left = (
             bool(np.any(traj.outputs["in_view"][b][traj.valid()[b]] < 0.5)) or clean["left_view"]

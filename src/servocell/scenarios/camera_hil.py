@@ -48,7 +48,7 @@ from servocell.loops.camera_siso import (
     model_linearization_diagram,
 )
 from servocell.scenarios._plot import COLORS, figure
-from servocell.scenarios.camera_adjustment import CASES, COMMON, _run_metrics
+from servocell.scenarios.camera_adjustment import CASES, COMMON, camera_run_metrics
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sim.integrate import Trajectory
 
@@ -166,7 +166,7 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
                 "frame_rate_hz": None,
                 "sigma_grey": None,
                 "mode": t_math.mode,
-                **_run_metrics(t_math, b, target),
+                **camera_run_metrics(t_math, b, target),
                 **_estimate_error(t_math, b, p, pitch),
                 "predicted_std_m": 0.0,
             }
@@ -180,7 +180,7 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
                 "frame_rate_hz": p["frame_rate_hz"],
                 "sigma_grey": p["sigma_grey"],
                 "mode": traj.mode,
-                **_run_metrics(traj, b, target),
+                **camera_run_metrics(traj, b, target),
                 **_estimate_error(traj, b, p, pitch),
                 "predicted_std_m": frame_std_m / math.sqrt(m),
                 # mean age of the held estimate: the averaged frames' centre is

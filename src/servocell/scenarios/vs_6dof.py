@@ -66,6 +66,7 @@ from servocell.control.eye_in_hand import EyeInHand
 from servocell.control.eye_to_hand import EyeToHand
 from servocell.control.gain import AdaptiveGain
 from servocell.control.joint_rates import JointLimits
+from servocell.geometry import move_duration
 from servocell.loops.joint import RobotPlant, inner_joint_loop, youla_joint_controller
 from servocell.loops.vs_6dof import (
     StereoFeatureCamera,
@@ -88,7 +89,7 @@ from servocell.pipeline.scene import (
     true_mounting,
     viewpoint_pose,
 )
-from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
+from servocell.pipeline.sensing import centroid_sigma, marker_radius_px
 from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics
 from servocell.scenarios._plot import COLORS, figure

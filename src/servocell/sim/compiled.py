@@ -66,7 +66,7 @@ def symbolic(flat: FlatDiagram) -> bool:
     return all(leaf.block.symbolic for leaf in flat.leaves)
 
 
-def _layout(flat: FlatDiagram, report: dict[str, tuple[int, str]]) -> Layout:
+def diagram_layout(flat: FlatDiagram, report: dict[str, tuple[int, str]]) -> Layout:
     k = 0
     inputs = {}
     for name, port in flat.inputs.items():
@@ -97,7 +97,7 @@ def _layout(flat: FlatDiagram, report: dict[str, tuple[int, str]]) -> Layout:
     return Layout(inputs, noise, params, outputs, nu, n_p)
 
 
-class _Lowering:
+class Lowering:
     """The flat diagram's signals as SX expressions of (t, x, z, u, p)."""
 
     def __init__(self, flat: FlatDiagram, layout: Layout, steps: dict[int, int], dt: float):
@@ -198,8 +198,8 @@ class _Lowering:
 
 def _step_functions(flat, report, steps, dt, n_steps, every, bound):
     """The layout and :func:`rk4_whole_run`'s arguments (one step's SX functions, the grid)."""
-    layout = _layout(flat, report)
-    low = _Lowering(flat, layout, steps, dt)
+    layout = diagram_layout(flat, report)
+    low = Lowering(flat, layout, steps, dt)
     t = ca.SX.sym("t")
     x, z = ca.SX.sym("x", flat.nx), ca.SX.sym("z", flat.nz)
     u, p = ca.SX.sym("u", layout.nu), ca.SX.sym("p", layout.n_p)

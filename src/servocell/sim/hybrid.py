@@ -4,7 +4,7 @@ For a diagram whose Python-only leaves (no ``sym_*`` form: a camera that project
 undistorts, a law that fits poses with an SVD) are all *discrete*. Between two
 sample instants every discrete leaf's outputs are held in ``z``, so the continuous
 dynamics there, and every recorded output (taken with the held values), are
-symbolic functions of ``(t, x, z, u, p)`` (:class:`servocell.sim.compiled._Lowering`
+symbolic functions of ``(t, x, z, u, p)`` (:class:`servocell.sim.compiled.Lowering`
 with ``sampling=False`` never calls a discrete leaf's ``sym_*``). This engine
 
 - compiles one **segment** function (:mod:`servocell.sim.codegen`, its on-disk
@@ -15,7 +15,7 @@ with ``sampling=False`` never calls a discrete leaf's ``sym_*``). This engine
   recorded ports at an instant. Both are mapped over the batch (one call per
   segment for every run);
 - runs the discrete updates between segments in numpy, with the numpy engine's own
-  code (:meth:`servocell.sim.run._Run.update`: the same blocks, the same random
+  code (:meth:`servocell.sim.run.BatchRun.update`: the same blocks, the same random
   draws from the same seeds), and its checks (a non-finite ``z`` freezes a run);
 - records the states and outputs as the numpy engine does: at a sample instant
   after the update, a frozen run's non-finite outputs replaced by its last finite
@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from servocell.sim import engines
-from servocell.sim.compiled import Layout, _layout, _Lowering, param_matrix
+from servocell.sim.compiled import Layout, Lowering, diagram_layout, param_matrix
 from servocell.sim.diagram import Diagram, FlatDiagram
 
 __all__ = ["Segments", "build", "run", "usable"]
@@ -159,11 +159,11 @@ def build(
     key = (dt, g, bound, tuple(report.items()), where)
     per_diagram = _BUILT.setdefault(diagram, {})
     if key not in per_diagram:
-        full = _layout(flat, report)
+        full = diagram_layout(flat, report)
         # the random draws go to discrete leaves only, which run in numpy
         nu = sum(s.stop - s.start for s in full.inputs.values())
         layout = dataclasses.replace(full, noise={}, nu=nu)
-        low = _Lowering(flat, layout, steps, dt)
+        low = Lowering(flat, layout, steps, dt)
         t = ca.SX.sym("t")
         x, z = ca.SX.sym("x", flat.nx), ca.SX.sym("z", flat.nz)
         u, p = ca.SX.sym("u", nu), ca.SX.sym("p", layout.n_p)
@@ -278,7 +278,7 @@ def run(
     """Simulate ``flat`` on the hybrid engine (called by :func:`servocell.sim.simulate`).
 
     ``numpy_run`` is the numpy engine's stepper of the same batch
-    (``servocell.sim.run._Run``): its ``update`` steps the discrete blocks.
+    (``servocell.sim.run.BatchRun``): its ``update`` steps the discrete blocks.
     """
     from servocell.sim.integrate import Trajectory, sampled_states
 

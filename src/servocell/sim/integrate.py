@@ -164,7 +164,7 @@ def sampled_states(
     return np.where(alive[:, None], z_new, z)
 
 
-def _grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
+def step_grid(t_end: float, dt: float, output_dt: float | None) -> tuple[int, int]:
     t_end = positive("t_end", t_end)
     dt = positive("dt", dt)
     if not t_end / dt <= 1e12:  # a subnormal step: the count would not be an integer
@@ -221,7 +221,7 @@ def simulate(
     x = np.array(x0, dtype=float)
     if x.ndim != 2 or x.shape[1] != system.nx:
         raise InputError("x0", f"an array of shape (B, {system.nx})", f"shape {x.shape}")
-    n_steps, every = _grid(t_end, dt, output_dt)
+    n_steps, every = step_grid(t_end, dt, output_dt)
     sampled = hasattr(system, "period")
     B = x.shape[0]
     if sampled:

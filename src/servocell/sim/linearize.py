@@ -11,7 +11,7 @@ import numpy as np
 from servocell.errors import InputError
 from servocell.sim.block import Block
 from servocell.sim.diagram import as_diagram, flatten
-from servocell.sim.run import _Run, bind, initial_states
+from servocell.sim.run import BatchRun, bind, initial_states
 
 
 def linearize(
@@ -76,7 +76,7 @@ def linearize(
         shape = flat.inputs[name].shape
         return lambda tt: current["u"][:, in_slices[name]].reshape(-1, *shape)
 
-    run = _Run(flat, {k: make(k) for k in flat.inputs}, per_leaf, {}, {}, 1.0, 1, flat.outputs)
+    run = BatchRun(flat, {k: make(k) for k in flat.inputs}, per_leaf, {}, {}, 1.0, 1, flat.outputs)
     out_names, out_sizes = [], []
     for name, (i, port) in flat.outputs.items():
         shape = flat.leaves[i].block.outputs[port].shape

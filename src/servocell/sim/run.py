@@ -39,7 +39,7 @@ def _agree(sizes: dict[str, int]) -> int:
     return next(iter(big.values()), 1)
 
 
-class _Run:
+class BatchRun:
     """The flattened diagram bound to one batch: what the RK4 engine calls."""
 
     def __init__(
@@ -133,7 +133,7 @@ class _Run:
         return result
 
 
-class _SampledRun(_Run):
+class _SampledRun(BatchRun):
     period: float
 
 
@@ -366,9 +366,9 @@ def simulate(
         raise InputError(
             "inputs", f"input ports of the diagram ({sorted(flat.inputs)})", sorted(extra)
         )
-    from servocell.sim.integrate import _grid
+    from servocell.sim.integrate import step_grid
 
-    n_steps, every = _grid(t_final, dt, output_dt)
+    n_steps, every = step_grid(t_final, dt, output_dt)
     t_out = np.arange(n_steps // every + 1) * (every * dt)
     sizes: dict[str, int] = {}
     in_fns = {}
@@ -444,9 +444,9 @@ def simulate(
             )
         if hybrid is not None:
             # the discrete blocks step as on the numpy engine: its own stepper
-            stepper = _Run(flat, in_fns, per_leaf, noise, steps, dt, x.shape[0], report)
+            stepper = BatchRun(flat, in_fns, per_leaf, noise, steps, dt, x.shape[0], report)
             return hybrid.run(*args, n_steps, every, bound, threads, stepper)
-    run_cls = _SampledRun if steps else _Run
+    run_cls = _SampledRun if steps else BatchRun
     run = run_cls(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     if steps:
         run.period = math.gcd(*steps.values()) * dt

@@ -30,7 +30,7 @@ An element of a vector field is addressed by its 0-based index after the field
 
 Each sample is the base file's tables with the ``[nominal]`` and sampled values
 written in, ``stages = [<stage>]``, validated as any cell file is
-(:func:`servocell.cell.parse_cell`: ranges and cross-field checks, then
+(:func:`servocell.config.parse_cell`: ranges and cross-field checks, then
 :func:`servocell.userrun.preflight`); a sample the cell refuses raises its
 ``ConfigError``, so it fails alone with that message (the runner splits the chunk
 down to it) and is listed among the sweep's failures. The stage runs through
@@ -176,8 +176,8 @@ def _strip_optional(tp: Any) -> Any:
 
 def _file_value(data: Mapping[str, Any], key: tuple[str, ...], f: dataclasses.Field) -> Any:
     """The value of ``key`` in the file's tables, or the field's default (file units)."""
-    from servocell.cell.file import file_value
     from servocell.cell.quantity import from_si
+    from servocell.config.file import file_value
 
     table = data if len(key) == 1 else data.get(key[0], {})
     if isinstance(table, Mapping) and key[-1] in table:
@@ -305,7 +305,7 @@ def _read_base(settings: CellSweepSettings, allow_xacro: bool) -> tuple[dict, di
 
     if settings.stage not in STAGES:
         raise InputError("settings.stage", f"one of {', '.join(STAGES)}", settings.stage)
-    from servocell.cell.file import resolve_paths
+    from servocell.config.file import resolve_paths
 
     base = read_toml(settings.cell, "settings.cell", readable="a readable TOML cell file")
     # the base cell's own paths are relative to the base cell file
@@ -335,7 +335,7 @@ def _expand_robots(cell) -> dict[str, str]:
             try:
                 out[expansion_key(path)] = expand_xacro(path, f"{section}.model")
             except InputError as err:  # a cell field: the file's ConfigError
-                from servocell.cell import ConfigError
+                from servocell.config import ConfigError
 
                 raise ConfigError(err.field, err.expected, err.got) from None
     return out
@@ -354,7 +354,7 @@ def _sample_data(base, stage, fields: Mapping[str, CellField], values, seed) -> 
 
 def _parsed(data: dict[str, Any], allow_xacro: bool):
     """``data`` validated as a cell file (a refused xacro robot names the sweep's flag)."""
-    from servocell.cell import parse_cell
+    from servocell.config import parse_cell
 
     return parse_cell(data, allow_xacro=allow_xacro, command=SWEEP_COMMAND)
 

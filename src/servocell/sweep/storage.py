@@ -197,8 +197,8 @@ class SweepStore:
 
     def _old_figures(self) -> list[str]:
         """The figures the folder's manifest lists for its sweep (another name's too)."""
+        from servocell.folder import FolderFileRefused, check_plain_name
         from servocell.manifest import read_manifest
-        from servocell.report.folder import FolderFileRefused, check_plain_name
 
         try:
             entry = (read_manifest(self.root) or {}).get("sweep")

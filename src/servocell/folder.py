@@ -13,9 +13,10 @@ file the report reads on a manifest's word goes through :func:`read_folder_file`
   checked on the opened descriptor (:func:`open_folder_file`);
 - a figure's bytes start with the PNG signature (:func:`read_figure`): the report
   writes PNG only, and nothing else (SVG is text, and scriptable) is embedded;
-- a 3-D replay (``<id>-replay.json``, :func:`read_replay`) is at most
-  :data:`MAX_REPLAY_BYTES` and passes :func:`servocell.replay.check_replay` (format,
-  version, every shape, finite numbers); the page embeds it re-serialized, as data.
+- a 3-D replay (``<id>-replay.json``, :func:`servocell.replay.read_replay`) is at
+  most :data:`servocell.replay.MAX_REPLAY_BYTES` and passes
+  :func:`servocell.replay.check_replay` (format, version, every shape, finite
+  numbers); the page embeds it re-serialized, as data.
 
 The data files read by fixed name (``metrics.json``, ``manifest.json``,
 ``summary.json``, ``results.parquet``) go through the same reader
@@ -44,8 +45,6 @@ from servocell.io import MAX_FOLDER_JSON_BYTES, open_regular, parse_json_object
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: A figure the report embeds (base64) is at most this large, bytes; ours are < 1 MB.
 MAX_FIGURE_BYTES = 50_000_000
-#: A replay file is at most this large, bytes; a run's is a few hundred kB.
-MAX_REPLAY_BYTES = 8_000_000
 
 
 class FolderFileRefused(ServocellError, ValueError):
@@ -209,26 +208,6 @@ def read_figure(out_dir: Path | str, name: object) -> bytes:
     if not data.startswith(PNG_SIGNATURE):
         raise FolderFileRefused(str(name), "not a PNG image (the report embeds PNG figures only)")
     return data
-
-
-def read_replay(out_dir: Path | str, name: object) -> dict:
-    """A stage's 3-D replay data (:func:`read_folder_file`, then :func:`servocell.replay.decode`).
-
-    Raises
-    ------
-    FolderFileRefused
-        See :func:`read_folder_file`; also when the bytes are not a replay the viewer
-        can play (the reason names the first problem found).
-    FileNotFoundError
-        No such file.
-    """
-    from servocell.replay import ReplayError, decode
-
-    data = read_folder_file(out_dir, name, max_bytes=MAX_REPLAY_BYTES)
-    try:
-        return decode(data)
-    except ReplayError as err:
-        raise FolderFileRefused(str(name), f"not a replay file ({err})") from None
 
 
 def skipped(what: str, err: FolderFileRefused, source: str = "manifest.json") -> str:

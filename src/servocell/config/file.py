@@ -488,7 +488,7 @@ def check_cell(
         raise ConfigError(
             source,
             "a cell whose camera fields are the file's (load_cell applies the file; a cell "
-            "built in Python: servocell.cell.file.with_files(cell))",
+            "built in Python: servocell.config.file.with_files(cell))",
             getattr(cell, source.split(".")[0]).file,
         )
     cam = cell.camera

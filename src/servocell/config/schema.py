@@ -4,7 +4,7 @@
 construction: one :class:`FieldInfo` per file key, with its dotted path, unit,
 range, default and one-line description. :func:`render` prints them as a text
 table, one section at a time; ``servocell schema --json`` prints the JSON schema
-of :data:`~servocell.cell.file.CellConfig` instead.
+of :data:`~servocell.config.file.CellConfig` instead.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from servocell.cell import model as m
-from servocell.cell.file import file_value
 from servocell.cell.quantity import file_name, from_si
+from servocell.config.file import file_value
 
 __all__ = ["FieldInfo", "fields", "render"]
 

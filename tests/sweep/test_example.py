@@ -2,8 +2,11 @@
 
 import tomllib
 
-from servocell import scenarios
-from servocell.scenarios.sweep_example import EXAMPLE
+from servocell import (
+    reproduce,  # noqa: F401  registers the sweep example
+    scenarios,
+)
+from servocell.sweep.example import EXAMPLE
 
 
 def test_example_sweep_runs_every_sample_and_is_reproducible():
