@@ -251,7 +251,7 @@ def sweeps(draw):
             "normal": {"mean": spec.nominal, "std": 0.0},
             "samples": {"values": [spec.nominal]}}[dist]  # fmt: skip
     settings_ = {"horizon_s": 0.2} if name == "fig11-mismatch" else {}
-    if p in ("frame_sigma_m", "frames"):
+    if p in ("frame_noise_m", "frames"):
         settings_ = {"camera": "averaging"}
     data = {"scenario": name, "samples": draw(st.integers(1, 20)), "seed": 1,
             "settings": settings_, "parameters": {p: {"distribution": dist, **base}}}  # fmt: skip

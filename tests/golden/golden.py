@@ -12,6 +12,10 @@ absolute floor of 1e-12 in the quantity's own unit; booleans, integers, strings 
 statistics are compared at the same tolerance as long as the random streams are
 unchanged; a change of stream is a golden change and is listed like any other.
 
+Keys renamed with their values unchanged (old -> new, and why): ``frame_sigma_m`` ->
+``frame_noise_m`` in the noise runs of ``fig16``-``fig19``, ``fig25`` and ``ibvs-siso``
+(issue 26: one name per quantity, the cell's ``camera.frame_noise_m``).
+
 A few keys move by more than that from one x86-64 CPU to another (numpy, OpenBLAS and
 glibc's libm pick their kernels by CPU, see ``dispatch.py``): :data:`KEY_TOLERANCES`
 gives each its own absolute tolerance, 5-10x the largest departure measured over the

@@ -67,7 +67,7 @@ def test_a_frame_out_of_view_restarts_the_block():
 def test_frames_and_sigma_are_checked():
     with pytest.raises(InputError, match=r"^camera\.frames"):
         CameraMeasurement(100.0, [0], 1.0)
-    with pytest.raises(InputError, match=r"^camera\.sigma"):
+    with pytest.raises(InputError, match=r"^camera\.frame_noise_m"):
         CameraMeasurement(100.0, [1], -1.0)
     with pytest.raises(InputError, match=r"^camera\.averaging"):
         CameraMeasurement(100.0, [1], 1.0, averaging="median")

@@ -46,7 +46,7 @@ def _camera_alone(sc, q_v, frames, engine, frames_max=3, sigma=0.05, delta_deg=0
             "camera.points": sc.reference_points,
             "camera.p_ref": p_ref,
             "camera.J_pinv": np.linalg.pinv(image_jacobian(sc, q_v)),
-            "camera.sigma": np.full(16, sigma),
+            "camera.centroid_noise_px": np.full(16, sigma),
             "camera.frames": np.asarray(frames, float),
         },
         seed=np.array([7] * np.size(frames)),

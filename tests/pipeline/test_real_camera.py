@@ -139,7 +139,7 @@ def _camera_alone(sc, q_v, engine, *, lens, camera=None, latency=1, sigma=0.0, h
         "camera.points": sc.reference_points,
         "camera.p_ref": p_ref,
         "camera.J_pinv": np.linalg.pinv(image_jacobian(sc, q_v)),
-        "camera.sigma": np.full(16, sigma),
+        "camera.centroid_noise_px": np.full(16, sigma),
         "camera.frames": np.array(2.0),
     }
     if camera is not None:

@@ -32,7 +32,7 @@ NOISY = {
         "frame_rate_hz": 100.0,
     },
     "parameters": {
-        "frame_sigma_m": {"distribution": "uniform", "low": 1e-6, "high": 3e-6},
+        "frame_noise_m": {"distribution": "uniform", "low": 1e-6, "high": 3e-6},
         "frames": {"distribution": "uniform", "low": 1, "high": 4},
         "tau_in_s": {"distribution": "uniform", "low": 0.008, "high": 0.012},
     },

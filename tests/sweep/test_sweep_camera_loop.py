@@ -80,7 +80,7 @@ def test_averaging_loop_matches_camera_siso_without_noise():
     t_ref = _run(theirs, 0.6, seed=np.arange(4))
     p = _params(phi=phi, d=d, zeta=zeta)
     seeds = noise_seeds([np.random.default_rng(i) for i in range(4)])
-    mine = camera_loop_diagram(p, frame_rate=100.0, frames=frames, frame_sigma=np.zeros(4))
+    mine = camera_loop_diagram(p, frame_rate=100.0, frames=frames, frame_noise_m=np.zeros(4))
     t_mine = _run(mine, 0.6, seed=seeds)
     scale = np.abs(t_ref.outputs["u"][:, :1])
     assert np.max(np.abs(t_mine.outputs["u"] - t_ref.outputs["u"]) / scale) < 1e-9
@@ -94,7 +94,7 @@ def test_averaging_noise_has_the_averaged_std_and_each_run_its_own_stream():
     )
     rngs = [np.random.default_rng(np.random.SeedSequence(1, spawn_key=(i,))) for i in range(n)]
     seeds = noise_seeds(rngs)
-    diagram = camera_loop_diagram(p, "minimal", frame_rate=100.0, frames=4.0, frame_sigma=1e-6)
+    diagram = camera_loop_diagram(p, "minimal", frame_rate=100.0, frames=4.0, frame_noise_m=1e-6)
     traj = sim.simulate(diagram, 0.01, 5e-4, output_dt=5e-4, seed=seeds)
     # the average before the start: std sigma / sqrt(M) (std of a 400-sample std: 3.5 %)
     assert 0.85 < np.std(traj.outputs["measured"][:, 0]) / 0.5e-6 < 1.15
@@ -104,7 +104,7 @@ def test_averaging_noise_has_the_averaged_std_and_each_run_its_own_stream():
         "minimal",
         frame_rate=100.0,
         frames=4.0,
-        frame_sigma=1e-6,
+        frame_noise_m=1e-6,
     )
     one = sim.simulate(alone, 0.01, 5e-4, output_dt=5e-4, seed=seeds[7:8])
     np.testing.assert_array_equal(one.outputs["measured"][0], traj.outputs["measured"][7])

@@ -35,7 +35,7 @@ METRICS = [
     "runs.0.final_error_m",
     "runs.1.overshoot_pct",
     "noise_runs.0.steady_std_m",
-    "noise_runs.0.frame_sigma_m",
+    "noise_runs.0.frame_noise_m",
 ]
 
 
@@ -72,7 +72,7 @@ def _direct(cell):
         runs[0]["final_error_m"],
         runs[1]["overshoot_pct"],
         noise["steady_std_m"],
-        noise["frame_sigma_m"],
+        noise["frame_noise_m"],
     ]
 
 
@@ -92,7 +92,7 @@ def test_cell_sweep_matches_direct_runs_and_writes_report(tiny_cell, tmp_path):
         got = [res[m][i] for m in METRICS]
         assert got == _direct(cell)  # exact: the same cell through the same runner
     # the sampled camera noise is the one the stage's noise study used
-    assert np.array_equal(res["noise_runs.0.frame_sigma_m"], noise)
+    assert np.array_equal(res["noise_runs.0.frame_noise_m"], noise)
     from servocell.report import write_report
 
     page = write_report(out)

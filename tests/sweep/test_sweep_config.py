@@ -64,8 +64,15 @@ def _bad(**changes):
         ({"settings__dt_s": 5e-324}, "settings.dt_s", "a step of at least"),
         ({"settings__camera": "pinhole"}, "settings.camera", "'ideal' or 'averaging'"),
         ({"settings__colour": 1}, "settings.colour", "no such field"),
-        ({"nominal__frame_sigma_m": 1e-6}, "settings.camera", "'averaging'"),
+        ({"nominal__frame_noise_m": 1e-6}, "settings.camera", "'averaging'"),
         ({"nominal__zeta": -1.0}, "nominal.zeta", "a value in (0, inf)"),
+        # a name retired by the one-name rule: the message names its new name
+        (
+            {"parameters__frame_sigma_m": {"distribution": "uniform", "low": 0, "high": 1e-6}},
+            "parameters.frame_sigma_m",
+            "(renamed to frame_noise_m)",
+        ),
+        ({"nominal__frame_sigma_m": 1e-6}, "nominal.frame_sigma_m", "(renamed to frame_noise_m)"),
     ],
 )
 def test_errors_name_the_field(changes, field, fragment):

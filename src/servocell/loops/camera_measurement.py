@@ -1,7 +1,7 @@
 """The camera as a measurement block: frames, per-frame noise, averaging, in-view flag.
 
 :class:`CameraMeasurement` samples an image feature at the camera's frame rate,
-adds white noise of std ``sigma`` per frame (drawn from the run's own stream,
+adds white noise of std ``sigma`` (``frame_noise_m``) per frame (drawn from the run's own stream,
 ``simulate(..., seed=...)``) and publishes the mean of ``M`` frames:
 
 - ``averaging="block"``: every ``M`` frames the mean of those ``M`` is published
@@ -19,7 +19,7 @@ Before the first frame the camera holds one average taken before the start (the
 feature at t = 0 plus noise of std ``sigma / sqrt(M)``), so the loop starts from a
 measurement, not from zero; with latency, that average is also what the camera
 publishes until its first frame comes out of processing. ``M`` and ``sigma`` are
-per-run parameters (``frames`` and ``sigma``), so one build serves a sweep over them.
+per-run parameters (``frames`` and ``frame_noise_m``), so one build serves a sweep over them.
 
 Ports: ``u`` (the true feature, from a projection block) and ``in_view`` (1 where
 the feature is inside the image, else 0) -> ``y`` (the published measurement, the
@@ -46,8 +46,9 @@ class CameraMeasurement(Block):
         Frames per second, Hz (any positive value; ``dt`` must divide its period).
     frames : int or (R,) ints
         ``M``, frames averaged per measurement (one per run with a sequence).
-    sigma : float or (R,) floats
-        Per-frame noise std, unit of ``u``.
+    frame_noise_m : float or (R,) floats
+        Per-frame noise std, the unit of ``u`` (m on the image plane in the cell's
+        loops: the cell's ``camera.frame_noise_m``).
     averaging : {"block", "sliding"}
     max_frames : int, optional
         Sliding window capacity (default the largest ``frames``).
@@ -63,7 +64,7 @@ class CameraMeasurement(Block):
         self,
         frame_rate: float,
         frames,
-        sigma,
+        frame_noise_m,
         *,
         averaging: str = "block",
         max_frames: int | None = None,
@@ -72,11 +73,12 @@ class CameraMeasurement(Block):
     ) -> None:
         frame_rate = positive(f"{name}.frame_rate", frame_rate)
         frames = np.atleast_1d(np.asarray(frames, dtype=float))
-        sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
+        frame_noise_m = np.atleast_1d(np.asarray(frame_noise_m, dtype=float))
         if np.any(frames < 1) or np.any(frames != np.round(frames)) or frames.ndim != 1:
             raise InputError(f"{name}.frames", "whole numbers >= 1", frames)
-        if np.any(~np.isfinite(sigma)) or np.any(sigma < 0) or sigma.ndim != 1:
-            raise InputError(f"{name}.sigma", "finite standard deviations >= 0", sigma)
+        noise = frame_noise_m
+        if np.any(~np.isfinite(noise)) or np.any(noise < 0) or noise.ndim != 1:
+            raise InputError(f"{name}.frame_noise_m", "finite standard deviations >= 0", noise)
         if averaging not in ("block", "sliding"):
             raise InputError(f"{name}.averaging", "'block' or 'sliding'", averaging)
         self.averaging = averaging
@@ -96,22 +98,25 @@ class CameraMeasurement(Block):
             {"y": (), "seen": ()},
             nz=nz,
             period=1.0 / frame_rate,
-            params={"frames": frames[:1].reshape(()), "sigma": sigma[:1].reshape(())},
+            params={
+                "frames": frames[:1].reshape(()),
+                "frame_noise_m": frame_noise_m[:1].reshape(()),
+            },
         )
         # two standard normal draws per frame: the frame's noise, and (first frame
         # only) the noise of the average taken before the start
         self.noise_shape = (2,)
-        runs = max(frames.size, sigma.size)
+        runs = max(frames.size, frame_noise_m.size)
         if runs > 1:
             self.run_params = {
                 "frames": np.broadcast_to(frames, (runs,)).copy(),
-                "sigma": np.broadcast_to(sigma, (runs,)).copy(),
+                "frame_noise_m": np.broadcast_to(frame_noise_m, (runs,)).copy(),
             }
 
     # -- numpy ----------------------------------------------------------------------
     def _step(self, z, u, p, xp):
         """(new z, published y, seen) for frame inputs; ``xp`` numpy or the CasADi shim."""
-        M, sigma, w = p["frames"], p["sigma"], p["noise"]
+        M, sigma, w = p["frames"], p["frame_noise_m"], p["noise"]
         frame, seen = u["u"] + sigma * w[..., 0], u["in_view"] > 0.5
         c = self._core
         started = z[..., c + 1] > 0.5

@@ -260,7 +260,7 @@ def averaging_camera(
     arm: CameraArm,
     frame_rate: float,
     frames,
-    sigma,
+    frame_noise_m,
     averaging: str = "block",
     latency: int = 0,
 ) -> Diagram:
@@ -268,7 +268,7 @@ def averaging_camera(
 
     :func:`projection_diagram` into a
     :class:`~servocell.loops.camera_measurement.CameraMeasurement` (block ``frames``:
-    frames at ``frame_rate`` Hz, per-frame noise ``sigma`` and ``frames`` per run,
+    frames at ``frame_rate`` Hz, per-frame noise ``frame_noise_m`` and ``frames`` per run,
     block or sliding mean, published ``latency`` frames after the frame that
     completes it). Ports ``q`` -> ``y`` (the held measurement), ``u`` (the
     true feature), ``in_view``, ``q_vf``. Every loop that uses it draws the noise of
@@ -284,7 +284,7 @@ def averaging_camera(
             CameraMeasurement(
                 frame_rate,
                 np.broadcast_to(frames, (B,)),
-                np.broadcast_to(sigma, (B,)),
+                np.broadcast_to(frame_noise_m, (B,)),
                 averaging=averaging,
                 latency=latency,
                 name="frames",
@@ -306,7 +306,7 @@ def averaged_model_linearization_diagram(
     design: ModelLinearizationDesign,
     frame_rate: float,
     frames,
-    sigma,
+    frame_noise_m,
     averaging: str = "block",
     inner: Diagram | None = None,
     latency: int = 0,
@@ -317,7 +317,7 @@ def averaged_model_linearization_diagram(
     as its measurement (``latency`` frames of processing). Outputs ``u`` (the true
     feature), ``measured`` (the held measurement), ``q_R``, ``q_vf``, ``in_view``,
     ``e``. Needs a seed per run (``simulate(..., seed=...)``). With ``frames = 1``
-    and ``sigma = 0`` it is Figure 15 seen by a noise-free camera at ``frame_rate``
+    and ``frame_noise_m = 0`` it is Figure 15 seen by a noise-free camera at ``frame_rate``
     with ``latency`` frames of delay.
     """
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
@@ -326,7 +326,7 @@ def averaged_model_linearization_diagram(
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in),
         outer_controller_block(design.controller),
-        averaging_camera(design.arm, frame_rate, frames, sigma, averaging, latency),
+        averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging, latency),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )

@@ -262,7 +262,7 @@ def averaged_ibvs_diagram(
     design: IBVSDesign,
     frame_rate: float,
     frames,
-    sigma,
+    frame_noise_m,
     averaging: str = "block",
     inner: Diagram | None = None,
 ) -> Diagram:
@@ -271,7 +271,7 @@ def averaged_ibvs_diagram(
     The camera of
     :func:`~servocell.loops.camera_siso.averaged_model_linearization_diagram`
     (:func:`~servocell.loops.camera_siso.averaging_camera`: frames at ``frame_rate``
-    Hz, per-frame noise ``sigma``, mean of ``frames`` held). The law sees the held
+    Hz, per-frame noise ``frame_noise_m``, mean of ``frames`` held). The law sees the held
     measurement, so its rate command is held with it; the integrator and the inner
     loop stay continuous. The noise comes from each run's seed
     (``simulate(..., seed=...)``); a Youla loop built on the same camera and given the
@@ -285,7 +285,7 @@ def averaged_ibvs_diagram(
     c = cascade(
         inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
         _law(design),
-        averaging_camera(design.arm, frame_rate, frames, sigma, averaging),
+        averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging),
         target=Constant(design.target, name="target", per_run=True),
         name="ibvs_loop",
     )

@@ -7,7 +7,7 @@ error computed at the previous frame. Timing, the same for both:
 
 - a frame at ``t_k``: the features of the *true* geometry plus Gaussian centroid
   noise (``noise_shape``: standard normal draws from the run's own stream, scaled
-  by the per-run ``sigma``, px);
+  by the per-run ``centroid_noise_px``);
 - averaging: the **sliding mean** of the last ``M`` frames (``M`` per run, at most
   ``frames_max``), so the error updates at the frame rate with the averaging
   latency ``(M - 1) / (2 f)``; frames taken while out of view do not count;
@@ -129,7 +129,7 @@ class ReferenceImageError(Block):
     Ports: ``q`` (6,) rad (the encoders) -> ``e`` (6,) rad.
     Parameters (per run): ``delta`` (n,) rad, ``mounting`` (4, 4) the true
     ``T_flange_camera``, ``points`` (N, 3) world m, ``p_ref`` (R,) px, ``J_pinv``
-    (n, R) rad/px, ``sigma`` (R,) px per frame, ``frames`` the ``M`` averaged.
+    (n, R) rad/px, ``centroid_noise_px`` (R,) px per frame, ``frames`` the ``M`` averaged.
 
     Parameters
     ----------
@@ -186,7 +186,7 @@ class ReferenceImageError(Block):
                 "points": np.zeros((n_points, 3)),
                 "p_ref": np.zeros(R),
                 "J_pinv": np.zeros((n, R)),
-                "sigma": np.zeros(R),
+                "centroid_noise_px": np.zeros(R),
                 "frames": np.array(1.0),
                 "camera": self.lens.model.copy(),
             },
@@ -204,7 +204,10 @@ class ReferenceImageError(Block):
             pb = {k: _run(v, b) for k, v in p.items()}
             T = self.robot.fkine(_run(u["q"], b) + pb["delta"]) @ pb["mounting"]
             pc = tr.apply(tr.invert(T), pb["points"])
-            f = _project(self.stereo, pb["camera"], pc)[self.rows] + pb["sigma"] * pb["noise"]
+            f = (
+                _project(self.stereo, pb["camera"], pc)[self.rows]
+                + pb["centroid_noise_px"] * pb["noise"]
+            )
             window = np.concatenate([self.lens.undistort(f), z[b, : W - R]])
             count = min(z[b, W] + 1.0, float(pb["frames"]))
             mean = _window_mean_numpy(window, count, R)
@@ -226,7 +229,7 @@ class ReferenceImageError(Block):
         )  # C-order (N, 3) entries: columns are points
         pc = ca.mtimes(T[:3, :3].T, pts - ca.repmat(T[:3, 3], 1, pts.shape[1]))
         feats = sg.lens_features(p["camera"], self.stereo.baseline, pc)
-        f = ca.vertcat(*[feats[int(r)] for r in self.rows]) + p["sigma"] * p["noise"]
+        f = ca.vertcat(*[feats[int(r)] for r in self.rows]) + p["centroid_noise_px"] * p["noise"]
         window = ca.vertcat(self.lens.undistort(f), z[: W - R])
         count = ca.fmin(z[W] + 1.0, p["frames"])
         mean = _window_mean_sym(window, count, R, self.frames_max)
@@ -257,7 +260,7 @@ class ToolPoseError(Block):
     Ports: ``q``, ``q_ref`` (6,) rad -> ``e`` (6,) rad, ``in_view`` and ``blend``
     (of the frame whose error is being output, one frame old).
     Parameters (per run): ``d`` (n,) rad, ``camera_true``, ``camera_model`` (4, 4)
-    ``T_world_camera``, ``sigma`` (4K,) px per frame, ``frames`` the ``M`` averaged.
+    ``T_world_camera``, ``centroid_noise_px`` (4K,) px per frame, ``frames`` the ``M`` averaged.
 
     Parameters
     ----------
@@ -318,7 +321,7 @@ class ToolPoseError(Block):
                 "d": np.zeros(n),
                 "camera_true": np.eye(4),
                 "camera_model": np.eye(4),
-                "sigma": np.zeros(F),
+                "centroid_noise_px": np.zeros(F),
                 "frames": np.array(1.0),
                 "camera": self.lens.model.copy(),
             },
@@ -346,7 +349,7 @@ class ToolPoseError(Block):
             e_x = pose_error(T_model, T_ref)
             count_prev, w_prev = z[b, W], z[b, W + 1]
             if visible:
-                f = _project(self.stereo, pb["camera"], pc) + pb["sigma"] * pb["noise"]
+                f = _project(self.stereo, pb["camera"], pc) + pb["centroid_noise_px"] * pb["noise"]
                 f = self.lens.undistort(f)
                 window = np.concatenate([f, z[b, : W - F]])
                 count = min(count_prev + 1.0, float(pb["frames"]))
@@ -384,7 +387,7 @@ class ToolPoseError(Block):
         pc = ca.mtimes(Tc[:3, :3].T, pts - ca.repmat(Tc[:3, 3], 1, m.shape[1]))
         feats = sg.lens_features(p["camera"], stereo.baseline, pc)
         visible = sg.lens_in_view(stereo, pc, feats)
-        f = self.lens.undistort(feats + p["sigma"] * p["noise"])
+        f = self.lens.undistort(feats + p["centroid_noise_px"] * p["noise"])
         count_prev, w_prev = z[W], z[W + 1]
         window = ca.if_else(visible, ca.vertcat(f, z[: W - F]), z[:W])
         count = ca.if_else(visible, ca.fmin(count_prev + 1.0, p["frames"]), 0.0)

@@ -94,7 +94,7 @@ class Stage2Result:
         Condition numbers of the 16 x 6 and 8 x 6 image Jacobians in the joints.
     cond_twist_16, cond_twist_8 : float
         The same in the camera's twist (metres and radians; no robot in between).
-    frame_sigma_px : (4,) ndarray
+    centroid_noise_px : (4,) ndarray
         Per-frame centroid std of each reference marker, px.
     features_used : int
     duration_s : float
@@ -126,7 +126,7 @@ class Stage2Result:
     cond_8: float
     cond_twist_16: float
     cond_twist_8: float
-    frame_sigma_px: np.ndarray
+    centroid_noise_px: np.ndarray
     features_used: int
     duration_s: float
     inner_loop: str = "joints"
@@ -343,7 +343,7 @@ def run_stage2_batch(
         "camera.points": refs,
         "camera.p_ref": p_R[:, rows],
         "camera.J_pinv": J_pinv,
-        "camera.sigma": sig_feat,
+        "camera.centroid_noise_px": sig_feat,
         "camera.frames": M.astype(float),
         **start["params"],
     }
@@ -398,7 +398,7 @@ def run_stage2_batch(
                 cond_8=float(np.linalg.cond(J16[b][LEFT(4)])),
                 cond_twist_16=float(np.linalg.cond(Jt)),
                 cond_twist_8=float(np.linalg.cond(Jt[LEFT(4)])),
-                frame_sigma_px=sig_px[b],
+                centroid_noise_px=sig_px[b],
                 features_used=len(rows),
                 duration_s=float(traj.t[-1]),
                 inner_loop=inner,

@@ -104,7 +104,7 @@ class Stage3Result:
         Feedforward move duration, s.
     duration_s : float
         Horizon (move + settling), s.
-    frame_sigma_px : (K_markers,) ndarray
+    centroid_noise_px : (K_markers,) ndarray
         Per-frame centroid std of each tool marker at the target, px.
     tool_positions : (K, 3) ndarray
         True tool-point position at each sample, world, m.
@@ -132,7 +132,7 @@ class Stage3Result:
     entered_view_s: float | None
     move_s: float
     duration_s: float
-    frame_sigma_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    centroid_noise_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tool_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     final_tool_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     inner_loop: str = "joints"
@@ -335,7 +335,7 @@ def run_stage3_batch(
         "cascade.camera.d": d,
         "cascade.camera.camera_true": Tt,
         "cascade.camera.camera_model": Tm,
-        "cascade.camera.sigma": sig_feat,
+        "cascade.camera.centroid_noise_px": sig_feat,
         "cascade.camera.frames": M.astype(float),
         **start["params"],
     }
@@ -386,7 +386,7 @@ def run_stage3_batch(
                 entered_view_s=entered,
                 move_s=move_s,
                 duration_s=float(t[-1]),
-                frame_sigma_px=sig_px[b],
+                centroid_noise_px=sig_px[b],
                 tool_positions=T_all[:, :3, 3],
                 final_tool_pose=T_all[-1],
                 inner_loop=inner,

@@ -57,7 +57,7 @@ COMMON: dict[str, Any] = {
     "zeta_sweep": [round(0.30 + 0.05 * i, 2) for i in range(35)],
     "zeta_opt_max_overshoot_pct": 1.0,
     # noisy variant: per-frame feature noise (about 0.2 px at a 5.3 um pixel pitch)
-    "noise_frame_sigma_m": 1e-6,
+    "frame_noise_m": 1e-6,
     "noise_frame_rate_hz": 100.0,
     "noise_frames": [1, 4, 16],
     "noise_zetas": [0.5, 1.0, 2.0],
@@ -197,17 +197,17 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     n = len(grid)
     zetas = np.array([g[0] for g in grid] * 2)
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
-    sigma = np.r_[np.full(n, p["noise_frame_sigma_m"]), np.zeros(n)]
+    frame_noise_m = np.r_[np.full(n, p["frame_noise_m"]), np.zeros(n)]
     loop = ModelLinearizationDesign(camera_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
     cam = averaged_model_linearization_diagram(
         loop,
         p["noise_frame_rate_hz"],
         frames,
-        sigma,
+        frame_noise_m,
         inner=inner.diagram(),
         latency=p["latency_frames"],
     )
-    # one stream per run (the noise-free twins draw too, scaled by sigma = 0)
+    # one stream per run (the noise-free twins draw too, scaled by frame_noise_m = 0)
     seeds = np.random.SeedSequence(p["seed"]).generate_state(2 * n).astype(np.int64)
     traj = sim.simulate(
         cam, p["noise_horizon_s"], p["dt_s"], output_dt=p["output_dt_s"], seed=seeds
@@ -226,9 +226,9 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
             {
                 "zeta": z,
                 "frames": m,
-                "frame_sigma_m": p["noise_frame_sigma_m"],
+                "frame_noise_m": p["frame_noise_m"],
                 "frame_rate_hz": p["noise_frame_rate_hz"],
-                "measurement_std_m": p["noise_frame_sigma_m"] / np.sqrt(m),
+                "measurement_std_m": p["frame_noise_m"] / np.sqrt(m),
                 "averaging_latency_s": m / (2.0 * p["noise_frame_rate_hz"]),
                 "steady_std_m": float(np.std(u[b, window] - u[n + b, window])) if ok else None,
                 "noise_free_settled": clean["settled"],
@@ -242,7 +242,7 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     fig, ax = figure(1, height=3.0)
     for i, m in enumerate(p["noise_frames"]):
         rows = [r for r in runs if r["frames"] == m and r["steady_std_m"] is not None]
-        std_um = p["noise_frame_sigma_m"] / np.sqrt(m) * 1e6
+        std_um = p["frame_noise_m"] / np.sqrt(m) * 1e6
         fmt, color = line_format(i)
         ax[0].plot(
             [r["zeta"] for r in rows],

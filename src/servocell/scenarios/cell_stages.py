@@ -200,7 +200,7 @@ def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
         "dt_s": dt,
         "output_dt_s": out_dt,
         "zetas": list(study.zetas),
-        "noise_frame_sigma_m": cam.frame_noise_m,
+        "frame_noise_m": cam.frame_noise_m,
         "noise_frame_rate_hz": cam.frame_rate_hz,
         "noise_frames": list(study.noise_study_frames),
         "noise_horizon_s": on_grid(study.horizon_s + 1.0, out_dt),

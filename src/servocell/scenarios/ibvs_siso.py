@@ -21,7 +21,7 @@ sampled-data on both sides:
   speed is interpolated over a fine gain sweep and then simulated;
 - equal settling time: the IBVS gain that settles as fast as Youla, and the efforts;
 - the same measurement noise: both laws fed by the same camera (``frame_rate_hz``,
-  per-frame std ``noise_frame_sigma_m``, mean of M frames held) with the *same*
+  per-frame std ``frame_noise_m``, mean of M frames held) with the *same*
   noise realization; the steady-state std of ``u`` is that of the noisy run minus its
   noise-free twin.
 
@@ -74,7 +74,7 @@ _COMMON_KEYS = (
     "output_dt_s",
     "zeta_sweep",
     "zeta_opt_max_overshoot_pct",
-    "noise_frame_sigma_m",
+    "frame_noise_m",
     "noise_frame_rate_hz",
     "noise_horizon_s",
     "noise_window_s",
@@ -152,7 +152,7 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     nf = len(frames)
     # layout: [M_0 x R noisy, ..., M_nf-1 x R noisy, clean twins M_0 .. M_nf-1]
     lay_frames = np.array([m for m in frames for _ in range(R)] + frames, dtype=float)
-    lay_sigma = np.r_[np.full(nf * R, p["noise_frame_sigma_m"]), np.zeros(nf)]
+    run_frame_noise_m = np.r_[np.full(nf * R, p["frame_noise_m"]), np.zeros(nf)]
     n = lay_frames.size
     hz, seed = p["noise_frame_rate_hz"], p["seed"]
     T = p["noise_horizon_s"]
@@ -162,13 +162,13 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     ml = ModelLinearizationDesign(
         camera_arm(p, n), p["wn_rad_s"], np.full(n, zeta_opt), p["target_m"]
     )
-    cam_y = averaged_model_linearization_diagram(ml, hz, lay_frames, lay_sigma)
+    cam_y = averaged_model_linearization_diagram(ml, hz, lay_frames, run_frame_noise_m)
     tr_y = _run(p, cam_y, T, seeds)
 
     names = list(gains)
     k = len(names)
     ib = IBVSDesign(camera_arm(p, n * k), np.repeat([gains[g] for g in names], n), p["target_m"])
-    cam_i = averaged_ibvs_diagram(ib, hz, np.tile(lay_frames, k), np.tile(lay_sigma, k))
+    cam_i = averaged_ibvs_diagram(ib, hz, np.tile(lay_frames, k), np.tile(run_frame_noise_m, k))
     tr_i = _run(p, cam_i, T, np.tile(seeds, k))
 
     window = tr_y.t >= T - p["noise_window_s"]
@@ -188,9 +188,9 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     for i, m in enumerate(frames):
         base = {
             "frames": m,
-            "frame_sigma_m": p["noise_frame_sigma_m"],
+            "frame_noise_m": p["frame_noise_m"],
             "frame_rate_hz": hz,
-            "measurement_std_m": p["noise_frame_sigma_m"] / np.sqrt(m),
+            "measurement_std_m": p["frame_noise_m"] / np.sqrt(m),
             "averaging_latency_s": m / (2.0 * hz),
             "realizations": R,
             "seed": seed,

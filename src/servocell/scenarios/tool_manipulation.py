@@ -65,7 +65,7 @@ SCENARIOS = {
 }
 
 NOISE: dict[str, Any] = {
-    "noise_frame_sigma_m": 1e-6,
+    "frame_noise_m": 1e-6,
     "noise_frame_rate_hz": 50.0,
     "noise_frames": [1, 4, 16],
     "noise_zeta": 1.0,
@@ -262,7 +262,7 @@ def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
             camera=CameraMeasurement(
                 q["noise_frame_rate_hz"],
                 frames[idx],
-                q["noise_frame_sigma_m"],
+                q["frame_noise_m"],
                 latency=q["latency_frames"],
                 name="frames",
             ),
@@ -283,7 +283,7 @@ def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
                 "zeta": q["noise_zeta"],
                 "frames": m,
                 "frame_rate_hz": q["noise_frame_rate_hz"],
-                "frame_sigma_m": q["noise_frame_sigma_m"],
+                "frame_noise_m": q["frame_noise_m"],
                 "averaging_latency_s": m / (2 * q["noise_frame_rate_hz"]),
                 **base,
                 "steady_std_deg": float(np.std(traj.outputs["q_mf"][b, window]) / _DEG)

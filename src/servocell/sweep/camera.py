@@ -60,7 +60,7 @@ PARAMETERS: dict[str, ParameterSpec] = {
     "angle_of_view_deg": ParameterSpec(
         120.0, "deg", 0, 180, True, True, description="full angle of view"
     ),
-    "frame_sigma_m": ParameterSpec(0.0, "m", 0, description="per-frame feature noise std"),
+    "frame_noise_m": ParameterSpec(0.0, "m", 0, description="per-frame feature noise std"),
     "frames": ParameterSpec(1.0, "-", 1, 100_000, integer=True, description="frames averaged, M"),
 }
 
@@ -79,7 +79,7 @@ METRICS = {
 
 def _check(cfg: Any, settings: CameraSettings) -> None:
     if settings.camera == "ideal":
-        for name in ("frame_sigma_m", "frames"):
+        for name in ("frame_noise_m", "frames"):
             if name in cfg.parameters or cfg.nominal.get(name, PARAMETERS[name].nominal) != (
                 PARAMETERS[name].nominal
             ):
@@ -155,7 +155,7 @@ def simulate_chunk(
             realization,
             frame_rate=settings.frame_rate_hz,
             frames=params["frames"],
-            frame_sigma=params["frame_sigma_m"],
+            frame_noise_m=params["frame_noise_m"],
         )
         seed = noise_seeds(rngs)
     else:

@@ -29,7 +29,7 @@ of ``sim.LTI`` blocks, so one compiled build serves every chunk. Two realization
 
 ``camera = "averaging"`` measures through
 :class:`servocell.loops.camera_measurement.CameraMeasurement` (frames at
-``frame_rate_hz`` with white noise ``frame_sigma_m``, block mean of ``frames`` frames
+``frame_rate_hz`` with white noise ``frame_noise_m``, block mean of ``frames`` frames
 held; sampled-data mode), each run's noise drawn from the seed its own generator gives.
 
 Each run is evaluated on its own (per-run parameters, no products across runs), so
@@ -210,7 +210,7 @@ def camera_loop_diagram(
     *,
     frame_rate: float | None = None,
     frames=None,
-    frame_sigma=None,
+    frame_noise_m=None,
 ) -> Diagram:
     """The sweep's camera loop for the runs of ``p``, a cascade of blocks.
 
@@ -222,7 +222,7 @@ def camera_loop_diagram(
     frame_rate : float, optional
         Hz; given, the camera averages ``frames`` noisy frames (sampled-data mode,
         needs ``simulate(..., seed=...)``, one seed per run).
-    frames, frame_sigma : (B,) array_like, optional
+    frames, frame_noise_m : (B,) array_like, optional
         Frames averaged ``M`` and per-frame noise std, m, per run.
 
     Returns
@@ -243,7 +243,7 @@ def camera_loop_diagram(
     if frame_rate is not None:
         B = p.batch
         camera = CameraMeasurement(
-            frame_rate, np.broadcast_to(frames, (B,)), np.broadcast_to(frame_sigma, (B,))
+            frame_rate, np.broadcast_to(frames, (B,)), np.broadcast_to(frame_noise_m, (B,))
         )
         projection = Diagram(
             [projection, camera],

@@ -18,7 +18,7 @@ class CameraSettings(BaseModel):
         Simulated time, RK4 step and output spacing (metrics are taken on the outputs).
     camera : {"ideal", "averaging"}
         ``ideal``: noise-free camera, continuous mode. ``averaging``: frames at
-        ``frame_rate_hz`` with white noise ``frame_sigma_m``, the mean of ``frames``
+        ``frame_rate_hz`` with white noise ``frame_noise_m``, the mean of ``frames``
         held (sampled-data mode).
     frame_rate_hz : float, Hz
     realization : {"auto", "minimal", "full"}

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
+from servocell.names import renamed_hint
 from servocell.errors import InputError
 from servocell.sweep.field_errors import expected_text, field_path
 
@@ -195,7 +196,11 @@ class SweepScenario:
         for key, value in cfg.nominal.items():
             spec = self.parameters.get(key)
             if spec is None:
-                raise InputError(f"nominal.{key}", f"a parameter of {self.name} ({names})", key)
+                raise InputError(
+                    f"nominal.{key}",
+                    f"a parameter of {self.name} ({names}){renamed_hint(key)}",
+                    key,
+                )
             if not spec.contains(value, value) or (spec.integer and value != round(value)):
                 raise InputError(f"nominal.{key}", f"a value in {spec.domain()}", value)
             if key in cfg.parameters:  # one of the two would be silently ignored
@@ -207,7 +212,11 @@ class SweepScenario:
         for key, dist in cfg.parameters.items():
             spec = self.parameters.get(key)
             if spec is None:
-                raise InputError(f"parameters.{key}", f"a parameter of {self.name} ({names})", key)
+                raise InputError(
+                    f"parameters.{key}",
+                    f"a parameter of {self.name} ({names}){renamed_hint(key)}",
+                    key,
+                )
             if spec.integer and dist.distribution == "normal":
                 raise InputError(
                     f"parameters.{key}.distribution",
