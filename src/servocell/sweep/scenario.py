@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
-from servocell.names import renamed_hint
 from servocell.errors import InputError
+from servocell.names import renamed_hint
 from servocell.sweep.field_errors import expected_text, field_path
 
 if TYPE_CHECKING:
