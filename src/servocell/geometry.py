@@ -11,7 +11,7 @@ import numpy as np
 
 from servocell import transforms as tr
 
-__all__ = ["kabsch", "kabsch_stack", "move_duration", "quintic"]
+__all__ = ["kabsch", "kabsch_stack", "move_duration", "quintic", "quintic_blend"]
 
 
 def kabsch(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
@@ -62,6 +62,15 @@ def move_duration(q0, q1, rated_speed_rad_s, t_min: float = 0.5) -> float:
     return max(t_min, float(np.max(1.875 * dq / np.asarray(rated_speed_rad_s))))
 
 
+def quintic_blend(s):
+    """The rest-to-rest quintic blend ``s^3 (10 - 15 s + 6 s^2)`` of a phase ``s`` in [0, 1].
+
+    Zero slope and curvature at both ends. Plain arithmetic, so ``s`` may be a float,
+    an ndarray or a CasADi expression (the compiled blocks use the same formula).
+    """
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
 def quintic(q0, q1, duration: float, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rest-to-rest quintic ``q(t)``, ``qd``, ``qdd`` (..., n) for times ``t`` (...,).
 
@@ -69,7 +78,7 @@ def quintic(q0, q1, duration: float, t) -> tuple[np.ndarray, np.ndarray, np.ndar
     """
     q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
     tau = np.clip(np.asarray(t, float) / duration, 0.0, 1.0)[..., None]
-    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    s = quintic_blend(tau)
     sd = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
     sdd = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
     dq = q1 - q0

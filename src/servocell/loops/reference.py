@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servocell._validate import as_array, positive
+from servocell.geometry import quintic_blend
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +48,7 @@ class QuinticReference:
     def __call__(self, t: float) -> np.ndarray:
         """``q_R(t)``, (B, n), rad."""
         s = min(max(t / self.duration, 0.0), 1.0)
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        blend = quintic_blend(s)
         return self.start + (self.target - self.start) * blend
 
     def peak_speed(self) -> np.ndarray:

@@ -15,6 +15,7 @@ import numpy as np
 
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
+from servocell.geometry import quintic_blend
 from servocell.sim.block import Block, Shape
 from servocell.sim.lti import _observable_form
 
@@ -357,14 +358,14 @@ class Quintic(Block):
 
     def output(self, t, x, z, u, p):
         s = min(max(t / self.duration, 0.0), 1.0)
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        blend = quintic_blend(s)
         return {"y": p["start"] + (p["target"] - p["start"]) * blend}
 
     symbolic = True
 
     def sym_output(self, t, x, z, u, p):
         s = ca.fmin(ca.fmax(t / self.duration, 0.0), 1.0)
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        blend = quintic_blend(s)
         return {"y": p["start"] + (p["target"] - p["start"]) * blend}
 
 
