@@ -81,7 +81,7 @@ def _equations(loop: ModelLinearizationDesign, b: int):
     ``e = target - fu tan(phi + C_in x_in + d + q_v0)``, ``q_R = C_c x_c + D_c e``.
     """
     arm, ctl = loop.arm, loop.controller
-    inner = LTIBlock.from_tf(youla.inner_loop(arm.tau_in))
+    inner = LTIBlock.from_tf(youla.inner_loop(arm.tau_in_s))
     A_in, B_in, C_in = inner.A[0], inner.B[0], inner.C[0]
     A_c, B_c, C_c, D_c = ctl.A[b], ctl.B[b], ctl.C[b], float(ctl.D[b])
     offset = float(arm.phi[b] + arm.d[b] + arm.q_v0)
@@ -181,7 +181,7 @@ def run() -> dict[str, Any]:
     """Time both sides and return the ``camera_adjustment_sweep`` figures."""
     phi, d, zeta = _grid()
     t0 = time.perf_counter()
-    loop = ModelLinearizationDesign(CameraArm(phi, d, fu=FU_M, tau_in=TAU_IN_S), WN_RAD_S, zeta)
+    loop = ModelLinearizationDesign(CameraArm(phi, d, fu=FU_M, tau_in_s=TAU_IN_S), WN_RAD_S, zeta)
     build_s = time.perf_counter() - t0
     runs = phi.size
     shared = np.unique(np.linspace(0, runs - 1, N_SHARED).round().astype(int))
@@ -237,7 +237,7 @@ def run() -> dict[str, Any]:
     # the output step whose error is under the goal, chosen on the shared runs alone,
     # then timed on all runs (one build serves every run: designs are per-run values)
     sub = ModelLinearizationDesign(
-        CameraArm(phi[shared], d[shared], fu=FU_M, tau_in=TAU_IN_S), WN_RAD_S, zeta[shared]
+        CameraArm(phi[shared], d[shared], fu=FU_M, tau_in_s=TAU_IN_S), WN_RAD_S, zeta[shared]
     )
     sub_diagram = model_linearization_diagram(sub)
     dt, ours_err = None, None

@@ -2,7 +2,7 @@
 
 The loop, horizon, output rate and accuracy rule of ``camera_adjustment_sweep``
 (benchmarks/camera_sweep.py): the continuous nonlinear model-linearization loop of
-Figure 15 (fu = 2.8 mm, tau_in = 0.01 s, wn = 10 rad/s), 2 s at a 1 kHz output, with
+Figure 15 (fu = 2.8 mm, tau_in_s = 0.01 s, wn = 10 rad/s), 2 s at a 1 kHz output, with
 phi ~ U(-50, 50) deg, d ~ U(-10, 10) deg and zeta ~ U(0.3, 2.0) (the ranges of its
 grid, sampled instead of gridded). The RK4 step is chosen by the same rule: the
 largest of its candidate steps (dividing the output step) whose error against a
@@ -99,7 +99,7 @@ def _reference(cols: dict[str, np.ndarray]) -> np.ndarray:
     deg = np.pi / 180.0
     phi, d, zeta = cols["phi_deg"] * deg, cols["d_deg"] * deg, cols["zeta"]
     loop = ModelLinearizationDesign(
-        CameraArm(phi, d, fu=camera_sweep.FU_M, tau_in=camera_sweep.TAU_IN_S),
+        CameraArm(phi, d, fu=camera_sweep.FU_M, tau_in_s=camera_sweep.TAU_IN_S),
         camera_sweep.WN_RAD_S,
         zeta,
     )

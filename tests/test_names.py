@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from servocell.config.file import MOVED
 from servocell.names import RENAMED, renamed_hint
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "servocell"
@@ -21,7 +22,11 @@ NAMES_MODULE = SRC / "names.py"
 
 
 def uses(old: str) -> list[str]:
-    """``file:line`` of every token of ``src/`` that is ``old`` or a string naming it."""
+    """``file:line`` of every token of ``src/`` that is ``old`` or a string naming it.
+
+    The old cell-file keys the loader refuses with where they moved
+    (:data:`servocell.config.file.MOVED`) are history, not uses.
+    """
     word = re.compile(rf"(?<![\w]){re.escape(old)}(?![\w])")
     found = []
     for path in sorted(SRC.rglob("*.py")):
@@ -30,7 +35,9 @@ def uses(old: str) -> list[str]:
         tokens = tokenize.generate_tokens(io.StringIO(path.read_text(encoding="utf-8")).readline)
         for tok in tokens:
             if (tok.type == tokenize.NAME and tok.string == old) or (
-                tok.type == tokenize.STRING and word.search(tok.string)
+                tok.type == tokenize.STRING
+                and word.search(tok.string)
+                and tok.string.strip("\"'") not in MOVED
             ):
                 found.append(f"{path.relative_to(SRC)}:{tok.start[0]}")
     return found

@@ -3,7 +3,7 @@
 A quantity keeps one name from the cell file to the block that uses it (the file
 key, the :class:`~servocell.cell.Cell` field, the stage's parameter, the block's
 parameter and the metric). The names it had before are listed here, old -> new: a
-user's file (a sweep's ``[parameters.*]`` or ``[nominal]``) that still uses one is
+user's file (a sweep's ``[parameters.*]``, ``[nominal]`` or ``[settings]``) that still uses one is
 refused with a message naming the new one, and ``tests/test_names.py`` fails when a
 retired name comes back into the source.
 """
@@ -19,6 +19,10 @@ RENAMED: dict[str, str] = {
     "frame_sigma_m": "frame_noise_m",
     "frame_sigma": "frame_noise_m",
     "lay_sigma": "frame_noise_m",
+    # the inner joint loop's time constant, s (the cell's control.tau_in_s)
+    "tau_in": "tau_in_s",
+    "tau_s": "tau_in_s",
+    "tau_in_design": "tau_in_design_s",
 }
 
 

@@ -379,12 +379,12 @@ def _check_six_dof(cell: Cell) -> None:
         _load(cell, which)
     scene = cell_scene(cell)
     try:
-        outer_controller(scene.tau_in, scene.wn, scene.zeta)
+        outer_controller(scene.tau_in_s, scene.wn, scene.zeta)
     except (ServocellError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         raise ConfigError(
             "control.wn_rad_s",
             f"an outer loop the Youla design can build (with zeta = {scene.zeta:g}, "
-            f"tau_in = {scene.tau_in:g} s)",
+            f"tau_in_s = {scene.tau_in_s:g} s)",
             f"{scene.wn:g} ({exc})",
         ) from None
     # the noise budget integrates the loop's step response over 20 / (min(zeta, 1) wn)

@@ -349,15 +349,15 @@ def test_oscillating_plant():
 
 @pytest.mark.parametrize("zeta", [0.7, 1.0, 1.5, 2.0])
 def test_model_linearization_design_matches_eq69(zeta):
-    tau_in, wn = TAU, 10.0
+    tau_in_s, wn = TAU, 10.0
     c1 = youla.camera_linearization_gain(2.8e-3, math.radians(10.0))
-    P = youla.camera_linearized_plant(c1, tau_in)
+    P = youla.camera_linearized_plant(c1, tau_in_s)
     T = youla.t_second_order(wn, zeta)
     d = youla.design(P, T)
     eq69 = (
         (1 / c1)
-        * (tau_in * s + 1) ** 3
-        / (3 * tau_in * s + 1)
+        * (tau_in_s * s + 1) ** 3
+        / (3 * tau_in_s * s + 1)
         * wn**2
         / (s**2 + 2 * zeta * wn * s)
     )
@@ -366,10 +366,12 @@ def test_model_linearization_design_matches_eq69(zeta):
     eq68 = (s**2 + 2 * zeta * wn * s) / (s**2 + 2 * zeta * wn * s + wn**2)
     np.testing.assert_allclose(_freq(d.S, w), _freq(eq68, w), rtol=1e-10)
     # the loop gives T_out exactly; the other closed-loop modes are the plant's
-    # poles (-1/tau_in, three) and zero (-1/(3 tau_in)) cancelled by G
+    # poles (-1/tau_in_s, three) and zero (-1/(3 tau_in_s)) cancelled by G
     cl = _closed_loop(d.G, P)
     np.testing.assert_allclose(_freq(cl, w), _freq(T, w), rtol=1e-9, atol=1e-13)
-    _assert_same_poles(cl, [*T.poles(), -1 / tau_in, -1 / tau_in, -1 / tau_in, -1 / (3 * tau_in)])
+    _assert_same_poles(
+        cl, [*T.poles(), -1 / tau_in_s, -1 / tau_in_s, -1 / tau_in_s, -1 / (3 * tau_in_s)]
+    )
     assert len(_num_den(d.G)[0]) == 4 and len(_num_den(d.G)[1]) == 4  # proper, 3 over 3
 
 
@@ -459,7 +461,7 @@ def test_helpers_validate_arguments(bad):
         youla.t_second_order(bad, 0.7)
     with pytest.raises(InputError, match="zeta"):
         youla.t_second_order(10.0, bad)
-    with pytest.raises(InputError, match="tau_in"):
+    with pytest.raises(InputError, match="tau_in_s"):
         youla.camera_linearized_plant(1.0, bad)
 
 

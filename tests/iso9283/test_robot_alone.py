@@ -120,7 +120,7 @@ def test_joint_response_matches_python_control_and_ends_at_the_command(setup):
     scene, _, q = setup
     cell = RobotAlone(scene.tool_robot, scene.tool_robot)
     t, qt, move = joint_response(cell, q[1], q[0], 0.5)
-    tau = cell.tau_in
+    tau = cell.tau_in_s
     T_in = ct.tf([3 * tau, 1], np.polymul(np.polymul([tau, 1], [tau, 1]), [tau, 1]))
     ref = quintic(q[1], q[0], move, t)[0]
     for j in (0, 2, 4):

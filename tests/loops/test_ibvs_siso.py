@@ -81,7 +81,7 @@ def test_fast_inner_loop_gives_the_first_order_response(phi_deg):
     itself is lambda to O((lambda tau)^2).
     """
     gains = np.array([1.0, 2.0, 5.0])
-    arm = CameraArm(np.full(3, phi_deg * D2R), np.zeros(3), tau_in=1e-3)
+    arm = CameraArm(np.full(3, phi_deg * D2R), np.zeros(3), tau_in_s=1e-3)
     traj = sim.simulate(ibvs_diagram(IBVSDesign(arm, gains)), 1.0, 2e-4, output_dt=1e-3)
     u0 = FU * np.tan(phi_deg * D2R)
     for b, lam in enumerate(gains):

@@ -118,7 +118,7 @@ def test_feedforward_alone_is_the_inner_loops_step_response():
     cell = ToolCell(-65 * D2R, np.array([0.0, 15 * D2R]), 50 * D2R)
     traj = sim.simulate(tool_loop(cell, 10.0, 1.0, "feedforward_only"), 1.0, 5e-4, output_dt=1e-3)
     step = ct.step_response(youla.inner_loop(0.01), traj.t).outputs * cell.feedforward[0]
-    # RK4 at dt = tau_in / 20: measured 3.3e-7 of the step
+    # RK4 at dt = tau_in_s / 20: measured 3.3e-7 of the step
     np.testing.assert_allclose(traj.outputs["q"], [step, step], rtol=0, atol=1e-6 * step[-1])
     np.testing.assert_allclose(traj.outputs["q_mf"][:, -1] / D2R, [50.0, 65.0], atol=1e-6)
 
@@ -128,7 +128,7 @@ def test_switching_feedforward_is_the_prefiltered_step_without_disturbance():
     follows P(s) T_in(s) q_ff with P = 1/(3 tau s + 1) (python-control), which does
     not overshoot, where T_in's own step overshoots by 24.9 %."""
     tau = 0.01
-    cell = ToolCell(-5 * D2R, np.zeros(1), 50 * D2R, tau_in=tau)
+    cell = ToolCell(-5 * D2R, np.zeros(1), 50 * D2R, tau_in_s=tau)
     traj = sim.simulate(tool_loop(cell, 10.0, 1.0, "switching"), 0.5, 5e-4, output_dt=1e-3)
     t_in = youla.inner_loop(tau)
     pre = ct.tf([1.0], [3 * tau, 1.0])

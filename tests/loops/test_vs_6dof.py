@@ -176,12 +176,12 @@ def test_dynamic_cell_follows_the_kinematic_closed_loop_at_a_slow_gain():
     )
     dyn = Dynamics(robot, irb4600_dynamic_params())
     diagram = vs_cell_diagram(
-        inner_joint_loop(RobotPlant(dyn), dyn, youla_joint_controller(SCENE.tau_in)),
+        inner_joint_loop(RobotPlant(dyn), dyn, youla_joint_controller(SCENE.tau_in_s)),
         cam,
         [law],
         cell,
         None,
-        outer_controller(SCENE.tau_in, SCENE.wn, SCENE.zeta),
+        outer_controller(SCENE.tau_in_s, SCENE.wn, SCENE.zeta),
         q0,
         q0,
         0.5,
@@ -199,9 +199,9 @@ def test_dynamic_cell_follows_the_kinematic_closed_loop_at_a_slow_gain():
     kin = simulate_robot(cell, IdealSensorLaw(PBVSController(T_desired, lam)), q0, period, 20)
     q_dyn = traj.outputs["q_link"][0]
     diff = np.max(np.abs(q_dyn - kin["q"]), axis=1)
-    # the rate steps at t = 0 and the joint loop lags it for a few tau_in (the velocity
+    # the rate steps at t = 0 and the joint loop lags it for a few tau_in_s (the velocity
     # error of T_in to a ramp start); after that both agree to < 0.1 % of the move
-    assert np.max(diff[:3]) < 3 * SCENE.tau_in * np.max(np.abs(kin["qd"][0]))
+    assert np.max(diff[:3]) < 3 * SCENE.tau_in_s * np.max(np.abs(kin["qd"][0]))
     assert np.max(diff[3:]) < 1e-3 * np.max(np.abs(q_goal - q0))
     # and it makes real progress towards the goal (the comparison is not trivial)
     assert np.linalg.norm(q_dyn[-1] - q_goal) < 0.75 * np.linalg.norm(q0 - q_goal)

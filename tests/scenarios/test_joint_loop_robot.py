@@ -54,7 +54,7 @@ def test_ur5_step_is_the_designed_closed_loop():
     assert m["robot"] == "Universal Robots UR5"
     # exact linearization: every joint follows T(s) of Eq. 32, computed by python-control
     t = np.linspace(0.0, 0.3, 301)
-    unit = ct.step_response(youla.t_double_integrator(SHORT["tau_s"]), t).outputs
+    unit = ct.step_response(youla.t_double_integrator(SHORT["tau_in_s"]), t).outputs
     ref = step_metrics(t, unit, 1.0)
     steps = [r for r in m["runs"] if r["variant"] == "step"]
     assert len(steps) == 6

@@ -27,8 +27,8 @@ OLD = np.load(Path(__file__).parents[1] / "loops" / "reference" / "camera_loops_
 
 def _params(**kw):
     base = dict(
-        phi=PHI, d=D, q_v0=0.0, target=0.0, fu=2.8e-3, fu_design=2.8e-3, tau_in=0.01,
-        tau_in_design=0.01, wn=10.0, zeta=ZETA, angle_of_view=np.deg2rad(120.0),
+        phi=PHI, d=D, q_v0=0.0, target=0.0, fu=2.8e-3, fu_design=2.8e-3, tau_in_s=0.01,
+        tau_in_design_s=0.01, wn=10.0, zeta=ZETA, angle_of_view=np.deg2rad(120.0),
     )  # fmt: skip
     base.update(kw)
     return CameraLoopParams(**base)
@@ -56,7 +56,7 @@ def test_full_and_minimal_loops_match_the_model_linearization_loop():
 
 def test_design_mismatch_changes_the_response_as_the_recorded_loop_class():
     ref = _reference()
-    for kw in ({"fu": 2.8e-3 * 1.2}, {"tau_in": 0.015}):
+    for kw in ({"fu": 2.8e-3 * 1.2}, {"tau_in_s": 0.015}):
         traj = _run(camera_loop_diagram(_params(**kw)))
         assert np.max(np.abs(traj.outputs["u"] - ref.outputs["u"])) > 1e-6
     # the deleted FullCameraLoop on three mismatched cells (tests/loops/reference/)

@@ -200,6 +200,15 @@ def test_joint_sweep_checks_joint_limits_and_tool_sweep_the_tool_length():
         )  # fmt: skip
 
 
+def test_a_retired_settings_name_is_refused_naming_its_new_name():
+    with pytest.raises(InputError) as info:
+        parse_sweep({"scenario": "fig11-mismatch", "samples": 2, "settings": {"tau_s": 0.01}})
+    assert info.value.field == "settings.tau_s"
+    assert str(info.value).startswith(
+        "settings.tau_s: expected no such field (renamed to tau_in_s)"
+    )
+
+
 def test_a_huge_sweep_is_refused_with_its_estimate_unless_the_cap_is_raised(tmp_path):
     from servocell.sweep.cost import sweep_cost
 

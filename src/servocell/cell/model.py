@@ -428,7 +428,7 @@ class Control:
     """The controllers: the inner joint loops and the image-space outer loop."""
 
     tau_in_s: float = quantity(
-        0.01, "inner joint-loop time constant (bandwidth 1 / tau_in)", "s", ge=1e-3, le=1.0
+        0.01, "inner joint-loop time constant (bandwidth 1 / tau_in_s)", "s", ge=1e-3, le=1.0
     )
     wn_rad_s: float = quantity(10.0, "outer-loop natural frequency", "rad/s", ge=0.01, le=1000)
     zeta: float = quantity(1.0, "outer-loop damping ratio", "", ge=0.01, le=20)

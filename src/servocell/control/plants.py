@@ -81,7 +81,7 @@ def inner_loop(tau: float) -> ct.TransferFunction:
     Parameters
     ----------
     tau : float
-        Inner-loop time constant ``tau_in``, s (> 0).
+        Inner-loop time constant ``tau_in_s``, s (> 0).
 
     Returns
     -------
@@ -112,8 +112,8 @@ def t_second_order(wn: float, zeta: float) -> ct.TransferFunction:
     return ct.tf([wn**2], [1.0, 2.0 * zeta * wn, wn**2])
 
 
-def camera_linearized_plant(C1: float, tau_in: float) -> ct.TransferFunction:
-    """Outer-loop plant ``C1 (3 tau_in s + 1)/(tau_in s + 1)^3`` (paper Eq. 65).
+def camera_linearized_plant(C1: float, tau_in_s: float) -> ct.TransferFunction:
+    """Outer-loop plant ``C1 (3 tau_in_s s + 1)/(tau_in_s s + 1)^3`` (paper Eq. 65).
 
     The inner joint loop (Eq. 42) followed by the camera model linearized
     about its operating point (Eq. 64, offset ``C2`` removed).
@@ -124,7 +124,7 @@ def camera_linearized_plant(C1: float, tau_in: float) -> ct.TransferFunction:
         Slope of the image coordinate in the joint angle, image units/rad
         (m/rad on the metric image plane, px/rad in pixels); finite, nonzero.
         See :mod:`servocell.control.linearization_gains`.
-    tau_in : float
+    tau_in_s : float
         Inner-loop time constant, s (> 0).
 
     Returns
@@ -135,4 +135,4 @@ def camera_linearized_plant(C1: float, tau_in: float) -> ct.TransferFunction:
     c1 = finite_float("C1", C1)
     if c1 == 0.0:
         raise InputError("C1", "a finite nonzero number", C1)
-    return c1 * inner_loop(positive("tau_in", tau_in))
+    return c1 * inner_loop(positive("tau_in_s", tau_in_s))

@@ -59,11 +59,11 @@ Interpolation at the double pole ``s = 0``: ``T(0) = 1``;
 
 Derivation for the model-linearization outer loop (Eqs. 65-69)
 ----------------------------------------------------------------
-``P = C1 (3 tau_in s + 1)/(tau_in s + 1)^3`` has only left-half-plane poles and
+``P = C1 (3 tau_in_s s + 1)/(tau_in_s s + 1)^3`` has only left-half-plane poles and
 zeros, so there is no interpolation condition; ``T = wn^2/(s^2 + 2 zeta wn s + wn^2)``
 (relative degree 2 = that of ``P``, so ``Y`` is proper).
 ``S = s (s + 2 zeta wn)/(s^2 + 2 zeta wn s + wn^2)`` and
-``G = (tau_in s + 1)^3 wn^2 / (C1 (3 tau_in s + 1) s (s + 2 zeta wn))``:
+``G = (tau_in_s s + 1)^3 wn^2 / (C1 (3 tau_in_s s + 1) s (s + 2 zeta wn))``:
 printed Eqs. 68, 69 and 74 are right (proper, degree 3 over 3).
 
 Units: time constants in s, frequencies in rad/s; the transfer functions are

@@ -111,7 +111,7 @@ class RobotAlone:
         Joint-side encoder count, rad.
     backlash_rad : (6,) ndarray
         Lost motion: the link trails the motor by this against the motion, rad.
-    tau_in : float
+    tau_in_s : float
         Inner joint-loop time constant, s.
     rated_speed_rad_s : (6,) ndarray
         Rated axis speeds, rad/s.
@@ -124,7 +124,7 @@ class RobotAlone:
     joint_sigma_rad: np.ndarray = field(default_factory=lambda: np.zeros(6))
     encoder_resolution_rad: np.ndarray = field(default_factory=default_encoder_resolution)
     backlash_rad: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    tau_in: float = 0.01
+    tau_in_s: float = 0.01
     rated_speed_rad_s: np.ndarray = field(
         default_factory=lambda: np.asarray(RATED_SPEED_DEG_S) * _DEG
     )
@@ -136,7 +136,7 @@ class RobotAlone:
             if np.any(v < 0):
                 raise InputError(name, "non-negative values (6,) rad", v)
             object.__setattr__(self, name, v)
-        positive("tau_in", self.tau_in)
+        positive("tau_in_s", self.tau_in_s)
 
     def command(self, T, q_ref=None) -> np.ndarray:
         """Joint command (6,) rad for tool pose ``T`` (4, 4): the model's inverse kinematics.
@@ -352,7 +352,7 @@ def joint_response(cell: RobotAlone, q0, q1, fraction: float, settle_s: float = 
     move = move_duration(q0, q1, cell.rated_speed_rad_s * fraction)
     t = np.arange(0.0, move + settle_s + 0.5 * dt, dt)
     q_ref = quintic(q0, q1, move, t)[0]
-    b, a = joint_loop_filter(cell.tau_in, dt)
+    b, a = joint_loop_filter(cell.tau_in_s, dt)
     # deviation from q0: the loop is at rest at t = 0
     return t, q0 + lfilter(b, a, q_ref - q0, axis=0), move
 

@@ -301,7 +301,7 @@ def hil_model_linearization_diagram(
         name="camera",
     )
     c = cascade(
-        designed_inner_loop(arm.tau_in),
+        designed_inner_loop(arm.tau_in_s),
         outer_controller_block(loop.controller),
         measurement,
         target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),

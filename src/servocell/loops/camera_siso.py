@@ -3,7 +3,7 @@
 A one-link camera arm turns the camera by ``q_v`` about the Z axis; a reference
 point at bearing ``phi`` appears at ``u_R = fu tan(phi + q_vf)`` (Eqs. 41, 43) with
 ``q_vf = q_v + d_qv + q_v0`` (Figure 12). The inner joint loop is its designed
-closed loop ``T_in = (3 tau_in s + 1)/(tau_in s + 1)^3`` (Eq. 42), as in the paper.
+closed loop ``T_in = (3 tau_in_s s + 1)/(tau_in_s s + 1)^3`` (Eq. 42), as in the paper.
 
 Blocks::
 
@@ -13,7 +13,7 @@ Blocks::
 
 - :func:`model_linearization_diagram` (Figure 15): the Youla designs of
   :class:`ModelLinearizationDesign` on the plant linearized at ``q_vf = 0``,
-  ``C1 (3 tau_in s + 1)/(tau_in s + 1)^3``, with
+  ``C1 (3 tau_in_s s + 1)/(tau_in_s s + 1)^3``, with
   ``T_out = wn^2/(s^2 + 2 zeta wn s + wn^2)`` (Eqs. 62-69).
 - :func:`feedback_linearization_diagram` (Figure 14): states ``W, W', W''``
   estimated from the measured ``q_vf`` and its derivative (Eqs. 57-60), the
@@ -74,8 +74,8 @@ class CameraArm:
         Constant joint disturbance ``d_qv`` from t = 0.
     fu : float
         Focal length, m (metric image plane) or px.
-    tau_in : float
-        Inner-loop time constant, s (``1/tau_in`` is the paper's bandwidth).
+    tau_in_s : float
+        Inner-loop time constant, s (``1/tau_in_s`` is the paper's bandwidth).
     angle_of_view : float
         Full angle of view, rad; ``|phi + q_vf| > angle_of_view / 2`` is out of view.
     q_v0 : float
@@ -85,7 +85,7 @@ class CameraArm:
     phi: np.ndarray
     d: np.ndarray
     fu: float = 2.8e-3
-    tau_in: float = 0.01
+    tau_in_s: float = 0.01
     angle_of_view: float = np.deg2rad(120.0)
     q_v0: float = 0.0
 
@@ -94,7 +94,7 @@ class CameraArm:
         object.__setattr__(self, "phi", phi)
         object.__setattr__(self, "d", _per_run("d", self.d, phi.size))
         object.__setattr__(self, "fu", positive("fu", self.fu))
-        object.__setattr__(self, "tau_in", positive("tau_in", self.tau_in))
+        object.__setattr__(self, "tau_in_s", positive("tau_in_s", self.tau_in_s))
         object.__setattr__(self, "angle_of_view", positive("angle_of_view", self.angle_of_view))
 
     @property
@@ -104,11 +104,11 @@ class CameraArm:
 
 
 def model_linearization_controller(
-    C1: float, tau_in: float, wn: float, zeta: float
+    C1: float, tau_in_s: float, wn: float, zeta: float
 ) -> ct.TransferFunction:
     """G_out of Eq. 69, derived by the Youla design on the linearized plant (Eq. 65)."""
     return youla.controller(
-        youla.camera_linearized_plant(C1, tau_in), youla.t_second_order(wn, zeta)
+        youla.camera_linearized_plant(C1, tau_in_s), youla.t_second_order(wn, zeta)
     )
 
 
@@ -162,7 +162,7 @@ class ModelLinearizationDesign:
         for p, w, z in keys:
             if (p, w, z) not in designs:
                 C1 = youla.camera_linearization_gain(self.arm.fu, p)
-                designs[p, w, z] = model_linearization_controller(C1, self.arm.tau_in, w, z)
+                designs[p, w, z] = model_linearization_controller(C1, self.arm.tau_in_s, w, z)
         object.__setattr__(self, "controller", LTIBlock.from_tf([designs[k] for k in keys]))
 
 
@@ -241,7 +241,7 @@ def model_linearization_diagram(
 
     B = design.arm.batch
     c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s),
         outer_controller_block(design.controller),
         projection_diagram(design.arm),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
@@ -324,7 +324,7 @@ def averaged_model_linearization_diagram(
 
     B = design.arm.batch
     c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s),
         outer_controller_block(design.controller),
         averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging, latency),
         target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
@@ -367,7 +367,7 @@ def feedback_linearization_diagram(
 
     Blocks: inner ``T_in`` with its rate (``q``, ``q_rate``); measurement the camera
     projection and the state transformation (Eqs. 58-60: ``W``, ``W1`` are the
-    measured ``q_vf`` and its rate filtered by ``1/(3 tau_in s + 1)``, ``W2`` the
+    measured ``q_vf`` and its rate filtered by ``1/(3 tau_in_s s + 1)``, ``W2`` the
     derivative of ``W1``), ports ``y``, ``W``, ``W1``, ``W2``; outer the Youla
     controller and the interface of Eq. 61 (inputs ``u``, the error, and ``W``,
     ``W1``, ``W2``). The filters start at equilibrium with the first measurement
@@ -408,7 +408,7 @@ def feedback_linearization_diagram(
     tau_out = positive("tau_out", tau_out)
     B = arm.batch
     target = _per_run("target", target, B)
-    tau, fu = float(arm.tau_in), float(arm.fu)
+    tau, fu = float(arm.tau_in_s), float(arm.fu)
     filt = ct.tf([1.0], [3.0 * tau, 1.0])
     offset = np.broadcast_to(arm.d + arm.q_v0, (B,))
 

@@ -161,7 +161,7 @@ def renamed(
 
 
 def designed_inner_loop(
-    tau_in: float, n: int | None = None, *, rate: bool = False, name: str = "inner"
+    tau_in_s: float, n: int | None = None, *, rate: bool = False, name: str = "inner"
 ) -> Diagram:
     """The designed joint loop ``T_in = (3 tau s + 1)/(tau s + 1)^3`` (Eq. 42) as an inner loop.
 
@@ -175,7 +175,7 @@ def designed_inner_loop(
     from servocell.loops.joint import per_joint
     from servocell.sim.library import LTI, Function, realize
 
-    t_in = youla.inner_loop(tau_in)
+    t_in = youla.inner_loop(tau_in_s)
     system = t_in if n is None else per_joint(t_in, n)
     if not rate:
         return renamed(LTI(system, name="t_in"), {"q_R": "u"}, {"q": "y"}, name=name)

@@ -29,8 +29,8 @@ differences of ``fu tan(phi + q)``.
 
 Linearized about the target, ``e_dot = L_q qdot_v`` and ``qdot_c = -lambda e / L_q``
 give the loop ``lambda T_in(s) / s``: a first-order ``exp(-lambda t)`` response while
-``lambda << 1/tau_in``, unstable beyond the gain margin of ``T_in(s)/s``
-(:func:`stability_limit`; 182 1/s at ``tau_in = 0.01`` s).
+``lambda << 1/tau_in_s``, unstable beyond the gain margin of ``T_in(s)/s``
+(:func:`stability_limit`; 182 1/s at ``tau_in_s = 0.01`` s).
 
 - :class:`IBVSDesign`: the law of a batch of runs (gains, target, interaction entry).
 - :func:`ibvs_diagram`: the continuous loop as a cascade of blocks (batched over gains).
@@ -241,7 +241,7 @@ def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s, rate=True),
         _law(design),
         projection_diagram(design.arm),
         target=Constant(design.target, name="target", per_run=True),
@@ -283,7 +283,7 @@ def averaged_ibvs_diagram(
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in, rate=True),
+        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s, rate=True),
         _law(design),
         averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging),
         target=Constant(design.target, name="target", per_run=True),
@@ -301,21 +301,21 @@ def averaged_ibvs_diagram(
     )
 
 
-def linearized_loop(tau_in: float) -> ct.TransferFunction:
+def linearized_loop(tau_in_s: float) -> ct.TransferFunction:
     """Open loop per unit gain, ``T_in(s)/s`` (1/s), of the IBVS loop linearized at the target.
 
     ``L_q^+`` cancels the camera gain ``L_q`` exactly at the target, so the loop gain
     is ``lambda T_in(s)/s`` whatever the bearing.
     """
-    return youla.inner_loop(positive("tau_in", tau_in)) * ct.tf([1.0], [1.0, 0.0])
+    return youla.inner_loop(positive("tau_in_s", tau_in_s)) * ct.tf([1.0], [1.0, 0.0])
 
 
-def stability_limit(tau_in: float) -> tuple[float, float]:
+def stability_limit(tau_in_s: float) -> tuple[float, float]:
     """Largest stable gain of the linearized loop and its phase crossover.
 
     Parameters
     ----------
-    tau_in : float
+    tau_in_s : float
         Inner-loop time constant, s.
 
     Returns
@@ -326,5 +326,5 @@ def stability_limit(tau_in: float) -> tuple[float, float]:
     omega : float, rad/s
         Frequency of the phase crossover, where the loop oscillates at the limit.
     """
-    gm, _pm, _sm, w_pc, _w_gc, _w_sm = ct.stability_margins(linearized_loop(tau_in))
+    gm, _pm, _sm, w_pc, _w_gc, _w_sm = ct.stability_margins(linearized_loop(tau_in_s))
     return float(gm), float(w_pc)

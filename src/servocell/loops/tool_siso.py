@@ -42,7 +42,7 @@ Controllers (``controller``):
   error is faded in with the blend weight. Both hand-overs are continuous, so the
   switch is bumpless, and the feedforward stops driving the tool towards
   ``target + d``. Its feedforward (:func:`switching_feedforward`) passes through the
-  prefilter ``1/(3 tau_in s + 1)``, which cancels the zero of T_in: a step through
+  prefilter ``1/(3 tau_in_s s + 1)``, which cancels the zero of T_in: a step through
   T_in alone overshoots by 24.9 %, through both it does not overshoot at all. Its
   feedback is two-degree-of-freedom: it acts on the difference between the feature
   the model predicts for the feedforward move (a copy of T_in driven by the
@@ -190,7 +190,7 @@ class ToolCell:
         Constant joint disturbance ``d_qm``.
     target : (B,) ndarray, rad
         Target tool angle ``q_mf``.
-    fu, L, L_t, tau_in, angle_of_view, q_m0
+    fu, L, L_t, tau_in_s, angle_of_view, q_m0
         Focal length (m), base distance (m), tool length (m), inner-loop time
         constant (s), full angle of view (rad), initial tool angle (rad).
     """
@@ -201,7 +201,7 @@ class ToolCell:
     fu: float = 2.8e-3
     L: float = 1.0
     L_t: float = 0.135
-    tau_in: float = 0.01
+    tau_in_s: float = 0.01
     angle_of_view: float = np.deg2rad(120.0)
     q_m0: float = 0.0
 
@@ -215,7 +215,7 @@ class ToolCell:
         for k, v in runs.items():
             object.__setattr__(self, k, np.broadcast_to(v, (B,)).copy())
         object.__setattr__(self, "q_m0", float(as_array("q_m0", self.q_m0, ())))
-        for name in ("fu", "L", "L_t", "tau_in", "angle_of_view"):
+        for name in ("fu", "L", "L_t", "tau_in_s", "angle_of_view"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         if self.L_t >= self.L:
             raise InputError("L_t", f"a tool shorter than L = {self.L} m", self.L_t)
@@ -260,10 +260,10 @@ class ToolCell:
         )
 
 
-def tool_controller(C1: float, tau_in: float, wn: float, zeta: float) -> ct.TransferFunction:
+def tool_controller(C1: float, tau_in_s: float, wn: float, zeta: float) -> ct.TransferFunction:
     """G_out of Eq. 74: the Youla design on the plant linearized at q_mf = 0."""
     return youla.controller(
-        youla.camera_linearized_plant(C1, tau_in), youla.t_second_order(wn, zeta)
+        youla.camera_linearized_plant(C1, tau_in_s), youla.t_second_order(wn, zeta)
     )
 
 
@@ -444,11 +444,11 @@ def tool_measurement(
 def switching_feedforward(cell: ToolCell, name: str = "feedforward") -> Diagram:
     """The switching controller's feedforward and model (input ``d_hat``, rad).
 
-    ``y = P(s) (q_ff - d_hat)`` with the prefilter ``P = 1/(3 tau_in s + 1)``, and
+    ``y = P(s) (q_ff - d_hat)`` with the prefilter ``P = 1/(3 tau_in_s s + 1)``, and
     ``predicted``: the feature the model predicts for that move, Eq. 72 at
     ``T_in y + d_hat + q_m0`` (a copy of the designed inner loop).
     """
-    q_m0, tau = cell.q_m0, cell.tau_in
+    q_m0, tau = cell.q_m0, cell.tau_in_s
 
     def predict(q, d_hat, q_v, xp):
         return cell.feature(q + d_hat + q_m0, q_v, xp)
@@ -484,7 +484,7 @@ def switching_feedforward(cell: ToolCell, name: str = "feedforward") -> Diagram:
 def _outer(cell: ToolCell, wn: float, zeta: np.ndarray, closed: np.ndarray) -> LTI:
     """Each run's G_out (Eq. 74); zero (B = D = 0) for the runs with ``closed`` False."""
     runs = list(zip(cell.linearization_gain(), zeta, strict=True))
-    designs = {r: realize(tool_controller(r[0], cell.tau_in, wn, r[1])) for r in set(runs)}
+    designs = {r: realize(tool_controller(r[0], cell.tau_in_s, wn, r[1])) for r in set(runs)}
     A, B, C, D = (np.stack([designs[r][i] for r in runs]) for i in range(4))
     B[~closed], D[~closed] = 0.0, 0.0
     return LTI.from_matrices(A, B, C, D, name="outer")
@@ -550,7 +550,7 @@ def tool_loop(
         raise InputError("controller", "'switching' for all runs or none", controller)
     wn = positive("wn", wn)
     closed = np.array([c != "feedforward_only" for c in names])
-    inner = inner if inner is not None else designed_inner_loop(cell.tau_in)
+    inner = inner if inner is not None else designed_inner_loop(cell.tau_in_s)
     if switching:
         c = cascade(
             inner,

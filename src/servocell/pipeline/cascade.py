@@ -80,10 +80,10 @@ def robot_key(robot) -> tuple:
     return tuple(robot.structure_key())
 
 
-def outer_controller(tau_in: float, wn: float, zeta: float) -> ct.TransferFunction:
+def outer_controller(tau_in_s: float, wn: float, zeta: float) -> ct.TransferFunction:
     """Per-channel ``G_out`` (joint error rad -> joint reference rad), Youla, C1 = 1."""
     return youla.controller(
-        youla.camera_linearized_plant(1.0, tau_in), youla.t_second_order(wn, zeta)
+        youla.camera_linearized_plant(1.0, tau_in_s), youla.t_second_order(wn, zeta)
     )
 
 
@@ -109,7 +109,7 @@ def cell_cascade(
     measurement: Block,
     feedforward: Block,
     *,
-    tau_in: float,
+    tau_in_s: float,
     wn: float,
     zeta: float,
     inner: str = "joints",
@@ -124,7 +124,7 @@ def cell_cascade(
         Input ``q`` (6,) rad (the encoders), output ``e`` (6,) rad.
     feedforward : Block
         Source of ``q_ff`` (6,) rad (output ``y``).
-    tau_in, wn, zeta : float
+    tau_in_s, wn, zeta : float
         Inner time constant (s), outer natural frequency (rad/s) and damping.
     inner : {"joints", "designed"}
     dynamics : Dynamics
@@ -146,15 +146,15 @@ def cell_cascade(
         if dynamics is None:
             raise InputError("dynamics", "the robot's estimated Dynamics for inner='joints'", None)
         loop = inner_joint_loop(
-            RobotPlant(dynamics), dynamics, youla_joint_controller(tau_in), name="inner"
+            RobotPlant(dynamics), dynamics, youla_joint_controller(tau_in_s), name="inner"
         )
     else:
-        loop = designed_inner_loop(tau_in, n, name="inner")
-    outer = LTI(per_joint(outer_controller(tau_in, wn, zeta), n), name="outer")
+        loop = designed_inner_loop(tau_in_s, n, name="inner")
+    outer = LTI(per_joint(outer_controller(tau_in_s, wn, zeta), n), name="outer")
     return cascade(loop, outer, measurement, feedforward=feedforward, name=name)
 
 
-def inner_initial(inner: str, q0: np.ndarray, tau_in: float, prefix: str = "") -> dict:
+def inner_initial(inner: str, q0: np.ndarray, tau_in_s: float, prefix: str = "") -> dict:
     """``simulate`` keyword values that start the inner loops at rest at ``q0`` (B, 6) rad.
 
     Returns ``{"params": ..., "x0": ...}``: the plant's ``q0`` for the real joint
@@ -163,6 +163,6 @@ def inner_initial(inner: str, q0: np.ndarray, tau_in: float, prefix: str = "") -
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))
     if inner == "joints":
         return {"params": {f"{prefix}inner.plant.q0": q0}, "x0": None}
-    t_in = LTI(per_joint(youla.inner_loop(tau_in), q0.shape[1]), name="t_in")
+    t_in = LTI(per_joint(youla.inner_loop(tau_in_s), q0.shape[1]), name="t_in")
     unit = -np.linalg.solve(t_in.A, t_in.B)  # (nx, n): states at rest per unit reference
     return {"params": {}, "x0": {f"{prefix}inner.t_in": q0 @ unit.T}}

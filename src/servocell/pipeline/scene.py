@@ -185,8 +185,8 @@ class CellScene:
         Stage 2 disturbance: camera-robot joint errors uniform in +-this, deg.
     tool_disturbance_deg : float
         Stage 3 disturbance: tool-robot joint errors uniform in +-this, deg.
-    tau_in : float
-        Inner joint-loop time constant, s (bandwidth 1/tau_in).
+    tau_in_s : float
+        Inner joint-loop time constant, s (bandwidth 1/tau_in_s).
     wn, zeta : float
         Outer image-space loop natural frequency (rad/s) and damping.
     blend_time : float
@@ -241,7 +241,7 @@ class CellScene:
     elevation_range_deg: tuple[float, float] = (25.0, 60.0)
     compliance_deg: float = 0.1
     tool_disturbance_deg: float = 0.5
-    tau_in: float = 0.01
+    tau_in_s: float = 0.01
     wn: float = 10.0
     zeta: float = 1.0
     blend_time: float = 0.05
@@ -616,7 +616,7 @@ def cell_scene(cell: Cell) -> CellScene:
         elevation_range_deg=tuple(deg(v) for v in cell.pipeline.elevation_range_rad),
         compliance_deg=deg(cell.disturbances.camera_joint_rad),
         tool_disturbance_deg=deg(cell.disturbances.tool_joint_rad),
-        tau_in=cell.control.tau_in_s,
+        tau_in_s=cell.control.tau_in_s,
         wn=cell.control.wn_rad_s,
         zeta=cell.control.zeta,
         blend_time=cell.control.blend_time_s,

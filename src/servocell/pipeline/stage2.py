@@ -210,7 +210,7 @@ def stage2_diagram(
         rows.tobytes(),
         int(frames_max),
         scene.frame_rate_hz,
-        scene.tau_in,
+        scene.tau_in_s,
         scene.wn,
         scene.zeta,
         inner,
@@ -237,7 +237,7 @@ def stage2_diagram(
         return cell_cascade(
             meas,
             sim.Constant(np.zeros(6), name="ff"),
-            tau_in=scene.tau_in,
+            tau_in_s=scene.tau_in_s,
             wn=scene.wn,
             zeta=scene.zeta,
             inner=inner,
@@ -335,7 +335,7 @@ def run_stage2_batch(
     period = 1.0 / scene.frame_rate_hz
     dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
     loop = stage2_diagram(scene, int(M.max()), use_both_images=use_both_images, inner=inner)
-    start = inner_initial(inner, q_v, scene.tau_in)
+    start = inner_initial(inner, q_v, scene.tau_in_s)
     params = {
         "ff.value": q_v,
         "camera.delta": delta,

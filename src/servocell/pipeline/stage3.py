@@ -205,7 +205,7 @@ def stage3_diagram(
         float(move_s),
         scene.frame_rate_hz,
         scene.blend_time,
-        scene.tau_in,
+        scene.tau_in_s,
         scene.wn,
         scene.zeta,
         inner,
@@ -235,7 +235,7 @@ def stage3_diagram(
         loop = cell_cascade(
             meas,
             sim.Quintic(zeros, zeros, move_s, name="ff"),
-            tau_in=scene.tau_in,
+            tau_in_s=scene.tau_in_s,
             wn=scene.wn,
             zeta=scene.zeta,
             inner=inner,
@@ -326,7 +326,7 @@ def run_stage3_batch(
     period = 1.0 / scene.frame_rate_hz
     dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)
     loop = stage3_diagram(scene, int(M.max()), move_s, inner=inner, pose_solver=pose_solver)
-    start = inner_initial(inner, np.broadcast_to(q0, (B, 6)), scene.tau_in, prefix="cascade.")
+    start = inner_initial(inner, np.broadcast_to(q0, (B, 6)), scene.tau_in_s, prefix="cascade.")
     params = {
         "plan.start": q0,
         "plan.target": q1,

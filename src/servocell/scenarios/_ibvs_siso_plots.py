@@ -39,7 +39,7 @@ def plot_sweep(tr_ib, tr_ml, b_opt, runs, zeta_opt, p):
     a.set_ylabel("u (mm on the image plane)")
     a.set_title(
         f"IBVS gain sweep, case 1 (phi = {p['phi_deg']:g} deg, d = {p['d_deg']:g} deg, "
-        f"tau_in = {p['tau_in_s']:g} s)",
+        f"tau_in_s = {p['tau_in_s']:g} s)",
         fontsize=9,
     )
     a.legend(fontsize=6, ncol=3, loc="upper right")

@@ -81,7 +81,7 @@ def camera_arm(p: Mapping[str, Any], n: int) -> CameraArm:
         np.full(n, p["phi_deg"] * _DEG),
         np.full(n, p["d_deg"] * _DEG),
         fu=p["fu_m"],
-        tau_in=p["tau_in_s"],
+        tau_in_s=p["tau_in_s"],
         angle_of_view=p["angle_of_view_deg"] * _DEG,
     )
 

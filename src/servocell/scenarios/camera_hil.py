@@ -1,6 +1,6 @@
 """``fig16-hil``: camera adjustment case 1 with the image path in the loop (Figure 9).
 
-Case 1 of Section 6.4 (phi = 20 deg, d = 0, fu = 2.8 mm, 120 deg, tau_in = 0.01 s,
+Case 1 of Section 6.4 (phi = 20 deg, d = 0, fu = 2.8 mm, 120 deg, tau_in_s = 0.01 s,
 wn = 10 rad/s), model-linearization design at zeta = 1 and at fig16's zeta_opt
 (0.8), with three interchangeable camera models driving the *same* controller:
 
@@ -84,7 +84,7 @@ def _arm(p: Mapping[str, Any], n: int) -> CameraArm:
         np.full(n, p["phi_deg"] * _DEG),
         np.full(n, p["d_deg"] * _DEG),
         fu=p["fu_m"],
-        tau_in=p["tau_in_s"],
+        tau_in_s=p["tau_in_s"],
         angle_of_view=p["angle_of_view_deg"] * _DEG,
     )
 

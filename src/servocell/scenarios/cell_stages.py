@@ -178,7 +178,7 @@ def _joint_loop(cell: Cell) -> dict[str, Any]:
         "joint_limits_deg": None if limits is None else [[_deg(a), _deg(b)] for a, b in limits],
         "q_start_deg": [_deg(q) for q in j.q_start_rad],
         "q_target_deg": [_deg(q) for q in j.q_target_rad],
-        "tau_s": cell.control.tau_in_s,
+        "tau_in_s": cell.control.tau_in_s,
         "horizon_s": j.horizon_s,
         "quintic_duration_s": j.quintic_duration_s,
         "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,

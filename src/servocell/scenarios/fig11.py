@@ -42,7 +42,7 @@ PAPER_TARGET_POSITION_M = (1.7157, 1.0191, 0.7518)
 FIG11_PARAMS: dict[str, Any] = {
     "q_start_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     "q_target_deg": [30.0, 60.0, -45.0, 15.0, 45.0, 90.0],
-    "tau_s": 0.01,
+    "tau_in_s": 0.01,
     "horizon_s": 1.0,
     "dt_s": 2.5e-4,
     "output_dt_s": 1e-3,
@@ -100,8 +100,8 @@ def _one(traj: Trajectory, b: int) -> Trajectory:
 def joint_loop(
     plant: RobotPlant, nominal: Dynamics, p: Mapping[str, Any], **options
 ) -> sim.Diagram:
-    """The Figure 10 loop with the Youla joint controller of ``p["tau_s"]``."""
-    return inner_joint_loop(plant, nominal, youla_joint_controller(p["tau_s"]), **options)
+    """The Figure 10 loop with the Youla joint controller of ``p["tau_in_s"]``."""
+    return inner_joint_loop(plant, nominal, youla_joint_controller(p["tau_in_s"]), **options)
 
 
 def joint_runs(
@@ -250,7 +250,7 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
         ),
     }
     sampled = sampled_inner_joint_loop(
-        plant, dyn, youla_joint_controller(p["tau_s"]), p["sample_period_s"]
+        plant, dyn, youla_joint_controller(p["tau_in_s"]), p["sample_period_s"]
     )
     trajs["step_sampled"] = simulate_joint_loop(sampled, p, step, p["horizon_s"])
     runs: list[dict[str, Any]] = []
@@ -292,7 +292,7 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
 
 
 MISMATCH_PARAMS: dict[str, Any] = {
-    **{k: FIG11_PARAMS[k] for k in ("q_start_deg", "q_target_deg", "tau_s", "dt_s")},
+    **{k: FIG11_PARAMS[k] for k in ("q_start_deg", "q_target_deg", "tau_in_s", "dt_s")},
     "output_dt_s": 1e-3,
     "horizon_s": 1.5,
     "mass_factors": [0.8, 1.2],

@@ -1,7 +1,7 @@
 """Scenario ``ibvs-siso``: classical IBVS against the Youla design on case 1's camera arm.
 
 Case 1 of Section 6.4 (Figure 16: ``phi = 20 deg``, ``d = 0``, ``fu = 2.8 mm``,
-``tau_in = 0.01 s``, target ``u = 0``) with the same plant (inner loop ``T_in`` and the
+``tau_in_s = 0.01 s``, target ``u = 0``) with the same plant (inner loop ``T_in`` and the
 nonlinear camera of Eq. 43), driven by
 
 - the classical IBVS law (Section 3) commanding the joint rate, integrated into the

@@ -111,5 +111,5 @@ def run_joint_loop(p: Mapping[str, Any]) -> ScenarioResult:
         "mode": trajs["step"].mode,
         "dt_s": p["dt_s"],
     }
-    title = f"{robot.name}: joint step through Eq. 32, tau = {p['tau_s']:g} s"
+    title = f"{robot.name}: joint step through Eq. 32, tau = {p['tau_in_s']:g} s"
     return ScenarioResult(metrics, {"": plot_move(trajs["step"], q_target, title, robot)})

@@ -54,7 +54,7 @@ _SCENE_KEYS = {
     "tool_disturbance_deg": "tool_disturbance_deg",
     "feature_threshold_px": "feature_threshold_px",
     "frame_energy_j": "frame_energy_j",
-    "tau_in_s": "tau_in",
+    "tau_in_s": "tau_in_s",
     "wn_rad_s": "wn",
     "zeta": "zeta",
     "hand_eye_error_mm": "hand_eye_error_mm",

@@ -55,7 +55,7 @@ class SisoInner:
     Attributes
     ----------
     kind : {"designed", "joint"}
-    tau_in : float
+    tau_in_s : float
         Joint-loop time constant, s.
     robot : str
         The robot's name (``"joint"`` only).
@@ -68,7 +68,7 @@ class SisoInner:
     """
 
     kind: str
-    tau_in: float
+    tau_in_s: float
     robot: str | None = None
     dynamics: Any = None
     hold: np.ndarray | None = None
@@ -87,7 +87,7 @@ class SisoInner:
         return single_joint_loop(
             RobotPlant(self.dynamics),
             self.dynamics,
-            youla_joint_controller(self.tau_in),
+            youla_joint_controller(self.tau_in_s),
             JOINT,
             self.hold,
             link_scales=self.link_scales,

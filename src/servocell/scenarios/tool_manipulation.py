@@ -82,7 +82,7 @@ def _cell(p: Mapping[str, Any], n: int) -> ToolCell:
         fu=p["fu_m"],
         L=p["L_m"],
         L_t=p["L_t_m"],
-        tau_in=p["tau_in_s"],
+        tau_in_s=p["tau_in_s"],
         angle_of_view=p["angle_of_view_deg"] * _DEG,
         q_m0=p["q_m0_deg"] * _DEG,
     )

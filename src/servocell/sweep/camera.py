@@ -126,8 +126,8 @@ def loop_params(params: Mapping[str, np.ndarray]) -> CameraLoopParams:
         target=params["target_m"],
         fu=params["fu_m"],
         fu_design=params["fu_design_m"],
-        tau_in=params["tau_in_s"],
-        tau_in_design=params["tau_in_design_s"],
+        tau_in_s=params["tau_in_s"],
+        tau_in_design_s=params["tau_in_design_s"],
         wn=params["wn_rad_s"],
         zeta=params["zeta"],
         angle_of_view=params["angle_of_view_deg"] * _DEG,
@@ -148,7 +148,7 @@ def simulate_chunk(
     p = loop_params(params)
     realization = settings.realization
     if realization == "auto":
-        realization = "minimal" if bool(np.all(p.tau_in == p.tau_in_design)) else "full"
+        realization = "minimal" if bool(np.all(p.tau_in_s == p.tau_in_design_s)) else "full"
     if settings.camera == "averaging":
         diagram = camera_loop_diagram(
             p,

@@ -61,7 +61,7 @@ class CameraLoopParams:
         Target image coordinate ``u_bar``.
     fu, fu_design : (B,) ndarray, m
         True focal length (the camera) and the one the controller is designed with.
-    tau_in, tau_in_design : (B,) ndarray, s
+    tau_in_s, tau_in_design_s : (B,) ndarray, s
         True inner-loop time constant and the designed one.
     wn : (B,) ndarray, rad/s
     zeta : (B,) ndarray
@@ -76,8 +76,8 @@ class CameraLoopParams:
         target,
         fu,
         fu_design,
-        tau_in,
-        tau_in_design,
+        tau_in_s,
+        tau_in_design_s,
         wn,
         zeta,
         angle_of_view,
@@ -89,8 +89,8 @@ class CameraLoopParams:
             "target": target,
             "fu": fu,
             "fu_design": fu_design,
-            "tau_in": tau_in,
-            "tau_in_design": tau_in_design,
+            "tau_in_s": tau_in_s,
+            "tau_in_design_s": tau_in_design_s,
             "wn": wn,
             "zeta": zeta,
             "angle_of_view": angle_of_view,
@@ -101,7 +101,15 @@ class CameraLoopParams:
             if not np.all(np.isfinite(arr)):
                 raise InputError(name, "finite values", value)
             setattr(self, name, arr)
-        for name in ("fu", "fu_design", "tau_in", "tau_in_design", "wn", "zeta", "angle_of_view"):
+        for name in (
+            "fu",
+            "fu_design",
+            "tau_in_s",
+            "tau_in_design_s",
+            "wn",
+            "zeta",
+            "angle_of_view",
+        ):
             if np.any(getattr(self, name) <= 0):
                 raise InputError(name, "positive values", arrays[name])
         if np.any(np.abs(self.phi) >= np.pi / 2):
@@ -128,7 +136,7 @@ def _per_run_lti(A, B, C, D, name: str) -> LTI:
 def _full(p: CameraLoopParams) -> tuple[LTI, LTI]:
     """Inner loop (true tau) and controller (design values), observable canonical form."""
     B_ = p.batch
-    tau, td = p.tau_in, p.tau_in_design
+    tau, td = p.tau_in_s, p.tau_in_design_s
     # inner: s^3 + (3/tau) s^2 + (3/tau^2) s + 1/tau^3; numerator 3/tau^2 s + 1/tau^3
     A = np.zeros((B_, 3, 3))
     A[:, 0, 0], A[:, 1, 0], A[:, 2, 0] = -3.0 / tau, -3.0 / tau**2, -1.0 / tau**3
@@ -218,7 +226,7 @@ def camera_loop_diagram(
     ----------
     p : CameraLoopParams
     realization : {"full", "minimal"}
-        See the module docstring (``minimal`` assumes ``tau_in == tau_in_design``).
+        See the module docstring (``minimal`` assumes ``tau_in_s == tau_in_design_s``).
     frame_rate : float, optional
         Hz; given, the camera averages ``frames`` noisy frames (sampled-data mode,
         needs ``simulate(..., seed=...)``, one seed per run).

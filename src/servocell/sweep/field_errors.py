@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from servocell.names import renamed_hint
+
 _TAGS = ("normal", "uniform", "samples")
 
 
@@ -24,7 +26,9 @@ def expected_text(err: dict[str, Any]) -> str:
     """What a field expected, in the words of ``InputError`` (from one pydantic error)."""
     kind, msg = err.get("type", ""), err.get("msg", "")
     if kind == "extra_forbidden":
-        return "no such field (check its spelling)"
+        loc = err.get("loc") or ("",)
+        hint = renamed_hint(str(loc[-1]))
+        return f"no such field{hint}" if hint else "no such field (check its spelling)"
     if kind == "missing":
         return "a value (the field is required)"
     if kind == "union_tag_invalid":

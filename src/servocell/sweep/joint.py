@@ -34,7 +34,7 @@ class JointSettings(BaseModel):
     horizon_s: float = Field(1.0, gt=0)
     dt_s: float = Field(2.5e-4, gt=0)
     output_dt_s: float = Field(1e-3, gt=0)
-    tau_s: float = Field(0.01, gt=0, le=1.0)
+    tau_in_s: float = Field(0.01, gt=0, le=1.0)
     q_start_deg: list[float] = Field(default_factory=lambda: [0.0] * 6, min_length=6, max_length=6)
     q_target_deg: list[float] = Field(
         default_factory=lambda: [30.0, 60.0, -45.0, 15.0, 45.0, 90.0], min_length=6, max_length=6
@@ -138,7 +138,7 @@ def evaluate(
     loop = InnerJointLoop(
         PerRunRobotPlant(models),
         NonlinearInterface(Dynamics(robot, nominal_params)),
-        JointController.from_tf(youla_joint_controller(settings.tau_s), N_JOINTS),
+        JointController.from_tf(youla_joint_controller(settings.tau_in_s), N_JOINTS),
         StepReference(np.tile(q_target, (B, 1))),
     )
     traj = simulate(

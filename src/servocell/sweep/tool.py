@@ -75,7 +75,7 @@ def evaluate(
         fu=settings.fu_m,
         L=settings.L_m,
         L_t=settings.L_t_m,
-        tau_in=settings.tau_in_s,
+        tau_in_s=settings.tau_in_s,
     )
     loop = tool_loop(cell, settings.wn_rad_s, params["zeta"], settings.controller)
     # compiled: each run is its own native call, so a sample's numbers do not depend

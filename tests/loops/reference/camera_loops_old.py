@@ -39,7 +39,7 @@ IBVS_CASES = [
     (20.0, 0.0, 190.0, "current"),
 ]
 IBVS_FRAMES = np.array([1.0, 4.0, 16.0])
-#: sweep loop with a design mismatch: (fu factor, tau_in true, zeta)
+#: sweep loop with a design mismatch: (fu factor, tau_in_s true, zeta)
 SWEEP_CASES = np.array([[1.2, 0.01, 1.0], [1.0, 0.015, 0.7], [0.8, 0.02, 2.0]])
 
 
@@ -84,8 +84,8 @@ def main() -> None:
         target=1e-4,
         fu=2.8e-3 * SWEEP_CASES[:, 0],
         fu_design=2.8e-3,
-        tau_in=SWEEP_CASES[:, 1],
-        tau_in_design=0.01,
+        tau_in_s=SWEEP_CASES[:, 1],
+        tau_in_design_s=0.01,
         wn=10.0,
         zeta=SWEEP_CASES[:, 2],
         angle_of_view=np.full(m, 120 * D2R),
