@@ -38,6 +38,7 @@ from servocell.robots.dynamics import Dynamics
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram
 from servocell.sim.library import LTI
+from servocell.sim.run import simulate
 
 __all__ = [
     "INNER_LOOPS",
@@ -166,3 +167,57 @@ def inner_initial(inner: str, q0: np.ndarray, tau_in_s: float, prefix: str = "")
     t_in = LTI(per_joint(youla.inner_loop(tau_in_s), q0.shape[1]), name="t_in")
     unit = -np.linalg.solve(t_in.A, t_in.B)  # (nx, n): states at rest per unit reference
     return {"params": {}, "x0": {f"{prefix}inner.t_in": q0 @ unit.T}}
+
+
+def simulate_batch(
+    loop: Diagram,
+    *,
+    inner: str,
+    q0: np.ndarray,
+    tau_in_s: float,
+    params: dict,
+    scales: np.ndarray | None,
+    camera: np.ndarray | None,
+    horizon_s: float,
+    dt: float,
+    output_dt: float,
+    seeds,
+    engine: str,
+    threads: int,
+    prefix: str = "",
+):
+    """Simulate a batch of one stage's cells; return the trajectory and the link angles.
+
+    What stages 2 and 3 share: the inner loops start at rest at ``q0`` (B, 6) rad
+    (:func:`inner_initial`), each run's true camera (B, 10) replaces the calibrated
+    lens when given, and the real joint loops carry each cell's true link mass and
+    inertia factors ``scales`` (B, 2, 6) (default 1: the model is exact).
+
+    Returns
+    -------
+    traj : servocell.sim.Trajectory
+    q_link : (B, T, 6) ndarray, rad
+        The robot's link angles (the plant's with real joint loops, else ``T_in``'s).
+    """
+    q0 = np.atleast_2d(np.asarray(q0, float))
+    B = q0.shape[0]
+    start = inner_initial(inner, q0, tau_in_s, prefix=prefix)
+    params = {**params, **start["params"]}
+    if camera is not None:
+        params[f"{prefix}camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
+    if inner == "joints":
+        scales = np.ones((B, 2, 6)) if scales is None else np.broadcast_to(scales, (B, 2, 6))
+        params[f"{prefix}inner.plant.mass_scale"] = scales[:, 0]
+        params[f"{prefix}inner.plant.inertia_scale"] = scales[:, 1]
+    traj = simulate(
+        loop,
+        horizon_s,
+        dt,
+        output_dt=output_dt,
+        params=params,
+        x0=start["x0"],
+        seed=np.asarray(seeds, dtype=np.int64).reshape(B),
+        engine=engine,
+        threads=threads,
+    )
+    return traj, traj.outputs["inner_q_link" if inner == "joints" else "q"]

@@ -54,7 +54,7 @@ from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
 from servocell.pipeline import symbolic_geometry as sg
-from servocell.pipeline.cascade import cell_cascade, inner_initial, reused, robot_key, time_grid
+from servocell.pipeline.cascade import cell_cascade, reused, robot_key, simulate_batch, time_grid
 from servocell.pipeline.measurement import ReferenceImageError
 from servocell.pipeline.scene import CellScene, camera_vector
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
@@ -317,7 +317,6 @@ def run_stage2_batch(
     sigma_grey = np.broadcast_to(np.asarray(sigma_grey, float), (B,))
     X_true = np.broadcast_to(np.asarray(T_flange_camera_true, float), (B, 4, 4))
     delta = np.broadcast_to(np.asarray(compliance, float), (B, 6))
-    scales = np.ones((B, 2, 6)) if scales is None else np.broadcast_to(scales, (B, 2, 6))
     inner = scene.inner_loop if inner is None else inner
     refs = scene.reference_points
     rows = _rows(use_both_images)
@@ -335,7 +334,6 @@ def run_stage2_batch(
     period = 1.0 / scene.frame_rate_hz
     dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
     loop = stage2_diagram(scene, int(M.max()), use_both_images=use_both_images, inner=inner)
-    start = inner_initial(inner, q_v, scene.tau_in_s)
     params = {
         "ff.value": q_v,
         "camera.delta": delta,
@@ -345,25 +343,22 @@ def run_stage2_batch(
         "camera.J_pinv": J_pinv,
         "camera.centroid_noise_px": sig_feat,
         "camera.frames": M.astype(float),
-        **start["params"],
     }
-    if camera is not None:
-        params["camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
-    if inner == "joints":
-        params["inner.plant.mass_scale"] = scales[:, 0]
-        params["inner.plant.inertia_scale"] = scales[:, 1]
-    traj = sim.simulate(
+    traj, q_all = simulate_batch(
         loop,
-        horizon_s,
-        dt,
-        output_dt=output_dt,
+        inner=inner,
+        q0=q_v,
+        tau_in_s=scene.tau_in_s,
         params=params,
-        x0=start["x0"],
-        seed=np.asarray(seeds, dtype=np.int64).reshape(B),
+        scales=scales,
+        camera=camera,
+        horizon_s=horizon_s,
+        dt=dt,
+        output_dt=output_dt,
+        seeds=seeds,
         engine=engine,
         threads=threads,
     )
-    q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]
     cam = [None] * B if camera is None else np.broadcast_to(np.asarray(camera, float), (B, 10))
     results = []
     for b in range(B):

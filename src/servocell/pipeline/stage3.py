@@ -58,7 +58,7 @@ from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
 from servocell.geometry import kabsch, move_duration
-from servocell.pipeline.cascade import cell_cascade, inner_initial, reused, robot_key, time_grid
+from servocell.pipeline.cascade import cell_cascade, reused, robot_key, simulate_batch, time_grid
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, triangulate
@@ -306,7 +306,6 @@ def run_stage3_batch(
     M = np.broadcast_to(np.asarray(M, dtype=int), (B,))
     sigma_grey = np.broadcast_to(np.asarray(sigma_grey, float), (B,))
     d = np.broadcast_to(np.asarray(disturbance, float), (B, 6))
-    scales = np.ones((B, 2, 6)) if scales is None else np.broadcast_to(scales, (B, 2, 6))
     inner = scene.inner_loop if inner is None else inner
     q0, q1, move_s = tool_move(scene, start_offset)
     markers = scene.markers_in_tool
@@ -326,7 +325,6 @@ def run_stage3_batch(
     period = 1.0 / scene.frame_rate_hz
     dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)
     loop = stage3_diagram(scene, int(M.max()), move_s, inner=inner, pose_solver=pose_solver)
-    start = inner_initial(inner, np.broadcast_to(q0, (B, 6)), scene.tau_in_s, prefix="cascade.")
     params = {
         "plan.start": q0,
         "plan.target": q1,
@@ -337,26 +335,24 @@ def run_stage3_batch(
         "cascade.camera.camera_model": Tm,
         "cascade.camera.centroid_noise_px": sig_feat,
         "cascade.camera.frames": M.astype(float),
-        **start["params"],
     }
-    if camera is not None:
-        params["cascade.camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
-    if inner == "joints":
-        params["cascade.inner.plant.mass_scale"] = scales[:, 0]
-        params["cascade.inner.plant.inertia_scale"] = scales[:, 1]
-    traj = sim.simulate(
+    traj, q_all = simulate_batch(
         loop,
-        horizon,
-        dt,
-        output_dt=output_dt,
+        inner=inner,
+        q0=np.broadcast_to(q0, (B, 6)),
+        tau_in_s=scene.tau_in_s,
         params=params,
-        x0=start["x0"],
-        seed=np.asarray(seeds, dtype=np.int64).reshape(B),
+        scales=scales,
+        camera=camera,
+        horizon_s=horizon,
+        dt=dt,
+        output_dt=output_dt,
+        seeds=seeds,
         engine=engine,
         threads=threads,
+        prefix="cascade.",
     )
     t = traj.t
-    q_all = traj.outputs["inner_q_link" if inner == "joints" else "q"]
     tail = t >= t[-1] - tail_s
     results = []
     # the whole batch at once (the same elementwise kinematics as run by run)
