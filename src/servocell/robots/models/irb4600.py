@@ -9,8 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from servocell._validate import as_array
 from servocell.robots.dh import DHLink, DHRobot
+from servocell.robots.models.build import (
+    box_inertia,
+    cylinder_inertia,
+    dh_links,
+    dh_robot,
+    drive_params,
+)
 
 _DEG = np.pi / 180.0
 
@@ -40,10 +46,7 @@ RATED_SPEED_DEG_S: tuple[float, ...] = (175.0, 175.0, 175.0, 250.0, 250.0, 360.0
 
 def links() -> tuple[DHLink, ...]:
     """The DH rows of the IRB 4600, in radians and metres."""
-    return tuple(
-        DHLink(d, a, alpha * _DEG, offset * _DEG, (lo * _DEG, hi * _DEG))
-        for d, a, alpha, offset, lo, hi in DH_TABLE
-    )
+    return dh_links(DH_TABLE)
 
 
 def irb4600(base: np.ndarray | None = None) -> DHRobot:
@@ -61,8 +64,7 @@ def irb4600(base: np.ndarray | None = None) -> DHRobot:
         ``ikine(T) -> (k, 6)``: every analytic solution inside the joint limits, rad
         (see :mod:`servocell.robots.ikine`), ``jacobian(q) -> (6, 6)``.
     """
-    base = np.eye(4) if base is None else as_array("base", base, (4, 4))
-    return DHRobot(links(), name="ABB IRB 4600-60/2.05", base=base)
+    return dh_robot(DH_TABLE, "ABB IRB 4600-60/2.05", base)
 
 
 # --------------------------------------------------------------------------------------
@@ -85,11 +87,9 @@ def irb4600(base: np.ndarray | None = None) -> DHRobot:
 # --------------------------------------------------------------------------------------
 
 from servocell.robots.dynamics import (  # noqa: E402  (section appended to the model file)
-    Actuator,
     DynamicParams,
     Dynamics,
     LinkInertia,
-    with_payload,
 )
 
 #: ESTIMATED. Catalogue weight of the whole manipulator used for the mass budget, kg.
@@ -110,19 +110,6 @@ ESTIMATED_MOTOR_DAMPING: tuple[float, ...] = (1.0e-3, 1.0e-3, 8.0e-4, 3.0e-4, 3.
 ESTIMATED_RATED_TORQUE_NM: tuple[float, ...] = (3000.0, 4500.0, 2000.0, 450.0, 450.0, 250.0)
 #: Rated payload of the 60/2.05 variant, kg (ABB product specification).
 PAYLOAD_KG: float = 60.0
-
-
-def _cylinder(mass: float, radius: float, length: float, axis: int) -> np.ndarray:
-    """Inertia (3, 3) of a solid cylinder about its centre, its axis along frame axis ``axis``."""
-    across = mass * (3.0 * radius**2 + length**2) / 12.0
-    diag = np.full(3, across)
-    diag[axis] = 0.5 * mass * radius**2
-    return np.diag(diag)
-
-
-def _box(mass: float, sx: float, sy: float, sz: float) -> np.ndarray:
-    """Inertia (3, 3) of a solid box of side lengths sx, sy, sz (m) about its centre."""
-    return np.diag(mass / 12.0 * np.array([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2]))
 
 
 def irb4600_dynamic_params(
@@ -160,33 +147,31 @@ def irb4600_dynamic_params(
     links = (
         # Column: cylinder r 0.25 m, 0.45 m tall, vertical (= y1), centre 0.125 m behind
         # axis 2 and 0.195 m below it.
-        LinkInertia(m[0], (-0.125, 0.195, 0.0), _cylinder(m[0], 0.25, 0.45, 1)),
+        LinkInertia(m[0], (-0.125, 0.195, 0.0), cylinder_inertia(m[0], 0.25, 0.45, 1)),
         # Lower arm: box 0.9 x 0.22 x 0.25 m from axis 2 to axis 3; com a little toward
         # axis 2 (gearbox side).
-        LinkInertia(m[1], (-0.48, 0.0, 0.0), _box(m[1], 0.9, 0.22, 0.25)),
+        LinkInertia(m[1], (-0.48, 0.0, 0.0), box_inertia(m[1], 0.9, 0.22, 0.25)),
         # Elbow housing + axis 4-6 motors: box 0.35 (x3) x 0.3 x 0.45 (z3) m, centre
         # toward axis 3 and behind the axis-4 start.
-        LinkInertia(m[2], (-0.1, 0.0, -0.12), _box(m[2], 0.35, 0.3, 0.45)),
+        LinkInertia(m[2], (-0.1, 0.0, -0.12), box_inertia(m[2], 0.35, 0.3, 0.45)),
         # Upper-arm tube: cylinder r 0.11 m, 0.8 m long along y4, ending at the wrist.
-        LinkInertia(m[3], (0.0, -0.48, 0.0), _cylinder(m[3], 0.11, 0.8, 1)),
+        LinkInertia(m[3], (0.0, -0.48, 0.0), cylinder_inertia(m[3], 0.11, 0.8, 1)),
         # Wrist housing: cylinder r 0.09 m, 0.22 m long along axis 5 (= -y5).
-        LinkInertia(m[4], (0.0, 0.0, 0.03), _cylinder(m[4], 0.09, 0.22, 1)),
+        LinkInertia(m[4], (0.0, 0.0, 0.03), cylinder_inertia(m[4], 0.09, 0.22, 1)),
         # Flange: disc r 0.08 m, 0.04 m thick along z6, just behind the flange face.
-        LinkInertia(m[5], (0.0, 0.0, -0.02), _cylinder(m[5], 0.08, 0.04, 2)),
+        LinkInertia(m[5], (0.0, 0.0, -0.02), cylinder_inertia(m[5], 0.08, 0.04, 2)),
     )
-    actuators = tuple(
-        Actuator(r, jm, bm, tau, spd * _DEG)
-        for r, jm, bm, tau, spd in zip(
-            ESTIMATED_GEAR_RATIO,
-            ESTIMATED_ROTOR_INERTIA,
-            ESTIMATED_MOTOR_DAMPING,
-            ESTIMATED_RATED_TORQUE_NM,
-            RATED_SPEED_DEG_S,
-            strict=True,
-        )
+    return drive_params(
+        links,
+        gear_ratio=ESTIMATED_GEAR_RATIO,
+        rotor_inertia=ESTIMATED_ROTOR_INERTIA,
+        motor_damping=ESTIMATED_MOTOR_DAMPING,
+        rated_torque_nm=ESTIMATED_RATED_TORQUE_NM,
+        rated_speed_deg_s=RATED_SPEED_DEG_S,
+        gravity=gravity,
+        payload_kg=payload_kg,
+        payload_com=payload_com,
     )
-    params = DynamicParams(links, actuators, np.asarray(gravity, dtype=float))
-    return with_payload(params, payload_kg, payload_com)
 
 
 def irb4600_dynamics(

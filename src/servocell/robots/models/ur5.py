@@ -23,15 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from servocell._validate import as_array
 from servocell.robots.dh import DHLink, DHRobot
 from servocell.robots.dynamics import (
-    Actuator,
     DynamicParams,
     Dynamics,
     LinkInertia,
-    with_payload,
 )
+from servocell.robots.models.build import cylinder_inertia, dh_links, dh_robot, drive_params
 
 _DEG = np.pi / 180.0
 
@@ -97,10 +95,7 @@ ESTIMATED_LINK_CYLINDERS: tuple[tuple[float, float, int], ...] = (
 
 def links() -> tuple[DHLink, ...]:
     """The DH rows of the UR5, in radians and metres."""
-    return tuple(
-        DHLink(d, a, alpha * _DEG, offset * _DEG, (lo * _DEG, hi * _DEG))
-        for d, a, alpha, offset, lo, hi in DH_TABLE
-    )
+    return dh_links(DH_TABLE)
 
 
 def ur5(base: np.ndarray | None = None) -> DHRobot:
@@ -118,16 +113,7 @@ def ur5(base: np.ndarray | None = None) -> DHRobot:
         every closed-form solution (up to 8 arm configurations, each with its 2 pi
         copies inside the +-360 deg range), rad.
     """
-    base = np.eye(4) if base is None else as_array("base", base, (4, 4))
-    return DHRobot(links(), name="Universal Robots UR5", base=base)
-
-
-def _cylinder(mass: float, radius: float, length: float, axis: int) -> np.ndarray:
-    """Inertia (3, 3) of a solid cylinder about its centre, its axis along frame axis ``axis``."""
-    across = mass * (3.0 * radius**2 + length**2) / 12.0
-    diag = np.full(3, across)
-    diag[axis] = 0.5 * mass * radius**2
-    return np.diag(diag)
+    return dh_robot(DH_TABLE, "Universal Robots UR5", base)
 
 
 def ur5_dynamic_params(
@@ -154,24 +140,22 @@ def ur5_dynamic_params(
         ``ur_description`` URDF; speeds from the UR5 specification.
     """
     link_params = tuple(
-        LinkInertia(m, com, _cylinder(m, r, length, axis))
+        LinkInertia(m, com, cylinder_inertia(m, r, length, axis))
         for m, com, (r, length, axis) in zip(
             LINK_MASS_KG, LINK_COM_M, ESTIMATED_LINK_CYLINDERS, strict=True
         )
     )
-    actuators = tuple(
-        Actuator(r, jm, bm, tau, spd * _DEG)
-        for r, jm, bm, tau, spd in zip(
-            ESTIMATED_GEAR_RATIO,
-            ESTIMATED_ROTOR_INERTIA,
-            ESTIMATED_MOTOR_DAMPING,
-            TORQUE_LIMIT_NM,
-            RATED_SPEED_DEG_S,
-            strict=True,
-        )
+    return drive_params(
+        link_params,
+        gear_ratio=ESTIMATED_GEAR_RATIO,
+        rotor_inertia=ESTIMATED_ROTOR_INERTIA,
+        motor_damping=ESTIMATED_MOTOR_DAMPING,
+        rated_torque_nm=TORQUE_LIMIT_NM,
+        rated_speed_deg_s=RATED_SPEED_DEG_S,
+        gravity=gravity,
+        payload_kg=payload_kg,
+        payload_com=payload_com,
     )
-    params = DynamicParams(link_params, actuators, np.asarray(gravity, dtype=float))
-    return with_payload(params, payload_kg, payload_com)
 
 
 def ur5_dynamics(
