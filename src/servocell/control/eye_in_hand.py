@@ -22,26 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servocell.camera.mounting import check_rigid
-from servocell.control.joint_rates import JointLimits, resolve_joint_rates
-from servocell.robots.interface import Robot, check_robot
+from servocell.control.robot_camera import RobotCamera, rotate_twist_jacobian
+from servocell.robots.interface import Robot
 from servocell.robots.jacobian import geometric_jacobian
 from servocell.transforms import invert
 
 __all__ = ["EyeInHand"]
 
 
-def rotate_twist_jacobian(R: np.ndarray, J: np.ndarray) -> np.ndarray:
-    # R (..., 3, 3), J (..., 6, n): for one matrix exactly R.T @ J[:3], R.T @ J[3:]
-    Rt = np.swapaxes(R, -1, -2)
-    out = np.empty_like(J)
-    out[..., :3, :] = Rt @ J[..., :3, :]
-    out[..., 3:, :] = Rt @ J[..., 3:, :]
-    return out
-
-
 @dataclass(frozen=True, eq=False)
-class EyeInHand:
+class EyeInHand(RobotCamera):
     """A camera on the robot's tool, static target.
 
     Parameters
@@ -59,12 +49,7 @@ class EyeInHand:
     T_tool_camera: np.ndarray
     T_world_target: np.ndarray
 
-    def __post_init__(self) -> None:
-        check_robot("robot", self.robot)
-        for name in ("T_tool_camera", "T_world_target"):
-            T = check_rigid(name, getattr(self, name)).copy()
-            T.flags.writeable = False
-            object.__setattr__(self, name, T)
+    POSES = ("T_tool_camera", "T_world_target")
 
     def camera_pose(self, q: np.ndarray) -> np.ndarray:
         """``T_world_camera`` (4, 4), m, at joint angles ``q`` (n,) rad."""
@@ -85,14 +70,3 @@ class EyeInHand:
         return rotate_twist_jacobian(
             T_wc[..., :3, :3], geometric_jacobian(frames, T_wc[..., :3, 3])
         )
-
-    def joint_rates(
-        self,
-        q: np.ndarray,
-        twist: np.ndarray,
-        dt: float,
-        limits: JointLimits | None = None,
-        damping: float = 0.0,
-    ) -> tuple[np.ndarray, float]:
-        """Joint rates (n,) rad/s and clamp factor realising the camera ``twist`` (6,)."""
-        return resolve_joint_rates(self.camera_jacobian(q), twist, q, dt, limits, damping)

@@ -30,10 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servocell.camera.mounting import check_rigid
-from servocell.control.eye_in_hand import rotate_twist_jacobian
-from servocell.control.joint_rates import JointLimits, resolve_joint_rates
-from servocell.robots.interface import Robot, check_robot
+from servocell.control.robot_camera import RobotCamera, rotate_twist_jacobian
+from servocell.robots.interface import Robot
 from servocell.robots.jacobian import geometric_jacobian
 from servocell.transforms import invert
 
@@ -41,7 +39,7 @@ __all__ = ["EyeToHand"]
 
 
 @dataclass(frozen=True, eq=False)
-class EyeToHand:
+class EyeToHand(RobotCamera):
     """A static camera, the target on the robot's tool.
 
     Parameters
@@ -59,12 +57,7 @@ class EyeToHand:
     T_world_camera: np.ndarray
     T_tool_target: np.ndarray
 
-    def __post_init__(self) -> None:
-        check_robot("robot", self.robot)
-        for name in ("T_world_camera", "T_tool_target"):
-            T = check_rigid(name, getattr(self, name)).copy()
-            T.flags.writeable = False
-            object.__setattr__(self, name, T)
+    POSES = ("T_world_camera", "T_tool_target")
 
     def target_pose(self, q: np.ndarray) -> np.ndarray:
         """``T_world_target`` (4, 4), m, at joint angles ``q`` (n,) rad."""
@@ -82,14 +75,3 @@ class EyeToHand:
         frames = self.robot.fkine_all(q)
         T_wc = self.T_world_camera
         return -rotate_twist_jacobian(T_wc[:3, :3], geometric_jacobian(frames, T_wc[:3, 3]))
-
-    def joint_rates(
-        self,
-        q: np.ndarray,
-        twist: np.ndarray,
-        dt: float,
-        limits: JointLimits | None = None,
-        damping: float = 0.0,
-    ) -> tuple[np.ndarray, float]:
-        """Joint rates (n,) rad/s and clamp factor realising the camera ``twist`` (6,)."""
-        return resolve_joint_rates(self.camera_jacobian(q), twist, q, dt, limits, damping)
