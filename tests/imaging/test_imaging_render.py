@@ -9,7 +9,9 @@ from imaging_scenes import CAMERA, IDEAL, looking_down, markers
 
 from servocell.camera import PinholeCamera
 from servocell.imaging import Marker, render_markers
-from servocell.imaging.render import _blur, _cross, _even, _project, _render_markers
+from servocell.imaging.checkerboard import _even
+from servocell.imaging.raster import blur, project_in_front
+from servocell.imaging.render import _cross, _render_markers
 
 NO_BLUR = 1e-6  # px: a one-tap Gaussian kernel, so the general path applies no blur
 
@@ -17,7 +19,7 @@ NO_BLUR = 1e-6  # px: a one-tap Gaussian kernel, so the general path applies no 
 def test_the_box_path_is_the_full_frame_picture():
     delta = np.zeros((9, 9), np.float32)
     delta[4, 4] = 1.0
-    assert np.array_equal(_blur(delta, NO_BLUR), delta)
+    assert np.array_equal(blur(delta, NO_BLUR), delta)
     mk = list(markers())
     # two overlapping discs and one cut by the image border
     mk += [Marker((0.021, 0.01, 0.0), 0.006, "overlap"), Marker((0.37, 0.0, 0.0), 0.02, "edge")]
@@ -51,7 +53,7 @@ def test_the_renderers_unchecked_helpers_are_the_checked_ones():
     pts = np.column_stack([rng.uniform(-0.3, 0.3, (50, 2)), rng.uniform(0.2, 2.0, 50)])
     skewed = PinholeCamera(600.0, 590.0, 320.0, 240.0, skew=1.5, image_size=(640, 480))
     for cam in (CAMERA, IDEAL, skewed):
-        assert _project(cam, pts).tobytes() == cam.project(pts).tobytes()
+        assert project_in_front(cam, pts).tobytes() == cam.project(pts).tobytes()
     # bit for bit, signed zeros included (the renderer's unit vectors have zeros)
     cases = [*zip(rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), strict=True)]
     cases += [(np.array([0.3, -0.0, 0.9]), np.array([1.0, 0.0, 0.0])),

@@ -3,8 +3,10 @@
 Two tiers as elsewhere: pure ndarray functions, small frozen dataclasses on top.
 
 - :mod:`~servocell.imaging.render`: what a :class:`~servocell.camera.PinholeCamera`
-  sees (light circular markers on a dark background, a checkerboard target),
-  anti-aliased, with smooth vignetting;
+  sees of light circular markers on a dark background;
+  :mod:`~servocell.imaging.checkerboard`: a checkerboard target and its image;
+  both traced per pixel and anti-aliased, with smooth vignetting, by
+  :mod:`~servocell.imaging.raster`;
 - :mod:`~servocell.imaging.noise`: seeded sensor noise (read noise varying with the
   pose, shot noise, 8/16-bit quantization) and :func:`estimate_noise_sigma`;
 - :mod:`~servocell.imaging.averaging`: Eq. 9 (:func:`images_required`), the pixel
@@ -34,6 +36,7 @@ from servocell.imaging.calibration import (
     look_at,
     stereo_baseline,
 )
+from servocell.imaging.checkerboard import Checkerboard, render_checkerboard
 from servocell.imaging.draw_ahead import DrawAhead
 from servocell.imaging.features import (
     MarkerMeasurement,
@@ -54,11 +57,9 @@ from servocell.imaging.noise import (
     quantize,
 )
 from servocell.imaging.render import (
-    Checkerboard,
     Marker,
     Rendering,
     reference_markers,
-    render_checkerboard,
     render_markers,
     tool_fiducials,
 )

@@ -26,8 +26,8 @@ from servocell import transforms
 from servocell._validate import as_array
 from servocell.camera.models import PinholeCamera
 from servocell.errors import InputError
+from servocell.imaging.checkerboard import Checkerboard
 from servocell.imaging.noise import quantize
-from servocell.imaging.render import Checkerboard
 
 __all__ = [
     "CameraCalibration",

@@ -69,7 +69,8 @@ from servocell.errors import InputError
 from servocell.imaging.averaging import average_images, centroid_std
 from servocell.imaging.features import MarkerMeasurement, find_markers
 from servocell.imaging.noise import QUANTIZATION_SIGMA, add_noise, estimate_noise_sigma
-from servocell.imaging.render import Marker, _render_markers, pixel_camera, render_markers
+from servocell.imaging.raster import pixel_camera
+from servocell.imaging.render import Marker, _render_markers, render_markers
 
 __all__ = [
     "HILCamera",
