@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from servocell.camera import load_calibration, load_stereo_calibration
-from servocell.camera.calibration_file import MAX_FILE_BYTES, file_ranges
+from servocell.camera.calibration_ranges import file_ranges
+from servocell.camera.calibration_text import MAX_FILE_BYTES
 from servocell.camera.hand_eye_file import load_hand_eye
 from servocell.cell import ConfigError, parse_cell
 from servocell.cell import model as m

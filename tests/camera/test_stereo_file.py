@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
-from servocell.camera.calibration_file import (
+from servocell.camera.cell_calibration import (
     STEREO_FOCAL_TOLERANCE,
     STEREO_ROTATION_TOLERANCE_RAD,
 )

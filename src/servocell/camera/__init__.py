@@ -12,7 +12,7 @@ upper-left corner. Lengths in m; image coordinates in the camera's image units
 """
 
 from servocell.camera.calibrated import CalibratedCamera, CalibratedStereo
-from servocell.camera.calibration_file import load_calibration, load_stereo_calibration
+from servocell.camera.calibration_file import load_calibration
 from servocell.camera.distortion import distort, distortion_jacobian, undistort
 from servocell.camera.models import MountedCamera, PinholeCamera, StereoCamera, paper_camera
 from servocell.camera.mounting import camera_pose, camera_to_world, world_to_camera
@@ -25,6 +25,7 @@ from servocell.camera.pinhole import (
     undistort_points,
 )
 from servocell.camera.stereo import project_stereo, triangulate
+from servocell.camera.stereo_file import load_stereo_calibration
 
 __all__ = [
     "CalibratedCamera",

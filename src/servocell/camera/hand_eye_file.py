@@ -9,7 +9,7 @@ An OpenCV FileStorage file (YAML or XML) with either
 
 The rotation must be orthonormal with determinant +1 (to 1e-6); the translation is
 held to the range of ``hand_eye.xyz_m`` (what the same mounting written inline may
-be), as :func:`servocell.camera.calibration_file.file_ranges` gives it.
+be), as :func:`servocell.camera.calibration_ranges.file_ranges` gives it.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from servocell.camera.calibration_file import _OpenCVFile, check_in_range, read_text
+from servocell.camera.calibration_ranges import check_in_range
+from servocell.camera.calibration_text import read_text
+from servocell.camera.opencv_file import OpenCVFile
 from servocell.errors import InputError
 
 __all__ = ["load_hand_eye"]
@@ -35,7 +37,7 @@ def load_hand_eye(path: Path | str) -> np.ndarray:
         outside ``hand_eye.xyz_m``'s range (the field is ``<file>: <key>``).
     """
     path = Path(path)
-    f = _OpenCVFile(path, read_text(path, "hand-eye calibration"))
+    f = OpenCVFile(path, read_text(path, "hand-eye calibration"))
     if f.has("T_flange_camera"):
         key = "T_flange_camera"
         T = f.matrix(key, (4, 4))

@@ -336,7 +336,7 @@ def _load_file(field: str, what: str, load: Any, path: str) -> Any:
     try:
         return load(path)
     except InputError as err:
-        from servocell.camera.calibration_file import shown
+        from servocell.camera.calibration_text import shown
 
         where = shown(path) if err.field == "path" else err.field
         # the file's key and range in the message, the user's field as the field
@@ -359,7 +359,8 @@ def with_files(cell: m.Cell) -> m.Cell:
         ``camera.file`` / ``stereo.file`` for a file refused (its key in the message),
         ``camera.pixel_pitch_m`` when it is unset.
     """
-    from servocell.camera.calibration_file import load_cell_camera, load_cell_stereo, shown
+    from servocell.camera.calibration_text import shown
+    from servocell.camera.cell_calibration import load_cell_camera, load_cell_stereo
 
     cam, changes = cell.camera, {}
     if cell.stereo.file is not None:
