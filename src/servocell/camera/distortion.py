@@ -61,7 +61,7 @@ def distort(xy: np.ndarray, coefficients: Sequence[float] | np.ndarray | None) -
         Distorted normalized coordinates.
     """
     xy = as_array("xy", xy, (None, 2))
-    return _distort(xy, as_coefficients("coefficients", coefficients))
+    return distort_unchecked(xy, as_coefficients("coefficients", coefficients))
 
 
 def distortion_jacobian(
@@ -159,7 +159,7 @@ def _newton(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`undistort`'s Newton iteration on contiguous x and y arrays: ``x, y, ok``.
 
-    The operations of :func:`_distort` and :func:`_jacobian` and a closed-form 2 x 2
+    The operations of :func:`distort_unchecked` and :func:`_jacobian` and a closed-form 2 x 2
     solve, in the order of the earlier (N, 2, 2) implementation (so the same bits),
     without its temporaries: a renderer's 1.3 million pixel corners take a third of the
     time. A singular Jacobian gives inf/NaN (flagged in ``ok``) instead of a
@@ -198,7 +198,7 @@ def _newton(
     return x, y, ok
 
 
-def _distort(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+def distort_unchecked(xy: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     k1, k2, p1, p2, k3 = coeffs
     x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y

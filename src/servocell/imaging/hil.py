@@ -69,7 +69,8 @@ from servocell.errors import InputError
 from servocell.imaging.averaging import average_images, centroid_std
 from servocell.imaging.features import MarkerMeasurement, find_markers
 from servocell.imaging.noise import QUANTIZATION_SIGMA, add_noise, estimate_noise_sigma
-from servocell.imaging.render import Marker, _render_markers, pixel_camera, render_markers
+from servocell.imaging.raster import pixel_camera
+from servocell.imaging.render import Marker, render_markers_unchecked, render_markers
 
 __all__ = [
     "HILCamera",
@@ -399,7 +400,7 @@ class HILCamera:
             cam = self._window_camera(window)
             illum = illum[r0 : r0 + h, c0 : c0 + w]
         # the pose is rigid by construction: rendered without render_markers' checks
-        rendering = _render_markers(
+        rendering = render_markers_unchecked(
             cam,
             siso_camera_pose(q_vf),
             (marker,),
