@@ -70,7 +70,7 @@ from servocell.imaging.averaging import average_images, centroid_std
 from servocell.imaging.features import MarkerMeasurement, find_markers
 from servocell.imaging.noise import QUANTIZATION_SIGMA, add_noise, estimate_noise_sigma
 from servocell.imaging.raster import pixel_camera
-from servocell.imaging.render import Marker, render_markers_unchecked, render_markers
+from servocell.imaging.render import Marker, render_markers, render_markers_unchecked
 
 __all__ = [
     "HILCamera",

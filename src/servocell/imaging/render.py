@@ -252,7 +252,9 @@ def render_markers(
     ss = int(supersample)
     if ss < 1:
         raise InputError("supersample", "an integer >= 1", supersample)
-    return render_markers_unchecked(cam, T, tuple(markers), background, foreground, vignetting, ss, blur_px)
+    return render_markers_unchecked(
+        cam, T, tuple(markers), background, foreground, vignetting, ss, blur_px
+    )
 
 
 def render_markers_unchecked(
