@@ -36,7 +36,8 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from servocell import sim
-from servocell.loops.joint import RobotPlant, inner_joint_loop, youla_joint_controller
+from servocell.loops.joint import inner_joint_loop, youla_joint_controller
+from servocell.loops.robot_plant import RobotPlant
 from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
 from servocell.robots.models.irb4600 import irb4600_dynamics
 
@@ -136,7 +137,7 @@ t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[1])
 import inner_loop as b
 from servocell import sim
-from servocell.loops.joint import RobotPlant
+from servocell.loops.robot_plant import RobotPlant
 from servocell.robots.models.irb4600 import irb4600_dynamics
 dyn = irb4600_dynamics()
 t1 = time.perf_counter()

@@ -82,12 +82,8 @@ def loop():
 
 
 def test_the_camera_loop_over_the_real_joint_1_equals_t_in_with_an_exact_model(loop):
-    from servocell.loops.joint import (
-        JointFriction,
-        RobotPlant,
-        single_joint_loop,
-        youla_joint_controller,
-    )
+    from servocell.loops.joint import single_joint_loop, youla_joint_controller
+    from servocell.loops.robot_plant import JointFriction, RobotPlant
     from servocell.robots.models.irb4600 import irb4600_dynamics
 
     dyn = irb4600_dynamics()

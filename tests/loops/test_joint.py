@@ -6,16 +6,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from servocell.control import youla
-from servocell.loops.joint import (
-    InnerJointLoop,
-    JointController,
-    JointElasticity,
-    JointFriction,
-    NonlinearInterface,
-    RobotPlant,
-    youla_joint_controller,
-)
+from servocell.loops.joint import NonlinearInterface, youla_joint_controller
+from servocell.loops.joint_systems import InnerJointLoop, JointController
 from servocell.loops.reference import QuinticReference, StepReference
+from servocell.loops.robot_plant import JointElasticity, JointFriction, RobotPlant
 from servocell.robots.models.irb4600 import irb4600_dynamics
 from servocell.sim.integrate import simulate
 
@@ -130,7 +124,7 @@ def test_quintic_reference_end_points_and_peak_speed():
 
 
 def test_sampled_loop_converges_to_the_continuous_one_as_the_rate_rises(dyn):
-    from servocell.loops.joint import SampledInnerJointLoop
+    from servocell.loops.joint_systems import SampledInnerJointLoop
     from servocell.sim.lti import DiscreteLTIBlock
 
     g = youla_joint_controller(TAU)

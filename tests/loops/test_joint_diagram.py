@@ -7,18 +7,14 @@ import pytest
 from servocell import sim
 from servocell.control import youla
 from servocell.loops.joint import (
-    InnerJointLoop,
-    JointController,
-    JointElasticity,
-    JointFriction,
     NonlinearInterface,
-    RobotPlant,
-    SampledInnerJointLoop,
     inner_joint_loop,
     sampled_inner_joint_loop,
     youla_joint_controller,
 )
+from servocell.loops.joint_systems import InnerJointLoop, JointController, SampledInnerJointLoop
 from servocell.loops.reference import StepReference
+from servocell.loops.robot_plant import JointElasticity, JointFriction, RobotPlant
 from servocell.robots.models.irb4600 import irb4600_dynamics
 from servocell.sim.integrate import simulate as simulate_class
 from servocell.sim.lti import DiscreteLTIBlock

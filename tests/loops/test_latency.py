@@ -166,7 +166,8 @@ def test_tool_observer_is_slower_than_the_whole_measurement_latency():
 def _stereo_camera_outputs(latency: int, frames: int = 2, sigma: float = 0.3) -> np.ndarray:
     """``s`` (K, 4N) at each frame of the stereo camera watching a turning tool."""
     from servocell.control.eye_to_hand import EyeToHand
-    from servocell.loops.vs_6dof import StereoFeatureCamera, true_pose_function
+    from servocell.loops.stereo_camera import StereoFeatureCamera
+    from servocell.loops.stereo_geometry import true_pose_function
     from servocell.pipeline.scene import default_scene, viewpoint_pose
 
     scene = default_scene()

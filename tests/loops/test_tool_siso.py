@@ -186,12 +186,8 @@ def test_the_tool_loop_over_the_real_joint_1_equals_t_in_with_an_exact_model():
     """The option beside T_in: IRB 4600 joint 1 (others held) through the joint loop
     with the exact model is T_in, so the tool moves as with T_in; unknown friction
     makes it depart."""
-    from servocell.loops.joint import (
-        JointFriction,
-        RobotPlant,
-        single_joint_loop,
-        youla_joint_controller,
-    )
+    from servocell.loops.joint import single_joint_loop, youla_joint_controller
+    from servocell.loops.robot_plant import JointFriction, RobotPlant
     from servocell.robots.models.irb4600 import irb4600_dynamics
 
     dyn = irb4600_dynamics()

@@ -14,18 +14,16 @@ from servocell.control.ibvs import se3_exp
 from servocell.control.pbvs import PBVSController
 from servocell.control.robot_loop import IdealSensorLaw, simulate_robot
 from servocell.errors import InputError
-from servocell.loops.joint import RobotPlant, inner_joint_loop, youla_joint_controller
-from servocell.loops.vs_6dof import (
-    RunQuintic,
-    StereoFeatureCamera,
-    StereoHybrid,
-    StereoIBVS,
-    StereoPBVS,
+from servocell.loops.joint import inner_joint_loop, youla_joint_controller
+from servocell.loops.robot_plant import RobotPlant
+from servocell.loops.stereo_camera import StereoFeatureCamera
+from servocell.loops.stereo_geometry import (
     camera_offset_twist,
     stereo_features,
     true_pose_function,
-    vs_cell_diagram,
 )
+from servocell.loops.vs_6dof import RunQuintic, vs_cell_diagram
+from servocell.loops.vs_laws import StereoHybrid, StereoIBVS, StereoPBVS
 from servocell.pipeline.cascade import outer_controller
 from servocell.pipeline.scene import default_scene, viewpoint_pose
 from servocell.robots.dynamics import Dynamics
@@ -209,7 +207,7 @@ def test_dynamic_cell_follows_the_kinematic_closed_loop_at_a_slow_gain():
 
 def test_law_block_keeps_e1_at_the_first_sample_for_the_smooth_start():
     from servocell.control.gain import control_law
-    from servocell.loops.vs_6dof import VSLawBlock
+    from servocell.loops.vs_laws import VSLawBlock
 
     law = StereoPBVS(STEREO, POINTS, T_DESIRED, 2.0, smooth_start_mu=8.0)
     block = VSLawBlock([law], 4 * len(POINTS), 0.02)
@@ -254,7 +252,7 @@ def test_stacked_true_poses_and_jacobians_are_bit_identical_to_the_per_run_ones(
 
 @pytest.mark.parametrize("make", [_eye_in_hand, _eye_to_hand])
 def test_image_joint_jacobian_is_the_column_by_column_central_difference(make):
-    from servocell.loops.vs_6dof import image_joint_jacobian
+    from servocell.loops.vs_laws import image_joint_jacobian
 
     cell, q0 = make()
     pts = POINTS if isinstance(cell, EyeToHand) else SCENE.reference_points - SCENE.square_centre
@@ -302,7 +300,7 @@ def test_joint_rates_block_refuses_limits_of_another_robot_at_construction():
 
 
 def test_law_block_is_bit_identical_to_each_law_s_public_command():
-    from servocell.loops.vs_6dof import VSLawBlock
+    from servocell.loops.vs_laws import VSLawBlock
 
     laws = [
         StereoIBVS(STEREO, POINTS, T_DESIRED, 1.5, depth=d) for d in ("current", "desired", "mean")

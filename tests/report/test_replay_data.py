@@ -263,6 +263,7 @@ def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path
 
     from servocell.cli import app
     from servocell.scenarios import iso9283, vs_6dof
+    from servocell.scenarios._vs_6dof_replay import REPLAY_FRAMES
 
     cfg = tmp_path / "caps.toml"
     cfg.write_text(AT_THE_CAPS)
@@ -271,7 +272,7 @@ def test_the_report_stays_small_with_every_6dof_stage_at_its_frame_caps(tmp_path
     assert result.exit_code == 0, result.output
     caps = {
         "caps-pipeline": [sum(rp.PIPELINE_PHASE_FRAMES)],
-        "caps-vs-6dof": [vs_6dof.REPLAY_FRAMES] * 2 * len(vs_6dof.LAWS),  # the first ones
+        "caps-vs-6dof": [REPLAY_FRAMES] * 2 * len(vs_6dof.LAWS),  # the first ones
         "caps-iso9283": [iso9283.REPLAY_FRAMES] * 5,
     }
     for sid, frames in caps.items():

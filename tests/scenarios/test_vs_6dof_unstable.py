@@ -96,7 +96,9 @@ def test_the_report_and_the_terminal_name_the_unstable_law(unstable_run):
 
 
 def test_a_run_behind_the_camera_gets_no_image_and_the_others_do():
-    from servocell.loops.vs_6dof import StereoFeatureCamera, VSLawBlock, stereo_features
+    from servocell.loops.stereo_camera import StereoFeatureCamera
+    from servocell.loops.stereo_geometry import stereo_features
+    from servocell.loops.vs_laws import VSLawBlock
     from servocell.pipeline.scene import default_scene
 
     st = default_scene().stereo

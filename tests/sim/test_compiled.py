@@ -9,13 +9,11 @@ import pytest
 from servocell import sim
 from servocell.errors import InputError
 from servocell.loops.joint import (
-    JointElasticity,
-    JointFriction,
-    RobotPlant,
     inner_joint_loop,
     sampled_inner_joint_loop,
     youla_joint_controller,
 )
+from servocell.loops.robot_plant import JointElasticity, JointFriction, RobotPlant
 from servocell.robots.dynamics import Dynamics
 from servocell.robots.models.irb4600 import irb4600_dynamics
 from servocell.scenarios.fig11 import _scaled

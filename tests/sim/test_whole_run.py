@@ -171,14 +171,10 @@ def test_bad_input():
 def test_figure11_loop_matches_todays_simulate():
     """The Figure 10 loop in CasADi (nominal Eq. 23 interface, Youla G per joint, true
     plant with other link masses) against InnerJointLoop through simulate."""
-    from servocell.loops.joint import (
-        InnerJointLoop,
-        JointController,
-        NonlinearInterface,
-        RobotPlant,
-        youla_joint_controller,
-    )
+    from servocell.loops.joint import NonlinearInterface, youla_joint_controller
+    from servocell.loops.joint_systems import InnerJointLoop, JointController
     from servocell.loops.reference import StepReference
+    from servocell.loops.robot_plant import RobotPlant
     from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
     from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params
     from servocell.robots.symbolic_dynamics import SymbolicDynamics

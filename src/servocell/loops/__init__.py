@@ -4,7 +4,10 @@
   controller, inner loop, measurement) as a diagram.
 - :mod:`servocell.loops.joint`: the inner joint loop of Figure 10 (feedback
   linearization plus Youla joint controllers) on a true robot that may differ from
-  the nominal model.
+  the nominal model (:mod:`servocell.loops.robot_plant`).
+- :mod:`servocell.loops.vs_6dof`: 6-DOF visual servoing on the dynamic cell, the laws
+  (:mod:`servocell.loops.vs_laws`) and the stereo camera
+  (:mod:`servocell.loops.stereo_camera`) as blocks at the frame rate.
 """
 
 from servocell.loops.cascade_loop import cascade, designed_inner_loop, renamed

@@ -3,7 +3,7 @@
 Every joint ``j`` has
 
 - an inner joint loop. By default (``inner="joints"``) the real one of Figure 10:
-  the true robot (:class:`~servocell.loops.joint.RobotPlant`, its link masses
+  the true robot (:class:`~servocell.loops.robot_plant.RobotPlant`, its link masses
   and inertias per run ``mass_scale``, ``inertia_scale``) under the Youla joint
   controller and the feedback-linearizing interface built on the *estimated*
   model (:func:`~servocell.loops.joint.inner_joint_loop`); with the model exact it
@@ -33,7 +33,8 @@ import numpy as np
 from servocell.control import youla
 from servocell.errors import InputError
 from servocell.loops import cascade, designed_inner_loop
-from servocell.loops.joint import RobotPlant, inner_joint_loop, per_joint, youla_joint_controller
+from servocell.loops.joint import inner_joint_loop, per_joint, youla_joint_controller
+from servocell.loops.robot_plant import RobotPlant
 from servocell.robots.dynamics import Dynamics
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram

@@ -21,12 +21,11 @@ import numpy as np
 
 from servocell import sim
 from servocell.loops.joint import (
-    JointFriction,
-    RobotPlant,
     inner_joint_loop,
     sampled_inner_joint_loop,
     youla_joint_controller,
 )
+from servocell.loops.robot_plant import JointFriction, RobotPlant
 from servocell.metrics import step_metrics
 from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
 from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params

@@ -17,7 +17,7 @@ import numpy as np
 
 from servocell import sim
 from servocell.errors import InputError
-from servocell.loops.joint import RobotPlant
+from servocell.loops.robot_plant import RobotPlant
 from servocell.robots.catalog import load_robot
 from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics

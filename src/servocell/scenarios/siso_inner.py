@@ -82,7 +82,8 @@ class SisoInner:
         """
         if self.kind == "designed":
             return None
-        from servocell.loops.joint import RobotPlant, single_joint_loop, youla_joint_controller
+        from servocell.loops.joint import single_joint_loop, youla_joint_controller
+        from servocell.loops.robot_plant import RobotPlant
 
         return single_joint_loop(
             RobotPlant(self.dynamics),

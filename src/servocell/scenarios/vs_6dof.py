@@ -38,7 +38,7 @@ pure rotations about the optical axis (90 and 180 deg) of stage 2, the largest
 backward displacement of the camera centre along the goal's optical axis.
 
 A run that diverges is a result: its markers passing behind the camera end it at that
-frame (:class:`servocell.loops.vs_6dof.StereoFeatureCamera`), its record says when and
+frame (:class:`servocell.loops.stereo_camera.StereoFeatureCamera`), its record says when and
 why, the others run on. The case seen: IBVS with ``L(s*)`` from the 180 deg rotation
 about the optical axis commands a pure forward translation (Chaumette 1998), so the
 camera drives at the target; the frame mean's delay decides whether it stops in front
@@ -66,19 +66,18 @@ from servocell.control.eye_in_hand import EyeInHand
 from servocell.control.eye_to_hand import EyeToHand
 from servocell.control.gain import AdaptiveGain
 from servocell.control.joint_rates import JointLimits
-from servocell.loops.joint import RobotPlant, inner_joint_loop, youla_joint_controller
-from servocell.loops.vs_6dof import (
-    StereoFeatureCamera,
+from servocell.loops.joint import inner_joint_loop, youla_joint_controller
+from servocell.loops.robot_plant import RobotPlant
+from servocell.loops.stereo_camera import StereoFeatureCamera
+from servocell.loops.stereo_geometry import stereo_features, true_pose_function
+from servocell.loops.vs_6dof import vs_cell_diagram
+from servocell.loops.vs_laws import (
     StereoHybrid,
     StereoIBVS,
     StereoPBVS,
     YoulaImageLaw,
     YoulaPoseLaw,
-    stereo_features,
-    true_pose_function,
-    vs_cell_diagram,
 )
-from servocell.metrics import step_metrics
 from servocell.pipeline.cascade import outer_controller, time_grid
 from servocell.pipeline.scene import (
     camera_rng,
@@ -91,7 +90,9 @@ from servocell.pipeline.scene import (
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, move_duration
 from servocell.robots.dynamic_params import with_payload
 from servocell.robots.dynamics import Dynamics
-from servocell.scenarios._plot import COLORS, figure
+from servocell.scenarios._vs_6dof_metrics import run_metrics, verdict
+from servocell.scenarios._vs_6dof_plots import plot_comparison, plot_image
+from servocell.scenarios._vs_6dof_replay import replay_of
 from servocell.scenarios.registry import ScenarioResult, register
 
 _DEG = math.pi / 180.0
@@ -376,215 +377,6 @@ def _simulate(p, env, stage):
     return sim.simulate(diagram, **kw)
 
 
-def _straightness(path: np.ndarray, floor_m: float) -> float | None:
-    """Largest distance from the start-end segment over its length; None below ``floor_m``."""
-    a, b = path[0], path[-1]
-    L = float(np.linalg.norm(b - a))
-    if L < floor_m:
-        return None
-    u = (b - a) / L
-    d = path - a
-    off = d - np.outer(d @ u, u)
-    return float(np.max(np.linalg.norm(off, axis=1)) / L)
-
-
-def _alive_samples(traj, b: int) -> int:
-    """How many recorded samples of run ``b`` precede its divergence (all of a stable run).
-
-    A diverged run is frozen at the instant it diverged (:mod:`servocell.sim.integrate`):
-    its later samples repeat that state, which no cell would hold, so the metrics and
-    figures stop at that instant.
-    """
-    if traj.stable[b]:
-        return len(traj.t)
-    return int(np.searchsorted(traj.t, traj.diverged_at[b], side="right"))
-
-
-def _divergence_reason(stage, q_last: np.ndarray, true_stereo: StereoCamera) -> str:
-    """Why a run diverged, from its last (frozen) link angles: what the camera saw there."""
-    pc = tr.apply(stage["true_pose"](q_last), stage["points"])
-    if np.any(pc[:, 2] <= 0.0):
-        return "the markers passed behind the camera"
-    if not np.all(true_stereo.in_view(pc)):
-        return "the markers left the camera's field (beyond the lens model's fold)"
-    return "the state became non-finite or unbounded"
-
-
-def _unstable_keys(env, stage, traj, b: int) -> dict[str, Any]:
-    """The keys only an unstable run's record has: when it diverged and why."""
-    if traj.stable[b]:
-        return {}
-    q_last = traj.outputs["q_link"][b][_alive_samples(traj, b) - 1]
-    return {
-        "diverged_at_s": float(traj.diverged_at[b]),
-        "unstable_reason": _divergence_reason(stage, q_last, env["true_stereo"]),
-    }
-
-
-#: The run metrics that need the whole horizon (None for a run that diverged).
-_WHOLE_HORIZON = (
-    "final_error_mm",
-    "final_error_deg",
-    "rms_tail_position_error_mm",
-    "rms_tail_orientation_error_deg",
-    "straightness",
-)
-
-
-def _run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
-    run = stage["runs"][b]
-    # a diverged run's record stops at the instant it diverged (a stable run: all of it)
-    n = _alive_samples(traj, b)
-    t = traj.t[:n]
-    q = traj.outputs["q_link"][b][:n]
-    # every sample at once: the batched kinematics do the same operations per sample
-    T = stage["measure_pose"](q)
-    G = stage["goal_pose"]
-    pos = np.linalg.norm(T[:, :3, 3] - G[:3, 3], axis=1) * 1e3
-    ang = np.degrees(tr.rotation_angles(T[:, :3, :3], G[:3, :3]))
-    stable = bool(traj.stable[b]) and bool(np.all(np.isfinite(pos)))
-    mp = step_metrics(t, pos, 0.0)
-    ma = step_metrics(t, ang, 0.0)
-    # a component starting below the floor is no distance to settle (the pure
-    # rotations start with the sub-millimetre compliance and mounting error only)
-    checks = [
-        m
-        for m, e0, floor in (
-            (mp, pos[0], p["settle_floor_mm"]),
-            (ma, ang[0], p["settle_floor_deg"]),
-        )
-        if e0 > floor
-    ]
-    settled = stable and all(m["settled"] for m in checks)
-    settling = max(m["settling_time_s"] for m in checks) if settled and checks else None
-    tail = t >= t[-1] - p["tail_s"]
-    dyn_params = env["dyn_params"][stage["robot"]]
-    qd, u = traj.outputs["qd"][b][:n], traj.outputs["u"][b][:n]
-    peak_speed = np.max(np.abs(qd), axis=0)
-    peak_torque = np.max(np.abs(u), axis=0)
-    axis = G[:3, 2]
-    back = -((T[:, :3, 3] - G[:3, 3]) @ axis) * 1e3
-    out = {
-        "stage": 2 if eye_in_hand else 3,
-        "start": run["start"],
-        "law": run["law"],
-        "stable": stable,
-        "settled": settled,
-        "settling_time_s": settling,
-        "overshoot_pct": None,
-        "initial_position_error_mm": float(pos[0]),
-        "initial_orientation_error_deg": float(ang[0]),
-        "final_error_mm": float(pos[-1]),
-        "final_error_deg": float(ang[-1]),
-        "rms_tail_position_error_mm": float(np.sqrt(np.mean(pos[tail] ** 2))),
-        "rms_tail_orientation_error_deg": float(np.sqrt(np.mean(ang[tail] ** 2))),
-        "left_view": bool(np.any(traj.outputs["in_view"][b][:n] < 0.5)),
-        "straightness": _straightness(T[:, :3, 3], p["settle_floor_mm"] * 1e-3),
-        "retreat_mm": float(max(0.0, np.max(back))) if run["start"] != "offset" else None,
-        "peak_joint_speed_rad_s": peak_speed.tolist(),
-        "peak_speed_over_rated": float(np.max(peak_speed / dyn_params.rated_speed)),
-        "peak_torque_nm": peak_torque.tolist(),
-        "peak_torque_over_rated": float(np.max(peak_torque / dyn_params.rated_torque)),
-        "gain_rule_joint_speed_rad_s": float(run["v0"]),
-        # what the law commanded at the first frame (noisy features): the rule's check
-        "peak_commanded_joint_speed_rad_s": float(np.max(np.abs(traj.outputs["qd_cmd"][b][:n]))),
-        "initial_commanded_peak_joint_speed_rad_s": float(
-            np.max(np.abs(traj.outputs["qd_cmd"][b, 0]))
-        ),
-        "min_clamp_scale": float(np.min(traj.outputs["scale"][b][:n])),
-    }
-    if not stable:
-        # what only a whole horizon measures is None for a run that diverged
-        for key in _WHOLE_HORIZON:
-            out[key] = None
-        out |= _unstable_keys(env, stage, traj, b)
-    gain = getattr(run["law_obj"], "gain", None)
-    if isinstance(gain, AdaptiveGain):
-        out["gain"] = {
-            "gain_zero": gain.gain_zero,
-            "gain_inf": gain.gain_inf,
-            "slope_zero": gain.slope_zero,
-        }
-    else:
-        out["gain"] = gain
-    if stable and "overshoot_pct" in mp and mp["overshoot_pct"] is not None and pos[0] > 1e-6:
-        out["overshoot_pct"] = mp["overshoot_pct"]
-    out["position_error_mm"] = pos
-    out["orientation_error_deg"] = ang
-    out["backward_mm"] = back
-    return out
-
-
-def _verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The comparison computed from the runs: per stage, then the rotations."""
-    out: dict[str, Any] = {}
-    for stage in (2, 3):
-        main = [r for r in runs if r["stage"] == stage and r["start"] == "offset"]
-        classical = [r for r in main if r["law"] != "youla"]
-        ok = [r for r in main if r["settled"] and not r["left_view"]]
-        youla = next(r for r in main if r["law"] == "youla")
-        fastest = min(ok, key=lambda r: r["settling_time_s"]) if ok else None
-        t_y = youla["settling_time_s"] if youla in ok else math.inf
-        # the tail of a diverged run is no precision (None): the stable runs rank
-        steady = [r for r in main if r["stable"]]
-        out[f"stage{stage}"] = {
-            "settled": [r["law"] for r in ok],
-            "not_settled_or_left_view": [r["law"] for r in main if r not in ok],
-            "fastest": None if fastest is None else fastest["law"],
-            "fastest_settling_time_s": None if fastest is None else fastest["settling_time_s"],
-            "youla_settling_time_s": youla["settling_time_s"],
-            "laws_faster_than_youla": [r["law"] for r in ok if r["settling_time_s"] < t_y],
-            "most_precise": (
-                min(steady, key=lambda r: r["rms_tail_position_error_mm"])["law"]
-                if steady
-                else None
-            ),
-            "rms_tail_position_error_mm_range": (
-                [
-                    min(r["rms_tail_position_error_mm"] for r in steady),
-                    max(r["rms_tail_position_error_mm"] for r in steady),
-                ]
-                if steady
-                else None
-            ),
-            "youla_peak_torque_over_rated": youla["peak_torque_over_rated"],
-            "classical_peak_torque_over_rated_min": min(
-                r["peak_torque_over_rated"] for r in classical
-            ),
-            "youla_lowest_peak_torque": all(
-                youla["peak_torque_over_rated"] < r["peak_torque_over_rated"] for r in classical
-            ),
-            "classical_over_rated_torque": [
-                r["law"] for r in classical if r["peak_torque_over_rated"] > 1.0
-            ],
-            "straightest": min(main, key=lambda r: r["straightness"] or math.inf)["law"],
-        }
-    rotations: dict[str, Any] = {}
-    for r in runs:
-        if r["start"] == "offset":
-            continue
-        rotations.setdefault(r["start"], {})[r["law"]] = {
-            "retreat_mm": r["retreat_mm"],
-            "settled": r["settled"],
-            "final_error_deg": r["final_error_deg"],
-        }
-    out["rotations"] = rotations
-    out["retreat_over_10mm"] = {
-        k: [law for law, v in d.items() if v["retreat_mm"] > 10.0] for k, d in rotations.items()
-    }
-    out["rotation_settled"] = {
-        k: [law for law, v in d.items() if v["settled"]] for k, d in rotations.items()
-    }
-    unstable = [
-        {k: r.get(k) for k in ("stage", "start", "law", "diverged_at_s", "unstable_reason")}
-        for r in runs
-        if not r["stable"]
-    ]
-    if unstable:  # only then (a stable comparison's verdict has no such key)
-        out["unstable"] = unstable
-    return out
-
-
 def on_frame_grid(p: Mapping[str, Any], frame_rate_hz: float) -> dict[str, float]:
     """``dt_s``, ``output_dt_s`` and ``horizon_s`` of ``p`` fitted to the frame period.
 
@@ -623,7 +415,8 @@ def compare_laws(
         The robots' dynamics (plant and nominal model; rated speeds and torques);
         default the IRB 4600's estimate.
     replay : bool
-        Also the 3-D replay's data (file ``replay.json``, :func:`replay_of`): each
+        Also the 3-D replay's data (file ``replay.json``,
+        :func:`~servocell.scenarios._vs_6dof_replay.replay_of`): each
         law's run from the offset start of both stages, from the simulations' own
         outputs (nothing random is drawn: the metrics are the same).
     """
@@ -634,13 +427,13 @@ def compare_laws(
     for key, build, eih in (("stage2", _stage2, True), ("stage3", _stage3, False)):
         stage = build(p, env)
         traj = _simulate(p, env, stage)
-        stage_runs = [_run_metrics(p, env, stage, traj, b, eih) for b in range(len(stage["runs"]))]
+        stage_runs = [run_metrics(p, env, stage, traj, b, eih) for b in range(len(stage["runs"]))]
         results[key] = (stage, traj, stage_runs)
         runs += stage_runs
     figures = {}
     for key, (stage, traj, stage_runs) in results.items():
-        figures[f"{key}-image"] = _plot_image(stage, traj, stage_runs, key)
-        figures[f"{key}"] = _plot_comparison(traj, stage_runs, key)
+        figures[f"{key}-image"] = plot_image(stage, traj, stage_runs, key)
+        figures[f"{key}"] = plot_comparison(traj, stage_runs, key)
     clean = [
         {
             k: v
@@ -651,7 +444,7 @@ def compare_laws(
     ]
     metrics = {
         "runs": clean,
-        "verdict": _verdict(clean),
+        "verdict": verdict(clean),
         "gain_rule": "initial peak commanded joint speed = the Youla design's peak joint speed "
         "(stage 2: wn/e ||J^+ e(0)||_inf; stage 3: the feedforward quintic's peak)",
         "frames_averaged": p["frames_averaged"],
@@ -667,126 +460,3 @@ def compare_laws(
 
         result.files.update(rp.replay_files(lambda: replay_of(env, results)))
     return result
-
-
-#: Frames of each law's run in the replay (48 runs: the file stays about 4 MB).
-REPLAY_FRAMES = 60
-
-
-def replay_of(env: Mapping[str, Any], results: Mapping[str, Any]) -> dict[str, Any]:
-    """The 3-D replay (:mod:`servocell.replay`) of each law's runs.
-
-    Every run: each law from the offset start of both stages, and from stage 2's
-    pure rotations about the optical axis (``retreat_deg``, the retreat problem).
-
-    Stage 2 moves the camera robot (its true joints, the model's plus the compliance;
-    the true camera pose) with the tool robot parked at stage 3's start; stage 3 moves
-    the tool robot (true joints) under the camera held at the stage's viewpoint. The
-    markers' flags are the true (distorting) stereo pair's view; the run's own flag
-    (``in_view``: every feature seen) is kept in stage 3. A run that diverged (a
-    joint not finite) is left out.
-    """
-    from servocell import replay as rp
-
-    scene = env["scene"]
-    st2, st3 = results["stage2"][0], results["stage3"][0]
-    park = np.asarray(st3["runs"][0]["q0"], float)
-    clips = []
-    for key, (stage, traj, _) in results.items():
-        idx = rp.subsample(len(traj.t), REPLAY_FRAMES)
-        t = traj.t[idx]
-        for b, run in enumerate(stage["runs"]):
-            q = traj.outputs["q_link"][b][idx] + stage["joint_error"]
-            if not np.all(np.isfinite(q)):
-                continue
-            if key == "stage2":
-                q_cam, q_tool = q, rp.held(park, len(t))
-                T_cam = stage["measure_pose"](traj.outputs["q_link"][b][idx])
-                final, flags, what = scene.tool_robot.fkine(park)[:3, 3], None, "eye-in-hand"
-            else:
-                q_cam, q_tool = rp.held(st2["q_goal"], len(t)), q
-                T_cam = rp.held(st2["goal_pose"], len(t))
-                final = stage["measure_pose"](traj.outputs["q_link"][b][-1])[:3, 3]
-                flags = (traj.outputs["in_view"][b][idx] > 0.5).astype(int).tolist()
-                what = "eye-to-hand"
-            start = "" if run["start"] == "offset" else f" from {run['start']}"
-            name = f"{key.replace('stage', 'stage ')}: {run['law']}{start}"
-            clips.append(
-                rp.make_clip(
-                    scene,
-                    name,
-                    [(f"{name} ({what})", 0.0, float(t[-1]))],
-                    t,
-                    q_cam,
-                    q_tool,
-                    T_cam,
-                    final,
-                    tool_in_view=flags,
-                    stereo=env["true_stereo"],
-                )
-            )
-    return rp.scene_replay(scene, clips, st2["q_goal"], park)
-
-
-def _plot_image(stage, traj, runs, key):
-    main = [i for i, r in enumerate(runs) if r["start"] == "offset"]
-    fig, ax = figure(2, (len(main) + 1) // 2, width=13.0, height=2.6)
-    s_star = stage["s_star"].reshape(-1, 4)
-    for a, i in zip(ax, main, strict=False):
-        # a diverged run's path stops where it diverged (later samples repeat that state)
-        n = _alive_samples(traj, i)
-        s = traj.outputs["s"][i][:n].reshape(n, -1, 4)
-        for k in range(s.shape[1]):
-            a.plot(s[:, k, 0], s[:, k, 1], color=COLORS[k % len(COLORS)], lw=0.8)
-            a.plot(s[0, k, 0], s[0, k, 1], "o", color=COLORS[k % len(COLORS)], ms=3)
-            a.plot(s_star[k, 0], s_star[k, 1], "x", color="k", ms=5)
-        a.set_title(runs[i]["law"] + ("" if runs[i]["stable"] else " (unstable)"), fontsize=8)
-        a.invert_yaxis()
-        a.set_aspect("equal", adjustable="datalim")
-        a.tick_params(labelsize=6)
-    fig.suptitle(
-        f"vs-6dof {key}: measured left-image feature paths (undistorted; o start, x goal), px",
-        fontsize=9,
-    )
-    fig.tight_layout()
-    return fig
-
-
-def _plot_comparison(traj, runs, key):
-    main = [r for r in runs if r["start"] == "offset"]
-    rot = [r for r in runs if r["start"] == "rot180"]
-    fig, ax = figure(4 if rot else 3, height=2.4)
-    for k, r in enumerate(main):
-        style = "-" if k < 6 else "--" if k < 9 else ":"
-        c = COLORS[k % len(COLORS)]
-        # a diverged run's curves stop at the instant it diverged
-        pos = np.maximum(r["position_error_mm"], 1e-4)
-        t = traj.t[: len(pos)]
-        label = r["law"] + ("" if r["stable"] else " (unstable)")
-        ax[0].semilogy(t, pos, style, color=c, lw=0.9, label=label)
-        ang = np.maximum(r["orientation_error_deg"], 1e-5)
-        ax[1].semilogy(t, ang, style, color=c, lw=0.9)
-    ax[0].set_ylabel("position error (mm)")
-    ax[1].set_ylabel("orientation error (deg)")
-    ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=6, ncol=5)
-    x = np.arange(len(main))
-    speed = [r["peak_speed_over_rated"] for r in main]
-    torque = [r["peak_torque_over_rated"] for r in main]
-    ax[2].bar(x - 0.2, speed, 0.4, label="peak joint speed / rated")
-    ax[2].bar(x + 0.2, torque, 0.4, label="peak joint torque / rated")
-    ax[2].axhline(1.0, color="k", lw=0.6)
-    ax[2].set_xticks(x, [r["law"] for r in main], rotation=30, fontsize=6)
-    ax[2].legend(fontsize=6)
-    if rot:
-        for k, r in enumerate(rot):
-            style = "-" if k < 6 else "--" if k < 9 else ":"
-            back = r["backward_mm"]
-            ax[3].plot(traj.t[: len(back)], back, style, color=COLORS[k % len(COLORS)], lw=0.9)
-        ax[3].set_ylabel("retreat (mm; < 0 advance)")
-        ax[3].set_xlabel("time (s): 180 deg about the optical axis (colours as above)")
-    ax[0].set_title(f"vs-6dof {key}: true pose error (noise, M-frame mean, latency)", fontsize=9)
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig

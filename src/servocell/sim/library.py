@@ -2,7 +2,7 @@
 
 Every block here is batched: signals are ``(B, *shape)``. Robot blocks (the plant and
 the feedback-linearizing interface of Eq. 23) live with the joint loop in
-:mod:`servocell.loops.joint`.
+:mod:`servocell.loops.robot_plant` and :mod:`servocell.loops.joint`.
 """
 
 from __future__ import annotations

@@ -112,12 +112,8 @@ def evaluate(
     rngs: Sequence[np.random.Generator],
 ) -> dict[str, np.ndarray]:
     """Simulate a chunk of the mismatched inner loop; metrics per run, each (B,)."""
-    from servocell.loops.joint import (
-        InnerJointLoop,
-        JointController,
-        NonlinearInterface,
-        youla_joint_controller,
-    )
+    from servocell.loops.joint import NonlinearInterface, youla_joint_controller
+    from servocell.loops.joint_systems import InnerJointLoop, JointController
     from servocell.loops.reference import StepReference
     from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
     from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params
