@@ -536,7 +536,7 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
     """The poses of ``vs_6dof._stage2`` and ``_stage3``, with their references."""
     from servocell import transforms as tr
     from servocell.pipeline.scene import viewpoint_pose
-    from servocell.scenarios.vs_6dof import _pose_offset
+    from servocell.scenarios.vs_6dof import pose_offset
 
     p = stage_params(cell, "vs_6dof")
     az, el = p["view_deg"]
@@ -556,7 +556,7 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
         "vs_6dof stage-2 goal viewpoint (camera robot)",
         view_by,
     )
-    T_start = T_goal @ _pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
+    T_start = T_goal @ pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
     _reach(
         scene.camera_robot,
         T_start @ X_inv,
@@ -566,7 +566,7 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
         f"vs_6dof.stage2_offset_mm, vs_6dof.stage2_rotation_deg, {view_by}",
     )
     T_target = np.asarray(scene.tool_target, float)
-    R = _pose_offset(np.zeros(3), p["stage3_rotation_deg"])[:3, :3]
+    R = pose_offset(np.zeros(3), p["stage3_rotation_deg"])[:3, :3]
     T3 = tr.homogeneous(
         R @ T_target[:3, :3],
         T_target[:3, 3] + np.asarray(p["stage3_offset_mm"], float) * 1e-3,

@@ -130,10 +130,10 @@ def triangulate(
     if np.any(coeffs):
         lft = _undistort_named("left", lft, fu, fv, u0, v0, skew, coeffs)
         rgt = _undistort_named("right", rgt, fu, fv, u0, v0, skew, coeffs)
-    return _triangulate(lft, rgt, b, fu, fv, u0, v0, skew)
+    return triangulate_unchecked(lft, rgt, b, fu, fv, u0, v0, skew)
 
 
-def _triangulate(
+def triangulate_unchecked(
     lft: np.ndarray,
     rgt: np.ndarray,
     b: float,

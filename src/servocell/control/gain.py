@@ -139,7 +139,7 @@ def control_law(
     """
     e1 = as_array("e1", e1, (6,))
     if smooth_start_mu is None:
-        return _control_law(e1, gain)
+        return control_law_unchecked(e1, gain)
     t = float(t)
     if not (math.isfinite(t) and t >= 0.0):
         raise InputError("t", "a time >= 0 (s)", t)
@@ -151,10 +151,12 @@ def control_law(
                 None,
             )
         e1_initial = e1
-    return _control_law(e1, gain, smooth_start_mu, t, as_array("e1_initial", e1_initial, (6,)))
+    return control_law_unchecked(
+        e1, gain, smooth_start_mu, t, as_array("e1_initial", e1_initial, (6,))
+    )
 
 
-def _control_law(
+def control_law_unchecked(
     e1: np.ndarray,
     gain: float | AdaptiveGain,
     smooth_start_mu: float | None = None,

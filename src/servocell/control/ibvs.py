@@ -67,7 +67,7 @@ def check_camera(camera: PinholeCamera) -> PinholeCamera:
     return camera
 
 
-def _check_points_depth(
+def check_points_depth(
     points: np.ndarray,
     depth: np.ndarray | float,
     points_name: str = "points",
@@ -109,7 +109,7 @@ def normalized_interaction_matrix(xy: np.ndarray, depth: np.ndarray) -> np.ndarr
         ``(v, w)``, m/s and rad/s, in the camera frame. Units: 1/m for the linear
         columns, dimensionless (per rad) for the angular ones.
     """
-    return _normalized_interaction_matrix(*_check_points_depth(xy, depth))
+    return _normalized_interaction_matrix(*check_points_depth(xy, depth))
 
 
 def _normalized_interaction_matrix(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -170,10 +170,12 @@ def interaction_matrix(
         ``camera`` not a distortion-free :class:`PinholeCamera`.
     """
     camera = check_camera(camera)
-    return _interaction_matrix(*_check_points_depth(points, depth), camera)
+    return interaction_matrix_unchecked(*check_points_depth(points, depth), camera)
 
 
-def _interaction_matrix(pts: np.ndarray, z: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+def interaction_matrix_unchecked(
+    pts: np.ndarray, z: np.ndarray, camera: PinholeCamera
+) -> np.ndarray:
     """:func:`interaction_matrix` of checked points (N, 2), depths (N,) > 0 and a
     distortion-free camera (no checks: what a law calls per frame); stacks (..., N, 2)
     and (..., N) give (..., 2N, 6)."""
@@ -289,7 +291,7 @@ class IBVSController:
 
     def __post_init__(self) -> None:
         check_camera(self.camera)
-        s_star, z_star = _check_points_depth(
+        s_star, z_star = check_points_depth(
             self.desired_features, self.desired_depth, "desired_features", "desired_depth"
         )
         if self.depth not in _DEPTH_CHOICES:
@@ -329,7 +331,7 @@ class IBVSController:
             return self.desired_interaction
         if Z_current is None:
             raise InputError("Z_current", f"current depths (N,) for depth={self.depth!r}", None)
-        _, z = _check_points_depth(s, Z_current, "s", "Z_current")
+        _, z = check_points_depth(s, Z_current, "s", "Z_current")
         L_now = interaction_matrix(s, z, self.camera)
         if self.depth == "current":
             return L_now

@@ -139,10 +139,10 @@ def resolve_joint_rates(
         raise InputError("damping", "a damping >= 0", damping)
     if limits is not None and (not isinstance(limits, JointLimits) or limits.n != n):
         raise InputError("limits", f"JointLimits for {n} joints", limits)
-    return _resolve_joint_rates(J, xi, q, dt, limits, lam)
+    return resolve_joint_rates_unchecked(J, xi, q, dt, limits, lam)
 
 
-def _resolve_joint_rates(
+def resolve_joint_rates_unchecked(
     J: np.ndarray,
     xi: np.ndarray,
     q: np.ndarray,

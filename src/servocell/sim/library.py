@@ -2,7 +2,7 @@
 
 Every block here is batched: signals are ``(B, *shape)``. Robot blocks (the plant and
 the feedback-linearizing interface of Eq. 23) live with the joint loop in
-:mod:`servocell.loops.joint`.
+:mod:`servocell.loops.robot_plant` and :mod:`servocell.loops.joint`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from servocell._validate import as_array, positive
 from servocell.errors import InputError
 from servocell.geometry import quintic_blend
 from servocell.sim.block import Block, Shape
-from servocell.sim.lti import _observable_form
+from servocell.sim.lti import observable_form
 
 
 def _shape(name: str, shape) -> Shape:
@@ -44,7 +44,7 @@ def realize(sys: ct.TransferFunction | ct.StateSpace) -> tuple[np.ndarray, ...]:
         raise InputError("sys", "a control.TransferFunction or control.StateSpace", sys)
     p, m = sys.noutputs, sys.ninputs
     blocks = [
-        [_observable_form(ct.tf(sys.num[i][j], sys.den[i][j])) for j in range(m)] for i in range(p)
+        [observable_form(ct.tf(sys.num[i][j], sys.den[i][j])) for j in range(m)] for i in range(p)
     ]
     n = sum(b[0].shape[0] for row in blocks for b in row)
     A, B, C, D = np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, n)), np.zeros((p, m))

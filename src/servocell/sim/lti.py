@@ -44,7 +44,7 @@ class LTIBlock:
         """
         if isinstance(tfs, ct.TransferFunction):
             tfs = [tfs]
-        mats = [_observable_form(g) for g in tfs]
+        mats = [observable_form(g) for g in tfs]
         orders = {m[0].shape[0] for m in mats}
         if len(orders) != 1:
             raise InputError("tfs", "transfer functions of one order", sorted(orders))
@@ -100,7 +100,7 @@ class LTIBlock:
         return -np.linalg.solve(self.A, (self.B * u[:, None])[..., None])[..., 0]
 
 
-def _observable_form(g: ct.TransferFunction):
+def observable_form(g: ct.TransferFunction):
     if g.ninputs != 1 or g.noutputs != 1:
         raise InputError("tf", "a SISO transfer function", f"{g.noutputs}x{g.ninputs}")
     num = np.atleast_1d(np.squeeze(np.asarray(g.num[0][0], dtype=float)))
@@ -158,7 +158,7 @@ class DiscreteLTIBlock:
     ) -> DiscreteLTIBlock:
         """Discretize a proper SISO transfer function with python-control."""
         gd = ct.sample_system(g, period, method=method)
-        A, B, C, D = _observable_form(ct.tf(gd.num[0][0], gd.den[0][0]))
+        A, B, C, D = observable_form(ct.tf(gd.num[0][0], gd.den[0][0]))
         return cls(A, B, C, float(D), float(period), method)
 
     def step(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
