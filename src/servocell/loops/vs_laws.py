@@ -130,7 +130,7 @@ class _StereoLaw:
         P = triangulate_unchecked(f[..., :2], f[..., 2:], st.baseline, *st.camera._intrinsics)
         return kabsch_stack(first.points_target, P)
 
-    def triangulate_unchecked(self, s: np.ndarray) -> np.ndarray:
+    def _triangulate(self, s: np.ndarray) -> np.ndarray:
         """The stereo-frame points (N, 3) of the features (4N,): the law's camera has no
         distortion, so only the disparity check of ``StereoCamera.triangulate`` is kept."""
         left, right = split_features(s)
