@@ -1,6 +1,6 @@
 """Generate the tables of docs/configuration.md from the cell's schema.
 
-The field table comes from :func:`servocell.config.schema.fields` and the stage
+The field table comes from :func:`servocell.config.fields.fields` and the stage
 table from :data:`servocell.scenarios.cell_stages.UNUSED`, so the page lists exactly the
 keys a file can have and what each stage reads. Each table sits between a pair
 of markers (``<!-- BEGIN generated: NAME -->`` ... ``<!-- END generated: NAME -->``)
@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from servocell.cell.model import SECTIONS, STAGES
-from servocell.config.schema import FieldInfo, fields
+from servocell.config.fields import FieldInfo, fields
 from servocell.scenarios.cell_stages import UNUSED
 
 PAGE = Path(__file__).resolve().parent / "configuration.md"

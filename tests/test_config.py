@@ -360,7 +360,7 @@ def test_a_key_of_the_old_layout_says_where_it_moved(data, field, moved):
         parse_config({"stages": ["pipeline"], **data})
     assert info.value.field == field and f"it moved to {moved}" in str(info.value)
     # every new place exists in the schema
-    from servocell.config.schema import fields
+    from servocell.config.fields import fields
 
     paths = {f.path for f in fields()} | {f.path.split(".")[0] for f in fields()}
     for target in MOVED.values():

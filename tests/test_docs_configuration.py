@@ -8,7 +8,7 @@ import pytest
 
 from servocell.cell import Cell
 from servocell.config import parse_cell
-from servocell.config.schema import fields
+from servocell.config.fields import fields
 from servocell.scenarios.cell_stages import sampled_step
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"

@@ -370,7 +370,7 @@ def schema(
 
         typer.echo(json.dumps(config_schema(), indent=2))
         return
-    from servocell.config.schema import render
+    from servocell.config.fields import render
 
     typer.echo(render(), nl=False)
 

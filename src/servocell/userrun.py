@@ -101,7 +101,7 @@ def fields_record(
     cell names it). ``robot_name("camera" | "tool")``: the loaded robot's name (default:
     loads it; :func:`scenarios_for` loads each robot once for all its stages).
     """
-    from servocell.config.schema import fields
+    from servocell.config.fields import fields
 
     if robot_name is None:
         robot_name = functools.partial(_robot_name, cell)

@@ -21,8 +21,8 @@ from hypothesis import strategies as st
 
 from servocell.cell import Cell
 from servocell.config import ConfigError, load_cell, parse_cell
+from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
-from servocell.config.schema import fields
 
 PITCH = 3.45e-6
 FX, FY, CX, CY, SKEW = 1000.5, 1001.25, 640.5, 510.75, 0.0

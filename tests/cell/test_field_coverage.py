@@ -1,6 +1,6 @@
 """Every cell field reaches every stage that can use it (issue 15, item 5).
 
-The fields come from the schema (:func:`servocell.config.schema.fields`); each is
+The fields come from the schema (:func:`servocell.config.fields.fields`); each is
 changed alone to a valid nearby value (:func:`nearby`: a number x 1.1, another
 choice, a list item changed, an unset field set), from a base cell with tiny study
 settings. Per stage:
@@ -38,8 +38,8 @@ from servocell.cell import model as m
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
 from servocell.config import check_cell, parse_cell
+from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
-from servocell.config.schema import fields
 from servocell.pipeline.scene import CellScene, cell_scene
 from servocell.scenarios.cell_stages import UNUSED, stage_params
 

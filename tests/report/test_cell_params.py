@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from servocell.config.schema import fields
+from servocell.config.fields import fields
 from servocell.report.cell_params import cell_parameters_html
 
 CONFIG = """name = "thirty"

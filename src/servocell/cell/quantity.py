@@ -22,6 +22,20 @@ FILE_UNITS: dict[str, tuple[float, str]] = {
 }
 
 
+#: Radians per degree (the cell's defaults are written in degrees).
+DEG = math.pi / 180.0
+
+#: A point or an xyz / roll-pitch-yaw triple (m or rad).
+Vec3 = tuple[float, float, float]
+#: The six joint angles of a robot, rad.
+Joints = tuple[float, float, float, float, float, float]
+
+
+def radians(*degrees: float) -> tuple[float, ...]:
+    """The angles ``degrees`` in radians (for defaults written in degrees)."""
+    return tuple(v * DEG for v in degrees)
+
+
 def quantity(
     default: Any,
     doc: str,

@@ -4,7 +4,7 @@
 :class:`~servocell.cell.Cell` (:mod:`~servocell.config.file`: strict validation,
 errors naming the dotted field, the robot and calibration files a cell names read as
 data); :data:`CellConfig` is the pydantic model of the file, generated from the cell's
-dataclasses; :func:`schema` its JSON schema; :mod:`~servocell.config.schema` lists
+dataclasses; :func:`schema` its JSON schema; :mod:`~servocell.config.fields` lists
 every field (``servocell schema``). ``load_config`` / ``parse_config`` are the
 historic names of the loader.
 """

@@ -2,7 +2,7 @@
 
 The copy (``config.toml``, written by ``servocell run``) is parsed as a
 :class:`~servocell.cell.Cell`; each section of the file becomes a table of its
-keys (every key of :func:`servocell.config.schema.fields`, in file order) with the
+keys (every key of :func:`servocell.config.fields.fields`, in file order) with the
 value in the file's unit, the unit, and whether the file sets it or the default
 applies. Reads only the copy: a file it names (``hand_eye.file``, a robot model
 file) is neither opened nor looked for, and shown as written (it was the run's,
@@ -19,8 +19,8 @@ from typing import Any
 
 from servocell.cell.model import SECTIONS, STAGES, Cell
 from servocell.cell.scene import angle_of_view, pixel_pitch
+from servocell.config.fields import FieldInfo, fields
 from servocell.config.file import ConfigError, parse_cell, to_file_dict
-from servocell.config.schema import FieldInfo, fields
 from servocell.folder import FolderFileRefused, read_folder_file
 from servocell.io import MAX_TOML_BYTES, parse_toml
 from servocell.report.format import format_value
