@@ -87,7 +87,7 @@ def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
 
 def test_the_timings_it_can_simulate_pass_the_preflight():
     from servocell.config import parse_cell
-    from servocell.userrun import preflight
+    from servocell.preflight import preflight
 
     # a long mean of frames or a long latency may destabilise a law: a result (an
     # unstable run), not a refusal (tests/scenarios/test_vs_6dof_unstable.py); a rate

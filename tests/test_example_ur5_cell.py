@@ -9,7 +9,8 @@ import pytest
 
 from servocell.cell.scene import angle_of_view
 from servocell.config import check_cell, load_cell
-from servocell.userrun import preflight, scenarios_for
+from servocell.preflight import preflight
+from servocell.userrun import scenarios_for
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ur5_cell.toml"
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from servocell.cli import app
 from servocell.config import ConfigError, parse_config
-from servocell.userrun import preflight
+from servocell.preflight import preflight
 
 runner = CliRunner()
 

@@ -13,8 +13,9 @@ import pytest
 
 from servocell.config import ConfigError, check_cell, load_cell
 from servocell.pipeline.scene import cell_scene
+from servocell.preflight import preflight
 from servocell.robots import load_urdf
-from servocell.userrun import preflight, scenarios_for
+from servocell.userrun import scenarios_for
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = str(ROOT / "examples" / "robots" / "ur5" / "ur5_robot.urdf")

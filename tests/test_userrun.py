@@ -10,7 +10,8 @@ from typer.testing import CliRunner
 from servocell.cli import app
 from servocell.config import ConfigError, parse_config
 from servocell.errors import InputError
-from servocell.userrun import checked_scenarios, preflight, run_cost
+from servocell.preflight import preflight
+from servocell.userrun import checked_scenarios, run_cost
 
 runner = CliRunner()
 

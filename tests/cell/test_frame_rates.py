@@ -22,8 +22,8 @@ from servocell.cell import Cell
 from servocell.cell.model import STAGES
 from servocell.cli import app
 from servocell.pipeline.scene import cell_scene
+from servocell.preflight import preflight
 from servocell.scenarios.cell_stages import stage_params
-from servocell.userrun import preflight
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),

@@ -211,7 +211,7 @@ def test_tool_block_latency_delays_error_view_and_blend():
 
 
 def test_pipeline_latency_zero_is_refused_up_front():
-    from servocell.userrun import preflight
+    from servocell.preflight import preflight
 
     cell = Cell().replace(**{"camera.latency_frames": 0, "stages": ("pipeline",)})
     with pytest.raises(ConfigError) as err:

@@ -19,9 +19,10 @@ from servocell.cell import Cell
 from servocell.cli import app
 from servocell.config import parse_cell
 from servocell.config.file import ConfigError
+from servocell.preflight import preflight
 from servocell.scenarios.cell_stages import stage_params
 from servocell.scenarios.siso_inner import link_scales, siso_inner
-from servocell.userrun import preflight, run_cost
+from servocell.userrun import run_cost
 
 # no C compiler (see the module docstring); the figures skip their layout pass
 pytestmark = [

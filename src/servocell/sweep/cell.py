@@ -31,7 +31,7 @@ An element of a vector field is addressed by its 0-based index after the field
 Each sample is the base file's tables with the ``[nominal]`` and sampled values
 written in, ``stages = [<stage>]``, validated as any cell file is
 (:func:`servocell.config.parse_cell`: ranges and cross-field checks, then
-:func:`servocell.userrun.preflight`); a sample the cell refuses raises its
+:func:`servocell.preflight.preflight`); a sample the cell refuses raises its
 ``ConfigError``, so it fails alone with that message (the runner splits the chunk
 down to it) and is listed among the sweep's failures. The stage runs through
 userrun's runner (:func:`servocell.userrun.scenarios_for`, figures discarded) and
@@ -300,8 +300,8 @@ def _read_base(settings: CellSweepSettings, allow_xacro: bool) -> tuple[dict, di
     """The base cell's tables, checked, and the URDF texts of its xacro robots."""
     from servocell.cell import STAGES
     from servocell.io import read_toml
+    from servocell.preflight import preflight
     from servocell.robots.xacro_sandbox import given_expansions
-    from servocell.userrun import preflight
 
     if settings.stage not in STAGES:
         raise InputError("settings.stage", f"one of {', '.join(STAGES)}", settings.stage)
@@ -361,8 +361,8 @@ def _parsed(data: dict[str, Any], allow_xacro: bool):
 
 def _cell_of(ctx: _Context, values: Mapping[str, float], seed):
     """The cell of one sample: the base with ``values`` written in, one stage, validated."""
+    from servocell.preflight import preflight
     from servocell.robots.xacro_sandbox import given_expansions
-    from servocell.userrun import preflight
 
     data = _sample_data(ctx.base, ctx.settings.stage, ctx.fields, values, seed)
     cell = _parsed(data, ctx.allow_xacro)
