@@ -6,6 +6,7 @@ Each test asserts the guarantees of docs/sweeps.md: no sample lost or duplicated
 
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import subprocess
@@ -65,6 +66,44 @@ def test_a_refused_scheduler_keeps_a_finished_sweep(tmp_path):
             run_sweep(cfg, tmp_path, dask="garbage", resume=resume, chunk_size=2, figures=False)
     after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
     assert after == before and len(after) == 6  # index, 2 chunks, results, summary, manifest
+
+
+def test_a_client_starts_after_the_garbage_is_collected_and_without_collecting(monkeypatch):
+    # the guard against distributed's lock deadlock (runner.new_client): a failed
+    # client waiting in a reference cycle is finalized before the next one starts,
+    # and no collection can run while it starts
+    import distributed
+
+    from servocell.sweep import runner
+
+    finalized = []
+
+    class Garbage:
+        def __init__(self):
+            self.cycle = self
+
+        def __del__(self):
+            finalized.append(True)
+
+    seen = {}
+
+    class FakeClient:
+        def __init__(self, *args, **kwargs):
+            seen["finalized_before"] = bool(finalized)
+            seen["gc_enabled_during"] = gc.isenabled()
+            seen["args"] = (args, kwargs)
+
+    Garbage()
+    monkeypatch.setattr(distributed, "Client", FakeClient)
+    was_enabled = gc.isenabled()
+    client = runner.new_client("tcp://127.0.0.1:1", timeout="1s")
+    assert isinstance(client, FakeClient)
+    assert seen == {
+        "finalized_before": True,
+        "gc_enabled_during": False,
+        "args": (("tcp://127.0.0.1:1",), {"timeout": "1s"}),
+    }
+    assert gc.isenabled() == was_enabled
 
 
 @pytest.mark.parametrize("fault", ["truncate", "empty", "corrupt", "swap", "delete"])

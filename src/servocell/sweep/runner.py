@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import functools
+import gc
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -228,6 +229,28 @@ class _LocalBackend:
             self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
+def new_client(*args: Any, **kwargs: Any):
+    """``distributed.Client(*args, **kwargs)``, with no garbage collection while it starts.
+
+    distributed's ``LoopRunner`` holds one process-wide, non-reentrant lock while it
+    starts a client's event loop, and a client whose connection failed (``--dask``
+    given a refused address) is only freed by the cyclic garbage collector, its
+    ``__del__`` closing it under that same lock. A collection that runs inside the
+    start finalizes it there, and the process waits on itself forever (it hung the
+    test suite). So collect first, and not during.
+    """
+    from distributed import Client
+
+    gc.collect()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return Client(*args, **kwargs)
+    finally:
+        if enabled:
+            gc.enable()
+
+
 class _DaskBackend:
     """Chunks on a ``distributed`` cluster (``local`` starts a LocalCluster).
 
@@ -236,7 +259,7 @@ class _DaskBackend:
     """
 
     def __init__(self, address: str, workers: int, host: str = "127.0.0.1") -> None:
-        from distributed import Client, LocalCluster
+        from distributed import LocalCluster
 
         self.cluster = None
         if address == "local":
@@ -253,10 +276,10 @@ class _DaskBackend:
                 raise InputError(
                     "--dask-host", "an interface address of this machine", host
                 ) from exc
-            self.client = Client(self.cluster)
+            self.client = new_client(self.cluster)
         else:
             try:
-                self.client = Client(address, timeout="20s")
+                self.client = new_client(address, timeout="20s")
             except Exception as exc:  # any refusal (bad syntax, no route, timeout) is the user's
                 raise InputError(
                     "--dask", "the address of a reachable scheduler, or 'local'", address
