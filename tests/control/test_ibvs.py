@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from servocell.camera.models import PinholeCamera
-from servocell.control import ibvs
+from servocell.control import ibvs, kinematic_loop
 from servocell.errors import InputError
 from servocell.transforms import apply, homogeneous, invert, rotation_angle, rotx, roty, rotz
 
@@ -235,7 +235,10 @@ def test_se3_exp_matches_expm():
     for scale in (1e-9, 1e-5, 1e-4, 1e-3, 0.5, 3.0):
         xi = rng.normal(size=6) * scale
         np.testing.assert_allclose(
-            ibvs.se3_exp(xi), scipy.linalg.expm(_twist_matrix(xi)), rtol=1e-12, atol=1e-14
+            kinematic_loop.se3_exp(xi),
+            scipy.linalg.expm(_twist_matrix(xi)),
+            rtol=1e-12,
+            atol=1e-14,
         )
 
 

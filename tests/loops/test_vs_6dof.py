@@ -10,7 +10,7 @@ from servocell import sim
 from servocell import transforms as tr
 from servocell.camera.models import StereoCamera
 from servocell.control.eye_to_hand import EyeToHand
-from servocell.control.ibvs import se3_exp
+from servocell.control.kinematic_loop import se3_exp
 from servocell.control.pbvs import PBVSController
 from servocell.control.robot_loop import IdealSensorLaw, simulate_robot
 from servocell.errors import InputError

@@ -28,7 +28,8 @@ from servocell._validate import as_array, positive
 from servocell.camera.models import PinholeCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
-from servocell.control.ibvs import check_camera, se3_exp
+from servocell.control.ibvs import check_camera
+from servocell.control.kinematic_loop import check_sim_args, servo
 from servocell.control.theta_u import (
     check_rotation,
     theta_u,
@@ -214,39 +215,32 @@ def simulate_hybrid(
         ``twist`` (K, 6) m/s, rad/s; ``completed`` 0-d bool (False when the reference
         point reached ``Z <= 0``).
     """
-    from servocell.control.pbvs import check_sim_args
-
     if not isinstance(controller, HybridController):
         raise InputError("controller", "a HybridController", controller)
     T_wt = check_rigid("T_world_target", T_world_target)
     T, dt, steps = check_sim_args(T_world_camera0, dt, steps)
-    poses, rel, feats, errors, twists = [], [], [], [], []
     e1_initial = None
-    completed = True
-    for k in range(steps + 1):
+
+    def law(k: int, T: np.ndarray) -> dict[str, np.ndarray] | None:
+        nonlocal e1_initial
         T_ct = invert(T) @ T_wt
         if apply(T_ct, controller.reference_point)[2] <= 0.0:
-            completed = False
-            break
+            return None
         s, Z, R = controller.measure(T_ct)
         if k == 0 and controller.smooth_start_mu is not None:
             e1_initial = controller.e1(s, Z, R)
         xi = controller.twist(s, Z, R, k * dt, e1_initial)
-        poses.append(T)
-        rel.append(T_ct)
-        feats.append(s)
-        errors.append(controller.error(s, Z, R))
-        twists.append(xi)
-        T = T @ se3_exp(xi * dt)
-        u, _, vt = np.linalg.svd(T[:3, :3])
-        T[:3, :3] = u @ vt
-    n = len(poses)
+        error = controller.error(s, Z, R)
+        return {"T_camera_target": T_ct, "features": s, "error": error, "twist": xi}
+
+    rec, completed = servo(T, dt, steps, law)
+    n = len(rec["T_world_camera"])
     return {
         "t": dt * np.arange(n),
-        "T_world_camera": np.array(poses).reshape(n, 4, 4),
-        "T_camera_target": np.array(rel).reshape(n, 4, 4),
-        "features": np.array(feats).reshape(n, 2),
-        "error": np.array(errors).reshape(n, 6),
-        "twist": np.array(twists).reshape(n, 6),
+        "T_world_camera": np.array(rec["T_world_camera"]).reshape(n, 4, 4),
+        "T_camera_target": np.array(rec["T_camera_target"]).reshape(n, 4, 4),
+        "features": np.array(rec["features"]).reshape(n, 2),
+        "error": np.array(rec["error"]).reshape(n, 6),
+        "twist": np.array(rec["twist"]).reshape(n, 6),
         "completed": np.array(completed),
     }

@@ -34,6 +34,7 @@ import numpy as np
 from servocell._validate import as_array, positive
 from servocell.camera.models import PinholeCamera
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
+from servocell.control.kinematic_loop import servo
 from servocell.errors import InputError
 
 DepthChoice = Literal["current", "desired", "mean"]
@@ -45,7 +46,6 @@ __all__ = [
     "interaction_matrix",
     "normalized_interaction_matrix",
     "paper_interaction_matrix",
-    "se3_exp",
     "simulate_ibvs",
     "velocity",
 ]
@@ -365,38 +365,6 @@ class IBVSController:
         return control_law(self.e1(s, Z_current), self.gain, self.smooth_start_mu, t, e1_initial)
 
 
-def _hat(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def se3_exp(twist: np.ndarray) -> np.ndarray:
-    """Exponential ``exp([xi])`` (4, 4) of a twist ``xi = (v, w)`` (6,), m and rad.
-
-    Closed form (Rodrigues for the rotation, the left Jacobian ``V`` for the
-    translation), with Taylor series below 1e-4 rad where the closed form cancels.
-    Applied on the right, ``T @ se3_exp(xi * dt)`` is the pose after moving with the
-    constant body twist ``xi`` (m/s, rad/s) for ``dt`` s.
-    """
-    xi = as_array("twist", twist, (6,))
-    v, w = xi[:3], xi[3:]
-    th = float(np.linalg.norm(w))
-    W = _hat(w)
-    W2 = W @ W
-    if th < 1e-4:
-        # Series to the order whose next term is below 1e-17 at th = 1e-4.
-        a = 1.0 - th**2 / 6.0 + th**4 / 120.0
-        b = 0.5 - th**2 / 24.0 + th**4 / 720.0
-        c = 1.0 / 6.0 - th**2 / 120.0 + th**4 / 5040.0
-    else:
-        a = np.sin(th) / th
-        b = (1.0 - np.cos(th)) / th**2
-        c = (th - np.sin(th)) / th**3
-    T = np.eye(4)
-    T[:3, :3] = np.eye(3) + a * W + b * W2
-    T[:3, 3] = (np.eye(3) + b * W + c * W2) @ v
-    return T
-
-
 def simulate_ibvs(
     controller: IBVSController,
     points_world: np.ndarray,
@@ -451,36 +419,30 @@ def simulate_ibvs(
         raise InputError("steps", "an integer >= 1", steps)
 
     cam = controller.camera
-    poses, feats, depths, errors, twists = [], [], [], [], []
-    completed = True
     e1_initial = None
-    for k in range(steps + 1):
+
+    def law(k: int, T: np.ndarray) -> dict[str, np.ndarray] | None:
+        nonlocal e1_initial
         # p_c = R^T (p_w - t): the world points seen from the current camera pose.
         pc = (pw - T[:3, 3]) @ T[:3, :3]
         if np.any(pc[:, 2] <= 0.0):
-            completed = False
-            break
+            return None
         s = cam.project(pc)
         if k == 0 and controller.smooth_start_mu is not None:
             e1_initial = controller.e1(s, pc[:, 2])
         xi = controller.twist(s, pc[:, 2], k * dt, e1_initial)
-        poses.append(T)
-        feats.append(s)
-        depths.append(pc[:, 2])
-        errors.append(controller.error(s))
-        twists.append(xi)
-        T = T @ se3_exp(xi * dt)
-        # Re-orthonormalize against round-off drift over many steps.
-        u, _, vt = np.linalg.svd(T[:3, :3])
-        T[:3, :3] = u @ vt
-    err = np.array(errors).reshape(len(errors), 2 * n)
+        return {"features": s, "depth": pc[:, 2], "error": controller.error(s), "twist": xi}
+
+    rec, completed = servo(T, dt, steps, law)
+    n = len(rec["T_world_camera"])
+    err = np.array(rec["error"]).reshape(n, 2 * len(pw))
     return {
-        "t": dt * np.arange(len(poses)),
-        "T_world_camera": np.array(poses).reshape(len(poses), 4, 4),
-        "features": np.array(feats).reshape(len(feats), n, 2),
-        "depth": np.array(depths).reshape(len(depths), n),
+        "t": dt * np.arange(n),
+        "T_world_camera": np.array(rec["T_world_camera"]).reshape(n, 4, 4),
+        "features": np.array(rec["features"]).reshape(n, len(pw), 2),
+        "depth": np.array(rec["depth"]).reshape(n, len(pw)),
         "error": err,
         "error_norm": np.linalg.norm(err, axis=1),
-        "twist": np.array(twists).reshape(len(twists), 6),
+        "twist": np.array(rec["twist"]).reshape(n, 6),
         "completed": np.array(completed),
     }

@@ -36,11 +36,11 @@ from typing import Literal
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array
 from servocell.camera.models import PinholeCamera, StereoCamera
 from servocell.camera.mounting import check_rigid
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
-from servocell.control.ibvs import se3_exp
+from servocell.control.kinematic_loop import check_sim_args, servo
 from servocell.control.theta_u import skew, theta_u_interaction_unchecked, theta_u_unchecked
 from servocell.errors import InputError
 from servocell.transforms import invert
@@ -260,14 +260,6 @@ def pose_from_stereo(
     return kabsch(model, stereo.triangulate(left, right))
 
 
-def check_sim_args(T_world_camera0, dt, steps):
-    T = check_rigid("T_world_camera0", T_world_camera0)
-    dt = positive("dt", dt)
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise InputError("steps", "an integer >= 1", steps)
-    return T.copy(), dt, int(steps)
-
-
 def simulate_pbvs(
     controller: PBVSController,
     T_world_target: np.ndarray,
@@ -308,25 +300,22 @@ def simulate_pbvs(
         raise InputError("controller", "a PBVSController", controller)
     T_wt = check_rigid("T_world_target", T_world_target)
     T, dt, steps = check_sim_args(T_world_camera0, dt, steps)
-    poses, rel, errors, twists = [], [], [], []
     e1_initial = None
-    for k in range(steps + 1):
+
+    def law(k: int, T: np.ndarray) -> dict[str, np.ndarray]:
+        nonlocal e1_initial
         T_ct = invert(T) @ T_wt
         meas = T_ct if measure is None else measure(T_ct)
         if k == 0 and controller.smooth_start_mu is not None:
             e1_initial = controller.e1(meas)
         xi = controller.twist(meas, k * dt, e1_initial)
-        poses.append(T)
-        rel.append(T_ct)
-        errors.append(controller.error(meas))
-        twists.append(xi)
-        T = T @ se3_exp(xi * dt)
-        u, _, vt = np.linalg.svd(T[:3, :3])
-        T[:3, :3] = u @ vt  # round-off drift over many steps
+        return {"T_camera_target": T_ct, "error": controller.error(meas), "twist": xi}
+
+    rec, _completed = servo(T, dt, steps, law)
     return {
-        "t": dt * np.arange(len(poses)),
-        "T_world_camera": np.array(poses),
-        "T_camera_target": np.array(rel),
-        "error": np.array(errors),
-        "twist": np.array(twists),
+        "t": dt * np.arange(len(rec["T_world_camera"])),
+        "T_world_camera": np.array(rec["T_world_camera"]),
+        "T_camera_target": np.array(rec["T_camera_target"]),
+        "error": np.array(rec["error"]),
+        "twist": np.array(rec["twist"]),
     }
