@@ -173,3 +173,19 @@ def test_draw_returns_a_figure_with_every_block():
     texts = {t.get_text() for t in fig.axes[0].texts}
     assert {"err", "ctrl", "plant", "Sum", "LTI"} <= texts
     assert any("in1" in t for t in texts)  # the feedback connection is labelled
+
+
+def test_with_outputs_renames_ports_and_keeps_or_drops_the_others():
+    loop = sim.Diagram(
+        [sim.Gain(2.0, name="a"), sim.Gain(3.0, name="b")],
+        connections=[("a.y", "b.u")],
+        inputs={"r": "a.u"},
+        outputs={"y": "b.y", "mid": "a.y"},
+    )
+    kept = loop.with_outputs({"out": "y"})
+    assert kept.output_map == {"mid": loop.output_map["mid"], "out": loop.output_map["y"]}
+    only = loop.with_outputs({"out": "y"}, keep=False)
+    assert only.output_map == {"out": loop.output_map["y"]}
+    traj = sim.simulate(only, t_final=0.01, dt=1e-3, inputs={"r": [1.0, 2.0]})
+    np.testing.assert_allclose(traj.outputs["out"][:, -1], [6.0, 12.0])
+    assert loop.output_map.keys() == {"y", "mid"}  # the original is unchanged

@@ -50,7 +50,6 @@ from servocell.loops.camera_siso import (
     ModelLinearizationDesign,
     outer_controller_block,
     projection_diagram,
-    with_output_names,
 )
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram
@@ -307,8 +306,7 @@ def hil_model_linearization_diagram(
         target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),
         name="camera_loop",
     )
-    return with_output_names(
-        c,
+    return c.with_outputs(
         {
             "measured": "y",
             "u": "camera_u",

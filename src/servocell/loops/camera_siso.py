@@ -248,7 +248,7 @@ def model_linearization_diagram(
         name="camera_loop",
     )
     names = {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"}
-    return with_output_names(c, names | _rate_alias(c))
+    return c.with_outputs(names | _rate_alias(c))
 
 
 def _rate_alias(d: Diagram) -> dict[str, str]:
@@ -331,20 +331,7 @@ def averaged_model_linearization_diagram(
         name="camera_loop",
     )
     names = {"measured": "y", "u": "camera_u", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
-    return with_output_names(c, names | _rate_alias(c))
-
-
-def with_output_names(d: Diagram, names: dict[str, str]) -> Diagram:
-    """``d`` with some outputs under the names the camera scenarios read."""
-    outputs = {k: v for k, v in d.output_map.items() if k not in names.values()}
-    outputs |= {new: d.output_map[old] for new, old in names.items()}
-    return Diagram(
-        list(d.blocks.values()),
-        d.connections,
-        inputs=dict(d.input_map),
-        outputs=outputs,
-        name=d.name,
-    )
+    return c.with_outputs(names | _rate_alias(c))
 
 
 def feedback_linearization_diagram(
@@ -493,7 +480,7 @@ def feedback_linearization_diagram(
     names = {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
     if delayed:
         names |= {"u": "camera_u", "measured": "y"}
-    return with_output_names(c, names)
+    return c.with_outputs(names)
 
 
 def _delayed_image(runs: int, frame_rate: float | None, latency: int) -> list:

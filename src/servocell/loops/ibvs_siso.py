@@ -237,7 +237,7 @@ def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
     target each run's ``u*``. Outputs ``u`` (image unit), ``q_vf``, ``q_R`` (rad),
     ``joint_speed`` (``dq_v/dt``, rad/s), ``in_view`` (0/1), ``e``.
     """
-    from servocell.loops.camera_siso import projection_diagram, with_output_names
+    from servocell.loops.camera_siso import projection_diagram
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
@@ -247,8 +247,7 @@ def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
         target=Constant(design.target, name="target", per_run=True),
         name="ibvs_loop",
     )
-    return with_output_names(
-        c,
+    return c.with_outputs(
         {
             "u": "y",
             "q_vf": "projection_q_vf",
@@ -279,7 +278,7 @@ def averaged_ibvs_diagram(
     ``measured`` (the held measurement), ``joint_speed``, ``q_R``, ``q_vf``,
     ``in_view``, ``e``.
     """
-    from servocell.loops.camera_siso import averaging_camera, with_output_names
+    from servocell.loops.camera_siso import averaging_camera
     from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
     c = cascade(
@@ -289,8 +288,7 @@ def averaged_ibvs_diagram(
         target=Constant(design.target, name="target", per_run=True),
         name="ibvs_loop",
     )
-    return with_output_names(
-        c,
+    return c.with_outputs(
         {
             "measured": "y",
             "u": "camera_u",

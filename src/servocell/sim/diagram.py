@@ -163,6 +163,25 @@ class Diagram(Block):
                 return ext
         raise InputError(dst, "a connected input port", "unconnected")  # unreachable
 
+    def with_outputs(self, names: Mapping[str, str], *, keep: bool = True) -> Diagram:
+        """The same diagram with some outputs exposed under new names (``new -> own``).
+
+        ``keep=False`` exposes only those (a batch records every output, so a caller
+        that reads a few drops the rest); with ``keep`` the other outputs stay, those
+        renamed leave under their old names.
+        """
+        outputs = (
+            {k: v for k, v in self.output_map.items() if k not in names.values()} if keep else {}
+        )
+        outputs |= {new: self.output_map[old] for new, old in names.items()}
+        return Diagram(
+            list(self.blocks.values()),
+            self.connections,
+            inputs=dict(self.input_map),
+            outputs=outputs,
+            name=self.name,
+        )
+
     def draw(self, ax=None):
         """A figure of the blocks and connections (see :func:`servocell.sim.draw.draw`)."""
         from servocell.sim.draw import draw

@@ -269,14 +269,7 @@ def camera_loop_diagram(
         name="camera_adjustment",
     )
     # only what the sweep's metrics read: a chunk records (B, K) per output
-    outputs = {new: c.output_map[old] for new, old in names.items()}
-    return Diagram(
-        list(c.blocks.values()),
-        c.connections,
-        inputs=dict(c.input_map),
-        outputs=outputs,
-        name=c.name,
-    )
+    return c.with_outputs(names, keep=False)
 
 
 def noise_seeds(rngs: Sequence[np.random.Generator]) -> np.ndarray:
