@@ -3,16 +3,15 @@
 The IRB 4600 step of Figure 11 through the inner loop of Figure 10: the nonlinear
 interface uses the *nominal* (estimated) model, each run's *true* robot has its link
 masses and inertias scaled by ``mass_factor * link<i>_mass_factor`` (inertia scales
-with mass, the centre of mass stays). One ``simulate`` call per chunk: the plant
-holds one Pinocchio model per run and loops over runs (Pinocchio evaluates one
-configuration per call), so this scenario costs about 0.1-0.3 s of CPU per sample
-(1 s horizon) and suits sweeps of hundreds of samples, not 100,000.
+with mass, the centre of mass stays). One ``simulate`` call per chunk of the Figure 10
+diagram (:func:`servocell.loops.joint.inner_joint_loop`), its plant's per-run
+``mass_scale`` and ``inertia_scale`` set to each run's factors: the same plant block
+the fig11 scenario and the pipeline's joint loops run.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -65,82 +64,50 @@ METRICS = {
 }
 
 
-class PerRunRobotPlant:
-    """A rigid robot plant with one true model per run (the interface of ``RobotPlant``).
-
-    Parameters
-    ----------
-    models : sequence of servocell.robots.dynamics.Dynamics
-        The true dynamics of each run, (B,).
-    """
-
-    def __init__(self, models: Sequence[Any]) -> None:
-        self.models = list(models)
-        self.n = self.models[0].n
-        self.nx = 2 * self.n
-        self._B = np.stack([m.B for m in self.models])
-
-    def initial_state(self, q0: np.ndarray) -> np.ndarray:
-        """At rest at q0 (B, n): (B, 2n)."""
-        q0 = np.atleast_2d(q0)
-        return np.hstack([q0, np.zeros_like(q0)])
-
-    def measured(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Encoder angles and speeds (B, n)."""
-        return x[:, : self.n], x[:, self.n :]
-
-    def link_angles(self, x: np.ndarray) -> np.ndarray:
-        """Link angles (B, n), rad."""
-        return x[:, : self.n]
-
-    def derivatives(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """State derivatives (B, 2n) for torques u (B, n), N m."""
-        import pinocchio as pin
-
-        n = self.n
-        q, qd = x[:, :n], x[:, n:]
-        tau = u - self._B * qd
-        qdd = np.empty_like(q)
-        for b, m in enumerate(self.models):
-            qdd[b] = pin.aba(m.model, m.data, q[b], qd[b], tau[b])
-        return np.concatenate([qd, qdd], axis=1)
-
-
 def evaluate(
     settings: JointSettings,
     params: Mapping[str, np.ndarray],
     rngs: Sequence[np.random.Generator],
 ) -> dict[str, np.ndarray]:
     """Simulate a chunk of the mismatched inner loop; metrics per run, each (B,)."""
-    from servocell.loops.joint import NonlinearInterface, youla_joint_controller
-    from servocell.loops.joint_systems import InnerJointLoop, JointController
-    from servocell.loops.reference import StepReference
-    from servocell.robots.dynamics import DynamicParams, Dynamics, LinkInertia
+    from servocell import sim
+    from servocell.loops.joint import inner_joint_loop, youla_joint_controller
+    from servocell.loops.robot_plant import RobotPlant
+    from servocell.robots.dynamics import Dynamics
     from servocell.robots.models.irb4600 import irb4600, irb4600_dynamic_params
-    from servocell.sim.integrate import simulate
 
-    robot, nominal_params = irb4600(), irb4600_dynamic_params()
+    nominal = Dynamics(irb4600(), irb4600_dynamic_params())
     B = len(params["mass_factor"])
-    models = []
-    for b in range(B):
-        links = []
-        for i, lk in enumerate(nominal_params.links):
-            f = float(params["mass_factor"][b] * params[f"link{i + 1}_mass_factor"][b])
-            links.append(LinkInertia(lk.mass * f, lk.com, lk.inertia * f))
-        true = DynamicParams(tuple(links), nominal_params.actuators, nominal_params.gravity)
-        models.append(Dynamics(robot, true))
+    # each run's true link masses and inertias: the nominal ones times the factors
+    scale = np.column_stack(
+        [
+            np.asarray(params["mass_factor"], float)
+            * np.asarray(params[f"link{i + 1}_mass_factor"], float)
+            for i in range(N_JOINTS)
+        ]
+    )
     q0 = np.tile(np.asarray(settings.q_start_deg) * _DEG, (B, 1))
     q_target = np.asarray(settings.q_target_deg) * _DEG
-    loop = InnerJointLoop(
-        PerRunRobotPlant(models),
-        NonlinearInterface(Dynamics(robot, nominal_params)),
-        JointController.from_tf(youla_joint_controller(settings.tau_in_s), N_JOINTS),
-        StepReference(np.tile(q_target, (B, 1))),
+    loop = inner_joint_loop(
+        RobotPlant(nominal), nominal, youla_joint_controller(settings.tau_in_s)
     )
-    traj = simulate(
-        loop, loop.initial_state(q0), settings.horizon_s, settings.dt_s,
+    cell = sim.Diagram(
+        [sim.Step(q_target, name="ref"), loop],
+        [("ref.y", f"{loop.name}.q_R")],
+        outputs={"q_link": f"{loop.name}.q_link"},
+        name="fig11_mismatch",
+    )
+    traj = sim.simulate(
+        cell,
+        settings.horizon_s,
+        settings.dt_s,
         output_dt=settings.output_dt_s,
-    )  # fmt: skip
+        params={
+            f"{loop.name}.plant.q0": q0,
+            f"{loop.name}.plant.mass_scale": scale,
+            f"{loop.name}.plant.inertia_scale": scale,
+        },
+    )
     q = traj.outputs["q_link"]
     stable = traj.stable.copy()
     per_joint = [
