@@ -248,8 +248,10 @@ def test_the_tool_sweep_estimate_is_within_a_factor_of_a_few(parameters):
     cfg = parse_sweep({"scenario": "tool-manipulation", "samples": 4,
                        "settings": {"horizon_s": 0.5}, "parameters": parameters})  # fmt: skip
     run_chunk(cfg.model_dump_json(), 0, 4)  # imports and the build cache out of the timing
-    t0 = time.perf_counter()
+    # this process's CPU time: what the estimate is of, and not inflated by whatever else
+    # the machine runs meanwhile (another test worker: wall time was 6x the estimate)
+    t0 = time.process_time()
     run_chunk(cfg.model_dump_json(), 0, 4)
-    measured = time.perf_counter() - t0
+    measured = time.process_time() - t0
     estimate = sweep_cost(cfg, 4).seconds
     assert 0.2 < estimate / measured < 5.0, (estimate, measured)
