@@ -1,7 +1,10 @@
-"""Registered scenarios. Importing this package registers every scenario module.
+"""Registered scenarios. Importing this package registers every paper scenario module.
 
 The import order below is the registry's order, which is the report's order: the
-paper's order of sections.
+paper's order of sections. The example sweep (``sweep-camera-adjustment``) runs a
+sweep, a layer above the scenarios, so :mod:`servocell.reproduce` registers it
+(:mod:`servocell.sweep.example`): import ``servocell.reproduce`` for every scenario
+``make run`` reproduces.
 """
 
 from servocell.scenarios.registry import (
