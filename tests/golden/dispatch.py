@@ -122,8 +122,10 @@ def run_metrics(ids: list[str]) -> dict:
     """The golden view (wall clock stripped) of each scenario's metrics, in-process."""
     sys.path.insert(0, str(HERE.parent))
     from golden.golden import strip_wall_clock
-    from servocell import reproduce  # noqa: F401  registers the example sweep
-    from servocell import scenarios
+    from servocell import (
+        reproduce,  # noqa: F401  registers the example sweep
+        scenarios,
+    )
     from servocell.io import to_jsonable
 
     return {sid: strip_wall_clock(to_jsonable(scenarios.get(sid)().metrics, sid)) for sid in ids}

@@ -208,8 +208,10 @@ def _merge(old: Any, new: Any, path: str) -> Any:
 def update_scenarios(ids: list[str]) -> None:
     """Rerun the registered scenarios ``ids`` and rewrite only their entries, printing
     old -> new; values within the tolerance keep their golden digits."""
-    from servocell import reproduce  # noqa: F401  registers the example sweep
-    from servocell import scenarios
+    from servocell import (
+        reproduce,  # noqa: F401  registers the example sweep
+        scenarios,
+    )
     from servocell.io import to_jsonable
 
     golden = load()
