@@ -193,14 +193,19 @@ class SweepScenario:
             Naming the offending field.
         """
         names = ", ".join(self.parameters)
-        for key, value in cfg.nominal.items():
+
+        def spec_of(table: str, key: str) -> ParameterSpec:
             spec = self.parameters.get(key)
             if spec is None:
                 raise InputError(
-                    f"nominal.{key}",
+                    f"{table}.{key}",
                     f"a parameter of {self.name} ({names}){renamed_hint(key)}",
                     key,
                 )
+            return spec
+
+        for key, value in cfg.nominal.items():
+            spec = spec_of("nominal", key)
             if not spec.contains(value, value) or (spec.integer and value != round(value)):
                 raise InputError(f"nominal.{key}", f"a value in {spec.domain()}", value)
             if key in cfg.parameters:  # one of the two would be silently ignored
@@ -210,13 +215,7 @@ class SweepScenario:
                     value,
                 )
         for key, dist in cfg.parameters.items():
-            spec = self.parameters.get(key)
-            if spec is None:
-                raise InputError(
-                    f"parameters.{key}",
-                    f"a parameter of {self.name} ({names}){renamed_hint(key)}",
-                    key,
-                )
+            spec = spec_of("parameters", key)
             if spec.integer and dist.distribution == "normal":
                 raise InputError(
                     f"parameters.{key}.distribution",
