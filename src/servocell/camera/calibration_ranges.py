@@ -3,7 +3,8 @@
 :func:`file_ranges` reads them from the cell's declarations (one range source);
 :func:`check_in_range` holds values to one of them and :func:`check_camera` a
 loaded camera's numbers (focal lengths, skew, principal point, distortion, image
-size) to theirs, the errors naming the file's keys.
+size) to theirs, the errors naming the file's keys; :func:`checked_camera` builds a
+file's camera and checks it so (what every calibration-file reader does).
 """
 
 from __future__ import annotations
@@ -19,7 +20,13 @@ from servocell.cell import model as m
 from servocell.cell.quantity import Range, declared_range
 from servocell.errors import InputError
 
-__all__ = ["RATIONAL_DISTORTION_BOUND", "check_camera", "check_in_range", "file_ranges"]
+__all__ = [
+    "RATIONAL_DISTORTION_BOUND",
+    "check_camera",
+    "check_in_range",
+    "checked_camera",
+    "file_ranges",
+]
 
 
 #: Largest coefficient of a distortion model longer than the cell's five (see
@@ -108,3 +115,37 @@ def check_camera(cam: CalibratedCamera, where: Callable[[str], str], keys: dict)
     D = np.atleast_1d(np.asarray(cam.distortion, dtype=float))
     name = "distortion" if D.size <= 5 else "distortion_long"
     check_in_range(where(keys["distortion"]), D, name, "coefficients")
+
+
+def checked_camera(
+    K: Any,
+    D: Any,
+    size: tuple[int, int],
+    model: str | None,
+    name: str,
+    where: Callable[[str], str],
+    keys: dict,
+) -> CalibratedCamera:
+    """Build a file's camera and hold it to the cell's ranges, the errors naming its keys.
+
+    Parameters
+    ----------
+    K, D, size, model, name
+        As :class:`~servocell.camera.calibrated.CalibratedCamera` takes them.
+    where : callable
+        A file key -> the field an error names (the file and the key).
+    keys : dict
+        The camera's field (``K``, ``distortion``, ``image_size``, optionally
+        ``distortion_model``) -> the file's key holding it.
+
+    Raises
+    ------
+    InputError
+        The camera's own error or :func:`check_camera`'s, its field the file's key.
+    """
+    try:
+        cam = CalibratedCamera(K, D, size, model, name)
+    except InputError as err:
+        raise InputError(where(keys.get(err.field, err.field)), err.expected, err.got) from None
+    check_camera(cam, where, keys)
+    return cam

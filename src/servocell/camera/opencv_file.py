@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from servocell.camera.calibrated import CalibratedCamera, model_for
-from servocell.camera.calibration_ranges import check_camera
+from servocell.camera.calibration_ranges import checked_camera
 from servocell.camera.calibration_text import shown
 from servocell.errors import Described, InputError
 
@@ -175,14 +175,7 @@ def _camera(
         "distortion_model": "distortion_model",
         "image_size": "image_width/image_height",
     }
-    try:
-        cam = CalibratedCamera(K, D, size, model, name)
-    except InputError as err:
-        raise InputError(
-            f"{shown(path)}: {keys.get(err.field, err.field)}", err.expected, err.got
-        ) from None
-    check_camera(cam, lambda key: f"{shown(path)}: {key}", keys)
-    return cam
+    return checked_camera(K, D, size, model, name, lambda key: f"{shown(path)}: {key}", keys)
 
 
 def _check_count(field: str, D: np.ndarray) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from servocell.camera.calibrated import MODEL_SIZES, CalibratedCamera
-from servocell.camera.calibration_ranges import check_camera, check_in_range
+from servocell.camera.calibration_ranges import check_in_range, checked_camera
 from servocell.camera.calibration_text import read_text, shown
 from servocell.errors import Described, InputError
 from servocell.io import TOO_LONG, is_too_long_number
@@ -131,14 +131,7 @@ def load_ros_camera(path: Path, text: str) -> CalibratedCamera:
         "distortion_model": "distortion_model",
         "image_size": f"{wkey}/{hkey}",
     }
-    try:
-        cam = CalibratedCamera(K, D, size, model, name)
-    except InputError as err:
-        raise InputError(
-            f"{shown(path)}: {keys.get(err.field, err.field)}", err.expected, err.got
-        ) from None
-    check_camera(cam, lambda key: f"{shown(path)}: {key}", keys)
-    return cam
+    return checked_camera(K, D, size, model, name, lambda key: f"{shown(path)}: {key}", keys)
 
 
 def _ros_yaml(path: Path, text: str | None = None) -> dict:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from servocell.camera.calibrated import CalibratedCamera, CalibratedStereo
+from servocell.camera.calibrated import CalibratedStereo
 from servocell.camera.calibration_file import load_calibration
-from servocell.camera.calibration_ranges import check_camera, file_ranges
+from servocell.camera.calibration_ranges import checked_camera, file_ranges
 from servocell.camera.calibration_text import read_text, shown
 from servocell.camera.opencv_file import OpenCVFile, is_opencv, read_distortion
 from servocell.camera.ros_camera_info import ros_rectification
@@ -112,14 +112,7 @@ def read_stereo(path: Path) -> tuple[CalibratedStereo, tuple[str, str]]:
         K = f.matrix(kkey, (3, 3))
         D = read_distortion(f, f"D{i}")
         keys = {"K": kkey, "distortion": f"D{i}", "image_size": "image_width/image_height"}
-        try:
-            cam = CalibratedCamera(K, D, size, name=f"camera {i}")
-        except InputError as err:
-            raise InputError(
-                f.field(keys.get(err.field, err.field)), err.expected, err.got
-            ) from None
-        check_camera(cam, f.field, keys)
-        cams.append(cam)
+        cams.append(checked_camera(K, D, size, None, f"camera {i}", f.field, keys))
     R = f.matrix("R", (3, 3))
     T = f.matrix("T", None, most=3).ravel()
     _check_baseline(f.field("T"), T)
