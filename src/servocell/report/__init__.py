@@ -1,6 +1,7 @@
 """The report of an output folder: one self-contained HTML page.
 
 - :mod:`~servocell.report.page`: the page (:func:`write_report`, :func:`build_report`);
+- :mod:`~servocell.report.section`: a scenario's section (heading, meta line, metrics);
 - :mod:`~servocell.report.tables`: parameter and metric tables;
 - :mod:`~servocell.report.format`: values as short text;
 - :mod:`~servocell.report.figures`: the folder's figure files;

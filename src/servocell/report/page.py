@@ -32,9 +32,9 @@ from servocell.folder import read_folder_json
 from servocell.io import atomic_write_bytes
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.format import format_value
 from servocell.report.markdown import Markdown, render_markdown
-from servocell.report.tables import key_value_table, metrics_html
+from servocell.report.section import elapsed_meta, scenario_section_html
+from servocell.report.tables import key_value_table
 
 REPORT_NAME = "report.html"
 CLAIMS_RELPATH = Path("docs") / "paper-claims.md"
@@ -145,10 +145,6 @@ def _scenario_section(
     claim_refs: Sequence[tuple[str, str]],
 ) -> str:
     title = str(entry.get("title", "")) if entry is not None else _NO_ENTRY
-    parts = [
-        f'<section id="{escape(_anchor(sid))}">',
-        f'<h2><span class="sid">{escape(sid)}</span> \u2014 {escape(title)}</h2>',
-    ]
     meta = []
     if entry is not None:
         paper = entry.get("paper")
@@ -163,40 +159,22 @@ def _scenario_section(
             )
         else:
             meta.append("Paper: our own scenario")
-    if isinstance(metrics, Mapping) and isinstance(metrics.get("elapsed_s"), (int, float)):
-        meta.append(f"took {metrics['elapsed_s']:.2f} s")
+    meta += elapsed_meta(metrics)
     if claim_refs:
         links = ", ".join(f'<a href="#{escape(a)}">{escape(label)}</a>' for a, label in claim_refs)
         meta.append(f"claims ledger on <code>{escape(sid)}</code>: {links}")
-    if meta:
-        parts.append('<p class="meta">' + " \u00b7 ".join(meta) + "</p>")
-    if metrics is None:
-        parts.append(
-            '<p class="missing">No entry in <code>metrics.json</code>: this scenario did not '
-            "finish in this folder.</p>"
-        )
-    parts.append("<h3>Figures</h3>")
-    parts.append(figures_html(sid, figures))
-    parts.append("<h3>Parameters</h3>")
+    body = ["<h3>Figures</h3>", figures_html(sid, figures), "<h3>Parameters</h3>"]
     params = entry.get("params") if entry is not None else None
     if entry is None:
-        parts.append(
+        body.append(
             f'<p class="missing">Not recorded: this folder\'s <code>{MANIFEST_NAME}</code> '
             "has no entry for it.</p>"
         )
     elif isinstance(params, Mapping) and params:
-        parts.append(key_value_table(dict(params), ("parameter", "value")))
+        body.append(key_value_table(dict(params), ("parameter", "value")))
     else:
-        parts.append('<p class="muted">No parameters.</p>')
-    if metrics is not None:
-        parts.append("<h3>Metrics</h3>")
-        parts.append(metrics_html(metrics) if isinstance(metrics, Mapping) else _scalar(metrics))
-    parts.append("</section>")
-    return "\n".join(parts)
-
-
-def _scalar(value: Any) -> str:
-    return f"<p><code>{escape(format_value(value))}</code></p>"
+        body.append('<p class="muted">No parameters.</p>')
+    return scenario_section_html(_anchor(sid), sid, title, meta, metrics, "scenario", body)
 
 
 def _anchor(sid: str) -> str:

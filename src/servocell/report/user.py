@@ -26,9 +26,9 @@ from servocell.report.cell_params import SECTION_ID as _PARAMS_ID
 from servocell.report.cell_params import cell_parameters_html
 from servocell.report.checks import Finding, Verdict, folder_findings, stage_of, summary_lines
 from servocell.report.figures import Figure, figures_html, scenario_figures
-from servocell.report.format import flatten, format_value
+from servocell.report.format import flatten
 from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
-from servocell.report.tables import metrics_html
+from servocell.report.section import elapsed_meta, scenario_section_html
 from servocell.report.tables import value_cell as _cell
 from servocell.report.truths import (
     UNREAD_ID,
@@ -353,52 +353,35 @@ def build_user_report(
         metrics = data.get(sid)
         verdicts, warnings = findings.get(sid, ([], []))
         title = str(entry.get("title", "")) if entry is not None else "(no manifest entry)"
-        parts = [
-            f'<section id="{escape(_anchor(sid))}">',
-            f'<h2><span class="sid">{escape(sid)}</span> \u2014 {escape(title)}</h2>',
-        ]
         meta = []
         if entry is not None and entry.get("paper"):
             meta.append(f"Paper: {escape(str(entry['paper']))}")
-        if isinstance(metrics, Mapping) and isinstance(metrics.get("elapsed_s"), (int, float)):
-            meta.append(f"took {metrics['elapsed_s']:.2f} s")
-        if meta:
-            parts.append('<p class="meta">' + " \u00b7 ".join(meta) + "</p>")
-        if metrics is None:
-            parts.append(
-                '<p class="missing">No entry in <code>metrics.json</code>: this stage did not '
-                "finish in this folder.</p>"
-            )
+        meta += elapsed_meta(metrics)
+        body = []
         if sid in failures:
-            parts.append(
+            body.append(
                 f'<p class="failed">This stage failed while running: '
                 f"{escape(failure_text(failures[sid]))}</p>"
             )
-        parts.append(robots_html(records.get(sid)))
-        parts += ["<h3>Verdict</h3>", _verdicts_html(verdicts)]
-        parts += ["<h3>Warnings</h3>", _warnings_html(warnings)]
-        parts.append("<h3>Figures</h3>")
-        parts.append(figures_html(sid, [f for f in figures_of(sid) if _in_figures(f)]))
-        parts.append("<h3>Parameters</h3>")
+        body.append(robots_html(records.get(sid)))
+        body += ["<h3>Verdict</h3>", _verdicts_html(verdicts)]
+        body += ["<h3>Warnings</h3>", _warnings_html(warnings)]
+        body.append("<h3>Figures</h3>")
+        body.append(figures_html(sid, [f for f in figures_of(sid) if _in_figures(f)]))
+        body.append("<h3>Parameters</h3>")
         params = entry.get("params") if entry is not None else None
         if isinstance(params, Mapping) and params:
-            parts.append(
+            body.append(
                 '<p class="meta">Every parameter the stage ran with (the file\'s values and '
                 "the stage's defaults); units from the name's suffix.</p>"
             )
-            parts.append(params_table(params))
+            body.append(params_table(params))
         else:
-            parts.append('<p class="missing">Not recorded in the manifest.</p>')
-        parts.append(fields_html(records.get(sid), set_paths(given or {})))
-        if metrics is not None:
-            parts.append("<h3>Metrics</h3>")
-            parts.append(
-                metrics_html(metrics)
-                if isinstance(metrics, Mapping)
-                else f"<p><code>{escape(format_value(metrics))}</code></p>"
-            )
-        parts.append("</section>")
-        sections.append("\n".join(parts))
+            body.append('<p class="missing">Not recorded in the manifest.</p>')
+        body.append(fields_html(records.get(sid), set_paths(given or {})))
+        sections.append(
+            scenario_section_html(_anchor(sid), sid, title, meta, metrics, "stage", body)
+        )
 
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     n_run = sum(1 for sid in ids if sid in data and sid not in failures)
