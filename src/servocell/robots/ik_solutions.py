@@ -21,7 +21,13 @@ import numpy as np
 from servocell._validate import positive
 from servocell.errors import InputError, UnreachablePoseError
 from servocell.robots.dh_math import has_dh_table
-from servocell.robots.ikine import analytic_geometry, check_pose, ikine_analytic, ikine_numeric
+from servocell.robots.ikine import (
+    analytic_geometry,
+    check_pose,
+    ikine_analytic,
+    ikine_numeric,
+    nearest_first,
+)
 from servocell.robots.ikine_ur import ikine_ur, ur_geometry
 
 #: Solutions closer than this (rad, max over joints) are the same solution.
@@ -139,10 +145,7 @@ def ikine_multistart(
             f"{robot.name}: damped least squares converged from none of {starts} starts; "
             f"the pose may be out of reach or blocked by the joint limits"
         )
-    out = np.array(sols)
-    if q_ref is not None:
-        out = out[np.argsort(np.linalg.norm(out - q_ref, axis=1), kind="stable")]
-    return out
+    return nearest_first(np.array(sols), q_ref)
 
 
 def _norms(rows: np.ndarray) -> np.ndarray:

@@ -98,6 +98,49 @@ def check_q_ref(robot: DHRobot, q_ref) -> np.ndarray | None:
     return as_array("q_ref", q_ref, (robot.n,))
 
 
+def closed_form_inputs(
+    robot: DHRobot, T, q_ref, why: str | None, expected: str
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """What a closed-form solver starts from: the checked pose and ``q_ref``, the DH table.
+
+    Parameters
+    ----------
+    robot : DHRobot
+        The arm.
+    T, q_ref
+        The solver's arguments.
+    why : str or None
+        Why ``robot`` does not fit the solver's pattern (its geometry test); None: it fits.
+    expected : str
+        The pattern, for the error.
+
+    Returns
+    -------
+    T : (4, 4) ndarray
+    q_ref : (n,) ndarray or None
+    dh : (n, 4) ndarray
+        ``robot.dh_array()``: columns d, a, alpha, offset.
+
+    Raises
+    ------
+    InputError
+        ``robot`` off the pattern (checked first), ``T`` not a rigid transform,
+        ``q_ref`` malformed.
+    """
+    if why is not None:
+        raise InputError("robot", expected, why)
+    T = check_pose(T)
+    return T, check_q_ref(robot, q_ref), robot.dh_array()
+
+
+def nearest_first(solutions: np.ndarray, q_ref: np.ndarray | None) -> np.ndarray:
+    """IK solutions (k, n) sorted by distance to ``q_ref`` (nearest first, ties kept in
+    order); as given without ``q_ref``. The order every solver here returns."""
+    if q_ref is None:
+        return solutions
+    return solutions[np.argsort(np.linalg.norm(solutions - q_ref, axis=1), kind="stable")]
+
+
 def wrap_angle(x: np.ndarray) -> np.ndarray:
     """Angles wrapped to (-pi, pi]."""
     return np.pi - np.mod(np.pi - x, 2.0 * np.pi)
@@ -140,12 +183,9 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
         ``T`` is not a rigid transform, ``q_ref`` malformed, or ``robot`` does not
         fit the analytic pattern.
     """
-    why = analytic_geometry(robot)
-    if why is not None:
-        raise InputError("robot", "an elbow arm with a spherical wrist", why)
-    T = check_pose(T)
-    q_ref = check_q_ref(robot, q_ref)
-    p = robot.dh_array()
+    T, q_ref, p = closed_form_inputs(
+        robot, T, q_ref, analytic_geometry(robot), "an elbow arm with a spherical wrist"
+    )
     d, a, al, off = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
     sa = np.sin(al)
     qlim = robot.qlim
@@ -231,10 +271,7 @@ def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
             f"limit, e.g. q = {np.round(np.rad2deg(wrap_angle(raw[0])), 2).tolist()} deg "
             f"against limits {np.round(np.rad2deg(qlim), 1).tolist()} deg"
         )
-    out = np.array(sols)
-    if q_ref is not None:
-        out = out[np.argsort(np.linalg.norm(out - q_ref, axis=1), kind="stable")]
-    return out
+    return nearest_first(np.array(sols), q_ref)
 
 
 def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:

@@ -34,9 +34,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from servocell.errors import InputError, UnreachablePoseError
+from servocell.errors import UnreachablePoseError
 from servocell.robots.dh_math import dh_transform, has_dh_table
-from servocell.robots.ikine import check_pose, check_q_ref, joint_copies_in_limits, wrap_angle
+from servocell.robots.ikine import (
+    closed_form_inputs,
+    joint_copies_in_limits,
+    nearest_first,
+    wrap_angle,
+)
 from servocell.transforms import invert
 
 if TYPE_CHECKING:  # the robot calls its solvers: they must not import it
@@ -154,12 +159,9 @@ def ikine_ur(robot: DHRobot, T, *, q_ref=None, all_turns: bool = True) -> np.nda
     InputError
         ``T`` not a rigid transform, ``q_ref`` malformed, ``robot`` not UR-shaped.
     """
-    why = ur_geometry(robot)
-    if why is not None:
-        raise InputError("robot", "a UR-type arm (three parallel axes, offset wrist)", why)
-    T = check_pose(T)
-    q_ref = check_q_ref(robot, q_ref)
-    p = robot.dh_array()
+    T, q_ref, p = closed_form_inputs(
+        robot, T, q_ref, ur_geometry(robot), "a UR-type arm (three parallel axes, offset wrist)"
+    )
     d, a, al, off = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
     qlim = robot.qlim
     Tf = invert(robot.base) @ T @ invert(robot.tool)
@@ -196,7 +198,4 @@ def ikine_ur(robot: DHRobot, T, *, q_ref=None, all_turns: bool = True) -> np.nda
             f"{robot.name}: pose within reach but all {len(raw)} solutions break a joint "
             f"limit, e.g. q = {np.round(np.rad2deg(wrap_angle(raw[0])), 2).tolist()} deg"
         )
-    out = np.concatenate(sols)
-    if q_ref is not None:
-        out = out[np.argsort(np.linalg.norm(out - q_ref, axis=1), kind="stable")]
-    return out
+    return nearest_first(np.concatenate(sols), q_ref)
