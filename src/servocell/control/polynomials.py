@@ -159,6 +159,21 @@ def real_factor(r: complex, m: int) -> Poly:
     return out
 
 
+def unstable_roots(p: Poly, scale: float) -> list[tuple[complex, int]]:
+    """The closed-right-half-plane roots of ``p``: (root, multiplicity) clusters, one
+    per real root or conjugate pair (:func:`root_clusters`, :func:`upper_half`,
+    :func:`unstable`)."""
+    return [(r, m) for r, m in upper_half(root_clusters(p, scale)) if unstable(r, scale)]
+
+
+def roots_factor(roots: list[tuple[complex, int]]) -> Poly:
+    """The product of the roots' :func:`real_factor`, in their order (``[1.0]`` for none)."""
+    out = np.ones(1)
+    for r, m in roots:
+        out = np.polymul(out, real_factor(r, m))
+    return out
+
+
 def deflate(p: Poly, factor: Poly) -> Poly:
     """Quotient of ``p`` by an exact factor; the (rounding-size) remainder is dropped."""
     if len(factor) == 1:

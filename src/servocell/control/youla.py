@@ -102,13 +102,13 @@ from servocell.control.polynomials import (
     frequency_scale,
     pad,
     positive_lead,
-    real_factor,
     root_clusters,
+    roots_factor,
     term_size,
     tf_polys,
     trim_lead,
     unstable,
-    upper_half,
+    unstable_roots,
 )
 from servocell.errors import DesignError
 
@@ -253,10 +253,8 @@ def design(plant: Any, T: Any) -> YoulaDesign:
         )
 
     # Zeros of P in the closed RHP: T must vanish there to multiplicity m.
-    zero_factor = np.ones(1)
-    for z, m in upper_half(root_clusters(n_p, scale)):
-        if not unstable(z, scale):
-            continue
+    zeros = unstable_roots(n_p, scale)
+    for z, m in zeros:
         on_axis = abs(z.real) <= AXIS_RTOL * max(abs(z), scale)
         where = " on the imaginary axis" if on_axis else ""
         for k in range(m):
@@ -268,7 +266,7 @@ def design(plant: Any, T: Any) -> YoulaDesign:
                     f"is stable, but {_deriv_name('T', k, z)} = "
                     f"{fmt_complex(value / np.polyval(d_t, z))}"
                 )
-        zero_factor = np.polymul(zero_factor, real_factor(z, m))
+    zero_factor = roots_factor(zeros)
     # Rebuild N_T with the exact factor: the T the loop will actually give.
     n_t_red = deflate(n_t, zero_factor)
     n_t = np.polymul(zero_factor, n_t_red)
@@ -280,10 +278,8 @@ def design(plant: Any, T: Any) -> YoulaDesign:
         raise DesignError("T = 1: S = 1 - T is zero and G = Y/S does not exist")
 
     # Poles of P in the closed RHP: S must vanish there to multiplicity m.
-    pole_factor = np.ones(1)
-    for p, m in upper_half(root_clusters(d_p, scale)):
-        if not unstable(p, scale):
-            continue
+    poles = unstable_roots(d_p, scale)
+    for p, m in poles:
         for k in range(m):
             value = derivative_at(n_s, k, p)
             size = term_size(d_t, k, p) + term_size(n_t, k, p)
@@ -296,7 +292,7 @@ def design(plant: Any, T: Any) -> YoulaDesign:
                     f"P S is stable, but {_deriv_name('S', k, p)} = {fmt_complex(s_k)} "
                     f"({_deriv_name('T', k, p)} = {fmt_complex(t_k)})"
                 )
-        pole_factor = np.polymul(pole_factor, real_factor(p, m))
+    pole_factor = roots_factor(poles)
     n_s_red = deflate(n_s, pole_factor)
     d_p_red = deflate(d_p, pole_factor)
 
