@@ -28,14 +28,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array
 from servocell.cores import usable_cores
 from servocell.errors import InputError
-from servocell.iso9283.characteristics import pose_characteristics
 from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
-from servocell.iso9283.visual_servoing import CellSetup
+from servocell.iso9283.visual_servoing import CellSetup, check_study_inputs, rated_speed_study
 from servocell.pipeline.scene import (
     CellScene,
     camera_rng,
@@ -216,10 +215,9 @@ def visual_servoing_studies(
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", "a non-negative int", seed)
-    sigma = as_array("joint_sigma_rad", joint_sigma_rad, (6,))
-    res = as_array("encoder_resolution_rad", encoder_resolution_rad, (6,))
-    settle_s = positive("settle_s", settle_s)
-    limit = positive("stabilization_limit_m", stabilization_limit_m)
+    sigma, res, settle_s, limit = check_study_inputs(
+        joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
+    )
     threads = _threads(threads)
     if (
         isinstance(batch_runs, bool)
@@ -295,32 +293,21 @@ def visual_servoing_studies(
                         pst[i, k], stabilization_time(r.t, r.tool_positions, r.move_s, limit)
                     )
                     pso[i, k] = max(pso[i, k], pose_overshoot(r.tool_positions))
-    studies = []
-    for i in range(C):
-        chars = [
-            pose_characteristics(
-                positions[i, k], T_cmd[k, :3, 3], orientations[i, k], T_cmd[k, :3, :3]
-            )
-            for k in range(5)
-        ]
-        studies.append(
-            CubeStudy(
-                label=label,
-                commanded=T_cmd,
-                positions=positions[i],
-                orientations=orientations[i],
-                characteristics=chars,
-                vap_m=None,
-                speed_fractions=(1.0,),
-                stabilization_time_s={1.0: pst[i]},
-                overshoot_m={1.0: pso[i]},
-                move_s={1.0: move.copy()},
-                cycle_time_s={1.0: move + pst[i]},
-                stabilization_limit_m=limit,
-                joint_sigma_rad=sigma,
-                seed=int(seed),
-            )
+    studies = [
+        rated_speed_study(
+            label,
+            T_cmd,
+            positions[i],
+            orientations[i],
+            pst[i],
+            pso[i],
+            move.copy(),
+            limit,
+            sigma,
+            seed,
         )
+        for i in range(C)
+    ]
     return studies, measured
 
 

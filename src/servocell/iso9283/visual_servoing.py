@@ -43,7 +43,14 @@ from servocell.pipeline.scene import CellScene
 from servocell.pipeline.stage3 import run_stage3
 from servocell.robots import calibration as cal
 
-__all__ = ["CellSetup", "cell_setup", "joint_offset_robot", "visual_servoing_study"]
+__all__ = [
+    "CellSetup",
+    "cell_setup",
+    "check_study_inputs",
+    "joint_offset_robot",
+    "rated_speed_study",
+    "visual_servoing_study",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +110,82 @@ def joint_offset_robot(
     )
 
 
+def check_study_inputs(
+    joint_sigma_rad, encoder_resolution_rad, settle_s: float, stabilization_limit_m: float
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """A stage-3 study's arm noise and horizons, checked (in this order).
+
+    Returns
+    -------
+    sigma, resolution : (6,) ndarray, rad
+        ``joint_sigma_rad``, ``encoder_resolution_rad``.
+    settle_s, limit : float
+        ``settle_s`` (s) and ``stabilization_limit_m`` (m), both > 0.
+    """
+    sigma = as_array("joint_sigma_rad", joint_sigma_rad, (6,))
+    res = as_array("encoder_resolution_rad", encoder_resolution_rad, (6,))
+    return (
+        sigma,
+        res,
+        positive("settle_s", settle_s),
+        positive("stabilization_limit_m", stabilization_limit_m),
+    )
+
+
+def rated_speed_study(
+    label: str,
+    commanded: np.ndarray,
+    positions: np.ndarray,
+    orientations: np.ndarray,
+    pst: np.ndarray,
+    pso: np.ndarray,
+    move: np.ndarray,
+    limit: float,
+    sigma: np.ndarray,
+    seed: int,
+) -> CubeStudy:
+    """The :class:`CubeStudy` of one cell's unidirectional cycles at the rated speed only.
+
+    Parameters
+    ----------
+    label : str
+    commanded : (5, 4, 4) ndarray
+        The cube's poses.
+    positions, orientations : (5, n, 3), (5, n, 3, 3) ndarray
+        The attained tool poses per pose and cycle, m.
+    pst, pso, move : (5,) ndarray
+        Per pose: stabilization time (s) and overshoot (m), the largest over the
+        stabilization cycles, and the move time (s).
+    limit : float
+        The stabilization band, m.
+    sigma : (6,) ndarray
+        The joint repeatability noise, rad.
+    seed : int
+    """
+    chars = [
+        pose_characteristics(
+            positions[k], commanded[k, :3, 3], orientations[k], commanded[k, :3, :3]
+        )
+        for k in range(5)
+    ]
+    return CubeStudy(
+        label=label,
+        commanded=commanded,
+        positions=positions,
+        orientations=orientations,
+        characteristics=chars,
+        vap_m=None,
+        speed_fractions=(1.0,),
+        stabilization_time_s={1.0: pst},
+        overshoot_m={1.0: pso},
+        move_s={1.0: move},
+        cycle_time_s={1.0: move + pst},
+        stabilization_limit_m=limit,
+        joint_sigma_rad=sigma,
+        seed=int(seed),
+    )
+
+
 def visual_servoing_study(
     setup: CellSetup,
     plan: CyclePlan,
@@ -135,10 +218,9 @@ def visual_servoing_study(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", "a non-negative int", seed)
     d0 = as_array("d0", d0, (6,))
-    sigma = as_array("joint_sigma_rad", joint_sigma_rad, (6,))
-    res = as_array("encoder_resolution_rad", encoder_resolution_rad, (6,))
-    settle_s = positive("settle_s", settle_s)
-    limit = positive("stabilization_limit_m", stabilization_limit_m)
+    sigma, res, settle_s, limit = check_study_inputs(
+        joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
+    )
     n = plan.cycles
     streams = np.random.SeedSequence(int(seed)).spawn(1 + 5 * n)
     rng_joint = np.random.default_rng(streams[0])
@@ -146,7 +228,6 @@ def visual_servoing_study(
     positions = np.zeros((5, n, 3))
     orientations = np.zeros((5, n, 3, 3))
     pst, pso, move = np.zeros(5), np.zeros(5), np.zeros(5)
-    chars = []
     for k in range(5):
         scene_k = dataclasses.replace(setup.scene, tool_target=T_cmd[k])
         for c in range(n):
@@ -169,22 +250,6 @@ def visual_servoing_study(
                 pst[k] = max(pst[k], stabilization_time(r.t, r.tool_positions, r.move_s, limit))
                 pso[k] = max(pso[k], pose_overshoot(r.tool_positions))
                 move[k] = r.move_s
-        chars.append(
-            pose_characteristics(positions[k], T_cmd[k, :3, 3], orientations[k], T_cmd[k, :3, :3])
-        )
-    return CubeStudy(
-        label=label,
-        commanded=T_cmd,
-        positions=positions,
-        orientations=orientations,
-        characteristics=chars,
-        vap_m=None,
-        speed_fractions=(1.0,),
-        stabilization_time_s={1.0: pst},
-        overshoot_m={1.0: pso},
-        move_s={1.0: move},
-        cycle_time_s={1.0: move + pst},
-        stabilization_limit_m=limit,
-        joint_sigma_rad=sigma,
-        seed=int(seed),
+    return rated_speed_study(
+        label, T_cmd, positions, orientations, pst, pso, move, limit, sigma, seed
     )
