@@ -26,6 +26,7 @@ import math
 import os
 import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -33,6 +34,10 @@ import numpy as np
 from servocell.sim import engines
 from servocell.sim.diagram import Diagram, FlatDiagram
 from servocell.sim.whole_run import WholeRun, rk4_whole_run, whole_run_recipe
+
+if TYPE_CHECKING:
+    from servocell.sim.integrate import Trajectory
+    from servocell.sim.run import EngineBatch
 
 
 @dataclass
@@ -353,29 +358,54 @@ def _on_threads(whole: WholeRun, compiled, x0, z0, U, P, threads: int) -> dict:
     return {"t": whole.t.copy(), **res}
 
 
-def run(
-    diagram,
-    flat,
-    report,
-    in_fns,
-    per_leaf,
-    noise,
-    steps,
-    x0,
-    seeds,
-    dt,
-    n_steps,
-    every,
-    bound,
-    threads,
-):
-    """Simulate ``flat`` compiled (called by :func:`servocell.sim.simulate`)."""
+def native_trajectory(
+    batch: EngineBatch,
+    layout: Layout,
+    y: np.ndarray,
+    t: np.ndarray,
+    x: np.ndarray,
+    stable: np.ndarray,
+    diverged_at: np.ndarray,
+    *,
+    time_major: bool,
+) -> Trajectory:
+    """The :class:`~servocell.sim.integrate.Trajectory` of a native engine's run of ``batch``.
+
+    Each recorded output is cut from the output rows ``y`` ((B, K, rows), or (K, B,
+    rows) when ``time_major``) and given its port's shape: (B, K, *shape).
+    """
     from servocell.sim.integrate import Trajectory
 
-    whole, layout, compiled = build(diagram, flat, report, steps, dt, n_steps, every, bound)
+    flat = batch.flat
+    outputs = {}
+    for name, s in layout.outputs.items():
+        i, port = batch.report[name]
+        shape = flat.leaves[i].block.outputs[port].shape
+        rows = y[:, :, s].reshape(*y.shape[:2], *shape)
+        outputs[name] = rows.swapaxes(0, 1) if time_major else rows
+    return Trajectory(
+        t=t,
+        x=x,
+        outputs=outputs,
+        stable=stable,
+        diverged_at=diverged_at,
+        mode="sampled" if batch.steps else "continuous",
+        dt=batch.dt,
+        blocks={leaf.path: leaf.x for leaf in flat.leaves if leaf.block.nx},
+        seeds=batch.seeds,
+    )
+
+
+def run(batch: EngineBatch) -> Trajectory:
+    """Simulate ``batch`` compiled (called by :func:`servocell.sim.simulate`)."""
+    flat, dt, threads = batch.flat, batch.dt, batch.threads
+    whole, layout, compiled = build(
+        batch.diagram, flat, batch.report, batch.steps, dt, batch.n_steps, batch.every, batch.bound
+    )
+    x0 = batch.x0
     B = x0.shape[0]
-    U = step_inputs(in_fns, layout, B, n_steps, dt, noise, steps)
-    P = param_matrix(per_leaf, layout, B)
+    U = step_inputs(batch.in_fns, layout, B, batch.n_steps, dt, batch.noise, batch.steps)
+    P = param_matrix(batch.per_leaf, layout, B)
     z0 = np.zeros((B, flat.nz))
     if threads > 1 and B > 1 and compiled.engine == "c":
         res = _on_threads(whole, compiled, x0, z0, U, P, threads)
@@ -390,21 +420,8 @@ def run(
             threads=threads,
         )
     y = _forward_fill(res["y"])
-    outputs = {}
-    for name, s in layout.outputs.items():
-        i, port = report[name]
-        shape = flat.leaves[i].block.outputs[port].shape
-        outputs[name] = y[:, :, s].reshape(B, y.shape[1], *shape)
-    traj = Trajectory(
-        t=res["t"],
-        x=res["x"],
-        outputs=outputs,
-        stable=res["stable"],
-        diverged_at=res["diverged_at"],
-        mode="sampled" if steps else "continuous",
-        dt=dt,
-        blocks={leaf.path: leaf.x for leaf in flat.leaves if leaf.block.nx},
-        seeds=seeds,
+    traj = native_trajectory(
+        batch, layout, y, res["t"], res["x"], res["stable"], res["diverged_at"], time_major=False
     )
     traj.engine = compiled.engine
     traj.build = {

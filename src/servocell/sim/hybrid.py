@@ -33,13 +33,24 @@ import dataclasses
 import math
 import os
 import weakref
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from servocell.sim import engines
-from servocell.sim.compiled import Layout, Lowering, diagram_layout, param_matrix
+from servocell.sim.compiled import (
+    Layout,
+    Lowering,
+    diagram_layout,
+    native_trajectory,
+    param_matrix,
+)
 from servocell.sim.diagram import Diagram, FlatDiagram
+
+if TYPE_CHECKING:
+    from servocell.sim.integrate import Trajectory
+    from servocell.sim.run import EngineBatch
 
 __all__ = ["Segments", "build", "run", "usable"]
 
@@ -258,38 +269,24 @@ class _Bound:
         return out
 
 
-def run(
-    diagram,
-    flat,
-    report,
-    in_fns,
-    per_leaf,
-    noise,
-    steps,
-    x0,
-    seeds,
-    dt,
-    n_steps,
-    every,
-    bound,
-    threads,
-    numpy_run,
-):
-    """Simulate ``flat`` on the hybrid engine (called by :func:`servocell.sim.simulate`).
+def run(batch: EngineBatch, numpy_run) -> Trajectory:
+    """Simulate ``batch`` on the hybrid engine (called by :func:`servocell.sim.simulate`).
 
     ``numpy_run`` is the numpy engine's stepper of the same batch
     (``servocell.sim.run.BatchRun``): its ``update`` steps the discrete blocks.
     """
-    from servocell.sim.integrate import Trajectory, sampled_states
+    from servocell.sim.integrate import sampled_states
 
+    flat, in_fns, dt, x0 = batch.flat, batch.in_fns, batch.dt, batch.x0
+    steps, n_steps, every, threads = batch.steps, batch.n_steps, batch.every, batch.threads
     B, nx, nz = x0.shape[0], flat.nx, flat.nz
     sampled = bool(steps)
     period_steps = math.gcd(*steps.values()) if sampled else every
     g = math.gcd(every, period_steps)
-    built = build(diagram, flat, report, steps, dt, g, bound)
+    built = build(batch.diagram, flat, batch.report, steps, dt, g, batch.bound)
     layout = built.layout
     U = _stage_inputs(in_fns, layout, B, n_steps, dt)
-    P = param_matrix(per_leaf, layout, B)
+    P = param_matrix(batch.per_leaf, layout, B)
     segment = _Bound(_batch(built.segment.function, B, threads))
     output = _Bound(_batch(built.output.function, B, threads))
 
@@ -337,21 +334,15 @@ def run(
         if (last + 1) % every == 0:
             record((last + 1) // every, t + dt)
 
-    outputs = {}
-    for name, s in layout.outputs.items():
-        i, port = report[name]
-        shape = flat.leaves[i].block.outputs[port].shape
-        outputs[name] = ys[:, :, s].reshape(n_out, B, *shape).swapaxes(0, 1)
-    traj = Trajectory(
-        t=np.arange(n_out) * (every * dt),
-        x=xs.swapaxes(0, 1),
-        outputs=outputs,
-        stable=alive.copy(),
-        diverged_at=diverged_at,
-        mode="sampled" if sampled else "continuous",
-        dt=dt,
-        blocks={leaf.path: leaf.x for leaf in flat.leaves if leaf.block.nx},
-        seeds=seeds,
+    traj = native_trajectory(
+        batch,
+        layout,
+        ys,
+        np.arange(n_out) * (every * dt),
+        xs.swapaxes(0, 1),
+        alive.copy(),
+        diverged_at,
+        time_major=True,
     )
     used = {built.segment.engine, built.output.engine, "numpy"}
     traj.engine = engines.describe(used)

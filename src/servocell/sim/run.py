@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,59 @@ from servocell.sim.integrate import Trajectory
 from servocell.sim.integrate import simulate as integrate
 
 InputValue = float | np.ndarray | Callable[[float], Any]
+
+
+@dataclass(frozen=True)
+class EngineBatch:
+    """A batch :func:`simulate` has checked and drawn, as it hands it to a native engine.
+
+    The same for every engine (:func:`servocell.sim.compiled.run`,
+    :func:`servocell.sim.hybrid.run`).
+
+    Attributes
+    ----------
+    diagram : Diagram
+        The simulated diagram.
+    flat : FlatDiagram
+        Its flattened form.
+    report : dict of str to (int, str)
+        Each recorded output's name -> (leaf index in ``flat``, output port).
+    in_fns : dict
+        The external inputs as functions of ``t``.
+    per_leaf : list of dict
+        Each leaf's per-run parameters.
+    noise : dict of int to ndarray
+        The random leaves' draws, by leaf index.
+    steps : dict of int to int
+        Each discrete leaf's period in steps (empty: a continuous diagram).
+    x0 : (B, nx) ndarray
+        Initial continuous states.
+    seeds : (B,) ndarray or None
+        The runs' seeds.
+    dt : float
+        Step, s.
+    n_steps, every : int
+        Steps of the horizon; steps between two recorded instants.
+    bound : float
+        The divergence bound on ``|x|``.
+    threads : int
+        Threads the batch may run on.
+    """
+
+    diagram: Any
+    flat: FlatDiagram
+    report: dict
+    in_fns: dict
+    per_leaf: list
+    noise: dict
+    steps: dict
+    x0: np.ndarray
+    seeds: np.ndarray | None
+    dt: float
+    n_steps: int
+    every: int
+    bound: float
+    threads: int
 
 
 def _agree(sizes: dict[str, int]) -> int:
@@ -419,7 +473,22 @@ def simulate(
         raise InputError("engine", "'auto', 'compiled', 'hybrid' or 'numpy'", engine)
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise InputError("threads", "a positive integer", threads)
-    args = (diagram, flat, report, in_fns, per_leaf, noise, steps, x, seeds, dt)
+    batch = EngineBatch(
+        diagram=diagram,
+        flat=flat,
+        report=report,
+        in_fns=in_fns,
+        per_leaf=per_leaf,
+        noise=noise,
+        steps=steps,
+        x0=x,
+        seeds=seeds,
+        dt=dt,
+        n_steps=n_steps,
+        every=every,
+        bound=bound,
+        threads=threads,
+    )
     if engine in ("auto", "compiled"):
         compiled = _compiled_engine(flat)
         if compiled is None and engine == "compiled":
@@ -430,7 +499,7 @@ def simulate(
                 f"no symbolic form for {', '.join(missing) or 'casadi (not installed)'}",
             )
         if compiled is not None:
-            return compiled.run(*args, n_steps, every, bound, threads)
+            return compiled.run(batch)
     if engine in ("auto", "hybrid"):
         hybrid = _hybrid_engine(flat)
         if hybrid is None and engine == "hybrid":
@@ -445,7 +514,7 @@ def simulate(
         if hybrid is not None:
             # the discrete blocks step as on the numpy engine: its own stepper
             stepper = BatchRun(flat, in_fns, per_leaf, noise, steps, dt, x.shape[0], report)
-            return hybrid.run(*args, n_steps, every, bound, threads, stepper)
+            return hybrid.run(batch, stepper)
     run_cls = _SampledRun if steps else BatchRun
     run = run_cls(flat, in_fns, per_leaf, noise, steps, dt, B, report)
     if steps:
