@@ -33,7 +33,13 @@ from servocell.io import atomic_write_bytes
 from servocell.manifest import KINDS, MANIFEST_NAME, read_manifest
 from servocell.report.figures import Figure, figures_html, scenario_figures
 from servocell.report.markdown import Markdown, render_markdown
-from servocell.report.section import elapsed_meta, scenario_section_html
+from servocell.report.section import (
+    elapsed_meta,
+    elapsed_of,
+    id_cell,
+    scenario_section_html,
+    seconds_cell,
+)
 from servocell.report.tables import key_value_table
 
 REPORT_NAME = "report.html"
@@ -265,21 +271,16 @@ def build_report(out_dir: Path | str, *, claims_path: Path | str | None = None) 
     total = 0.0
     for sid in all_ids:
         entry = data.get(sid)
-        elapsed = entry.get("elapsed_s") if isinstance(entry, Mapping) else None
-        if isinstance(elapsed, (int, float)):
+        elapsed = elapsed_of(entry)
+        if elapsed is not None:
             total += elapsed
         title = str(entries[sid].get("title", "")) if sid in entries else _NO_ENTRY
         status = "run" if entry is not None else "no metrics"
         toc_rows.append(
-            f'<tr><td><a href="#{escape(_anchor(sid))}"><code>{escape(sid)}</code></a></td>'
+            f"<tr>{id_cell(_anchor(sid), sid)}"
             f"<td>{escape(title)}</td><td>{escape(status)}</td>"
             f'<td class="num">{len(figures_of(sid))}</td>'
-            + (
-                f'<td class="num">{elapsed:.2f}</td>'
-                if isinstance(elapsed, (int, float))
-                else '<td class="null">\u2014</td>'
-            )
-            + "</tr>"
+            f"{seconds_cell(elapsed)}</tr>"
         )
     ledger_link = ' \u00b7 <a href="#claims">claims ledger</a>' if with_ledger else ""
     toc = (

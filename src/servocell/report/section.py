@@ -1,8 +1,9 @@
-"""One scenario's (or stage's) section of a report page: heading, meta line, body, metrics.
+"""One scenario's (or stage's) section of a report page, and its row in the contents.
 
 The reproduction's page (:mod:`servocell.report.page`) and a user cell's
-(:mod:`servocell.report.user`) give each scenario the same frame; what each shows
-inside it (figures, parameters, verdicts) is theirs. Every piece of text is escaped.
+(:mod:`servocell.report.user`) give each scenario the same frame (heading, meta line,
+metrics) and the same id and seconds cells in their contents table; what each shows
+inside (figures, parameters, verdicts) is theirs. Every piece of text is escaped.
 """
 
 from __future__ import annotations
@@ -14,14 +15,33 @@ from typing import Any
 from servocell.report.format import format_value
 from servocell.report.tables import metrics_html
 
-__all__ = ["elapsed_meta", "scenario_section_html"]
+__all__ = ["elapsed_meta", "elapsed_of", "id_cell", "scenario_section_html", "seconds_cell"]
+
+
+def elapsed_of(metrics: Any) -> float | None:
+    """The scenario's run time, s, as its metrics record it (``elapsed_s``); None: none."""
+    elapsed = metrics.get("elapsed_s") if isinstance(metrics, Mapping) else None
+    return elapsed if isinstance(elapsed, (int, float)) else None
 
 
 def elapsed_meta(metrics: Any) -> list[str]:
     """The meta line's run time (``took 1.23 s``) when the metrics record one, else nothing."""
-    if isinstance(metrics, Mapping) and isinstance(metrics.get("elapsed_s"), (int, float)):
-        return [f"took {metrics['elapsed_s']:.2f} s"]
-    return []
+    elapsed = elapsed_of(metrics)
+    return [] if elapsed is None else [f"took {elapsed:.2f} s"]
+
+
+def id_cell(anchor: str, sid: str) -> str:
+    """The contents table's first cell: the scenario's id, linking to its section."""
+    return f'<td><a href="#{escape(anchor)}"><code>{escape(sid)}</code></a></td>'
+
+
+def seconds_cell(elapsed: float | None) -> str:
+    """The contents table's run-time cell, s (a dash when not recorded)."""
+    return (
+        '<td class="null">\u2014</td>'
+        if elapsed is None
+        else f'<td class="num">{elapsed:.2f}</td>'
+    )
 
 
 def scenario_section_html(

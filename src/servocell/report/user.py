@@ -28,7 +28,13 @@ from servocell.report.checks import Finding, Verdict, folder_findings, stage_of,
 from servocell.report.figures import Figure, figures_html, scenario_figures
 from servocell.report.format import flatten
 from servocell.report.replay_section import CAMERA_FIGURE_PREFIX, REPLAY_CSS, replay_section
-from servocell.report.section import elapsed_meta, scenario_section_html
+from servocell.report.section import (
+    elapsed_meta,
+    elapsed_of,
+    id_cell,
+    scenario_section_html,
+    seconds_cell,
+)
 from servocell.report.tables import value_cell as _cell
 from servocell.report.truths import (
     UNREAD_ID,
@@ -300,8 +306,8 @@ def build_user_report(
         verdicts, warnings = findings.get(sid, ([], []))
         all_warnings += warnings
         metrics = data.get(sid)
-        elapsed = metrics.get("elapsed_s") if isinstance(metrics, Mapping) else None
-        if isinstance(elapsed, (int, float)):
+        elapsed = elapsed_of(metrics)
+        if elapsed is not None:
             total += elapsed
         word, cls = _verdict_word(verdicts)
         status = "run" if metrics is not None else "no metrics (did not finish)"
@@ -309,18 +315,13 @@ def build_user_report(
             status, word, cls = "FAILED", "failed", "unmet"
         stage = stage_of(sid, entries.get(sid)) or "\u2014"
         rows.append(
-            f'<tr><td><a href="#{escape(_anchor(sid))}"><code>{escape(sid)}</code></a></td>'
+            f"<tr>{id_cell(_anchor(sid), sid)}"
             f"<td>{escape(stage)}</td>"
             f"<td>{escape(status)}</td>"
             f'<td class="{cls}">{escape(word)}</td>'
             f'<td class="num">{len(warnings)}</td>'
             f'<td class="num">{len(figures_of(sid))}</td>'
-            + (
-                f'<td class="num">{elapsed:.2f}</td>'
-                if isinstance(elapsed, (int, float))
-                else '<td class="null">\u2014</td>'
-            )
-            + "</tr>"
+            f"{seconds_cell(elapsed)}</tr>"
         )
     summary = (
         '<nav class="toc" id="contents"><h2>Stages</h2><div class="scroll"><table class="data">'
