@@ -232,21 +232,28 @@ def test_a_huge_sweep_is_refused_with_its_estimate_unless_the_cap_is_raised(tmp_
 
 
 @pytest.mark.parametrize(
-    "parameters",
+    ("scenario", "settings", "parameters"),
     [
-        {"zeta": {"distribution": "uniform", "low": 0.5, "high": 2.0}},  # one simulation
-        {"q_v_deg": {"distribution": "uniform", "low": -70.0, "high": -60.0}},  # per run too
+        # one simulation
+        ("tool-manipulation", {"horizon_s": 0.5},
+         {"zeta": {"distribution": "uniform", "low": 0.5, "high": 2.0}}),
+        # per run too
+        ("tool-manipulation", {"horizon_s": 0.5},
+         {"q_v_deg": {"distribution": "uniform", "low": -70.0, "high": -60.0}}),
+        # the compiled Figure 10 diagram, each run's link masses
+        ("fig11-mismatch", {},
+         {"mass_factor": {"distribution": "uniform", "low": 0.8, "high": 1.2}}),
     ],
-    ids=["batched", "geometry-per-sample"],
-)
-def test_the_tool_sweep_estimate_is_within_a_factor_of_a_few(parameters):
+    ids=["tool-batched", "tool-geometry-per-sample", "joint"],
+)  # fmt: skip
+def test_the_sweep_estimate_is_within_a_factor_of_a_few(scenario, settings, parameters):
     import time
 
     from servocell.sweep import run_chunk
     from servocell.sweep.cost import sweep_cost
 
-    cfg = parse_sweep({"scenario": "tool-manipulation", "samples": 4,
-                       "settings": {"horizon_s": 0.5}, "parameters": parameters})  # fmt: skip
+    cfg = parse_sweep({"scenario": scenario, "samples": 4, "settings": settings,
+                       "parameters": parameters})  # fmt: skip
     run_chunk(cfg.model_dump_json(), 0, 4)  # imports and the build cache out of the timing
     # this process's CPU time: what the estimate is of, and not inflated by whatever else
     # the machine runs meanwhile (another test worker: wall time was 6x the estimate)

@@ -4,12 +4,14 @@ Per-step costs (``SweepScenario.step_cost_s``) were measured with
 :func:`servocell.sweep.run_chunk` on one core of a shared 2-core machine:
 camera adjustment 1.5e-7 s (minimal realization) to 4.7e-7 s (full) per sample and
 step, tool manipulation 4e-6 s (compiled, its Youla design per sample included), the
-IRB 4600 joint loop 5.5e-5 s (Pinocchio, one call per sample); the registry rounds
-them up. A step of one ``simulate`` call costs about 2e-5 s (camera), 2.5e-4 s
+IRB 4600 joint loop 1.4e-6 s (compiled Figure 10 diagram, warm build cache: 4
+samples of 4000 steps took 0.060 s of CPU, 32 samples 0.218 s); the registry rounds
+them up. A step of one ``simulate`` call costs about 2e-5 s (camera), 9e-6 s
 (joint) and 2.5e-4 s (tool, warm build cache: 4 samples of 4000 steps took 0.85-1.1
 s, 256 of 2000 steps 3.0-3.4 s) whatever the batch. Against measured chunks the
 estimate is 1.1-3.4 times the time taken (tool, camera, joint;
-``tests/sweep/test_sweep_config.py`` checks the tool within 5x).
+``tests/sweep/test_sweep_config.py`` checks the tool and the joint loop within 5x, in
+CPU time).
 """
 
 from __future__ import annotations

@@ -152,8 +152,8 @@ FIG11_MISMATCH = register_sweep(
         settings=JointSettings,
         evaluate=evaluate,
         check_extra=_check,
-        step_cost_s=6e-5,  # measured: see servocell.sweep.cost
-        call_step_cost_s=2.5e-4,
+        step_cost_s=2e-6,  # measured: see servocell.sweep.cost
+        call_step_cost_s=1e-5,
         record_bytes=1024.0,
     )
 )
