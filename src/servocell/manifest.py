@@ -48,6 +48,10 @@ FORMAT = 1
 KINDS = ("reproduction", "user-cell", "sweep")
 #: ``servocell run`` copies its configuration file here (the same bytes)
 CONFIG_COPY = "config.toml"
+#: A user run's record of every cell parameter (:mod:`servocell.config.record`), and
+#: the ``format`` it says it is: the report renders it without parsing the copy.
+CELL_PARAMETERS_FILE = "cell-parameters.json"
+CELL_PARAMETERS_FORMAT = "servocell-cell-parameters"
 
 
 def file_sha256(path: Path | str) -> str:

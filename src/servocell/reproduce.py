@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from servocell import scenarios
+from servocell.config.record import write_parameter_record
 from servocell.cores import usable_cores
 from servocell.errors import InputError, ServocellError
 from servocell.io import (
@@ -31,6 +32,7 @@ from servocell.io import (
     to_jsonable,
 )
 from servocell.manifest import (
+    CONFIG_COPY,
     MANIFEST_NAME,
     copy_config,
     forget_entry,
@@ -336,6 +338,8 @@ def run_scenarios(
     # the file the stages come from, as it was when they ran (the copy's hash is the
     # recorded one), and what the folder is, before the first stage runs
     cfg_record = copy_config(out, config) if config is not None else None
+    if config is not None:  # every parameter, for the report (which parses no cell file)
+        write_parameter_record(out, (out / CONFIG_COPY).read_bytes(), CONFIG_COPY)
     record_folder(out, "user-cell" if cfg_record is not None else "reproduction", cfg_record)
     written: dict[str, Any] = {}
 

@@ -14,7 +14,7 @@ import pytest
 
 from servocell.config import ConfigError, load_cell, parse_cell
 from servocell.config.file import resolve_paths
-from servocell.report.cell_params import cell_parameters
+from servocell.config.record import cell_parameters
 
 ROOT = Path(__file__).parents[2]
 HAND_EYE = ROOT / "tests" / "camera" / "data" / "hand_eye.yml"

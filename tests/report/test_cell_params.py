@@ -1,11 +1,14 @@
-"""The report's table of every cell parameter, from the folder's config copy alone."""
+"""The report's table of every cell parameter, from the record the run wrote alone."""
 
+import json
 import math
 import re
 
 import pytest
 
 from servocell.config.fields import fields
+from servocell.config.file import ConfigError
+from servocell.config.record import write_parameter_record
 from servocell.report.cell_params import cell_parameters_html
 
 CONFIG = """name = "thirty"
@@ -37,10 +40,15 @@ def _unset(text: str) -> float:
     return float(text.removeprefix("unset: "))
 
 
+def _page(folder, config: str) -> str:
+    """What the report shows of a run of ``config`` (the record written as the run does)."""
+    write_parameter_record(folder, config.encode("utf-8"), "config.toml")
+    return cell_parameters_html(folder)
+
+
 @pytest.fixture
 def page(tmp_path):
-    (tmp_path / "config.toml").write_text(CONFIG)
-    return cell_parameters_html(tmp_path, "config.toml")
+    return _page(tmp_path, CONFIG)
 
 
 def test_every_key_of_the_schema_is_a_row(page):
@@ -75,8 +83,7 @@ def test_values_units_and_sources(page):
 
 def test_a_robot_file_is_shown_not_opened(tmp_path):
     """The model file is relative to where the run started; the report reads only its folder."""
-    (tmp_path / "config.toml").write_text(CONFIG + '[tool_robot]\nmodel = "arms/my_arm.urdf"\n')
-    html = cell_parameters_html(tmp_path, "config.toml")
+    html = _page(tmp_path, CONFIG + '[tool_robot]\nmodel = "arms/my_arm.urdf"\n')
     assert _rows(html, "tool_robot")["model"] == ("arms/my_arm.urdf", "\u2014", "file")
     assert _rows(html, "camera")["fu_m"] == ("0.008", "m", "file")
 
@@ -84,8 +91,7 @@ def test_a_robot_file_is_shown_not_opened(tmp_path):
 def test_the_angle_of_view_of_a_given_pitch(tmp_path):
     """An 8 mm lens on 1920 px of 2.9 um (Sony IMX290): 2 atan(2.784 / 8) = 38.3758 deg."""
     extra = "resolution_px = [1920, 1080]\npixel_pitch_m = 2.9e-6\n"
-    (tmp_path / "config.toml").write_text(CONFIG.replace("[camera]\n", "[camera]\n" + extra))
-    camera = _rows(cell_parameters_html(tmp_path, "config.toml"), "camera")
+    camera = _rows(_page(tmp_path, CONFIG.replace("[camera]\n", "[camera]\n" + extra)), "camera")
     assert camera["pixel_pitch_m"] == ("2.9e-6", "m", "file")
     assert camera["angle_of_view_deg"][1:] == ("deg", "default")
     aov = 2 * math.degrees(math.atan(1920 * 2.9e-6 / 2 / 8e-3))
@@ -93,9 +99,24 @@ def test_the_angle_of_view_of_a_given_pitch(tmp_path):
     assert _unset(camera["angle_of_view_deg"][0]) == pytest.approx(aov, rel=1e-3)
 
 
-def test_a_missing_or_invalid_copy_is_said(tmp_path):
-    assert "No copy of the configuration file" in cell_parameters_html(tmp_path, "config.toml")
-    (tmp_path / "config.toml").write_text(CONFIG.replace("fu_m = 8e-3", "fu_m = -1.0"))
-    html = cell_parameters_html(tmp_path, "config.toml")
-    assert "not a valid cell file" in html and "camera.fu_m: expected" in html
-    assert '<th class="key"' not in html
+def test_a_missing_or_malformed_record_is_said_and_an_invalid_cell_never_recorded(tmp_path):
+    assert "No record of the cell's parameters" in cell_parameters_html(tmp_path)
+    # the record is written at run time from a valid cell only
+    with pytest.raises(ConfigError, match=r"camera\.fu_m: expected"):
+        write_parameter_record(
+            tmp_path, CONFIG.replace("fu_m = 8e-3", "fu_m = -1.0").encode(), "config.toml"
+        )
+    assert not (tmp_path / "cell-parameters.json").exists()
+    # a foreign folder's record is data: each shape is checked, nothing raised
+    for bad in (
+        {"format": "other"},
+        {"format": "servocell-cell-parameters", "version": 2},
+        {"format": "servocell-cell-parameters", "version": 1, "stages": [], "sections": 3},
+        {"format": "servocell-cell-parameters", "version": 1, "stages": [],
+         "sections": [{"section": "camera", "rows": [{"value": 1}]}]},
+    ):  # fmt: skip
+        (tmp_path / "cell-parameters.json").write_text(json.dumps(bad))
+        html = cell_parameters_html(tmp_path)
+        assert "cannot be shown" in html and '<th class="key"' not in html, bad
+    (tmp_path / "cell-parameters.json").write_text("[1, 2]")
+    assert "cannot be shown" in cell_parameters_html(tmp_path)

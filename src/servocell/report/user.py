@@ -215,14 +215,7 @@ def _config_section(copy: _ConfigCopy) -> str:
     return "".join(parts)
 
 
-def _params_section(out_dir: Path, copy: _ConfigCopy, records: Mapping[str, Any]) -> str:
-    if copy.refused:  # said once, with the reason, in the configuration section
-        return (
-            f'<section id="{_PARAMS_ID}"><h2>Cell parameters</h2><p class="missing">No '
-            "usable copy of the configuration file in this folder (see "
-            '<a href="#configuration">configuration</a>): the cell\'s parameters are '
-            "unknown here.</p></section>"
-        )
+def _params_section(out_dir: Path, records: Mapping[str, Any]) -> str:
     from_files = next(
         (
             r["from_files"]
@@ -231,7 +224,7 @@ def _params_section(out_dir: Path, copy: _ConfigCopy, records: Mapping[str, Any]
         ),
         {},
     )
-    return cell_parameters_html(out_dir, copy.name, copy.data, from_files)
+    return cell_parameters_html(out_dir, from_files)
 
 
 def _given(copy: _ConfigCopy) -> dict[str, Any] | None:
@@ -409,7 +402,7 @@ def build_user_report(
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"
-        f"{summary}\n{layout_html}\n{replay_html}\n{_params_section(out_dir, copy, records)}\n"
+        f"{summary}\n{layout_html}\n{replay_html}\n{_params_section(out_dir, records)}\n"
         f"{_config_section(copy)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )
