@@ -206,3 +206,30 @@ def test_iso9283_stage_runs_the_scenario_with_the_cells_uncertainties():
     assert m["cells"] == 2 and m["cycles"] == 3
     assert set(m["cell0"]) == {"robot alone", "visual servoing"}
     assert max(m["monte_carlo"]["d0_max_deg"]) <= 0.2  # the cell's disturbance
+
+
+def test_a_hand_eye_file_gives_the_mounting_the_report_shows(tmp_path):
+    """The stages mount the camera at the file's pose; the record says so, in file keys."""
+    import shutil
+    from pathlib import Path
+
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from servocell.config import load_cell
+    from servocell.userrun import file_values
+
+    data = Path(__file__).parent / "camera" / "data" / "hand_eye.yml"
+    shutil.copy(data, tmp_path / "he.yml")
+    (tmp_path / "cell.toml").write_text('stages = ["pipeline"]\n[hand_eye]\nfile = "he.yml"\n')
+    values = file_values(load_cell(tmp_path / "cell.toml"))
+    assert values["hand_eye.xyz_m"] == {"value": [0.001, -0.002, 0.081], "file": "hand_eye.file"}
+    rpy = np.radians(values["hand_eye.rpy_deg"]["value"])
+    R = Rotation.from_euler("xyz", rpy).as_matrix()
+    # the file's rotation, as OpenCV wrote it (R_cam2gripper, row by row)
+    R_file = np.array(
+        [[0.9998339894915752, -0.017497426768280488, -0.0050826679853662139],
+         [0.017452167204014265, 0.99980882658757675, -0.0088165830941496336],
+         [0.0052359638314195796, 0.0087264158771845016, 0.99994821583354732]]
+    )  # fmt: skip
+    np.testing.assert_allclose(R, R_file, atol=1e-9)

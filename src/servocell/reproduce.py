@@ -339,7 +339,7 @@ def run_scenarios(
     # recorded one), and what the folder is, before the first stage runs
     cfg_record = copy_config(out, config) if config is not None else None
     if config is not None:  # every parameter, for the report (which parses no cell file)
-        write_parameter_record(out, (out / CONFIG_COPY).read_bytes(), CONFIG_COPY)
+        write_parameter_record(out, (out / CONFIG_COPY).read_bytes(), CONFIG_COPY, config)
     record_folder(out, "user-cell" if cfg_record is not None else "reproduction", cfg_record)
     written: dict[str, Any] = {}
 

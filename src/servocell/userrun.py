@@ -26,6 +26,7 @@ from types import MappingProxyType
 from typing import Any
 
 from servocell.cell import Cell
+from servocell.cell.quantity import significant
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
@@ -57,7 +58,7 @@ def _unused(stage: str, cell: Cell) -> dict[str, str]:
     out = dict(UNUSED[stage])
     if stage in SISO_STAGES and getattr(cell, stage).inner_loop == "joint":
         robot = "camera_robot" if stage == "camera_adjustment" else "tool_robot"
-        # cell.stages._siso_joint: the robot's model, payload, limits (and the camera
+        # scenarios.cell_stages._siso_joint: the robot's model, payload, limits (and the camera
         # robot's home) and the link mass error
         out.pop(robot, None)
         out.pop("disturbances", None)
@@ -118,7 +119,7 @@ def fields_record(
     }
 
 
-#: The fields a calibration file sets (cell.file.with_files), in the file's units (SI).
+#: The fields a calibration file sets (config.file.with_files), in the file's units (SI).
 _FILE_FIELDS = {
     "camera.file": (
         "camera.resolution_px",
@@ -133,19 +134,31 @@ _FILE_FIELDS["stereo.file"] = (*_FILE_FIELDS["camera.file"], "stereo.baseline_m"
 
 
 def file_values(cell: Cell) -> dict[str, dict[str, Any]]:
-    """The values the cell's calibration file gave, by field: ``{"value", "file"}``.
+    """The values the cell's calibration and hand-eye files gave: ``{"value", "file"}`` per field.
 
     The report shows them in the cell's parameters (its config copy names only the
     file, and the report reads nothing outside the output folder).
     """
-    source = "stereo.file" if cell.stereo.file else "camera.file" if cell.camera.file else None
-    if source is None:
-        return {}
     out = {}
-    for path in _FILE_FIELDS[source]:
+    source = "stereo.file" if cell.stereo.file else "camera.file" if cell.camera.file else None
+    for path in _FILE_FIELDS.get(source, ()):
         section, _, key = path.partition(".")
         value = getattr(getattr(cell, section), key)
         out[path] = {"value": list(value) if isinstance(value, tuple) else value, "file": source}
+    if cell.hand_eye.file is not None:
+        # the mounting the stages use is the file's pose (pipeline.scene.hand_eye_pose),
+        # in the file's keys: xyz in m, roll-pitch-yaw about fixed x, y, z in deg
+        from scipy.spatial.transform import Rotation
+
+        from servocell.camera.hand_eye_file import load_hand_eye
+
+        T = load_hand_eye(cell.hand_eye.file)
+        rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)
+        out["hand_eye.xyz_m"] = {
+            "value": [significant(v) for v in T[:3, 3]],
+            "file": "hand_eye.file",
+        }
+        out["hand_eye.rpy_deg"] = {"value": [significant(v) for v in rpy], "file": "hand_eye.file"}
     return out
 
 

@@ -3,6 +3,7 @@
 import json
 import math
 import re
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +11,8 @@ from servocell.config.fields import fields
 from servocell.config.file import ConfigError
 from servocell.config.record import write_parameter_record
 from servocell.report.cell_params import cell_parameters_html
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 CONFIG = """name = "thirty"
 stages = ["camera_adjustment"]
@@ -120,3 +123,24 @@ def test_a_missing_or_malformed_record_is_said_and_an_invalid_cell_never_recorde
         assert "cannot be shown" in html and '<th class="key"' not in html, bad
     (tmp_path / "cell-parameters.json").write_text("[1, 2]")
     assert "cannot be shown" in cell_parameters_html(tmp_path)
+
+
+def test_a_calibration_file_gives_the_derived_values_the_run_used(tmp_path):
+    """With the cell file the run read, an unset angle of view is the file camera's.
+
+    The IMX290 file: 1920 px wide, fx = 2758.6 px, so 2 atan(960 / 2758.6) = 38.37 deg
+    (the defaults' 2.8 mm on the pitch would give 67.08 deg).
+    """
+    import yaml
+
+    from servocell.config.record import parameter_record
+
+    cell_file = EXAMPLES / "urdf_camera_cell.toml"
+    info = yaml.safe_load((EXAMPLES / "cameras" / "imx290_8mm.yaml").read_text())
+    fx, width = info["camera_matrix"]["data"][0], info["image_width"]
+    expected = 2 * math.degrees(math.atan(width / 2 / fx))
+    record = parameter_record(cell_file.read_bytes(), "config.toml", cell_file)
+    camera = next(s for s in record["sections"] if s["section"] == "camera")
+    aov = next(r for r in camera["rows"] if r["key"] == "angle_of_view_deg")
+    assert expected == pytest.approx(38.37, abs=0.01)
+    assert aov["value"] is None and aov["derived"] == pytest.approx(expected, rel=1e-5)

@@ -189,3 +189,14 @@ def test_with_outputs_renames_ports_and_keeps_or_drops_the_others():
     traj = sim.simulate(only, t_final=0.01, dt=1e-3, inputs={"r": [1.0, 2.0]})
     np.testing.assert_allclose(traj.outputs["out"][:, -1], [6.0, 12.0])
     assert loop.output_map.keys() == {"y", "mid"}  # the original is unchanged
+
+
+def test_with_outputs_refuses_an_unknown_output_and_a_name_it_would_lose():
+    loop = sim.Diagram(
+        [sim.Gain(2.0, name="a")], inputs={"r": "a.u"}, outputs={"y": "a.y", "z": "a.y"}
+    )
+    with pytest.raises(InputError, match="an output of"):
+        loop.with_outputs({"out": "missing"})
+    with pytest.raises(InputError, match="a name no kept output has"):
+        loop.with_outputs({"z": "y"})  # z is kept (not renamed): one of the two lost
+    assert loop.with_outputs({"z": "y"}, keep=False).output_map == {"z": loop.output_map["y"]}

@@ -127,7 +127,9 @@ def load_cell_camera(path: Path | str) -> CellCamera:
 
 
 def load_cell_stereo(path: Path | str) -> CellStereo:
-    """An OpenCV stereo calibration (:func:`load_stereo_calibration`) as the cell's rig.
+    """An OpenCV stereo calibration as the cell's rig.
+
+    Read by :func:`~servocell.camera.stereo_file.load_stereo_calibration`.
 
     The cell's rig is two alike cameras with parallel axes: the baseline is ``|T|``
     and the camera the mean of the two (matrices and distortion coefficients), after

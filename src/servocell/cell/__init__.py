@@ -1,7 +1,7 @@
-"""The user's cell: one typed description that every stage, sweep and report reads.
+"""The user's cell: one typed description that every stage and sweep reads.
 
-The data model only, at the bottom of the package beside the models (it imports
-nothing but the standard library and numpy):
+The data model only, at the bottom of the package beside the models (layer 1: it
+imports nothing of servocell but :mod:`servocell.transforms`):
 
 - :mod:`~servocell.cell.model`: :class:`Cell` and its sections (frozen dataclasses of
   SI values, each field with its unit, range and description);

@@ -2,7 +2,7 @@
 
 Pixel pitch, angle of view and poses, pure functions of the cell's values; the
 models built from them (the camera, the 6-DOF scene) are
-:func:`servocell.pipeline.scene.camera_model` and
+:func:`servocell.camera.cell_camera.camera_model` and
 :func:`servocell.pipeline.scene.cell_scene`, so every stage sees the same camera and
 the same layout.
 """

@@ -7,7 +7,7 @@ the cell's dataclasses (:data:`CellConfig`), so the file, the schema and the cel
 cannot drift apart. Validation is strict (``true`` is not 1, ``"7"`` is not a
 number, ``7.0`` is not a whole number), with the field's range on every number;
 the cross-field checks that need no model are in :func:`check_cell`, those that
-need the robots and cameras in :mod:`servocell.cell.preflight`. Every error is a
+need the robots and cameras in :mod:`servocell.preflight`. Every error is a
 :class:`ConfigError` naming the field by its dotted file path.
 """
 
@@ -223,7 +223,8 @@ def parse_cell(
         files; :func:`check_cell`) and take the camera's values from ``camera.file``
         or ``stereo.file`` (:func:`with_files`). ``False`` validates the schema, types, ranges and
         cross-field rules only, opening and stat'ing nothing: for a file that is only
-        described (the report of a received folder), never run.
+        described (the run's record of its parameters, :mod:`servocell.config.record`),
+        never run.
 
     Raises
     ------

@@ -21,7 +21,7 @@ from typing import Any
 from servocell.cell.model import SECTIONS, STAGES, Cell
 from servocell.cell.scene import angle_of_view, pixel_pitch
 from servocell.config.fields import FieldInfo, fields
-from servocell.config.file import ConfigError, parse_cell, to_file_dict
+from servocell.config.file import ConfigError, parse_cell, resolve_paths, to_file_dict
 from servocell.io import atomic_write_json, parse_toml, to_jsonable
 from servocell.manifest import CELL_PARAMETERS_FILE, CELL_PARAMETERS_FORMAT
 
@@ -94,8 +94,15 @@ def cell_parameters(data: bytes, where: str = "config.toml") -> CellParameters:
     return CellParameters(cell, given)
 
 
-def parameter_record(data: bytes, copy_name: str = "config.toml") -> dict[str, Any]:
+def parameter_record(
+    data: bytes, copy_name: str = "config.toml", source: Path | str | None = None
+) -> dict[str, Any]:
     """The JSON record of a config copy's parameters (see the module docstring).
+
+    ``source``: the cell file the run read. Its calibration files (relative to it)
+    then give what the stages derive for an unset field (the angle of view from the
+    file's focal length, its principal point), as the run saw them; the values the
+    files give are the stages' record (``from_files``), not the copy's.
 
     Returns
     -------
@@ -107,6 +114,11 @@ def parameter_record(data: bytes, copy_name: str = "config.toml") -> dict[str, A
         ``derived``.
     """
     params = cell_parameters(data, copy_name)
+    if source is not None:
+        ran = parse_cell(
+            resolve_paths(params.given, Path(source).resolve().parent), allow_xacro=True
+        )
+        params.derived = _derived(ran)
     sections = []
     for section, rows in params.rows.items():
         doc = (
@@ -139,6 +151,9 @@ def parameter_record(data: bytes, copy_name: str = "config.toml") -> dict[str, A
     }
 
 
-def write_parameter_record(out_dir: Path | str, data: bytes, copy_name: str) -> None:
+def write_parameter_record(
+    out_dir: Path | str, data: bytes, copy_name: str, source: Path | str | None = None
+) -> None:
     """Write :func:`parameter_record` of the copy's bytes as ``out_dir/cell-parameters.json``."""
-    atomic_write_json(Path(out_dir) / CELL_PARAMETERS_FILE, parameter_record(data, copy_name))
+    record = parameter_record(data, copy_name, source)
+    atomic_write_json(Path(out_dir) / CELL_PARAMETERS_FILE, record)

@@ -192,9 +192,12 @@ def vs_cell_diagram(
         ``q_link``, ``qd``, ``u``), named ``joint_loop``.
     camera : StereoFeatureCamera
     laws : sequence
-        One per run (:mod:`servocell.loops.vs_laws`: :class:`StereoIBVS`,
-        :class:`StereoPBVS`, :class:`StereoHybrid`, :class:`YoulaImageLaw`,
-        :class:`YoulaPoseLaw`).
+        One per run (:mod:`servocell.loops.vs_laws`:
+        :class:`~servocell.loops.vs_laws.StereoIBVS`,
+        :class:`~servocell.loops.vs_laws.StereoPBVS`,
+        :class:`~servocell.loops.vs_laws.StereoHybrid`,
+        :class:`~servocell.loops.vs_laws.YoulaImageLaw`,
+        :class:`~servocell.loops.vs_laws.YoulaPoseLaw`).
     cell : EyeInHand or EyeToHand
         The model geometry for the twist-to-joint-rate map.
     limits : JointLimits or None

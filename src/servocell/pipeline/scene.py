@@ -571,7 +571,6 @@ def cell_scene(cell: Cell) -> CellScene:
     fields. The camera is the user's: lens distortion, read noise, latency and the
     calibration's error.
     """
-    from servocell.pipeline.scene import CellScene
 
     def deg(x: float) -> float:
         return in_file_unit(x, "deg")

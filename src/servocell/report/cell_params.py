@@ -33,7 +33,7 @@ def _unit(unit: str) -> str:
 
 
 def _row_html(row: Mapping[str, Any], from_files: Mapping[str, Any]) -> str:
-    key, doc, unit = str(row["key"]), str(row.get("doc", "")), str(row.get("unit", ""))
+    key, doc, unit = str(row["key"]), str(row.get("doc") or ""), str(row.get("unit") or "")
     is_set, value = bool(row.get("set")), row.get("value")
     given = from_files.get(str(row.get("path", "")))
     head = f'<tr><th class="key" title="{escape(doc)}">{escape(key)}</th>'
@@ -126,7 +126,7 @@ def cell_parameters_html(out_dir: Path, from_files: Mapping[str, Any] | None = N
         k = sum(bool(r.get("set")) for r in sec["rows"])
         parts.append(
             f'<h3 id="{SECTION_ID}-{escape(section or "top")}">{head}</h3>'
-            f'<p class="meta">{escape(str(sec.get("doc", "")))} \u00b7 {k} of '
+            f'<p class="meta">{escape(str(sec.get("doc") or ""))} \u00b7 {k} of '
             f"{len(sec['rows'])} set by the file</p>"
         )
         parts.append(_table(sec["rows"], from_files or {}))

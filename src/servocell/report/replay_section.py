@@ -1,7 +1,7 @@
 """The report's 3-D replay section: each 6-DOF stage's run, played in the page.
 
 Reads each stage's ``<id>-replay.json`` (:mod:`servocell.replay`, written at run time)
-through :func:`servocell.folder.read_replay`, embeds it as JSON data, and
+through :func:`servocell.replay.read_replay`, embeds it as JSON data, and
 once per page the viewer (``replay.js``, beside this file) with three.js, bundled
 by ``make js`` from npm into ``vendor/three.bundle.js`` with its ``LICENSE`` (shown
 in the page). Nothing is fetched: the page works offline. Beside the 3-D view, the

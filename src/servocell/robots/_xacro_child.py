@@ -1,4 +1,6 @@
-"""Expand one xacro file in a confined child process (run by :mod:`servocell.robots.xacro`).
+"""Expand one xacro file in a confined child process.
+
+Run by :mod:`servocell.robots.xacro_sandbox`.
 
 A xacro file is a program (its ``${...}`` expressions are Python), so this script is
 run as ``python -I <this file>`` with an empty environment, a fresh temporary working

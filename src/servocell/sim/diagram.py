@@ -170,9 +170,15 @@ class Diagram(Block):
         that reads a few drops the rest); with ``keep`` the other outputs stay, those
         renamed leave under their old names.
         """
+        for old in names.values():
+            if old not in self.output_map:
+                raise InputError(f"{self.name}.{old}", f"an output of {self.name}", old)
         outputs = (
             {k: v for k, v in self.output_map.items() if k not in names.values()} if keep else {}
         )
+        for new in names:
+            if new in outputs:  # one of the two would be silently lost
+                raise InputError(new, "a name no kept output has", new)
         outputs |= {new: self.output_map[old] for new, old in names.items()}
         return Diagram(
             list(self.blocks.values()),

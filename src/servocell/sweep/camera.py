@@ -176,7 +176,7 @@ def evaluate(
     """Simulate a chunk and measure every metric of :data:`METRICS`, each (B,).
 
     Figures of unstable runs are NaN (never written to JSON); ``left_view`` is True for
-    them, as in :func:`servocell.scenarios.camera_adjustment._run_metrics`.
+    them, as in :func:`servocell.scenarios.camera_adjustment.camera_run_metrics`.
     """
     traj = simulate_chunk(settings, params, rngs)
     p = loop_params(params)

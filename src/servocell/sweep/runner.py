@@ -21,9 +21,10 @@ the parent expands it once, and each chunk carries the URDF texts to its worker
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import functools
 import gc
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -229,26 +230,33 @@ class _LocalBackend:
             self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
-def new_client(*args: Any, **kwargs: Any):
-    """``distributed.Client(*args, **kwargs)``, with no garbage collection while it starts.
+@contextlib.contextmanager
+def no_collection_while_starting() -> Iterator[None]:
+    """Collect the garbage, then keep the collector off while a Dask client or cluster starts.
 
     distributed's ``LoopRunner`` holds one process-wide, non-reentrant lock while it
-    starts a client's event loop, and a client whose connection failed (``--dask``
-    given a refused address) is only freed by the cyclic garbage collector, its
-    ``__del__`` closing it under that same lock. A collection that runs inside the
-    start finalizes it there, and the process waits on itself forever (it hung the
-    test suite). So collect first, and not during.
+    starts an event loop (a ``Client``, a ``LocalCluster``), and a client whose
+    connection failed (``--dask`` given a refused address) is only freed by the cyclic
+    garbage collector, its ``__del__`` closing it under that same lock. A collection
+    that runs inside a start finalizes it there, and the process waits on itself
+    forever (it hung the test suite). So collect first, and not during.
     """
-    from distributed import Client
-
     gc.collect()
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return Client(*args, **kwargs)
+        yield
     finally:
         if enabled:
             gc.enable()
+
+
+def new_client(*args: Any, **kwargs: Any):
+    """``distributed.Client(*args, **kwargs)``, under :func:`no_collection_while_starting`."""
+    from distributed import Client
+
+    with no_collection_while_starting():
+        return Client(*args, **kwargs)
 
 
 class _DaskBackend:
@@ -264,14 +272,15 @@ class _DaskBackend:
         self.cluster = None
         if address == "local":
             try:
-                self.cluster = LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host=host,
-                    dashboard_address=f"{host}:0",  # a free port: never collides
-                    silence_logs=40,
-                )
+                with no_collection_while_starting():
+                    self.cluster = LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        host=host,
+                        dashboard_address=f"{host}:0",  # a free port: never collides
+                        silence_logs=40,
+                    )
             except Exception as exc:  # an address this machine does not have
                 raise InputError(
                     "--dask-host", "an interface address of this machine", host

@@ -18,8 +18,6 @@ from servocell.robots.models.build import (
     drive_params,
 )
 
-_DEG = np.pi / 180.0
-
 #: (d m, a m, alpha deg, offset deg, lower limit deg, upper limit deg)
 #:
 #: Joint-limit signs checked against the ROS-I xacro (and kept as they are): in this

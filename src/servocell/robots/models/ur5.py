@@ -31,8 +31,6 @@ from servocell.robots.dynamics import (
 )
 from servocell.robots.models.build import cylinder_inertia, dh_links, dh_robot, drive_params
 
-_DEG = np.pi / 180.0
-
 #: (d m, a m, alpha deg, offset deg, lower limit deg, upper limit deg), UR's table.
 DH_TABLE: tuple[tuple[float, float, float, float, float, float], ...] = (
     (0.089159, 0.0, 90.0, 0.0, -360.0, 360.0),
