@@ -88,6 +88,7 @@ def test_a_noise_study_of_up_to_20_frame_counts_runs(tmp_path, count):
 def test_the_timings_it_can_simulate_pass_the_preflight():
     from servocell.config import parse_cell
     from servocell.preflight import preflight
+    from servocell.scenarios.cell_stages import stage_params
 
     # a long mean of frames or a long latency may destabilise a law: a result (an
     # unstable run), not a refusal (tests/scenarios/test_vs_6dof_unstable.py); a rate
@@ -100,7 +101,12 @@ def test_the_timings_it_can_simulate_pass_the_preflight():
         {"frame_rate_hz": 30.0},
         {"frame_rate_hz": 15.0, "latency_frames": 10},
     ):
-        preflight(parse_cell({"stages": ["vs_6dof"], "camera": camera}))
+        cell = parse_cell({"stages": ["vs_6dof"], "camera": camera})
+        preflight(cell)  # refuses by raising
+        # the stage runs with the camera's timing, not a replacement
+        params = stage_params(cell, "vs_6dof")
+        assert params["latency_frames"] == cell.camera.latency_frames, camera
+        assert params["frames_averaged"] == cell.camera.frames_averaged, camera
 
 
 def test_a_hand_eye_path_too_long_is_not_blamed_on_out(tmp_path):

@@ -217,7 +217,7 @@ def test_a_hand_eye_file_gives_the_mounting_the_report_shows(tmp_path):
     from scipy.spatial.transform import Rotation
 
     from servocell.config import load_cell
-    from servocell.userrun import file_values
+    from servocell.config.record import file_values
 
     data = Path(__file__).parent / "camera" / "data" / "hand_eye.yml"
     shutil.copy(data, tmp_path / "he.yml")

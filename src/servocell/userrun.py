@@ -26,7 +26,6 @@ from types import MappingProxyType
 from typing import Any
 
 from servocell.cell import Cell
-from servocell.cell.quantity import significant
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
@@ -115,51 +114,7 @@ def fields_record(
         "read": read,
         "unused": skipped,
         "robots": robots,
-        "from_files": file_values(cell),
     }
-
-
-#: The fields a calibration file sets (config.file.with_files), in the file's units (SI).
-_FILE_FIELDS = {
-    "camera.file": (
-        "camera.resolution_px",
-        "camera.fu_m",
-        "camera.fv_m",
-        "camera.principal_point_px",
-        "camera.skew",
-        "camera.distortion",
-    ),
-}
-_FILE_FIELDS["stereo.file"] = (*_FILE_FIELDS["camera.file"], "stereo.baseline_m")
-
-
-def file_values(cell: Cell) -> dict[str, dict[str, Any]]:
-    """The values the cell's calibration and hand-eye files gave: ``{"value", "file"}`` per field.
-
-    The report shows them in the cell's parameters (its config copy names only the
-    file, and the report reads nothing outside the output folder).
-    """
-    out = {}
-    source = "stereo.file" if cell.stereo.file else "camera.file" if cell.camera.file else None
-    for path in _FILE_FIELDS.get(source, ()):
-        section, _, key = path.partition(".")
-        value = getattr(getattr(cell, section), key)
-        out[path] = {"value": list(value) if isinstance(value, tuple) else value, "file": source}
-    if cell.hand_eye.file is not None:
-        # the mounting the stages use is the file's pose (pipeline.scene.hand_eye_pose),
-        # in the file's keys: xyz in m, roll-pitch-yaw about fixed x, y, z in deg
-        from scipy.spatial.transform import Rotation
-
-        from servocell.camera.hand_eye_file import load_hand_eye
-
-        T = load_hand_eye(cell.hand_eye.file)
-        rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)
-        out["hand_eye.xyz_m"] = {
-            "value": [significant(v) for v in T[:3, 3]],
-            "file": "hand_eye.file",
-        }
-        out["hand_eye.rpy_deg"] = {"value": [significant(v) for v in rpy], "file": "hand_eye.file"}
-    return out
 
 
 def failure_record(exc: BaseException, stage: str) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from servocell.cli import app
 from servocell.pipeline.scene import cell_scene
 from servocell.preflight import preflight
 from servocell.scenarios.cell_stages import stage_params
+from servocell.userrun import scenarios_for
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),
@@ -75,7 +76,12 @@ def test_sampled_stages_step_on_the_frame_period(stage, rate):
 
 @pytest.mark.parametrize("rate", RATES)
 def test_every_stage_passes_the_preflight_at_any_rate(rate):
-    preflight(_cell(rate, stages=STAGES, **{"camera.latency_frames": 10}))
+    cell = _cell(rate, stages=STAGES, **{"camera.latency_frames": 10})
+    preflight(cell)  # refuses by raising
+    # and every stage is then run at that rate and latency
+    chosen = scenarios_for(cell)
+    assert [sc.id for sc in chosen] == [f"{cell.name}-{s.replace('_', '-')}" for s in STAGES]
+    assert chosen[STAGES.index("vs_6dof")].params["latency_frames"] == 10
 
 
 def _metrics(stage: str, cell: Cell) -> dict:

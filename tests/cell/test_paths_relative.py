@@ -137,7 +137,10 @@ def test_a_sweeps_base_cell_paths_are_relative_to_the_base_cell(elsewhere):
         "low = 5e-7\nhigh = 4e-6\n",
         encoding="utf-8",
     )
-    load_sweep(elsewhere / "sweep.toml")  # the base cell is checked: its hand-eye file found
+    cfg = load_sweep(elsewhere / "sweep.toml")  # the base cell is checked: its hand-eye file found
+    base = Path(cfg.settings["cell"])
+    assert base == (elsewhere / "cells" / "base.toml").resolve()
+    assert Path(load_cell(base).hand_eye.file) == (elsewhere / "cells" / "he.yml").resolve()
 
 
 def test_the_config_copy_of_a_run_still_parses(elsewhere, tmp_path):

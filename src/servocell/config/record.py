@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from servocell.cell.model import SECTIONS, STAGES, Cell
+from servocell.cell.quantity import significant
 from servocell.cell.scene import angle_of_view, pixel_pitch
 from servocell.config.fields import FieldInfo, fields
 from servocell.config.file import ConfigError, parse_cell, resolve_paths, to_file_dict
@@ -28,6 +29,7 @@ from servocell.manifest import CELL_PARAMETERS_FILE, CELL_PARAMETERS_FORMAT
 __all__ = [
     "CellParameters",
     "cell_parameters",
+    "file_values",
     "parameter_record",
     "write_parameter_record",
 ]
@@ -75,6 +77,50 @@ def _derived(cell: Cell) -> dict[str, Any]:
     }
 
 
+#: The fields a calibration file sets (config.file.with_files), in the file's units (SI).
+_FILE_FIELDS = {
+    "camera.file": (
+        "camera.resolution_px",
+        "camera.fu_m",
+        "camera.fv_m",
+        "camera.principal_point_px",
+        "camera.skew",
+        "camera.distortion",
+    ),
+}
+_FILE_FIELDS["stereo.file"] = (*_FILE_FIELDS["camera.file"], "stereo.baseline_m")
+
+
+def file_values(cell: Cell) -> dict[str, dict[str, Any]]:
+    """The values the cell's calibration and hand-eye files gave: ``{"value", "file"}`` per field.
+
+    The report shows them in the cell's parameters with the file as their source (the
+    config copy names only the file, and the report reads nothing outside the output
+    folder).
+    """
+    out = {}
+    source = "stereo.file" if cell.stereo.file else "camera.file" if cell.camera.file else None
+    for path in _FILE_FIELDS.get(source, ()):
+        section, _, key = path.partition(".")
+        value = getattr(getattr(cell, section), key)
+        out[path] = {"value": list(value) if isinstance(value, tuple) else value, "file": source}
+    if cell.hand_eye.file is not None:
+        # the mounting the stages use is the file's pose (pipeline.scene.hand_eye_pose),
+        # in the file's keys: xyz in m, roll-pitch-yaw about fixed x, y, z in deg
+        from scipy.spatial.transform import Rotation
+
+        from servocell.camera.hand_eye_file import load_hand_eye
+
+        T = load_hand_eye(cell.hand_eye.file)
+        rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)
+        out["hand_eye.xyz_m"] = {
+            "value": [significant(v) for v in T[:3, 3]],
+            "file": "hand_eye.file",
+        }
+        out["hand_eye.rpy_deg"] = {"value": [significant(v) for v in rpy], "file": "hand_eye.file"}
+    return out
+
+
 def cell_parameters(data: bytes, where: str = "config.toml") -> CellParameters:
     """The cell of a config copy's bytes, validated as ``servocell run`` did, files aside.
 
@@ -99,10 +145,10 @@ def parameter_record(
 ) -> dict[str, Any]:
     """The JSON record of a config copy's parameters (see the module docstring).
 
-    ``source``: the cell file the run read. Its calibration files (relative to it)
-    then give what the stages derive for an unset field (the angle of view from the
-    file's focal length, its principal point), as the run saw them; the values the
-    files give are the stages' record (``from_files``), not the copy's.
+    ``source``: the cell file the run read. Its calibration and hand-eye files
+    (relative to it) then give the values they set (``from_files``,
+    :func:`file_values`) and what the stages derive for an unset field (the angle of
+    view from the file's focal length), as the run saw them.
 
     Returns
     -------
@@ -111,14 +157,16 @@ def parameter_record(
         runs) and ``sections``: per section ``section`` (``""``: top level), ``doc``,
         ``is_stage`` and ``rows`` of ``key``, ``path``, ``value`` (file unit, None
         unset), ``unit``, ``doc``, ``set`` and, for an unset field the stages derive,
-        ``derived``.
+        ``derived``; ``from_files`` (:func:`file_values`).
     """
     params = cell_parameters(data, copy_name)
+    from_files: dict[str, dict[str, Any]] = {}
     if source is not None:
         ran = parse_cell(
             resolve_paths(params.given, Path(source).resolve().parent), allow_xacro=True
         )
         params.derived = _derived(ran)
+        from_files = file_values(ran)
     sections = []
     for section, rows in params.rows.items():
         doc = (
@@ -148,6 +196,7 @@ def parameter_record(
         "copy": copy_name,
         "stages": list(params.cell.stages),
         "sections": sections,
+        "from_files": from_files,
     }
 
 

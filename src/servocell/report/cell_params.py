@@ -25,7 +25,6 @@ __all__ = ["cell_parameters_html"]
 
 #: the id of the report section (for links)
 SECTION_ID = "cell-parameters"
-RECORD_FILE, RECORD_FORMAT = CELL_PARAMETERS_FILE, CELL_PARAMETERS_FORMAT
 
 
 def _unit(unit: str) -> str:
@@ -62,13 +61,15 @@ def _table(rows: list[Mapping[str, Any]], from_files: Mapping[str, Any]) -> str:
 
 def _usable(record: Any) -> str | None:
     """Why the record cannot be shown, or None (a foreign folder's file: every shape checked)."""
-    if not isinstance(record, Mapping) or record.get("format") != RECORD_FORMAT:
-        return f"not a record of cell parameters (format {RECORD_FORMAT!r} expected)"
+    if not isinstance(record, Mapping) or record.get("format") != CELL_PARAMETERS_FORMAT:
+        return f"not a record of cell parameters (format {CELL_PARAMETERS_FORMAT!r} expected)"
     if record.get("version") != 1:
         return f"version {record.get('version')!r} of the record (this servocell reads 1)"
     sections = record.get("sections")
     if not isinstance(sections, list) or not isinstance(record.get("stages"), list):
         return "no list of sections and stages"
+    if not isinstance(record.get("from_files", {}), Mapping):
+        return "its file values are not a table"
     for sec in sections:
         if not isinstance(sec, Mapping) or not isinstance(sec.get("rows"), list):
             return "a section without rows"
@@ -80,28 +81,28 @@ def _usable(record: Any) -> str | None:
     return None
 
 
-def cell_parameters_html(out_dir: Path, from_files: Mapping[str, Any] | None = None) -> str:
+def cell_parameters_html(out_dir: Path) -> str:
     """The report section: a table per section of the cell (every key, value, unit, source).
 
-    Reads the folder's own ``cell-parameters.json`` (:func:`servocell.folder.read_folder_json`).
-    ``from_files``: the values a calibration file gave (the run's record,
-    :func:`servocell.userrun.file_values`), shown with the file as their source.
+    Reads the folder's own ``cell-parameters.json`` (:func:`servocell.folder.read_folder_json`);
+    the values a calibration or hand-eye file gave (its ``from_files``,
+    :func:`servocell.config.record.file_values`) are shown with the file as their source.
     """
     parts = [f'<section id="{SECTION_ID}"><h2>Cell parameters</h2>']
     try:
-        record = read_folder_json(out_dir, RECORD_FILE)
+        record = read_folder_json(out_dir, CELL_PARAMETERS_FILE)
         problem = "missing" if record is None else _usable(record)
     except (FolderFileRefused, OutputFileError) as err:
         problem = str(err)
     if problem == "missing":
         parts.append(
-            f'<p class="missing">No record of the cell\'s parameters (<code>{RECORD_FILE}'
+            f'<p class="missing">No record of the cell\'s parameters (<code>{CELL_PARAMETERS_FILE}'
             "</code>) in this folder: the cell's parameters are unknown here.</p></section>"
         )
         return "".join(parts)
     if problem is not None:
         parts.append(
-            f'<p class="missing">The record <code>{RECORD_FILE}</code> cannot be shown: '
+            f'<p class="missing">The record <code>{CELL_PARAMETERS_FILE}</code> cannot be shown: '
             f"{escape(problem)}.</p></section>"
         )
         return "".join(parts)
@@ -129,6 +130,6 @@ def cell_parameters_html(out_dir: Path, from_files: Mapping[str, Any] | None = N
             f'<p class="meta">{escape(str(sec.get("doc") or ""))} \u00b7 {k} of '
             f"{len(sec['rows'])} set by the file</p>"
         )
-        parts.append(_table(sec["rows"], from_files or {}))
+        parts.append(_table(sec["rows"], record.get("from_files", {})))
     parts.append("</section>")
     return "".join(parts)

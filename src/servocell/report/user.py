@@ -215,18 +215,6 @@ def _config_section(copy: _ConfigCopy) -> str:
     return "".join(parts)
 
 
-def _params_section(out_dir: Path, records: Mapping[str, Any]) -> str:
-    from_files = next(
-        (
-            r["from_files"]
-            for r in records.values()
-            if isinstance(r, Mapping) and isinstance(r.get("from_files"), Mapping)
-        ),
-        {},
-    )
-    return cell_parameters_html(out_dir, from_files)
-
-
 def _given(copy: _ConfigCopy) -> dict[str, Any] | None:
     """The copy's TOML tables as written (what the file sets), or ``None``."""
     if copy.data is None:
@@ -402,7 +390,7 @@ def build_user_report(
         "<p>A user cell run by <code>servocell run</code>: the stages of the configuration "
         "below, simulated with the user's parameters; the metrics are those of "
         "<code>metrics.json</code> in this folder.</p></header>\n"
-        f"{summary}\n{layout_html}\n{replay_html}\n{_params_section(out_dir, records)}\n"
+        f"{summary}\n{layout_html}\n{replay_html}\n{cell_parameters_html(out_dir)}\n"
         f"{_config_section(copy)}\n" + "\n".join(sections) + "\n</main>"
         '<a class="to-contents" href="#contents">\u2191 contents</a></body></html>\n'
     )
