@@ -162,9 +162,7 @@ def move_energy(dynamics, q0, q1, duration: float, n: int = 200) -> float:
     """``integral sum_i |tau_i qd_i| dt``, J, over a quintic move (200 samples)."""
     t = np.linspace(0.0, duration, n)
     q, qd, qdd = quintic(q0, q1, duration, t)
-    power = np.array(
-        [np.sum(np.abs(dynamics.inverse(q[k], qd[k], qdd[k]) * qd[k])) for k in range(n)]
-    )
+    power = np.sum(np.abs(dynamics.inverse_batch(q, qd, qdd) * qd), axis=1)
     return float(np.trapezoid(power, t))
 
 

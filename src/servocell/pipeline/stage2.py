@@ -136,18 +136,22 @@ class Stage2Result:
 
 
 def _seen(scene: CellScene, camera: np.ndarray | None, T_world_camera: np.ndarray) -> np.ndarray:
-    """Noise-free reference features (16,) as the estimator sees them from a true pose.
+    """Noise-free reference features (n, 16) as the estimator sees them from true poses.
 
-    Through the true camera (10,) and undistorted with the calibration; ``camera``
-    None and no lens distortion: the pinhole features of :func:`features`.
+    ``T_world_camera`` (n, 4, 4): through the true camera (10,) and undistorted with
+    the calibration; ``camera`` None and no lens distortion: the pinhole features of
+    :func:`features`. All poses' points go through the lens in one call: the same
+    element-wise arithmetic as pose by pose, so the same bits.
     """
+    n, refs = len(T_world_camera), scene.reference_points
     if camera is None and not any(scene.cell.camera.distortion):
-        return features(scene, T_world_camera, scene.reference_points)
+        return np.array([features(scene, T, refs) for T in T_world_camera]).reshape(n, -1)
     cam = camera_vector(scene.lens.camera) if camera is None else camera
-    pc = tr.apply(tr.invert(T_world_camera), scene.reference_points)
+    pc = np.concatenate([tr.apply(tr.invert(T), refs) for T in T_world_camera])
     f = sg.lens_features(cam, scene.stereo.baseline, pc.T, symbolic=False)
-    model = camera_vector(scene.lens.camera)
-    return sg.undistort_features(model, f) if any(scene.cell.camera.distortion) else f
+    if any(scene.cell.camera.distortion):
+        f = sg.undistort_features(camera_vector(scene.lens.camera), f)
+    return f.reshape(n, -1)
 
 
 def image_jacobian(scene: CellScene, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -372,9 +376,7 @@ def run_stage2_batch(
         T_all = true_pose(q_all[b])
         pos = np.linalg.norm(T_all[:, :3, 3] - T_ref[:3, 3], axis=1) * 1e3
         ang = np.degrees([tr.rotation_angle(T[:3, :3], T_ref[:3, :3]) for T in T_all])
-        img = np.array(
-            [np.sqrt(np.mean((_seen(scene, cam[b], T)[rows] - p_R[b, rows]) ** 2)) for T in T_all]
-        )
+        img = np.sqrt(np.mean((_seen(scene, cam[b], T_all)[:, rows] - p_R[b, rows]) ** 2, axis=1))
         Jt = twist_jacobian(scene, T_ref)
         results.append(
             Stage2Result(
