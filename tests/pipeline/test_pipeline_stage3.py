@@ -119,3 +119,19 @@ def test_stacked_kabsch_is_bit_identical_to_kabsch_per_measurement():
     got = kabsch_stack(pts, meas)
     for k in range(len(meas)):
         assert np.array_equal(got[k], kabsch(pts, meas[k]))
+
+
+def test_stacked_tool_poses_are_the_bits_of_one_set_at_a_time():
+    # the budget's finite differences (2 x 12 feature vectors) go through one stacked
+    # call; each pose must be what triangulating and fitting that set alone gives
+    from servocell.pipeline.sensing import features, triangulate
+    from servocell.pipeline.stage3 import tool_poses_from_features
+
+    scene = default_scene()
+    T_cam = viewpoint_pose(scene.square_centre, 0.6, math.radians(30.0), math.radians(50.0))
+    f0 = features(scene, T_cam, tr.apply(scene.tool_target, scene.markers_in_tool))
+    feats = f0 + np.random.default_rng(3).normal(0.0, 0.5, (24, f0.size))
+    stacked = tool_poses_from_features(scene, T_cam, feats)
+    for f, T in zip(feats, stacked, strict=True):
+        alone = kabsch(scene.markers_in_tool, triangulate(scene, T_cam, f))
+        assert np.array_equal(T, alone)

@@ -42,7 +42,7 @@ from servocell.cell.scene import in_file_unit
 from servocell.pipeline.scene import MARKER_BACKGROUND_GREY, MARKER_FOREGROUND_GREY, CellScene
 from servocell.pipeline.sensing import centroid_sigma, features, marker_radius_px
 from servocell.pipeline.stage2 import image_jacobian
-from servocell.pipeline.stage3 import pose_jacobian_rank, tool_pose_from_features
+from servocell.pipeline.stage3 import pose_jacobian_rank, tool_poses_from_features
 from servocell.robots.ikine import pose_error
 
 __all__ = [
@@ -111,14 +111,12 @@ def tool_pose_covariance(
     """
     pts = tr.apply(T_tool, scene.markers_in_tool)
     f0 = features(scene, T_world_camera, pts)
-    h = 1e-4
-    A = np.empty((6, f0.size))
-    for i in range(f0.size):
-        df = np.zeros(f0.size)
-        df[i] = h
-        Tp = tool_pose_from_features(scene, T_world_camera, f0 + df)
-        Tm = tool_pose_from_features(scene, T_world_camera, f0 - df)
-        A[:, i] = (pose_error(T_tool, Tp) - pose_error(T_tool, Tm)) / (2.0 * h)
+    h, n = 1e-4, f0.size
+    step = h * np.eye(n)  # row i: h on feature i
+    T = tool_poses_from_features(scene, T_world_camera, np.concatenate([f0 + step, f0 - step]))
+    A = np.empty((6, n))
+    for i in range(n):
+        A[:, i] = (pose_error(T_tool, T[i]) - pose_error(T_tool, T[n + i])) / (2.0 * h)
     S = np.diag(np.repeat(np.asarray(sigma_px, float) ** 2, 4))
     return A @ S @ A.T
 

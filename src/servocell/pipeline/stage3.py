@@ -57,11 +57,11 @@ import numpy as np
 from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
-from servocell.geometry import kabsch, move_duration
+from servocell.geometry import kabsch_stack, move_duration
 from servocell.pipeline.cascade import cell_cascade, reused, robot_key, simulate_batch, time_grid
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
-from servocell.pipeline.sensing import centroid_sigma, marker_radius_px, triangulate
+from servocell.pipeline.sensing import centroid_sigma, marker_radius_px
 from servocell.pipeline.stage2 import link_scales
 
 __all__ = [
@@ -72,6 +72,7 @@ __all__ = [
     "stage3_diagram",
     "tool_move",
     "tool_pose_from_features",
+    "tool_poses_from_features",
 ]
 
 _DEG = np.pi / 180.0
@@ -144,8 +145,23 @@ def tool_pose_from_features(
     scene: CellScene, T_world_camera: np.ndarray, feats: np.ndarray
 ) -> np.ndarray:
     """Tool-point pose (4, 4) in the world from the markers' stereo features (4K,) px."""
-    pts = triangulate(scene, T_world_camera, feats)
-    return kabsch(scene.markers_in_tool, pts)
+    return tool_poses_from_features(scene, T_world_camera, np.asarray(feats, float)[None])[0]
+
+
+def tool_poses_from_features(
+    scene: CellScene, T_world_camera: np.ndarray, feats: np.ndarray
+) -> np.ndarray:
+    """:func:`tool_pose_from_features` of a stack of feature vectors (B, 4K) px: (B, 4, 4).
+
+    One triangulation of every point (element-wise, the same bits as point sets one
+    by one) and :func:`~servocell.geometry.kabsch_stack`; each set goes to the world
+    as :func:`~servocell.pipeline.sensing.triangulate` moves it.
+    """
+    f = np.asarray(feats, float)
+    pc = scene.stereo.triangulate(f.reshape(-1, 4)[:, :2], f.reshape(-1, 4)[:, 2:])
+    pts = pc.reshape(len(f), -1, 3)
+    world = np.array([tr.apply(T_world_camera, p) for p in pts])
+    return kabsch_stack(scene.markers_in_tool, world)
 
 
 def pose_jacobian_rank(points_tool: np.ndarray, tol: float = 1e-9) -> tuple[int, np.ndarray]:
