@@ -67,3 +67,12 @@ def test_batched_cells_equal_single_runs(result):
             assert value == pytest.approx(m[key], rel=1e-9, abs=1e-15), key
     assert cells[0]["goal_met"] == m["goal_met"]
     assert cells[1]["stage3_tool_position_error_m"] != cells[0]["stage3_tool_position_error_m"]
+
+
+def test_cells_do_not_depend_on_the_stage1_workers():
+    # stage 1 of four cells on two forked workers: the same cells as in this process,
+    # in the seeds' order
+    from servocell.pipeline.run import run_cells
+
+    seeds = [123, 7, 31, 5]
+    assert run_cells(seeds=seeds, workers=2) == run_cells(seeds=seeds, workers=1)

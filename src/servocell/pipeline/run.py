@@ -9,7 +9,9 @@ does not change the random draws of the others.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
+import multiprocessing as mp
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -17,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from servocell.cores import usable_cores
 from servocell.pipeline.budget import budget_vs_distance, precision_budget, two_marker_case
 from servocell.pipeline.scene import (
     CellScene,
@@ -27,7 +30,7 @@ from servocell.pipeline.scene import (
     true_mounting,
 )
 from servocell.pipeline.sensing import LEFT
-from servocell.pipeline.stage1 import Stage1Result, pattern_search
+from servocell.pipeline.stage1 import Stage1Result, Viewpoint, pattern_search
 from servocell.pipeline.stage2 import (
     Stage2Result,
     image_jacobian,
@@ -36,6 +39,7 @@ from servocell.pipeline.stage2 import (
     run_stage2_batch,
 )
 from servocell.pipeline.stage3 import Stage3Result, run_stage3, run_stage3_batch
+from servocell.workers import worker_init
 
 __all__ = ["PipelineResult", "run_cells", "run_pipeline"]
 
@@ -201,12 +205,16 @@ def run_cells(
     stage2_horizon_s: float = 2.0,
     stage3_settle_s: float = 2.0,
     engine: str = "auto",
+    workers: int | None = None,
 ) -> list[dict[str, Any]]:
     """A Monte Carlo of whole cells: one cell per seed, stages 2 and 3 each as one batch.
 
     Every cell draws exactly what :func:`run_pipeline` draws for its seed (the same
     streams in the same order), so cell ``i`` gives the stage results of
-    ``run_pipeline(scene, seeds[i])``; only stage 1 runs cell by cell.
+    ``run_pipeline(scene, seeds[i])``; only stage 1 runs cell by cell, on ``workers``
+    processes (default :func:`servocell.cores.usable_cores`; 1: in this process).
+    Each cell's stage 1 depends on its seed alone, so the results do not depend on
+    the number of workers.
 
     Returns
     -------
@@ -218,12 +226,11 @@ def run_cells(
     """
     scene = default_scene() if scene is None else scene
     cells = []
-    for seed in seeds:
+    for seed, best in zip(seeds, _stage1_bests(scene, seeds, workers), strict=True):
         ss = np.random.SeedSequence(int(seed))
-        r_mount, r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
+        r_mount, _r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
         X_true = true_mounting(scene, r_mount)
         cam = true_camera(scene, camera_rng(ss))
-        best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
         # the draws of run_stage2 and run_stage3, in their order
         delta = r2.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
         sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
@@ -275,3 +282,41 @@ def run_cells(
             }
         )
     return out
+
+
+#: The scene of a stage-1 worker process (inherited at the fork, never pickled).
+_WORKER_SCENE: list[CellScene] = []
+
+
+def _set_worker_scene(scene: CellScene) -> None:
+    worker_init(cores=1)  # one core each: the workers share the machine
+    _WORKER_SCENE[:] = [scene]
+
+
+def _stage1_best(seed: int, scene: CellScene | None = None) -> Viewpoint:
+    """Stage 1's chosen viewpoint of the cell of ``seed`` (its draws as run_pipeline's)."""
+    scene = _WORKER_SCENE[0] if scene is None else scene
+    ss = np.random.SeedSequence(int(seed))
+    _r_mount, r1, _r2, _r3 = (np.random.default_rng(s) for s in ss.spawn(4))
+    cam = true_camera(scene, camera_rng(ss))
+    return pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
+
+
+def _stage1_bests(scene: CellScene, seeds: Sequence[int], workers: int | None) -> list[Viewpoint]:
+    """:func:`_stage1_best` of every seed, in order, on up to ``workers`` processes.
+
+    Forked workers share the parent's scene and compiled builds as they are; a
+    worker per core, and none for fewer than two cells per worker (the fork and the
+    hand-back would cost more than they save).
+    """
+    n = usable_cores() if workers is None else int(workers)
+    n = min(n, len(seeds) // 2)
+    if n < 2:
+        return [_stage1_best(int(s), scene) for s in seeds]
+    with cf.ProcessPoolExecutor(
+        max_workers=n,
+        mp_context=mp.get_context("fork"),
+        initializer=_set_worker_scene,
+        initargs=(scene,),
+    ) as pool:
+        return list(pool.map(_stage1_best, [int(s) for s in seeds]))

@@ -66,6 +66,7 @@ import numpy as np
 from servocell import transforms as tr
 from servocell.camera import StereoCamera
 from servocell.cell.scene import in_file_unit
+from servocell.cores import usable_cores
 from servocell.errors import UnreachablePoseError
 from servocell.geometry import move_duration, quintic
 from servocell.imaging import (
@@ -339,20 +340,27 @@ def _evaluate(
     """:func:`evaluate_viewpoints` with ``draw(shape)`` giving each picture's normals."""
     out = [_locate(scene, az, el) for az, el in views]
     pending: dict[int, tuple[cf.Future | float, float]] = {}
-    for i, vp in enumerate(out):
-        if not vp.admissible:
-            continue
-        if not picture:
-            pending[i] = (vp.sigma_true, _true_r_min(scene, vp.T_camera))
-            continue
-        rendering = _render(scene, vp.T_camera, stereo)
+    shots = [i for i, vp in enumerate(out) if vp.admissible]
+    if not picture:
+        for i in shots:
+            pending[i] = (out[i].sigma_true, _true_r_min(scene, out[i].T_camera))
+        shots = []
+    # the renderings draw nothing at random: on the pool they come in order, side by
+    # side, while the noise of the first ones is drawn here and estimated there
+    poses = [out[i].T_camera for i in shots]
+    renderings = (
+        pool.map(_render, [scene] * len(poses), poses, [stereo] * len(poses))
+        if pool is not None
+        else (_render(scene, T, stereo) for T in poses)
+    )
+    for i, rendering in zip(shots, renderings, strict=True):
         image = _region_image(scene, rendering)
         draws = draw(np.shape(image))  # add_noise's draws, in stream order
         r_min = float(np.nanmin(rendering.radii_px))
         job = (
-            pool.submit(_estimate, image, vp.sigma_true, draws)
+            pool.submit(_estimate, image, out[i].sigma_true, draws)
             if pool is not None
-            else _estimate(image, vp.sigma_true, draws)
+            else _estimate(image, out[i].sigma_true, draws)
         )
         pending[i] = (job, r_min)
     for i, (job, r_min) in pending.items():
@@ -421,7 +429,7 @@ def pattern_search(
     # draws the noise of the pictures to come (numpy's draws and OpenCV's filters
     # release the GIL); the draws come in stream order and the ones never used are
     # undone, so the results and rng's final state are those of a serial search
-    with cf.ThreadPoolExecutor(max_workers=1) as pool, DrawAhead(rng) as draws:
+    with cf.ThreadPoolExecutor(max_workers=usable_cores()) as pool, DrawAhead(rng) as draws:
         az, el = (in_file_unit(a, "deg") for a in scene.cell.pipeline.start_view_rad)
         (current,) = evaluate([(az, el)], pool, draws)
         if not current.admissible:
