@@ -31,6 +31,7 @@ be just as valid, with q6 changed to match: a continuum has no "all solutions").
 from __future__ import annotations
 
 import itertools
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -148,10 +149,13 @@ def wrap_angle(x: np.ndarray) -> np.ndarray:
 
 def joint_copies_in_limits(qj: float, lo: float, hi: float) -> list[float]:
     """All ``qj + 2 pi k`` inside ``[lo, hi]`` (with a rounding slack), clipped."""
-    two_pi = 2.0 * np.pi
-    k_lo = int(np.ceil((lo - _LIMIT_TOL - qj) / two_pi))
-    k_hi = int(np.floor((hi + _LIMIT_TOL - qj) / two_pi))
-    return [float(np.clip(qj + two_pi * k, lo, hi)) for k in range(k_lo, k_hi + 1)]
+    # float arithmetic and min/max: np.clip's values, without its per-scalar overhead
+    # (the solver calls this 48 times a pose)
+    qj, lo, hi = float(qj), float(lo), float(hi)
+    two_pi = 2.0 * math.pi
+    k_lo = math.ceil((lo - _LIMIT_TOL - qj) / two_pi)
+    k_hi = math.floor((hi + _LIMIT_TOL - qj) / two_pi)
+    return [min(max(qj + two_pi * k, lo), hi) for k in range(k_lo, k_hi + 1)]
 
 
 def ikine_analytic(robot: DHRobot, T, *, q_ref=None) -> np.ndarray:
