@@ -99,3 +99,35 @@ def test_supersampling_on_a_boxs_planes_is_on_the_whole_frames():
     assert 0.0 < float(whole[0].sum()) < whole[0].size  # the disc's rim is in the box
     np.testing.assert_array_equal(own[0], whole[0])
     assert own[1:] == whole[1:]
+
+
+def test_the_markers_region_is_that_part_of_the_whole_frame():
+    # margin 0 cuts the markers' boxes (drawn at 1.02 radii) at the window's edge,
+    # 40 px keeps them, a margin past every edge is the whole frame; the blurred path
+    # crops its whole-frame picture
+    from servocell.imaging import markers_window
+
+    mk = (*markers(), Marker((0.021, 0.01, 0.0), 0.006, "overlap"))
+    T = looking_down(0.03, -0.02, 0.6, 0.15)
+    for blur_px in (0.0, 0.5):
+        full = render_markers(CAMERA, T, mk, blur_px=blur_px)
+        for margin in (0, 40, 10_000):
+            part = render_markers(CAMERA, T, mk, blur_px=blur_px, margin_px=margin)
+            r0, r1, c0, c1 = markers_window(full.centres, full.radii_px, (480, 640), margin)
+            assert part.origin == (r0, c0)
+            assert np.array_equal(part.image, full.image[r0:r1, c0:c1])
+            assert np.array_equal(part.centroids, full.centroids, equal_nan=True)
+            assert np.array_equal(part.radii_px, full.radii_px, equal_nan=True)
+    assert part.image.shape == (480, 640) and (r1 - r0, c1 - c0) == (480, 640)
+    small = render_markers(CAMERA, T, mk, margin_px=0).image.shape
+    assert small[0] < 480 and small[1] < 640  # the region is smaller than the frame
+
+
+def test_a_margin_is_a_whole_number_of_pixels():
+    import pytest
+
+    from servocell.errors import InputError
+
+    for bad in (-1, 2.5, True, "8"):
+        with pytest.raises(InputError, match="margin_px"):
+            render_markers(CAMERA, looking_down(), markers(), margin_px=bad)

@@ -59,6 +59,7 @@ from servocell.imaging.noise import (
 from servocell.imaging.render import (
     Marker,
     Rendering,
+    markers_window,
     reference_markers,
     render_markers,
     tool_fiducials,
@@ -89,6 +90,7 @@ __all__ = [
     "images_required_for_centroid",
     "laplacian_noise_sigma",
     "look_at",
+    "markers_window",
     "mean_of_noisy_frames",
     "quantize",
     "reference_markers",

@@ -85,6 +85,11 @@ def _corner_grid(cam: PinholeCamera) -> np.ndarray:
     return grid
 
 
+#: Pixel sets larger than this check their rim for a lens fold first (a marker's box
+#: of a few thousand corners costs as much to normalize as its rim alone).
+_RIM_FIRST = 100_000
+
+
 def _corner_rays(cam: PinholeCamera, pixels: np.ndarray) -> np.ndarray:
     """Normalized coordinates (N, 2) of pixels; NaN where no ray reaches (beyond the fold).
 
@@ -98,13 +103,15 @@ def _corner_rays(cam: PinholeCamera, pixels: np.ndarray) -> np.ndarray:
     coeffs = _coefficients(cam)
     if coeffs is None:
         return cam.normalize(pixels)
-    # a fold shows on the image's rim (the corners are the farthest from the centre);
-    # checking the rim first keeps the usual lens on cam.normalize's exact path
-    rim = (pixels[:, 0] == pixels[:, 0].min()) | (pixels[:, 0] == pixels[:, 0].max())
-    rim |= (pixels[:, 1] == pixels[:, 1].min()) | (pixels[:, 1] == pixels[:, 1].max())
     try:
-        cam.normalize(pixels[rim])
-        return cam.normalize(pixels)
+        if len(pixels) > _RIM_FIRST:
+            # a fold shows on the image's rim (the corners are the farthest from the
+            # centre): a whole frame's rim fails in a millisecond where its 1.3 million
+            # corners would take a second to fail
+            rim = (pixels[:, 0] == pixels[:, 0].min()) | (pixels[:, 0] == pixels[:, 0].max())
+            rim |= (pixels[:, 1] == pixels[:, 1].min()) | (pixels[:, 1] == pixels[:, 1].max())
+            cam.normalize(pixels[rim])
+        return cam.normalize(pixels)  # the usual lens: cam.normalize's exact path
     except InputError:
         pass
     ideal = dataclasses.replace(cam, distortion=None).normalize(pixels)

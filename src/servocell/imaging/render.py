@@ -19,6 +19,7 @@ Conventions
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,6 +46,7 @@ from servocell.imaging.raster import (
 __all__ = [
     "Marker",
     "Rendering",
+    "markers_window",
     "reference_markers",
     "render_markers",
     "tool_fiducials",
@@ -180,6 +182,11 @@ class Rendering:
         Whole marker inside the image and in front of the camera.
     names : tuple of str
         Marker names, in order.
+    origin : (int, int)
+        Frame row and column of ``image[0, 0]``: (0, 0) for the whole frame, the
+        window's corner for a rendering of the markers' region only
+        (``render_markers(..., margin_px=)``). Pixel coordinates (``centroids``,
+        ``centres``) are the frame's either way.
     """
 
     image: np.ndarray
@@ -188,6 +195,29 @@ class Rendering:
     radii_px: np.ndarray
     visible: np.ndarray
     names: tuple[str, ...] = ()
+    origin: tuple[int, int] = (0, 0)
+
+
+def markers_window(
+    centres: np.ndarray, radii_px: np.ndarray, frame: tuple[int, int], margin_px: int
+) -> tuple[int, int, int, int]:
+    """The markers' region of a frame: ``(r0, r1, c0, c1)``, half-open, px.
+
+    The bounding box of the imaged markers (each its projected centre +- its
+    equivalent radius), grown by ``margin_px`` on each side and clipped to the
+    frame ``(H, W)``; the whole frame when no marker is imaged (or the margin
+    reaches past every edge).
+    """
+    h, w = frame
+    ok = np.isfinite(radii_px) & np.all(np.isfinite(centres), axis=1)
+    if not np.any(ok):
+        return 0, h, 0, w
+    c, r = centres[ok], radii_px[ok]
+    c0 = max(0, math.floor(float(np.min(c[:, 0] - r))) - margin_px)
+    c1 = min(w, math.ceil(float(np.max(c[:, 0] + r))) + 1 + margin_px)
+    r0 = max(0, math.floor(float(np.min(c[:, 1] - r))) - margin_px)
+    r1 = min(h, math.ceil(float(np.max(c[:, 1] + r))) + 1 + margin_px)
+    return r0, r1, c0, c1
 
 
 #: The 72 directions of a marker's boundary circle, (72, 1) cosines and sines.
@@ -215,6 +245,7 @@ def render_markers(
     vignetting: float = 0.25,
     supersample: int = 4,
     blur_px: float = 0.0,
+    margin_px: int | None = None,
 ) -> Rendering:
     """Render light circular markers on a dark background.
 
@@ -238,12 +269,16 @@ def render_markers(
         none. A symmetric blur keeps each marker's intensity centroid, so the truth
         (area centroids) still holds, but the support of the centroid estimator
         (radius + 2.5 px) should exceed the blurred rim: keep ``blur_px`` <= 0.7.
+    margin_px : int, optional
+        Render only the markers' region (:func:`markers_window` with this margin,
+        px, >= 0): the same pixels as that part of the whole frame, at the cost of
+        the region (``Rendering.origin`` says where it lies). None: the whole frame.
 
     Returns
     -------
     Rendering
-        Image (H, W) float32 and per-marker truth (area centroids, projected
-        centres, equivalent radii, visibility).
+        Image (H, W) float32 (or the region's) and per-marker truth (area
+        centroids, projected centres, equivalent radii, visibility).
     """
     cam = pixel_camera(camera)
     T = check_pose("T_camera_world", T_camera_world)
@@ -252,8 +287,20 @@ def render_markers(
     ss = int(supersample)
     if ss < 1:
         raise InputError("supersample", "an integer >= 1", supersample)
+    if margin_px is not None and (
+        isinstance(margin_px, bool) or not isinstance(margin_px, int) or margin_px < 0
+    ):
+        raise InputError("margin_px", "an integer >= 0 (px) or None", margin_px)
     return render_markers_unchecked(
-        cam, T, tuple(markers), background, foreground, vignetting, ss, blur_px
+        cam,
+        T,
+        tuple(markers),
+        background,
+        foreground,
+        vignetting,
+        ss,
+        blur_px,
+        margin_px=margin_px,
     )
 
 
@@ -267,22 +314,22 @@ def render_markers_unchecked(
     ss: int,
     blur_px: float,
     truth: bool = True,
+    margin_px: int | None = None,
 ) -> Rendering:
     """:func:`render_markers` on checked inputs: a pixel camera and a rigid (4, 4) pose.
 
     For callers that build the pose themselves (the HIL sensor renders each frame
     at a pose made by :func:`~servocell.imaging.hil.siso_camera_pose`). ``truth=False``
     skips what only the ground truth needs (projected centres, area centroids: NaN);
-    the image and the radii are the same.
+    the image and the radii are the same (``margin_px`` needs the centres: truth).
     """
     w, h = frame_size(cam)
-    cover = np.zeros((h, w), np.float64)
     m = len(markers)
     centroids = np.full((m, 2), np.nan)
     centres = np.full((m, 2), np.nan)
     radii = np.full(m, np.nan)
     visible = np.zeros(m, bool)
-    boxes: list[tuple[int, int, int, int]] = []
+    tiles: list[tuple[tuple[int, int, int, int], np.ndarray]] = []
     R, t0 = T[:3, :3], T[:3, 3]
     for k, mk in enumerate(markers):
         c = R @ np.asarray(mk.centre) + t0  # transforms.apply's arithmetic, unchecked
@@ -316,26 +363,42 @@ def render_markers_unchecked(
         area = float(cov.sum())
         if area <= 0.0:
             continue
-        r0, r1, c0, c1 = box
-        region = cover[r0:r1, c0:c1]
-        np.maximum(region, cov, out=region)  # overlapping markers do not add up
-        boxes.append(box)
+        tiles.append((box, cov))
         if truth:
             centroids[k] = (su / area, sv / area)
         radii[k] = np.sqrt(area / np.pi)
         visible[k] = inside
-    if float(blur_px) == 0.0:
+    window = (
+        (0, h, 0, w) if margin_px is None else markers_window(centres, radii, (h, w), margin_px)
+    )
+    blurred = float(blur_px) != 0.0
+    # a blur spreads each marker past its box: it needs the whole frame's cover
+    wr0, wr1, wc0, wc1 = (0, h, 0, w) if blurred else window
+    cover = np.zeros((wr1 - wr0, wc1 - wc0), np.float64)
+    boxes = []
+    for (b0, b1, d0, d1), cov in tiles:  # each box clipped to the window
+        r0, r1, c0, c1 = max(b0, wr0), min(b1, wr1), max(d0, wc0), min(d1, wc1)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        region = cover[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0]
+        # overlapping markers do not add up
+        np.maximum(region, cov[r0 - b0 : r1 - b0, c0 - d0 : c1 - d0], out=region)
+        boxes.append((r0, r1, c0, c1))
+    if not blurred:
         # unblurred: outside the markers' boxes the picture is the shaded background,
         # computed once per camera; inside, the same expression as the full frame
         illum = illumination(cam, float(vignetting))
-        image = background_frame(cam, float(vignetting), float(background)).copy()
+        image = background_frame(cam, float(vignetting), float(background))[
+            wr0:wr1, wc0:wc1
+        ].copy()
         for r0, r1, c0, c1 in boxes:
-            tile = (background + (foreground - background) * cover[r0:r1, c0:c1]).astype(
-                np.float32
-            )
-            image[r0:r1, c0:c1] = tile * illum[r0:r1, c0:c1]
+            inside = cover[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0]
+            tile = (background + (foreground - background) * inside).astype(np.float32)
+            image[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0] = tile * illum[r0:r1, c0:c1]
     else:
         image = (background + (foreground - background) * cover).astype(np.float32)
         image = blur(image, blur_px)
         image *= illumination(cam, float(vignetting))
-    return Rendering(image, centroids, centres, radii, visible, tuple(mk.name for mk in markers))
+        image = np.ascontiguousarray(image[window[0] : window[1], window[2] : window[3]])
+    names = tuple(mk.name for mk in markers)
+    return Rendering(image, centroids, centres, radii, visible, names, (window[0], window[2]))

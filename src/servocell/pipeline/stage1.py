@@ -76,6 +76,7 @@ from servocell.imaging import (
     apply_noise,
     estimate_noise_sigma,
     images_required_for_centroid,
+    markers_window,
     render_markers,
 )
 from servocell.pipeline.scene import (
@@ -174,11 +175,17 @@ def _reference_markers(scene: CellScene) -> list[Marker]:
     ]
 
 
-def _render(scene: CellScene, T_world_camera: np.ndarray, stereo: StereoCamera | None = None):
+def _render(
+    scene: CellScene,
+    T_world_camera: np.ndarray,
+    stereo: StereoCamera | None = None,
+    margin_px: int | None = None,
+):
     """The noise-free left-camera rendering of the reference markers.
 
     ``stereo``: the true camera (its lens distortion and intrinsics); default the
-    calibrated lens, :attr:`CellScene.lens`.
+    calibrated lens, :attr:`CellScene.lens`. ``margin_px``: only the markers'
+    region (:func:`noise_region`'s pixels); None: the whole frame.
     """
     stereo = scene.lens if stereo is None else stereo
     left = T_world_camera @ tr.homogeneous(None, [stereo.baseline / 2.0, 0.0, 0.0])
@@ -188,6 +195,7 @@ def _render(scene: CellScene, T_world_camera: np.ndarray, stereo: StereoCamera |
         _reference_markers(scene),
         background=MARKER_BACKGROUND_GREY,
         foreground=MARKER_FOREGROUND_GREY,
+        margin_px=margin_px,
     )
 
 
@@ -259,15 +267,9 @@ def noise_region(rendering, margin_px: int) -> tuple[slice, slice]:
     margin_px : int
         Margin around the markers' box, px (``pipeline.noise_margin_px``).
     """
-    h, w = np.shape(rendering.image)
-    ok = np.isfinite(rendering.radii_px) & np.all(np.isfinite(rendering.centres), axis=1)
-    if not np.any(ok):
-        return slice(0, h), slice(0, w)
-    c, r = rendering.centres[ok], rendering.radii_px[ok]
-    c0 = max(0, math.floor(float(np.min(c[:, 0] - r))) - margin_px)
-    c1 = min(w, math.ceil(float(np.max(c[:, 0] + r))) + 1 + margin_px)
-    r0 = max(0, math.floor(float(np.min(c[:, 1] - r))) - margin_px)
-    r1 = min(h, math.ceil(float(np.max(c[:, 1] + r))) + 1 + margin_px)
+    r0, r1, c0, c1 = markers_window(
+        rendering.centres, rendering.radii_px, np.shape(rendering.image), margin_px
+    )
     return slice(r0, r1), slice(c0, c1)
 
 
@@ -348,13 +350,14 @@ def _evaluate(
     # the renderings draw nothing at random: on the pool they come in order, side by
     # side, while the noise of the first ones is drawn here and estimated there
     poses = [out[i].T_camera for i in shots]
+    margin = scene.cell.pipeline.noise_margin_px  # only the region stage 1 estimates
     renderings = (
-        pool.map(_render, [scene] * len(poses), poses, [stereo] * len(poses))
-        if pool is not None
-        else (_render(scene, T, stereo) for T in poses)
+        pool.map(_render, *zip(*[(scene, T, stereo, margin) for T in poses], strict=True))
+        if pool is not None and poses
+        else (_render(scene, T, stereo, margin) for T in poses)
     )
     for i, rendering in zip(shots, renderings, strict=True):
-        image = _region_image(scene, rendering)
+        image = rendering.image
         draws = draw(np.shape(image))  # add_noise's draws, in stream order
         r_min = float(np.nanmin(rendering.radii_px))
         job = (
