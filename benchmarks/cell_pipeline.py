@@ -17,13 +17,17 @@ Figures (wall clock; best of a few repeats where stated):
   disk (lowering and loading included), and ``first_run_cold_cache_s``: the same
   with an empty cache (compiles included); both in subprocesses, imports apart;
 - ``monte_carlo_samples_per_s``: ``run_cells`` over 100 seeds (stage 1 cell by
-  cell, stages 2-3 each one compiled batch), warm cache, with the share of cells
-  that meet the 0.1 mm / 0.05 deg goal (goal 5 samples/s on 2 cores);
+  cell on a forked worker per core, stages 2-3 each one compiled batch), warm
+  cache, with the share of cells that meet the 0.1 mm / 0.05 deg goal (goal 5
+  samples/s on 2 cores);
 - ``real_camera``: the same run and a 20-seed Monte Carlo on the cell with the
   camera's distortion and read noise in the images (``Cell()``; each Monte Carlo cell
   has its own true camera), beside the same with stage 1's noise estimated on the
   whole frame (``pipeline.noise_margin_px`` past every edge, the paper's picture):
-  ``whole_frame_seconds_per_run`` and the ratio.
+  ``whole_frame_seconds_per_run`` and the ratio; beside its Monte Carlo, the same
+  cells with every stage 1 in this process (``workers=1``). Issue 29's figures
+  are these (the real camera's): ``real_camera.seconds_per_run`` (goal 0.3 s) and
+  ``real_camera.monte_carlo_samples_per_s`` (goal 5).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from servocell.cell.model import Cell
+from servocell.cores import usable_cores
 from servocell.pipeline.run import run_cells, run_pipeline
 from servocell.pipeline.scene import cell_scene
 
@@ -94,6 +99,9 @@ def _real_camera() -> dict[str, Any]:
     t0 = time.perf_counter()
     run_cells(region, range(1, REAL_MC_SAMPLES + 1))
     mc_s = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the baseline: every cell's stage 1 in this process
+    run_cells(region, range(1, REAL_MC_SAMPLES + 1), workers=1)
+    serial_s = time.perf_counter() - t0
     return {
         "seconds_per_run": ours_s,
         "seconds_per_run_all": ours_all,
@@ -103,6 +111,9 @@ def _real_camera() -> dict[str, Any]:
         "ratio": whole_s / ours_s,
         "monte_carlo_samples": REAL_MC_SAMPLES,
         "monte_carlo_samples_per_s": REAL_MC_SAMPLES / mc_s,
+        "monte_carlo_workers": usable_cores(),
+        "monte_carlo_goal_met": bool(REAL_MC_SAMPLES / mc_s >= MC_GOAL_PER_S),
+        "monte_carlo_one_process_samples_per_s": REAL_MC_SAMPLES / serial_s,
     }
 
 
