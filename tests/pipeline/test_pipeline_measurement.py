@@ -158,3 +158,16 @@ def test_tool_block_numpy_update_equals_its_symbolic_update(cell):
         seen.append(want[W + 2])
         z = want[None]
     assert seen == [1.0] * 8 + [0.0] * 3 + [1.0] * 3  # every branch was taken
+
+
+def test_a_longer_window_gives_the_same_means(cell):
+    # the stages hold windows of window_frames(M) frames (one build for nearby M):
+    # the compiled sum over a longer window adds exact zeros, so every sample is
+    # the same bits as with a window of M frames
+    from servocell.pipeline.cascade import window_frames
+
+    sc, q_v = cell
+    assert [window_frames(m) for m in (1, 3, 8, 9, 17)] == [8, 8, 8, 16, 24]
+    exact, _ = _camera_alone(sc, q_v, [1.0, 3.0], "compiled", frames_max=3)
+    longer, _ = _camera_alone(sc, q_v, [1.0, 3.0], "compiled", frames_max=window_frames(3))
+    assert np.array_equal(exact.outputs["e"], longer.outputs["e"])

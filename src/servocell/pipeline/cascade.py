@@ -49,6 +49,7 @@ __all__ = [
     "reused",
     "robot_key",
     "time_grid",
+    "window_frames",
 ]
 
 #: The inner-loop options: the real joint loops on the robot plant, or ``T_in``.
@@ -57,6 +58,22 @@ INNER_LOOPS = ("joints", "designed")
 
 _DIAGRAMS: dict[tuple, Diagram] = {}
 _MAX_DIAGRAMS = 32
+
+
+#: The frame windows a stage's diagram holds come in multiples of this many frames.
+WINDOW_FRAMES_STEP = 8
+
+
+def window_frames(frames: int) -> int:
+    """The window (frames) a stage's diagram holds for averages of up to ``frames`` frames.
+
+    Rounded up to a multiple of :data:`WINDOW_FRAMES_STEP`: the frames averaged are a
+    per-run parameter and the window holds the newest first, so a longer window gives
+    the same means (its unused places add exact zeros), while cells whose ``M``
+    differs a little (a sweep over noise levels) share one compiled build.
+    """
+    n = int(frames)
+    return WINDOW_FRAMES_STEP * max(1, -(-n // WINDOW_FRAMES_STEP))
 
 
 def reused(key: tuple, build: Callable[[], Diagram]) -> Diagram:

@@ -54,7 +54,14 @@ from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
 from servocell.pipeline import symbolic_geometry as sg
-from servocell.pipeline.cascade import cell_cascade, reused, robot_key, simulate_batch, time_grid
+from servocell.pipeline.cascade import (
+    cell_cascade,
+    reused,
+    robot_key,
+    simulate_batch,
+    time_grid,
+    window_frames,
+)
 from servocell.pipeline.measurement import ReferenceImageError
 from servocell.pipeline.scene import CellScene, camera_vector
 from servocell.pipeline.sensing import LEFT, centroid_sigma, features, marker_radius_px
@@ -339,7 +346,9 @@ def run_stage2_batch(
     sig_feat = np.repeat(sig_px, 4, axis=1)[:, rows] * (1.0 if noise else 0.0)
     period = 1.0 / scene.cell.camera.frame_rate_hz
     dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
-    loop = stage2_diagram(scene, int(M.max()), use_both_images=use_both_images, inner=inner)
+    loop = stage2_diagram(
+        scene, window_frames(M.max()), use_both_images=use_both_images, inner=inner
+    )
     params = {
         "ff.value": q_v,
         "camera.delta": delta,

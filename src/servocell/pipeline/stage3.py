@@ -58,7 +58,14 @@ from servocell import sim
 from servocell import transforms as tr
 from servocell.errors import InputError
 from servocell.geometry import kabsch_stack, move_duration
-from servocell.pipeline.cascade import cell_cascade, reused, robot_key, simulate_batch, time_grid
+from servocell.pipeline.cascade import (
+    cell_cascade,
+    reused,
+    robot_key,
+    simulate_batch,
+    time_grid,
+    window_frames,
+)
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px
@@ -340,7 +347,9 @@ def run_stage3_batch(
     sig_feat = np.repeat(sig_px, 4, axis=1) * (1.0 if noise else 0.0)
     period = 1.0 / scene.cell.camera.frame_rate_hz
     dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)
-    loop = stage3_diagram(scene, int(M.max()), move_s, inner=inner, pose_solver=pose_solver)
+    loop = stage3_diagram(
+        scene, window_frames(M.max()), move_s, inner=inner, pose_solver=pose_solver
+    )
     params = {
         "plan.start": q0,
         "plan.target": q1,
