@@ -30,7 +30,7 @@ run: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/servocell reproduce --out out
 
 test: $(STAMP) chromium
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --durations=15
 
 # The report's browser test drives Debian's chromium (CI runs as root). If it cannot
 # be installed here, say so and go on: that one test then fails and says why.
