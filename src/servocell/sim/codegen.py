@@ -80,9 +80,11 @@ __all__ = [
     "CompilerFallbackWarning",
     "cache_dir",
     "cache_key",
+    "cached_library",
     "compile_function",
     "compile_recipe",
     "find_compiler",
+    "generated_c",
     "host_flags",
     "recipe_key",
 ]
@@ -220,15 +222,21 @@ def _probe(command: tuple[str, ...], path: str) -> str | None:
     return lines[0].strip() if lines else path
 
 
-def find_compiler() -> Compiler | None:
-    """The C compiler named by ``$CC`` (default ``cc``), or None when there is none.
+def find_compiler(env: str = "CC", default: str = "cc") -> Compiler | None:
+    """The compiler named by ``$CC`` (default ``cc``), or None when there is none.
+
+    Parameters
+    ----------
+    env, default : str
+        The environment variable naming the compiler and the command without it
+        (``"CXX"``, ``"c++"`` for the C++ compiler of :mod:`servocell.sim.lanes`).
 
     Returns
     -------
     Compiler or None
         None when the command is not found on ``PATH`` or ``--version`` fails.
     """
-    command = tuple(shlex.split(os.environ.get("CC") or "cc"))
+    command = tuple(shlex.split(os.environ.get(env) or default))
     if not command:
         return None
     path = shutil.which(command[0])
@@ -299,23 +307,28 @@ def _locked(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _build(function: ca.Function, compiler: Compiler, flags, folder: Path, so: Path) -> str:
-    """Generate C and compile it into ``so`` atomically; returns the compiler's stderr."""
-    name = function.name()
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        c_file = Path(tmp) / f"{name}.c"
-        gen = ca.CodeGenerator(c_file.name, {"with_header": False})
-        gen.add(function)
-        c_file.write_text(gen.dump())
+def generated_c(function: ca.Function) -> str:
+    """CasADi's C for ``function`` (one file, no header), as :func:`compile_function` builds it."""
+    gen = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
+    gen.add(function)
+    return gen.dump()
+
+
+def _build(source: str, name: str, compiler: Compiler, flags, libs, suffix: str, so: Path) -> None:
+    """Compile ``source`` into ``so`` atomically (raises RuntimeError with the first error)."""
+    with tempfile.TemporaryDirectory(dir=so.parent, prefix=".build-") as tmp:
+        c_file = Path(tmp) / f"{name}{suffix}"
+        c_file.write_text(source)
         # built inside the cache folder, so the final rename stays on one filesystem
         tmp_so = Path(tmp) / f"{name}.so"
-        cmd = [*compiler.command, *flags, str(c_file), "-o", str(tmp_so), *_LIBS]
+        cmd = [*compiler.command, *flags, str(c_file), "-o", str(tmp_so), *libs]
         out = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if out.returncode != 0 or not tmp_so.exists():
-            detail = (out.stderr or out.stdout).strip().splitlines()
+            lines = (out.stderr or out.stdout).strip().splitlines()
+            # the first error, not the "In file included from" that precedes it
+            detail = [ln for ln in lines if "error" in ln] or lines
             raise RuntimeError(detail[0] if detail else f"exit code {out.returncode}")
         os.replace(tmp_so, so)
-        return out.stderr
 
 
 def compile_function(
@@ -421,25 +434,45 @@ def compile_recipe(
     )
 
 
-def _cached(key, name, make, compiler, flags, cache) -> CompiledFunction:
-    """Load ``<key>.so`` from the cache, or build ``make()`` into it under the lock."""
-    folder = Path(cache) if cache is not None else cache_dir()
-    folder = folder / "casadi"
+def cached_library(
+    key: str,
+    name: str,
+    source: Callable[[], tuple[str, dict]],
+    compiler: Compiler,
+    flags: tuple[str, ...],
+    *,
+    libs: tuple[str, ...] = _LIBS,
+    suffix: str = ".c",
+    cache: Path | str | None = None,
+) -> tuple[Path, bool, float]:
+    """``<key>.so`` of the build cache, compiled from ``source()`` when missing.
+
+    The cache's rules (module docstring): a library on disk is complete (atomic
+    rename) and loaded without the lock; a miss takes the key's lock, calls
+    ``source()`` (the text and the extra fields of the ``<key>.json`` record) and
+    compiles it with ``compiler``, ``flags`` and ``libs``.
+
+    Returns
+    -------
+    (pathlib.Path, bool, float)
+        The library, whether it was on disk already, and the compile seconds (0 on a hit).
+
+    Raises
+    ------
+    RuntimeError, OSError
+        The build failed (the compiler's first error line).
+    """
+    folder = (Path(cache) if cache is not None else cache_dir()) / "casadi"
     so = folder / f"{key}.so"
     if so.exists():  # complete by construction (atomic rename): no lock needed
-        f, load_s = _load(name, so)
-        return CompiledFunction(f, "c", key, so, True, 0.0, load_s)
+        return so, True, 0.0
     folder.mkdir(parents=True, exist_ok=True)
     with _locked(folder / f"{key}.lock"):
         if so.exists():  # another process built it while we waited
-            f, load_s = _load(name, so)
-            return CompiledFunction(f, "c", key, so, True, 0.0, load_s)
-        function = make()
+            return so, True, 0.0
+        text, extra = source()
         t0 = time.perf_counter()
-        try:
-            _build(function, compiler, flags, folder, so)
-        except (RuntimeError, OSError) as exc:
-            return _fallback(function, f"C build failed ({exc})")
+        _build(text, name, compiler, flags, libs, suffix, so)
         compile_s = time.perf_counter() - t0
         record = {
             "function": name,
@@ -447,11 +480,25 @@ def _cached(key, name, make, compiler, flags, cache) -> CompiledFunction:
             "compiler": compiler.identity,
             "flags": list(flags),
             "compile_s": compile_s,
-            "n_in": function.n_in(),
-            "n_out": function.n_out(),
+            **extra,
         }
         tmp = folder / f".{key}.json.{os.getpid()}"
         tmp.write_text(json.dumps(record, indent=1))
         os.replace(tmp, folder / f"{key}.json")
+    return so, False, compile_s
+
+
+def _cached(key, name, make, compiler, flags, cache) -> CompiledFunction:
+    """Load ``<key>.so`` from the cache, or build ``make()`` into it under the lock."""
+    made: list[ca.Function] = []
+
+    def source() -> tuple[str, dict]:
+        made.append(make())
+        return generated_c(made[0]), {"n_in": made[0].n_in(), "n_out": made[0].n_out()}
+
+    try:
+        so, hit, compile_s = cached_library(key, name, source, compiler, flags, cache=cache)
+    except (RuntimeError, OSError) as exc:
+        return _fallback(made[0] if made else make(), f"C build failed ({exc})")
     f, load_s = _load(name, so)
-    return CompiledFunction(f, "c", key, so, False, compile_s, load_s)
+    return CompiledFunction(f, "c", key, so, hit, compile_s, load_s)

@@ -243,6 +243,16 @@ def lower(
 _BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _build_key(batch: EngineBatch) -> tuple:
+    """What decides the build besides the diagram: the grid, what is reported, and
+    where (and with which compilers) it is built."""
+    from servocell.sim.codegen import cache_dir
+
+    env = tuple(os.environ.get(k) for k in ("CC", "CXX", "PATH"))
+    where = (str(cache_dir()), *env)
+    return (batch.dt, batch.n_steps, batch.every, batch.bound, tuple(batch.report.items()), where)
+
+
 def build(batch: EngineBatch):
     """``batch``'s diagram lowered and compiled (cached per diagram object and grid).
 
@@ -259,14 +269,11 @@ def build(batch: EngineBatch):
     -------
     (WholeRun, Layout, servocell.sim.codegen.CompiledFunction)
     """
-    from servocell.sim.codegen import cache_dir, compile_recipe
+    from servocell.sim.codegen import compile_recipe
 
     flat, report, steps, dt = batch.flat, batch.report, batch.steps, batch.dt
     n_steps, every, bound = batch.n_steps, batch.every, batch.bound
-    # what decides the build besides the diagram: the grid, what is reported, and
-    # where (and with which compiler) it is built
-    where = (str(cache_dir()), os.environ.get("CC"), os.environ.get("PATH"))
-    key = (dt, n_steps, every, bound, tuple(report.items()), where)
+    key = _build_key(batch)
     per_diagram = _BUILT.setdefault(batch.diagram, {})
     if key not in per_diagram:
         layout, args, kw = _step_functions(flat, report, steps, dt, n_steps, every, bound)
@@ -278,8 +285,30 @@ def build(batch: EngineBatch):
 
         compiled = compile_recipe(whole_run_recipe(*args, **kw), _RUN_NAME, make)
         run = made[0] if made else rk4_whole_run(*args, function=compiled.function, **kw)
-        per_diagram[key] = (run, layout, compiled)
-    return per_diagram[key]
+        # the recipe's arguments kept for the lane builds of the same run
+        per_diagram[key] = (run, layout, compiled, (args, kw), {})
+    return per_diagram[key][:3]
+
+
+def build_lanes(batch: EngineBatch, lanes: int, math: str):
+    """The ``lanes``-wide build of ``batch``'s run (:mod:`servocell.sim.lanes`), or None.
+
+    Kept beside :func:`build`'s (call that first), per width and math; None when the
+    lane build is not possible here (no C++ compiler, a failed build: one warning),
+    and the scalar build runs the batch.
+    """
+    from servocell.sim.lanes import compile_lanes
+
+    *_, (args, kw), lane_builds = _BUILT[batch.diagram][_build_key(batch)]
+    if (lanes, math) not in lane_builds:
+        lane_builds[lanes, math] = compile_lanes(
+            whole_run_recipe(*args, **kw),
+            _RUN_NAME,
+            lambda: rk4_whole_run(*args, **kw).function,
+            lanes,
+            math,
+        )
+    return lane_builds[lanes, math]
 
 
 def _forward_fill(y: np.ndarray) -> np.ndarray:
@@ -334,21 +363,22 @@ def param_matrix(per_leaf, layout: Layout, B: int) -> np.ndarray:
     return P
 
 
-def _on_threads(whole: WholeRun, compiled, x0, z0, U, P, threads: int) -> dict:
+def _on_threads(whole: WholeRun, path, x0, z0, U, P, threads: int) -> dict:
     """:meth:`WholeRun.evaluate`'s result, the runs shared among ``threads`` threads.
 
-    Through the library with ``ctypes`` (:mod:`servocell.sim.native`), which releases
-    the GIL per call; a CasADi thread ``map`` of the whole run would take about as
-    long to build as a 300-run batch takes to run. Single-run layouts as in
-    ``evaluate``: column-major ``(n, m)`` is C-order ``(m, n)``.
+    Through the library ``path`` with ``ctypes`` (:mod:`servocell.sim.native`), which
+    releases the GIL per call; a CasADi thread ``map`` of the whole run would take
+    about as long to build as a 300-run batch takes to run. Single-run layouts as in
+    ``evaluate``: column-major ``(n, m)`` is C-order ``(m, n)``. A lane build of the
+    run evaluates its lanes' runs per call, the same layouts.
     """
     from servocell.sim.native import native_function
 
-    f = native_function(str(compiled.path), compiled.function.name())
+    f = native_function(str(path), _RUN_NAME)
     B, K = x0.shape[0], len(whole.t)
     args = [np.ascontiguousarray(a, dtype=float).reshape(B, -1) for a in (x0, z0, U, P)]
     res = {
-        "x": np.empty((B, K, compiled.function.size1_out(0))),
+        "x": np.empty((B, K, f.out_sizes[0] // K)),
         "z": np.empty((B, K, whole.nz)),
         "y": np.empty((B, K, whole.ny)),
         "stable": np.empty(B),
@@ -406,8 +436,17 @@ def run(batch: EngineBatch) -> Trajectory:
     U = step_inputs(batch.in_fns, layout, B, batch.n_steps, dt, batch.noise, batch.steps)
     P = param_matrix(batch.per_leaf, layout, B)
     z0 = np.zeros((B, flat.nz))
-    if threads > 1 and B > 1 and compiled.engine == "c":
-        res = _on_threads(whole, compiled, x0, z0, U, P, threads)
+    lane = None
+    if B > 1 and compiled.engine == "c":
+        from servocell.sim.lanes import lane_math, lane_width
+
+        lanes = lane_width()
+        # fewer runs than lanes: the padded lanes would cost about what they save
+        lane = build_lanes(batch, lanes, lane_math()) if 1 < lanes <= B else None
+    if lane is not None:
+        res = _on_threads(whole, lane.path, x0, z0, U, P, threads)
+    elif threads > 1 and B > 1 and compiled.engine == "c":
+        res = _on_threads(whole, compiled.path, x0, z0, U, P, threads)
     else:
         res = whole.evaluate(
             x0,
@@ -428,6 +467,10 @@ def run(batch: EngineBatch) -> Trajectory:
         "compile_s": compiled.compile_s,
         "load_s": compiled.load_s,
         "key": compiled.key,
+        "lanes": lane.lanes if lane is not None else 1,
+        "lane_math": lane.math if lane is not None else None,
+        "lane_key": lane.key if lane is not None else None,
+        "lane_compile_s": lane.compile_s if lane is not None else 0.0,
     }
     engines.note(compiled.engine)
     return traj

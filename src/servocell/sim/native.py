@@ -8,6 +8,12 @@ the symbol through ``ctypes`` releases the GIL for the duration of each call, so
 plain Python threads evaluate runs of a batch side by side, with no build at all.
 Each thread has its own work vectors and memory slot; a run's numbers depend only on
 its inputs (the same bits on any number of threads).
+
+A lane build (:mod:`servocell.sim.lanes`, ``<name>_lanes() == L``) evaluates ``L``
+runs per call on interleaved entries; :meth:`NativeFunction.evaluate_runs` takes the
+same run-after-run arrays either way and interleaves each group of ``L`` runs into
+the thread's own buffers (a last, short group is padded with copies of its last run,
+whose results are dropped).
 """
 
 from __future__ import annotations
@@ -64,6 +70,8 @@ class NativeFunction:
     ----------
     n_in, n_out : int
         Numbers of inputs and outputs.
+    lanes : int
+        Runs per call: 1, or the width of a lane build.
     """
 
     def __init__(self, path: Path | str, name: str) -> None:
@@ -79,6 +87,11 @@ class NativeFunction:
         except (OSError, AttributeError) as exc:
             raise InputError("library", f"a CasADi library exporting {name!r}", str(exc)) from None
         self._lib = lib  # keeps the library loaded while the symbols are in use
+        lanes = getattr(lib, f"{self.name}_lanes", None)
+        self._lane_error = getattr(lib, f"{self.name}_lane_error", None)
+        if lanes is not None:
+            lanes.restype = ctypes.c_int
+        self.lanes = int(lanes()) if lanes is not None else 1
         self._lock = threading.Lock()
         self._eval.argtypes = [_PTR, _PTR, _PTR, _PTR, ctypes.c_int]
         self._eval.restype = ctypes.c_int
@@ -137,7 +150,11 @@ class NativeFunction:
         if not all(r.flags.writeable for r in results):
             raise InputError("results", "writeable arrays", "read-only")
         B = B or 0
-        chunks = [c for c in np.array_split(np.arange(B), min(threads, max(B, 1))) if c.size]
+        L = self.lanes
+        # whole groups of L runs per thread (a lane build evaluates a group per call)
+        split = np.array_split(np.arange(-(-B // L)), min(threads, max(B, 1)))
+        groups = [c for c in split if c.size]
+        chunks = [np.arange(g[0] * L, min((g[-1] + 1) * L, B)) for g in groups]
         # per failed block: the run the function refused, or what a thread raised
         errors: list[int | BaseException] = []
         if len(chunks) <= 1:
@@ -176,6 +193,8 @@ class NativeFunction:
             raise InputError(
                 "args", f"{self.n_in} inputs and {self.n_out} outputs", (len(args), len(results))
             )
+        if self.lanes != 1:
+            raise InputError("library", "a one-run build for caller()", f"{self.lanes} lanes")
         sizes = [("args", i, m) for i, m in enumerate(self.in_sizes)]
         sizes += [("results", j, m) for j, m in enumerate(self.out_sizes)]
         for a, (kind, i, m) in zip((*args, *results), sizes, strict=True):
@@ -206,30 +225,53 @@ class NativeFunction:
             errors.append(exc)
 
     def _run_runs(self, args, results, runs: np.ndarray, errors: list) -> None:
-        """Runs ``runs`` one after the other with this thread's own work vectors."""
+        """Runs ``runs`` one after the other (groups of :attr:`lanes`) with this thread's
+        own work vectors."""
+        L, runs_in, runs_out = self.lanes, args, results
         arg = (_PTR * max(self._sz_arg, len(args)))()
         res = (_PTR * max(self._sz_res, len(results)))()
         iw = np.zeros(max(self._sz_iw, 1), dtype=np.int64)
-        w = np.zeros(max(self._sz_w, 1))
+        w = np.zeros(max(self._sz_w, 1) * L)
+        if L > 1:  # this thread's interleaved group buffers, (m, L) each
+            lane_in = [np.empty((m, L)) for m in self.in_sizes]
+            lane_out = [np.empty((n, L)) for n in self.out_sizes]
+            args, results = lane_in, lane_out
+            a_step = r_step = [0] * max(len(args), len(results))
+        else:
+            a_step = [a.strides[0] for a in args]
+            r_step = [r.strides[0] for r in results]
         a_base = [a.ctypes.data for a in args]
-        a_step = [a.strides[0] for a in args]
         r_base = [r.ctypes.data for r in results]
-        r_step = [r.strides[0] for r in results]
         with self._lock:  # the library's memory pool is not promised to be thread-safe
             mem = self._checkout()
         try:
-            for b in runs.tolist():
+            for b in runs.tolist()[::L]:
+                if L > 1:
+                    block = slice(b, min(b + L, int(runs[-1]) + 1))
+                    self._interleave(runs_in, block, lane_in)
                 for i in range(len(args)):
                     arg[i] = a_base[i] + b * a_step[i]
                 for j in range(len(results)):
                     res[j] = r_base[j] + b * r_step[j]
                 # ctypes releases the GIL for the call: the other threads run meanwhile
-                if self._eval(arg, res, iw.ctypes.data, w.ctypes.data, mem):
+                failed = self._eval(arg, res, iw.ctypes.data, w.ctypes.data, mem)
+                if failed or (self._lane_error is not None and self._lane_error()):
                     errors.append(b)
                     return
+                if L > 1:
+                    for out, lane in zip(runs_out, lane_out, strict=True):
+                        out[block] = lane.T[: block.stop - block.start]
         finally:
             with self._lock:
                 self._release(mem)
+
+    @staticmethod
+    def _interleave(args, block: slice, lane_in: list[np.ndarray]) -> None:
+        """The group ``block`` of runs into the (m, L) buffers (short group: last run repeated)."""
+        count = block.stop - block.start
+        for src, lane in zip(args, lane_in, strict=True):
+            lane[:, :count] = src[block].T
+            lane[:, count:] = src[block.stop - 1][:, None]
 
 
 @functools.lru_cache(maxsize=64)
