@@ -16,7 +16,11 @@ of the two, ``method`` says which, and ``rk4_*`` / ``dopri5_*`` give both.
 rotational inertia by U(0.8, 1.2) (one draw per link and run), in one compiled
 batch (one build: the scales are inputs), against the same runs through
 ``solve_ivp`` (timed on a subset; its runs are independent, so runs per second is
-the measure).
+the measure). ``runs_per_cpu_s`` is the batch on one thread across the CPU's vector
+lanes (:mod:`servocell.sim.lanes`), per process CPU second, beside the scalar build
+one run per call (``SERVOCELL_LANES=1``, ``scalar_runs_per_cpu_s``) and the lanes
+with per-lane ``libm`` (``exact_runs_per_cpu_s``, the scalar build's bits), all in
+the same process, with the largest differences from the scalar build.
 
 Every figure is wall clock (best of a few repeats) with the process CPU seconds
 beside it, the threads used, and the build: compile seconds with a cold cache and
@@ -53,6 +57,8 @@ Q_R = np.deg2rad([30.0, 60.0, -45.0, 15.0, 45.0, 90.0])
 # issue 28 replaced the goals 200x / 300 runs/s (met) by these
 GOAL_RTF, STRETCH_RTF = 600.0, 1000.0
 GOAL_RUNS_PER_S, STRETCH_RUNS_PER_S = 1000.0, 2000.0
+# issue 28 item 5: runs per process CPU second on one thread (vector lanes)
+GOAL_RUNS_PER_CPU_S, STRETCH_RUNS_PER_CPU_S = 1000.0, 2000.0
 
 
 def cell(plant: RobotPlant, nominal: Dynamics) -> sim.Diagram:
@@ -314,6 +320,8 @@ def run_batch(n_runs: int = 1000, subset: int = 8) -> dict[str, Any]:
     out["threads_bitwise_equal"] = bool(
         np.array_equal(results[1].outputs["q_link"], results[2].outputs["q_link"])
     )
+    del results[2]
+    out.update(_lanes_against_scalar(loop, dt, params, n_runs, results[1], out))
     best = max(out["threads_1_runs_per_s"], out["threads_2_runs_per_s"])
     out.update(
         runs_per_s=best,
@@ -359,3 +367,63 @@ def run_batch(n_runs: int = 1000, subset: int = 8) -> dict[str, Any]:
         load_average_1min=os.getloadavg()[0],
     )
     return out
+
+
+def _lanes_against_scalar(loop, dt, params, n_runs, lanes_traj, out) -> dict[str, Any]:
+    """One thread: the lanes (``out``'s ``threads_1``) against the scalar build and the
+    exact-math lanes, runs per CPU second and the largest differences."""
+    kw = {"output_dt": OUTPUT_DT_S, "params": params, "engine": "compiled", "threads": 1}
+    saved = {k: os.environ.get(k) for k in ("SERVOCELL_LANES", "SERVOCELL_LANE_MATH")}
+    figures: dict[str, Any] = {
+        "lanes": lanes_traj.build["lanes"],
+        "lane_math": lanes_traj.build["lane_math"],
+        "lane_compile_s": lanes_traj.build["lane_compile_s"],
+    }
+    try:
+        for label, env in (
+            ("scalar", {"SERVOCELL_LANES": "1"}),
+            ("exact", {"SERVOCELL_LANE_MATH": "exact"}),
+        ):
+            os.environ.update(env)
+            sec, cpu, traj = best_of(lambda: sim.simulate(loop, HORIZON_S, dt, **kw), 3)
+            for k in env:
+                os.environ.pop(k)
+                if saved[k] is not None:
+                    os.environ[k] = saved[k]
+            figures[f"{label}_runs_per_cpu_s"] = n_runs / cpu
+            figures[f"{label}_threads_1_s"] = sec
+            figures[f"{label}_lanes"] = traj.build["lanes"]
+            if label == "scalar":
+                ref = traj
+            else:
+                figures["exact_bitwise_equal"] = bool(
+                    np.array_equal(traj.outputs["q_link"], ref.outputs["q_link"])
+                    and np.array_equal(traj.x, ref.x)
+                )
+            del traj
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    y, y_ref = lanes_traj.outputs["q_link"], ref.outputs["q_link"]
+    rate = n_runs / out["threads_1_cpu_s"]
+    figures.update(
+        runs_per_cpu_s=rate,
+        runs_per_cpu_s_goal=GOAL_RUNS_PER_CPU_S,
+        runs_per_cpu_s_stretch=STRETCH_RUNS_PER_CPU_S,
+        runs_per_cpu_s_goal_met=bool(rate >= GOAL_RUNS_PER_CPU_S),
+        runs_per_cpu_s_stretch_met=bool(rate >= STRETCH_RUNS_PER_CPU_S),
+        lanes_ratio_cpu=rate / figures["scalar_runs_per_cpu_s"],
+        # the issue's measure, |lanes - scalar| / max(1, |scalar|), on the outputs (rad)
+        lanes_max_diff_rel=float(np.max(np.abs(y - y_ref) / np.maximum(1.0, np.abs(y_ref)))),
+        # and on the states (x: q, qd, the controllers' integrator states up to ~3e4)
+        lanes_state_max_abs_diff=float(np.max(np.abs(lanes_traj.x - ref.x))),
+        lanes_state_max_diff_rel=float(
+            np.max(np.abs(lanes_traj.x - ref.x) / np.maximum(1.0, np.abs(ref.x)))
+        ),
+        lanes_stable_equal=bool(np.array_equal(lanes_traj.stable, ref.stable)),
+        lanes_load_average_1min=os.getloadavg()[0],
+    )
+    return figures
