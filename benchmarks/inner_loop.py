@@ -17,10 +17,11 @@ rotational inertia by U(0.8, 1.2) (one draw per link and run), in one compiled
 batch (one build: the scales are inputs), against the same runs through
 ``solve_ivp`` (timed on a subset; its runs are independent, so runs per second is
 the measure). ``runs_per_cpu_s`` is the batch on one thread across the CPU's vector
-lanes (:mod:`servocell.sim.lanes`), per process CPU second, beside the scalar build
-one run per call (``SERVOCELL_LANES=1``, ``scalar_runs_per_cpu_s``) and the lanes
-with per-lane ``libm`` (``exact_runs_per_cpu_s``, the scalar build's bits), all in
-the same process, with the largest differences from the scalar build.
+lanes (:mod:`servocell.sim.lanes`, the default per-lane ``libm``: the scalar build's
+bits), per process CPU second, beside the scalar build one run per call
+(``SERVOCELL_LANES=1``, ``scalar_runs_per_cpu_s``) and the lanes with libmvec's sin
+and cos (``SERVOCELL_LANE_MATH=vector``, ``vector_runs_per_cpu_s``), all in the
+same process, with the largest differences from the scalar build.
 
 Every figure is wall clock (best of a few repeats) with the process CPU seconds
 beside it, the threads used, and the build: compile seconds with a cold cache and
@@ -370,8 +371,9 @@ def run_batch(n_runs: int = 1000, subset: int = 8) -> dict[str, Any]:
 
 
 def _lanes_against_scalar(loop, dt, params, n_runs, lanes_traj, out) -> dict[str, Any]:
-    """One thread: the lanes (``out``'s ``threads_1``) against the scalar build and the
-    exact-math lanes, runs per CPU second and the largest differences."""
+    """One thread: the lanes (``out``'s ``threads_1``, the default math) against the
+    scalar build and the vector-math lanes, runs per CPU second and the largest
+    differences."""
     kw = {"output_dt": OUTPUT_DT_S, "params": params, "engine": "compiled", "threads": 1}
     saved = {k: os.environ.get(k) for k in ("SERVOCELL_LANES", "SERVOCELL_LANE_MATH")}
     figures: dict[str, Any] = {
@@ -379,51 +381,55 @@ def _lanes_against_scalar(loop, dt, params, n_runs, lanes_traj, out) -> dict[str
         "lane_math": lanes_traj.build["lane_math"],
         "lane_compile_s": lanes_traj.build["lane_compile_s"],
     }
+    runs = {}
     try:
         for label, env in (
             ("scalar", {"SERVOCELL_LANES": "1"}),
-            ("exact", {"SERVOCELL_LANE_MATH": "exact"}),
+            ("vector", {"SERVOCELL_LANE_MATH": "vector"}),
         ):
             os.environ.update(env)
-            sec, cpu, traj = best_of(lambda: sim.simulate(loop, HORIZON_S, dt, **kw), 3)
+            sec, cpu, runs[label] = best_of(lambda: sim.simulate(loop, HORIZON_S, dt, **kw), 3)
             for k in env:
                 os.environ.pop(k)
                 if saved[k] is not None:
                     os.environ[k] = saved[k]
             figures[f"{label}_runs_per_cpu_s"] = n_runs / cpu
             figures[f"{label}_threads_1_s"] = sec
-            figures[f"{label}_lanes"] = traj.build["lanes"]
-            if label == "scalar":
-                ref = traj
-            else:
-                figures["exact_bitwise_equal"] = bool(
-                    np.array_equal(traj.outputs["q_link"], ref.outputs["q_link"])
-                    and np.array_equal(traj.x, ref.x)
-                )
-            del traj
+            figures[f"{label}_lanes"] = runs[label].build["lanes"]
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    y, y_ref = lanes_traj.outputs["q_link"], ref.outputs["q_link"]
+    ref, vec = runs["scalar"], runs["vector"]
     rate = n_runs / out["threads_1_cpu_s"]
+
+    def rel(a, b) -> float:  # the issue's measure, |a - b| / max(1, |b|)
+        return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+
     figures.update(
         runs_per_cpu_s=rate,
         runs_per_cpu_s_goal=GOAL_RUNS_PER_CPU_S,
         runs_per_cpu_s_stretch=STRETCH_RUNS_PER_CPU_S,
         runs_per_cpu_s_goal_met=bool(rate >= GOAL_RUNS_PER_CPU_S),
         runs_per_cpu_s_stretch_met=bool(rate >= STRETCH_RUNS_PER_CPU_S),
-        lanes_ratio_cpu=rate / figures["scalar_runs_per_cpu_s"],
-        # the issue's measure, |lanes - scalar| / max(1, |scalar|), on the outputs (rad)
-        lanes_max_diff_rel=float(np.max(np.abs(y - y_ref) / np.maximum(1.0, np.abs(y_ref)))),
-        # and on the states (x: q, qd, the controllers' integrator states up to ~3e4)
-        lanes_state_max_abs_diff=float(np.max(np.abs(lanes_traj.x - ref.x))),
-        lanes_state_max_diff_rel=float(
-            np.max(np.abs(lanes_traj.x - ref.x) / np.maximum(1.0, np.abs(ref.x)))
+        vector_runs_per_cpu_s_goal_met=bool(
+            figures["vector_runs_per_cpu_s"] >= GOAL_RUNS_PER_CPU_S
         ),
-        lanes_stable_equal=bool(np.array_equal(lanes_traj.stable, ref.stable)),
+        lanes_ratio_cpu=rate / figures["scalar_runs_per_cpu_s"],
+        vector_ratio_cpu=figures["vector_runs_per_cpu_s"] / figures["scalar_runs_per_cpu_s"],
+        lanes_bitwise_equal=bool(
+            np.array_equal(lanes_traj.outputs["q_link"], ref.outputs["q_link"])
+            and np.array_equal(lanes_traj.x, ref.x)
+            and np.array_equal(lanes_traj.stable, ref.stable)
+        ),
+        # outputs q_link (rad), then the states (q, qd, the controllers' integrator
+        # states up to ~3e4)
+        vector_max_diff_rel=rel(vec.outputs["q_link"], ref.outputs["q_link"]),
+        vector_state_max_abs_diff=float(np.max(np.abs(vec.x - ref.x))),
+        vector_state_max_diff_rel=rel(vec.x, ref.x),
+        vector_stable_equal=bool(np.array_equal(vec.stable, ref.stable)),
         lanes_load_average_1min=os.getloadavg()[0],
     )
     return figures

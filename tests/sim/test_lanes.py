@@ -81,12 +81,24 @@ def sampled() -> sim.Diagram:
     )
 
 
-def run(monkeypatch, system, width, *args, math="vector", **kw):
+def run(monkeypatch, system, width, *args, math=None, **kw):
     monkeypatch.setenv(lanes.ENV, str(width))
-    monkeypatch.setenv(lanes.MATH_ENV, math)
+    if math is None:
+        monkeypatch.delenv(lanes.MATH_ENV, raising=False)
+    else:
+        monkeypatch.setenv(lanes.MATH_ENV, math)
     traj = sim.simulate(system, *args, engine="compiled", **kw)
     assert traj.engine == "c" and traj.build["lanes"] == width
     return traj
+
+
+def same_bits(a, b) -> bool:
+    return (
+        all(np.array_equal(a.outputs[k], b.outputs[k]) for k in a.outputs)
+        and np.array_equal(a.x, b.x)
+        and np.array_equal(a.stable, b.stable)
+        and np.array_equal(a.diverged_at, b.diverged_at)
+    )
 
 
 @needs_cxx
@@ -95,15 +107,16 @@ def test_lanes_equal_the_run_by_run_build(cache, monkeypatch, width):
     B = 2 * width + 3  # a last, short group of lanes
     kw = {"inputs": {"r": np.linspace(-1.5, 2.5, B)}, "output_dt": 0.01}
     ref = run(monkeypatch, pendulum(), 1, 2.0, 1e-3, **kw)
+    # the default, per-lane libm: the scalar build's bits
     got = run(monkeypatch, pendulum(), width, 2.0, 1e-3, **kw)
-    assert close(ref, got) <= 1e-12
-    assert got.build["lane_math"] == "vector"
-    # per-lane libm: the scalar build's bits
-    exact = run(monkeypatch, pendulum(), width, 2.0, 1e-3, math="exact", **kw)
-    assert np.array_equal(exact.outputs["y"], ref.outputs["y"]) and np.array_equal(exact.x, ref.x)
+    assert got.build["lane_math"] == "exact" and same_bits(ref, got)
+    # libmvec's sin and cos: a few ulp apart, within the 1e-12 x max(1, |y|)
+    vec = run(monkeypatch, pendulum(), width, 2.0, 1e-3, math="vector", **kw)
+    assert vec.build["lane_math"] == "vector" and vec.build["lane_key"] != got.build["lane_key"]
+    assert close(ref, vec) <= 1e-12
     # lanes inside each thread's runs: the same bits on any number of threads
-    two = run(monkeypatch, pendulum(), width, 2.0, 1e-3, threads=2, **kw)
-    assert np.array_equal(two.outputs["y"], got.outputs["y"]) and np.array_equal(two.x, got.x)
+    two = run(monkeypatch, pendulum(), width, 2.0, 1e-3, threads=2, math="vector", **kw)
+    assert same_bits(vec, two)
 
 
 @needs_cxx
@@ -119,8 +132,7 @@ def test_a_diverging_run_freezes_in_its_own_lane(cache, monkeypatch, width):
     got = run(monkeypatch, system, width, 1.5, 1e-3, **kw)
     assert not ref.stable[1] and not ref.stable[B - 1] and ref.stable[0]
     assert np.isinf(ref.diverged_at[0]) and ref.diverged_at[1] < ref.diverged_at[B - 1] < 1.5
-    assert close(ref, got) <= 1e-12
-    assert np.all(np.isfinite(got.outputs["y"]))
+    assert same_bits(ref, got) and np.all(np.isfinite(got.outputs["y"]))
 
 
 @needs_cxx
@@ -135,7 +147,9 @@ def test_sampled_data_diagrams_in_lanes(cache, monkeypatch, width):
     }
     ref = run(monkeypatch, sampled(), 1, 1.2, 2e-3, **kw)
     got = run(monkeypatch, sampled(), width, 1.2, 2e-3, **kw)
-    assert close(ref, got) <= 1e-12
+    assert same_bits(ref, got)
+    vec = run(monkeypatch, sampled(), width, 1.2, 2e-3, math="vector", **kw)
+    assert close(ref, vec) <= 1e-12
     # and the numpy engine's results (its own tolerance, as in test_compiled)
     numpy = sim.simulate(sampled(), 1.2, 2e-3, engine="numpy", **kw)
     assert np.allclose(numpy.outputs["y"], got.outputs["y"], rtol=1e-9, atol=1e-12)

@@ -35,8 +35,18 @@ Lane width (:func:`lane_width`)
 -------------------------------
 ``$SERVOCELL_LANES``: ``auto`` (default: 8 with AVX-512F, 4 with AVX2, else 1, as
 numpy's run-time CPU dispatch detects them), ``1`` (the scalar build), or ``2``,
-``4``, ``8`` (capped by what the CPU has). ``$SERVOCELL_LANE_MATH``: ``vector``
-(default, libmvec) or ``exact`` (per-lane ``libm``: the scalar build's bits).
+``4``, ``8`` (capped by what the CPU has).
+
+Math (:func:`lane_math`)
+------------------------
+``$SERVOCELL_LANE_MATH``: ``exact`` (default: per-lane ``libm``, the scalar build's
+bits) or ``vector`` (libmvec's sin and cos). ``exact`` is the default because a
+run's numbers must not depend on the batch it ran in: a sweep is a pure function of
+its samples whatever the chunking (``tests/sweep/test_sweep_determinism.py``), and a
+batch smaller than the lane width, or a single run, runs on the scalar build. With
+``vector`` a run through sin/cos differs from the same run alone in the last bits
+(the IRB 4600 loop's outputs by up to 8.5e-16 rad over 1 s); it is faster where sin
+and cos weigh (1.5x on that loop).
 """
 
 from __future__ import annotations
@@ -213,8 +223,8 @@ def lane_width(requested: int | str | None = None) -> int:
 
 
 def lane_math(requested: str | None = None) -> str:
-    """``"vector"`` (libmvec's sin and cos) or ``"exact"`` (per-lane libm), default
-    ``$SERVOCELL_LANE_MATH`` or ``"vector"``.
+    """``"exact"`` (per-lane libm) or ``"vector"`` (libmvec's sin and cos), default
+    ``$SERVOCELL_LANE_MATH`` or ``"exact"`` (module docstring).
 
     Raises
     ------
@@ -222,7 +232,7 @@ def lane_math(requested: str | None = None) -> str:
         Another value.
     """
     value = os.environ.get(MATH_ENV, "") if requested is None else requested
-    text = str(value).strip().lower() or "vector"
+    text = str(value).strip().lower() or "exact"
     if text not in ("vector", "exact"):
         raise InputError(MATH_ENV, "vector or exact", value)
     return text
@@ -311,7 +321,7 @@ def compile_lanes(
     name: str,
     make: Callable[[], ca.Function],
     lanes: int,
-    math: str = "vector",
+    math: str = "exact",
     *,
     cache: Path | str | None = None,
 ) -> LaneBuild | None:
