@@ -36,10 +36,11 @@ def close(ref, got) -> float:
 
 
 def pendulum() -> sim.Diagram:
-    """A loop through sin and cos (the vector math) and a saturation (a select)."""
+    """A loop through sin and cos (the vector math; a pair of one argument, which the
+    lane build takes as one sincos, and a lone sine) and a saturation (a select)."""
     f = sim.Function(
-        lambda u: np.sin(3.0 * u) + 0.5 * np.cos(u),
-        sym=lambda u: ca.sin(3.0 * u) + 0.5 * ca.cos(u),
+        lambda u: np.sin(3.0 * u) + 0.5 * np.cos(3.0 * u) + 0.2 * np.sin(u),
+        sym=lambda u: ca.sin(3.0 * u) + 0.5 * ca.cos(3.0 * u) + 0.2 * ca.sin(u),
         inputs={"u": ()},
         outputs={"y": ()},
         name="f",
@@ -212,9 +213,12 @@ def test_bad_settings_are_refused(monkeypatch):
         lanes.lane_flags(3, "exact")
 
 
-def test_if_else_and_comparisons_are_rewritten_lane_wise():
+def test_the_lane_source_rewrites_selects_and_pairs_sin_with_cos():
     x = ca.SX.sym("x", 2)
-    f = ca.Function("h", [x], [ca.if_else(x[0] <= x[1], x[0], 2.0 * x[1])])
-    text = lanes.lane_source(codegen.generated_c(f), "h")
-    assert "sc_if_zero(" in text and "?a" not in text.split("#define CASADI_SYMBOL_EXPORT")[1]
+    y = ca.if_else(x[0] <= x[1], ca.sin(x[0]) * ca.cos(x[0]), 2.0 * ca.sin(x[1]))
+    text = lanes.lane_source(codegen.generated_c(ca.Function("h", [x], [y])), "h")
+    body = text[len(lanes.PRELUDE) :]
+    assert "sc_if_zero(" in body and "?a" not in body
+    # sin(x0) and cos(x0) in one call, sin(x1) alone
+    assert body.count("&sc_stash)") == 1 and body.count("=sin(") == 1 and "=cos(" not in body
     assert "h_lanes(void)" in text and "h_lane_error(void)" in text

@@ -161,9 +161,23 @@ extern "C" sc_nv SC_MVEC_COS(sc_nv);
     __builtin_memcpy(&x, (double*)&a.v + i, sizeof x); y = G(x); \
     __builtin_memcpy((double*)&r.v + i, &y, sizeof y); } return r; }
 SC_VECTORWISE(sin, SC_MVEC_SIN) SC_VECTORWISE(cos, SC_MVEC_COS)
+static inline sc_v sc_sin_cos(sc_v a, sc_v* c) { *c = cos(a); return sin(a); }
 #else
 SC_LANEWISE1(sin) SC_LANEWISE1(cos)
+/* sin and cos of one argument in one call per lane: glibc's sincos, which gives
+   sin's and cos's bits (same reduction and kernels; the tests compare) */
+static inline sc_v sc_sin_cos(sc_v a, sc_v* c) {
+  sc_v s;
+  for (int i = 0; i < SC_LANES; ++i) {
+    double si, ci;
+    ::sincos(a.v[i], &si, &ci);
+    s.v[i] = si;
+    c->v[i] = ci;
+  }
+  return s;
+}
 #endif
+static inline sc_v sc_cos_sin(sc_v a, sc_v* s) { sc_v c; *s = sc_sin_cos(a, &c); return c; }
 #define casadi_real sc_v
 #define CASADI_SYMBOL_EXPORT extern "C" __attribute__((visibility("default")))
 """
@@ -268,6 +282,7 @@ def lane_source(source: str, name: str) -> str:
         C++ source.
     """
     text = source.replace("#if __STDC_VERSION__ < 199901L", "#if 0")
+    text = _pair_sin_cos(text)
     text = _IF_ZERO.sub(r"sc_if_zero(\1,\2)", text)
     text = _IF_ELSE.sub(r"sc_if_else(\1,\2,\3)", text)
     tail = (
@@ -276,6 +291,37 @@ def lane_source(source: str, name: str) -> str:
         "{ int e = sc_nonuniform; sc_nonuniform = 0; return e; }\n"
     )
     return f"{PRELUDE}\n{text}\n{tail}"
+
+
+_TRIG = re.compile(r"^  (a\d+)=(sin|cos)\((a\d+)\);$")
+_DECLS = re.compile(r"^  casadi_real a0+\b.*;$")
+
+
+def _pair_sin_cos(text: str) -> str:
+    """``aX=cos(aY); ... aZ=sin(aY);`` (the SX code's pairs, a few lines apart) as one
+    ``sincos`` per lane: the first computes both and keeps the other in ``sc_stash``,
+    the second reads it. Only when nothing between assigns ``aY`` or takes a sine or
+    cosine; each SX function declares its own ``sc_stash``."""
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        if _DECLS.match(line):
+            lines[i] = line + " casadi_real sc_stash;"
+            continue
+        first = _TRIG.match(line)
+        if first is None or first.group(1) == first.group(3):
+            continue
+        target, fn, arg = first.groups()
+        for j in range(i + 1, min(i + 8, len(lines))):
+            other = _TRIG.match(lines[j])
+            if other is not None:
+                if other.group(3) == arg and other.group(2) != fn:
+                    call = "sc_cos_sin" if fn == "cos" else "sc_sin_cos"
+                    lines[i] = f"  {target}={call}({arg},&sc_stash);"
+                    lines[j] = f"  {other.group(1)}=sc_stash;"
+                break
+            if lines[j].startswith(f"  {arg}=") or not lines[j].startswith("  a"):
+                break
+    return "\n".join(lines)
 
 
 @dataclass(frozen=True)
