@@ -222,3 +222,25 @@ def test_the_lane_source_rewrites_selects_and_pairs_sin_with_cos():
     # sin(x0) and cos(x0) in one call, sin(x1) alone
     assert body.count("&sc_stash)") == 1 and body.count("=sin(") == 1 and "=cos(" not in body
     assert "h_lanes(void)" in text and "h_lane_error(void)" in text
+
+
+@needs_cxx
+def test_a_branch_that_differs_between_lanes_is_an_error(cache):
+    x = ca.MX.sym("x")
+    switch = ca.Function.conditional(
+        "sw", [ca.Function("twice", [x], [2.0 * x])], ca.Function("same", [x], [x])
+    )
+    i = ca.MX.sym("i")
+    f = ca.Function("br", [i, x], [switch(i, x)])
+    build = lanes.compile_lanes("recipe br", "br", lambda: f, 2, "exact")
+    native = NativeFunction(build.path, "br")
+    X = np.arange(1.0, 6.0).reshape(-1, 1)
+    # one branch per group of two lanes (the last group padded with its last run)
+    index = np.array([[0.0], [0.0], [1.0], [1.0], [1.0]])
+    Y = np.empty_like(X)
+    native.evaluate_runs([index, X], [Y])
+    # case 0 doubles, any other index is the default
+    np.testing.assert_array_equal(Y[:, 0], [2.0, 4.0, 3.0, 4.0, 5.0])
+    index[0] = 1.0  # lanes 0 and 1 would take different branches
+    with pytest.raises(RuntimeError, match="evaluation failed for run 0"):
+        native.evaluate_runs([index, X], [Y])
