@@ -10,12 +10,13 @@ from servocell.errors import InputError
 from servocell.sim import codegen, lanes
 from servocell.sim.native import NativeFunction
 
-needs_cxx = pytest.mark.skipif(
-    codegen.find_compiler() is None or codegen.find_compiler("CXX", "c++") is None,
-    reason="no C/C++ compiler",
-)
 # 2 lanes (SSE2) run on any x86-64; the widest is the CPU's own (AVX2 4, AVX-512 8)
-WIDTHS = sorted({2, lanes.supported_lanes()} - {1}) if lanes.lane_width("2") == 2 else []
+X86 = lanes.lane_width("2") == 2
+WIDTHS = sorted({2, lanes.supported_lanes()} - {1}) if X86 else []
+needs_cxx = pytest.mark.skipif(
+    not X86 or codegen.find_compiler() is None or codegen.find_compiler("CXX", "c++") is None,
+    reason="no x86-64 or no C/C++ compiler",
+)
 
 
 @pytest.fixture
@@ -158,6 +159,8 @@ def test_sampled_data_diagrams_in_lanes(cache, monkeypatch, width):
 
 @needs_cxx
 def test_without_the_vector_unit_the_scalar_build_runs(cache, monkeypatch):
+    monkeypatch.setattr(lanes, "supported_lanes", lambda: 4)  # AVX2, no AVX-512
+    assert lanes.lane_width("8") == lanes.lane_width("auto") == 4 and lanes.lane_width("1") == 1
     monkeypatch.setattr(lanes, "supported_lanes", lambda: 1)
     assert lanes.lane_width("8") == lanes.lane_width("auto") == 1
     monkeypatch.setenv(lanes.ENV, "8")
@@ -179,9 +182,8 @@ def test_a_failed_lane_build_warns_and_runs_the_scalar_build(cache, monkeypatch)
     assert traj.engine == "c" and traj.build["lanes"] == 1
 
 
+@needs_cxx
 def test_the_lane_width_is_part_of_the_key(cache):
-    if codegen.find_compiler("CXX", "c++") is None:
-        pytest.skip("no C++ compiler")
     x = ca.SX.sym("x", 2)
     f = ca.Function("g", [x], [ca.if_else(x[0] > x[1], ca.sin(x[0]), ca.sqrt(x[1]))])
     builds = [
