@@ -246,3 +246,20 @@ def test_a_branch_that_differs_between_lanes_is_an_error(cache):
     index[0] = 1.0  # lanes 0 and 1 would take different branches
     with pytest.raises(RuntimeError, match="evaluation failed for run 0"):
         native.evaluate_runs([index, X], [Y])
+
+
+@needs_cxx
+def test_auto_compiles_a_lane_build_only_for_a_big_batch(cache, monkeypatch):
+    width = lanes.supported_lanes()
+    if width == 1:
+        pytest.skip("no vector unit")
+    monkeypatch.delenv(lanes.ENV, raising=False)
+    kw = {"inputs": {"r": np.linspace(-1.0, 1.0, width + 1)}, "output_dt": 0.01}
+    assert (width + 1) * 1000 < lanes.AUTO_BUILD_RUN_STEPS
+    small = sim.simulate(pendulum(), 1.0, 1e-3, engine="compiled", **kw)
+    assert small.build["lanes"] == 1 and len(list(cache.glob("casadi/*.json"))) == 1
+    # once a lane build is in the cache, auto uses it for any batch of >= width runs
+    run(monkeypatch, pendulum(), width, 1.0, 1e-3, **kw)
+    monkeypatch.delenv(lanes.ENV)
+    again = sim.simulate(pendulum(), 1.0, 1e-3, engine="compiled", **kw)
+    assert again.build["lanes"] == width and same_bits(small, again)

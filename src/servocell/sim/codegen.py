@@ -86,6 +86,7 @@ __all__ = [
     "find_compiler",
     "generated_c",
     "host_flags",
+    "library_path",
     "recipe_key",
 ]
 
@@ -434,6 +435,11 @@ def compile_recipe(
     )
 
 
+def library_path(key: str, cache: Path | str | None = None) -> Path:
+    """Where the build of ``key`` lives (or will): ``<cache>/casadi/<key>.so``."""
+    return (Path(cache) if cache is not None else cache_dir()) / "casadi" / f"{key}.so"
+
+
 def cached_library(
     key: str,
     name: str,
@@ -462,8 +468,8 @@ def cached_library(
     RuntimeError, OSError
         The build failed (the compiler's first error line).
     """
-    folder = (Path(cache) if cache is not None else cache_dir()) / "casadi"
-    so = folder / f"{key}.so"
+    so = library_path(key, cache)
+    folder = so.parent
     if so.exists():  # complete by construction (atomic rename): no lock needed
         return so, True, 0.0
     folder.mkdir(parents=True, exist_ok=True)

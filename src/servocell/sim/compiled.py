@@ -290,24 +290,28 @@ def build(batch: EngineBatch):
     return per_diagram[key][:3]
 
 
-def build_lanes(batch: EngineBatch, lanes: int, math: str):
+def build_lanes(batch: EngineBatch, lanes: int, math: str, build: bool = True):
     """The ``lanes``-wide build of ``batch``'s run (:mod:`servocell.sim.lanes`), or None.
 
     Kept beside :func:`build`'s (call that first), per width and math; None when the
-    lane build is not possible here (no C++ compiler, a failed build: one warning),
-    and the scalar build runs the batch.
+    lane build is not possible here (no C++ compiler, a failed build: one warning) or,
+    with ``build=False``, not in the cache; the scalar build then runs the batch.
     """
     from servocell.sim.lanes import compile_lanes
 
     *_, (args, kw), lane_builds = _BUILT[batch.diagram][_build_key(batch)]
     if (lanes, math) not in lane_builds:
-        lane_builds[lanes, math] = compile_lanes(
+        made = compile_lanes(
             whole_run_recipe(*args, **kw),
             _RUN_NAME,
             lambda: rk4_whole_run(*args, **kw).function,
             lanes,
             math,
+            build=build,
         )
+        if made is None and not build:
+            return None  # not in the cache: a bigger batch may still build it
+        lane_builds[lanes, math] = made
     return lane_builds[lanes, math]
 
 
@@ -438,11 +442,14 @@ def run(batch: EngineBatch) -> Trajectory:
     z0 = np.zeros((B, flat.nz))
     lane = None
     if B > 1 and compiled.engine == "c":
-        from servocell.sim.lanes import lane_math, lane_width
+        from servocell.sim import lanes as lane_mod
 
-        lanes = lane_width()
+        lanes = lane_mod.lane_width()
+        # a missing build is compiled when asked for or when the batch pays for it
+        worth = lane_mod.lane_requested() or B * batch.n_steps >= lane_mod.AUTO_BUILD_RUN_STEPS
         # fewer runs than lanes: the padded lanes would cost about what they save
-        lane = build_lanes(batch, lanes, lane_math()) if 1 < lanes <= B else None
+        if 1 < lanes <= B:
+            lane = build_lanes(batch, lanes, lane_mod.lane_math(), build=worth)
     if lane is not None:
         res = _on_threads(whole, lane.path, x0, z0, U, P, threads)
     elif threads > 1 and B > 1 and compiled.engine == "c":

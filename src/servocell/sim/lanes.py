@@ -35,7 +35,10 @@ Lane width (:func:`lane_width`)
 -------------------------------
 ``$SERVOCELL_LANES``: ``auto`` (default: 8 with AVX-512F, 4 with AVX2, else 1, as
 numpy's run-time CPU dispatch detects them), ``1`` (the scalar build), or ``2``,
-``4``, ``8`` (capped by what the CPU has).
+``4``, ``8`` (capped by what the CPU has). With ``auto`` a batch of at least
+:data:`AUTO_BUILD_RUN_STEPS` run-steps compiles a missing lane build, a smaller one
+uses it only when it is in the cache already (exact math gives the same bits either
+way); a width named explicitly is built for any batch of at least that many runs.
 
 Math (:func:`lane_math`)
 ------------------------
@@ -68,10 +71,12 @@ from servocell.sim.codegen import (
     cached_library,
     find_compiler,
     generated_c,
+    library_path,
     recipe_key,
 )
 
 __all__ = [
+    "AUTO_BUILD_RUN_STEPS",
     "ENV",
     "MATH_ENV",
     "PRELUDE",
@@ -79,6 +84,7 @@ __all__ = [
     "compile_lanes",
     "lane_flags",
     "lane_math",
+    "lane_requested",
     "lane_source",
     "lane_width",
     "supported_lanes",
@@ -236,6 +242,20 @@ def lane_width(requested: int | str | None = None) -> int:
     return lanes if lanes <= best else best
 
 
+#: Run-steps (runs x steps) from which ``auto`` compiles a missing lane build: below,
+#: only a lane build already in the cache is used (its compile, 1-5 s of C++, would
+#: cost more than the lanes save on a small batch). Measured: the IRB 4600 loop's
+#: scalar step costs 1.6 us per run, its 8-lane build saves ~65 % of that and
+#: compiles in ~4 s, so one batch of 4e6 run-steps pays for it and a cached build
+#: serves every later batch; the suite's small test batches never compile one.
+AUTO_BUILD_RUN_STEPS = 1_000_000
+
+
+def lane_requested() -> bool:
+    """True when ``$SERVOCELL_LANES`` names a width (lanes whatever the batch's size)."""
+    return os.environ.get(ENV, "").strip().lower() not in ("", "auto")
+
+
 def lane_math(requested: str | None = None) -> str:
     """``"exact"`` (per-lane libm) or ``"vector"`` (libmvec's sin and cos), default
     ``$SERVOCELL_LANE_MATH`` or ``"exact"`` (module docstring).
@@ -370,6 +390,7 @@ def compile_lanes(
     math: str = "exact",
     *,
     cache: Path | str | None = None,
+    build: bool = True,
 ) -> LaneBuild | None:
     """The lane build of the function a recipe names, from the cache or compiled.
 
@@ -383,6 +404,9 @@ def compile_lanes(
         ``"vector"`` or ``"exact"`` (:func:`lane_math`).
     cache : path, optional
         Cache folder (default :func:`servocell.sim.codegen.cache_dir`).
+    build : bool
+        Compile on a miss; False: only a library already in the cache (else None,
+        silently).
 
     Returns
     -------
@@ -393,6 +417,8 @@ def compile_lanes(
     math = lane_math(math)
     flags = lane_flags(lanes, math)
     compiler = find_compiler("CXX", "c++")
+    if compiler is None and not build:
+        return None
     if compiler is None:
         cxx = os.environ.get("CXX") or "c++"
         warnings.warn(
@@ -403,6 +429,8 @@ def compile_lanes(
         )
         return None
     key = recipe_key(f"{recipe}\nlanes {_DIGEST}", compiler.identity, flags)
+    if not build and not library_path(key, cache).exists():
+        return None
 
     def source() -> tuple[str, dict]:
         return lane_source(generated_c(make()), name), {"lanes": lanes, "math": math}
