@@ -19,7 +19,9 @@ What the transformation touches (:func:`lane_source`)
 - elementary functions run per lane through the C library (the same bits as the
   scalar build), except ``sin`` and ``cos`` with ``math="vector"``: glibc's vector
   math library ``libmvec`` (``_ZGVeN8v_sin`` for AVX-512, ``_ZGVdN4v_sin`` AVX2,
-  ``_ZGVbN2v_sin`` SSE2), a few ulp from ``libm``'s results;
+  ``_ZGVbN2v_sin`` SSE2), a few ulp from ``libm``'s results; with per-lane libm,
+  the SX code's pairs ``sin(a)``, ``cos(a)`` are one ``sincos`` per lane (glibc's
+  gives sin's and cos's bits: measured on 2e7 arguments and by the tests);
 - a real converted to an integer (``Function.conditional``'s branch index, the step
   index, the same in every lane by construction) takes lane 0 and records a
   per-thread flag when the lanes differ, which the caller turns into an error;
@@ -49,7 +51,7 @@ its samples whatever the chunking (``tests/sweep/test_sweep_determinism.py``), a
 batch smaller than the lane width, or a single run, runs on the scalar build. With
 ``vector`` a run through sin/cos differs from the same run alone in the last bits
 (the IRB 4600 loop's outputs by up to 8.5e-16 rad over 1 s); it is faster where sin
-and cos weigh (1.5x on that loop).
+and cos weigh (1.3-2.1x the exact lanes on that loop, measured under varying load).
 """
 
 from __future__ import annotations
