@@ -2,7 +2,8 @@
 
 The sweep runs the SISO camera-adjustment loop of paper Section 6 (Figures 12 and
 15) with every quantity per run and the controller's design model separated from
-the true cell; the loop (a diagram) is in :mod:`servocell.sweep.camera_loops`, the
+the true cell; the loop (a diagram) is in :mod:`servocell.sweep.camera_loops` (its
+minimal realization of a whole chunk as arrays in :mod:`servocell.sweep.camera_arrays`), the
 ``[settings]`` model in :mod:`servocell.sweep.camera_settings` (both re-exported
 here). Importing this module registers the scenario (:data:`CAMERA_ADJUSTMENT`);
 :data:`servocell.sweep.registry.BUILTIN` imports it on first use.
@@ -19,6 +20,7 @@ from servocell import sim
 from servocell.errors import InputError
 from servocell.metrics import step_metrics
 from servocell.sim.trajectory import Trajectory
+from servocell.sweep.camera_arrays import minimal_loop_arrays
 from servocell.sweep.camera_loops import CameraLoopParams, camera_loop_diagram, noise_seeds
 from servocell.sweep.camera_settings import CameraSettings
 from servocell.sweep.registry import ParameterSpec, SweepScenario, register_sweep
@@ -139,8 +141,12 @@ def simulate_chunk(
     params: Mapping[str, np.ndarray],
     rngs: Sequence[np.random.Generator],
 ) -> Trajectory:
-    """One ``simulate`` call of :func:`camera_loop_diagram` for a chunk of samples.
+    """The chunk's samples through the camera loop, every run at once.
 
+    The minimal realization with the ideal camera runs as arrays across the chunk
+    (:func:`servocell.sweep.camera_arrays.minimal_loop_arrays`: the diagram's
+    operations, each run's numbers those of the run alone to 1e-14 of the distance);
+    every other loop is one ``simulate`` call of :func:`camera_loop_diagram`.
     Outputs ``u`` (m) and ``in_view`` (and ``measured`` with the averaging camera),
     each (B, K); with the averaging camera each run's noise stream is seeded by a
     draw of that run's own generator.
@@ -149,6 +155,10 @@ def simulate_chunk(
     realization = settings.realization
     if realization == "auto":
         realization = "minimal" if bool(np.all(p.tau_in_s == p.tau_in_design_s)) else "full"
+    if realization == "minimal" and settings.camera == "ideal":
+        # the whole chunk as arrays: several times faster than the diagram's C code run
+        # by run, and the same numbers to rounding (see camera_arrays)
+        return minimal_loop_arrays(p, settings.horizon_s, settings.dt_s, settings.output_dt_s)
     if settings.camera == "averaging":
         diagram = camera_loop_diagram(
             p,
