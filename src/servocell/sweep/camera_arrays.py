@@ -33,6 +33,8 @@ from servocell.sweep.camera_loops import CameraLoopParams
 
 __all__ = ["minimal_loop_arrays"]
 
+_BLOCK = 8  # output instants per copy into the run-major records
+
 
 class _Rhs:
     """``w'`` of every run, into preallocated buffers (no temporaries per stage)."""
@@ -94,10 +96,13 @@ def minimal_loop_arrays(
     engines.note("numpy")
     B = p.batch
     n_out = n_steps // every + 1
-    # run-major, as the metrics read them (row blocks): a strided write per instant
-    # costs less than the metrics' strided reads of a time-major record would
+    # run-major, as the metrics read them (row blocks); each instant is written
+    # contiguously into a time-major block of _BLOCK instants, copied over whole
+    # (measured on 4096 runs: a strided write per instant, a larger block that leaves
+    # the cache, or the metrics reading a time-major record all cost more)
     u_rec = np.empty((B, n_out))
     view_rec = np.empty((B, n_out))
+    u_blk, view_blk = np.empty((_BLOCK, B)), np.empty((_BLOCK, B))
     q, w = np.zeros(B), np.zeros(B)
     q_new, w_new = np.empty(B), np.empty(B)
     rhs = _Rhs(p)
@@ -109,7 +114,15 @@ def minimal_loop_arrays(
     diverged_at = np.full(B, np.inf)
     half = 0.5 * dt_s
     half_view = p.angle_of_view / 2
-    _outputs(p, half_view, q, u_rec[:, 0], view_rec[:, 0])
+
+    def record(k: int) -> None:
+        j = k % _BLOCK
+        _outputs(p, half_view, q, u_blk[j], view_blk[j])
+        if j == _BLOCK - 1 or k == n_out - 1:
+            u_rec[:, k - j : k + 1] = u_blk[: j + 1].T
+            view_rec[:, k - j : k + 1] = view_blk[: j + 1].T
+
+    record(0)
     n_alive = B
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is frozen below
         for step in range(n_steps):
@@ -130,8 +143,7 @@ def minimal_loop_arrays(
                 # the new states become the current ones; the old buffers are reused
                 q, q_new, w, w_new = q_new, q, w_new, w
             if (step + 1) % every == 0:
-                k = (step + 1) // every
-                _outputs(p, half_view, q, u_rec[:, k], view_rec[:, k])
+                record((step + 1) // every)
     return Trajectory(
         t=np.arange(n_out) * (every * dt_s),
         x=np.empty((B, n_out, 0)),
