@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import camera_sweep
 import cell_pipeline
+import flop_rate
 import frame_pipeline
 import inner_loop
 import iso9283
@@ -28,6 +29,7 @@ from servocell.io import atomic_write_json
 BENCHMARKS = {
     "inner_loop_6dof": inner_loop.run,
     "inner_loop_6dof_batch": inner_loop.run_batch,
+    "flop_rate": flop_rate.run,
     "camera_adjustment_sweep": camera_sweep.run,
     "frame_pipeline": frame_pipeline.run,
     "sweep_throughput": sweep_throughput.run,
@@ -54,6 +56,12 @@ def main() -> None:
         t0 = time.perf_counter()
         results[name] = BENCHMARKS[name]()
         print(f"{name}: {json.dumps(results[name])} ({time.perf_counter() - t0:.1f} s)")
+    pair = {"inner_loop_6dof", "flop_rate"}
+    if pair & set(names) and pair <= set(results):
+        # the machine's limit for the loop's RK4 step, beside its real-time factor
+        beside = flop_rate.beside_inner_loop(results["inner_loop_6dof"], results["flop_rate"])
+        results["inner_loop_6dof"].update(beside)
+        print(f"inner_loop_6dof (against flop_rate): {json.dumps(beside)}")
     atomic_write_json(args.out, results)
 
 

@@ -9,7 +9,9 @@ largest of its candidate steps (dividing the output step) whose error against a
 DOP853 rtol 1e-12 reference of its own equations stays under 1e-7 m on spread runs.
 The sweep integrates the loop's minimal realization (the design cancels the inner
 loop's poles exactly; see ``servocell.sweep.camera``), which allows a larger step
-than the 6-state form at the same accuracy; the 6-state form's speed is reported too.
+than the 6-state form at the same accuracy, every run of a chunk at once as numpy
+arrays (``servocell.sweep.camera_arrays``); the 6-state form (the compiled diagram,
+run by run) is reported too.
 
 Measured end to end through :func:`servocell.sweep.run_sweep` (sampling, one
 ``simulate`` per chunk, metrics, Parquet chunks, index, summary; no figures):
@@ -19,10 +21,16 @@ Measured end to end through :func:`servocell.sweep.run_sweep` (sampling, one
   its start-up included);
 - ``ratio``: against a serial loop of single runs (the same chunk function on one
   sample at a time), timed on a subset and extrapolated per sample.
+
+Beside them: the CPU seconds of each path, the wall seconds after the evaluation
+(``after_evaluation_s_local``: the summary, whose RBD-FAST bootstrap is most of it),
+and where one chunk's CPU goes (``chunk_cpu_us_per_sample``: drawing, simulating,
+the metrics and the rest of ``run_chunk``, per sample of a 4096-sample chunk).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import resource
@@ -46,8 +54,10 @@ N_SAMPLES = 100_000
 N_SERIAL = 100
 N_SHARED = 6
 SEED = 20261213
-GOAL_SAMPLES_PER_S = 5_000.0
+# issue 28 (item 7) raised the goal from 5,000 (15,154 before the loops were diagrams)
+GOAL_SAMPLES_PER_S = 15_000.0
 STRETCH_SAMPLES_PER_S = 20_000.0
+CHUNK = 4096  # the automatic chunk size of a 100,000-sample sweep on 2 workers
 _CPU = [0.0]  # CPU seconds of the last _timed_sweep
 MAX_SECONDS = 120.0  # per path; fewer samples (recorded) if a pilot says it would take longer
 
@@ -169,6 +179,37 @@ def _pilot_samples(dt: float, workers: int) -> int:
     return int(min(N_SAMPLES, max(n, round(rate * MAX_SECONDS, -3))))
 
 
+def _chunk_breakdown(js: str) -> dict[str, float]:
+    """CPU microseconds per sample of one chunk's parts (best of 3 chunks each).
+
+    ``metrics`` is the best ``evaluate`` (simulation and metrics) less the best
+    simulation; ``run_chunk`` is the whole chunk (drawing, evaluation, columns).
+    """
+    from servocell.sweep import get_scenario
+    from servocell.sweep.camera import evaluate, simulate_chunk
+    from servocell.sweep.samplers import draw_parameters
+
+    cfg = parse_sweep(json.loads(js))
+    scen = get_scenario(cfg.scenario)
+    settings = scen.resolved_settings(cfg)
+    best: dict[str, float] = {}
+    for rep in range(3):
+        idx = np.arange(rep * CHUNK, (rep + 1) * CHUNK)
+        c = [time.process_time()]
+        params, rngs = draw_parameters(cfg, scen.parameters, idx)
+        c.append(time.process_time())
+        simulate_chunk(settings, params, rngs)
+        c.append(time.process_time())
+        evaluate(settings, params, rngs)
+        c.append(time.process_time())
+        run_chunk(js, int(idx[0]), int(idx[-1]) + 1)
+        c.append(time.process_time())
+        for k, v in zip(("draw", "simulate", "evaluate", "run_chunk"), np.diff(c), strict=True):
+            best[k] = min(best.get(k, math.inf), float(v) * 1e6 / CHUNK)
+    best["metrics"] = best["evaluate"] - best["simulate"]
+    return best
+
+
 def run() -> dict[str, Any]:
     """Time the sweep locally, on a LocalCluster and as a serial loop of single runs."""
     workers = os.cpu_count() or 1
@@ -181,9 +222,11 @@ def run() -> dict[str, Any]:
     # serial loop of single runs (same chunk function, one sample per call)
     js = parse_sweep(_sweep(N_SAMPLES, dt)).model_dump_json()
     run_chunk(js, 0, 1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     singles = [run_chunk(js, i, i + 1) for i in range(N_SERIAL)]
     serial_per_sample = (time.perf_counter() - t0) / N_SERIAL
+    serial_cpu_per_sample = (time.process_time() - c0) / N_SERIAL
+    breakdown = _chunk_breakdown(js)
     batched = run_chunk(js, 0, N_SERIAL)
     diffs = []
     for key in ("final_error_m", "settling_time_s", "overshoot_pct"):
@@ -195,19 +238,23 @@ def run() -> dict[str, Any]:
     max_diff = max(diffs)
 
     n_local = _pilot_samples(dt, workers)
+    load = os.getloadavg()[0]
     local_s, local_eval_s, summary = _timed_sweep(_sweep(n_local, dt), workers=workers)
     local_cpu_s = _CPU[0]
     n_dask = min(n_local, N_SAMPLES)
     dask_s, _dask_eval_s, summary_dask = _timed_sweep(_sweep(n_dask, dt), workers=2, dask="local")
+    dask_cpu_s = _CPU[0]
     same = n_dask == n_local and summary == summary_dask
 
     # the 6-state realization at its own step, on fewer samples
     n_full = 8000
     full_s, _, _ = _timed_sweep(_sweep(n_full, dt_full, "full"), workers=workers)
+    full_cpu_s = _CPU[0]
 
     local_rate = n_local / local_s
     return {
-        # the sweep's camera loops run in the numpy engine: nothing is compiled
+        # the minimal loop runs as numpy arrays across each chunk: nothing is compiled
+        # (the full realization's figures are the compiled diagram's)
         "engine": "numpy",
         "compile_cold_s": None,
         "load_warm_s": None,
@@ -217,10 +264,16 @@ def run() -> dict[str, Any]:
         "workers": workers,
         "samples_per_s_local": local_rate,
         "samples_per_s_local_evaluation": n_local / local_eval_s,
+        "cpu_s_local": local_cpu_s,
         # load-independent: samples per CPU second of the pool (the machine is shared)
         "samples_per_cpu_s_local": n_local / local_cpu_s,
+        # the summary (and the rest after the chunks), wall seconds
+        "after_evaluation_s_local": local_s - local_eval_s,
+        "chunk_cpu_us_per_sample": breakdown,
         "samples_per_s_dask": n_dask / dask_s,
+        "cpu_s_dask": dask_cpu_s,
         "samples_per_s_serial": 1.0 / serial_per_sample,
+        "serial_cpu_s_per_sample": serial_cpu_per_sample,
         "serial_samples_timed": N_SERIAL,
         "ratio": local_rate * serial_per_sample,
         "dask_summary_equals_local": bool(same),
@@ -230,6 +283,8 @@ def run() -> dict[str, Any]:
         "error_m": err,
         "realization": "minimal (2 states)",
         "samples_per_s_local_full_realization": n_full / full_s,
+        "cpu_s_local_full_realization": full_cpu_s,
+        "samples_local_full_realization": n_full,
         "dt_full_realization_s": dt_full,
         "error_full_realization_m": err_full,
         "goal_samples_per_s": GOAL_SAMPLES_PER_S,
@@ -238,10 +293,9 @@ def run() -> dict[str, Any]:
         "stretch_met": bool(local_rate >= STRETCH_SAMPLES_PER_S),
         "max_abs_diff_batched_vs_single": max_diff,
         "mode": "continuous",
+        "load_average_1min": load,
     }
 
 
 if __name__ == "__main__":
-    import json
-
     print(json.dumps(run(), indent=2))
