@@ -175,7 +175,9 @@ def simulate_chunk(
     )
 
 
-_METRIC_ROWS = 256
+# rows of the metrics' blocks: their (rows, K) temporaries stay in the cache (measured on
+# 4096 samples of 2001 points: 64 rows 16-18 us per sample, 256 rows 56-59 us; same numbers)
+_METRIC_ROWS = 64
 
 
 def evaluate(
