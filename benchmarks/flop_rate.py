@@ -5,7 +5,7 @@ Two figures of the CPU, measured in C built by the project's compiler
 no vectorization, so every operation is a scalar one as in the generated code),
 or in numpy when there is no compiler (then a far lower bound, recorded as such):
 
-- ``flops_per_s``: independent scalar multiply-adds (16 chains ``a = a m + c``, two
+- ``flops_per_s``: independent scalar multiply-adds (12 chains ``a = a m + c``, two
   operations each; no FMA, as the engine builds with ``-ffp-contract=off``);
 - ``sincos_pair_s``: one ``sin`` and one ``cos`` of the same argument (the C
   library's, as the generated code calls them).
@@ -40,8 +40,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-CHAINS = 16  # the C source's ALL() list
-MADD_ITERATIONS = 50_000_000  # 1.6e9 flops: ~0.15 s at 10 Gflop/s
+CHAINS = 12  # the C source's ALL() list
+MADD_ITERATIONS = 50_000_000  # 1.2e9 flops: ~0.1 s at 10 Gflop/s
 SINCOS_ITERATIONS = 5_000_000
 STEP_DT_S = 5e-4  # the inner_loop benchmarks' step; the step's operations do not depend on it
 ARITHMETIC = ("OP_ADD", "OP_SUB", "OP_MUL", "OP_DIV", "OP_SQ", "OP_TWICE", "OP_NEG", "OP_INV")
@@ -67,12 +67,12 @@ int main(int argc, char **argv) {
     /* values known only at run time: nothing folds at compile time */
     volatile double seed = 1.0;
     double m = seed * 0.9999999, c = seed * 1e-9;
-    /* 16 independent multiply-add chains in registers: the rate, not one chain's
-       latency (a mul and an add, 7 cycles, in flight 16 times) */
+    /* 12 independent multiply-add chains, all in registers (with m and c, 14 of the
+       16 xmm registers; 16 chains spill three to the stack, whose reloads then set
+       the pace): the rate, not one chain's latency */
 #define CHAIN(k) double a##k = seed + 0.01 * k;
 #define STEP(k) a##k = a##k * m + c;
-#define ALL(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) \
-               X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
+#define ALL(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11)
     ALL(CHAIN)
     double t0 = now(), c0 = cpu();
     for (long i = 0; i < n; i++) {
@@ -96,7 +96,7 @@ int main(int argc, char **argv) {
 """
 
 
-def _c_rates(repeats: int = 5) -> dict[str, Any] | None:
+def _c_rates(repeats: int = 9) -> dict[str, Any] | None:
     """Best-of-``repeats`` C timings, or None without a compiler."""
     from servocell.sim.codegen import DEFAULT_FLAGS, find_compiler
 
