@@ -222,8 +222,8 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     seen = {}
 
     def fake(stage):
-        def run(p, *rest, scene=None, replay=False, figures=True):
-            seen[stage] = dict(p)
+        def run(p, *rest, scene=None, replay=False, figures=True, **titles):
+            seen[stage] = p.as_record() if hasattr(p, "as_record") else dict(p)
             seen[stage + "_scene"] = scene if scene is not None else (rest[0] if rest else None)
             seen[stage + "_replay"] = replay
             seen[stage + "_figures"] = figures

@@ -26,6 +26,7 @@ from types import MappingProxyType
 from typing import Any
 
 from servocell.cell import Cell
+from servocell.cell.stage_specs import STAGE_SPECS
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
@@ -37,7 +38,7 @@ from servocell.scenarios import (
     pipeline,
     tool_manipulation,
 )
-from servocell.scenarios.cell_stages import UNUSED, stage_params
+from servocell.scenarios.cell_stages import UNUSED, stage_params, stage_spec
 from servocell.scenarios.registry import Scenario
 
 #: The exit code of ``servocell run`` when a stage failed and the others were kept
@@ -176,7 +177,20 @@ def failed_stages(metrics: Mapping[str, Any], ids: Iterable[str]) -> dict[str, s
 
 
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures: bool = True):
+    spec_type = STAGE_SPECS.get(stage)
+
     def run(params: Mapping[str, Any]):
+        if spec_type is not None:  # the recorded parameters are the spec's record
+            spec = spec_type.from_mapping(params)
+            if stage == "pipeline":
+                return pipeline.run_on(
+                    spec,
+                    scene(),
+                    cell_name=cell.name,
+                    tail_fraction=TAIL_FRACTION,
+                    replay=figures,
+                    figures=figures,
+                )
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
         if stage == "joint_loop":
@@ -191,7 +205,7 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
             return vs_6dof.compare_laws(p, scene=scene(), replay=figures)
         if stage == "iso9283":
             return iso9283.run_on(p, scene(), replay=figures)
-        return pipeline.run_on(p, scene(), replay=figures, figures=figures)
+        raise AssertionError(f"no runner for stage {stage!r}")
 
     if figures and stage == next((s for s in cell.stages if s in SIX_DOF_STAGES), None):
         from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
@@ -300,7 +314,8 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         return [(p["stage2_horizon_s"] / dt, p["cells"])] + [
             ((p["stage3_settle_s"] + 0.6) / dt, runs)
         ] * 5
-    return [(p["stage2_horizon_s"] / dt, 1), ((p["stage3_settle_s"] + 2.0) / dt, 1)]
+    spec = stage_spec(cell, stage)
+    return [(spec.stage2_horizon_s / dt, 1), ((spec.stage3_settle_s + 2.0) / dt, 1)]
 
 
 def run_cost(cell: Cell) -> Cost:

@@ -23,7 +23,7 @@ import pytest
 
 from servocell.cell import Cell
 from servocell.pipeline.scene import cell_scene
-from servocell.scenarios.cell_stages import stage_params
+from servocell.scenarios.cell_stages import stage_spec
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::servocell.sim.codegen.CompilerFallbackWarning"),
@@ -86,7 +86,7 @@ def _run(stage: str, cell: Cell) -> str:
     from servocell.scenarios import camera_adjustment, iso9283, pipeline, tool_manipulation
     from servocell.scenarios import vs_6dof as vs
 
-    p = stage_params(cell, stage)
+    p = stage_spec(cell, stage)
     if stage == "camera_adjustment":
         metrics = camera_adjustment.run_case(p, "cell-camera-adjustment").metrics
     elif stage == "tool_manipulation":

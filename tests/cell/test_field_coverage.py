@@ -41,7 +41,7 @@ from servocell.config import check_cell, parse_cell
 from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
 from servocell.pipeline.scene import CellScene, cell_scene
-from servocell.scenarios.cell_stages import UNUSED, stage_params
+from servocell.scenarios.cell_stages import UNUSED, stage_params, stage_spec
 
 # CasADi's interpreter, not generated C: every changed constant is a new build, and a C
 # build takes 2-6 s (the interpreter gives the same results, slower per step)
@@ -337,7 +337,7 @@ def _recording(scene: CellScene) -> _RecordingScene:
 def _run_six_dof(stage: str, cell: Cell, scene: CellScene | None = None) -> dict:
     from servocell.scenarios import iso9283, pipeline, vs_6dof
 
-    p = stage_params(cell, stage)
+    p = stage_spec(cell, stage)
     scene = cell_scene(cell) if scene is None else scene
     if stage == "pipeline":
         return pipeline.run_on(p, scene).metrics

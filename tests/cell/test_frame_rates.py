@@ -23,7 +23,7 @@ from servocell.cell.model import STAGES
 from servocell.cli import app
 from servocell.pipeline.scene import cell_scene
 from servocell.preflight import preflight
-from servocell.scenarios.cell_stages import stage_params
+from servocell.scenarios.cell_stages import stage_params, stage_spec
 from servocell.userrun import scenarios_for
 
 pytestmark = [
@@ -88,7 +88,7 @@ def _metrics(stage: str, cell: Cell) -> dict:
     from servocell.scenarios import camera_adjustment, iso9283, pipeline, tool_manipulation
     from servocell.scenarios import vs_6dof as vs
 
-    p = stage_params(cell, stage)
+    p = stage_spec(cell, stage)
     run = {
         "camera_adjustment": lambda: camera_adjustment.run_case(p, "c").metrics,
         "tool_manipulation": lambda: tool_manipulation.run_tool(p, "t").metrics,

@@ -18,7 +18,7 @@ from servocell.pipeline.run import run_pipeline
 from servocell.pipeline.scene import cell_scene
 from servocell.replay import MAX_REPLAY_BYTES, read_replay
 from servocell.scenarios import pipeline
-from servocell.scenarios.cell_stages import stage_params
+from servocell.scenarios.cell_stages import stage_spec
 
 #: A pipeline short enough for a unit test (stages 2 and 3 a few tenths of a second).
 SHORT = {"pipeline.stage2_horizon_s": 0.3, "pipeline.stage3_settle_s": 0.3}
@@ -31,13 +31,13 @@ def cell():
 
 @pytest.fixture(scope="module")
 def run(cell):
-    p = stage_params(cell, "pipeline")
+    spec = stage_spec(cell, "pipeline")
     scene = cell_scene(cell)
     return run_pipeline(
         scene,
-        int(p["seed"]),
-        stage2_horizon_s=float(p["stage2_horizon_s"]),
-        stage3_settle_s=float(p["stage3_settle_s"]),
+        spec.seed,
+        stage2_horizon_s=spec.stage2_horizon_s,
+        stage3_settle_s=spec.stage3_settle_s,
     )
 
 
@@ -110,7 +110,7 @@ def test_subsample_keeps_first_and_last_and_at_most_max(n, k):
 
 def test_the_replay_does_not_change_the_metrics(cell, run):
     """The same seed with and without the replay: the same metrics, to the last digit."""
-    with_replay = pipeline.run_on(stage_params(cell, "pipeline"), cell_scene(cell), replay=True)
+    with_replay = pipeline.run_on(stage_spec(cell, "pipeline"), cell_scene(cell), replay=True)
     assert set(with_replay.files) == {rp.REPLAY_FILE}
     assert json.dumps(run.metrics, sort_keys=True, default=repr) == json.dumps(
         with_replay.metrics, sort_keys=True, default=repr
@@ -137,7 +137,7 @@ def test_vs_6dof_and_iso9283_replays_keep_the_metrics_and_end_where_the_runs_did
     from servocell.scenarios import iso9283, vs_6dof
 
     cell = Cell().replace(**short)
-    p = stage_params(cell, stage)
+    p = stage_spec(cell, stage)
     run = {
         "vs_6dof": lambda replay: vs_6dof.compare_laws(p, scene=cell_scene(cell), replay=replay),
         "iso9283": lambda replay: iso9283.run_on(p, cell_scene(cell), replay=replay),

@@ -22,8 +22,10 @@ from typing import Any
 
 from servocell.cell.model import STAGES, Cell
 from servocell.cell.scene import angle_of_view, in_file_unit
+from servocell.cell.specs import StageSpec
+from servocell.cell.stage_specs import STAGE_SPECS
 
-__all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params"]
+__all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params", "stage_spec"]
 
 #: The camera fields both SISO stages leave unused, and why (one metric image coordinate).
 _SISO_CAMERA = {
@@ -275,15 +277,6 @@ def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _pipeline(cell: Cell) -> dict[str, Any]:
-    p = cell.pipeline
-    return {
-        "seed": cell.seed,
-        "stage2_horizon_s": p.stage2_horizon_s,
-        "stage3_settle_s": p.stage3_settle_s,
-    }
-
-
 def _vs_6dof(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import vs_6dof
 
@@ -338,13 +331,24 @@ _BUILDERS = {
     "joint_loop": _joint_loop,
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
-    "pipeline": _pipeline,
     "vs_6dof": _vs_6dof,
     "iso9283": _iso9283,
+    **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
 }
-assert tuple(_BUILDERS) == STAGES
+assert set(_BUILDERS) == set(STAGES)
+
+
+def stage_spec(cell: Cell, stage: str) -> StageSpec | dict[str, Any]:
+    """What ``stage`` runs on for ``cell`` (the 6-DOF stages' scene: ``cell_scene``).
+
+    The stage's :class:`~servocell.cell.specs.StageSpec` for the stages of
+    :data:`~servocell.cell.stage_specs.STAGE_SPECS`; the flat parameter mapping for
+    the others (not converted yet).
+    """
+    return _BUILDERS[stage](cell)
 
 
 def stage_params(cell: Cell, stage: str) -> dict[str, Any]:
-    """The parameters of ``stage`` run on ``cell`` (the 6-DOF stages' scene: ``cell_scene``)."""
-    return _BUILDERS[stage](cell)
+    """The flat record of what ``stage`` runs on (``manifest.json``'s ``params``)."""
+    spec = stage_spec(cell, stage)
+    return spec.as_record() if isinstance(spec, StageSpec) else spec

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from servocell.cell.scene import in_file_unit
+from servocell.cell.stage_specs import PipelineSpec
 from servocell.pipeline.run import PipelineResult, run_pipeline
 from servocell.pipeline.scene import PAPER_CAMERA_CELL, CellScene, cell_scene, default_scene
 from servocell.scenarios._plot import COLORS, figure
@@ -220,17 +221,29 @@ def scene_from_params(params: Mapping[str, Any]) -> CellScene:
     paper="Sections 4.1-4.5, Figures 4-9 (our 6-DOF extension)",
 )
 def run(params: Mapping[str, Any]) -> ScenarioResult:
-    """Run the whole procedure; metrics as :func:`servocell.pipeline.run.run_pipeline`."""
-    return run_on(params, scene_from_params(params))
+    """Run the whole procedure; metrics as :func:`servocell.pipeline.run.run_pipeline`.
+
+    The keys of :data:`CELL_PATHS` change the scene; the others are the stage's
+    :class:`~servocell.cell.stage_specs.PipelineSpec`.
+    """
+    spec = PipelineSpec.from_mapping({k: v for k, v in params.items() if k not in CELL_PATHS})
+    return run_on(spec, scene_from_params(params))
 
 
 def run_on(
-    params: Mapping[str, Any], scene, *, replay: bool = False, figures: bool = True
+    spec: PipelineSpec,
+    scene: CellScene,
+    *,
+    cell_name: str | None = None,
+    tail_fraction: float | None = None,
+    replay: bool = False,
+    figures: bool = True,
 ) -> ScenarioResult:
-    """The procedure on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
+    """The procedure of ``spec`` on a given :class:`~servocell.pipeline.scene.CellScene`.
 
-    ``params`` gives ``seed``, ``stage2_horizon_s`` and ``stage3_settle_s``; the scene
-    overrides of :data:`PARAMS` are not read. ``replay``: also the 3-D replay's data
+    ``cell_name``: the user's cell the figures' titles name. ``tail_fraction``: also
+    each error's RMS over that last fraction of its stage (``metrics["tail"]``, what
+    the report's settling check reads). ``replay``: also the 3-D replay's data
     (file ``replay.json``, :func:`servocell.replay.pipeline_replay`) and what the
     camera saw (figures ``camera-1`` ..., :mod:`servocell.pipeline.camera_views`),
     computed after the run from its results (nothing random: the metrics are the same).
@@ -239,18 +252,14 @@ def run_on(
     """
     r = run_pipeline(
         scene,
-        int(params["seed"]),
-        stage2_horizon_s=float(params["stage2_horizon_s"]),
-        stage3_settle_s=float(params["stage3_settle_s"]),
+        spec.seed,
+        stage2_horizon_s=spec.stage2_horizon_s,
+        stage3_settle_s=spec.stage3_settle_s,
     )
-    drawn = (
-        {"": _plot_timeline(r, params.get("cell_name")), "stage1": _plot_stage1(r)}
-        if figures
-        else {}
-    )
+    drawn = {"": _plot_timeline(r, cell_name), "stage1": _plot_stage1(r)} if figures else {}
     result = ScenarioResult(dict(r.metrics), drawn)
-    if params.get("tail_fraction"):  # a user's cell: what the report's settling check reads
-        result.metrics["tail"] = _tails(r, float(params["tail_fraction"]))
+    if tail_fraction:  # a user's cell: what the report's settling check reads
+        result.metrics["tail"] = _tails(r, tail_fraction)
     if replay:
         from servocell import replay as rp
         from servocell.pipeline.camera_views import pipeline_camera_views
