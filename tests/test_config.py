@@ -259,7 +259,7 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
     assert seen["vs_6dof"]["stage3_offset_mm"] == [10.0, 0.0, -5.0]
-    assert seen["iso9283"]["target_ap_mm"] == 0.2
+    assert seen["iso9283"]["iso_ap_m"] == cfg.goals.iso_ap_m == pytest.approx(2e-4)
     # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate,
     # recording their 3-D replay
     assert seen["pipeline_figures"] is True  # a user's run draws them (a sweep's does not)

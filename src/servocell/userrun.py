@@ -191,6 +191,8 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
                     replay=figures,
                     figures=figures,
                 )
+            if stage == "iso9283":
+                return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
         if stage == "joint_loop":
@@ -203,8 +205,6 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
             from servocell.scenarios import vs_6dof
 
             return vs_6dof.compare_laws(p, scene=scene(), replay=figures)
-        if stage == "iso9283":
-            return iso9283.run_on(p, scene(), replay=figures)
         raise AssertionError(f"no runner for stage {stage!r}")
 
     if figures and stage == next((s for s in cell.stages if s in SIX_DOF_STAGES), None):
@@ -308,13 +308,13 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         return [(p["horizon_s"] / p["dt_s"], 24)] * 2
     rate = cell.camera.frame_rate_hz
     dt = (1.0 / rate) / max(1, math.ceil((1.0 / rate) / 1e-3 - 1e-9))  # cascade.time_grid
-    if stage == "iso9283":
-        runs = p["cells"] * p["cycles"]
-        # stage 2 for all cells, then one stage-3 batch per pose (move about 0.5 s)
-        return [(p["stage2_horizon_s"] / dt, p["cells"])] + [
-            ((p["stage3_settle_s"] + 0.6) / dt, runs)
-        ] * 5
     spec = stage_spec(cell, stage)
+    if stage == "iso9283":
+        runs = spec.cells * spec.cycles
+        # stage 2 for all cells, then one stage-3 batch per pose (move about 0.5 s)
+        return [(spec.stage2_horizon_s / dt, spec.cells)] + [
+            ((spec.stage3_settle_s + 0.6) / dt, runs)
+        ] * 5
     return [(spec.stage2_horizon_s / dt, 1), ((spec.stage3_settle_s + 2.0) / dt, 1)]
 
 

@@ -104,4 +104,5 @@ class Iso9283Spec(StageSpec):
 #: The stages that run on a spec, and their spec classes.
 STAGE_SPECS: dict[str, type[StageSpec]] = {
     "pipeline": PipelineSpec,
+    "iso9283": Iso9283Spec,
 }

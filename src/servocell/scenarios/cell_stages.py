@@ -307,32 +307,11 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _iso9283(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import iso9283
-
-    s = cell.iso9283
-    return {
-        **iso9283.PARAMS,
-        "seed": cell.seed,
-        "cells": s.cells,
-        "cycles": s.cycles,
-        "cube_size_m": s.cube_size_m,
-        "stage3_settle_s": s.stage3_settle_s,
-        "stage2_horizon_s": cell.pipeline.stage2_horizon_s,
-        "rated_rp_mm": in_file_unit(s.rated_rp_m, "mm"),
-        "encoder_counts_per_rev": s.encoder_counts_per_rev,
-        "target_ap_mm": in_file_unit(cell.goals.iso_ap_m, "mm"),
-        "target_rp_mm": in_file_unit(cell.goals.iso_rp_m, "mm"),
-        "calibrated_side": s.calibrated_side,
-    }
-
-
 _BUILDERS = {
     "joint_loop": _joint_loop,
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
     "vs_6dof": _vs_6dof,
-    "iso9283": _iso9283,
     **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
 }
 assert set(_BUILDERS) == set(STAGES)

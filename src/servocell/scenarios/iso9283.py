@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from servocell.cell.stage_specs import Iso9283Spec
 from servocell.errors import InputError
 from servocell.iso9283.cube import test_cube
 from servocell.iso9283.cycle import cycle_plan
@@ -43,6 +44,7 @@ from servocell.iso9283.robot_alone import (
     run_robot_alone,
 )
 from servocell.iso9283.visual_servoing import joint_offset_robot
+from servocell.pipeline.scene import CellScene
 from servocell.scenarios import pipeline as pipeline_scenario
 from servocell.scenarios.registry import ScenarioResult, register
 
@@ -73,8 +75,7 @@ PARAMS: dict[str, Any] = {
 ALONE, CALIBRATED, VS = "robot alone", "robot alone, calibrated", "visual servoing"
 
 
-def _int(params: Mapping[str, Any], name: str, low: int, high: int) -> int:
-    v = params[name]
+def _int(v: Any, name: str, low: int, high: int) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= high:
         raise InputError(name, f"an int in [{low}, {high}]", v)
     return int(v)
@@ -117,49 +118,53 @@ def _means(study) -> tuple[float, float]:
     paper="Section 4.4 and the paper's precision claim, measured as ISO 9283 (our extension)",
 )
 def run(params: Mapping[str, Any]) -> ScenarioResult:
-    """Run the study (module docstring); metrics per side, per pose and over cells."""
-    return run_on(
-        params, pipeline_scenario.scene_from_params({**pipeline_scenario.PARAMS, **params})
-    )
+    """Run the study (module docstring); metrics per side, per pose and over cells.
 
-
-def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> ScenarioResult:
-    """The study on a given :class:`~servocell.pipeline.scene.CellScene` (a user's cell).
-
-    The scene overrides of :data:`PARAMS` are not read; the rest are. ``replay``: also
-    the 3-D replay's data (file ``replay.json``, :func:`replay_of`), from the runs'
-    own results (nothing random is drawn: the metrics are the same).
+    The scene overrides (the keys of :data:`servocell.scenarios.pipeline.CELL_PATHS`)
+    change the paper cell's scene; the others are the stage's
+    :class:`~servocell.cell.stage_specs.Iso9283Spec`.
     """
-    seed = _int(params, "seed", 0, 2**63 - 1)
-    cells = _int(params, "cells", 1, 1000)
-    cycles = _int(params, "cycles", 2, 1000)
-    counts = _int(params, "encoder_counts_per_rev", 1, 2**24)
-    T = scene.tool_target
-    cube = test_cube(
-        T[:3, 3], float(params["cube_size_m"]), T[:3, :3], axes=scene.tool_base[:3, :3]
+    overrides = pipeline_scenario.CELL_PATHS
+    spec = Iso9283Spec.from_mapping({k: v for k, v in params.items() if k not in overrides})
+    return run_on(
+        spec, pipeline_scenario.scene_from_params({**pipeline_scenario.PARAMS, **params})
     )
+
+
+def run_on(
+    spec: Iso9283Spec, scene: CellScene, *, cell_name: str | None = None, replay: bool = False
+) -> ScenarioResult:
+    """The study of ``spec`` on a given :class:`~servocell.pipeline.scene.CellScene`.
+
+    ``cell_name``: the user's cell the figures' titles name. ``replay``: also the 3-D
+    replay's data (file ``replay.json``, :func:`replay_of`), from the runs' own
+    results (nothing random is drawn: the metrics are the same).
+    """
+    seed = _int(spec.seed, "seed", 0, 2**63 - 1)
+    cells = _int(spec.cells, "cells", 1, 1000)
+    cycles = _int(spec.cycles, "cycles", 2, 1000)
+    counts = _int(spec.encoder_counts_per_rev, "encoder_counts_per_rev", 1, 2**24)
+    T = scene.tool_target
+    cube = test_cube(T[:3, 3], spec.cube_size_m, T[:3, :3], axes=scene.tool_base[:3, :3])
     plan = cycle_plan(cube, cycles, speed_fractions=(1.0,), stabilization_cycles=min(3, cycles))
     res = default_encoder_resolution(counts)
-    rated = float(params["rated_rp_mm"]) * 1e-3
+    rated = spec.rated_rp_m
     nominal = RobotAlone(scene.tool_robot, scene.tool_robot, encoder_resolution_rad=res)
     sigma = calibrate_joint_noise(nominal, cube.joint_solutions(scene.tool_robot), rated, cycles)
     sigma = sigma.joint_sigma_rad
-    target_ap, target_rp = (
-        float(params["target_ap_mm"]) * 1e-3,
-        float(params["target_rp_mm"]) * 1e-3,
-    )
+    target_ap, target_rp = spec.iso_ap_m, spec.iso_rp_m
 
-    drawn = draw_cells(scene, seed, cells, stage2_horizon_s=float(params["stage2_horizon_s"]))
+    drawn = draw_cells(scene, seed, cells, stage2_horizon_s=spec.stage2_horizon_s)
     kept: dict | None = {} if replay else None
     vs, measured = visual_servoing_studies(
-        drawn, plan, sigma, res, seed, settle_s=float(params["stage3_settle_s"]), keep=kept
+        drawn, plan, sigma, res, seed, settle_s=spec.stage3_settle_s, keep=kept
     )
     alone = [
         run_robot_alone(joint_offset_robot(scene, drawn.d0[i], sigma, res, ALONE), plan, seed + i)
         for i in range(cells)
     ]
     studies = {ALONE: alone[0], VS: vs[0]}
-    if params["calibrated_side"]:
+    if spec.calibrated_side:
         true, model = after_calibration(scene.tool_robot, seed, measure_tool_point=True)
         cal = RobotAlone(true, model, sigma, res, label=CALIBRATED)
         studies = {ALONE: alone[0], CALIBRATED: run_robot_alone(cal, plan, seed), VS: vs[0]}
@@ -171,7 +176,7 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
         "seed": seed,
         "cells": cells,
         "cycles": cycles,
-        "cube_size_m": float(params["cube_size_m"]),
+        "cube_size_m": spec.cube_size_m,
         "joint_sigma_rad": float(sigma.max()),
         "rated_rp_m": rated,
         "stage1_images_to_average": int(drawn.setups[0].M),
@@ -204,9 +209,7 @@ def run_on(params: Mapping[str, Any], scene, *, replay: bool = False) -> Scenari
     }
     figures = {
         "": study_figure(studies),
-        "cells": _cells_figure(
-            m_alone, m_vs, (target_ap * 1e3, target_rp * 1e3), params.get("cell_name")
-        ),
+        "cells": _cells_figure(m_alone, m_vs, (target_ap * 1e3, target_rp * 1e3), cell_name),
     }
     result = ScenarioResult(metrics, figures)
     if kept is not None:
