@@ -251,7 +251,7 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     )
     for sc in userrun.scenarios_for(cfg):
         assert sc().metrics == {"ok": True}
-    assert seen["joint_loop"]["tau_in_s"] == 0.02 and seen["joint_loop"]["robot"] == "irb4600"
+    assert seen["joint_loop"]["tau_in_s"] == 0.02 and seen["joint_loop"]["model"] == "irb4600"
     assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
     assert seen["camera_adjustment"]["tau_in_s"] == 0.02
     assert seen["camera_adjustment"]["noise_frame_rate_hz"] == 30.0

@@ -193,10 +193,9 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
                 )
             if stage == "iso9283":
                 return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
+            return joint_loop_robot.run_joint_loop(spec)
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
-        if stage == "joint_loop":
-            return joint_loop_robot.run_joint_loop(p)
         if stage == "camera_adjustment":
             return camera_adjustment.run_case(p, sid)
         if stage == "tool_manipulation":
@@ -291,10 +290,10 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     """(integration steps, batch) of each simulation a stage runs."""
     p = stage_params(cell, stage)
     if stage == "joint_loop":
-        dt = p["dt_s"]
-        horizons = [p["horizon_s"], p["horizon_s"], p["quintic_horizon_s"]]
-        horizons += [p["saturated_horizon_s"]] * 2
-        return [(h / dt, 1) for h in horizons]
+        j = stage_spec(cell, stage)
+        horizons = [j.horizon_s, j.horizon_s, j.quintic_horizon_s]
+        horizons += [j.saturated_horizon_s] * 2
+        return [(h / j.dt_s, 1) for h in horizons]
     if stage == "camera_adjustment":
         dt, n = p["dt_s"], len(p["zetas"]) + len(p["zeta_sweep"])
         noise = len(p["noise_frames"]) * len(p["noise_zetas"])

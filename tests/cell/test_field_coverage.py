@@ -37,6 +37,7 @@ from servocell.cell import Cell
 from servocell.cell import model as m
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
+from servocell.cell.stage_specs import JointLoopSpec
 from servocell.config import check_cell, parse_cell
 from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
@@ -243,7 +244,7 @@ def _run_siso(stage: str, p: dict[str, Any]) -> dict:
     from servocell.scenarios import camera_adjustment, joint_loop_robot, tool_manipulation
 
     if stage == "joint_loop":
-        r = joint_loop_robot.run_joint_loop(p)
+        r = joint_loop_robot.run_joint_loop(JointLoopSpec.from_mapping(p))
     elif stage == "camera_adjustment":
         r = camera_adjustment.run_case(p, "cell-camera-adjustment")
     else:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from servocell import userrun
+from servocell.cell.stage_specs import JointLoopSpec
 from servocell.config import ConfigError, load_config, parse_config
 from servocell.control import youla
 from servocell.errors import InputError
@@ -17,24 +18,26 @@ from servocell.scenarios.joint_loop_robot import run_joint_loop
 URDF = Path(__file__).parents[1] / "robots" / "data" / "two_link.urdf"
 UR5_URDF = Path(__file__).parents[2] / "examples" / "robots" / "ur5" / "ur5_robot.urdf"
 EXAMPLE = Path(__file__).parents[2] / "examples" / "ur5_joint_loop.toml"
-SHORT = {
-    **FIG11_PARAMS,
-    "robot": "ur5",
-    "horizon_s": 0.3,
-    "quintic_duration_s": 0.2,
-    "quintic_horizon_s": 0.3,
-    "saturated_horizon_s": 0.3,
-}
+SHORT = JointLoopSpec.from_mapping(
+    {
+        **FIG11_PARAMS,
+        "robot": "ur5",
+        "horizon_s": 0.3,
+        "quintic_duration_s": 0.2,
+        "quintic_horizon_s": 0.3,
+        "saturated_horizon_s": 0.3,
+    }
+)
 
 
 def test_config_accepts_ur5_and_a_robot_file_and_refuses_others(tmp_path, monkeypatch):
     cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "ur5"}})
     (sc,) = userrun.scenarios_for(cfg)
-    assert sc.params["robot"] == "ur5"
+    assert sc.params["model"] == "ur5"
     monkeypatch.chdir(tmp_path)  # a robot file is relative to the working directory
     (tmp_path / "arm.urdf").write_text(UR5_URDF.read_text())
     cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "arm.urdf"}})
-    assert userrun.scenarios_for(cfg)[0].params["robot"] == "arm.urdf"
+    assert userrun.scenarios_for(cfg)[0].params["model"] == "arm.urdf"
     # a robot of other than six joints is refused before the stage runs, naming the field
     (tmp_path / "two.urdf").write_text(URDF.read_text())
     cfg = parse_config({"stages": ["joint_loop"], "tool_robot": {"model": "two.urdf"}})
@@ -54,7 +57,7 @@ def test_ur5_step_is_the_designed_closed_loop():
     assert m["robot"] == "Universal Robots UR5"
     # exact linearization: every joint follows T(s) of Eq. 32, computed by python-control
     t = np.linspace(0.0, 0.3, 301)
-    unit = ct.step_response(youla.t_double_integrator(SHORT["tau_in_s"]), t).outputs
+    unit = ct.step_response(youla.t_double_integrator(SHORT.tau_in_s), t).outputs
     ref = step_metrics(t, unit, 1.0)
     steps = [r for r in m["runs"] if r["variant"] == "step"]
     assert len(steps) == 6
@@ -71,16 +74,17 @@ def test_ur5_step_is_the_designed_closed_loop():
 
 def test_robot_file_refusals_name_the_field(tmp_path):
     with pytest.raises(InputError) as err:
-        run_joint_loop({**SHORT, "robot": str(URDF)})
+        run_joint_loop(SHORT.replace(model=str(URDF)))
     assert err.value.field == "tool_robot.model" and "6-joint" in err.value.expected
     with pytest.raises(InputError) as err:
-        run_joint_loop({**SHORT, "robot": str(tmp_path / "arm.step")})
+        run_joint_loop(SHORT.replace(model=str(tmp_path / "arm.step")))
     assert err.value.field == "tool_robot.model"
     with pytest.raises(InputError) as err:
-        run_joint_loop({**SHORT, "q_target_deg": [400.0, 0, 0, 0, 0, 0]})
+        run_joint_loop(SHORT.replace(q_target_rad=np.deg2rad([400.0, 0, 0, 0, 0, 0]).tolist()))
     assert err.value.field == "joint_loop.q_target_deg"
+    assert err.value.got == [400.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # as the file gives it
     kin_only = tmp_path / "kin.toml"
     kin_only.write_text("[[joint]]\nd_m = 0.1\na_m = 0.2\nalpha_deg = 0\n" * 6)
     with pytest.raises(InputError) as err:
-        run_joint_loop({**SHORT, "robot": str(kin_only)})
+        run_joint_loop(SHORT.replace(model=str(kin_only)))
     assert err.value.field == "tool_robot.model" and "masses" in err.value.expected

@@ -103,6 +103,7 @@ class Iso9283Spec(StageSpec):
 
 #: The stages that run on a spec, and their spec classes.
 STAGE_SPECS: dict[str, type[StageSpec]] = {
+    "joint_loop": JointLoopSpec,
     "pipeline": PipelineSpec,
     "iso9283": Iso9283Spec,
 }

@@ -168,28 +168,6 @@ def _deg(x: float) -> float:
     return in_file_unit(x, "deg")
 
 
-def _joint_loop(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import fig11
-
-    j, robot = cell.joint_loop, cell.tool_robot
-    limits = robot.joint_limits_rad
-    return {
-        **fig11.FIG11_PARAMS,
-        "robot": robot.model,
-        **({"flange_link": robot.flange_link} if robot.flange_link is not None else {}),
-        "payload_kg": robot.payload_kg,
-        "joint_limits_deg": None if limits is None else [[_deg(a), _deg(b)] for a, b in limits],
-        "q_start_deg": [_deg(q) for q in j.q_start_rad],
-        "q_target_deg": [_deg(q) for q in j.q_target_rad],
-        "tau_in_s": cell.control.tau_in_s,
-        "horizon_s": j.horizon_s,
-        "quintic_duration_s": j.quintic_duration_s,
-        "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,
-        "saturated_horizon_s": max(3.0, j.horizon_s),
-        "torque_limit_factor": j.torque_limit_factor,
-    }
-
-
 def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
     """What the SISO camera and tool stages share: camera, loop, time grid, noise study."""
     cam = cell.camera
@@ -308,7 +286,6 @@ def _vs_6dof(cell: Cell) -> dict[str, Any]:
 
 
 _BUILDERS = {
-    "joint_loop": _joint_loop,
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
     "vs_6dof": _vs_6dof,

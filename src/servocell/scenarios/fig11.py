@@ -13,13 +13,14 @@ fig11-mismatch
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from servocell import sim
+from servocell.cell.stage_specs import JointLoopSpec
 from servocell.loops.joint import (
     inner_joint_loop,
     sampled_inner_joint_loop,
@@ -63,24 +64,30 @@ def _scaled(params: DynamicParams, factor: float) -> DynamicParams:
 
 def simulate_joint_loop(
     loop: sim.Diagram,
-    p: Mapping[str, Any],
+    q_start_rad: Sequence[float],
     reference: sim.Block,
     horizon: float,
     params: Mapping[str, Any] | None = None,
+    *,
+    dt_s: float,
+    output_dt_s: float,
 ) -> Trajectory:
-    """The joint loop driven by a reference source, from rest at ``q_start_deg``."""
+    """The joint loop driven by a reference source, from rest at ``q_start_rad`` (n,), rad.
+
+    RK4 steps of ``dt_s`` over ``horizon`` s, outputs every ``output_dt_s``.
+    """
     cell = sim.Diagram(
         [reference, loop],
         [("ref.y", f"{loop.name}.q_R")],
         outputs={k: f"{loop.name}.{k}" for k in loop.outputs},
         name="fig11",
     )
-    q0 = np.deg2rad(np.asarray(p["q_start_deg"], dtype=float))
+    q0 = np.asarray(q_start_rad, dtype=float)
     return sim.simulate(
         cell,
         horizon,
-        p["dt_s"],
-        output_dt=p["output_dt_s"],
+        dt_s,
+        output_dt=output_dt_s,
         params={f"{loop.name}.plant.q0": q0, **(params or {})},
     )
 
@@ -96,11 +103,23 @@ def _one(traj: Trajectory, b: int) -> Trajectory:
     )
 
 
-def joint_loop(
-    plant: RobotPlant, nominal: Dynamics, p: Mapping[str, Any], **options
-) -> sim.Diagram:
-    """The Figure 10 loop with the Youla joint controller of ``p["tau_in_s"]``."""
-    return inner_joint_loop(plant, nominal, youla_joint_controller(p["tau_in_s"]), **options)
+def joint_loop(plant: RobotPlant, nominal: Dynamics, tau_in_s: float, **options) -> sim.Diagram:
+    """The Figure 10 loop with the Youla joint controller of time constant ``tau_in_s`` (s)."""
+    return inner_joint_loop(plant, nominal, youla_joint_controller(tau_in_s), **options)
+
+
+def simulate_spec(
+    spec: JointLoopSpec, loop: sim.Diagram, reference: sim.Block, horizon: float
+) -> Trajectory:
+    """:func:`simulate_joint_loop` from ``spec``'s start, step and output sample."""
+    return simulate_joint_loop(
+        loop,
+        spec.q_start_rad,
+        reference,
+        horizon,
+        dt_s=spec.dt_s,
+        output_dt_s=spec.output_dt_s,
+    )
 
 
 def joint_runs(
@@ -223,35 +242,42 @@ def _plot_variants(trajs: dict[str, Trajectory], q_target: np.ndarray, joint: in
     paper="Section 5, Figures 10-11, Eqs. 19-36",
 )
 def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
-    """The paper's step, a quintic trajectory and the saturated step."""
+    """The paper's step, a quintic trajectory and the saturated step.
+
+    ``p``: the flat parameters of :data:`FIG11_PARAMS` (a
+    :class:`~servocell.cell.stage_specs.JointLoopSpec`; its robot fields are not read:
+    the paper's IRB 4600).
+    """
+    spec = JointLoopSpec.from_mapping(p)
     dyn = Dynamics(irb4600(), irb4600_dynamic_params())
-    q_target = np.deg2rad(np.asarray(p["q_target_deg"], dtype=float))
+    q_target = np.asarray(spec.q_target_rad, dtype=float)
     target_pose = irb4600().fkine(q_target)
     plant = RobotPlant(dyn)
-    limit = p["torque_limit_factor"] * dyn.params.rated_torque
-    step, start = sim.Step(q_target, name="ref"), np.deg2rad(p["q_start_deg"])
-    quintic = sim.Quintic(start, q_target, p["quintic_duration_s"], name="ref")
+    limit = spec.torque_limit_factor * dyn.params.rated_torque
+    step, start = sim.Step(q_target, name="ref"), np.asarray(spec.q_start_rad, dtype=float)
+    quintic = sim.Quintic(start, q_target, spec.quintic_duration_s, name="ref")
+    tau, saturated = spec.tau_in_s, spec.saturated_horizon_s
     trajs = {
-        "step": simulate_joint_loop(joint_loop(plant, dyn, p), p, step, p["horizon_s"]),
-        "quintic": simulate_joint_loop(
-            joint_loop(plant, dyn, p), p, quintic, p["quintic_horizon_s"]
+        "step": simulate_spec(spec, joint_loop(plant, dyn, tau), step, spec.horizon_s),
+        "quintic": simulate_spec(
+            spec, joint_loop(plant, dyn, tau), quintic, spec.quintic_horizon_s
         ),
         # G has no integrator, so plain clipping cannot wind up; Hanus' conditioned
         # form is run beside it because it is the textbook anti-windup for biproper G.
-        "step_saturated": simulate_joint_loop(
-            joint_loop(plant, dyn, p, torque_limit=limit), p, step, p["saturated_horizon_s"]
+        "step_saturated": simulate_spec(
+            spec, joint_loop(plant, dyn, tau, torque_limit=limit), step, saturated
         ),
-        "step_saturated_aw": simulate_joint_loop(
-            joint_loop(plant, dyn, p, torque_limit=limit, anti_windup=True),
-            p,
+        "step_saturated_aw": simulate_spec(
+            spec,
+            joint_loop(plant, dyn, tau, torque_limit=limit, anti_windup=True),
             step,
-            p["saturated_horizon_s"],
+            saturated,
         ),
     }
     sampled = sampled_inner_joint_loop(
-        plant, dyn, youla_joint_controller(p["tau_in_s"]), p["sample_period_s"]
+        plant, dyn, youla_joint_controller(tau), spec.sample_period_s
     )
-    trajs["step_sampled"] = simulate_joint_loop(sampled, p, step, p["horizon_s"])
+    trajs["step_sampled"] = simulate_spec(spec, sampled, step, spec.horizon_s)
     runs: list[dict[str, Any]] = []
     variants: dict[str, Any] = {}
     for name, traj in trajs.items():
@@ -263,12 +289,12 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
         "final_position_error_m": step["final_position_error_m"],
         "final_orientation_error_deg": step["final_orientation_error_deg"],
         "variants": variants,
-        "quintic_duration_s": p["quintic_duration_s"],
+        "quintic_duration_s": spec.quintic_duration_s,
         "torque_limit_nm": limit.tolist(),
         "mode": trajs["step"].mode,
         "sampled_variant": {
             "mode": trajs["step_sampled"].mode,
-            "period_s": p["sample_period_s"],
+            "period_s": spec.sample_period_s,
             "controller_discretization": "tustin",
             "max_joint_difference_from_continuous_rad": float(
                 np.max(
@@ -278,14 +304,14 @@ def run_fig11(p: Mapping[str, Any]) -> ScenarioResult:
                 )
             ),
         },
-        "dt_s": p["dt_s"],
+        "dt_s": spec.dt_s,
         "dynamic_model": "estimated IRB 4600-60/2.05 (servocell.robots.models.irb4600)",
     }
     figures = {
         "": plot_move(trajs["step"], q_target, "Figure 11: step through Eq. 32, tau = 0.01 s"),
         "variants": _plot_variants(trajs, q_target, joint=1),
         # the loop these runs simulate, as wired (servocell.loops.joint.inner_joint_loop)
-        "diagram": joint_loop(plant, dyn, p).draw(),
+        "diagram": joint_loop(plant, dyn, tau).draw(),
     }
     return ScenarioResult(metrics, figures)
 
@@ -323,11 +349,13 @@ def run_fig11_mismatch(p: Mapping[str, Any]) -> ScenarioResult:
     scales = np.repeat(factors[:, None], nominal.n, axis=1)
     plant = RobotPlant(nominal, friction=friction)
     batch = simulate_joint_loop(
-        joint_loop(plant, nominal, p),
-        p,
+        joint_loop(plant, nominal, p["tau_in_s"]),
+        np.deg2rad(np.asarray(p["q_start_deg"], dtype=float)),
         sim.Step(q_target, name="ref"),
         p["horizon_s"],
         {"joint_loop.plant.mass_scale": scales, "joint_loop.plant.inertia_scale": scales},
+        dt_s=p["dt_s"],
+        output_dt_s=p["output_dt_s"],
     )
     for b, factor in enumerate(p["mass_factors"]):
         traj = _one(batch, b)
