@@ -35,7 +35,7 @@ _COLD = """
 import json, time
 from servocell import sim
 from servocell.scenarios import vs_6dof
-p = dict(vs_6dof.VS_6DOF_PARAMS)
+p = vs_6dof.VS6DofSpec.from_mapping(vs_6dof.VS_6DOF_PARAMS)
 env = vs_6dof._setup(p)
 out = []
 for build in (vs_6dof._stage2, vs_6dof._stage3):
@@ -62,7 +62,7 @@ def _deviation(a, b) -> float:
 
 
 def _stages():
-    p = dict(vs_6dof.VS_6DOF_PARAMS)
+    p = vs_6dof.VS6DofSpec.from_mapping(vs_6dof.VS_6DOF_PARAMS)
     env = vs_6dof._setup(p)
     sims = []
     for build in (vs_6dof._stage2, vs_6dof._stage3):
@@ -87,7 +87,7 @@ def _scenario(engine: str) -> float:
     vs_6dof._simulation = with_engine
     try:
         t0 = time.perf_counter()
-        vs_6dof.compare_laws(dict(vs_6dof.VS_6DOF_PARAMS))
+        vs_6dof.compare_laws(vs_6dof.VS6DofSpec.from_mapping(vs_6dof.VS_6DOF_PARAMS))
         return time.perf_counter() - t0
     finally:
         vs_6dof._simulation = real

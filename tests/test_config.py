@@ -258,7 +258,8 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     assert seen["tool_manipulation"]["q_v_deg"] == -30.0
     assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
-    assert seen["vs_6dof"]["stage3_offset_mm"] == [10.0, 0.0, -5.0]
+    assert seen["vs_6dof"]["stage3_offset_m"] == list(cfg.vs_6dof.stage3_offset_m)
+    assert cfg.vs_6dof.stage3_offset_m == pytest.approx((0.01, 0.0, -0.005))
     assert seen["iso9283"]["iso_ap_m"] == cfg.goals.iso_ap_m == pytest.approx(2e-4)
     # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate,
     # recording their 3-D replay

@@ -18,7 +18,7 @@ from servocell.cell.scene import in_file_unit
 from servocell.config import ConfigError
 from servocell.errors import Described, InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
-from servocell.scenarios.cell_stages import stage_params
+from servocell.scenarios.cell_stages import stage_params, stage_spec
 
 __all__ = [
     "MAX_FRAMES_PER_MEASUREMENT",
@@ -306,16 +306,11 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
     """The poses of ``vs_6dof._stage2`` and ``_stage3``, with their references."""
     from servocell import transforms as tr
     from servocell.pipeline.scene import viewpoint_pose
-    from servocell.scenarios.vs_6dof import pose_offset
+    from servocell.scenarios.vs_6dof import pose_offset, stage3_start
 
-    p = stage_params(cell, "vs_6dof")
-    az, el = p["view_deg"]
-    T_goal = viewpoint_pose(
-        scene.square_centre,
-        cell.pipeline.sphere_radius_m,
-        math.radians(az),
-        math.radians(el),
-    )
+    spec = stage_spec(cell, "vs_6dof")
+    az, el = spec.start_view_rad
+    T_goal = viewpoint_pose(scene.square_centre, cell.pipeline.sphere_radius_m, az, el)
     X_inv = tr.invert(np.asarray(scene.T_flange_camera, float))
     view_by = (
         "pipeline.start_view_deg, pipeline.sphere_radius_m, reference.points_m, "
@@ -329,7 +324,7 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
         "vs_6dof stage-2 goal viewpoint (camera robot)",
         view_by,
     )
-    T_start = T_goal @ pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
+    T_start = T_goal @ pose_offset(spec.stage2_offset_m, spec.stage2_rotation_rad)
     _reach(
         scene.camera_robot,
         T_start @ X_inv,
@@ -339,11 +334,7 @@ def _check_vs_6dof_poses(cell: Cell, scene) -> None:
         f"vs_6dof.stage2_offset_mm, vs_6dof.stage2_rotation_deg, {view_by}",
     )
     T_target = np.asarray(scene.tool_target, float)
-    R = pose_offset(np.zeros(3), p["stage3_rotation_deg"])[:3, :3]
-    T3 = tr.homogeneous(
-        R @ T_target[:3, :3],
-        T_target[:3, 3] + np.asarray(p["stage3_offset_mm"], float) * 1e-3,
-    )
+    T3 = stage3_start(spec, T_target)
     q_neutral = np.radians([0.0, 0.0, 0.0, 0.0, 45.0, 0.0])  # vs_6dof._stage3's reference
     q0 = _reach(
         scene.tool_robot,

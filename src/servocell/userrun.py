@@ -193,6 +193,10 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
                 )
             if stage == "iso9283":
                 return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
+            if stage == "vs_6dof":
+                from servocell.scenarios import vs_6dof
+
+                return vs_6dof.compare_laws(spec, scene=scene(), replay=figures)
             return joint_loop_robot.run_joint_loop(spec)
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
@@ -200,10 +204,6 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
             return camera_adjustment.run_case(p, sid)
         if stage == "tool_manipulation":
             return tool_manipulation.run_tool(p, sid)
-        if stage == "vs_6dof":
-            from servocell.scenarios import vs_6dof
-
-            return vs_6dof.compare_laws(p, scene=scene(), replay=figures)
         raise AssertionError(f"no runner for stage {stage!r}")
 
     if figures and stage == next((s for s in cell.stages if s in SIX_DOF_STAGES), None):
@@ -304,7 +304,8 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         noise = len(p["noise_frames"]) * len(p["controllers"])
         return [(p["horizon_s"] / dt, runs), (p["noise_horizon_s"] / dt, noise)]
     if stage == "vs_6dof":
-        return [(p["horizon_s"] / p["dt_s"], 24)] * 2
+        v = stage_spec(cell, stage)
+        return [(v.horizon_s / v.dt_s, 24)] * 2
     rate = cell.camera.frame_rate_hz
     dt = (1.0 / rate) / max(1, math.ceil((1.0 / rate) / 1e-3 - 1e-9))  # cascade.time_grid
     spec = stage_spec(cell, stage)

@@ -130,7 +130,7 @@ def test_hybrid_refuses_a_python_only_continuous_block():
 def test_hybrid_equals_numpy_on_the_vs_6dof_cell():
     from servocell.scenarios import vs_6dof
 
-    p = dict(vs_6dof.VS_6DOF_PARAMS, horizon_s=0.3)
+    p = vs_6dof.VS6DofSpec.from_mapping(dict(vs_6dof.VS_6DOF_PARAMS, horizon_s=0.3))
     env = vs_6dof._setup(p)
     diagram, kw = vs_6dof._simulation(p, env, vs_6dof._stage3(p, env))
     assert kw.pop("engine") == "hybrid"  # what the scenario runs

@@ -1,7 +1,7 @@
 """The numbers every stage derives alike from a :class:`~servocell.cell.model.Cell`.
 
-Pixel pitch, angle of view and poses, pure functions of the cell's values; the
-models built from them (the camera, the 6-DOF scene) are
+Pixel pitch, angle of view, poses and a stage's time grid on the frame period,
+pure functions of the cell's values; the models built from them (the camera, the 6-DOF scene) are
 :func:`servocell.camera.cell_camera.camera_model` and
 :func:`servocell.pipeline.scene.cell_scene`, so every stage sees the same camera and
 the same layout.
@@ -18,7 +18,7 @@ from servocell import transforms as tr
 from servocell.cell.model import Camera
 from servocell.cell.quantity import FILE_UNITS, significant
 
-__all__ = ["angle_of_view", "in_file_unit", "pixel_pitch", "pose"]
+__all__ = ["angle_of_view", "in_file_unit", "pixel_pitch", "pose", "time_grid"]
 
 #: The paper's lens: its angle of view when neither the pitch nor the angle is given.
 PAPER_ANGLE_OF_VIEW_RAD = math.radians(120.0)
@@ -60,3 +60,21 @@ def in_file_unit(value: float, unit: str) -> float:
     59.99999999999999 after the round trip through radians).
     """
     return significant(value / FILE_UNITS[unit][0])
+
+
+def time_grid(
+    period: float, dt: float, output_dt: float, horizon: float
+) -> tuple[float, float, float]:
+    """Step, output spacing and horizon (s) adjusted so each is a multiple of the last.
+
+    ``simulate`` needs the frame period to be a multiple of the step, and the
+    horizon and output spacing multiples of the step: the step is shrunk to
+    ``period / ceil(period / dt)`` (any frame rate works), the output spacing and
+    horizon rounded to whole steps (the horizon up).
+    """
+    n = max(1, math.ceil(period / dt - 1e-9))
+    dt = period / n
+    every = max(1, round(output_dt / dt))
+    out = every * dt
+    horizon = math.ceil(horizon / out - 1e-9) * out
+    return dt, out, horizon

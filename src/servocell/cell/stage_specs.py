@@ -18,9 +18,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from servocell.cell.model import Cell
+from servocell.cell.quantity import radians
+from servocell.cell.scene import time_grid
 from servocell.cell.specs import StageSpec, from_cell, method
 
-__all__ = ["STAGE_SPECS", "Iso9283Spec", "JointLoopSpec", "PipelineSpec"]
+__all__ = ["STAGE_SPECS", "Iso9283Spec", "JointLoopSpec", "PipelineSpec", "VS6DofSpec"]
 
 
 @dataclass(frozen=True)
@@ -101,9 +103,83 @@ class Iso9283Spec(StageSpec):
     calibrated_side: bool = from_cell("iso9283.calibrated_side")
 
 
+_FRAME_GRID = "on the frame period (any rate): cell.scene.time_grid"
+_USER_CELL = "a user's cell (the registered vs-6dof keeps the setup of its golden results)"
+
+
+@dataclass(frozen=True)
+class VS6DofSpec(StageSpec):
+    """Stage ``vs_6dof``: the 6-DOF laws against the Youla cascade (stages 2 and 3).
+
+    Also the registered ``vs-6dof`` (its flat parameters keep the paper's
+    ``sigma_grey`` for ``read_noise_grey`` and the file's degrees and mm).
+    """
+
+    STAGE: ClassVar[str] = "vs_6dof"
+    ALIASES: ClassVar = {"view_deg": "start_view_deg", "sigma_grey": "read_noise_grey"}
+    #: The step and output spacing the grid starts from (s), shrunk to the frame period.
+    DT_MAX_S: ClassVar[float] = 1e-3
+    OUTPUT_DT_S: ClassVar[float] = 0.01
+
+    seed: int = from_cell("seed")
+    # the laws servo to the pipeline's start viewpoint (azimuth, elevation) on its sphere
+    start_view_rad: tuple[float, float] = from_cell("pipeline.start_view_rad")
+    stage2_offset_m: tuple[float, float, float] = from_cell("vs_6dof.stage2_offset_m")
+    stage2_rotation_rad: tuple[float, float, float] = from_cell("vs_6dof.stage2_rotation_rad")
+    stage3_offset_m: tuple[float, float, float] = from_cell("vs_6dof.stage3_offset_m")
+    stage3_rotation_rad: tuple[float, float, float] = from_cell("vs_6dof.stage3_rotation_rad")
+    frames_averaged: int = from_cell("camera.frames_averaged")
+    read_noise_grey: float = from_cell("camera.read_noise_grey")
+    distortion: tuple[float, ...] = from_cell("camera.distortion")
+    latency_frames: int = from_cell("camera.latency_frames")
+    joint_margin_rad: float = from_cell("vs_6dof.joint_margin_rad")
+    horizon_s: float = from_cell(
+        "vs_6dof.horizon_s", "camera.frame_rate_hz", why="rounded up " + _FRAME_GRID
+    )
+    dt_s: float = from_cell("camera.frame_rate_hz", why="1 ms, a whole fraction " + _FRAME_GRID)
+    output_dt_s: float = from_cell("camera.frame_rate_hz", why="10 ms, whole steps " + _FRAME_GRID)
+    retreat_rad: tuple[float, ...] = method(
+        "stage 2's pure rotations about the optical axis (the retreat of IBVS)",
+        radians(90.0, 180.0),
+    )
+    tail_s: float = method("the end of each run whose RMS error is reported", 0.3)
+    settle_floor_m: float = method("initial position errors below this are not settled", 1e-3)
+    settle_floor_rad: float = method(
+        "initial orientation errors below this are not settled", radians(0.1)[0]
+    )
+    lighting: bool = method(
+        "the frames' pixel noise from the read noise and the cell's lighting at the pose, in "
+        + _USER_CELL,
+        False,
+    )
+    calibration_error: bool = method(
+        "the true camera off the laws' by the calibration's stated error, in " + _USER_CELL,
+        False,
+    )
+    payloads: bool = method(
+        "the robots carry camera_robot.payload_kg and tool_robot.payload_kg, in " + _USER_CELL,
+        False,
+    )
+
+    @classmethod
+    def derived(cls, cell: Cell) -> dict[str, float | bool]:
+        """The time grid on the cell's frame period, and the user cell's camera and robots."""
+        period = 1.0 / cell.camera.frame_rate_hz
+        dt, out, horizon = time_grid(period, cls.DT_MAX_S, cls.OUTPUT_DT_S, cell.vs_6dof.horizon_s)
+        return {
+            "dt_s": dt,
+            "output_dt_s": out,
+            "horizon_s": horizon,
+            "lighting": True,
+            "calibration_error": True,
+            "payloads": True,
+        }
+
+
 #: The stages that run on a spec, and their spec classes.
 STAGE_SPECS: dict[str, type[StageSpec]] = {
     "joint_loop": JointLoopSpec,
     "pipeline": PipelineSpec,
+    "vs_6dof": VS6DofSpec,
     "iso9283": Iso9283Spec,
 }

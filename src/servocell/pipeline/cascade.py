@@ -24,12 +24,12 @@ parts are integrated with RK4.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import control as ct
 import numpy as np
 
+from servocell.cell.scene import time_grid
 from servocell.control import youla
 from servocell.errors import InputError
 from servocell.loops import cascade, designed_inner_loop
@@ -87,24 +87,6 @@ def outer_controller(tau_in_s: float, wn: float, zeta: float) -> ct.TransferFunc
     return youla.controller(
         youla.camera_linearized_plant(1.0, tau_in_s), youla.t_second_order(wn, zeta)
     )
-
-
-def time_grid(
-    period: float, dt: float, output_dt: float, horizon: float
-) -> tuple[float, float, float]:
-    """Step, output spacing and horizon (s) adjusted so each is a multiple of the last.
-
-    ``simulate`` needs the frame period to be a multiple of the step, and the
-    horizon and output spacing multiples of the step: the step is shrunk to
-    ``period / ceil(period / dt)`` (any frame rate works), the output spacing and
-    horizon rounded to whole steps (the horizon up).
-    """
-    n = max(1, math.ceil(period / dt - 1e-9))
-    dt = period / n
-    every = max(1, round(output_dt / dt))
-    out = every * dt
-    horizon = math.ceil(horizon / out - 1e-9) * out
-    return dt, out, horizon
 
 
 def cell_cascade(

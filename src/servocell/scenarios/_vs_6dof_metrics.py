@@ -102,14 +102,14 @@ def run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
     checks = [
         m
         for m, e0, floor in (
-            (mp, pos[0], p["settle_floor_mm"]),
-            (ma, ang[0], p["settle_floor_deg"]),
+            (mp, pos[0], p.settle_floor_m * 1e3),  # pos in mm, ang in deg
+            (ma, ang[0], np.degrees(p.settle_floor_rad)),
         )
         if e0 > floor
     ]
     settled = stable and all(m["settled"] for m in checks)
     settling = max(m["settling_time_s"] for m in checks) if settled and checks else None
-    tail = t >= t[-1] - p["tail_s"]
+    tail = t >= t[-1] - p.tail_s
     dyn_params = env["dyn_params"][stage["robot"]]
     qd, u = traj.outputs["qd"][b][:n], traj.outputs["u"][b][:n]
     peak_speed = np.max(np.abs(qd), axis=0)
@@ -131,7 +131,7 @@ def run_metrics(p, env, stage, traj, b, eye_in_hand: bool) -> dict[str, Any]:
         "rms_tail_position_error_mm": float(np.sqrt(np.mean(pos[tail] ** 2))),
         "rms_tail_orientation_error_deg": float(np.sqrt(np.mean(ang[tail] ** 2))),
         "left_view": bool(np.any(traj.outputs["in_view"][b][:n] < 0.5)),
-        "straightness": _straightness(T[:, :3, 3], p["settle_floor_mm"] * 1e-3),
+        "straightness": _straightness(T[:, :3, 3], p.settle_floor_m),
         "retreat_mm": float(max(0.0, np.max(back))) if run["start"] != "offset" else None,
         "peak_joint_speed_rad_s": peak_speed.tolist(),
         "peak_speed_over_rated": float(np.max(peak_speed / dyn_params.rated_speed)),

@@ -255,40 +255,9 @@ def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _vs_6dof(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import vs_6dof
-
-    v, cam = cell.vs_6dof, cell.camera
-    grid = {**vs_6dof.VS_6DOF_PARAMS, "horizon_s": v.horizon_s}
-    return {
-        **vs_6dof.VS_6DOF_PARAMS,
-        "seed": cell.seed,
-        "view_deg": [_deg(a) for a in cell.pipeline.start_view_rad],
-        "stage2_offset_mm": [in_file_unit(x, "mm") for x in v.stage2_offset_m],
-        "stage2_rotation_deg": [_deg(a) for a in v.stage2_rotation_rad],
-        "stage3_offset_mm": [in_file_unit(x, "mm") for x in v.stage3_offset_m],
-        "stage3_rotation_deg": [_deg(a) for a in v.stage3_rotation_rad],
-        "frames_averaged": cam.frames_averaged,
-        "sigma_grey": cam.read_noise_grey,
-        # the frames' pixel noise is the read noise and the cell's lighting at the pose
-        "lighting": True,
-        # the true camera differs from the laws' by the calibration's stated error
-        "calibration_error": True,
-        "distortion": list(cam.distortion),
-        "latency_frames": cam.latency_frames,
-        "joint_margin_deg": _deg(v.joint_margin_rad),
-        # steps, output samples and horizon on the frame period (any frame rate)
-        **vs_6dof.on_frame_grid(grid, cam.frame_rate_hz),
-        # the robots carry camera_robot.payload_kg and tool_robot.payload_kg (the
-        # registered vs-6dof keeps the unloaded robots of its golden results)
-        "payloads": True,
-    }
-
-
 _BUILDERS = {
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
-    "vs_6dof": _vs_6dof,
     **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
 }
 assert set(_BUILDERS) == set(STAGES)

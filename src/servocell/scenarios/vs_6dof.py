@@ -62,6 +62,8 @@ from scipy.spatial.transform import Rotation
 from servocell import sim
 from servocell import transforms as tr
 from servocell.camera.models import StereoCamera
+from servocell.cell.scene import in_file_unit, time_grid
+from servocell.cell.stage_specs import VS6DofSpec
 from servocell.control.eye_in_hand import EyeInHand
 from servocell.control.eye_to_hand import EyeToHand
 from servocell.control.gain import AdaptiveGain
@@ -79,7 +81,7 @@ from servocell.loops.vs_laws import (
     YoulaImageLaw,
     YoulaPoseLaw,
 )
-from servocell.pipeline.cascade import outer_controller, time_grid
+from servocell.pipeline.cascade import outer_controller
 from servocell.pipeline.scene import (
     camera_rng,
     default_scene,
@@ -184,12 +186,21 @@ def _stereo(scene, distortion) -> tuple[StereoCamera, StereoCamera]:
     return true, scene.stereo
 
 
-def pose_offset(offset_mm, rot_deg) -> np.ndarray:
-    R = Rotation.from_rotvec(np.asarray(rot_deg, float) * _DEG).as_matrix()
-    return tr.homogeneous(R, np.asarray(offset_mm, float) * 1e-3)
+def pose_offset(offset_m, rotvec_rad) -> np.ndarray:
+    """The pose (4, 4) moved by ``offset_m`` (3,), m, and rotated by ``rotvec_rad`` (3,), rad."""
+    R = Rotation.from_rotvec(np.asarray(rotvec_rad, float)).as_matrix()
+    return tr.homogeneous(R, np.asarray(offset_m, float))
 
 
-def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, Any]:
+def stage3_start(spec: VS6DofSpec, T_target: np.ndarray) -> np.ndarray:
+    """Stage 3's start pose (4, 4): the target moved by the spec's offset and rotation (world)."""
+    R = Rotation.from_rotvec(np.asarray(spec.stage3_rotation_rad, float)).as_matrix()
+    return tr.homogeneous(
+        R @ T_target[:3, :3], T_target[:3, 3] + np.asarray(spec.stage3_offset_m, float)
+    )
+
+
+def _setup(p: VS6DofSpec, scene=None, dynamic_params=None) -> dict[str, Any]:
     scene = default_scene() if scene is None else scene
     # each robot's own (unloaded) parameters unless the caller gives one set for both
     cam_params, tool_params = (
@@ -197,14 +208,14 @@ def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, A
         if dynamic_params is None
         else (dynamic_params, dynamic_params)
     )
-    if p.get("payloads"):  # a user's cell: each robot carries its payload (scene's masses)
+    if p.payloads:  # a user's cell: each robot carries its payload (scene's masses)
         cam_params = with_payload(cam_params, scene.cell.camera_robot.payload_kg)
         tool_params = with_payload(tool_params, scene.cell.tool_robot.payload_kg)
-    rng = np.random.default_rng(p["seed"])
-    true_st, law_st = _stereo(scene, p["distortion"])
-    if p.get("calibration_error"):  # a user's cell: the true camera is off the calibration
-        v = true_camera(scene, camera_rng(np.random.SeedSequence(p["seed"])))
-        v[5:10] = np.asarray(p["distortion"], float)
+    rng = np.random.default_rng(p.seed)
+    true_st, law_st = _stereo(scene, p.distortion)
+    if p.calibration_error:  # a user's cell: the true camera is off the calibration
+        v = true_camera(scene, camera_rng(np.random.SeedSequence(p.seed)))
+        v[5:10] = np.asarray(p.distortion, float)
         true_st = stereo_with(true_st, v)
     return {
         "scene": scene,
@@ -215,24 +226,22 @@ def _setup(p: Mapping[str, Any], scene=None, dynamic_params=None) -> dict[str, A
     }
 
 
-def _grey(p: Mapping[str, Any], scene, T_world_camera: np.ndarray) -> float:
+def _grey(p: VS6DofSpec, scene, T_world_camera: np.ndarray) -> float:
     """Pixel noise std (grey levels) of the frames taken at a camera pose.
 
-    A user's cell (``p["lighting"]``): the sensor's read noise and the scene's
+    A user's cell (``p.lighting``): the sensor's read noise and the scene's
     lighting at that pose, as the pipeline's pictures have it
     (:meth:`~servocell.pipeline.scene.CellScene.pixel_noise`). The registered
-    scenario keeps its fixed ``sigma_grey``.
+    scenario keeps its fixed ``read_noise_grey`` (the paper's ``sigma_grey``).
     """
-    return scene.pixel_noise(T_world_camera) if p.get("lighting") else p["sigma_grey"]
+    return scene.pixel_noise(T_world_camera) if p.lighting else p.read_noise_grey
 
 
 def _stage2(p, env):
     scene, rng, st = env["scene"], env["rng"], env["stereo"]
     robot = scene.camera_robot
-    az, el = p["view_deg"]
-    T_goal = viewpoint_pose(
-        scene.square_centre, scene.cell.pipeline.sphere_radius_m, az * _DEG, el * _DEG
-    )
+    az, el = p.start_view_rad
+    T_goal = viewpoint_pose(scene.square_centre, scene.cell.pipeline.sphere_radius_m, az, el)
     X = np.asarray(scene.T_flange_camera, float)
     q_goal = robot.ikine(T_goal @ tr.invert(X), q_ref=scene.camera_home)[0]
     T_wo = tr.homogeneous(None, scene.square_centre)
@@ -240,11 +249,11 @@ def _stage2(p, env):
     model = EyeInHand(robot, X, T_wo)
     delta = rng.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
     true = EyeInHand(robot, true_mounting(scene, rng), T_wo)
-    T_start = T_goal @ pose_offset(p["stage2_offset_mm"], p["stage2_rotation_deg"])
+    T_start = T_goal @ pose_offset(p.stage2_offset_m, p.stage2_rotation_rad)
     q_start = robot.ikine(T_start @ tr.invert(X), q_ref=q_goal)[0]
     starts = {"offset": q_start}
-    for ang in p["retreat_deg"]:
-        starts[f"rot{ang:g}"] = q_goal + np.array([0, 0, 0, 0, 0, ang * _DEG])
+    for ang in p.retreat_rad:
+        starts[f"rot{in_file_unit(ang, 'deg'):g}"] = q_goal + np.array([0, 0, 0, 0, 0, ang])
     T_desired = model.relative_pose(q_goal)
     s_star = stereo_features(st, tr.apply(T_desired, points))
     r_px = marker_radius_px(scene, T_goal, scene.reference_points, scene.cell.reference.radius_m)
@@ -285,19 +294,13 @@ def _stage2(p, env):
 def _stage3(p, env):
     scene, rng, st = env["scene"], env["rng"], env["stereo"]
     robot = scene.tool_robot
-    az, el = p["view_deg"]
-    T_wc = viewpoint_pose(
-        scene.square_centre, scene.cell.pipeline.sphere_radius_m, az * _DEG, el * _DEG
-    )
+    az, el = p.start_view_rad
+    T_wc = viewpoint_pose(scene.square_centre, scene.cell.pipeline.sphere_radius_m, az, el)
     points = scene.markers_in_tool
     model = EyeToHand(robot, T_wc, np.eye(4))
     d = rng.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.tool_joint_rad
     T_target = np.asarray(scene.tool_target, float)
-    T_start = tr.homogeneous(
-        Rotation.from_rotvec(np.asarray(p["stage3_rotation_deg"], float) * _DEG).as_matrix()
-        @ T_target[:3, :3],
-        T_target[:3, 3] + np.asarray(p["stage3_offset_mm"], float) * 1e-3,
-    )
+    T_start = stage3_start(p, T_target)
     q_neutral = np.array([0.0, 0.0, 0.0, 0.0, 45.0, 0.0]) * _DEG
     q0 = robot.ikine(T_start, q_ref=q_neutral)[0]
     q_goal = robot.ikine(T_target, q_ref=q0)[0]
@@ -344,12 +347,12 @@ def _simulation(p, env, stage) -> tuple[sim.Diagram, dict[str, Any]]:
         env["true_stereo"],
         stage["points"],
         stage["sigma"],
-        p["frames_averaged"],
+        p.frames_averaged,
         period,
-        latency_frames=p["latency_frames"],
+        latency_frames=p.latency_frames,
     )
     params = dyn.params
-    limits = JointLimits(robot.qlim, params.rated_speed, margin=p["joint_margin_deg"] * _DEG)
+    limits = JointLimits(robot.qlim, params.rated_speed, margin=p.joint_margin_rad)
     laws = [r["law_obj"] for r in stage["runs"]]
     scene = env["scene"]
     start, goal, dur = stage["q_ff"]
@@ -371,12 +374,12 @@ def _simulation(p, env, stage) -> tuple[sim.Diagram, dict[str, Any]]:
     q0 = np.array([r["q0"] for r in stage["runs"]])
     n = len(laws)
     return diagram, {
-        "t_final": p["horizon_s"],
-        "dt": p["dt_s"],
-        "output_dt": p["output_dt_s"],
+        "t_final": p.horizon_s,
+        "dt": p.dt_s,
+        "output_dt": p.output_dt_s,
         "params": {"joint_loop.plant.q0": q0},
         "x0": {"integ": q0},
-        "seed": np.arange(n) + 1000 * int(p["seed"]),
+        "seed": np.arange(n) + 1000 * int(p.seed),
         # the camera, the laws and the joint-rate map are Python (discrete, at the
         # frame rate); the joint loops and the plant between frames run compiled
         "engine": "hybrid",
@@ -388,15 +391,15 @@ def _simulate(p, env, stage):
     return sim.simulate(diagram, **kw)
 
 
-def on_frame_grid(p: Mapping[str, Any], frame_rate_hz: float) -> dict[str, float]:
-    """``dt_s``, ``output_dt_s`` and ``horizon_s`` of ``p`` fitted to the frame period.
+def on_frame_grid(p: VS6DofSpec, frame_rate_hz: float) -> VS6DofSpec:
+    """``p`` with ``dt_s``, ``output_dt_s`` and ``horizon_s`` fitted to the frame period.
 
     Any frame rate runs: the step shrinks to a whole fraction of the frame period,
-    the output spacing and the horizon become whole steps (the pipeline's
-    :func:`~servocell.pipeline.cascade.time_grid`); 50 and 100 Hz keep 1 ms.
+    the output spacing and the horizon become whole steps
+    (:func:`~servocell.cell.scene.time_grid`); 50 and 100 Hz keep 1 ms.
     """
-    dt, out, horizon = time_grid(1.0 / frame_rate_hz, p["dt_s"], p["output_dt_s"], p["horizon_s"])
-    return {"dt_s": dt, "output_dt_s": out, "horizon_s": horizon}
+    dt, out, horizon = time_grid(1.0 / frame_rate_hz, p.dt_s, p.output_dt_s, p.horizon_s)
+    return p.replace(dt_s=dt, output_dt_s=out, horizon_s=horizon)
 
 
 @register(
@@ -407,18 +410,18 @@ def on_frame_grid(p: Mapping[str, Any], frame_rate_hz: float) -> dict[str, float
 )
 def run_vs_6dof(p: Mapping[str, Any]) -> ScenarioResult:
     """Both stages, every law, one simulate call per stage, on the default cell."""
-    return compare_laws(p)
+    return compare_laws(VS6DofSpec.from_mapping(p))
 
 
 def compare_laws(
-    p: Mapping[str, Any], scene=None, dynamic_params=None, *, replay: bool = False
+    p: VS6DofSpec, scene=None, dynamic_params=None, *, replay: bool = False
 ) -> ScenarioResult:
     """The comparison on any cell (what a configuration stage calls).
 
     Parameters
     ----------
-    p : mapping
-        The keys of :data:`VS_6DOF_PARAMS`.
+    p : VS6DofSpec
+        The stage's spec (the registered scenario's: ``from_mapping(VS_6DOF_PARAMS)``).
     scene : CellScene, optional
         The cell (default :func:`servocell.pipeline.scene.default_scene`); both robots
         must share ``dynamic_params``.
@@ -432,7 +435,7 @@ def compare_laws(
         outputs (nothing random is drawn: the metrics are the same).
     """
     env = _setup(p, scene, dynamic_params)
-    p = {**p, **on_frame_grid(p, env["scene"].cell.camera.frame_rate_hz)}
+    p = on_frame_grid(p, env["scene"].cell.camera.frame_rate_hz)
     results = {}
     runs: list[dict[str, Any]] = []
     for key, build, eih in (("stage2", _stage2, True), ("stage3", _stage3, False)):
@@ -458,10 +461,10 @@ def compare_laws(
         "verdict": verdict(clean),
         "gain_rule": "initial peak commanded joint speed = the Youla design's peak joint speed "
         "(stage 2: wn/e ||J^+ e(0)||_inf; stage 3: the feedforward quintic's peak)",
-        "frames_averaged": p["frames_averaged"],
+        "frames_averaged": p.frames_averaged,
         "frame_rate_hz": env["scene"].cell.camera.frame_rate_hz,
-        "horizon_s": p["horizon_s"],
-        "dt_s": p["dt_s"],
+        "horizon_s": p.horizon_s,
+        "dt_s": p.dt_s,
         "mode": "sampled-data (camera, law and joint-rate blocks at the frame rate; "
         "RK4 on the plant and the joint loops)",
     }
