@@ -2,12 +2,14 @@
 
 Each stage of the :class:`~servocell.cell.Cell` becomes an unregistered
 :class:`~servocell.scenarios.registry.Scenario` built from the same run functions
-as the paper's scenarios, with the parameters :func:`servocell.scenarios.cell_stages.stage_params`
-derives from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so the
-outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
-same shape. :func:`preflight` runs every check that needs the models before any
-stage runs or anything is written, the reach of every pose a 6-DOF stage solves for
-included.
+as the paper's scenarios, on what :func:`servocell.scenarios.cell_stages.stage_spec`
+builds from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so
+the outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
+same shape. A stage with a typed spec (:data:`servocell.cell.stage_specs.STAGE_SPECS`)
+records the spec's :meth:`~servocell.cell.specs.StageSpec.as_record` as its parameters
+and runs on the spec rebuilt from them; the SISO stages take the flat mapping.
+:func:`preflight` runs every check that needs the models before any stage runs or
+anything is written, the reach of every pose a 6-DOF stage solves for included.
 
 A stage that fails while running (an error the checks could not foresee) becomes
 that stage's result, ``metrics["failed"]`` (:func:`failure_record`): the other stages,
