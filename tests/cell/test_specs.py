@@ -19,7 +19,7 @@ from servocell.cell.model import SECTIONS, STAGES
 from servocell.cell.specs import StageSpec, cell_paths, cell_value, method_reason
 from servocell.cell.stage_specs import STAGE_SPECS, Iso9283Spec, JointLoopSpec, PipelineSpec
 from servocell.errors import InputError
-from servocell.scenarios.cell_stages import stage_params, stage_spec
+from servocell.scenarios.cell_stages import UNUSED, stage_params, stage_spec
 
 SPECS = sorted(STAGE_SPECS.items())
 
@@ -140,3 +140,21 @@ def test_an_unknown_key_is_refused_with_the_expected_keys():
 
 def test_the_base_class_has_no_fields():
     assert dataclasses.fields(StageSpec) == ()
+
+
+#: Fields a spec holds only to check them before the run: UNUSED lists what leaves the
+#: results unchanged (the field-coverage test), and these do.
+CHECKED_ONLY = {("joint_loop", "tool_robot.joint_limits_rad")}
+
+
+@pytest.mark.parametrize(("stage", "spec"), SPECS)
+def test_no_field_a_spec_reads_is_listed_unused(stage, spec):
+    """The spec and :data:`UNUSED` agree: a cell field the stage's spec is built from is used."""
+    unused = UNUSED[stage]
+    assert all(path in unused for s, path in CHECKED_ONLY if s == stage)  # not stale
+    for f in dataclasses.fields(spec):
+        for path in set(cell_paths(f)) - {p for s, p in CHECKED_ONLY if s == stage}:
+            section = path.split(".")[0]
+            assert path not in unused and (section not in unused or "." not in path), (
+                f"{spec.__name__}.{f.name} reads {path}, listed unused for {stage}"
+            )

@@ -44,14 +44,15 @@ FIG11_PARAMS: dict[str, Any] = {
     "q_target_deg": [30.0, 60.0, -45.0, 15.0, 45.0, 90.0],
     "tau_in_s": 0.01,
     "horizon_s": 1.0,
-    "dt_s": 2.5e-4,
-    "output_dt_s": 1e-3,
+    # the method's steps: the stage spec's constants (servocell.cell.stage_specs)
+    "dt_s": JointLoopSpec.dt_s,
+    "output_dt_s": JointLoopSpec.output_dt_s,
     "quintic_duration_s": 0.8,
     "quintic_horizon_s": 1.5,
     "saturated_horizon_s": 3.0,
     "torque_limit_factor": 1.0,
     # sampled-data variant: encoders, Tustin controller and held torque at this rate
-    "sample_period_s": 1e-3,
+    "sample_period_s": JointLoopSpec.sample_period_s,
 }
 
 

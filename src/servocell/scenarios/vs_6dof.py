@@ -120,9 +120,11 @@ VS_6DOF_PARAMS: dict[str, Any] = {
     "latency_frames": 1,
     "joint_margin_deg": 2.0,
     "horizon_s": 2.5,
-    "dt_s": 1e-3,
-    "output_dt_s": 0.01,
-    "tail_s": 0.3,
+    # the grid's step and output spacing before the frame period shrinks them, and the
+    # tail of the reported RMS: the stage spec's constants (servocell.cell.stage_specs)
+    "dt_s": VS6DofSpec.DT_MAX_S,
+    "output_dt_s": VS6DofSpec.OUTPUT_DT_S,
+    "tail_s": VS6DofSpec.tail_s,
     # initial errors below these are not distances to settle
     "settle_floor_mm": 1.0,
     "settle_floor_deg": 0.1,
