@@ -222,8 +222,8 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     seen = {}
 
     def fake(stage):
-        def run(p, *rest, scene=None, replay=False, figures=True):
-            seen[stage] = dict(p)
+        def run(p, *rest, scene=None, replay=False, figures=True, **titles):
+            seen[stage] = p.as_record() if hasattr(p, "as_record") else dict(p)
             seen[stage + "_scene"] = scene if scene is not None else (rest[0] if rest else None)
             seen[stage + "_replay"] = replay
             seen[stage + "_figures"] = figures
@@ -251,15 +251,16 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     )
     for sc in userrun.scenarios_for(cfg):
         assert sc().metrics == {"ok": True}
-    assert seen["joint_loop"]["tau_in_s"] == 0.02 and seen["joint_loop"]["robot"] == "irb4600"
+    assert seen["joint_loop"]["tau_in_s"] == 0.02 and seen["joint_loop"]["model"] == "irb4600"
     assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
     assert seen["camera_adjustment"]["tau_in_s"] == 0.02
     assert seen["camera_adjustment"]["noise_frame_rate_hz"] == 30.0
     assert seen["tool_manipulation"]["q_v_deg"] == -30.0
     assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
-    assert seen["vs_6dof"]["stage3_offset_mm"] == [10.0, 0.0, -5.0]
-    assert seen["iso9283"]["target_ap_mm"] == 0.2
+    assert seen["vs_6dof"]["stage3_offset_m"] == list(cfg.vs_6dof.stage3_offset_m)
+    assert cfg.vs_6dof.stage3_offset_m == pytest.approx((0.01, 0.0, -0.005))
+    assert seen["iso9283"]["iso_ap_m"] == cfg.goals.iso_ap_m == pytest.approx(2e-4)
     # the 6-DOF stages run on the cell's scene: its camera, rig, loop and frame rate,
     # recording their 3-D replay
     assert seen["pipeline_figures"] is True  # a user's run draws them (a sweep's does not)

@@ -2,12 +2,14 @@
 
 Each stage of the :class:`~servocell.cell.Cell` becomes an unregistered
 :class:`~servocell.scenarios.registry.Scenario` built from the same run functions
-as the paper's scenarios, with the parameters :func:`servocell.scenarios.cell_stages.stage_params`
-derives from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so the
-outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
-same shape. :func:`preflight` runs every check that needs the models before any
-stage runs or anything is written, the reach of every pose a 6-DOF stage solves for
-included.
+as the paper's scenarios, on what :func:`servocell.scenarios.cell_stages.stage_spec`
+builds from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so
+the outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
+same shape. A stage with a typed spec (:data:`servocell.cell.stage_specs.STAGE_SPECS`)
+records the spec's :meth:`~servocell.cell.specs.StageSpec.as_record` as its parameters
+and runs on the spec rebuilt from them; the SISO stages take the flat mapping.
+:func:`preflight` runs every check that needs the models before any stage runs or
+anything is written, the reach of every pose a 6-DOF stage solves for included.
 
 A stage that fails while running (an error the checks could not foresee) becomes
 that stage's result, ``metrics["failed"]`` (:func:`failure_record`): the other stages,
@@ -26,6 +28,7 @@ from types import MappingProxyType
 from typing import Any
 
 from servocell.cell import Cell
+from servocell.cell.stage_specs import STAGE_SPECS
 from servocell.cost import DEFAULT_MAX_HOURS, Cost, check_cost
 from servocell.errors import InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
@@ -37,7 +40,7 @@ from servocell.scenarios import (
     pipeline,
     tool_manipulation,
 )
-from servocell.scenarios.cell_stages import UNUSED, stage_params
+from servocell.scenarios.cell_stages import UNUSED, stage_params, stage_spec
 from servocell.scenarios.registry import Scenario
 
 #: The exit code of ``servocell run`` when a stage failed and the others were kept
@@ -176,22 +179,34 @@ def failed_stages(metrics: Mapping[str, Any], ids: Iterable[str]) -> dict[str, s
 
 
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures: bool = True):
+    spec_type = STAGE_SPECS.get(stage)
+
     def run(params: Mapping[str, Any]):
+        if spec_type is not None:  # the recorded parameters are the spec's record
+            spec = spec_type.from_mapping(params)
+            if stage == "pipeline":
+                return pipeline.run_on(
+                    spec,
+                    scene(),
+                    cell_name=cell.name,
+                    tail_fraction=TAIL_FRACTION,
+                    replay=figures,
+                    figures=figures,
+                )
+            if stage == "iso9283":
+                return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
+            if stage == "vs_6dof":
+                from servocell.scenarios import vs_6dof
+
+                return vs_6dof.compare_laws(spec, scene=scene(), replay=figures)
+            return joint_loop_robot.run_joint_loop(spec)
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
-        if stage == "joint_loop":
-            return joint_loop_robot.run_joint_loop(p)
         if stage == "camera_adjustment":
             return camera_adjustment.run_case(p, sid)
         if stage == "tool_manipulation":
             return tool_manipulation.run_tool(p, sid)
-        if stage == "vs_6dof":
-            from servocell.scenarios import vs_6dof
-
-            return vs_6dof.compare_laws(p, scene=scene(), replay=figures)
-        if stage == "iso9283":
-            return iso9283.run_on(p, scene(), replay=figures)
-        return pipeline.run_on(p, scene(), replay=figures, figures=figures)
+        raise AssertionError(f"no runner for stage {stage!r}")
 
     if figures and stage == next((s for s in cell.stages if s in SIX_DOF_STAGES), None):
         from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
@@ -277,10 +292,10 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     """(integration steps, batch) of each simulation a stage runs."""
     p = stage_params(cell, stage)
     if stage == "joint_loop":
-        dt = p["dt_s"]
-        horizons = [p["horizon_s"], p["horizon_s"], p["quintic_horizon_s"]]
-        horizons += [p["saturated_horizon_s"]] * 2
-        return [(h / dt, 1) for h in horizons]
+        j = stage_spec(cell, stage)
+        horizons = [j.horizon_s, j.horizon_s, j.quintic_horizon_s]
+        horizons += [j.saturated_horizon_s] * 2
+        return [(h / j.dt_s, 1) for h in horizons]
     if stage == "camera_adjustment":
         dt, n = p["dt_s"], len(p["zetas"]) + len(p["zeta_sweep"])
         noise = len(p["noise_frames"]) * len(p["noise_zetas"])
@@ -291,16 +306,18 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         noise = len(p["noise_frames"]) * len(p["controllers"])
         return [(p["horizon_s"] / dt, runs), (p["noise_horizon_s"] / dt, noise)]
     if stage == "vs_6dof":
-        return [(p["horizon_s"] / p["dt_s"], 24)] * 2
+        v = stage_spec(cell, stage)
+        return [(v.horizon_s / v.dt_s, 24)] * 2
     rate = cell.camera.frame_rate_hz
     dt = (1.0 / rate) / max(1, math.ceil((1.0 / rate) / 1e-3 - 1e-9))  # cascade.time_grid
+    spec = stage_spec(cell, stage)
     if stage == "iso9283":
-        runs = p["cells"] * p["cycles"]
+        runs = spec.cells * spec.cycles
         # stage 2 for all cells, then one stage-3 batch per pose (move about 0.5 s)
-        return [(p["stage2_horizon_s"] / dt, p["cells"])] + [
-            ((p["stage3_settle_s"] + 0.6) / dt, runs)
+        return [(spec.stage2_horizon_s / dt, spec.cells)] + [
+            ((spec.stage3_settle_s + 0.6) / dt, runs)
         ] * 5
-    return [(p["stage2_horizon_s"] / dt, 1), ((p["stage3_settle_s"] + 2.0) / dt, 1)]
+    return [(spec.stage2_horizon_s / dt, 1), ((spec.stage3_settle_s + 2.0) / dt, 1)]
 
 
 def run_cost(cell: Cell) -> Cost:

@@ -37,11 +37,12 @@ from servocell.cell import Cell
 from servocell.cell import model as m
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
+from servocell.cell.stage_specs import JointLoopSpec
 from servocell.config import check_cell, parse_cell
 from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
 from servocell.pipeline.scene import CellScene, cell_scene
-from servocell.scenarios.cell_stages import UNUSED, stage_params
+from servocell.scenarios.cell_stages import UNUSED, stage_params, stage_spec
 
 # CasADi's interpreter, not generated C: every changed constant is a new build, and a C
 # build takes 2-6 s (the interpreter gives the same results, slower per step)
@@ -243,7 +244,7 @@ def _run_siso(stage: str, p: dict[str, Any]) -> dict:
     from servocell.scenarios import camera_adjustment, joint_loop_robot, tool_manipulation
 
     if stage == "joint_loop":
-        r = joint_loop_robot.run_joint_loop(p)
+        r = joint_loop_robot.run_joint_loop(JointLoopSpec.from_mapping(p))
     elif stage == "camera_adjustment":
         r = camera_adjustment.run_case(p, "cell-camera-adjustment")
     else:
@@ -337,7 +338,7 @@ def _recording(scene: CellScene) -> _RecordingScene:
 def _run_six_dof(stage: str, cell: Cell, scene: CellScene | None = None) -> dict:
     from servocell.scenarios import iso9283, pipeline, vs_6dof
 
-    p = stage_params(cell, stage)
+    p = stage_spec(cell, stage)
     scene = cell_scene(cell) if scene is None else scene
     if stage == "pipeline":
         return pipeline.run_on(p, scene).metrics

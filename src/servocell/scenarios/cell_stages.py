@@ -22,8 +22,10 @@ from typing import Any
 
 from servocell.cell.model import STAGES, Cell
 from servocell.cell.scene import angle_of_view, in_file_unit
+from servocell.cell.specs import StageSpec
+from servocell.cell.stage_specs import STAGE_SPECS
 
-__all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params"]
+__all__ = ["UNUSED", "on_grid", "sampled_step", "stage_params", "stage_spec"]
 
 #: The camera fields both SISO stages leave unused, and why (one metric image coordinate).
 _SISO_CAMERA = {
@@ -166,28 +168,6 @@ def _deg(x: float) -> float:
     return in_file_unit(x, "deg")
 
 
-def _joint_loop(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import fig11
-
-    j, robot = cell.joint_loop, cell.tool_robot
-    limits = robot.joint_limits_rad
-    return {
-        **fig11.FIG11_PARAMS,
-        "robot": robot.model,
-        **({"flange_link": robot.flange_link} if robot.flange_link is not None else {}),
-        "payload_kg": robot.payload_kg,
-        "joint_limits_deg": None if limits is None else [[_deg(a), _deg(b)] for a, b in limits],
-        "q_start_deg": [_deg(q) for q in j.q_start_rad],
-        "q_target_deg": [_deg(q) for q in j.q_target_rad],
-        "tau_in_s": cell.control.tau_in_s,
-        "horizon_s": j.horizon_s,
-        "quintic_duration_s": j.quintic_duration_s,
-        "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,
-        "saturated_horizon_s": max(3.0, j.horizon_s),
-        "torque_limit_factor": j.torque_limit_factor,
-    }
-
-
 def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
     """What the SISO camera and tool stages share: camera, loop, time grid, noise study."""
     cam = cell.camera
@@ -275,76 +255,25 @@ def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     }
 
 
-def _pipeline(cell: Cell) -> dict[str, Any]:
-    p = cell.pipeline
-    return {
-        "seed": cell.seed,
-        "stage2_horizon_s": p.stage2_horizon_s,
-        "stage3_settle_s": p.stage3_settle_s,
-    }
-
-
-def _vs_6dof(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import vs_6dof
-
-    v, cam = cell.vs_6dof, cell.camera
-    grid = {**vs_6dof.VS_6DOF_PARAMS, "horizon_s": v.horizon_s}
-    return {
-        **vs_6dof.VS_6DOF_PARAMS,
-        "seed": cell.seed,
-        "view_deg": [_deg(a) for a in cell.pipeline.start_view_rad],
-        "stage2_offset_mm": [in_file_unit(x, "mm") for x in v.stage2_offset_m],
-        "stage2_rotation_deg": [_deg(a) for a in v.stage2_rotation_rad],
-        "stage3_offset_mm": [in_file_unit(x, "mm") for x in v.stage3_offset_m],
-        "stage3_rotation_deg": [_deg(a) for a in v.stage3_rotation_rad],
-        "frames_averaged": cam.frames_averaged,
-        "sigma_grey": cam.read_noise_grey,
-        # the frames' pixel noise is the read noise and the cell's lighting at the pose
-        "lighting": True,
-        # the true camera differs from the laws' by the calibration's stated error
-        "calibration_error": True,
-        "distortion": list(cam.distortion),
-        "latency_frames": cam.latency_frames,
-        "joint_margin_deg": _deg(v.joint_margin_rad),
-        # steps, output samples and horizon on the frame period (any frame rate)
-        **vs_6dof.on_frame_grid(grid, cam.frame_rate_hz),
-        # the robots carry camera_robot.payload_kg and tool_robot.payload_kg (the
-        # registered vs-6dof keeps the unloaded robots of its golden results)
-        "payloads": True,
-    }
-
-
-def _iso9283(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import iso9283
-
-    s = cell.iso9283
-    return {
-        **iso9283.PARAMS,
-        "seed": cell.seed,
-        "cells": s.cells,
-        "cycles": s.cycles,
-        "cube_size_m": s.cube_size_m,
-        "stage3_settle_s": s.stage3_settle_s,
-        "stage2_horizon_s": cell.pipeline.stage2_horizon_s,
-        "rated_rp_mm": in_file_unit(s.rated_rp_m, "mm"),
-        "encoder_counts_per_rev": s.encoder_counts_per_rev,
-        "target_ap_mm": in_file_unit(cell.goals.iso_ap_m, "mm"),
-        "target_rp_mm": in_file_unit(cell.goals.iso_rp_m, "mm"),
-        "calibrated_side": s.calibrated_side,
-    }
-
-
 _BUILDERS = {
-    "joint_loop": _joint_loop,
     "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
-    "pipeline": _pipeline,
-    "vs_6dof": _vs_6dof,
-    "iso9283": _iso9283,
+    **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
 }
-assert tuple(_BUILDERS) == STAGES
+assert set(_BUILDERS) == set(STAGES)
+
+
+def stage_spec(cell: Cell, stage: str) -> StageSpec | dict[str, Any]:
+    """What ``stage`` runs on for ``cell`` (the 6-DOF stages' scene: ``cell_scene``).
+
+    The stage's :class:`~servocell.cell.specs.StageSpec` for the stages of
+    :data:`~servocell.cell.stage_specs.STAGE_SPECS`; the flat parameter mapping for
+    the others (not converted yet).
+    """
+    return _BUILDERS[stage](cell)
 
 
 def stage_params(cell: Cell, stage: str) -> dict[str, Any]:
-    """The parameters of ``stage`` run on ``cell`` (the 6-DOF stages' scene: ``cell_scene``)."""
-    return _BUILDERS[stage](cell)
+    """The flat record of what ``stage`` runs on (``manifest.json``'s ``params``)."""
+    spec = stage_spec(cell, stage)
+    return spec.as_record() if isinstance(spec, StageSpec) else spec

@@ -1,0 +1,185 @@
+"""Each stage's spec: the typed, frozen inputs a stage runs on, built from a :class:`Cell`.
+
+One :class:`~servocell.cell.specs.StageSpec` per stage; every field keeps the cell's
+name and SI unit and says which cell field(s) it comes from, or which constant of
+the stage's method it is (:func:`~servocell.cell.specs.from_cell`,
+:func:`~servocell.cell.specs.method`). ``Spec.from_cell(cell)`` builds the spec of a
+user's cell; the paper's registered scenarios build theirs from their flat
+parameters (:meth:`~servocell.cell.specs.StageSpec.from_mapping`); ``manifest.json``
+records :meth:`~servocell.cell.specs.StageSpec.as_record`.
+
+Stages not listed in :data:`STAGE_SPECS` still take the flat mapping of
+:func:`servocell.scenarios.cell_stages.stage_params`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from servocell.cell.model import Cell
+from servocell.cell.quantity import radians
+from servocell.cell.scene import time_grid
+from servocell.cell.specs import StageSpec, from_cell, method
+
+__all__ = ["STAGE_SPECS", "Iso9283Spec", "JointLoopSpec", "PipelineSpec", "VS6DofSpec"]
+
+
+@dataclass(frozen=True)
+class JointLoopSpec(StageSpec):
+    """Stage ``joint_loop``: the Figure 10 loop on the tool robot (step, quintic, saturated).
+
+    Also the paper's ``fig11`` (its IRB 4600, which ignores the robot fields).
+    """
+
+    STAGE: ClassVar[str] = "joint_loop"
+    ALIASES: ClassVar = {"robot": "model"}
+
+    model: str = from_cell("tool_robot.model")
+    flange_link: str | None = from_cell("tool_robot.flange_link")
+    payload_kg: float = from_cell("tool_robot.payload_kg")
+    joint_limits_rad: tuple[tuple[float, float], ...] | None = from_cell(
+        "tool_robot.joint_limits_rad"
+    )
+    q_start_rad: tuple[float, ...] = from_cell("joint_loop.q_start_rad")
+    q_target_rad: tuple[float, ...] = from_cell("joint_loop.q_target_rad")
+    tau_in_s: float = from_cell("control.tau_in_s")
+    horizon_s: float = from_cell("joint_loop.horizon_s")
+    quintic_duration_s: float = from_cell("joint_loop.quintic_duration_s")
+    quintic_horizon_s: float = from_cell(
+        "joint_loop.quintic_duration_s",
+        "joint_loop.horizon_s",
+        why="the quintic move, then the step's horizon to settle",
+    )
+    saturated_horizon_s: float = from_cell(
+        "joint_loop.horizon_s", why="at least 3 s: the torque-saturated step is slower"
+    )
+    torque_limit_factor: float = from_cell("joint_loop.torque_limit_factor")
+    dt_s: float = method("the RK4 step of the joint loop (Figure 11's)", 2.5e-4)
+    output_dt_s: float = method("the output sample of Figure 11", 1e-3)
+    sample_period_s: float = method(
+        "fig11's sampled-data variant: encoders, Tustin controller and held torque", 1e-3
+    )
+
+    @classmethod
+    def derived(cls, cell: Cell) -> dict[str, float]:
+        """The quintic's and the saturated step's horizons."""
+        j = cell.joint_loop
+        return {
+            "quintic_horizon_s": j.quintic_duration_s + j.horizon_s,
+            "saturated_horizon_s": max(3.0, j.horizon_s),
+        }
+
+
+@dataclass(frozen=True)
+class PipelineSpec(StageSpec):
+    """Stage ``pipeline``: the whole cell of Figure 4 (its scene is the cell's ``cell_scene``)."""
+
+    STAGE: ClassVar[str] = "pipeline"
+
+    seed: int = from_cell("seed")
+    stage2_horizon_s: float = from_cell("pipeline.stage2_horizon_s")
+    stage3_settle_s: float = from_cell("pipeline.stage3_settle_s")
+
+
+@dataclass(frozen=True)
+class Iso9283Spec(StageSpec):
+    """Stage ``iso9283``: ISO 9283 on the tool robot, alone and under stage 3."""
+
+    STAGE: ClassVar[str] = "iso9283"
+    # the registered scenario's keys (the file units of the goals' fields)
+    ALIASES: ClassVar = {"target_ap_mm": "iso_ap_mm", "target_rp_mm": "iso_rp_mm"}
+
+    seed: int = from_cell("seed")
+    cells: int = from_cell("iso9283.cells")
+    cycles: int = from_cell("iso9283.cycles")
+    cube_size_m: float = from_cell("iso9283.cube_size_m")
+    stage3_settle_s: float = from_cell("iso9283.stage3_settle_s")
+    stage2_horizon_s: float = from_cell("pipeline.stage2_horizon_s")
+    rated_rp_m: float = from_cell("iso9283.rated_rp_m")
+    encoder_counts_per_rev: int = from_cell("iso9283.encoder_counts_per_rev")
+    iso_ap_m: float = from_cell("goals.iso_ap_m")
+    iso_rp_m: float = from_cell("goals.iso_rp_m")
+    calibrated_side: bool = from_cell("iso9283.calibrated_side")
+
+
+_FRAME_GRID = "on the frame period (any rate): cell.scene.time_grid"
+_USER_CELL = "a user's cell (the registered vs-6dof keeps the setup of its golden results)"
+
+
+@dataclass(frozen=True)
+class VS6DofSpec(StageSpec):
+    """Stage ``vs_6dof``: the 6-DOF laws against the Youla cascade (stages 2 and 3).
+
+    Also the registered ``vs-6dof`` (its flat parameters keep the paper's
+    ``sigma_grey`` for ``read_noise_grey`` and the file's degrees and mm).
+    """
+
+    STAGE: ClassVar[str] = "vs_6dof"
+    ALIASES: ClassVar = {"view_deg": "start_view_deg", "sigma_grey": "read_noise_grey"}
+    #: The step and output spacing the grid starts from (s), shrunk to the frame period.
+    DT_MAX_S: ClassVar[float] = 1e-3
+    OUTPUT_DT_S: ClassVar[float] = 0.01
+
+    seed: int = from_cell("seed")
+    # the laws servo to the pipeline's start viewpoint (azimuth, elevation) on its sphere
+    start_view_rad: tuple[float, float] = from_cell("pipeline.start_view_rad")
+    stage2_offset_m: tuple[float, float, float] = from_cell("vs_6dof.stage2_offset_m")
+    stage2_rotation_rad: tuple[float, float, float] = from_cell("vs_6dof.stage2_rotation_rad")
+    stage3_offset_m: tuple[float, float, float] = from_cell("vs_6dof.stage3_offset_m")
+    stage3_rotation_rad: tuple[float, float, float] = from_cell("vs_6dof.stage3_rotation_rad")
+    frames_averaged: int = from_cell("camera.frames_averaged")
+    read_noise_grey: float = from_cell("camera.read_noise_grey")
+    distortion: tuple[float, ...] = from_cell("camera.distortion")
+    latency_frames: int = from_cell("camera.latency_frames")
+    joint_margin_rad: float = from_cell("vs_6dof.joint_margin_rad")
+    horizon_s: float = from_cell(
+        "vs_6dof.horizon_s", "camera.frame_rate_hz", why="rounded up " + _FRAME_GRID
+    )
+    dt_s: float = from_cell("camera.frame_rate_hz", why="1 ms, a whole fraction " + _FRAME_GRID)
+    output_dt_s: float = from_cell("camera.frame_rate_hz", why="10 ms, whole steps " + _FRAME_GRID)
+    retreat_rad: tuple[float, ...] = method(
+        "stage 2's pure rotations about the optical axis (the retreat of IBVS)",
+        radians(90.0, 180.0),
+    )
+    tail_s: float = method("the end of each run whose RMS error is reported", 0.3)
+    settle_floor_m: float = method("initial position errors below this are not settled", 1e-3)
+    settle_floor_rad: float = method(
+        "initial orientation errors below this are not settled", radians(0.1)[0]
+    )
+    lighting: bool = method(
+        "the frames' pixel noise from the read noise and the cell's lighting at the pose, in "
+        + _USER_CELL,
+        False,
+    )
+    calibration_error: bool = method(
+        "the true camera off the laws' by the calibration's stated error, in " + _USER_CELL,
+        False,
+    )
+    payloads: bool = method(
+        "the robots carry camera_robot.payload_kg and tool_robot.payload_kg, in " + _USER_CELL,
+        False,
+    )
+
+    @classmethod
+    def derived(cls, cell: Cell) -> dict[str, float | bool]:
+        """The time grid on the cell's frame period, and the user cell's camera and robots."""
+        period = 1.0 / cell.camera.frame_rate_hz
+        dt, out, horizon = time_grid(period, cls.DT_MAX_S, cls.OUTPUT_DT_S, cell.vs_6dof.horizon_s)
+        return {
+            "dt_s": dt,
+            "output_dt_s": out,
+            "horizon_s": horizon,
+            "lighting": True,
+            "calibration_error": True,
+            "payloads": True,
+        }
+
+
+#: The stages that run on a spec, and their spec classes.
+STAGE_SPECS: dict[str, type[StageSpec]] = {
+    "joint_loop": JointLoopSpec,
+    "pipeline": PipelineSpec,
+    "vs_6dof": VS6DofSpec,
+    "iso9283": Iso9283Spec,
+}
