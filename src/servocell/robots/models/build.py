@@ -7,15 +7,23 @@ figures); these functions turn that data into the kinematic and dynamic models.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from servocell._validate import as_array
 from servocell.robots.dh import DHLink, DHRobot
 from servocell.robots.dynamic_params import Actuator, DynamicParams, LinkInertia, with_payload
+from servocell.robots.dynamics import Dynamics
 
-__all__ = ["box_inertia", "cylinder_inertia", "dh_links", "dh_robot", "drive_params"]
+__all__ = [
+    "box_inertia",
+    "cylinder_inertia",
+    "dh_links",
+    "dh_robot",
+    "drive_params",
+    "model_dynamics",
+]
 
 _DEG = np.pi / 180.0
 
@@ -79,3 +87,55 @@ def drive_params(
     )
     params = DynamicParams(tuple(links), actuators, np.asarray(gravity, dtype=float))
     return with_payload(params, payload_kg, payload_com)
+
+
+def model_dynamics(
+    kinematics: Callable[[np.ndarray | None], DHRobot],
+    model_params: Callable[[float], DynamicParams],
+    label: str,
+) -> Callable[..., Dynamics]:
+    """The ``*_dynamics`` function of a built-in robot model (``irb4600_dynamics``, ...).
+
+    Parameters
+    ----------
+    kinematics : callable
+        The model's kinematic builder, ``base -> DHRobot`` (e.g. ``irb4600``).
+    model_params : callable
+        The model's dynamic parameters, ``payload_kg -> DynamicParams`` (e.g.
+        ``irb4600_dynamic_params``).
+    label : str
+        The robot as the function's docstring names it.
+
+    Returns
+    -------
+    callable
+        ``dynamics(payload_kg=0.0, base=None, params=None) -> Dynamics``: the model's
+        kinematics (base pose ``base`` (4, 4) in the world, m; identity by default)
+        with ``params`` if given, else the model's parameters with a point-mass
+        payload of ``payload_kg`` kg at the flange.
+    """
+
+    def dynamics(
+        payload_kg: float = 0.0,
+        base: np.ndarray | None = None,
+        params: DynamicParams | None = None,
+    ) -> Dynamics:
+        if params is None:
+            params = model_params(payload_kg)
+        return Dynamics(kinematics(base), params)
+
+    name = kinematics.__name__ + "_dynamics"
+    dynamics.__name__ = dynamics.__qualname__ = name
+    dynamics.__module__ = kinematics.__module__
+    dynamics.__doc__ = f""":class:`~servocell.robots.dynamics.Dynamics` of {label}.
+
+    Parameters
+    ----------
+    payload_kg : float
+        Point-mass payload at the flange, kg (ignored when ``params`` is given).
+    base : (4, 4) ndarray, optional
+        Robot base pose in the world, m; identity by default.
+    params : DynamicParams, optional
+        Your own parameters, replacing :func:`{model_params.__name__}`.
+    """
+    return dynamics

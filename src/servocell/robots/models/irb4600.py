@@ -10,12 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 from servocell.robots.dh import DHLink, DHRobot
+from servocell.robots.dynamics import DynamicParams, LinkInertia
 from servocell.robots.models.build import (
     box_inertia,
     cylinder_inertia,
     dh_links,
     dh_robot,
     drive_params,
+    model_dynamics,
 )
 
 #: (d m, a m, alpha deg, offset deg, lower limit deg, upper limit deg)
@@ -83,12 +85,6 @@ def irb4600(base: np.ndarray | None = None) -> DHRobot:
 # are in the DH frame of each link. The real robot's axis-2 balancing cylinder is not
 # modelled, so the model's axis-2 gravity torque is the unbalanced one.
 # --------------------------------------------------------------------------------------
-
-from servocell.robots.dynamics import (  # noqa: E402  (section appended to the model file)
-    DynamicParams,
-    Dynamics,
-    LinkInertia,
-)
 
 #: ESTIMATED. Catalogue weight of the whole manipulator used for the mass budget, kg.
 ESTIMATED_CATALOGUE_MASS_KG: float = 412.0
@@ -172,22 +168,8 @@ def irb4600_dynamic_params(
     )
 
 
-def irb4600_dynamics(
-    payload_kg: float = 0.0,
-    base: np.ndarray | None = None,
-    params: DynamicParams | None = None,
-) -> Dynamics:
-    """:class:`~servocell.robots.dynamics.Dynamics` of the IRB 4600-60/2.05 (ESTIMATED).
-
-    Parameters
-    ----------
-    payload_kg : float
-        Point-mass payload at the flange, kg (ignored when ``params`` is given).
-    base : (4, 4) ndarray, optional
-        Robot base pose in the world.
-    params : DynamicParams, optional
-        Your own parameters, replacing the estimated ones.
-    """
-    if params is None:
-        params = irb4600_dynamic_params(payload_kg)
-    return Dynamics(irb4600(base), params)
+#: ``irb4600_dynamics(payload_kg=0.0, base=None, params=None) -> Dynamics``
+#: (:func:`~servocell.robots.models.build.model_dynamics`).
+irb4600_dynamics = model_dynamics(
+    irb4600, irb4600_dynamic_params, "the IRB 4600-60/2.05 (ESTIMATED)"
+)

@@ -26,10 +26,15 @@ import numpy as np
 from servocell.robots.dh import DHLink, DHRobot
 from servocell.robots.dynamics import (
     DynamicParams,
-    Dynamics,
     LinkInertia,
 )
-from servocell.robots.models.build import cylinder_inertia, dh_links, dh_robot, drive_params
+from servocell.robots.models.build import (
+    cylinder_inertia,
+    dh_links,
+    dh_robot,
+    drive_params,
+    model_dynamics,
+)
 
 #: (d m, a m, alpha deg, offset deg, lower limit deg, upper limit deg), UR's table.
 DH_TABLE: tuple[tuple[float, float, float, float, float, float], ...] = (
@@ -156,22 +161,6 @@ def ur5_dynamic_params(
     )
 
 
-def ur5_dynamics(
-    payload_kg: float = 0.0,
-    base: np.ndarray | None = None,
-    params: DynamicParams | None = None,
-) -> Dynamics:
-    """:class:`~servocell.robots.dynamics.Dynamics` of the UR5 (partly ESTIMATED).
-
-    Parameters
-    ----------
-    payload_kg : float
-        Point-mass payload at the flange, kg (ignored when ``params`` is given).
-    base : (4, 4) ndarray, optional
-        Robot base pose in the world.
-    params : DynamicParams, optional
-        Your own parameters, replacing these.
-    """
-    if params is None:
-        params = ur5_dynamic_params(payload_kg)
-    return Dynamics(ur5(base), params)
+#: ``ur5_dynamics(payload_kg=0.0, base=None, params=None) -> Dynamics``
+#: (:func:`~servocell.robots.models.build.model_dynamics`).
+ur5_dynamics = model_dynamics(ur5, ur5_dynamic_params, "the UR5 (partly ESTIMATED)")
