@@ -47,13 +47,13 @@ from servocell.errors import InputError
 from servocell.imaging.features import MarkerNotFoundError
 from servocell.imaging.hil import HILCamera
 from servocell.loops.camera_siso import (
+    AVERAGED_OUTPUTS,
     ModelLinearizationDesign,
     outer_controller_block,
     projection_diagram,
 )
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram
-from servocell.sim.library import Constant
 
 __all__ = ["HILMeasurement", "hil_model_linearization_diagram"]
 
@@ -271,7 +271,7 @@ def hil_model_linearization_diagram(
     frames : int or (B,) ints
         Frames averaged per estimate, per run.
     """
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+    from servocell.loops.cascade_loop import camera_loop
 
     arm = loop.arm
     if not math.isclose(arm.fu, camera.camera.fu, rel_tol=1e-12):
@@ -299,20 +299,11 @@ def hil_model_linearization_diagram(
         },
         name="camera",
     )
-    c = cascade(
-        designed_inner_loop(arm.tau_in_s),
+    return camera_loop(
         outer_controller_block(loop.controller),
         measurement,
-        target=Constant(np.broadcast_to(loop.target, (B,)), name="target", per_run=True),
+        np.broadcast_to(loop.target, (B,)),
+        tau_in_s=arm.tau_in_s,
         name="camera_loop",
-    )
-    return c.with_outputs(
-        {
-            "measured": "y",
-            "u": "camera_u",
-            "q_vf": "camera_q_vf",
-            "in_view": "camera_in_view",
-            "lost": "camera_lost",
-            "sigma_est": "camera_sigma_est",
-        },
+        outputs={**AVERAGED_OUTPUTS, "lost": "camera_lost", "sigma_est": "camera_sigma_est"},
     )

@@ -228,23 +228,27 @@ def model_linearization_diagram(
     (:func:`servocell.loops.joint.single_joint_loop`), or ``T_in`` with its rate
     (``designed_inner_loop(tau, rate=True)``: output ``joint_speed``, rad/s).
     """
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+    from servocell.loops.cascade_loop import camera_loop
 
-    B = design.arm.batch
-    c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s),
+    return camera_loop(
         outer_controller_block(design.controller),
         projection_diagram(design.arm),
-        target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
+        np.broadcast_to(design.target, (design.arm.batch,)),
+        tau_in_s=design.arm.tau_in_s,
+        inner=inner,
         name="camera_loop",
+        outputs={"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"},
+        joint_speed=True,
     )
-    names = {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"}
-    return c.with_outputs(names | _rate_alias(c))
 
 
-def _rate_alias(d: Diagram) -> dict[str, str]:
-    """``joint_speed`` for an inner loop's ``q_rate`` (``designed_inner_loop(rate=True)``)."""
-    return {"joint_speed": "inner_q_rate"} if "inner_q_rate" in d.output_map else {}
+#: The output names of a loop measured by :func:`averaging_camera` (new -> the cascade's).
+AVERAGED_OUTPUTS: dict[str, str] = {
+    "measured": "y",
+    "u": "camera_u",
+    "q_vf": "camera_q_vf",
+    "in_view": "camera_in_view",
+}
 
 
 def averaging_camera(
@@ -311,18 +315,18 @@ def averaged_model_linearization_diagram(
     and ``frame_noise_m = 0`` it is Figure 15 seen by a noise-free camera at ``frame_rate``
     with ``latency`` frames of delay.
     """
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+    from servocell.loops.cascade_loop import camera_loop
 
-    B = design.arm.batch
-    c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s),
+    return camera_loop(
         outer_controller_block(design.controller),
         averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging, latency),
-        target=Constant(np.broadcast_to(design.target, (B,)), name="target", per_run=True),
+        np.broadcast_to(design.target, (design.arm.batch,)),
+        tau_in_s=design.arm.tau_in_s,
+        inner=inner,
         name="camera_loop",
+        outputs=AVERAGED_OUTPUTS,
+        joint_speed=True,
     )
-    names = {"measured": "y", "u": "camera_u", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
-    return c.with_outputs(names | _rate_alias(c))
 
 
 def feedback_linearization_diagram(
@@ -381,7 +385,7 @@ def feedback_linearization_diagram(
         Outputs ``u`` (the true image), ``q_vf``, ``q_R`` (rad), ``in_view`` (0/1),
         ``e``; ``measured`` (the delayed image) with ``latency``.
     """
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+    from servocell.loops.cascade_loop import camera_loop
 
     tau_out = positive("tau_out", tau_out)
     B = arm.batch
@@ -461,17 +465,19 @@ def feedback_linearization_diagram(
     )
     if inner is not None and "q_rate" not in inner.outputs:
         raise InputError("inner", "an inner loop with output port 'q_rate'", inner)
-    c = cascade(
-        inner if inner is not None else designed_inner_loop(tau, rate=True),
-        outer,
-        measurement,
-        target=Constant(target, name="target", per_run=True),
-        name="fl_loop",
-    )
     names = {"u": "y", "q_vf": "camera_q_vf", "in_view": "camera_in_view"}
     if delayed:
         names |= {"u": "camera_u", "measured": "y"}
-    return c.with_outputs(names)
+    return camera_loop(
+        outer,
+        measurement,
+        target,
+        tau_in_s=tau,
+        inner=inner,
+        rate=True,
+        name="fl_loop",
+        outputs=names,
+    )
 
 
 def _delayed_image(runs: int, frame_rate: float | None, latency: int) -> list:

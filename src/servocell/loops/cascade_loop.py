@@ -34,12 +34,14 @@ conventions:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from servocell.errors import InputError
 from servocell.sim.block import Block
 from servocell.sim.diagram import Diagram
-from servocell.sim.library import Sum
+from servocell.sim.library import Constant, Sum
 
 
 def _needs(block: Block, role: str, inputs: tuple[str, ...], outputs: tuple[str, ...]) -> None:
@@ -139,6 +141,56 @@ def cascade(
         elif port != "q" and port not in from_inner:
             inputs[port] = f"{measurement.name}.{port}"
     return Diagram(blocks, wires, inputs=inputs, outputs=outputs, name=name)
+
+
+def camera_loop(
+    outer: Block,
+    camera: Block,
+    target,
+    *,
+    tau_in_s: float,
+    inner: Block | None = None,
+    rate: bool = False,
+    name: str,
+    outputs: Mapping[str, str],
+    joint_speed: bool = False,
+) -> Diagram:
+    """A SISO camera loop: :func:`cascade` with a per-run target and renamed outputs.
+
+    What every single-joint camera loop of the paper is (Figures 12-15, classical
+    IBVS, the HIL image path): ``outer`` around the inner loop, closed through the
+    ``camera``, compared with the constant target ``u*``.
+
+    Parameters
+    ----------
+    outer, camera : Block
+        The outer controller and the measurement (ports as :func:`cascade`).
+    target : float or (B,) array_like
+        ``u*`` of each run, image units (a per-run ``Constant`` named ``target``).
+    tau_in_s : float
+        Time constant of the designed inner loop ``T_in``, s (when ``inner`` is None).
+    inner : Block, optional
+        Another inner loop (ports ``q_R -> q``); default :func:`designed_inner_loop`.
+    rate : bool
+        The default inner loop with its rate ``q_rate`` (rad/s).
+    name : str
+    outputs : mapping of str to str
+        Extra names of the cascade's outputs, new -> existing
+        (:meth:`~servocell.sim.diagram.Diagram.with_outputs`).
+    joint_speed : bool
+        Also name the inner loop's rate ``inner_q_rate`` (rad/s) ``joint_speed``,
+        when the inner loop has one.
+    """
+    c = cascade(
+        inner if inner is not None else designed_inner_loop(tau_in_s, rate=rate),
+        outer,
+        camera,
+        target=Constant(target, name="target", per_run=True),
+        name=name,
+    )
+    if joint_speed and "inner_q_rate" in c.output_map:
+        outputs = {**outputs, "joint_speed": "inner_q_rate"}
+    return c.with_outputs(outputs)
 
 
 def renamed(

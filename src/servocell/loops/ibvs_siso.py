@@ -238,23 +238,9 @@ def ibvs_diagram(design: IBVSDesign, inner: Diagram | None = None) -> Diagram:
     ``joint_speed`` (``dq_v/dt``, rad/s), ``in_view`` (0/1), ``e``.
     """
     from servocell.loops.camera_siso import projection_diagram
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
 
-    c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s, rate=True),
-        _law(design),
-        projection_diagram(design.arm),
-        target=Constant(design.target, name="target", per_run=True),
-        name="ibvs_loop",
-    )
-    return c.with_outputs(
-        {
-            "u": "y",
-            "q_vf": "projection_q_vf",
-            "in_view": "projection_in_view",
-            "joint_speed": "inner_q_rate",
-        },
-    )
+    outputs = {"u": "y", "q_vf": "projection_q_vf", "in_view": "projection_in_view"}
+    return _ibvs_loop(design, projection_diagram(design.arm), inner, outputs)
 
 
 def averaged_ibvs_diagram(
@@ -278,24 +264,27 @@ def averaged_ibvs_diagram(
     ``measured`` (the held measurement), ``joint_speed``, ``q_R``, ``q_vf``,
     ``in_view``, ``e``.
     """
-    from servocell.loops.camera_siso import averaging_camera
-    from servocell.loops.cascade_loop import cascade, designed_inner_loop
+    from servocell.loops.camera_siso import AVERAGED_OUTPUTS, averaging_camera
 
-    c = cascade(
-        inner if inner is not None else designed_inner_loop(design.arm.tau_in_s, rate=True),
+    camera = averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging)
+    return _ibvs_loop(design, camera, inner, AVERAGED_OUTPUTS)
+
+
+def _ibvs_loop(
+    design: IBVSDesign, camera: Diagram, inner: Diagram | None, outputs: dict[str, str]
+) -> Diagram:
+    """The IBVS law closed through ``camera``; ``joint_speed`` is the inner loop's rate."""
+    from servocell.loops.cascade_loop import camera_loop
+
+    return camera_loop(
         _law(design),
-        averaging_camera(design.arm, frame_rate, frames, frame_noise_m, averaging),
-        target=Constant(design.target, name="target", per_run=True),
+        camera,
+        design.target,
+        tau_in_s=design.arm.tau_in_s,
+        inner=inner,
+        rate=True,
         name="ibvs_loop",
-    )
-    return c.with_outputs(
-        {
-            "measured": "y",
-            "u": "camera_u",
-            "q_vf": "camera_q_vf",
-            "in_view": "camera_in_view",
-            "joint_speed": "inner_q_rate",
-        },
+        outputs={**outputs, "joint_speed": "inner_q_rate"},
     )
 
 
