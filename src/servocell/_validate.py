@@ -49,23 +49,33 @@ def as_array(
     return arr
 
 
+def _number(name: str, value: Any, expected: str) -> float:
+    """``value`` as a float; what is no number is refused as not ``expected``."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, expected, value) from None
+
+
 def positive(name: str, value: Any) -> float:
     """Return ``value`` as a float, checking it is finite and > 0."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, "a positive number", value) from None
+    x = _number(name, value, "a positive number")
     if not np.isfinite(x) or x <= 0.0:
         raise InputError(name, "a positive number", value)
     return x
 
 
+def non_negative(name: str, value: Any) -> float:
+    """Return ``value`` as a float, checking it is finite and >= 0."""
+    x = _number(name, value, "a non-negative number")
+    if not np.isfinite(x) or x < 0.0:
+        raise InputError(name, "a non-negative number", value)
+    return x
+
+
 def finite_float(name: str, value: Any) -> float:
     """Return ``value`` as a finite float."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, "a finite number", value) from None
+    x = _number(name, value, "a finite number")
     if not np.isfinite(x):
         raise InputError(name, "a finite number", value)
     return x

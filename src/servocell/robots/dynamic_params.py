@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from servocell._validate import as_array
+from servocell._validate import as_array, non_negative
 from servocell.errors import InputError
 
 __all__ = ["Actuator", "DynamicParams", "LinkInertia", "check_inertia", "with_payload"]
@@ -28,18 +28,8 @@ def _frozen_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
-def _nonneg(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, "a non-negative number", value) from None
-    if not np.isfinite(x) or x < 0.0:
-        raise InputError(name, "a non-negative number", value)
-    return x
-
-
 def _pos(name: str, value) -> float:
-    x = _nonneg(name, value)
+    x = non_negative(name, value)
     if x == 0.0:
         raise InputError(name, "a positive number", value)
     return x
@@ -125,8 +115,8 @@ class Actuator:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gear_ratio", _pos("gear_ratio", self.gear_ratio))
-        object.__setattr__(self, "rotor_inertia", _nonneg("rotor_inertia", self.rotor_inertia))
-        object.__setattr__(self, "motor_damping", _nonneg("motor_damping", self.motor_damping))
+        for name in ("rotor_inertia", "motor_damping"):
+            object.__setattr__(self, name, non_negative(name, getattr(self, name)))
         for name in ("rated_torque", "rated_speed"):
             value = getattr(self, name)
             try:
@@ -235,7 +225,7 @@ def with_payload(
     DynamicParams
         A copy whose last link is the combined body (parallel-axis theorem).
     """
-    mass = _nonneg("mass", mass)
+    mass = non_negative("mass", mass)
     com = as_array("com", com, (3,))
     if mass == 0.0:
         return params

@@ -22,7 +22,7 @@ import numpy as np
 from servocell._validate import as_array, positive
 from servocell.errors import InputError
 from servocell.sim.block import Block, Shape
-from servocell.sim.library import LTI
+from servocell.sim.library import LTI, port_shape
 from servocell.sim.xp import NUMPY
 
 __all__ = [
@@ -41,11 +41,8 @@ __all__ = [
 
 def block_shape(name: str, shape) -> Shape:
     """A signal shape, ``()`` or ``(n,)``, checked (``name`` is the field in the error)."""
-    try:
-        shape = tuple(int(s) for s in np.atleast_1d(shape)) if shape != () else ()
-    except (TypeError, ValueError):
-        raise InputError(name, "a shape: () or (n,)", shape) from None
-    if len(shape) > 1 or any(s < 1 for s in shape):
+    shape = port_shape(name, shape)
+    if len(shape) > 1:
         raise InputError(name, "a shape () or (n,) with n >= 1", shape)
     return shape
 

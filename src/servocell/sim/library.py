@@ -20,7 +20,8 @@ from servocell.sim.lti import observable_form
 from servocell.sim.xp import NUMPY
 
 
-def _shape(name: str, shape) -> Shape:
+def port_shape(name: str, shape) -> Shape:
+    """A port's shape, ``()`` or dimensions >= 1, checked (``name`` is the field in the error)."""
     try:
         shape = tuple(int(s) for s in np.atleast_1d(shape)) if shape != () else ()
     except (TypeError, ValueError):
@@ -221,7 +222,7 @@ class Gain(Block):
     def __init__(self, k, *, name: str, shape: Shape = ()) -> None:
         k = as_array(f"{name}.k", k)
         if k.ndim == 0:
-            shape = _shape(f"{name}.shape", shape)
+            shape = port_shape(f"{name}.shape", shape)
             ins, outs = shape, shape
         elif k.ndim == 2:
             ins, outs = (k.shape[1],), (k.shape[0],)
@@ -254,7 +255,7 @@ class Sum(Block):
     def __init__(self, signs: str, *, name: str, shape: Shape = ()) -> None:
         if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
             raise InputError(f"{name}.signs", "a string of '+' and '-', e.g. '+-'", signs)
-        shape = _shape(f"{name}.shape", shape)
+        shape = port_shape(f"{name}.shape", shape)
         self.signs = signs
         self._declare(name, {f"in{i}": shape for i in range(len(signs))}, {"y": shape})
 
@@ -394,8 +395,8 @@ class Function(Block):
         self.symbolic = sym is not None or self.takes_xp
         self._declare(
             name,
-            {k: _shape(f"{name}.{k}", s) for k, s in inputs.items()},
-            {k: _shape(f"{name}.{k}", s) for k, s in outputs.items()},
+            {k: port_shape(f"{name}.{k}", s) for k, s in inputs.items()},
+            {k: port_shape(f"{name}.{k}", s) for k, s in outputs.items()},
             units=units,
         )
 
@@ -419,7 +420,7 @@ class Saturation(Block):
     """
 
     def __init__(self, lower, upper, *, name: str, shape: Shape = ()) -> None:
-        shape = _shape(f"{name}.shape", shape)
+        shape = port_shape(f"{name}.shape", shape)
         self.lower = np.broadcast_to(as_array(f"{name}.lower", lower, finite=False), shape)
         self.upper = np.broadcast_to(as_array(f"{name}.upper", upper, finite=False), shape)
         if np.any(self.lower > self.upper):
@@ -444,8 +445,8 @@ class Switch(Block):
     def __init__(
         self, *, name: str, threshold: float = 0.5, shape: Shape = (), ctrl_shape: Shape = ()
     ) -> None:
-        shape = _shape(f"{name}.shape", shape)
-        ctrl_shape = _shape(f"{name}.ctrl_shape", ctrl_shape)
+        shape = port_shape(f"{name}.shape", shape)
+        ctrl_shape = port_shape(f"{name}.ctrl_shape", ctrl_shape)
         if ctrl_shape not in ((), shape):
             raise InputError(f"{name}.ctrl_shape", f"() or {shape}", ctrl_shape)
         self.threshold = float(threshold)
@@ -471,7 +472,7 @@ class ZeroOrderHold(Block):
     """
 
     def __init__(self, period: float, *, name: str, shape: Shape = ()) -> None:
-        shape = _shape(f"{name}.shape", shape)
+        shape = port_shape(f"{name}.shape", shape)
         self._declare(name, {"u": shape}, {"y": shape}, period=period)
 
     symbolic = True
@@ -492,7 +493,7 @@ class WhiteNoise(Block):
     """
 
     def __init__(self, sigma, period: float, *, name: str, shape: Shape = ()) -> None:
-        shape = _shape(f"{name}.shape", shape)
+        shape = port_shape(f"{name}.shape", shape)
         sigma = np.broadcast_to(as_array(f"{name}.sigma", sigma), shape)
         if np.any(sigma < 0):
             raise InputError(f"{name}.sigma", "standard deviations >= 0", sigma)
