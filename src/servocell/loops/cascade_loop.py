@@ -165,7 +165,7 @@ def camera_loop(
     ----------
     outer, camera : Block
         The outer controller and the measurement (ports as :func:`cascade`).
-    target : float or (B,) array_like
+    target : (B,) array_like
         ``u*`` of each run, image units (a per-run ``Constant`` named ``target``).
     tau_in_s : float
         Time constant of the designed inner loop ``T_in``, s (when ``inner`` is None).
