@@ -147,3 +147,30 @@ def test_ikine_all_says_how_it_solved():
     assert res.method == "numeric-multistart" and not res.complete and res.starts == 24
     F = bent.fkine(res.q)
     np.testing.assert_allclose(F, np.broadcast_to(bent.fkine(q), F.shape), atol=1e-9)
+
+
+def test_dynamics_functions_of_the_built_in_models():
+    """Both ``*_dynamics`` come from ``build.model_dynamics``: payload, base, own params."""
+    import pickle
+
+    from servocell.robots.models.irb4600 import irb4600_dynamic_params, irb4600_dynamics
+
+    base = np.eye(4)
+    base[:3, 3] = [0.5, -0.2, 0.1]
+    for fn, kin, params in (
+        (ur5_dynamics, ur5, ur5_dynamic_params),
+        (irb4600_dynamics, irb4600, irb4600_dynamic_params),
+    ):
+        assert fn.__name__ == f"{kin.__name__}_dynamics" and "payload_kg" in fn.__doc__
+        assert pickle.loads(pickle.dumps(fn)) is fn  # workers receive it by reference
+        q = np.linspace(-0.5, 0.5, 6)
+        dyn = fn(2.0, base=base)
+        np.testing.assert_array_equal(dyn.robot.fkine(q), kin(base).fkine(q))
+        # the model's own parameters with the payload, which changes the gravity torque
+        ref = Dynamics(kin(base), params(2.0)).gravity(q)
+        np.testing.assert_array_equal(dyn.gravity(q), ref)
+        assert not np.allclose(dyn.gravity(q), fn(base=base).gravity(q))
+        own = params(7.0)
+        np.testing.assert_array_equal(
+            fn(2.0, params=own).gravity(q), Dynamics(kin(), own).gravity(q)
+        )
