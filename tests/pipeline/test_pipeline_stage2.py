@@ -143,3 +143,23 @@ def test_bad_model_error_and_inner_loop_raise_input_error(setup):
         run_stage2(
             sc, q_v, 1, 2.0, sc.T_flange_camera, None, compliance=np.zeros(6), inner="ideal"
         )
+
+
+def test_stage_draws_are_the_stream_in_order_and_name_the_missing_input():
+    """One home of the stages' draws: error, link factors, seed, from one stream in order."""
+    from servocell.errors import InputError
+    from servocell.pipeline.stage2 import stage_draws
+
+    sc = default_scene().with_cell(**{"disturbances.link_mass_error": 0.1})
+    error, scales, seed = stage_draws(sc, np.random.default_rng(5), 0.002)
+    ref = np.random.default_rng(5)  # the same draws written out by hand
+    np.testing.assert_array_equal(error, ref.uniform(-1.0, 1.0, 6) * 0.002)
+    np.testing.assert_array_equal(scales, 1.0 + 0.1 * ref.uniform(-1.0, 1.0, (2, 6)))
+    assert seed == int(ref.integers(2**63 - 1))
+    given = np.arange(6.0)
+    error, scales, seed = stage_draws(sc, None, 0.002, given)
+    np.testing.assert_array_equal(error, given)
+    np.testing.assert_array_equal(scales, np.ones((2, 6)))
+    assert seed == 0
+    with pytest.raises(InputError, match=r"rng.*no disturbance is given"):
+        stage_draws(sc, None, 0.002, None, "disturbance")

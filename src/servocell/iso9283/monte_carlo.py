@@ -44,7 +44,7 @@ from servocell.pipeline.scene import (
     true_mounting,
 )
 from servocell.pipeline.stage1 import pattern_search
-from servocell.pipeline.stage2 import link_scales, run_stage2_batch
+from servocell.pipeline.stage2 import run_stage2_batch, stage_draws
 from servocell.pipeline.stage3 import run_stage3_batch
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
@@ -121,10 +121,10 @@ def draw_cells(
         cam = true_camera(scene, camera_rng(s))
         if i == 0:
             best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
-        delta = r2.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
-        sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
-        d0 = r3.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.tool_joint_rad
-        sc3 = link_scales(scene, r3)
+        delta, sc2, seed2 = stage_draws(scene, r2, scene.cell.disturbances.camera_joint_rad)
+        # stage 3's runs take their noise seeds from the study's own stream, so the
+        # seed drawn last from this cell's stage-3 stream is not used
+        d0, sc3, _ = stage_draws(scene, r3, scene.cell.disturbances.tool_joint_rad)
         draws.append((X_true, delta, sc2, seed2, d0, sc3, cam))
     t1 = time.perf_counter()
     C = len(draws)

@@ -34,9 +34,9 @@ from servocell.pipeline.stage1 import Stage1Result, Viewpoint, pattern_search
 from servocell.pipeline.stage2 import (
     Stage2Result,
     image_jacobian,
-    link_scales,
     run_stage2,
     run_stage2_batch,
+    stage_draws,
 )
 from servocell.pipeline.stage3 import Stage3Result, run_stage3, run_stage3_batch
 from servocell.workers import worker_init
@@ -232,10 +232,8 @@ def run_cells(
         X_true = true_mounting(scene, r_mount)
         cam = true_camera(scene, camera_rng(ss))
         # the draws of run_stage2 and run_stage3, in their order
-        delta = r2.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
-        sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
-        d = r3.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.tool_joint_rad
-        sc3, seed3 = link_scales(scene, r3), int(r3.integers(2**63 - 1))
+        delta, sc2, seed2 = stage_draws(scene, r2, scene.cell.disturbances.camera_joint_rad)
+        d, sc3, seed3 = stage_draws(scene, r3, scene.cell.disturbances.tool_joint_rad)
         cells.append((seed, best, X_true, delta, sc2, seed2, d, sc3, seed3, cam))
     s2 = run_stage2_batch(
         scene,

@@ -72,10 +72,9 @@ __all__ = [
     "run_stage2",
     "run_stage2_batch",
     "stage2_diagram",
+    "stage_draws",
     "twist_jacobian",
 ]
-
-_DEG = np.pi / 180.0
 
 
 @dataclass
@@ -271,6 +270,50 @@ def link_scales(scene: CellScene, rng: np.random.Generator | None, n: int = 6) -
     if rng is None:
         return np.ones((2, n))
     return 1.0 + err * rng.uniform(-1.0, 1.0, (2, n))
+
+
+def stage_draws(
+    scene: CellScene,
+    rng: np.random.Generator | None,
+    joint_error_rad: float,
+    given: np.ndarray | None = None,
+    given_name: str = "compliance",
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """A 6-DOF stage's draws from its own stream, in the order stages 2 and 3 take them.
+
+    The joint error (6,) rad, uniform in ``+-joint_error_rad`` per joint (unless
+    ``given``), the true link factors (2, 6) (:func:`link_scales`), the noise seed.
+    Every caller that must reproduce a stage's run (:func:`run_stage2`,
+    :func:`~servocell.pipeline.stage3.run_stage3`, the batched cells of
+    :mod:`servocell.pipeline.run` and :mod:`servocell.iso9283.monte_carlo`) draws here.
+
+    Parameters
+    ----------
+    scene : CellScene
+    rng : numpy.random.Generator or None
+        None: the model is exact (factors 1) and the seed 0; ``given`` is then required.
+    joint_error_rad : float
+        Half-width of the joint error, rad.
+    given : (6,) ndarray, optional
+        The joint error, rad (nothing drawn for it).
+    given_name : str
+        The caller's name for ``given``, for the error when neither it nor ``rng`` is given.
+
+    Returns
+    -------
+    joint_error : (6,) ndarray, rad
+    scales : (2, 6) ndarray
+    seed : int
+    """
+    if given is None:
+        if rng is None:
+            raise InputError("rng", f"a numpy Generator when no {given_name} is given", None)
+        error = rng.uniform(-1.0, 1.0, 6) * joint_error_rad
+    else:
+        error = np.asarray(given, float)
+    scales = link_scales(scene, rng)
+    seed = 0 if rng is None else int(rng.integers(2**63 - 1))
+    return error, scales, seed
 
 
 def run_stage2_batch(
@@ -469,14 +512,9 @@ def run_stage2(
         The true camera (:func:`servocell.pipeline.scene.true_camera`); default the
         calibrated lens.
     """
-    if compliance is None:
-        if rng is None:
-            raise InputError("rng", "a numpy Generator when no compliance is given", None)
-        delta = rng.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
-    else:
-        delta = np.asarray(compliance, float)
-    scales = link_scales(scene, rng)
-    seed = 0 if rng is None else int(rng.integers(2**63 - 1))
+    delta, scales, seed = stage_draws(
+        scene, rng, scene.cell.disturbances.camera_joint_rad, compliance, "compliance"
+    )
     return run_stage2_batch(
         scene,
         np.asarray(q_v, float)[None],

@@ -56,7 +56,6 @@ import numpy as np
 
 from servocell import sim
 from servocell import transforms as tr
-from servocell.errors import InputError
 from servocell.geometry import kabsch_stack, move_duration
 from servocell.pipeline.cascade import (
     cell_cascade,
@@ -69,7 +68,7 @@ from servocell.pipeline.cascade import (
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
 from servocell.pipeline.sensing import centroid_sigma, marker_radius_px
-from servocell.pipeline.stage2 import link_scales
+from servocell.pipeline.stage2 import stage_draws
 
 __all__ = [
     "Stage3Result",
@@ -460,7 +459,8 @@ def run_stage3(
     rng : numpy.random.Generator or None
         Draws, in this order, the joint disturbance (unless given), the true link
         factors (:func:`servocell.pipeline.stage2.link_scales`) and the noise
-        seed. None: the model is exact and the seed 0 (give ``disturbance``).
+        seed (:func:`servocell.pipeline.stage2.stage_draws`). None: the model is exact
+        and the seed 0 (give ``disturbance``).
     noise : bool
         False: noise-free features (for a tight convergence check).
     start_offset : (3,) ndarray, optional
@@ -486,14 +486,9 @@ def run_stage3(
     -------
     Stage3Result
     """
-    if disturbance is None:
-        if rng is None:
-            raise InputError("rng", "a numpy Generator when no disturbance is given", None)
-        d = rng.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.tool_joint_rad
-    else:
-        d = np.asarray(disturbance, float)
-    scales = link_scales(scene, rng)
-    seed = 0 if rng is None else int(rng.integers(2**63 - 1))
+    d, scales, seed = stage_draws(
+        scene, rng, scene.cell.disturbances.tool_joint_rad, disturbance, "disturbance"
+    )
     return run_stage3_batch(
         scene,
         np.asarray(T_world_camera_model, float)[None],
