@@ -44,10 +44,12 @@ from servocell.sim.run import simulate
 __all__ = [
     "INNER_LOOPS",
     "cell_cascade",
+    "cell_key",
     "inner_initial",
     "outer_controller",
     "reused",
     "robot_key",
+    "simulate_batch",
     "time_grid",
     "window_frames",
 ]
@@ -169,12 +171,33 @@ def inner_initial(inner: str, q0: np.ndarray, tau_in_s: float, prefix: str = "")
     return {"params": {}, "x0": {f"{prefix}inner.t_in": q0 @ unit.T}}
 
 
+def cell_key(cell, inner: str) -> tuple:
+    """What of a cell's camera and control a stage diagram's structure depends on.
+
+    Stages 2 and 3 build their measurement and cascade from these (frame rate, inner
+    and outer designs, the inner loops, the lens, the latency), so a field that enters
+    both builds enters both diagrams' keys here (:func:`reused`).
+    """
+    return (
+        cell.camera.frame_rate_hz,
+        cell.control.tau_in_s,
+        cell.control.wn_rad_s,
+        cell.control.zeta,
+        inner,
+        tuple(cell.camera.distortion),
+        cell.camera.latency_frames,
+    )
+
+
 def simulate_batch(
-    loop: Diagram,
+    cell,
+    diagram: Callable[[int], Diagram],
     *,
+    frames,
+    centroid_noise_px: np.ndarray,
+    noise: bool,
     inner: str,
     q0: np.ndarray,
-    tau_in_s: float,
     params: dict,
     scales: np.ndarray | None,
     camera: np.ndarray | None,
@@ -184,14 +207,39 @@ def simulate_batch(
     seeds,
     engine: str,
     threads: int,
+    rows: np.ndarray | None = None,
     prefix: str = "",
 ):
     """Simulate a batch of one stage's cells; return the trajectory and the link angles.
 
-    What stages 2 and 3 share: the inner loops start at rest at ``q0`` (B, 6) rad
-    (:func:`inner_initial`), each run's true camera (B, 10) replaces the calibrated
-    lens when given, and the real joint loops carry each cell's true link mass and
-    inertia factors ``scales`` (B, 2, 6) (default 1: the model is exact).
+    What stages 2 and 3 share: the time grid on the frame period
+    (:func:`time_grid`), the diagram holding :func:`window_frames` of the largest
+    ``frames``, the measurement's per-run centroid noise and frames averaged, the
+    inner loops at rest at ``q0`` (B, 6) rad (:func:`inner_initial`), each run's true
+    camera (B, 10) in place of the calibrated lens when given, and each cell's true
+    link mass and inertia factors ``scales`` (B, 2, 6) on the real joint loops
+    (default 1: the model is exact).
+
+    Parameters
+    ----------
+    cell : servocell.cell.Cell
+        Its camera's frame rate and its control's ``tau_in_s``.
+    diagram : callable
+        The stage's diagram for a window of that many frames.
+    frames : (B,) ints
+        Frames averaged per run.
+    centroid_noise_px : (B, K) ndarray
+        Per-frame centroid std of each of the ``K`` markers, px; each marker gives
+        four features (``u_l, v_l, u_r, v_r``), of which ``rows`` are measured (all
+        by default).
+    noise : bool
+        False: noise-free features.
+    params : dict
+        The stage's own per-run parameters.
+    horizon_s, dt, output_dt : float
+        Before :func:`time_grid` puts them on the frame period, s.
+    prefix : str
+        The measurement's and inner loops' place in the diagram (``"cascade."``).
 
     Returns
     -------
@@ -201,8 +249,20 @@ def simulate_batch(
     """
     q0 = np.atleast_2d(np.asarray(q0, float))
     B = q0.shape[0]
-    start = inner_initial(inner, q0, tau_in_s, prefix=prefix)
-    params = {**params, **start["params"]}
+    frames = np.broadcast_to(np.asarray(frames, dtype=int), (B,))
+    period = 1.0 / cell.camera.frame_rate_hz
+    dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
+    loop = diagram(window_frames(frames.max()))
+    noise_px = np.repeat(centroid_noise_px, 4, axis=1)
+    if rows is not None:
+        noise_px = noise_px[:, rows]
+    start = inner_initial(inner, q0, cell.control.tau_in_s, prefix=prefix)
+    params = {
+        **params,
+        f"{prefix}camera.centroid_noise_px": noise_px * (1.0 if noise else 0.0),
+        f"{prefix}camera.frames": frames.astype(float),
+        **start["params"],
+    }
     if camera is not None:
         params[f"{prefix}camera.camera"] = np.broadcast_to(np.asarray(camera, float), (B, 10))
     if inner == "joints":

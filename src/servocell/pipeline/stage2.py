@@ -56,11 +56,10 @@ from servocell.errors import InputError
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.cascade import (
     cell_cascade,
+    cell_key,
     reused,
     robot_key,
     simulate_batch,
-    time_grid,
-    window_frames,
 )
 from servocell.pipeline.measurement import ReferenceImageError
 from servocell.pipeline.scene import CellScene, camera_vector
@@ -219,15 +218,9 @@ def stage2_diagram(
         len(scene.reference_points),
         rows.tobytes(),
         int(frames_max),
-        scene.cell.camera.frame_rate_hz,
-        scene.cell.control.tau_in_s,
-        scene.cell.control.wn_rad_s,
-        scene.cell.control.zeta,
-        inner,
+        *cell_key(scene.cell, inner),
         scene.cell.camera_robot.model,
         scene.cell.camera_robot.payload_kg,
-        tuple(scene.cell.camera.distortion),
-        scene.cell.camera.latency_frames,
     )
 
     def build() -> sim.Diagram:
@@ -367,7 +360,6 @@ def run_stage2_batch(
     robot, X_model = scene.camera_robot, scene.T_flange_camera
     q_v = np.atleast_2d(np.asarray(q_v, float))
     B = q_v.shape[0]
-    M = np.broadcast_to(np.asarray(M, dtype=int), (B,))
     sigma_grey = np.broadcast_to(np.asarray(sigma_grey, float), (B,))
     X_true = np.broadcast_to(np.asarray(T_flange_camera_true, float), (B, 4, 4))
     delta = np.broadcast_to(np.asarray(compliance, float), (B, 6))
@@ -386,12 +378,6 @@ def run_stage2_batch(
             for s, T in zip(sigma_grey, T_model, strict=True)
         ]
     )
-    sig_feat = np.repeat(sig_px, 4, axis=1)[:, rows] * (1.0 if noise else 0.0)
-    period = 1.0 / scene.cell.camera.frame_rate_hz
-    dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
-    loop = stage2_diagram(
-        scene, window_frames(M.max()), use_both_images=use_both_images, inner=inner
-    )
     params = {
         "ff.value": q_v,
         "camera.delta": delta,
@@ -399,14 +385,16 @@ def run_stage2_batch(
         "camera.points": refs,
         "camera.p_ref": p_R[:, rows],
         "camera.J_pinv": J_pinv,
-        "camera.centroid_noise_px": sig_feat,
-        "camera.frames": M.astype(float),
     }
     traj, q_all = simulate_batch(
-        loop,
+        scene.cell,
+        lambda frames: stage2_diagram(scene, frames, use_both_images=use_both_images, inner=inner),
+        frames=M,
+        centroid_noise_px=sig_px,
+        rows=rows,
+        noise=noise,
         inner=inner,
         q0=q_v,
-        tau_in_s=scene.cell.control.tau_in_s,
         params=params,
         scales=scales,
         camera=camera,

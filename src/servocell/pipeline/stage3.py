@@ -59,11 +59,10 @@ from servocell import transforms as tr
 from servocell.geometry import kabsch_stack, move_duration
 from servocell.pipeline.cascade import (
     cell_cascade,
+    cell_key,
     reused,
     robot_key,
     simulate_batch,
-    time_grid,
-    window_frames,
 )
 from servocell.pipeline.measurement import ToolPoseError
 from servocell.pipeline.scene import CellScene
@@ -225,18 +224,12 @@ def stage3_diagram(
         np.asarray(scene.markers_in_tool, float).tobytes(),
         int(frames_max),
         float(move_s),
-        scene.cell.camera.frame_rate_hz,
+        *cell_key(scene.cell, inner),
         scene.cell.control.blend_time_s,
-        scene.cell.control.tau_in_s,
-        scene.cell.control.wn_rad_s,
-        scene.cell.control.zeta,
-        inner,
         pose_solver,
         # the tool dynamics are built into the diagram (cell_cascade's dynamics=)
         scene.cell.tool_robot.model,
         scene.cell.tool_robot.payload_kg,
-        tuple(scene.cell.camera.distortion),
-        scene.cell.camera.latency_frames,
     )
 
     def build() -> sim.Diagram:
@@ -325,7 +318,6 @@ def run_stage3_batch(
     Tm = np.atleast_3d(np.asarray(T_world_camera_model, float)).reshape(-1, 4, 4)
     B = Tm.shape[0]
     Tt = np.broadcast_to(np.asarray(T_world_camera_true, float), (B, 4, 4))
-    M = np.broadcast_to(np.asarray(M, dtype=int), (B,))
     sigma_grey = np.broadcast_to(np.asarray(sigma_grey, float), (B,))
     d = np.broadcast_to(np.asarray(disturbance, float), (B, 6))
     inner = scene.cell.control.inner_loop if inner is None else inner
@@ -343,12 +335,6 @@ def run_stage3_batch(
             radius = marker_radius_px(scene, T, pts_target, scene.cell.tool_robot.marker_radius_m)
             sig_of[key] = centroid_sigma(scene, s, radius)
     sig_px = np.array([sig_of[key] for key in keys])
-    sig_feat = np.repeat(sig_px, 4, axis=1) * (1.0 if noise else 0.0)
-    period = 1.0 / scene.cell.camera.frame_rate_hz
-    dt, output_dt, horizon = time_grid(period, dt, output_dt, move_s + settle_s)
-    loop = stage3_diagram(
-        scene, window_frames(M.max()), move_s, inner=inner, pose_solver=pose_solver
-    )
     params = {
         "plan.start": q0,
         "plan.target": q1,
@@ -357,18 +343,19 @@ def run_stage3_batch(
         "cascade.camera.d": d,
         "cascade.camera.camera_true": Tt,
         "cascade.camera.camera_model": Tm,
-        "cascade.camera.centroid_noise_px": sig_feat,
-        "cascade.camera.frames": M.astype(float),
     }
     traj, q_all = simulate_batch(
-        loop,
+        scene.cell,
+        lambda frames: stage3_diagram(scene, frames, move_s, inner=inner, pose_solver=pose_solver),
+        frames=M,
+        centroid_noise_px=sig_px,
+        noise=noise,
         inner=inner,
         q0=np.broadcast_to(q0, (B, 6)),
-        tau_in_s=scene.cell.control.tau_in_s,
         params=params,
         scales=scales,
         camera=camera,
-        horizon_s=horizon,
+        horizon_s=move_s + settle_s,
         dt=dt,
         output_dt=output_dt,
         seeds=seeds,
@@ -376,6 +363,7 @@ def run_stage3_batch(
         threads=threads,
         prefix="cascade.",
     )
+    period = 1.0 / scene.cell.camera.frame_rate_hz
     t = traj.t
     tail = t >= t[-1] - tail_s
     results = []
