@@ -35,16 +35,13 @@ from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
 from servocell.iso9283.visual_servoing import CellSetup, check_study_inputs, rated_speed_study
+from servocell.pipeline.run import draw_cell, run_stage2_cells
 from servocell.pipeline.scene import (
     CellScene,
-    camera_rng,
     camera_vector,
     stereo_with,
-    true_camera,
-    true_mounting,
 )
 from servocell.pipeline.stage1 import pattern_search
-from servocell.pipeline.stage2 import run_stage2_batch, stage_draws
 from servocell.pipeline.stage3 import run_stage3_batch
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
@@ -116,30 +113,21 @@ def draw_cells(
     t0 = time.perf_counter()
     best = None
     for i, s in enumerate(streams):
-        r_mount, r1, r2, r3 = (np.random.default_rng(x) for x in s.spawn(4))
-        X_true = true_mounting(scene, r_mount)
-        cam = true_camera(scene, camera_rng(s))
+        cell = draw_cell(scene, s)
         if i == 0:
-            best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
-        delta, sc2, seed2 = stage_draws(scene, r2, scene.cell.disturbances.camera_joint_rad)
-        # stage 3's runs take their noise seeds from the study's own stream, so the
-        # seed drawn last from this cell's stage-3 stream is not used
-        d0, sc3, _ = stage_draws(scene, r3, scene.cell.disturbances.tool_joint_rad)
-        draws.append((X_true, delta, sc2, seed2, d0, sc3, cam))
+            stereo = stereo_with(scene.stereo, cell.camera)
+            best = pattern_search(scene, cell.stage1_rng, stereo=stereo).best
+        draws.append(cell)
     t1 = time.perf_counter()
     C = len(draws)
-    s2 = run_stage2_batch(
+    s2 = run_stage2_cells(
         scene,
+        draws,
         np.broadcast_to(best.q, (C, 6)),
         [best.M] * C,
         [best.sigma_true] * C,
-        np.array([d[0] for d in draws]),
-        np.array([d[1] for d in draws]),
-        [d[3] for d in draws],
-        scales=np.array([d[2] for d in draws]),
         horizon_s=stage2_horizon_s,
         threads=threads,
-        camera=np.array([d[6] for d in draws]),
     )
     t2 = time.perf_counter()
     setups = [
@@ -149,14 +137,14 @@ def draw_cells(
             r.T_camera_true,
             int(best.M),
             float(best.sigma_true),
-            d[6],
+            d.camera,
         )
         for r, d in zip(s2, draws, strict=True)
     ]
     return DrawnCells(
         setups=setups,
-        d0=np.array([d[4] for d in draws]),
-        scales=np.array([d[5] for d in draws]),
+        d0=np.array([d.disturbance for d in draws]),
+        scales=np.array([d.stage3_scales for d in draws]),
         camera_error_mm=np.array([r.final_position_error_mm for r in s2]),
         camera_error_deg=np.array([r.final_orientation_error_deg for r in s2]),
         stage_seconds={"stage1": t1 - t0, "stage2": t2 - t1},

@@ -41,7 +41,14 @@ from servocell.pipeline.stage2 import (
 from servocell.pipeline.stage3 import Stage3Result, run_stage3, run_stage3_batch
 from servocell.workers import worker_init
 
-__all__ = ["PipelineResult", "run_cells", "run_pipeline"]
+__all__ = [
+    "CellDraws",
+    "PipelineResult",
+    "draw_cell",
+    "run_cells",
+    "run_pipeline",
+    "run_stage2_cells",
+]
 
 _DEG = math.pi / 180.0
 
@@ -198,6 +205,79 @@ def run_pipeline(
     return PipelineResult(scene, seed, s1, s2, s3, budget, two, metrics, seconds)
 
 
+@dataclass(frozen=True, eq=False)
+class CellDraws:
+    """One cell's draws from its seed, split into streams as :func:`run_pipeline` splits it.
+
+    Attributes
+    ----------
+    stage1_rng : numpy.random.Generator
+        Stage 1's stream (its pictures' noise), nothing drawn from it yet.
+    T_flange_camera_true : (4, 4) ndarray
+        The true hand-eye mounting (:func:`~servocell.pipeline.scene.true_mounting`), m.
+    camera : (10,) ndarray
+        The true camera (:func:`~servocell.pipeline.scene.true_camera`).
+    compliance, stage2_scales, stage2_seed : (6,) ndarray rad, (2, 6) ndarray, int
+        Stage 2's draws (:func:`~servocell.pipeline.stage2.stage_draws`).
+    disturbance, stage3_scales, stage3_seed : (6,) ndarray rad, (2, 6) ndarray, int
+        Stage 3's.
+    """
+
+    stage1_rng: np.random.Generator
+    T_flange_camera_true: np.ndarray
+    camera: np.ndarray
+    compliance: np.ndarray
+    stage2_scales: np.ndarray
+    stage2_seed: int
+    disturbance: np.ndarray
+    stage3_scales: np.ndarray
+    stage3_seed: int
+
+
+def draw_cell(scene: CellScene, ss: np.random.SeedSequence) -> CellDraws:
+    """The draws of the cell of ``ss``: what :func:`run_pipeline` draws for its seed.
+
+    The streams ``ss.spawn(4)`` (mounting, stage 1, stage 2, stage 3) and the camera's
+    (:func:`~servocell.pipeline.scene.camera_rng`); stages 2 and 3 draw in the order
+    :func:`~servocell.pipeline.stage2.run_stage2` and
+    :func:`~servocell.pipeline.stage3.run_stage3` do.
+    """
+    r_mount, r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
+    X_true = true_mounting(scene, r_mount)
+    cam = true_camera(scene, camera_rng(ss))
+    delta, sc2, seed2 = stage_draws(scene, r2, scene.cell.disturbances.camera_joint_rad)
+    d, sc3, seed3 = stage_draws(scene, r3, scene.cell.disturbances.tool_joint_rad)
+    return CellDraws(r1, X_true, cam, delta, sc2, seed2, d, sc3, seed3)
+
+
+def run_stage2_cells(
+    scene: CellScene,
+    cells: Sequence[CellDraws],
+    q_v: np.ndarray,
+    M,
+    sigma_grey,
+    **options,
+) -> list[Stage2Result]:
+    """:func:`~servocell.pipeline.stage2.run_stage2_batch` of drawn cells, one run each.
+
+    Each run takes its cell's true mounting, compliance, link factors, noise seed and
+    true camera; ``q_v`` (C, 6) rad, ``M`` (C,) and ``sigma_grey`` (C,) grey levels are
+    stage 1's; ``options`` go to the batch as they are.
+    """
+    return run_stage2_batch(
+        scene,
+        q_v,
+        M,
+        sigma_grey,
+        np.array([c.T_flange_camera_true for c in cells]),
+        np.array([c.compliance for c in cells]),
+        [c.stage2_seed for c in cells],
+        scales=np.array([c.stage2_scales for c in cells]),
+        camera=np.array([c.camera for c in cells]),
+        **options,
+    )
+
+
 def run_cells(
     scene: CellScene | None = None,
     seeds: Sequence[int] = (20261213,),
@@ -225,48 +305,36 @@ def run_cells(
         ``goal_met`` (the final tool error within the scene's goal).
     """
     scene = default_scene() if scene is None else scene
-    cells = []
-    for seed, best in zip(seeds, _stage1_bests(scene, seeds, workers), strict=True):
-        ss = np.random.SeedSequence(int(seed))
-        r_mount, _r1, r2, r3 = (np.random.default_rng(s) for s in ss.spawn(4))
-        X_true = true_mounting(scene, r_mount)
-        cam = true_camera(scene, camera_rng(ss))
-        # the draws of run_stage2 and run_stage3, in their order
-        delta, sc2, seed2 = stage_draws(scene, r2, scene.cell.disturbances.camera_joint_rad)
-        d, sc3, seed3 = stage_draws(scene, r3, scene.cell.disturbances.tool_joint_rad)
-        cells.append((seed, best, X_true, delta, sc2, seed2, d, sc3, seed3, cam))
-    s2 = run_stage2_batch(
+    bests = _stage1_bests(scene, seeds, workers)
+    cells = [draw_cell(scene, np.random.SeedSequence(int(seed))) for seed in seeds]
+    s2 = run_stage2_cells(
         scene,
-        np.array([c[1].q for c in cells]),
-        [c[1].M for c in cells],
-        [c[1].sigma_true for c in cells],
-        np.array([c[2] for c in cells]),
-        np.array([c[3] for c in cells]),
-        [c[5] for c in cells],
-        scales=np.array([c[4] for c in cells]),
+        cells,
+        np.array([b.q for b in bests]),
+        [b.M for b in bests],
+        [b.sigma_true for b in bests],
         horizon_s=stage2_horizon_s,
         engine=engine,
-        camera=np.array([c[9] for c in cells]),
     )
     s3 = run_stage3_batch(
         scene,
         np.array([r.T_camera_model for r in s2]),
         np.array([r.T_camera_true for r in s2]),
-        [c[1].M for c in cells],
-        [c[1].sigma_true for c in cells],
-        np.array([c[6] for c in cells]),
-        [c[8] for c in cells],
-        scales=np.array([c[7] for c in cells]),
+        [b.M for b in bests],
+        [b.sigma_true for b in bests],
+        np.array([c.disturbance for c in cells]),
+        [c.stage3_seed for c in cells],
+        scales=np.array([c.stage3_scales for c in cells]),
         settle_s=stage3_settle_s,
         engine=engine,
-        camera=np.array([c[9] for c in cells]),
+        camera=np.array([c.camera for c in cells]),
     )
     out = []
-    for c, a, b in zip(cells, s2, s3, strict=True):
+    for seed, best, a, b in zip(seeds, bests, s2, s3, strict=True):
         out.append(
             {
-                "seed": int(c[0]),
-                "stage1_images_to_average": int(c[1].M),
+                "seed": int(seed),
+                "stage1_images_to_average": int(best.M),
                 "stage2_camera_pose_error_mm": a.final_position_error_mm,
                 "stage2_camera_pose_error_deg": a.final_orientation_error_deg,
                 "stage3_tool_position_error_m": b.final_position_error_m,
@@ -294,10 +362,10 @@ def _set_worker_scene(scene: CellScene) -> None:
 def _stage1_best(seed: int, scene: CellScene | None = None) -> Viewpoint:
     """Stage 1's chosen viewpoint of the cell of ``seed`` (its draws as run_pipeline's)."""
     scene = _WORKER_SCENE[0] if scene is None else scene
-    ss = np.random.SeedSequence(int(seed))
-    _r_mount, r1, _r2, _r3 = (np.random.default_rng(s) for s in ss.spawn(4))
-    cam = true_camera(scene, camera_rng(ss))
-    return pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
+    cell = draw_cell(scene, np.random.SeedSequence(int(seed)))
+    return pattern_search(
+        scene, cell.stage1_rng, stereo=stereo_with(scene.stereo, cell.camera)
+    ).best
 
 
 def _stage1_bests(scene: CellScene, seeds: Sequence[int], workers: int | None) -> list[Viewpoint]:
