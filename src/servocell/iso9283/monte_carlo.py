@@ -97,7 +97,10 @@ def draw_cells(
     """Draw ``cells`` cells (module docstring); cell ``i`` uses stream ``i`` of ``seed``.
 
     Each cell's stream is split as :func:`~servocell.pipeline.run.run_pipeline` splits
-    its seed (mounting, stage 1, stage 2, stage 3), and stages 2-3 draw in its order.
+    its seed (mounting, stage 1, stage 2, stage 3), and stages 2-3 draw in its order
+    (:func:`~servocell.pipeline.run.draw_cell`). Stage 3's noise seeds come from the
+    study's seed (:func:`visual_servoing_studies`), so a cell's ``stage3_seed`` is
+    drawn and not used.
     ``threads``: of the stage-2 batch (default every available core; the same
     results for any number).
     """
