@@ -36,17 +36,11 @@ from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
 from servocell.iso9283.visual_servoing import CellSetup, check_study_inputs, rated_speed_study
 from servocell.pipeline.run import draw_cell, run_stage2_cells
-from servocell.pipeline.scene import (
-    CellScene,
-    camera_vector,
-    stereo_with,
-)
+from servocell.pipeline.scene import CellScene, camera_vector, stereo_with
 from servocell.pipeline.stage1 import pattern_search
 from servocell.pipeline.stage3 import run_stage3_batch
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
-
-_DEG = np.pi / 180.0
 
 #: Stage-3 runs per simulation in :func:`visual_servoing_studies`. A run's inputs on
 #: the step grid take about 0.3 MB (a settle of 1 s); a 300-run batch allocates about

@@ -50,8 +50,6 @@ __all__ = [
     "run_stage2_cells",
 ]
 
-_DEG = math.pi / 180.0
-
 
 @dataclass
 class PipelineResult:
