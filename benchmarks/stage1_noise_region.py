@@ -31,8 +31,8 @@ import numpy as np
 from scipy import stats
 
 from servocell.cell.model import Cell
-from servocell.pipeline.run import run_cells
-from servocell.pipeline.scene import camera_rng, cell_scene, stereo_with, true_camera
+from servocell.pipeline.run import draw_cell, run_cells
+from servocell.pipeline.scene import cell_scene, stereo_with
 from servocell.pipeline.stage1 import pattern_search
 
 SEEDS = 40
@@ -40,11 +40,10 @@ WHOLE_FRAME_PX = 100_000
 
 
 def _stage1(scene, seed: int):
-    ss = np.random.SeedSequence(int(seed))
-    r1 = np.random.default_rng(ss.spawn(4)[1])  # run_cells' stage-1 stream
-    cam = true_camera(scene, camera_rng(ss))
+    cell = draw_cell(scene, np.random.SeedSequence(int(seed)))  # run_cells' draws
     t0 = time.perf_counter()
-    best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
+    stereo = stereo_with(scene.stereo, cell.camera)
+    best = pattern_search(scene, cell.stage1_rng, stereo=stereo).best
     return best, time.perf_counter() - t0
 
 
