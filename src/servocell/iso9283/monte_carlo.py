@@ -35,21 +35,12 @@ from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
 from servocell.iso9283.visual_servoing import CellSetup, check_study_inputs, rated_speed_study
-from servocell.pipeline.scene import (
-    CellScene,
-    camera_rng,
-    camera_vector,
-    stereo_with,
-    true_camera,
-    true_mounting,
-)
+from servocell.pipeline.run import draw_cell, run_stage2_cells
+from servocell.pipeline.scene import CellScene, camera_vector, stereo_with
 from servocell.pipeline.stage1 import pattern_search
-from servocell.pipeline.stage2 import link_scales, run_stage2_batch
 from servocell.pipeline.stage3 import run_stage3_batch
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
-
-_DEG = np.pi / 180.0
 
 #: Stage-3 runs per simulation in :func:`visual_servoing_studies`. A run's inputs on
 #: the step grid take about 0.3 MB (a settle of 1 s); a 300-run batch allocates about
@@ -100,7 +91,10 @@ def draw_cells(
     """Draw ``cells`` cells (module docstring); cell ``i`` uses stream ``i`` of ``seed``.
 
     Each cell's stream is split as :func:`~servocell.pipeline.run.run_pipeline` splits
-    its seed (mounting, stage 1, stage 2, stage 3), and stages 2-3 draw in its order.
+    its seed (mounting, stage 1, stage 2, stage 3), and stages 2-3 draw in its order
+    (:func:`~servocell.pipeline.run.draw_cell`). Stage 3's noise seeds come from the
+    study's seed (:func:`visual_servoing_studies`), so a cell's ``stage3_seed`` is
+    drawn and not used.
     ``threads``: of the stage-2 batch (default every available core; the same
     results for any number).
     """
@@ -116,30 +110,21 @@ def draw_cells(
     t0 = time.perf_counter()
     best = None
     for i, s in enumerate(streams):
-        r_mount, r1, r2, r3 = (np.random.default_rng(x) for x in s.spawn(4))
-        X_true = true_mounting(scene, r_mount)
-        cam = true_camera(scene, camera_rng(s))
+        cell = draw_cell(scene, s)
         if i == 0:
-            best = pattern_search(scene, r1, stereo=stereo_with(scene.stereo, cam)).best
-        delta = r2.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
-        sc2, seed2 = link_scales(scene, r2), int(r2.integers(2**63 - 1))
-        d0 = r3.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.tool_joint_rad
-        sc3 = link_scales(scene, r3)
-        draws.append((X_true, delta, sc2, seed2, d0, sc3, cam))
+            stereo = stereo_with(scene.stereo, cell.camera)
+            best = pattern_search(scene, cell.stage1_rng, stereo=stereo).best
+        draws.append(cell)
     t1 = time.perf_counter()
     C = len(draws)
-    s2 = run_stage2_batch(
+    s2 = run_stage2_cells(
         scene,
+        draws,
         np.broadcast_to(best.q, (C, 6)),
         [best.M] * C,
         [best.sigma_true] * C,
-        np.array([d[0] for d in draws]),
-        np.array([d[1] for d in draws]),
-        [d[3] for d in draws],
-        scales=np.array([d[2] for d in draws]),
         horizon_s=stage2_horizon_s,
         threads=threads,
-        camera=np.array([d[6] for d in draws]),
     )
     t2 = time.perf_counter()
     setups = [
@@ -149,14 +134,14 @@ def draw_cells(
             r.T_camera_true,
             int(best.M),
             float(best.sigma_true),
-            d[6],
+            d.camera,
         )
         for r, d in zip(s2, draws, strict=True)
     ]
     return DrawnCells(
         setups=setups,
-        d0=np.array([d[4] for d in draws]),
-        scales=np.array([d[5] for d in draws]),
+        d0=np.array([d.disturbance for d in draws]),
+        scales=np.array([d.stage3_scales for d in draws]),
         camera_error_mm=np.array([r.final_position_error_mm for r in s2]),
         camera_error_deg=np.array([r.final_orientation_error_deg for r in s2]),
         stage_seconds={"stage1": t1 - t0, "stage2": t2 - t1},

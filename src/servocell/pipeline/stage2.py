@@ -56,11 +56,10 @@ from servocell.errors import InputError
 from servocell.pipeline import symbolic_geometry as sg
 from servocell.pipeline.cascade import (
     cell_cascade,
+    cell_key,
     reused,
     robot_key,
     simulate_batch,
-    time_grid,
-    window_frames,
 )
 from servocell.pipeline.measurement import ReferenceImageError
 from servocell.pipeline.scene import CellScene, camera_vector
@@ -72,10 +71,9 @@ __all__ = [
     "run_stage2",
     "run_stage2_batch",
     "stage2_diagram",
+    "stage_draws",
     "twist_jacobian",
 ]
-
-_DEG = np.pi / 180.0
 
 
 @dataclass
@@ -220,15 +218,9 @@ def stage2_diagram(
         len(scene.reference_points),
         rows.tobytes(),
         int(frames_max),
-        scene.cell.camera.frame_rate_hz,
-        scene.cell.control.tau_in_s,
-        scene.cell.control.wn_rad_s,
-        scene.cell.control.zeta,
-        inner,
+        *cell_key(scene.cell, inner),
         scene.cell.camera_robot.model,
         scene.cell.camera_robot.payload_kg,
-        tuple(scene.cell.camera.distortion),
-        scene.cell.camera.latency_frames,
     )
 
     def build() -> sim.Diagram:
@@ -271,6 +263,50 @@ def link_scales(scene: CellScene, rng: np.random.Generator | None, n: int = 6) -
     if rng is None:
         return np.ones((2, n))
     return 1.0 + err * rng.uniform(-1.0, 1.0, (2, n))
+
+
+def stage_draws(
+    scene: CellScene,
+    rng: np.random.Generator | None,
+    joint_error_rad: float,
+    given: np.ndarray | None = None,
+    given_name: str = "compliance",
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """A 6-DOF stage's draws from its own stream, in the order stages 2 and 3 take them.
+
+    The joint error (6,) rad, uniform in ``+-joint_error_rad`` per joint (unless
+    ``given``), the true link factors (2, 6) (:func:`link_scales`), the noise seed.
+    Every caller that must reproduce a stage's run (:func:`run_stage2`,
+    :func:`~servocell.pipeline.stage3.run_stage3`, the batched cells of
+    :mod:`servocell.pipeline.run` and :mod:`servocell.iso9283.monte_carlo`) draws here.
+
+    Parameters
+    ----------
+    scene : CellScene
+    rng : numpy.random.Generator or None
+        None: the model is exact (factors 1) and the seed 0; ``given`` is then required.
+    joint_error_rad : float
+        Half-width of the joint error, rad.
+    given : (6,) ndarray, optional
+        The joint error, rad (nothing drawn for it).
+    given_name : str
+        The caller's name for ``given``, for the error when neither it nor ``rng`` is given.
+
+    Returns
+    -------
+    joint_error : (6,) ndarray, rad
+    scales : (2, 6) ndarray
+    seed : int
+    """
+    if given is None:
+        if rng is None:
+            raise InputError("rng", f"a numpy Generator when no {given_name} is given", None)
+        error = rng.uniform(-1.0, 1.0, 6) * joint_error_rad
+    else:
+        error = np.asarray(given, float)
+    scales = link_scales(scene, rng)
+    seed = 0 if rng is None else int(rng.integers(2**63 - 1))
+    return error, scales, seed
 
 
 def run_stage2_batch(
@@ -324,7 +360,6 @@ def run_stage2_batch(
     robot, X_model = scene.camera_robot, scene.T_flange_camera
     q_v = np.atleast_2d(np.asarray(q_v, float))
     B = q_v.shape[0]
-    M = np.broadcast_to(np.asarray(M, dtype=int), (B,))
     sigma_grey = np.broadcast_to(np.asarray(sigma_grey, float), (B,))
     X_true = np.broadcast_to(np.asarray(T_flange_camera_true, float), (B, 4, 4))
     delta = np.broadcast_to(np.asarray(compliance, float), (B, 6))
@@ -343,12 +378,6 @@ def run_stage2_batch(
             for s, T in zip(sigma_grey, T_model, strict=True)
         ]
     )
-    sig_feat = np.repeat(sig_px, 4, axis=1)[:, rows] * (1.0 if noise else 0.0)
-    period = 1.0 / scene.cell.camera.frame_rate_hz
-    dt, output_dt, horizon_s = time_grid(period, dt, output_dt, horizon_s)
-    loop = stage2_diagram(
-        scene, window_frames(M.max()), use_both_images=use_both_images, inner=inner
-    )
     params = {
         "ff.value": q_v,
         "camera.delta": delta,
@@ -356,14 +385,16 @@ def run_stage2_batch(
         "camera.points": refs,
         "camera.p_ref": p_R[:, rows],
         "camera.J_pinv": J_pinv,
-        "camera.centroid_noise_px": sig_feat,
-        "camera.frames": M.astype(float),
     }
     traj, q_all = simulate_batch(
-        loop,
+        scene.cell,
+        lambda frames: stage2_diagram(scene, frames, use_both_images=use_both_images, inner=inner),
+        frames=M,
+        centroid_noise_px=sig_px,
+        rows=rows,
+        noise=noise,
         inner=inner,
         q0=q_v,
-        tau_in_s=scene.cell.control.tau_in_s,
         params=params,
         scales=scales,
         camera=camera,
@@ -469,14 +500,9 @@ def run_stage2(
         The true camera (:func:`servocell.pipeline.scene.true_camera`); default the
         calibrated lens.
     """
-    if compliance is None:
-        if rng is None:
-            raise InputError("rng", "a numpy Generator when no compliance is given", None)
-        delta = rng.uniform(-1.0, 1.0, 6) * scene.cell.disturbances.camera_joint_rad
-    else:
-        delta = np.asarray(compliance, float)
-    scales = link_scales(scene, rng)
-    seed = 0 if rng is None else int(rng.integers(2**63 - 1))
+    delta, scales, seed = stage_draws(
+        scene, rng, scene.cell.disturbances.camera_joint_rad, compliance, "compliance"
+    )
     return run_stage2_batch(
         scene,
         np.asarray(q_v, float)[None],
