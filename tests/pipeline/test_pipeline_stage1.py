@@ -170,3 +170,26 @@ def test_the_region_estimates_the_whole_frames_noise():
     # and both are the read noise with the 8-bit rounding's (1 % is the estimator's
     # stated accuracy on marker images)
     assert whole.mean() == pytest.approx(math.sqrt(sigma**2 + 1 / 12), rel=0.01)
+
+
+def test_a_scenes_viewpoints_are_located_once_and_every_search_gets_its_own():
+    # the second search on one scene takes its viewpoints' IK from the scene; it must
+    # find what a search on a fresh scene finds, and what it is given is its own
+    def search(scene):
+        return pattern_search(scene, np.random.default_rng(4), picture=False)
+
+    sc = default_scene()
+    first, again, fresh = search(sc), search(sc), search(default_scene())
+    for a, b in ((first, again), (first, fresh)):
+        assert [(v.az_deg, v.el_deg, v.cost) for v in a.visited] == [
+            (v.az_deg, v.el_deg, v.cost) for v in b.visited
+        ]
+        assert np.array_equal(a.best.q, b.best.q)
+    assert again.best is not first.best
+    again.best.M = 99  # a search's viewpoints are its own to fill in
+    assert first.best.M != 99 and search(sc).best.M == first.best.M
+    with pytest.raises(ValueError):
+        again.best.q[0] = 0.0  # the shared joints are read-only
+    made = []
+    assert sc.derived(("test", 1), lambda: made.append(1) or "x") == "x"
+    assert sc.derived(("test", 1), lambda: made.append(1) or "y") == "x" and made == [1]

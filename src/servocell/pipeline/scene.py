@@ -172,6 +172,19 @@ class CellScene:
         """
         return cell_scene(self.cell.replace(**changes))
 
+    def derived(self, key: tuple, make):
+        """A value derived from this scene alone, made on first use and kept with it.
+
+        ``key`` names the value (its first entry the module asking, e.g.
+        ``("stage1.locate", az, el)``); ``make()`` computes it. For what many runs of
+        one scene recompute alike (a Monte Carlo's cells share their viewpoints' IK);
+        the caller copies what it will change.
+        """
+        key = ("derived", *key)
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
     def _model(self, which: str) -> tuple[Robot, DynamicParams]:
         """The robot (base, joint limits and tool applied) and its unloaded parameters."""
         key = "model_" + which

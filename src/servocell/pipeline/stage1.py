@@ -57,6 +57,7 @@ search's, bit for bit (tested).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -221,7 +222,27 @@ def _region_image(scene: CellScene, rendering) -> np.ndarray:
 
 
 def _locate(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
-    """The viewpoint's pose, admissibility and joints (no picture, no random draw)."""
+    """The viewpoint's pose, admissibility and joints (no picture, no random draw).
+
+    A function of the scene alone: made once per scene and viewpoint (every cell of
+    a Monte Carlo visits the same first viewpoints), a fresh copy each call.
+    """
+    made = scene.derived(
+        ("stage1.locate", az_deg, el_deg), lambda: _located(scene, az_deg, el_deg)
+    )
+    return dataclasses.replace(made)
+
+
+def _located(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
+    """:func:`_locate`'s viewpoint, its arrays read-only (every copy shares them)."""
+    vp = _locate_anew(scene, az_deg, el_deg)
+    for a in (vp.T_camera, vp.q):
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return vp
+
+
+def _locate_anew(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
     vp = Viewpoint(az_deg, el_deg, False)
     lo, hi = (in_file_unit(a, "deg") for a in scene.cell.pipeline.elevation_range_rad)
     if not lo <= el_deg <= hi:
