@@ -24,7 +24,9 @@ Figures (wall clock; best of a few repeats where stated):
   camera's distortion and read noise in the images (``Cell()``; each Monte Carlo cell
   has its own true camera), beside the same with stage 1's noise estimated on the
   whole frame (``pipeline.noise_margin_px`` past every edge, the paper's picture):
-  ``whole_frame_seconds_per_run`` and the ratio; beside its Monte Carlo, the same
+  ``whole_frame_seconds_per_run`` and the ratio; ``fresh_scene_seconds_per_run``, the
+  run on scenes that have run nothing yet (a scene keeps its viewpoints' IK, so the
+  repeated run above does not locate them again); beside its Monte Carlo, the same
   cells with every stage 1 in this process (``workers=1``). Issue 29's figures
   are these (the real camera's): ``real_camera.seconds_per_run`` (goal 0.3 s) and
   ``real_camera.monte_carlo_samples_per_s`` (goal 5).
@@ -95,6 +97,13 @@ def _real_camera() -> dict[str, Any]:
     whole = region.with_cell(**{"pipeline.noise_margin_px": 100_000})
     run_pipeline(region)
     ours_s, ours_all, ours = _median(lambda: run_pipeline(region))
+    # a scene keeps its viewpoints' IK (CellScene.derived): the same run on scenes
+    # that have run nothing yet (their robots built), as a user's single run is
+    fresh = [cell_scene(Cell()) for _ in range(3)]
+    for sc in fresh:
+        sc.camera_robot, sc.tool_robot  # noqa: B018 (built on first use)
+    scenes = iter(fresh)
+    fresh_s, fresh_all, _ = _median(lambda: run_pipeline(next(scenes)))
     whole_s, _, _ = _median(lambda: run_pipeline(whole), repeat=1)
     t0 = time.perf_counter()
     run_cells(region, range(1, REAL_MC_SAMPLES + 1))
@@ -107,6 +116,9 @@ def _real_camera() -> dict[str, Any]:
         "seconds_per_run_all": ours_all,
         "seconds_per_stage": {k: round(v, 4) for k, v in ours.seconds.items()},
         "goal_met": bool(ours_s <= GOAL_S),
+        "fresh_scene_seconds_per_run": fresh_s,
+        "fresh_scene_seconds_per_run_all": fresh_all,
+        "fresh_scene_goal_met": bool(fresh_s <= GOAL_S),
         "whole_frame_seconds_per_run": whole_s,
         "ratio": whole_s / ours_s,
         "monte_carlo_samples": REAL_MC_SAMPLES,
