@@ -111,11 +111,11 @@ def load_robot(cell: Cell, which: str):
 
 def _check_siso_joint(cell: Cell, stage: str) -> None:
     """The robot a SISO stage's real joint turns loads, and holds its pose within limits."""
-    from servocell.scenarios.siso_inner import siso_inner
+    from servocell.scenarios.siso_inner import mapping_inner
 
     load_robot(cell, "camera" if stage == "camera_adjustment" else "tool")
     try:
-        siso_inner(stage_params(cell, stage))
+        mapping_inner(stage_params(cell, stage))
     except InputError as err:
         raise ConfigError(err.field, err.expected, err.got) from None
 

@@ -21,7 +21,7 @@ from servocell.config import parse_cell
 from servocell.config.file import ConfigError
 from servocell.preflight import preflight
 from servocell.scenarios.cell_stages import stage_params
-from servocell.scenarios.siso_inner import link_scales, siso_inner
+from servocell.scenarios.siso_inner import link_scales, mapping_inner
 from servocell.userrun import run_cost
 
 # no C compiler (see the module docstring); the figures skip their layout pass
@@ -141,7 +141,7 @@ def test_the_true_robot_is_drawn_from_the_seed_within_the_error():
 def test_the_default_cell_runs_the_designed_t_in_and_says_so():
     p = stage_params(Cell(), "camera_adjustment")
     assert p["inner_loop"] == "designed" and "inner_robot" not in p
-    assert siso_inner(p).diagram() is None  # each loop builder's own T_in: the paper's results
+    assert mapping_inner(p).diagram() is None  # each loop builder's own T_in: the paper's results
     joint = Cell().replace(**{"tool_manipulation.inner_loop": "joint"})
     q = stage_params(joint, "tool_manipulation")
     assert q["inner_robot"] == "irb4600" and q["inner_robot_field"] == "tool_robot.model"

@@ -38,7 +38,7 @@ from servocell.loops.camera_siso import (
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure, line_format
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.scenarios.siso_inner import SisoInner, siso_inner
+from servocell.scenarios.siso_inner import SisoInner, mapping_inner
 from servocell.sim.trajectory import Trajectory
 
 _DEG = np.pi / 180.0
@@ -76,13 +76,47 @@ CASES = {
 }
 
 
-def camera_arm(p: Mapping[str, Any], n: int) -> CameraArm:
+def camera_arm(
+    phi_rad: float,
+    d_rad: float,
+    fu_m: float,
+    tau_in_s: float,
+    angle_of_view_rad: float,
+    n: int,
+) -> CameraArm:
+    """The SISO camera of Eq. 43 for ``n`` runs of one reference angle and disturbance.
+
+    Parameters
+    ----------
+    phi_rad, d_rad : float
+        The reference point's angle and the camera joint's disturbance, rad.
+    fu_m : float
+        Focal length, m.
+    tau_in_s : float
+        Inner-loop time constant, s.
+    angle_of_view_rad : float
+        Full angle of view, rad.
+    n : int
+        Runs of the batch.
+    """
     return CameraArm(
-        np.full(n, p["phi_deg"] * _DEG),
-        np.full(n, p["d_deg"] * _DEG),
-        fu=p["fu_m"],
-        tau_in_s=p["tau_in_s"],
-        angle_of_view=p["angle_of_view_deg"] * _DEG,
+        np.full(n, phi_rad),
+        np.full(n, d_rad),
+        fu=fu_m,
+        tau_in_s=tau_in_s,
+        angle_of_view=angle_of_view_rad,
+    )
+
+
+def mapping_arm(p: Mapping[str, Any], n: int) -> CameraArm:
+    """:func:`camera_arm` of a registered scenario's flat parameters (degrees)."""
+    return camera_arm(
+        p["phi_deg"] * _DEG,
+        p["d_deg"] * _DEG,
+        p["fu_m"],
+        p["tau_in_s"],
+        p["angle_of_view_deg"] * _DEG,
+        n,
     )
 
 
@@ -112,10 +146,10 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     ``p["inner_loop"] = "joint"`` runs every loop over the camera robot's joint 1
     (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
     """
-    inner = siso_inner(p)
+    inner = mapping_inner(p)
     zetas = list(p["zetas"]) + list(p["zeta_sweep"])
     ml = ModelLinearizationDesign(
-        camera_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
+        mapping_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
     )
     latency, rate = p["latency_frames"], p["noise_frame_rate_hz"]
     if latency:  # a noise-free camera at the frame rate, its image `latency` frames late
@@ -127,7 +161,7 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     timing = {"output_dt": p["output_dt_s"], "seed": p["seed"] if latency else None}
     t_ml = sim.simulate(loop, p["horizon_s"], p["dt_s"], **timing)
     fl = feedback_linearization_diagram(
-        camera_arm(p, 1),
+        mapping_arm(p, 1),
         p["tau_out_s"],
         p["target_m"],
         inner=inner.diagram(),
@@ -198,7 +232,7 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     zetas = np.array([g[0] for g in grid] * 2)
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
     frame_noise_m = np.r_[np.full(n, p["frame_noise_m"]), np.zeros(n)]
-    loop = ModelLinearizationDesign(camera_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
+    loop = ModelLinearizationDesign(mapping_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
     cam = averaged_model_linearization_diagram(
         loop,
         p["noise_frame_rate_hz"],

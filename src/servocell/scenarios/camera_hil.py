@@ -42,13 +42,12 @@ from servocell import sim
 from servocell.imaging.hil import HILCamera, siso_camera
 from servocell.loops.camera_hil import hil_model_linearization_diagram
 from servocell.loops.camera_siso import (
-    CameraArm,
     ModelLinearizationDesign,
     averaged_model_linearization_diagram,
     model_linearization_diagram,
 )
 from servocell.scenarios._plot import COLORS, figure
-from servocell.scenarios.camera_adjustment import CASES, COMMON, camera_run_metrics
+from servocell.scenarios.camera_adjustment import CASES, COMMON, camera_run_metrics, mapping_arm
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sim.trajectory import Trajectory
 
@@ -77,16 +76,6 @@ PARAMS: dict[str, Any] = {
     "steady_window_s": 1.5,
     "seed": 20261213,
 }
-
-
-def _arm(p: Mapping[str, Any], n: int) -> CameraArm:
-    return CameraArm(
-        np.full(n, p["phi_deg"] * _DEG),
-        np.full(n, p["d_deg"] * _DEG),
-        fu=p["fu_m"],
-        tau_in_s=p["tau_in_s"],
-        angle_of_view=p["angle_of_view_deg"] * _DEG,
-    )
 
 
 def _sensor(p: Mapping[str, Any]) -> HILCamera:
@@ -132,7 +121,9 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     target = p["target_m"]
 
     # math: continuous (Figure 16's mode)
-    ml = ModelLinearizationDesign(_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), target)
+    ml = ModelLinearizationDesign(
+        mapping_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), target
+    )
     t_math = sim.simulate(model_linearization_diagram(ml), p["horizon_s"], **step)
 
     # per-frame feature std of the sensor at the target pose (u = target), m
@@ -145,12 +136,12 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     seeds = np.random.SeedSequence(p["seed"]).generate_state(n).astype(np.int64)
 
     # math_noisy: sampled, same frame rate, equivalent feature noise
-    loop_n = ModelLinearizationDesign(_arm(p, n), p["wn_rad_s"], g_z, target)
+    loop_n = ModelLinearizationDesign(mapping_arm(p, n), p["wn_rad_s"], g_z, target)
     noisy = averaged_model_linearization_diagram(loop_n, p["frame_rate_hz"], g_m, frame_std_m)
     t_noisy = sim.simulate(noisy, p["horizon_s"], **step, seed=seeds)
 
     # hil: the image path in the loop
-    loop_h = ModelLinearizationDesign(_arm(p, n), p["wn_rad_s"], g_z, target)
+    loop_h = ModelLinearizationDesign(mapping_arm(p, n), p["wn_rad_s"], g_z, target)
     hil = hil_model_linearization_diagram(loop_h, sensor, p["frame_rate_hz"], g_m)
     start = time.perf_counter()
     t_hil = sim.simulate(hil, p["horizon_s"], **step, seed=seeds)

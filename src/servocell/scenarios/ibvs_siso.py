@@ -59,7 +59,7 @@ from servocell.loops.ibvs_siso import (
 from servocell.scenarios._ibvs_siso_metrics import best_row, interp_gain, run_metrics
 from servocell.scenarios._ibvs_siso_plots import plot_effort, plot_sweep
 from servocell.scenarios._ibvs_siso_verdict import verdict
-from servocell.scenarios.camera_adjustment import CASES, COMMON, best_zeta, camera_arm
+from servocell.scenarios.camera_adjustment import CASES, COMMON, best_zeta, mapping_arm
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sim.trajectory import Trajectory
 
@@ -121,7 +121,7 @@ def _ibvs_sweep(p: Mapping[str, Any]) -> tuple[IBVSDesign, list[float], list[str
     all_gains = gains + fine + gains * len(variants)
     choice = ["current"] * (len(gains) + len(fine)) + [v for v in variants for _ in gains]
     design = IBVSDesign(
-        camera_arm(p, len(all_gains)), np.array(all_gains), p["target_m"], tuple(choice)
+        mapping_arm(p, len(all_gains)), np.array(all_gains), p["target_m"], tuple(choice)
     )
     return design, all_gains, choice
 
@@ -160,14 +160,14 @@ def _noise(p: Mapping[str, Any], zeta_opt: float, gains: dict[str, float]) -> di
     seeds = np.random.SeedSequence(seed).generate_state(n).astype(np.int64)
 
     ml = ModelLinearizationDesign(
-        camera_arm(p, n), p["wn_rad_s"], np.full(n, zeta_opt), p["target_m"]
+        mapping_arm(p, n), p["wn_rad_s"], np.full(n, zeta_opt), p["target_m"]
     )
     cam_y = averaged_model_linearization_diagram(ml, hz, lay_frames, run_frame_noise_m)
     tr_y = _run(p, cam_y, T, seeds)
 
     names = list(gains)
     k = len(names)
-    ib = IBVSDesign(camera_arm(p, n * k), np.repeat([gains[g] for g in names], n), p["target_m"])
+    ib = IBVSDesign(mapping_arm(p, n * k), np.repeat([gains[g] for g in names], n), p["target_m"])
     cam_i = averaged_ibvs_diagram(ib, hz, np.tile(lay_frames, k), np.tile(run_frame_noise_m, k))
     tr_i = _run(p, cam_i, T, np.tile(seeds, k))
 
@@ -235,7 +235,7 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     # Youla (model linearization): the fig16 zeta sweep gives zeta_opt
     # (one pass with the IBVS gain sweep, the fine sweep and the interaction variants)
     zs = list(p["zeta_sweep"])
-    tr_ml = _youla(p, ModelLinearizationDesign(camera_arm(p, len(zs)), p["wn_rad_s"], zs, target))
+    tr_ml = _youla(p, ModelLinearizationDesign(mapping_arm(p, len(zs)), p["wn_rad_s"], zs, target))
     ib, all_gains, choice = _ibvs_sweep(p)
     tr_ib = _run(p, ibvs_diagram(ib))
     zeta_rows = [{"zeta": z, **run_metrics(tr_ml, b, p)} for b, z in enumerate(zs)]
@@ -274,10 +274,10 @@ def run(p: Mapping[str, Any]) -> ScenarioResult:
     tr_yw = _youla(
         p,
         ModelLinearizationDesign(
-            camera_arm(p, len(wns)), wns, np.full(len(wns), zeta_opt), target
+            mapping_arm(p, len(wns)), wns, np.full(len(wns), zeta_opt), target
         ),
     )
-    cf = IBVSDesign(camera_arm(p, max(len(confirm_gains), 1)), confirm_gains or [1.0], target)
+    cf = IBVSDesign(mapping_arm(p, max(len(confirm_gains), 1)), confirm_gains or [1.0], target)
     tr_cf = _run(p, ibvs_diagram(cf))
     wn_rows = [
         {"wn_rad_s": w, "zeta": zeta_opt, **run_metrics(tr_yw, b, p)} for b, w in enumerate(wns)

@@ -18,10 +18,8 @@ what it departs from ``T_in``. With an exact model (``link_mass_error = 0``) the
 loop is ``T_in`` exactly (feedback linearization), so the stage gives the
 designed results to rounding.
 
-Parameters read (besides ``tau_in_s`` and ``seed``): ``inner_robot`` (a
-:func:`servocell.robots.catalog.load_robot` spec), ``inner_robot_field`` (the cell
-field errors name), ``inner_payload_kg``, ``inner_hold_deg`` (6,),
-``inner_joint_limits_deg`` (6, 2) or ``None``, ``link_mass_error``.
+:func:`siso_inner` takes plain values; :func:`spec_inner` reads them from a SISO
+stage's spec (``inner_loop``, ``tau_in_s``, ``seed`` and the ``inner_*`` fields).
 """
 
 from __future__ import annotations
@@ -35,7 +33,14 @@ import numpy as np
 
 from servocell.errors import InputError
 
-__all__ = ["INNER_LOOPS", "TOOL_HOLD_DEG", "SisoInner", "siso_inner"]
+__all__ = [
+    "INNER_LOOPS",
+    "TOOL_HOLD_DEG",
+    "SisoInner",
+    "mapping_inner",
+    "siso_inner",
+    "spec_inner",
+]
 
 #: The inner-loop options of the SISO stages.
 INNER_LOOPS = ("designed", "joint")
@@ -119,56 +124,122 @@ def link_scales(error: float, seed: int, n: int = 6) -> np.ndarray:
     return 1.0 + error * rng.uniform(-1.0, 1.0, (2, n))
 
 
-def siso_inner(p: Mapping[str, Any]) -> SisoInner:
-    """The inner loop of a SISO stage's parameters ``p`` (module docstring).
+def siso_inner(
+    kind: str,
+    tau_in_s: float,
+    seed: int,
+    *,
+    model: str | None = None,
+    robot_field: str = "inner_model",
+    flange_link: str | None = None,
+    payload_kg: float = 0.0,
+    hold_rad: Any = None,
+    joint_limits_rad: Any = None,
+    link_mass_error: float = 0.0,
+) -> SisoInner:
+    """The inner loop a SISO stage runs over (module docstring).
+
+    Parameters
+    ----------
+    kind : {"designed", "joint"}
+        The stage's ``inner_loop``.
+    tau_in_s : float
+        Joint-loop time constant, s.
+    seed : int
+        The stage's seed (the true robot's draw).
+    model : str, optional
+        The robot (a :func:`servocell.robots.catalog.load_robot` spec; ``"joint"`` only).
+    robot_field : str
+        The cell field errors about the robot name (``camera_robot.model``).
+    flange_link : str, optional
+        The URDF's flange link.
+    payload_kg : float
+        Payload at the flange, kg.
+    hold_rad : (6,) array_like
+        The held joint angles, rad (joint 1's entry unused).
+    joint_limits_rad : (6, 2) array_like, optional
+        Joint limits replacing the model's, rad.
+    link_mass_error : float
+        The true robot's link masses and inertias off the model by up to this fraction.
 
     Raises
     ------
     InputError
-        ``inner_loop`` not one of :data:`INNER_LOOPS`; the robot does not load, has
-        not 6 joints or no masses (naming ``inner_robot_field``); the hold outside
-        the joint limits.
+        ``kind`` not one of :data:`INNER_LOOPS`; the robot does not load, has not 6
+        joints or no masses (naming ``robot_field``); the hold outside the joint limits.
     """
-    kind = p.get("inner_loop", "designed")
     if kind not in INNER_LOOPS:
         raise InputError("inner_loop", f"one of {INNER_LOOPS}", kind)
     if kind == "designed":
-        return SisoInner(kind, float(p["tau_in_s"]))
+        return SisoInner(kind, float(tau_in_s))
     from servocell.robots.catalog import load_six_joint_robot
     from servocell.robots.dynamic_params import with_payload
     from servocell.robots.dynamics import Dynamics
 
-    field = p.get("inner_robot_field", "inner_robot")
+    section = robot_field.rsplit(".", 1)[0]
     # a cell's robot: check_cell refused a xacro model unless the runner allowed it
     robot, params = load_six_joint_robot(
-        p["inner_robot"],
-        field,
+        model,
+        robot_field,
         allow_xacro=True,
-        flange_link=p.get("inner_flange_link"),
-        flange_field=field.rsplit(".", 1)[0] + ".flange_link",
+        flange_link=flange_link,
+        flange_field=section + ".flange_link",
     )
-    hold = np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float))
+    hold = np.array(hold_rad, dtype=float)
     if hold.shape != (6,):
-        raise InputError("inner_hold_deg", "6 joint angles, deg", p["inner_hold_deg"])
+        raise InputError("inner_hold_rad", "6 joint angles, rad", hold_rad)
     hold[JOINT] = 0.0
-    limits = p.get("inner_joint_limits_deg")
-    if limits is not None:
-        robot = robot.with_qlim(np.deg2rad(np.asarray(limits, dtype=float)))
+    if joint_limits_rad is not None:
+        robot = robot.with_qlim(np.asarray(joint_limits_rad, dtype=float))
     if not robot.within_limits(hold):
         lim = np.round(np.rad2deg(robot.qlim), 1).tolist()
         raise InputError(
-            field.rsplit(".", 1)[0] + ".joint_limits_deg",
+            section + ".joint_limits_deg",
             f"limits holding the SISO stage's pose {np.rad2deg(hold).round(3).tolist()} deg",
             lim,
         )
-    dyn = Dynamics(
-        robot.with_tool(np.eye(4)), with_payload(params, float(p.get("inner_payload_kg", 0.0)))
-    )
+    dyn = Dynamics(robot.with_tool(np.eye(4)), with_payload(params, float(payload_kg)))
     return SisoInner(
         kind,
-        float(p["tau_in_s"]),
+        float(tau_in_s),
         robot.name,
         dyn,
         hold,
-        link_scales(p.get("link_mass_error", 0.0), p["seed"]),
+        link_scales(link_mass_error, seed),
+    )
+
+
+def spec_inner(spec: Any) -> SisoInner:
+    """:func:`siso_inner` of a SISO stage's spec (its ``inner_*`` fields, ``inner_loop``)."""
+    return siso_inner(
+        spec.inner_loop,
+        spec.tau_in_s,
+        spec.seed,
+        model=spec.inner_model,
+        robot_field=spec.inner_robot_field,
+        flange_link=spec.inner_flange_link,
+        payload_kg=spec.inner_payload_kg or 0.0,
+        hold_rad=spec.inner_hold_rad,
+        joint_limits_rad=spec.inner_joint_limits_rad,
+        link_mass_error=spec.link_mass_error or 0.0,
+    )
+
+
+def mapping_inner(p: Mapping[str, Any]) -> SisoInner:
+    """:func:`siso_inner` of a flat parameter mapping (degrees; the tool stage's record)."""
+    kind = p.get("inner_loop", "designed")
+    if kind != "joint":
+        return siso_inner(kind, p["tau_in_s"], p.get("seed", 0))
+    limits = p.get("inner_joint_limits_deg")
+    return siso_inner(
+        kind,
+        p["tau_in_s"],
+        p["seed"],
+        model=p["inner_robot"],
+        robot_field=p.get("inner_robot_field", "inner_robot"),
+        flange_link=p.get("inner_flange_link"),
+        payload_kg=p.get("inner_payload_kg", 0.0),
+        hold_rad=np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float)),
+        joint_limits_rad=None if limits is None else np.deg2rad(np.asarray(limits, dtype=float)),
+        link_mass_error=p.get("link_mass_error", 0.0),
     )

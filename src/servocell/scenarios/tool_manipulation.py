@@ -34,7 +34,7 @@ from servocell.loops.tool_siso import ToolCell, tool_loop, visible_intervals
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.scenarios.siso_inner import SisoInner, siso_inner
+from servocell.scenarios.siso_inner import SisoInner, mapping_inner
 from servocell.sim.trajectory import Trajectory
 
 _DEG = np.pi / 180.0
@@ -160,7 +160,7 @@ def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
     (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
     """
     grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
-    inner = siso_inner(p)
+    inner = mapping_inner(p)
 
     latency = p["latency_frames"]
     q = {**NOISE, **p}  # the camera's rate and seed, for the delayed camera
