@@ -254,7 +254,7 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     assert seen["joint_loop"]["tau_in_s"] == 0.02 and seen["joint_loop"]["model"] == "irb4600"
     assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
     assert seen["camera_adjustment"]["tau_in_s"] == 0.02
-    assert seen["camera_adjustment"]["noise_frame_rate_hz"] == 30.0
+    assert seen["camera_adjustment"]["frame_rate_hz"] == 30.0
     assert seen["tool_manipulation"]["q_v_deg"] == -30.0
     assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5

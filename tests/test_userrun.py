@@ -100,7 +100,7 @@ def test_any_frame_rate_gives_steps_on_the_frames_and_output_grid(rate):
     preflight(cell)
     p = stage_params(cell, "camera_adjustment")
     dt, out, period = p["dt_s"], p["output_dt_s"], 1.0 / rate
-    assert dt <= 5e-4 * (1 + 1e-12) and p["noise_frame_rate_hz"] == rate
+    assert dt <= 5e-4 * (1 + 1e-12) and p["frame_rate_hz"] == rate
     for whole, part in ((out, dt), (period, out), (p["horizon_s"], out)):
         k = whole / part
         assert abs(k - round(k)) < 1e-9 and round(k) >= 1, (whole, part)

@@ -111,11 +111,14 @@ def load_robot(cell: Cell, which: str):
 
 def _check_siso_joint(cell: Cell, stage: str) -> None:
     """The robot a SISO stage's real joint turns loads, and holds its pose within limits."""
-    from servocell.scenarios.siso_inner import mapping_inner
+    from servocell.scenarios.siso_inner import mapping_inner, spec_inner
 
     load_robot(cell, "camera" if stage == "camera_adjustment" else "tool")
     try:
-        mapping_inner(stage_params(cell, stage))
+        if stage == "camera_adjustment":
+            spec_inner(stage_spec(cell, stage))
+        else:
+            mapping_inner(stage_params(cell, stage))
     except InputError as err:
         raise ConfigError(err.field, err.expected, err.got) from None
 

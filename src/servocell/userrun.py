@@ -7,7 +7,7 @@ builds from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_s
 the outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
 same shape. A stage with a typed spec (:data:`servocell.cell.stage_specs.STAGE_SPECS`)
 records the spec's :meth:`~servocell.cell.specs.StageSpec.as_record` as its parameters
-and runs on the spec rebuilt from them; the SISO stages take the flat mapping.
+and runs on the spec rebuilt from them; the tool stage takes the flat mapping.
 :func:`preflight` runs every check that needs the models before any stage runs or
 anything is written, the reach of every pose a 6-DOF stage solves for included.
 
@@ -199,11 +199,11 @@ def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures:
                 from servocell.scenarios import vs_6dof
 
                 return vs_6dof.compare_laws(spec, scene=scene(), replay=figures)
+            if stage == "camera_adjustment":
+                return camera_adjustment.run_case(spec, sid)
             return joint_loop_robot.run_joint_loop(spec)
         # the figures' titles name the user's cell (not a key of the recorded parameters)
         p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
-        if stage == "camera_adjustment":
-            return camera_adjustment.run_case(p, sid)
         if stage == "tool_manipulation":
             return tool_manipulation.run_tool(p, sid)
         raise AssertionError(f"no runner for stage {stage!r}")
@@ -297,9 +297,10 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         horizons += [j.saturated_horizon_s] * 2
         return [(h / j.dt_s, 1) for h in horizons]
     if stage == "camera_adjustment":
-        dt, n = p["dt_s"], len(p["zetas"]) + len(p["zeta_sweep"])
-        noise = len(p["noise_frames"]) * len(p["noise_zetas"])
-        return [(p["horizon_s"] / dt, n)] * 2 + [(p["noise_horizon_s"] / dt, noise)]
+        c = stage_spec(cell, stage)
+        dt, n = c.dt_s, len(c.zetas) + len(c.zeta_sweep)
+        noise = len(c.noise_study_frames) * len(c.noise_zetas)
+        return [(c.horizon_s / dt, n)] * 2 + [(c.noise_horizon_s / dt, noise)]
     if stage == "tool_manipulation":
         dt = p["dt_s"]
         runs = len(p["zetas"]) * len(p["controllers"])

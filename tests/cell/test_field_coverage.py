@@ -37,7 +37,7 @@ from servocell.cell import Cell
 from servocell.cell import model as m
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
-from servocell.cell.stage_specs import JointLoopSpec
+from servocell.cell.stage_specs import CameraAdjustmentSpec, JointLoopSpec
 from servocell.config import check_cell, parse_cell
 from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
@@ -246,7 +246,9 @@ def _run_siso(stage: str, p: dict[str, Any]) -> dict:
     if stage == "joint_loop":
         r = joint_loop_robot.run_joint_loop(JointLoopSpec.from_mapping(p))
     elif stage == "camera_adjustment":
-        r = camera_adjustment.run_case(p, "cell-camera-adjustment")
+        r = camera_adjustment.run_case(
+            CameraAdjustmentSpec.from_mapping(p), "cell-camera-adjustment"
+        )
     else:
         r = tool_manipulation.run_tool(p, "cell-tool-manipulation")
     plt.close("all")

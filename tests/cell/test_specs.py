@@ -147,6 +147,48 @@ def test_the_base_class_has_no_fields():
 CHECKED_ONLY = {("joint_loop", "tool_robot.joint_limits_rad")}
 
 
+#: Cell fields (or whole sections) a spec reads only under a setting the default cell
+#: lacks: UNUSED lists them (the field-coverage test changes them on the default cell),
+#: and the spec must then ignore them. (stage, path or section) -> (a field of it, a
+#: value, the setting that makes the stage read it).
+READ_WHEN = {
+    ("camera_adjustment", "camera.resolution_px"): (
+        "camera.resolution_px",
+        (640, 480),
+        {"camera.pixel_pitch_m": 5e-6},
+    ),
+    ("camera_adjustment", "camera_robot"): (
+        "camera_robot.payload_kg",
+        3.5,
+        {"camera_adjustment.inner_loop": "joint"},
+    ),
+    ("camera_adjustment", "disturbances"): (
+        "disturbances.link_mass_error",
+        0.05,
+        {"camera_adjustment.inner_loop": "joint"},
+    ),
+}
+
+
+#: Cell fields a spec reads for its figures' titles only (UNUSED: not a model quantity).
+TITLE_ONLY = {"name"}
+
+
+def _read_when(stage: str, path: str) -> bool:
+    return (stage, path) in READ_WHEN or (stage, path.split(".")[0]) in READ_WHEN
+
+
+@pytest.mark.parametrize(("stage", "listed"), sorted(READ_WHEN))
+def test_a_field_read_under_a_setting_is_ignored_without_it(stage, listed):
+    field, value, setting = READ_WHEN[(stage, listed)]
+    assert listed in UNUSED[stage]  # not stale
+    spec = STAGE_SPECS[stage]
+    base = Cell()
+    assert spec.from_cell(base.replace(**{field: value})) == spec.from_cell(base)
+    on = base.replace(**setting)
+    assert spec.from_cell(on.replace(**{field: value})) != spec.from_cell(on)
+
+
 @pytest.mark.parametrize(("stage", "spec"), SPECS)
 def test_no_field_a_spec_reads_is_listed_unused(stage, spec):
     """The spec and :data:`UNUSED` agree: a cell field the stage's spec is built from is used."""
@@ -154,6 +196,8 @@ def test_no_field_a_spec_reads_is_listed_unused(stage, spec):
     assert all(path in unused for s, path in CHECKED_ONLY if s == stage)  # not stale
     for f in dataclasses.fields(spec):
         for path in set(cell_paths(f)) - {p for s, p in CHECKED_ONLY if s == stage}:
+            if _read_when(stage, path) or path in TITLE_ONLY:
+                continue
             section = path.split(".")[0]
             assert path not in unused and (section not in unused or "." not in path), (
                 f"{spec.__name__}.{f.name} reads {path}, listed unused for {stage}"

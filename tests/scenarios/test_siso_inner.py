@@ -20,8 +20,8 @@ from servocell.cli import app
 from servocell.config import parse_cell
 from servocell.config.file import ConfigError
 from servocell.preflight import preflight
-from servocell.scenarios.cell_stages import stage_params
-from servocell.scenarios.siso_inner import link_scales, mapping_inner
+from servocell.scenarios.cell_stages import stage_params, stage_spec
+from servocell.scenarios.siso_inner import link_scales, spec_inner
 from servocell.userrun import run_cost
 
 # no C compiler (see the module docstring); the figures skip their layout pass
@@ -59,10 +59,11 @@ def _run(stage: str, inner: str = "designed", error: float = 0.1) -> dict:
         cell = Cell().replace(
             **SMALL, **{f"{stage}.inner_loop": inner, "disturbances.link_mass_error": error}
         )
-        p = stage_params(cell, stage)
         if stage == "camera_adjustment":
-            _RUNS[key] = camera_adjustment.run_case(p, "cell-camera-adjustment").metrics
+            spec = stage_spec(cell, stage)
+            _RUNS[key] = camera_adjustment.run_case(spec, "cell-camera-adjustment").metrics
         else:
+            p = stage_params(cell, stage)
             _RUNS[key] = tool_manipulation.run_tool(p, "cell-tool-manipulation").metrics
     return _RUNS[key]
 
@@ -139,9 +140,12 @@ def test_the_true_robot_is_drawn_from_the_seed_within_the_error():
 
 
 def test_the_default_cell_runs_the_designed_t_in_and_says_so():
-    p = stage_params(Cell(), "camera_adjustment")
-    assert p["inner_loop"] == "designed" and "inner_robot" not in p
-    assert mapping_inner(p).diagram() is None  # each loop builder's own T_in: the paper's results
+    s = stage_spec(Cell(), "camera_adjustment")
+    assert s.inner_loop == "designed" and s.inner_model is None and s.inner_hold_rad is None
+    assert spec_inner(s).diagram() is None  # each loop builder's own T_in: the paper's results
+    on = stage_spec(Cell().replace(**{"camera_adjustment.inner_loop": "joint"}), s.STAGE)
+    assert on.inner_model == "irb4600" and on.inner_robot_field == "camera_robot.model"
+    assert on.inner_hold_rad == Cell().camera_robot.home_rad
     joint = Cell().replace(**{"tool_manipulation.inner_loop": "joint"})
     q = stage_params(joint, "tool_manipulation")
     assert q["inner_robot"] == "irb4600" and q["inner_robot_field"] == "tool_robot.model"

@@ -18,7 +18,15 @@ from servocell import transforms as tr
 from servocell.cell.model import Camera
 from servocell.cell.quantity import FILE_UNITS, significant
 
-__all__ = ["angle_of_view", "in_file_unit", "pixel_pitch", "pose", "time_grid"]
+__all__ = [
+    "angle_of_view",
+    "in_file_unit",
+    "on_grid",
+    "pixel_pitch",
+    "pose",
+    "sampled_step",
+    "time_grid",
+]
 
 #: The paper's lens: its angle of view when neither the pitch nor the angle is given.
 PAPER_ANGLE_OF_VIEW_RAD = math.radians(120.0)
@@ -78,3 +86,23 @@ def time_grid(
     out = every * dt
     horizon = math.ceil(horizon / out - 1e-9) * out
     return dt, out, horizon
+
+
+def sampled_step(frame_rate_hz: float, dt_max: float) -> tuple[float, float]:
+    """Integration step and output step (s) for a camera at ``frame_rate_hz``.
+
+    The output step is the frame period split into the whole number of parts
+    nearest 1 ms (at least one); the integration step splits the output step into
+    the fewest parts no longer than ``dt_max``. So every frame falls on a step and
+    on an output sample: 50 and 100 Hz give the paper's 1 ms / 0.5 ms, 30 Hz gives
+    1.0101 ms / 0.3367 ms.
+    """
+    period = 1.0 / frame_rate_hz
+    out = period / max(1, round(period / 1e-3))
+    return out / max(1, math.ceil(out / dt_max - 1e-9)), out
+
+
+def on_grid(horizon_s: float, step_s: float) -> float:
+    """``horizon_s`` rounded up to a whole number of ``step_s`` (unchanged if it is one)."""
+    n = math.ceil(horizon_s / step_s - 1e-9)
+    return horizon_s if math.isclose(n * step_s, horizon_s, rel_tol=1e-12) else n * step_s

@@ -35,17 +35,21 @@ S = TypeVar("S", bound="StageSpec")
 _MISSING: Any = dataclasses.MISSING
 
 
-def from_cell(*paths: str, why: str | None = None) -> Any:
+def from_cell(*paths: str, why: str | None = None, default: Any = _MISSING) -> Any:
     """A spec field built from the cell fields ``paths`` (dotted, e.g. ``camera.frame_noise_m``).
 
     ``why``: the rule of the stage's method that derives it, when it is not the one
     field's value as it stands (a horizon rounded to the frame grid, a sum of two).
-    Such a field has no default: the default of one taken as it stands is the
-    default cell's (:meth:`StageSpec.from_mapping`), so defaults live in the cell model.
+    Such a field has no default unless given one (``default``: the value when the
+    rule reads none of the fields, ``None`` for a robot only an option turns): the
+    default of one taken as it stands is the default cell's
+    (:meth:`StageSpec.from_mapping`), so defaults live in the cell model.
     """
     if not paths:
         raise ValueError("from_cell: give at least one cell field path")
-    return dataclasses.field(metadata={"cell_paths": paths, "method": why})
+    if default is not _MISSING and why is None:
+        raise ValueError("from_cell: a default only for a field a rule derives (give why)")
+    return dataclasses.field(default=default, metadata={"cell_paths": paths, "method": why})
 
 
 def method(why: str, default: Any = _MISSING) -> Any:

@@ -10,6 +10,10 @@ records :meth:`~servocell.cell.specs.StageSpec.as_record`.
 
 Stages not listed in :data:`STAGE_SPECS` still take the flat mapping of
 :func:`servocell.scenarios.cell_stages.stage_params`.
+
+The SISO stages' real-joint option (``inner_loop = "joint"``) reads the robot's
+fields into the spec's ``inner_*`` fields; with the designed ``T_in`` they are
+``None`` (the stage reads no robot).
 """
 
 from __future__ import annotations
@@ -19,10 +23,17 @@ from typing import ClassVar
 
 from servocell.cell.model import Cell
 from servocell.cell.quantity import radians
-from servocell.cell.scene import time_grid
+from servocell.cell.scene import angle_of_view, on_grid, sampled_step, time_grid
 from servocell.cell.specs import StageSpec, from_cell, method
 
-__all__ = ["STAGE_SPECS", "Iso9283Spec", "JointLoopSpec", "PipelineSpec", "VS6DofSpec"]
+__all__ = [
+    "STAGE_SPECS",
+    "CameraAdjustmentSpec",
+    "Iso9283Spec",
+    "JointLoopSpec",
+    "PipelineSpec",
+    "VS6DofSpec",
+]
 
 
 @dataclass(frozen=True)
@@ -176,10 +187,131 @@ class VS6DofSpec(StageSpec):
         }
 
 
+_SISO_GRID = "sampled_step(camera.frame_rate_hz, DT_MAX_S): every frame on a step and an output"
+_JOINT_ONLY = "inner_loop = 'joint' only (None: the designed T_in reads no robot)"
+
+
+@dataclass(frozen=True)
+class CameraAdjustmentSpec(StageSpec):
+    """Stage ``camera_adjustment``: the SISO camera adjustment of Section 6 (Figures 15-19).
+
+    Also the registered ``fig16`` to ``fig19`` (their flat parameters keep the file's
+    degrees, ``noise_frame_rate_hz`` for ``frame_rate_hz`` and ``noise_frames`` for
+    ``noise_study_frames``).
+    """
+
+    STAGE: ClassVar[str] = "camera_adjustment"
+    ALIASES: ClassVar = {
+        "noise_frame_rate_hz": "frame_rate_hz",
+        "noise_frames": "noise_study_frames",
+        "inner_robot": "inner_model",
+    }
+    #: The longest integration step (s), shrunk to divide the frame period.
+    DT_MAX_S: ClassVar[float] = 5e-4
+
+    seed: int = from_cell("seed")
+    fu_m: float = from_cell("camera.fu_m")
+    angle_of_view_rad: float = from_cell(
+        "camera.angle_of_view_rad",
+        "camera.pixel_pitch_m",
+        "camera.resolution_px",
+        "camera.fu_m",
+        why="given, or from the pixel pitch and the width (cell.scene.angle_of_view)",
+    )
+    frame_rate_hz: float = from_cell("camera.frame_rate_hz")
+    frame_noise_m: float = from_cell("camera.frame_noise_m")
+    latency_frames: int = from_cell("camera.latency_frames")
+    tau_in_s: float = from_cell("control.tau_in_s")
+    wn_rad_s: float = from_cell("control.wn_rad_s")
+    phi_rad: float = from_cell("camera_adjustment.phi_rad")
+    d_rad: float = from_cell("camera_adjustment.d_rad")
+    tau_out_s: float = from_cell("camera_adjustment.tau_out_s")
+    zetas: tuple[float, ...] = from_cell("camera_adjustment.zetas")
+    zeta_sweep: tuple[float, ...] = from_cell("camera_adjustment.zeta_sweep")
+    noise_study_frames: tuple[int, ...] = from_cell("camera_adjustment.noise_study_frames")
+    inner_loop: str = from_cell("camera_adjustment.inner_loop")
+    horizon_s: float = from_cell(
+        "camera_adjustment.horizon_s",
+        "camera.frame_rate_hz",
+        why="rounded up to whole output samples (cell.scene.on_grid)",
+    )
+    dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
+    output_dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
+    noise_horizon_s: float = from_cell(
+        "camera_adjustment.horizon_s",
+        "camera.frame_rate_hz",
+        why="the noise study runs 1 s longer, on the output grid",
+    )
+    noise_window_s: float = from_cell(
+        "camera_adjustment.horizon_s",
+        why="the noise study's std over its last 2 s (the horizon, if shorter)",
+    )
+    noise_zetas: tuple[float, ...] = from_cell(
+        "camera_adjustment.zetas", why="the noise study's dampings: the three smallest"
+    )
+    figure: int | str = from_cell(
+        "name", why="the figures' title: the cell's name (a paper figure's number when registered)"
+    )
+    target_m: float = method("the SISO target: the image centre", 0.0)
+    zeta_opt_max_overshoot_pct: float = method(
+        "zeta_opt: the fastest settling among the runs overshooting at most this, %", 1.0
+    )
+    inner_robot_field: str = method(
+        "the cell field the real joint's errors name", "camera_robot.model"
+    )
+    inner_model: str | None = from_cell("camera_robot.model", why=_JOINT_ONLY, default=None)
+    inner_flange_link: str | None = from_cell(
+        "camera_robot.flange_link", why=_JOINT_ONLY, default=None
+    )
+    inner_payload_kg: float | None = from_cell(
+        "camera_robot.payload_kg", why=_JOINT_ONLY, default=None
+    )
+    inner_hold_rad: tuple[float, ...] | None = from_cell(
+        "camera_robot.home_rad", why=_JOINT_ONLY + "; the other joints held at home", default=None
+    )
+    inner_joint_limits_rad: tuple[tuple[float, float], ...] | None = from_cell(
+        "camera_robot.joint_limits_rad", why=_JOINT_ONLY, default=None
+    )
+    link_mass_error: float | None = from_cell(
+        "disturbances.link_mass_error", why=_JOINT_ONLY, default=None
+    )
+
+    @classmethod
+    def derived(cls, cell: Cell) -> dict[str, object]:
+        """The angle of view, the time grid, the noise study's settings, the real joint's robot."""
+        c, cam = cell.camera_adjustment, cell.camera
+        dt, out = sampled_step(cam.frame_rate_hz, cls.DT_MAX_S)
+        robot = cell.camera_robot
+        joint = (
+            {
+                "inner_model": robot.model,
+                "inner_flange_link": robot.flange_link,
+                "inner_payload_kg": robot.payload_kg,
+                "inner_hold_rad": robot.home_rad,
+                "inner_joint_limits_rad": robot.joint_limits_rad,
+                "link_mass_error": cell.disturbances.link_mass_error,
+            }
+            if c.inner_loop == "joint"
+            else {}
+        )
+        return {
+            "angle_of_view_rad": angle_of_view(cam),
+            "horizon_s": on_grid(c.horizon_s, out),
+            "dt_s": dt,
+            "output_dt_s": out,
+            "noise_horizon_s": on_grid(c.horizon_s + 1.0, out),
+            "noise_window_s": min(2.0, c.horizon_s),
+            "noise_zetas": tuple(sorted(set(c.zetas))[:3]),
+            "figure": f"{cell.name} (user configuration)",
+            **joint,
+        }
+
+
 #: The stages that run on a spec, and their spec classes.
 STAGE_SPECS: dict[str, type[StageSpec]] = {
     "joint_loop": JointLoopSpec,
     "pipeline": PipelineSpec,
     "vs_6dof": VS6DofSpec,
     "iso9283": Iso9283Spec,
+    "camera_adjustment": CameraAdjustmentSpec,
 }

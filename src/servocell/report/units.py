@@ -34,6 +34,7 @@ NAMED_UNITS = {
     "cells": "cells",
     "cycles": "cycles per pose",
     "noise_frames": "frames averaged",
+    "noise_study_frames": "frames averaged",
     "frames_to_average": "frames averaged",
     "frames_averaged": "frames averaged",
     "latency_frames": "frames",

@@ -9,8 +9,10 @@ Each case runs, on the nonlinear camera model of Eq. 43:
 - a noisy variant: a camera at ``frame_rate_hz`` with white feature noise,
   averaging M frames (sampled-data mode), over a grid of zeta and M.
 
+Every run takes a :class:`~servocell.cell.stage_specs.CameraAdjustmentSpec` (a
+cell's, or the registered cases' flat parameters through ``from_mapping``).
 ``latency_frames`` (the cell's ``camera.latency_frames``; 0 in the paper's cases)
-delays every loop's measurement by that many frames of ``noise_frame_rate_hz`` (the
+delays every loop's measurement by that many frames of ``frame_rate_hz`` (the
 camera's rate): the noise-free loops then see the image through a noise-free
 camera sampling at that rate, the noisy variant through its averaging camera.
 
@@ -26,6 +28,8 @@ import control as ct
 import numpy as np
 
 from servocell import sim
+from servocell.cell.scene import in_file_unit
+from servocell.cell.stage_specs import CameraAdjustmentSpec
 from servocell.control import youla
 from servocell.loops.camera_siso import (
     CameraArm,
@@ -38,7 +42,7 @@ from servocell.loops.camera_siso import (
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure, line_format
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.scenarios.siso_inner import SisoInner, mapping_inner
+from servocell.scenarios.siso_inner import SisoInner, spec_inner
 from servocell.sim.trajectory import Trajectory
 
 _DEG = np.pi / 180.0
@@ -120,6 +124,10 @@ def mapping_arm(p: Mapping[str, Any], n: int) -> CameraArm:
     )
 
 
+def _arm(s: CameraAdjustmentSpec, n: int) -> CameraArm:
+    return camera_arm(s.phi_rad, s.d_rad, s.fu_m, s.tau_in_s, s.angle_of_view_rad, n)
+
+
 def camera_run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
     m = step_metrics(traj.t, traj.outputs["u"][b], target)
     stable = bool(traj.stable[b]) and m["stable"]
@@ -140,63 +148,65 @@ def best_zeta(sweep: list[dict[str, Any]], max_overshoot: float) -> float | None
     return min(ok, key=lambda r: r["settling_time_s"])["zeta"] if ok else None
 
 
-def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
-    """Run one of the four cases (the parameters of ``CASES`` merged into ``COMMON``).
+def run_case(s: CameraAdjustmentSpec, scenario_id: str) -> ScenarioResult:
+    """Run one of the four cases, or a cell's stage, on its spec.
 
-    ``p["inner_loop"] = "joint"`` runs every loop over the camera robot's joint 1
+    The registered cases' spec is :meth:`CameraAdjustmentSpec.from_mapping` of the
+    parameters of ``CASES`` merged into ``COMMON`` (the paper's degrees).
+
+    ``s.inner_loop = "joint"`` runs every loop over the camera robot's joint 1
     (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
     """
-    inner = mapping_inner(p)
-    zetas = list(p["zetas"]) + list(p["zeta_sweep"])
-    ml = ModelLinearizationDesign(
-        mapping_arm(p, len(zetas)), p["wn_rad_s"], np.array(zetas), p["target_m"]
-    )
-    latency, rate = p["latency_frames"], p["noise_frame_rate_hz"]
+    inner = spec_inner(s)
+    zetas = list(s.zetas) + list(s.zeta_sweep)
+    ml = ModelLinearizationDesign(_arm(s, len(zetas)), s.wn_rad_s, np.array(zetas), s.target_m)
+    latency, rate = s.latency_frames, s.frame_rate_hz
     if latency:  # a noise-free camera at the frame rate, its image `latency` frames late
         loop = averaged_model_linearization_diagram(
             ml, rate, 1, 0.0, inner=inner.diagram(), latency=latency
         )
     else:  # the paper's continuous measurement
         loop = model_linearization_diagram(ml, inner.diagram())
-    timing = {"output_dt": p["output_dt_s"], "seed": p["seed"] if latency else None}
-    t_ml = sim.simulate(loop, p["horizon_s"], p["dt_s"], **timing)
+    timing = {"output_dt": s.output_dt_s, "seed": s.seed if latency else None}
+    t_ml = sim.simulate(loop, s.horizon_s, s.dt_s, **timing)
     fl = feedback_linearization_diagram(
-        mapping_arm(p, 1),
-        p["tau_out_s"],
-        p["target_m"],
+        _arm(s, 1),
+        s.tau_out_s,
+        s.target_m,
         inner=inner.diagram(),
         frame_rate=rate,
         latency=latency,
     )
-    t_fl = sim.simulate(fl, p["horizon_s"], p["dt_s"], **timing)
+    t_fl = sim.simulate(fl, s.horizon_s, s.dt_s, **timing)
 
-    label = {"phi_deg": p["phi_deg"], "d_deg": p["d_deg"]}
+    phi_deg, d_deg = _degrees(s)
+    label = {"phi_deg": phi_deg, "d_deg": d_deg}
     runs = [
         {
             "method": "model_linearization",
             "zeta": z,
             **label,
-            **camera_run_metrics(t_ml, b, p["target_m"]),
+            **camera_run_metrics(t_ml, b, s.target_m),
         }
-        for b, z in enumerate(p["zetas"])
+        for b, z in enumerate(s.zetas)
     ]
     runs.append(
         {
             "method": "feedback_linearization",
             "zeta": None,
             **label,
-            **camera_run_metrics(t_fl, 0, p["target_m"]),
+            **camera_run_metrics(t_fl, 0, s.target_m),
         }
     )
-    n0 = len(p["zetas"])
+    n0 = len(s.zetas)
     sweep = [
-        {"zeta": z, **camera_run_metrics(t_ml, n0 + i, p["target_m"])}
-        for i, z in enumerate(p["zeta_sweep"])
+        {"zeta": z, **camera_run_metrics(t_ml, n0 + i, s.target_m)}
+        for i, z in enumerate(s.zeta_sweep)
     ]
-    noise = _noise_variant(p, inner)
+    noise = _noise_variant(s, inner)
     metrics: dict[str, Any] = {
         "runs": runs,
-        "zeta_opt": best_zeta(sweep, p["zeta_opt_max_overshoot_pct"]),
+        "zeta_opt": best_zeta(sweep, s.zeta_opt_max_overshoot_pct),
         "zeta_sweep": [
             {k: r[k] for k in ("zeta", "overshoot_pct", "settling_time_s", "stable")}
             for r in sweep
@@ -204,53 +214,51 @@ def run_case(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
         "noise_runs": noise["runs"],
         "mode": t_ml.mode,
         "noise_mode": "sampled",
-        "dt_s": p["dt_s"],
+        "dt_s": s.dt_s,
     }
     if inner.kind != "designed":  # the registered cases keep their metrics' keys
         metrics["inner_loop"] = {**inner.describe(), "engine": t_ml.engine}
     if latency:
         metrics["latency_frames"] = latency
         metrics["latency_s"] = latency / rate
-    figures = {"": _plot_case(t_ml, t_fl, p), "noise": noise["figure"]}
+    figures = {"": _plot_case(t_ml, t_fl, s), "noise": noise["figure"]}
     if scenario_id in ("fig16", "fig17"):
-        figures["zeta"] = _plot_zeta(sweep, metrics["zeta_opt"], p)
+        figures["zeta"] = _plot_zeta(sweep, metrics["zeta_opt"], s)
     if scenario_id == "fig16":
-        margins, fig = _margins(p)
+        margins, fig = _margins(s)
         metrics["margins"] = margins
         figures["margins"] = fig
     return ScenarioResult(metrics, figures)
 
 
-def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
+def _noise_variant(s: CameraAdjustmentSpec, inner: SisoInner) -> dict[str, Any]:
     """Noisy runs beside noise-free twins (same sampling and latency) in one batch.
 
     The std of the noisy run minus its twin over the last window is the noise-induced
     fluctuation alone, free of whatever transient the step leaves.
     """
-    grid = [(z, m) for m in p["noise_frames"] for z in p["noise_zetas"]]
+    grid = [(z, m) for m in s.noise_study_frames for z in s.noise_zetas]
     n = len(grid)
     zetas = np.array([g[0] for g in grid] * 2)
     frames = np.array([g[1] for g in grid] * 2, dtype=float)
-    frame_noise_m = np.r_[np.full(n, p["frame_noise_m"]), np.zeros(n)]
-    loop = ModelLinearizationDesign(mapping_arm(p, 2 * n), p["wn_rad_s"], zetas, p["target_m"])
+    frame_noise_m = np.r_[np.full(n, s.frame_noise_m), np.zeros(n)]
+    loop = ModelLinearizationDesign(_arm(s, 2 * n), s.wn_rad_s, zetas, s.target_m)
     cam = averaged_model_linearization_diagram(
         loop,
-        p["noise_frame_rate_hz"],
+        s.frame_rate_hz,
         frames,
         frame_noise_m,
         inner=inner.diagram(),
-        latency=p["latency_frames"],
+        latency=s.latency_frames,
     )
     # one stream per run (the noise-free twins draw too, scaled by frame_noise_m = 0)
-    seeds = np.random.SeedSequence(p["seed"]).generate_state(2 * n).astype(np.int64)
-    traj = sim.simulate(
-        cam, p["noise_horizon_s"], p["dt_s"], output_dt=p["output_dt_s"], seed=seeds
-    )
-    window = traj.t >= p["noise_horizon_s"] - p["noise_window_s"]
+    seeds = np.random.SeedSequence(s.seed).generate_state(2 * n).astype(np.int64)
+    traj = sim.simulate(cam, s.noise_horizon_s, s.dt_s, output_dt=s.output_dt_s, seed=seeds)
+    window = traj.t >= s.noise_horizon_s - s.noise_window_s
     u = traj.outputs["u"]
     runs = []
     for b, (z, m) in enumerate(grid):
-        clean = camera_run_metrics(traj, n + b, p["target_m"])
+        clean = camera_run_metrics(traj, n + b, s.target_m)
         stable = bool(traj.stable[b]) and clean["stable"]
         left = (
             bool(np.any(traj.outputs["in_view"][b][traj.valid()[b]] < 0.5)) or clean["left_view"]
@@ -260,23 +268,23 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
             {
                 "zeta": z,
                 "frames": m,
-                "frame_noise_m": p["frame_noise_m"],
-                "frame_rate_hz": p["noise_frame_rate_hz"],
-                "measurement_std_m": p["frame_noise_m"] / np.sqrt(m),
-                "averaging_latency_s": m / (2.0 * p["noise_frame_rate_hz"]),
+                "frame_noise_m": s.frame_noise_m,
+                "frame_rate_hz": s.frame_rate_hz,
+                "measurement_std_m": s.frame_noise_m / np.sqrt(m),
+                "averaging_latency_s": m / (2.0 * s.frame_rate_hz),
                 "steady_std_m": float(np.std(u[b, window] - u[n + b, window])) if ok else None,
                 "noise_free_settled": clean["settled"],
                 "noise_free_overshoot_pct": clean["overshoot_pct"],
                 "noise_free_settling_time_s": clean["settling_time_s"],
                 "stable": stable,
                 "left_view": left,
-                "seed": p["seed"],
+                "seed": s.seed,
             }
         )
     fig, ax = figure(1, height=3.0)
-    for i, m in enumerate(p["noise_frames"]):
+    for i, m in enumerate(s.noise_study_frames):
         rows = [r for r in runs if r["frames"] == m and r["steady_std_m"] is not None]
-        std_um = p["frame_noise_m"] / np.sqrt(m) * 1e6
+        std_um = s.frame_noise_m / np.sqrt(m) * 1e6
         fmt, color = line_format(i)
         ax[0].plot(
             [r["zeta"] for r in rows],
@@ -288,7 +296,7 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     ax[0].set_xlabel("zeta")
     ax[0].set_ylabel("steady-state std of u_R (um)")
     ax[0].set_title(
-        f"noisy camera: {p['noise_frame_rate_hz']:g} Hz frames, average of M (sampled-data)",
+        f"noisy camera: {s.frame_rate_hz:g} Hz frames, average of M (sampled-data)",
         fontsize=9,
     )
     ax[0].legend(fontsize=7)
@@ -297,15 +305,20 @@ def _noise_variant(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     return {"runs": runs, "figure": fig}
 
 
-def _label(p: Mapping[str, Any]) -> str:
-    fig = p["figure"]
+def _degrees(s: CameraAdjustmentSpec) -> tuple[float, float]:
+    """phi and d in degrees, as the metrics and the titles give them (the file's values)."""
+    return in_file_unit(s.phi_rad, "deg"), in_file_unit(s.d_rad, "deg")
+
+
+def _label(s: CameraAdjustmentSpec) -> str:
+    fig = s.figure
     return f"Figure {fig}" if isinstance(fig, int) else str(fig)
 
 
-def _plot_case(t_ml: Trajectory, t_fl: Trajectory, p: Mapping[str, Any]):
+def _plot_case(t_ml: Trajectory, t_fl: Trajectory, s: CameraAdjustmentSpec):
     fig, ax = figure(1, height=3.6)
     a = ax[0]
-    for b, z in enumerate(p["zetas"]):
+    for b, z in enumerate(s.zetas):
         valid = t_ml.valid()[b]
         a.plot(
             t_ml.t[valid],
@@ -318,20 +331,21 @@ def _plot_case(t_ml: Trajectory, t_fl: Trajectory, p: Mapping[str, Any]):
     if not t_fl.stable[0]:
         fl_label += f" (unstable, diverged at {t_fl.diverged_at[0]:.3f} s)"
     a.plot(t_fl.t[valid], t_fl.outputs["u"][0, valid] * 1e3, "k--", label=fl_label)
-    a.axhline(p["target_m"] * 1e3, color="k", lw=0.6)
+    a.axhline(s.target_m * 1e3, color="k", lw=0.6)
     a.set_xlabel("time (s)")
     a.set_ylabel("u_R (mm on the image plane)")
     u0 = t_ml.outputs["u"][0, 0]
     span = max(abs(u0), 1e-6) * 1e3
     a.set_ylim(-1.6 * span, 1.6 * span)
-    a.set_title(f"{_label(p)}: phi = {p['phi_deg']:g} deg, d = {p['d_deg']:g} deg", fontsize=9)
+    phi_deg, d_deg = _degrees(s)
+    a.set_title(f"{_label(s)}: phi = {phi_deg:g} deg, d = {d_deg:g} deg", fontsize=9)
     a.legend(fontsize=7, ncol=2)
     a.grid(alpha=0.3)
     fig.tight_layout()
     return fig
 
 
-def _plot_zeta(sweep, zeta_opt, p):
+def _plot_zeta(sweep, zeta_opt, s: CameraAdjustmentSpec):
     fig, ax = figure(2, height=2.4)
     z = [r["zeta"] for r in sweep]
     ax[0].plot(
@@ -347,7 +361,7 @@ def _plot_zeta(sweep, zeta_opt, p):
         "o-",
         ms=3,
     )
-    ax[1].axhline(p["zeta_opt_max_overshoot_pct"], color="k", lw=0.6, ls="--")
+    ax[1].axhline(s.zeta_opt_max_overshoot_pct, color="k", lw=0.6, ls="--")
     ax[1].set_ylabel("overshoot (%)")
     ax[1].set_xlabel("zeta")
     for a in ax:
@@ -355,17 +369,17 @@ def _plot_zeta(sweep, zeta_opt, p):
             a.axvline(zeta_opt, color="r", lw=0.8, label=f"zeta_opt = {zeta_opt:g}")
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7)
-    ax[0].set_title(f"{_label(p)}: zeta sweep (model linearization)", fontsize=9)
+    ax[0].set_title(f"{_label(s)}: zeta sweep (model linearization)", fontsize=9)
     fig.tight_layout()
     return fig
 
 
-def _margins(p: Mapping[str, Any]) -> tuple[dict[str, Any], Any]:
+def _margins(s: CameraAdjustmentSpec) -> tuple[dict[str, Any], Any]:
     """Margins of the linear design at zeta = 1, and robust stability over the camera gain."""
-    phi = p["phi_deg"] * _DEG
-    C1 = youla.camera_linearization_gain(p["fu_m"], phi)
-    G = model_linearization_controller(C1, p["tau_in_s"], p["wn_rad_s"], 1.0)
-    P = youla.camera_linearized_plant(C1, p["tau_in_s"])
+    phi = s.phi_rad
+    C1 = youla.camera_linearization_gain(s.fu_m, phi)
+    G = model_linearization_controller(C1, s.tau_in_s, s.wn_rad_s, 1.0)
+    P = youla.camera_linearized_plant(C1, s.tau_in_s)
     L = G * P
     gm, pm, _sm, _w_phase, w_gain, _w_sm = ct.stability_margins(L)
     w = np.logspace(-1, 4, 2000)
@@ -374,7 +388,7 @@ def _margins(p: Mapping[str, Any]) -> tuple[dict[str, Any], Any]:
     S_peak = float(np.max(np.abs(S(1j * w))))
     T_peak = float(np.max(np.abs(T(1j * w))))
     # the true local gain fu / cos^2(theta) over the field of view, relative to C1
-    half = p["angle_of_view_deg"] * _DEG / 2
+    half = s.angle_of_view_rad / 2
     k_min, k_max = np.cos(phi) ** 2, np.cos(phi) ** 2 / np.cos(half) ** 2
     ks = np.linspace(k_min, k_max, 200)
     max_pole = [float(np.max(ct.feedback(k * L, 1).poles().real)) for k in ks]
@@ -395,7 +409,7 @@ def _margins(p: Mapping[str, Any]) -> tuple[dict[str, Any], Any]:
     ax[0].axhline(1.0, color="k", lw=0.6)
     ax[0].set_ylabel("|L(jw)|")
     ax[0].set_title(
-        f"linear design, phi = {p['phi_deg']:g} deg, zeta = 1: PM = {pm:.1f} deg, "
+        f"linear design, phi = {_degrees(s)[0]:g} deg, zeta = 1: PM = {pm:.1f} deg, "
         f"|S|max = {S_peak:.2f}, |T|max = {T_peak:.2f}",
         fontsize=9,
     )
@@ -426,7 +440,7 @@ def _make(case_id: str, case: dict[str, Any]) -> None:
     params = {**COMMON, **case}
 
     def run(p: Mapping[str, Any]) -> ScenarioResult:
-        return run_case(p, case_id)
+        return run_case(CameraAdjustmentSpec.from_mapping(p), case_id)
 
     register(
         case_id,

@@ -21,7 +21,7 @@ import math
 from typing import Any
 
 from servocell.cell.model import STAGES, Cell
-from servocell.cell.scene import angle_of_view, in_file_unit
+from servocell.cell.scene import angle_of_view, in_file_unit, on_grid, sampled_step
 from servocell.cell.specs import StageSpec
 from servocell.cell.stage_specs import STAGE_SPECS
 
@@ -144,26 +144,6 @@ for _stage, _unused in UNUSED.items():
             _unused[_other] = f"the study settings of the {_other} stage"
 
 
-def sampled_step(frame_rate_hz: float, dt_max: float) -> tuple[float, float]:
-    """Integration step and output step (s) for a camera at ``frame_rate_hz``.
-
-    The output step is the frame period split into the whole number of parts
-    nearest 1 ms (at least one); the integration step splits the output step into
-    the fewest parts no longer than ``dt_max``. So every frame falls on a step and
-    on an output sample: 50 and 100 Hz give the paper's 1 ms / 0.5 ms, 30 Hz gives
-    1.0101 ms / 0.3367 ms.
-    """
-    period = 1.0 / frame_rate_hz
-    out = period / max(1, round(period / 1e-3))
-    return out / max(1, math.ceil(out / dt_max - 1e-9)), out
-
-
-def on_grid(horizon_s: float, step_s: float) -> float:
-    """``horizon_s`` rounded up to a whole number of ``step_s`` (unchanged if it is one)."""
-    n = math.ceil(horizon_s / step_s - 1e-9)
-    return horizon_s if math.isclose(n * step_s, horizon_s, rel_tol=1e-12) else n * step_s
-
-
 def _deg(x: float) -> float:
     return in_file_unit(x, "deg")
 
@@ -207,29 +187,6 @@ def _siso_joint(cell: Cell, robot, field: str, hold: tuple[float, ...]) -> dict[
     }
 
 
-def _camera_adjustment(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import camera_adjustment
-
-    c = cell.camera_adjustment
-    joint = c.inner_loop == "joint"
-    return {
-        **camera_adjustment.COMMON,
-        **_siso(cell, c, camera_adjustment.COMMON["dt_s"]),
-        **(
-            _siso_joint(cell, cell.camera_robot, "camera_robot.model", cell.camera_robot.home_rad)
-            if joint
-            else {}
-        ),
-        "phi_deg": _deg(c.phi_rad),
-        "d_deg": _deg(c.d_rad),
-        "figure": f"{cell.name} (user configuration)",
-        "tau_out_s": c.tau_out_s,
-        "zeta_sweep": list(c.zeta_sweep),
-        "noise_zetas": sorted(set(c.zetas))[:3],
-        "noise_window_s": min(2.0, c.horizon_s),
-    }
-
-
 def _tool_manipulation(cell: Cell) -> dict[str, Any]:
     from servocell.scenarios import tool_manipulation
     from servocell.scenarios.siso_inner import TOOL_HOLD_DEG
@@ -256,7 +213,6 @@ def _tool_manipulation(cell: Cell) -> dict[str, Any]:
 
 
 _BUILDERS = {
-    "camera_adjustment": _camera_adjustment,
     "tool_manipulation": _tool_manipulation,
     **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
 }
