@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import math
 import string
 import tomllib
 from pathlib import Path
@@ -255,7 +256,7 @@ def test_every_stage_dispatches_with_the_configured_parameters(monkeypatch):
     assert seen["camera_adjustment"]["fu_m"] == 3e-3 and seen["camera_adjustment"]["seed"] == 5
     assert seen["camera_adjustment"]["tau_in_s"] == 0.02
     assert seen["camera_adjustment"]["frame_rate_hz"] == 30.0
-    assert seen["tool_manipulation"]["q_v_deg"] == -30.0
+    assert seen["tool_manipulation"]["q_v_rad"] == pytest.approx(math.radians(-30.0), rel=1e-15)
     assert seen["tool_manipulation"]["wn_rad_s"] == 12.0
     assert seen["vs_6dof"]["frames_averaged"] == 8 and seen["vs_6dof"]["seed"] == 5
     assert seen["vs_6dof"]["stage3_offset_m"] == list(cfg.vs_6dof.stage3_offset_m)

@@ -18,7 +18,7 @@ from servocell.cell.scene import in_file_unit
 from servocell.config import ConfigError
 from servocell.errors import Described, InputError, ServocellError
 from servocell.pipeline.scene import cell_scene
-from servocell.scenarios.cell_stages import stage_params, stage_spec
+from servocell.scenarios.cell_stages import stage_spec
 
 __all__ = [
     "MAX_FRAMES_PER_MEASUREMENT",
@@ -111,14 +111,11 @@ def load_robot(cell: Cell, which: str):
 
 def _check_siso_joint(cell: Cell, stage: str) -> None:
     """The robot a SISO stage's real joint turns loads, and holds its pose within limits."""
-    from servocell.scenarios.siso_inner import mapping_inner, spec_inner
+    from servocell.scenarios.siso_inner import spec_inner
 
     load_robot(cell, "camera" if stage == "camera_adjustment" else "tool")
     try:
-        if stage == "camera_adjustment":
-            spec_inner(stage_spec(cell, stage))
-        else:
-            mapping_inner(stage_params(cell, stage))
+        spec_inner(stage_spec(cell, stage))
     except InputError as err:
         raise ConfigError(err.field, err.expected, err.got) from None
 

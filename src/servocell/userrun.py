@@ -5,9 +5,9 @@ Each stage of the :class:`~servocell.cell.Cell` becomes an unregistered
 as the paper's scenarios, on what :func:`servocell.scenarios.cell_stages.stage_spec`
 builds from the cell (the 6-DOF stages on :func:`servocell.pipeline.scene.cell_scene`), so
 the outputs (figures, ``metrics.json`` under ``<name>-<stage>``, the report) have the
-same shape. A stage with a typed spec (:data:`servocell.cell.stage_specs.STAGE_SPECS`)
-records the spec's :meth:`~servocell.cell.specs.StageSpec.as_record` as its parameters
-and runs on the spec rebuilt from them; the tool stage takes the flat mapping.
+same shape. Every stage runs on its typed spec (:data:`servocell.cell.stage_specs.STAGE_SPECS`):
+it records the spec's :meth:`~servocell.cell.specs.StageSpec.as_record` as its
+parameters and runs on the spec rebuilt from them.
 :func:`preflight` runs every check that needs the models before any stage runs or
 anything is written, the reach of every pose a 6-DOF stage solves for included.
 
@@ -60,8 +60,8 @@ def _unused(stage: str, cell: Cell) -> dict[str, str]:
     out = dict(UNUSED[stage])
     if stage in SISO_STAGES and getattr(cell, stage).inner_loop == "joint":
         robot = "camera_robot" if stage == "camera_adjustment" else "tool_robot"
-        # scenarios.cell_stages._siso_joint: the robot's model, payload, limits (and the camera
-        # robot's home) and the link mass error
+        # the specs' inner_* fields: the robot's model, flange, payload, limits (and the
+        # camera robot's home) and the link mass error
         out.pop(robot, None)
         out.pop("disturbances", None)
         for f in dataclasses.fields(type(getattr(cell, robot))):
@@ -179,34 +179,30 @@ def failed_stages(metrics: Mapping[str, Any], ids: Iterable[str]) -> dict[str, s
 
 
 def _runner(stage: str, sid: str, cell: Cell, scene: Callable[[], Any], figures: bool = True):
-    spec_type = STAGE_SPECS.get(stage)
+    spec_type = STAGE_SPECS[stage]
 
     def run(params: Mapping[str, Any]):
-        if spec_type is not None:  # the recorded parameters are the spec's record
-            spec = spec_type.from_mapping(params)
-            if stage == "pipeline":
-                return pipeline.run_on(
-                    spec,
-                    scene(),
-                    cell_name=cell.name,
-                    tail_fraction=TAIL_FRACTION,
-                    replay=figures,
-                    figures=figures,
-                )
-            if stage == "iso9283":
-                return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
-            if stage == "vs_6dof":
-                from servocell.scenarios import vs_6dof
+        spec = spec_type.from_mapping(params)  # the recorded parameters are the spec's record
+        if stage == "pipeline":
+            return pipeline.run_on(
+                spec,
+                scene(),
+                cell_name=cell.name,
+                tail_fraction=TAIL_FRACTION,
+                replay=figures,
+                figures=figures,
+            )
+        if stage == "iso9283":
+            return iso9283.run_on(spec, scene(), cell_name=cell.name, replay=figures)
+        if stage == "vs_6dof":
+            from servocell.scenarios import vs_6dof
 
-                return vs_6dof.compare_laws(spec, scene=scene(), replay=figures)
-            if stage == "camera_adjustment":
-                return camera_adjustment.run_case(spec, sid)
-            return joint_loop_robot.run_joint_loop(spec)
-        # the figures' titles name the user's cell (not a key of the recorded parameters)
-        p = {**params, "cell_name": cell.name, "tail_fraction": TAIL_FRACTION}
+            return vs_6dof.compare_laws(spec, scene=scene(), replay=figures)
+        if stage == "camera_adjustment":
+            return camera_adjustment.run_case(spec, sid)
         if stage == "tool_manipulation":
-            return tool_manipulation.run_tool(p, sid)
-        raise AssertionError(f"no runner for stage {stage!r}")
+            return tool_manipulation.run_tool(spec, sid)
+        return joint_loop_robot.run_joint_loop(spec)
 
     if figures and stage == next((s for s in cell.stages if s in SIX_DOF_STAGES), None):
         from servocell.pipeline.layout_figure import with_layout  # the first 6-DOF stage draws it
@@ -290,7 +286,6 @@ _JOINT_BUILD_S = 30.0
 
 def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     """(integration steps, batch) of each simulation a stage runs."""
-    p = stage_params(cell, stage)
     if stage == "joint_loop":
         j = stage_spec(cell, stage)
         horizons = [j.horizon_s, j.horizon_s, j.quintic_horizon_s]
@@ -302,10 +297,10 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
         noise = len(c.noise_study_frames) * len(c.noise_zetas)
         return [(c.horizon_s / dt, n)] * 2 + [(c.noise_horizon_s / dt, noise)]
     if stage == "tool_manipulation":
-        dt = p["dt_s"]
-        runs = len(p["zetas"]) * len(p["controllers"])
-        noise = len(p["noise_frames"]) * len(p["controllers"])
-        return [(p["horizon_s"] / dt, runs), (p["noise_horizon_s"] / dt, noise)]
+        t = stage_spec(cell, stage)
+        runs = len(t.zetas) * len(t.controllers)
+        noise = len(t.noise_study_frames) * len(t.controllers)
+        return [(t.horizon_s / t.dt_s, runs), (t.noise_horizon_s / t.dt_s, noise)]
     if stage == "vs_6dof":
         v = stage_spec(cell, stage)
         return [(v.horizon_s / v.dt_s, 24)] * 2

@@ -37,7 +37,7 @@ from servocell.cell import Cell
 from servocell.cell import model as m
 from servocell.cell.model import STAGES
 from servocell.cell.quantity import to_si
-from servocell.cell.stage_specs import CameraAdjustmentSpec, JointLoopSpec
+from servocell.cell.stage_specs import CameraAdjustmentSpec, JointLoopSpec, ToolManipulationSpec
 from servocell.config import check_cell, parse_cell
 from servocell.config.fields import fields
 from servocell.config.file import to_file_dict, with_files
@@ -250,7 +250,9 @@ def _run_siso(stage: str, p: dict[str, Any]) -> dict:
             CameraAdjustmentSpec.from_mapping(p), "cell-camera-adjustment"
         )
     else:
-        r = tool_manipulation.run_tool(p, "cell-tool-manipulation")
+        r = tool_manipulation.run_tool(
+            ToolManipulationSpec.from_mapping(p), "cell-tool-manipulation"
+        )
     plt.close("all")
     return r.metrics
 

@@ -167,6 +167,21 @@ READ_WHEN = {
         0.05,
         {"camera_adjustment.inner_loop": "joint"},
     ),
+    ("tool_manipulation", "camera.resolution_px"): (
+        "camera.resolution_px",
+        (640, 480),
+        {"camera.pixel_pitch_m": 5e-6},
+    ),
+    ("tool_manipulation", "tool_robot"): (
+        "tool_robot.payload_kg",
+        3.5,
+        {"tool_manipulation.inner_loop": "joint"},
+    ),
+    ("tool_manipulation", "disturbances"): (
+        "disturbances.link_mass_error",
+        0.05,
+        {"tool_manipulation.inner_loop": "joint"},
+    ),
 }
 
 

@@ -59,12 +59,11 @@ def _run(stage: str, inner: str = "designed", error: float = 0.1) -> dict:
         cell = Cell().replace(
             **SMALL, **{f"{stage}.inner_loop": inner, "disturbances.link_mass_error": error}
         )
+        spec = stage_spec(cell, stage)
         if stage == "camera_adjustment":
-            spec = stage_spec(cell, stage)
             _RUNS[key] = camera_adjustment.run_case(spec, "cell-camera-adjustment").metrics
         else:
-            p = stage_params(cell, stage)
-            _RUNS[key] = tool_manipulation.run_tool(p, "cell-tool-manipulation").metrics
+            _RUNS[key] = tool_manipulation.run_tool(spec, "cell-tool-manipulation").metrics
     return _RUNS[key]
 
 
@@ -148,10 +147,11 @@ def test_the_default_cell_runs_the_designed_t_in_and_says_so():
     assert on.inner_hold_rad == Cell().camera_robot.home_rad
     joint = Cell().replace(**{"tool_manipulation.inner_loop": "joint"})
     q = stage_params(joint, "tool_manipulation")
-    assert q["inner_robot"] == "irb4600" and q["inner_robot_field"] == "tool_robot.model"
+    assert q["inner_model"] == "irb4600" and q["inner_robot_field"] == "tool_robot.model"
+    assert q["inner_hold_rad"] == [0.0, 0.0, 0.0, 0.0, math.radians(30.0), 0.0]
     from servocell.report.user import params_table
 
-    assert "inner_loop" in params_table(q) and "inner_hold_deg" in params_table(q)
+    assert "inner_loop" in params_table(q) and "inner_hold_rad" in params_table(q)
     stages = {"stages": ("camera_adjustment", "tool_manipulation")}
     over_joint = Cell().replace(**stages, **{f"{s}.inner_loop": "joint" for s in STAGES})
     assert run_cost(over_joint).seconds > run_cost(Cell().replace(**stages)).seconds + 60

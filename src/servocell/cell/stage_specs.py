@@ -8,9 +8,6 @@ user's cell; the paper's registered scenarios build theirs from their flat
 parameters (:meth:`~servocell.cell.specs.StageSpec.from_mapping`); ``manifest.json``
 records :meth:`~servocell.cell.specs.StageSpec.as_record`.
 
-Stages not listed in :data:`STAGE_SPECS` still take the flat mapping of
-:func:`servocell.scenarios.cell_stages.stage_params`.
-
 The SISO stages' real-joint option (``inner_loop = "joint"``) reads the robot's
 fields into the spec's ``inner_*`` fields; with the designed ``T_in`` they are
 ``None`` (the stage reads no robot).
@@ -32,6 +29,7 @@ __all__ = [
     "Iso9283Spec",
     "JointLoopSpec",
     "PipelineSpec",
+    "ToolManipulationSpec",
     "VS6DofSpec",
 ]
 
@@ -189,10 +187,101 @@ class VS6DofSpec(StageSpec):
 
 _SISO_GRID = "sampled_step(camera.frame_rate_hz, DT_MAX_S): every frame on a step and an output"
 _JOINT_ONLY = "inner_loop = 'joint' only (None: the designed T_in reads no robot)"
+#: The registered SISO scenarios' keys for the fields.
+_SISO_ALIASES = {
+    "noise_frame_rate_hz": "frame_rate_hz",
+    "noise_frames": "noise_study_frames",
+    "inner_robot": "inner_model",
+}
+
+
+def _angle_of_view_field():
+    return from_cell(
+        "camera.angle_of_view_rad",
+        "camera.pixel_pitch_m",
+        "camera.resolution_px",
+        "camera.fu_m",
+        why="given, or from the pixel pitch and the width (cell.scene.angle_of_view)",
+    )
+
+
+def _horizon_field(stage: str):
+    return from_cell(
+        f"{stage}.horizon_s",
+        "camera.frame_rate_hz",
+        why="rounded up to whole output samples (cell.scene.on_grid)",
+    )
+
+
+def _noise_horizon_field(stage: str):
+    return from_cell(
+        f"{stage}.horizon_s",
+        "camera.frame_rate_hz",
+        why="the noise study runs 1 s longer, on the output grid",
+    )
+
+
+def _title_field(more: str = ""):
+    return from_cell(
+        "name",
+        why="the figures' title: the cell's name (a paper figure's number when registered)" + more,
+    )
+
+
+def _link_mass_error_field():
+    return from_cell("disturbances.link_mass_error", why=_JOINT_ONLY, default=None)
+
+
+def _siso_derived(cell: Cell, study, dt_max: float) -> dict[str, object]:
+    """What the SISO stages derive alike: the angle of view and the time grid."""
+    dt, out = sampled_step(cell.camera.frame_rate_hz, dt_max)
+    return {
+        "angle_of_view_rad": angle_of_view(cell.camera),
+        "horizon_s": on_grid(study.horizon_s, out),
+        "dt_s": dt,
+        "output_dt_s": out,
+        "noise_horizon_s": on_grid(study.horizon_s + 1.0, out),
+        "figure": f"{cell.name} (user configuration)",
+    }
+
+
+def _siso_joint(cell: Cell, robot, hold: tuple[float, ...]) -> dict[str, object]:
+    """The ``inner_*`` fields of a SISO stage turning ``robot``'s joint 1, the rest at ``hold``."""
+    return {
+        "inner_model": robot.model,
+        "inner_flange_link": robot.flange_link,
+        "inner_payload_kg": robot.payload_kg,
+        "inner_hold_rad": hold,
+        "inner_joint_limits_rad": robot.joint_limits_rad,
+        "link_mass_error": cell.disturbances.link_mass_error,
+    }
 
 
 @dataclass(frozen=True)
-class CameraAdjustmentSpec(StageSpec):
+class _SisoSpec(StageSpec):
+    """The fields both SISO stages read alike: the camera, the loop, the seed."""
+
+    ALIASES: ClassVar = _SISO_ALIASES
+    #: The longest integration step (s), shrunk to divide the frame period.
+    DT_MAX_S: ClassVar[float] = 5e-4
+
+    seed: int = from_cell("seed")
+    fu_m: float = from_cell("camera.fu_m")
+    angle_of_view_rad: float = _angle_of_view_field()
+    frame_rate_hz: float = from_cell("camera.frame_rate_hz")
+    frame_noise_m: float = from_cell("camera.frame_noise_m")
+    latency_frames: int = from_cell("camera.latency_frames")
+    tau_in_s: float = from_cell("control.tau_in_s")
+    wn_rad_s: float = from_cell("control.wn_rad_s")
+
+
+def _inner_field(robot: str, name: str, more: str = "") -> object:
+    """A SISO stage's ``inner_*`` field from ``robot``'s ``name`` (``None`` unless joint)."""
+    return from_cell(f"{robot}.{name}", why=_JOINT_ONLY + more, default=None)
+
+
+@dataclass(frozen=True)
+class CameraAdjustmentSpec(_SisoSpec):
     """Stage ``camera_adjustment``: the SISO camera adjustment of Section 6 (Figures 15-19).
 
     Also the registered ``fig16`` to ``fig19`` (their flat parameters keep the file's
@@ -201,28 +290,7 @@ class CameraAdjustmentSpec(StageSpec):
     """
 
     STAGE: ClassVar[str] = "camera_adjustment"
-    ALIASES: ClassVar = {
-        "noise_frame_rate_hz": "frame_rate_hz",
-        "noise_frames": "noise_study_frames",
-        "inner_robot": "inner_model",
-    }
-    #: The longest integration step (s), shrunk to divide the frame period.
-    DT_MAX_S: ClassVar[float] = 5e-4
 
-    seed: int = from_cell("seed")
-    fu_m: float = from_cell("camera.fu_m")
-    angle_of_view_rad: float = from_cell(
-        "camera.angle_of_view_rad",
-        "camera.pixel_pitch_m",
-        "camera.resolution_px",
-        "camera.fu_m",
-        why="given, or from the pixel pitch and the width (cell.scene.angle_of_view)",
-    )
-    frame_rate_hz: float = from_cell("camera.frame_rate_hz")
-    frame_noise_m: float = from_cell("camera.frame_noise_m")
-    latency_frames: int = from_cell("camera.latency_frames")
-    tau_in_s: float = from_cell("control.tau_in_s")
-    wn_rad_s: float = from_cell("control.wn_rad_s")
     phi_rad: float = from_cell("camera_adjustment.phi_rad")
     d_rad: float = from_cell("camera_adjustment.d_rad")
     tau_out_s: float = from_cell("camera_adjustment.tau_out_s")
@@ -230,18 +298,10 @@ class CameraAdjustmentSpec(StageSpec):
     zeta_sweep: tuple[float, ...] = from_cell("camera_adjustment.zeta_sweep")
     noise_study_frames: tuple[int, ...] = from_cell("camera_adjustment.noise_study_frames")
     inner_loop: str = from_cell("camera_adjustment.inner_loop")
-    horizon_s: float = from_cell(
-        "camera_adjustment.horizon_s",
-        "camera.frame_rate_hz",
-        why="rounded up to whole output samples (cell.scene.on_grid)",
-    )
+    horizon_s: float = _horizon_field("camera_adjustment")
     dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
     output_dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
-    noise_horizon_s: float = from_cell(
-        "camera_adjustment.horizon_s",
-        "camera.frame_rate_hz",
-        why="the noise study runs 1 s longer, on the output grid",
-    )
+    noise_horizon_s: float = _noise_horizon_field("camera_adjustment")
     noise_window_s: float = from_cell(
         "camera_adjustment.horizon_s",
         why="the noise study's std over its last 2 s (the horizon, if shorter)",
@@ -249,9 +309,7 @@ class CameraAdjustmentSpec(StageSpec):
     noise_zetas: tuple[float, ...] = from_cell(
         "camera_adjustment.zetas", why="the noise study's dampings: the three smallest"
     )
-    figure: int | str = from_cell(
-        "name", why="the figures' title: the cell's name (a paper figure's number when registered)"
-    )
+    figure: int | str = _title_field()
     target_m: float = method("the SISO target: the image centre", 0.0)
     zeta_opt_max_overshoot_pct: float = method(
         "zeta_opt: the fastest settling among the runs overshooting at most this, %", 1.0
@@ -259,51 +317,95 @@ class CameraAdjustmentSpec(StageSpec):
     inner_robot_field: str = method(
         "the cell field the real joint's errors name", "camera_robot.model"
     )
-    inner_model: str | None = from_cell("camera_robot.model", why=_JOINT_ONLY, default=None)
-    inner_flange_link: str | None = from_cell(
-        "camera_robot.flange_link", why=_JOINT_ONLY, default=None
+    inner_model: str | None = _inner_field("camera_robot", "model")
+    inner_flange_link: str | None = _inner_field("camera_robot", "flange_link")
+    inner_payload_kg: float | None = _inner_field("camera_robot", "payload_kg")
+    inner_hold_rad: tuple[float, ...] | None = _inner_field(
+        "camera_robot", "home_rad", "; the other joints held at home"
     )
-    inner_payload_kg: float | None = from_cell(
-        "camera_robot.payload_kg", why=_JOINT_ONLY, default=None
+    inner_joint_limits_rad: tuple[tuple[float, float], ...] | None = _inner_field(
+        "camera_robot", "joint_limits_rad"
     )
-    inner_hold_rad: tuple[float, ...] | None = from_cell(
-        "camera_robot.home_rad", why=_JOINT_ONLY + "; the other joints held at home", default=None
-    )
-    inner_joint_limits_rad: tuple[tuple[float, float], ...] | None = from_cell(
-        "camera_robot.joint_limits_rad", why=_JOINT_ONLY, default=None
-    )
-    link_mass_error: float | None = from_cell(
-        "disturbances.link_mass_error", why=_JOINT_ONLY, default=None
-    )
+    link_mass_error: float | None = _link_mass_error_field()
 
     @classmethod
     def derived(cls, cell: Cell) -> dict[str, object]:
         """The angle of view, the time grid, the noise study's settings, the real joint's robot."""
-        c, cam = cell.camera_adjustment, cell.camera
-        dt, out = sampled_step(cam.frame_rate_hz, cls.DT_MAX_S)
-        robot = cell.camera_robot
-        joint = (
-            {
-                "inner_model": robot.model,
-                "inner_flange_link": robot.flange_link,
-                "inner_payload_kg": robot.payload_kg,
-                "inner_hold_rad": robot.home_rad,
-                "inner_joint_limits_rad": robot.joint_limits_rad,
-                "link_mass_error": cell.disturbances.link_mass_error,
-            }
-            if c.inner_loop == "joint"
-            else {}
-        )
+        c = cell.camera_adjustment
+        joint = c.inner_loop == "joint"
         return {
-            "angle_of_view_rad": angle_of_view(cam),
-            "horizon_s": on_grid(c.horizon_s, out),
-            "dt_s": dt,
-            "output_dt_s": out,
-            "noise_horizon_s": on_grid(c.horizon_s + 1.0, out),
+            **_siso_derived(cell, c, cls.DT_MAX_S),
             "noise_window_s": min(2.0, c.horizon_s),
             "noise_zetas": tuple(sorted(set(c.zetas))[:3]),
-            "figure": f"{cell.name} (user configuration)",
-            **joint,
+            **(_siso_joint(cell, cell.camera_robot, cell.camera_robot.home_rad) if joint else {}),
+        }
+
+
+@dataclass(frozen=True)
+class ToolManipulationSpec(_SisoSpec):
+    """Stage ``tool_manipulation``: the SISO tool manipulation of Section 7 (Figures 20-26).
+
+    Also the registered ``fig23`` and ``fig25`` (flat parameters in the file's
+    degrees, ``noise_frame_rate_hz`` and ``noise_frames``; ``fig23`` runs without
+    the noise study).
+    """
+
+    STAGE: ClassVar[str] = "tool_manipulation"
+    #: The tool robot's other joints with the real joint (it has no home field): upper
+    #: arm upright, forearm level, wrist bent 30 deg (the camera robot's default home).
+    HOLD_RAD: ClassVar[tuple[float, ...]] = radians(0.0, 0.0, 0.0, 0.0, 30.0, 0.0)
+
+    blend_time_s: float = from_cell("control.blend_time_s")
+    q_v_rad: float = from_cell("tool_manipulation.q_v_rad")
+    d_rad: float = from_cell("tool_manipulation.d_rad")
+    target_rad: float = from_cell("tool_manipulation.target_rad")
+    L_m: float = from_cell("tool_manipulation.L_m")
+    L_t_m: float = from_cell("tool_manipulation.L_t_m")
+    zetas: tuple[float, ...] = from_cell("tool_manipulation.zetas")
+    controllers: tuple[str, ...] = from_cell("tool_manipulation.controllers")
+    noise_study_frames: tuple[int, ...] = from_cell("tool_manipulation.noise_study_frames")
+    inner_loop: str = from_cell("tool_manipulation.inner_loop")
+    horizon_s: float = _horizon_field("tool_manipulation")
+    dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
+    output_dt_s: float = from_cell("camera.frame_rate_hz", why=_SISO_GRID)
+    noise_horizon_s: float = _noise_horizon_field("tool_manipulation")
+    noise_zeta: float = from_cell(
+        "tool_manipulation.zetas", why="the noise study's damping: the first"
+    )
+    figures: tuple[int | str, int | str] = _title_field(
+        "; the second figure, the tip's x (a paper figure's pair when registered)"
+    )
+    noise: bool = method("the noise study runs (the registered fig23 runs without it)", True)
+    q_m0_rad: float = method("the tool joint's start angle", 0.0)
+    observer_time_s: float = method(
+        "the switching controller's disturbance observer: its shortest time constant", 0.005
+    )
+    inner_robot_field: str = method(
+        "the cell field the real joint's errors name", "tool_robot.model"
+    )
+    inner_model: str | None = _inner_field("tool_robot", "model")
+    inner_flange_link: str | None = _inner_field("tool_robot", "flange_link")
+    inner_payload_kg: float | None = _inner_field("tool_robot", "payload_kg")
+    inner_hold_rad: tuple[float, ...] | None = method(
+        _JOINT_ONLY + "; the other joints held at HOLD_RAD", None
+    )
+    inner_joint_limits_rad: tuple[tuple[float, float], ...] | None = _inner_field(
+        "tool_robot", "joint_limits_rad"
+    )
+    link_mass_error: float | None = _link_mass_error_field()
+
+    @classmethod
+    def derived(cls, cell: Cell) -> dict[str, object]:
+        """The angle of view, the time grid, the noise study's damping, the real joint's robot."""
+        t = cell.tool_manipulation
+        joint = t.inner_loop == "joint"
+        derived = _siso_derived(cell, t, cls.DT_MAX_S)
+        title = derived.pop("figure")
+        return {
+            **derived,
+            "figures": (title, "tip-x"),
+            "noise_zeta": t.zetas[0],
+            **(_siso_joint(cell, cell.tool_robot, cls.HOLD_RAD) if joint else {}),
         }
 
 
@@ -314,4 +416,5 @@ STAGE_SPECS: dict[str, type[StageSpec]] = {
     "vs_6dof": VS6DofSpec,
     "iso9283": Iso9283Spec,
     "camera_adjustment": CameraAdjustmentSpec,
+    "tool_manipulation": ToolManipulationSpec,
 }

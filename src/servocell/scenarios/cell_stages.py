@@ -1,27 +1,26 @@
-"""Each stage's parameters from a :class:`~servocell.cell.model.Cell`.
+"""Each stage's spec from a :class:`~servocell.cell.model.Cell`, and what it leaves unread.
 
-The stages are the paper's scenarios run on the user's cell; their run functions
-take a flat parameter mapping (the one recorded in ``manifest.json`` and shown in
-the report). :func:`stage_params` builds it from the cell and nothing else: every
-value is a cell field (converted to the unit the run function takes) or a
-constant of the stage's method. :data:`UNUSED` lists, per stage, the cell sections
-and fields the stage does not read, with the reason; the field-coverage test
-checks both lists against the stages' outputs.
+The stages are the paper's scenarios run on the user's cell; each runs on its
+typed, frozen spec (:func:`stage_spec`, :mod:`servocell.cell.stage_specs`), whose
+flat record (:func:`stage_params`) ``manifest.json`` holds and the report shows.
+:data:`UNUSED` lists, per stage, the cell sections and fields the stage does not
+read, with the reason; the field-coverage test checks both against the stages'
+outputs.
 
-Sampled stages take their steps from the frame rate (:func:`sampled_step`), so any
-frame rate is a whole number of steps and output samples (a 30 Hz camera: output
-every 1.0101 ms, steps of 0.3367 ms); their horizons are rounded up to a whole
-number of output samples (:func:`on_grid`), and the parameters record the values
+Sampled stages take their steps from the frame rate
+(:func:`~servocell.cell.scene.sampled_step`, re-exported here), so any frame rate is
+a whole number of steps and output samples (a 30 Hz camera: output every 1.0101 ms,
+steps of 0.3367 ms); their horizons are rounded up to a whole number of output
+samples (:func:`~servocell.cell.scene.on_grid`), and the specs hold the values
 simulated.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from servocell.cell.model import STAGES, Cell
-from servocell.cell.scene import angle_of_view, in_file_unit, on_grid, sampled_step
+from servocell.cell.scene import on_grid, sampled_step
 from servocell.cell.specs import StageSpec
 from servocell.cell.stage_specs import STAGE_SPECS
 
@@ -144,92 +143,15 @@ for _stage, _unused in UNUSED.items():
             _unused[_other] = f"the study settings of the {_other} stage"
 
 
-def _deg(x: float) -> float:
-    return in_file_unit(x, "deg")
+def stage_spec(cell: Cell, stage: str) -> StageSpec:
+    """What ``stage`` runs on for ``cell``: its :class:`~servocell.cell.specs.StageSpec`.
 
-
-def _siso(cell: Cell, study, dt_max: float) -> dict[str, Any]:
-    """What the SISO camera and tool stages share: camera, loop, time grid, noise study."""
-    cam = cell.camera
-    dt, out_dt = sampled_step(cam.frame_rate_hz, dt_max)
-    return {
-        "fu_m": cam.fu_m,
-        "angle_of_view_deg": _deg(angle_of_view(cam)),
-        "tau_in_s": cell.control.tau_in_s,
-        "wn_rad_s": cell.control.wn_rad_s,
-        "horizon_s": on_grid(study.horizon_s, out_dt),
-        "dt_s": dt,
-        "output_dt_s": out_dt,
-        "zetas": list(study.zetas),
-        "frame_noise_m": cam.frame_noise_m,
-        "noise_frame_rate_hz": cam.frame_rate_hz,
-        "noise_frames": list(study.noise_study_frames),
-        "noise_horizon_s": on_grid(study.horizon_s + 1.0, out_dt),
-        "latency_frames": cam.latency_frames,
-        "seed": cell.seed,
-        "inner_loop": study.inner_loop,
-    }
-
-
-def _siso_joint(cell: Cell, robot, field: str, hold: tuple[float, ...]) -> dict[str, Any]:
-    """The robot a SISO stage's ``inner_loop = "joint"`` turns (scenarios.siso_inner)."""
-    limits = robot.joint_limits_rad
-    return {
-        "inner_robot": robot.model,
-        **({"inner_flange_link": robot.flange_link} if robot.flange_link is not None else {}),
-        "inner_robot_field": field,
-        "inner_payload_kg": robot.payload_kg,
-        "inner_hold_deg": [_deg(q) for q in hold],
-        "inner_joint_limits_deg": None
-        if limits is None
-        else [[_deg(a), _deg(b)] for a, b in limits],
-        "link_mass_error": cell.disturbances.link_mass_error,
-    }
-
-
-def _tool_manipulation(cell: Cell) -> dict[str, Any]:
-    from servocell.scenarios import tool_manipulation
-    from servocell.scenarios.siso_inner import TOOL_HOLD_DEG
-
-    t = cell.tool_manipulation
-    hold = tuple(math.radians(q) for q in TOOL_HOLD_DEG)
-    joint = t.inner_loop == "joint"
-    return {
-        **tool_manipulation.COMMON,
-        **tool_manipulation.NOISE,
-        **_siso(cell, t, tool_manipulation.COMMON["dt_s"]),
-        **(_siso_joint(cell, cell.tool_robot, "tool_robot.model", hold) if joint else {}),
-        "q_v_deg": _deg(t.q_v_rad),
-        "d_deg": _deg(t.d_rad),
-        "target_deg": _deg(t.target_rad),
-        "figures": [f"{cell.name} (user configuration)", "tip-x"],
-        "noise": True,
-        "L_m": t.L_m,
-        "L_t_m": t.L_t_m,
-        "blend_time_s": cell.control.blend_time_s,
-        "controllers": list(t.controllers),
-        "noise_zeta": t.zetas[0],
-    }
-
-
-_BUILDERS = {
-    "tool_manipulation": _tool_manipulation,
-    **{stage: spec.from_cell for stage, spec in STAGE_SPECS.items()},
-}
-assert set(_BUILDERS) == set(STAGES)
-
-
-def stage_spec(cell: Cell, stage: str) -> StageSpec | dict[str, Any]:
-    """What ``stage`` runs on for ``cell`` (the 6-DOF stages' scene: ``cell_scene``).
-
-    The stage's :class:`~servocell.cell.specs.StageSpec` for the stages of
-    :data:`~servocell.cell.stage_specs.STAGE_SPECS`; the flat parameter mapping for
-    the others (not converted yet).
+    The 6-DOF stages' scene is ``cell_scene``; the spec classes are
+    :data:`~servocell.cell.stage_specs.STAGE_SPECS`.
     """
-    return _BUILDERS[stage](cell)
+    return STAGE_SPECS[stage].from_cell(cell)
 
 
 def stage_params(cell: Cell, stage: str) -> dict[str, Any]:
     """The flat record of what ``stage`` runs on (``manifest.json``'s ``params``)."""
-    spec = stage_spec(cell, stage)
-    return spec.as_record() if isinstance(spec, StageSpec) else spec
+    return stage_spec(cell, stage).as_record()

@@ -8,7 +8,7 @@ Figure 10 (Eq. 23 with the robot's *estimated* model, the Youla joint controller
 of ``tau_in_s`` on every joint) around the *true* robot, whose link masses and
 rotational inertias are the model's times factors uniform in
 ``1 +- link_mass_error`` (drawn once per stage from the stage's seed: one robot
-for all the stage's runs), the other five joints held at ``inner_hold_deg`` by
+for all the stage's runs), the other five joints held at ``inner_hold_rad`` by
 their own loops.
 
 Joint 1 of the robots here turns about the base's vertical axis, as the SISO
@@ -19,13 +19,14 @@ loop is ``T_in`` exactly (feedback linearization), so the stage gives the
 designed results to rounding.
 
 :func:`siso_inner` takes plain values; :func:`spec_inner` reads them from a SISO
-stage's spec (``inner_loop``, ``tau_in_s``, ``seed`` and the ``inner_*`` fields).
+stage's spec (:class:`~servocell.cell.stage_specs.CameraAdjustmentSpec`,
+:class:`~servocell.cell.stage_specs.ToolManipulationSpec`: ``inner_loop``,
+``tau_in_s``, ``seed`` and the ``inner_*`` fields).
 """
 
 from __future__ import annotations
 
 import zlib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,19 +36,13 @@ from servocell.errors import InputError
 
 __all__ = [
     "INNER_LOOPS",
-    "TOOL_HOLD_DEG",
     "SisoInner",
-    "mapping_inner",
     "siso_inner",
     "spec_inner",
 ]
 
 #: The inner-loop options of the SISO stages.
 INNER_LOOPS = ("designed", "joint")
-
-#: The tool robot's other joints (it has no home field): upper arm upright, forearm
-#: level, wrist bent 30 deg, the camera robot's default home.
-TOOL_HOLD_DEG = (0.0, 0.0, 0.0, 0.0, 30.0, 0.0)
 
 #: The turning joint (joint 1, index 0).
 JOINT = 0
@@ -222,24 +217,4 @@ def spec_inner(spec: Any) -> SisoInner:
         hold_rad=spec.inner_hold_rad,
         joint_limits_rad=spec.inner_joint_limits_rad,
         link_mass_error=spec.link_mass_error or 0.0,
-    )
-
-
-def mapping_inner(p: Mapping[str, Any]) -> SisoInner:
-    """:func:`siso_inner` of a flat parameter mapping (degrees; the tool stage's record)."""
-    kind = p.get("inner_loop", "designed")
-    if kind != "joint":
-        return siso_inner(kind, p["tau_in_s"], p.get("seed", 0))
-    limits = p.get("inner_joint_limits_deg")
-    return siso_inner(
-        kind,
-        p["tau_in_s"],
-        p["seed"],
-        model=p["inner_robot"],
-        robot_field=p.get("inner_robot_field", "inner_robot"),
-        flange_link=p.get("inner_flange_link"),
-        payload_kg=p.get("inner_payload_kg", 0.0),
-        hold_rad=np.deg2rad(np.asarray(p["inner_hold_deg"], dtype=float)),
-        joint_limits_rad=None if limits is None else np.deg2rad(np.asarray(limits, dtype=float)),
-        link_mass_error=p.get("link_mass_error", 0.0),
     )

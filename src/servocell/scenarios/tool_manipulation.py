@@ -15,7 +15,7 @@ the camera needs for its pictures.
 
 ``latency_frames`` (the cell's ``camera.latency_frames``; 0 in the paper's
 scenarios) delays every loop's measurement by that many frames of
-``noise_frame_rate_hz`` (the camera's rate): the noise-free loops then see the tip
+``frame_rate_hz`` (the camera's rate): the noise-free loops then see the tip
 through a noise-free camera at that rate, the noisy variant through its averaging
 camera; the switching controller's disturbance estimate is kept slower than the
 whole measurement latency (:func:`measurement_latency_s`).
@@ -29,12 +29,14 @@ from typing import Any
 import numpy as np
 
 from servocell import sim
+from servocell.cell.scene import in_file_unit
+from servocell.cell.stage_specs import ToolManipulationSpec
 from servocell.loops.camera_measurement import CameraMeasurement
 from servocell.loops.tool_siso import ToolCell, tool_loop, visible_intervals
 from servocell.metrics import step_metrics
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
-from servocell.scenarios.siso_inner import SisoInner, mapping_inner
+from servocell.scenarios.siso_inner import SisoInner, spec_inner
 from servocell.sim.trajectory import Trajectory
 
 _DEG = np.pi / 180.0
@@ -74,17 +76,17 @@ NOISE: dict[str, Any] = {
 }
 
 
-def _cell(p: Mapping[str, Any], n: int) -> ToolCell:
+def _cell(s: ToolManipulationSpec, n: int) -> ToolCell:
     return ToolCell(
-        p["q_v_deg"] * _DEG,
-        np.full(n, p["d_deg"] * _DEG),
-        p["target_deg"] * _DEG,
-        fu=p["fu_m"],
-        L=p["L_m"],
-        L_t=p["L_t_m"],
-        tau_in_s=p["tau_in_s"],
-        angle_of_view=p["angle_of_view_deg"] * _DEG,
-        q_m0=p["q_m0_deg"] * _DEG,
+        s.q_v_rad,
+        np.full(n, s.d_rad),
+        s.target_rad,
+        fu=s.fu_m,
+        L=s.L_m,
+        L_t=s.L_t_m,
+        tau_in_s=s.tau_in_s,
+        angle_of_view=s.angle_of_view_rad,
+        q_m0=s.q_m0_rad,
     )
 
 
@@ -98,21 +100,21 @@ def measurement_latency_s(frames, frame_rate_hz: float, latency_frames: int):
     return np.asarray(frames, dtype=float) / (2 * frame_rate_hz) + latency_frames / frame_rate_hz
 
 
-def _observer_time(p: Mapping[str, Any], frames) -> np.ndarray:
+def _observer_time(s: ToolManipulationSpec, frames) -> np.ndarray:
     """The observer's time constant for runs averaging ``frames`` frames, s."""
-    age = measurement_latency_s(frames, p["noise_frame_rate_hz"], p["latency_frames"])
-    return np.maximum(p["observer_time_s"], 4 * age)
+    age = measurement_latency_s(frames, s.frame_rate_hz, s.latency_frames)
+    return np.maximum(s.observer_time_s, 4 * age)
 
 
-def _delayed_camera(p: Mapping[str, Any], runs: int) -> CameraMeasurement | None:
+def _delayed_camera(s: ToolManipulationSpec, runs: int) -> CameraMeasurement | None:
     """A noise-free camera publishing ``latency_frames`` late (None without latency)."""
-    if not p["latency_frames"]:
+    if not s.latency_frames:
         return None
     return CameraMeasurement(
-        p["noise_frame_rate_hz"],
+        s.frame_rate_hz,
         np.ones(runs),
         np.zeros(runs),
-        latency=p["latency_frames"],
+        latency=s.latency_frames,
         name="frames",
     )
 
@@ -132,7 +134,7 @@ def _metrics(traj: Trajectory, b: int, target: float, output_dt: float) -> dict[
 
 
 def _by_controller(
-    p: Mapping[str, Any], controllers: list[str], build, horizon: float, seeds=None
+    s: ToolManipulationSpec, controllers: list[str], build, horizon: float, seeds=None
 ) -> list[tuple[Trajectory, int]]:
     """Each run's (trajectory, index): one simulation per loop structure.
 
@@ -147,90 +149,91 @@ def _by_controller(
         idx = [i for i, k in enumerate(kinds) if k == kind]
         seed = None if seeds is None else seeds[idx]
         loop = build([controllers[i] for i in idx], idx)
-        traj = sim.simulate(loop, horizon, p["dt_s"], output_dt=p["output_dt_s"], seed=seed)
+        traj = sim.simulate(loop, horizon, s.dt_s, output_dt=s.output_dt_s, seed=seed)
         for b, i in enumerate(idx):
             where[i] = (traj, b)
     return where  # type: ignore[return-value]
 
 
-def run_tool(p: Mapping[str, Any], scenario_id: str) -> ScenarioResult:
-    """Run one tool-manipulation scenario (``SCENARIOS`` merged into ``COMMON``).
+def run_tool(s: ToolManipulationSpec, scenario_id: str) -> ScenarioResult:
+    """Run one tool-manipulation scenario, or a cell's stage, on its spec.
 
-    ``p["inner_loop"] = "joint"`` runs every loop over the tool robot's joint 1
+    The registered scenarios' spec is :meth:`ToolManipulationSpec.from_mapping` of
+    ``SCENARIOS`` merged into ``COMMON`` and ``NOISE`` (the paper's degrees).
+
+    ``s.inner_loop = "joint"`` runs every loop over the tool robot's joint 1
     (:mod:`servocell.scenarios.siso_inner`) instead of the designed ``T_in``.
     """
-    grid = [(c, z) for c in p["controllers"] for z in p["zetas"]]
-    inner = mapping_inner(p)
+    grid = [(c, z) for c in s.controllers for z in s.zetas]
+    inner = spec_inner(s)
 
-    latency = p["latency_frames"]
-    q = {**NOISE, **p}  # the camera's rate and seed, for the delayed camera
+    latency = s.latency_frames
 
     def build(c, idx):
         return tool_loop(
-            _cell(p, len(idx)),
-            p["wn_rad_s"],
+            _cell(s, len(idx)),
+            s.wn_rad_s,
             np.array([grid[i][1] for i in idx]),
             c,
-            blend_time=p["blend_time_s"],
-            observer_time=_observer_time(q, 1) if latency else p["observer_time_s"],
-            camera=_delayed_camera(q, len(idx)),
+            blend_time=s.blend_time_s,
+            observer_time=_observer_time(s, 1) if latency else s.observer_time_s,
+            camera=_delayed_camera(s, len(idx)),
             inner=inner.diagram(),
         )
 
-    seeds = np.full(len(grid), q["seed"], dtype=np.int64) if latency else None
-    where = _by_controller(p, [g[0] for g in grid], build, p["horizon_s"], seeds)
-    target = p["target_deg"] * _DEG
+    seeds = np.full(len(grid), s.seed, dtype=np.int64) if latency else None
+    where = _by_controller(s, [g[0] for g in grid], build, s.horizon_s, seeds)
+    target = s.target_rad
     runs = [
-        {"controller": c, "zeta": z, **_metrics(*where[i], target, p["output_dt_s"])}
+        {"controller": c, "zeta": z, **_metrics(*where[i], target, s.output_dt_s)}
         for i, (c, z) in enumerate(grid)
     ]
-    intervals = visible_intervals(
-        p["q_v_deg"] * _DEG, p["angle_of_view_deg"] * _DEG, p["L_m"], p["L_t_m"]
-    )
+    intervals = visible_intervals(s.q_v_rad, s.angle_of_view_rad, s.L_m, s.L_t_m)
     metrics: dict[str, Any] = {
         "runs": runs,
         "visibility_interval_deg": [[a / _DEG, b / _DEG] for a, b in intervals],
-        "target_deg": p["target_deg"],
+        "target_deg": in_file_unit(s.target_rad, "deg"),
         "target_note": "the paper does not state Scenario 1's target; 50 deg as in Scenario 2",
         "mode": where[0][0].mode,
-        "dt_s": p["dt_s"],
+        "dt_s": s.dt_s,
     }
     if inner.kind != "designed":  # the registered scenarios keep their metrics' keys
         metrics["inner_loop"] = {**inner.describe(), "engine": where[0][0].engine}
     if latency:
         metrics["latency_frames"] = latency
-        metrics["latency_s"] = latency / q["noise_frame_rate_hz"]
-    fig_q, fig_x = _plot(where, grid, p)
-    second = p["figures"][1]
+        metrics["latency_s"] = latency / s.frame_rate_hz
+    fig_q, fig_x = _plot(where, grid, s)
+    second = s.figures[1]
     figures = {"": fig_q, f"fig{second}" if isinstance(second, int) else str(second): fig_x}
-    if p["noise"]:
-        noise = _noise(p, inner)
+    if s.noise:
+        noise = _noise(s, inner)
         metrics["noise_runs"] = noise["runs"]
         metrics["noise_mode"] = "sampled"
         figures["noise"] = noise["figure"]
     return ScenarioResult(metrics, figures)
 
 
-def _plot(where: list[tuple[Trajectory, int]], grid, p):
+def _plot(where: list[tuple[Trajectory, int]], grid, s: ToolManipulationSpec):
     styles = {"feedforward_feedback": "-", "feedback_only": "--", "switching": ":"}
     figs = []
     for key, scale, ylabel, fig_no in (
-        ("q_mf", 1 / _DEG, "tool angle q_mf (deg)", p["figures"][0]),
-        ("p_tx", 1.0, "tool tip X, P_TX (m)", p["figures"][1]),
+        ("q_mf", 1 / _DEG, "tool angle q_mf (deg)", s.figures[0]),
+        ("p_tx", 1.0, "tool tip X, P_TX (m)", s.figures[1]),
     ):
         fig, ax = figure(1, height=3.6)
         for (traj, b), (c, z) in zip(where, grid, strict=True):
-            color = COLORS[p["zetas"].index(z) % len(COLORS)]
+            color = COLORS[s.zetas.index(z) % len(COLORS)]
             label = f"{c}, zeta = {z:g}"
             ax[0].plot(
                 traj.t, traj.outputs[key][b] * scale, linestyle=styles[c], color=color, label=label
             )
         if key == "q_mf":
-            ax[0].axhline(p["target_deg"], color="k", lw=0.6)
+            ax[0].axhline(in_file_unit(s.target_rad, "deg"), color="k", lw=0.6)
         ax[0].set_xlabel("time (s)")
         ax[0].set_ylabel(ylabel)
         ax[0].set_title(
-            f"{_figure_label(fig_no)}: q_v = {p['q_v_deg']:g} deg, d = {p['d_deg']:g} deg "
+            f"{_figure_label(fig_no)}: q_v = {in_file_unit(s.q_v_rad, 'deg'):g} deg, "
+            f"d = {in_file_unit(s.d_rad, 'deg'):g} deg "
             "(solid ff+fb, dashed fb only, dotted switching)",
             fontsize=9,
         )
@@ -245,55 +248,54 @@ def _figure_label(fig_no: int | str) -> str:
     return f"Figure {fig_no}" if isinstance(fig_no, int) else str(fig_no)
 
 
-def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
-    q = {**NOISE, **p}  # the noise defaults, never over a given value
-    grid = [(c, m) for m in q["noise_frames"] for c in q["controllers"]]
+def _noise(s: ToolManipulationSpec, inner: SisoInner) -> dict[str, Any]:
+    grid = [(c, m) for m in s.noise_study_frames for c in s.controllers]
     frames = np.array([g[1] for g in grid], dtype=float)
 
     def build(c, idx):
         return tool_loop(
-            _cell(q, len(idx)),
-            q["wn_rad_s"],
-            q["noise_zeta"],
+            _cell(s, len(idx)),
+            s.wn_rad_s,
+            s.noise_zeta,
             c,
-            blend_time=q["blend_time_s"],
+            blend_time=s.blend_time_s,
             # the disturbance estimate must be slower than the measurement's latency
-            observer_time=_observer_time(q, frames[idx]),
+            observer_time=_observer_time(s, frames[idx]),
             camera=CameraMeasurement(
-                q["noise_frame_rate_hz"],
+                s.frame_rate_hz,
                 frames[idx],
-                q["frame_noise_m"],
-                latency=q["latency_frames"],
+                s.frame_noise_m,
+                latency=s.latency_frames,
                 name="frames",
             ),
             inner=inner.diagram(),
         )
 
     # one stream per run, from the scenario's seed
-    seeds = np.random.SeedSequence(q["seed"]).generate_state(len(grid)).astype(np.int64)
-    where = _by_controller(q, [g[0] for g in grid], build, q["noise_horizon_s"], seeds)
-    target = q["target_deg"] * _DEG
+    seeds = np.random.SeedSequence(s.seed).generate_state(len(grid)).astype(np.int64)
+    where = _by_controller(s, [g[0] for g in grid], build, s.noise_horizon_s, seeds)
+    target = s.target_rad
     runs = []
     for (traj, b), (c, m) in zip(where, grid, strict=True):
-        window = traj.t >= q["noise_horizon_s"] - 1.0
-        base = _metrics(traj, b, target, q["output_dt_s"])
+        window = traj.t >= s.noise_horizon_s - 1.0
+        base = _metrics(traj, b, target, s.output_dt_s)
         runs.append(
             {
                 "controller": c,
-                "zeta": q["noise_zeta"],
+                "zeta": s.noise_zeta,
                 "frames": m,
-                "frame_rate_hz": q["noise_frame_rate_hz"],
-                "frame_noise_m": q["frame_noise_m"],
-                "averaging_latency_s": m / (2 * q["noise_frame_rate_hz"]),
+                "frame_rate_hz": s.frame_rate_hz,
+                "frame_noise_m": s.frame_noise_m,
+                "averaging_latency_s": m / (2 * s.frame_rate_hz),
                 **base,
                 "steady_std_deg": float(np.std(traj.outputs["q_mf"][b, window]) / _DEG)
                 if base["stable"]
                 else None,
-                "seed": q["seed"],
+                "seed": s.seed,
             }
         )
     fig, ax = figure(1, height=3.0)
-    for i, c in enumerate(q["controllers"]):
+    for i, c in enumerate(s.controllers):
         rows = [r for r in runs if r["controller"] == c]
         ax[0].plot(
             [r["averaging_latency_s"] * 1e3 for r in rows],
@@ -305,7 +307,7 @@ def _noise(p: Mapping[str, Any], inner: SisoInner) -> dict[str, Any]:
     ax[0].set_xlabel("averaging latency M / (2 frame rate) (ms)")
     ax[0].set_ylabel("settling time (s)")
     ax[0].set_title(
-        f"noisy camera, {q['noise_frame_rate_hz']:g} Hz, M = {q['noise_frames']} (sampled-data)",
+        f"noisy camera, {s.frame_rate_hz:g} Hz, M = {list(s.noise_study_frames)} (sampled-data)",
         fontsize=9,
     )
     ax[0].legend(fontsize=7)
@@ -319,7 +321,8 @@ def _make(sid: str, case: dict[str, Any]) -> None:
     params["figures"] = list(case["figures"])
 
     def run(p: Mapping[str, Any]) -> ScenarioResult:
-        return run_tool(p, sid)
+        # the noise study's defaults (fig23 has none), never over a given value
+        return run_tool(ToolManipulationSpec.from_mapping({**NOISE, **p}), sid)
 
     register(
         sid,
