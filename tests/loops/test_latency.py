@@ -151,13 +151,15 @@ def test_feedback_linearization_latency_needs_a_frame_rate():
 
 def test_tool_observer_is_slower_than_the_whole_measurement_latency():
     """The switching controller's observer bound counts the processing frames too."""
+    from servocell.cell.stage_specs import ToolManipulationSpec
     from servocell.scenarios.tool_manipulation import COMMON, NOISE, _observer_time
 
-    p = {**COMMON, **NOISE, "latency_frames": 3, "observer_time_s": 1e-3}
+    p = {**COMMON, **NOISE, "latency_frames": 3, "observer_time_s": 1e-3, "figures": []}
+    s = ToolManipulationSpec.from_mapping(p)  # as the registered scenarios build theirs
     age = 4 / (2 * 50.0) + 3 / 50.0  # M = 4 at 50 Hz: 40 ms of averaging, 60 ms processing
-    np.testing.assert_allclose(_observer_time(p, [4]), [4 * age])
+    np.testing.assert_allclose(_observer_time(s, [4]), [4 * age])
     # without latency, the paper's bound: 4 x the averaging latency alone
-    np.testing.assert_allclose(_observer_time({**p, "latency_frames": 0}, [4]), [4 * 0.04])
+    np.testing.assert_allclose(_observer_time(s.replace(latency_frames=0), [4]), [4 * 0.04])
 
 
 # -- the 6-DOF stereo camera (vs_6dof) ---------------------------------------------------
