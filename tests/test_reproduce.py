@@ -131,6 +131,10 @@ def test_ctrl_c_ends_every_worker_unwinding_its_task_and_leaves_no_partial_files
     register("test-slow-2", "sleeps", {})(sleep)
 
     out = tmp_path / "out"
+    # the CLI's process: Python's own Ctrl-C handler. Installed here (at the C level
+    # too) because in two full parallel runs of the suite this test found SIGINT not
+    # raising in its worker process, with the culprit not found (it passes alone)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     # Ctrl-C reaches the parent (the workers leave SIGINT to it)
     timer = threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT))
     # other tests' pools may still be winding down: only this run's workers count
@@ -153,6 +157,8 @@ def test_ctrl_c_ends_every_worker_unwinding_its_task_and_leaves_no_partial_files
         assert not (out / "metrics.json").exists()
     finally:
         timer.cancel()
+        if previous is not None:  # None: a handler not installed from Python
+            signal.signal(signal.SIGINT, previous)
         scenarios.registry._REGISTRY.pop("test-slow")
         scenarios.registry._REGISTRY.pop("test-slow-2")
 
