@@ -303,8 +303,8 @@ def run_cells(
         ``goal_met`` (the final tool error within the scene's goal).
     """
     scene = default_scene() if scene is None else scene
-    bests = _stage1_bests(scene, seeds, workers)
     cells = [draw_cell(scene, np.random.SeedSequence(int(seed))) for seed in seeds]
+    bests = _stage1_bests(scene, seeds, cells, workers)
     s2 = run_stage2_cells(
         scene,
         cells,
@@ -357,26 +357,33 @@ def _set_worker_scene(scene: CellScene) -> None:
     _WORKER_SCENE[:] = [scene]
 
 
-def _stage1_best(seed: int, scene: CellScene | None = None) -> Viewpoint:
-    """Stage 1's chosen viewpoint of the cell of ``seed`` (its draws as run_pipeline's)."""
-    scene = _WORKER_SCENE[0] if scene is None else scene
-    cell = draw_cell(scene, np.random.SeedSequence(int(seed)))
+def _search(scene: CellScene, cell: CellDraws) -> Viewpoint:
+    """Stage 1's chosen viewpoint of a drawn cell (its stream and true camera)."""
     return pattern_search(
         scene, cell.stage1_rng, stereo=stereo_with(scene.stereo, cell.camera)
     ).best
 
 
-def _stage1_bests(scene: CellScene, seeds: Sequence[int], workers: int | None) -> list[Viewpoint]:
-    """:func:`_stage1_best` of every seed, in order, on up to ``workers`` processes.
+def _stage1_best(seed: int) -> Viewpoint:
+    """A worker's :func:`_search` of the cell of ``seed`` (drawn here, as run_pipeline's)."""
+    scene = _WORKER_SCENE[0]
+    return _search(scene, draw_cell(scene, np.random.SeedSequence(int(seed))))
 
-    Forked workers share the parent's scene and compiled builds as they are; a
-    worker per core, and none for fewer than two cells per worker (the fork and the
-    hand-back would cost more than they save).
+
+def _stage1_bests(
+    scene: CellScene, seeds: Sequence[int], cells: Sequence[CellDraws], workers: int | None
+) -> list[Viewpoint]:
+    """:func:`_search` of every cell (drawn from ``seeds``), in order, on up to ``workers``
+    processes.
+
+    Forked workers share the parent's scene and compiled builds as they are and draw
+    their cells again from the seeds; a worker per core, and none for fewer than two
+    cells per worker (the fork and the hand-back would cost more than they save).
     """
     n = usable_cores() if workers is None else int(workers)
     n = min(n, len(seeds) // 2)
     if n < 2:
-        return [_stage1_best(int(s), scene) for s in seeds]
+        return [_search(scene, c) for c in cells]
     with cf.ProcessPoolExecutor(
         max_workers=n,
         mp_context=mp.get_context("fork"),

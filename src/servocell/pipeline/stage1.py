@@ -227,19 +227,16 @@ def _locate(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
     A function of the scene alone: made once per scene and viewpoint (every cell of
     a Monte Carlo visits the same first viewpoints), a fresh copy each call.
     """
-    made = scene.derived(
-        ("stage1.locate", az_deg, el_deg), lambda: _located(scene, az_deg, el_deg)
-    )
+
+    def located() -> Viewpoint:
+        vp = _locate_anew(scene, az_deg, el_deg)
+        for a in (vp.T_camera, vp.q):  # shared by every copy: read-only
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+        return vp
+
+    made = scene.derived(("stage1.locate", az_deg, el_deg), located)
     return dataclasses.replace(made)
-
-
-def _located(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
-    """:func:`_locate`'s viewpoint, its arrays read-only (every copy shares them)."""
-    vp = _locate_anew(scene, az_deg, el_deg)
-    for a in (vp.T_camera, vp.q):
-        if isinstance(a, np.ndarray):
-            a.flags.writeable = False
-    return vp
 
 
 def _locate_anew(scene: CellScene, az_deg: float, el_deg: float) -> Viewpoint:
@@ -370,13 +367,12 @@ def _evaluate(
         shots = []
     # the renderings draw nothing at random: on the pool they come in order, side by
     # side, while the noise of the first ones is drawn here and estimated there
-    poses = [out[i].T_camera for i in shots]
     margin = scene.cell.pipeline.noise_margin_px  # only the region stage 1 estimates
-    renderings = (
-        pool.map(_render, *zip(*[(scene, T, stereo, margin) for T in poses], strict=True))
-        if pool is not None and poses
-        else (_render(scene, T, stereo, margin) for T in poses)
-    )
+
+    def render(i: int):
+        return _render(scene, out[i].T_camera, stereo, margin)
+
+    renderings = pool.map(render, shots) if pool is not None else map(render, shots)
     for i, rendering in zip(shots, renderings, strict=True):
         image = rendering.image
         draws = draw(np.shape(image))  # add_noise's draws, in stream order

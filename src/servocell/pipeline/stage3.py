@@ -163,8 +163,8 @@ def tool_poses_from_features(
     as :func:`~servocell.pipeline.sensing.triangulate` moves it.
     """
     f = np.asarray(feats, float)
-    pc = scene.stereo.triangulate(f.reshape(-1, 4)[:, :2], f.reshape(-1, 4)[:, 2:])
-    pts = pc.reshape(len(f), -1, 3)
+    points = f.reshape(-1, 4)  # per point u_l v_l u_r v_r
+    pts = scene.stereo.triangulate(points[:, :2], points[:, 2:]).reshape(len(f), -1, 3)
     world = np.array([tr.apply(T_world_camera, p) for p in pts])
     return kabsch_stack(scene.markers_in_tool, world)
 
