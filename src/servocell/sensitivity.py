@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from servocell import rbd_fast
 from servocell.errors import InputError
 
 __all__ = [
@@ -534,8 +535,6 @@ def first_order_from_samples(
     field : str
         Name of ``y`` in error messages.
     """
-    from SALib.analyze import rbd_fast
-
     names = tuple(names)
     x = np.asarray(x, dtype=float)
     if x.ndim != 2 or x.shape[1] != len(names) or x.shape[0] < 8:
@@ -546,7 +545,6 @@ def first_order_from_samples(
     if not 1 <= m_h < n // 2:
         raise InputError("harmonics", f"a whole number in [1, {n // 2})", harmonics)
     varies = np.array([not is_constant(x[:, i]) for i in range(len(names))])
-    problem = _problem(tuple(p for p, v in zip(names, varies, strict=True) if v))
 
     # RBD-FAST reads a factor only through the order of its values (numpy's argsort).
     # A factor drawn from a few values (a "samples" parameter) ties, and numpy's SIMD
@@ -555,16 +553,22 @@ def first_order_from_samples(
     order = np.argsort(np.argsort(x[:, varies], axis=0, kind="stable"), axis=0, kind="stable")
     ranks = order.astype(float)
 
-    def one(col: np.ndarray) -> dict:
-        out = {"S1": np.zeros(len(names)), "S1_conf": np.zeros(len(names))}
-        if varies.any():
-            res = rbd_fast.analyze(
-                problem, ranks, col, M=m_h, num_resamples=RESAMPLES, seed=int(seed)
-            )
-            out["S1"][varies], out["S1_conf"][varies] = res["S1"], res["S1_conf"]
-        return out
-
-    res, constant = _analyze_columns(y, len(names), ("S1", "S1_conf"), one)
+    # the indices are SALib's; its bootstrap is evaluated in blocks over all outputs
+    # (servocell.rbd_fast: the same resamples and half-widths, without its loop)
+    constant = np.array([is_constant(y[:, j]) for j in range(y.shape[1])])
+    res = {key: np.full((y.shape[1], len(names)), np.nan) for key in ("S1", "S1_conf")}
+    for key in res:
+        res[key][~constant] = 0.0  # a factor that does not vary explains nothing
+    if (~constant).any() and varies.any():
+        varying = y[:, ~constant]
+        computed = {
+            "S1": rbd_fast.first_order(ranks, varying, m_h),
+            "S1_conf": rbd_fast.bootstrap_half_widths(ranks, varying, m_h, RESAMPLES, int(seed)),
+        }
+        for key, value in computed.items():
+            rows = res[key][~constant]
+            rows[:, varies] = value
+            res[key][~constant] = rows
     scalar = y.shape[1] == 1
     return FirstOrderResult(
         names=names,
