@@ -126,7 +126,7 @@ def test_an_opencv_file_with_a_5000_digit_integer_is_an_input_error(tmp_path, te
 
 
 def _folder(tmp_path: Path, *, kind: str = "reproduction", figures=("demo.png",)) -> Path:
-    """A folder of one scenario ``demo`` (as tests/report/test_report_folder_hostile.py)."""
+    """A folder of one scenario ``demo`` (as tests/report/test_folder_hostile.py)."""
     out = tmp_path / "received"
     out.mkdir()
     (out / "metrics.json").write_text(json.dumps({"demo": {"value": 1.0, "elapsed_s": 0.1}}))

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_sweep import SWEEP as NARROW
 from typer.testing import CliRunner
 
+from report.test_sweep import SWEEP as NARROW
 from servocell.cli import app
 from test_report import CHROMIUM, CHROMIUM_ARGS, _sync_playwright, watch_page
 

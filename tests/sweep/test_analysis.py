@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.axes import Axes
 
-from conftest import SMALL
 from servocell.io import figure_png
 from servocell.sweep import parse_sweep
 from servocell.sweep.analysis import plot_distributions
+from sweep.conftest import SMALL
 
 
 def _inputs():

@@ -43,7 +43,7 @@ linearized pose solve (three Gauss-Newton steps from the model's estimate
 ``FK(q_model)``, :func:`~servocell.pipeline.symbolic_geometry.linearized_pose`),
 which compiles; ``pose_solver="kabsch"`` keeps the SVD fit (numpy engine).
 Measured on a noisy stage 3 run (M = 1, 3 grey levels, seed 9 of
-``tests/pipeline/test_pipeline_stage3.py``, which bounds it by 1e-9 m): the tool
+``tests/pipeline/test_stage3.py``, which bounds it by 1e-9 m): the tool
 positions of the two differ by at most 2.6e-13 m, against a noise floor of 7.6e-6 m
 RMS; the compiled and numpy engines by 8.9e-16 m.
 """

@@ -47,7 +47,7 @@ Math (:func:`lane_math`)
 ``$SERVOCELL_LANE_MATH``: ``exact`` (default: per-lane ``libm``, the scalar build's
 bits) or ``vector`` (libmvec's sin and cos). ``exact`` is the default because a
 run's numbers must not depend on the batch it ran in: a sweep is a pure function of
-its samples whatever the chunking (``tests/sweep/test_sweep_determinism.py``), and a
+its samples whatever the chunking (``tests/sweep/test_determinism.py``), and a
 batch smaller than the lane width, or a single run, runs on the scalar build. With
 ``vector`` a run through sin/cos differs from the same run alone in the last bits
 (the IRB 4600 loop's outputs by up to 8.5e-16 rad over 1 s); it is faster where sin

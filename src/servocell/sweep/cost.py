@@ -10,7 +10,7 @@ them up. A step of one ``simulate`` call costs about 2e-5 s (camera), 9e-6 s
 (joint) and 2.5e-4 s (tool, warm build cache: 4 samples of 4000 steps took 0.85-1.1
 s, 256 of 2000 steps 3.0-3.4 s) whatever the batch. Against measured chunks the
 estimate is 1.1-3.4 times the time taken (tool, camera, joint;
-``tests/sweep/test_sweep_config.py`` checks the tool and the joint loop within 5x, in
+``tests/sweep/test_config.py`` checks the tool and the joint loop within 5x, in
 CPU time).
 """
 

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from conftest import SMALL
 from servocell.errors import InputError
 from servocell.sweep import get_scenario, load_results, parse_sweep, run_sweep
 from servocell.sweep.proportions import Z95, wilson_interval
 from servocell.sweep.sensitivity import standardized_regression_coefficients, sweep_sensitivity
+from sweep.conftest import SMALL
 
 # three uniform parameters (their design is SALib's sample scaled to the bounds)
 DESIGNED = {

@@ -5,8 +5,8 @@ through a blur whose kernel is the identity (checked on a delta first).
 """
 
 import numpy as np
-from imaging_scenes import CAMERA, IDEAL, looking_down, markers
 
+from imaging.imaging_scenes import CAMERA, IDEAL, looking_down, markers
 from servocell.camera import PinholeCamera
 from servocell.imaging import Marker, render_markers
 from servocell.imaging.checkerboard import _even

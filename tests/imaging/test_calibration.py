@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from imaging_scenes import CAMERA
 
+from imaging.imaging_scenes import CAMERA
 from servocell import transforms
 from servocell.errors import InputError
 from servocell.imaging import Checkerboard, add_noise, render_checkerboard

@@ -9,10 +9,10 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from conftest import SMALL
 from servocell.cli import app
 from servocell.errors import InputError
 from servocell.sweep import load_sweep, parse_sweep
+from sweep.conftest import SMALL
 
 
 def _bad(**changes):

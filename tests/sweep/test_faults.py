@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from faulty import faulty_sweep
 
 from servocell.errors import InputError
 from servocell.sweep import load_results, parse_sweep, run_sweep
+from sweep.faulty import faulty_sweep
 
 HERE = Path(__file__).resolve().parent
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from imaging_scenes import marker_scene
 
+from imaging.imaging_scenes import marker_scene
 from servocell.errors import InputError
 from servocell.imaging import (
     add_noise,

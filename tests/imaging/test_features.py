@@ -4,9 +4,9 @@ import time
 
 import numpy as np
 import pytest
-from imaging_scenes import CAMERA, IDEAL, looking_down, marker_scene, markers
 from scipy.optimize import brentq
 
+from imaging.imaging_scenes import CAMERA, IDEAL, looking_down, marker_scene, markers
 from servocell import transforms
 from servocell.errors import InputError
 from servocell.imaging import (

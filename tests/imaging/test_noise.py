@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from imaging_scenes import CAMERA, looking_down, marker_scene
 
+from imaging.imaging_scenes import CAMERA, looking_down, marker_scene
 from servocell.errors import InputError
 from servocell.imaging import (
     QUANTIZATION_SIGMA,

@@ -21,12 +21,12 @@ import matplotlib.pyplot as plt
 import pytest
 from typer.testing import CliRunner
 
-from conftest import SMALL
 from servocell import scenarios
 from servocell.cli import app
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.sweep import parse_sweep
 from servocell.sweep.runner import check_workers, run_sweep
+from sweep.conftest import SMALL
 
 runner = CliRunner()
 
