@@ -128,7 +128,8 @@ def bootstrap_half_widths(
     out = np.empty((m, k))
     # buffers reused block to block: fresh arrays of this size cost page faults
     picked = np.empty((BLOCK, n), dtype=np.int64)
-    order = np.empty((BLOCK, n), dtype=np.int32)
+    order = np.empty((BLOCK, n), dtype=np.int32)  # numpy sorts int32 fastest
+    index = np.empty((BLOCK, n), dtype=np.intp)  # and gathers fastest by intp
     gathered = np.empty((m, BLOCK, n))
     for i in range(k):
         rank = ranks[:, i].astype(np.int32)
@@ -139,8 +140,9 @@ def bootstrap_half_widths(
                 picked[b] = rng.choice(t, replace=True, size=n)
             np.take(rank, picked[:rows], out=order[:rows])
             order[:rows].sort(axis=1)
+            np.copyto(index[:rows], order[:rows])
             for j in range(m):
-                np.take(by_rank[j], order[:rows], out=gathered[j, :rows])
+                np.take(by_rank[j], index[:rows], out=gathered[j, :rows])
             sorted_y = gathered[:, :rows].reshape(m * rows, n)
             coef = sorted_y @ basis  # (m B, 2 M + 1)
             d1 = 2.0 / n * np.einsum("ij,ij->i", coef[:, :-1], coef[:, :-1])
