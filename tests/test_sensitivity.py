@@ -193,3 +193,18 @@ def test_morris_takes_a_distribution_at_the_centres_of_equal_probability_bins():
     assert np.all(np.isclose(d.values[:, [0]], centres).any(axis=1))
     grid = np.array([2.0, 2.0 + 1 / 3, 2.0 + 2 / 3, 3.0])  # a pair keeps SALib's grid ends
     assert np.all(np.isclose(d.values[:, [1]], grid, rtol=1e-12).any(axis=1))
+
+
+def test_first_order_of_several_outputs_is_each_column_alone():
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-PI, PI, size=(3000, 3))
+    y = np.column_stack([ishigami(x), x[:, 0] + 0.5 * x[:, 2], np.full(3000, 1.0)])
+    both = first_order_from_samples(("x1", "x2", "x3"), x, y, seed=9)
+    for j in range(3):
+        alone = first_order_from_samples(("x1", "x2", "x3"), x, y[:, j], seed=9)
+        got = both.output(j)
+        assert got.constant == alone.constant and got.unreliable == alone.unreliable
+        for p in alone.names:
+            np.testing.assert_allclose(got.first[p], alone.first[p], rtol=1e-12)
+            np.testing.assert_allclose(got.first_conf[p], alone.first_conf[p], rtol=1e-12)
+    assert both.output(2).constant and not both.output(0).constant

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import norm
 
-__all__ = ["bootstrap_half_widths", "first_order"]
+__all__ = ["analyze", "bootstrap_half_widths", "first_order"]
 
 # resamples gathered at once: BLOCK x outputs x n/2 floats (about 40 MB at 100,000 samples)
 BLOCK = 32
@@ -58,6 +58,14 @@ def first_order(ranks: np.ndarray, y: np.ndarray, harmonics: int) -> np.ndarray:
             )
             out[j, i] = rbd_fast.unskew_S1(s1, harmonics, t)
     return out
+
+
+def analyze(
+    ranks: np.ndarray, y: np.ndarray, harmonics: int, resamples: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`first_order` and :func:`bootstrap_half_widths` (95 %), each (m, k)."""
+    first = first_order(ranks, y, harmonics)
+    return first, bootstrap_half_widths(ranks, y, harmonics, resamples, seed)
 
 
 def _interleaved_basis(n: int, harmonics: int) -> np.ndarray:

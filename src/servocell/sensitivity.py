@@ -507,6 +507,20 @@ class FirstOrderResult:
         """Factor names by decreasing first-order index of output ``output`` (NaN last)."""
         return _ranked(self.names, self.first, output)
 
+    def output(self, j: int) -> FirstOrderResult:
+        """Output ``j`` alone: the result of its column given alone (same seed)."""
+        first = np.array([[np.atleast_1d(self.first[p])[j] for p in self.names]])
+        conf = np.array([[np.atleast_1d(self.first_conf[p])[j] for p in self.names]])
+        return FirstOrderResult(
+            names=self.names,
+            first=_per_factor(self.names, first, True),
+            first_conf=_per_factor(self.names, conf, True),
+            constant=bool(np.atleast_1d(self.constant)[j]),
+            n=self.n,
+            harmonics=self.harmonics,
+            unreliable=tuple(_listed("first", self.names, _wide(first, conf), True)),
+        )
+
 
 def first_order_from_samples(
     names: tuple[str, ...] | list[str],
@@ -553,22 +567,15 @@ def first_order_from_samples(
     order = np.argsort(np.argsort(x[:, varies], axis=0, kind="stable"), axis=0, kind="stable")
     ranks = order.astype(float)
 
-    # the indices are SALib's; its bootstrap is evaluated in blocks over all outputs
-    # (servocell.rbd_fast: the same resamples and half-widths, without its loop)
+    # SALib's indices; its bootstrap in blocks over all outputs (servocell.rbd_fast)
     constant = np.array([is_constant(y[:, j]) for j in range(y.shape[1])])
     res = {key: np.full((y.shape[1], len(names)), np.nan) for key in ("S1", "S1_conf")}
     for key in res:
         res[key][~constant] = 0.0  # a factor that does not vary explains nothing
     if (~constant).any() and varies.any():
-        varying = y[:, ~constant]
-        computed = {
-            "S1": rbd_fast.first_order(ranks, varying, m_h),
-            "S1_conf": rbd_fast.bootstrap_half_widths(ranks, varying, m_h, RESAMPLES, int(seed)),
-        }
-        for key, value in computed.items():
-            rows = res[key][~constant]
-            rows[:, varies] = value
-            res[key][~constant] = rows
+        got = rbd_fast.analyze(ranks, y[:, ~constant], m_h, RESAMPLES, int(seed))
+        for key, value in zip(res, got, strict=True):
+            res[key][np.ix_(~constant, varies)] = value
     scalar = y.shape[1] == 1
     return FirstOrderResult(
         names=names,

@@ -120,15 +120,38 @@ def _whole_groups(y: np.ndarray, samples: np.ndarray, runs: int, group: int) -> 
     return pos[keep]
 
 
-def _metric(cfg, specs, names: list[str], X: np.ndarray, y: np.ndarray, samples: np.ndarray):
-    """One metric's entry (None when too few values for the method)."""
+def _first_orders(cfg, names: list[str], X: np.ndarray, ys: dict[str, np.ndarray]) -> dict:
+    """A Monte Carlo sweep's RBD-FAST result of each metric with enough finite values.
+
+    One call per set of finite rows: the metrics of a call share its bootstrap
+    resamples, as separate calls with the same seed would draw them.
+    """
+    groups: dict[bytes, list[str]] = {}
+    for metric, y in ys.items():
+        ok = np.isfinite(y)
+        if ok.sum() >= MIN_SAMPLES:
+            groups.setdefault(ok.tobytes(), []).append(metric)
+    out = {}
+    for metrics in groups.values():
+        ok = np.isfinite(ys[metrics[0]])
+        y = np.column_stack([ys[m][ok] for m in metrics])
+        r = first_order_from_samples(names, X[ok], y, seed=cfg.seed)
+        out.update({m: r.output(j) for j, m in enumerate(metrics)})
+    return out
+
+
+def _metric(cfg, specs, names: list[str], X: np.ndarray, y: np.ndarray, samples, first=None):
+    """One metric's entry (None when too few values for the method).
+
+    ``first`` is its :func:`_first_orders` result in a Monte Carlo sweep.
+    """
     method = cfg.method
     out: dict[str, Any] = {"method": _METHODS[method], "design": method}
     if method == "monte-carlo":
-        ok = np.isfinite(y)
-        if ok.sum() < MIN_SAMPLES:
+        if first is None:
             return None
-        r = first_order_from_samples(names, X[ok], y[ok], seed=cfg.seed)
+        ok = np.isfinite(y)
+        r = first
         reg = standardized_regression_coefficients(X[ok], y[ok])
         src = np.full(len(names), np.nan) if reg is None else reg[0]
         out.update(
@@ -164,12 +187,15 @@ def sweep_sensitivity(cfg, scenario, columns: Mapping[str, np.ndarray]) -> dict[
         return {}
     X = np.column_stack([np.asarray(columns[p], dtype=float) for p in names])
     samples = np.asarray(columns["sample"], dtype=np.int64)
+    ys = {
+        metric: np.asarray(columns[metric], dtype=float)
+        for metric in scenario.metric_names(cfg)
+        if metric not in scenario.bool_metrics and metric in columns
+    }
+    first = _first_orders(cfg, names, X, ys) if cfg.method == "monte-carlo" else {}
     out: dict[str, Any] = {}
-    for metric in scenario.metric_names(cfg):
-        if metric in scenario.bool_metrics or metric not in columns:
-            continue
-        y = np.asarray(columns[metric], dtype=float)
-        entry = _metric(cfg, scenario.parameters, names, X, y, samples)
+    for metric, y in ys.items():
+        entry = _metric(cfg, scenario.parameters, names, X, y, samples, first.get(metric))
         if entry is not None:
             out[metric] = entry
     return out
