@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from servocell.errors import InputError
-from servocell.metrics import step_metrics
+from servocell.metrics import run_step_figures, step_metrics
 
 
 def test_first_order_step_matches_analytic_times():
@@ -244,3 +244,22 @@ def test_rise_limits_are_checked():
         with pytest.raises(InputError) as err:
             step_metrics(t, t, rise_limits=bad)
         assert err.value.field == "rise_limits"
+
+
+def test_run_step_figures_are_the_step_figures_of_a_stable_run_and_none_otherwise():
+    tau = 0.1
+    t = np.linspace(0.0, 2.0, 20001)
+    y = 1.0 - np.exp(-t / tau)
+    figures, final_error, stable = run_step_figures(t, y, 1.0, True)
+    assert list(figures) == ["overshoot_pct", "settling_time_s", "settled", "rise_time_s"]
+    assert stable and figures["settled"] and figures["overshoot_pct"] == 0.0
+    assert figures["rise_time_s"] == pytest.approx(tau * np.log(10.0), abs=1e-6)
+    assert figures["settling_time_s"] == pytest.approx(tau * np.log(50.0), abs=1e-6)
+    assert final_error == pytest.approx(-np.exp(-2.0 / tau), abs=1e-15)
+    # the simulator's verdict, or a non-finite output, makes every figure None
+    for run_stable, out in ((False, y), (True, np.where(t > 1.0, np.inf, y))):
+        figures, final_error, stable = run_step_figures(t, out, 1.0, run_stable)
+        assert not stable and final_error is None and not figures["settled"]
+        assert [figures[k] for k in ("overshoot_pct", "settling_time_s", "rise_time_s")] == [
+            None
+        ] * 3

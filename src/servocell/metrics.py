@@ -237,3 +237,43 @@ def tail_rms(t: np.ndarray, error: np.ndarray, fraction: float = 0.2) -> float:
     t, error = np.asarray(t, float), np.asarray(error, float)
     tail = t >= t[-1] - fraction * (t[-1] - t[0]) - 1e-12
     return float(np.sqrt(np.mean(np.square(error[tail]))))
+
+
+def run_step_figures(
+    t: np.ndarray, y: np.ndarray, target: float, run_stable: bool
+) -> tuple[dict[str, Any], Any, bool]:
+    """One run's step figures as a scenario's metrics report them: None unless stable.
+
+    The run is stable when the simulation kept it bounded (``run_stable``) and
+    :func:`step_metrics` finds its output finite; an unstable run's figures are None
+    (JSON null), and it is never settled.
+
+    Parameters
+    ----------
+    t : (K,) ndarray, s
+        Sample times.
+    y : (K,) ndarray
+        The run's output, any unit.
+    target : float
+        The output's target, the unit of ``y``.
+    run_stable : bool
+        The simulator's verdict for the run (``Trajectory.stable[b]``).
+
+    Returns
+    -------
+    figures : dict
+        ``overshoot_pct``, ``settling_time_s``, ``settled``, ``rise_time_s``, in the
+        order the scenarios' metrics list them.
+    final_error : float or None
+        ``y[-1] - target``, the unit of ``y`` (the caller converts it), None unless stable.
+    stable : bool
+    """
+    m = step_metrics(t, y, target)
+    stable = bool(run_stable) and m["stable"]
+    figures = {
+        "overshoot_pct": m["overshoot_pct"] if stable else None,
+        "settling_time_s": m["settling_time_s"] if stable else None,
+        "settled": m["settled"] and stable,
+        "rise_time_s": m["rise_time_s"] if stable else None,
+    }
+    return figures, m["final_error"] if stable else None, stable

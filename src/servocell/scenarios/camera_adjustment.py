@@ -39,7 +39,7 @@ from servocell.loops.camera_siso import (
     model_linearization_controller,
     model_linearization_diagram,
 )
-from servocell.metrics import step_metrics
+from servocell.metrics import run_step_figures
 from servocell.scenarios._plot import COLORS, figure, line_format
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.scenarios.siso_inner import SisoInner, spec_inner
@@ -129,14 +129,12 @@ def _arm(s: CameraAdjustmentSpec, n: int) -> CameraArm:
 
 
 def camera_run_metrics(traj: Trajectory, b: int, target: float) -> dict[str, Any]:
-    m = step_metrics(traj.t, traj.outputs["u"][b], target)
-    stable = bool(traj.stable[b]) and m["stable"]
+    figures, final_error, stable = run_step_figures(
+        traj.t, traj.outputs["u"][b], target, traj.stable[b]
+    )
     return {
-        "overshoot_pct": m["overshoot_pct"] if stable else None,
-        "settling_time_s": m["settling_time_s"] if stable else None,
-        "settled": m["settled"] and stable,
-        "rise_time_s": m["rise_time_s"] if stable else None,
-        "final_error_m": m["final_error"] if stable else None,
+        **figures,
+        "final_error_m": final_error,
         "stable": stable,
         "left_view": bool(np.any(traj.outputs["in_view"][b][traj.valid()[b]] < 0.5)) or not stable,
         "diverged_at_s": None if stable else float(traj.diverged_at[b]),

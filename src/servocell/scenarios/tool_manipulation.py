@@ -33,7 +33,7 @@ from servocell.cell.scene import in_file_unit
 from servocell.cell.stage_specs import ToolManipulationSpec
 from servocell.loops.camera_measurement import CameraMeasurement
 from servocell.loops.tool_siso import ToolCell, tool_loop, visible_intervals
-from servocell.metrics import step_metrics
+from servocell.metrics import run_step_figures
 from servocell.scenarios._plot import COLORS, figure
 from servocell.scenarios.registry import ScenarioResult, register
 from servocell.scenarios.siso_inner import SisoInner, spec_inner
@@ -120,14 +120,12 @@ def _delayed_camera(s: ToolManipulationSpec, runs: int) -> CameraMeasurement | N
 
 
 def _metrics(traj: Trajectory, b: int, target: float, output_dt: float) -> dict[str, Any]:
-    m = step_metrics(traj.t, traj.outputs["q_mf"][b], target)
-    stable = bool(traj.stable[b]) and m["stable"]
+    figures, final_error, stable = run_step_figures(
+        traj.t, traj.outputs["q_mf"][b], target, traj.stable[b]
+    )
     return {
-        "overshoot_pct": m["overshoot_pct"] if stable else None,
-        "settling_time_s": m["settling_time_s"] if stable else None,
-        "settled": m["settled"] and stable,
-        "rise_time_s": m["rise_time_s"] if stable else None,
-        "final_error_deg": m["final_error"] / _DEG if stable else None,
+        **figures,
+        "final_error_deg": None if final_error is None else final_error / _DEG,
         "stable": stable,
         "time_out_of_view_s": float(np.sum(traj.outputs["in_view"][b] < 0.5) * output_dt),
     }
