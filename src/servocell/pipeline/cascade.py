@@ -111,10 +111,8 @@ def outer_controller(tau_in_s: float, wn: float, zeta: float) -> ct.TransferFunc
 def cell_cascade(
     measurement: Block,
     feedforward: Block,
+    cell,
     *,
-    tau_in_s: float,
-    wn: float,
-    zeta: float,
     inner: str = "joints",
     dynamics: Dynamics | None = None,
     name: str = "cascade",
@@ -127,8 +125,10 @@ def cell_cascade(
         Input ``q`` (6,) rad (the encoders), output ``e`` (6,) rad.
     feedforward : Block
         Source of ``q_ff`` (6,) rad (output ``y``).
-    tau_in_s, wn, zeta : float
-        Inner time constant (s), outer natural frequency (rad/s) and damping.
+    cell : servocell.cell.Cell
+        Its control's designs: ``tau_in_s`` (inner time constant, s), ``wn_rad_s``
+        (outer natural frequency, rad/s) and ``zeta`` (damping), read here for both
+        stages (the fields :func:`cell_key` keys their diagrams by).
     inner : {"joints", "designed"}
     dynamics : Dynamics
         The robot's estimated model (``inner="joints"``): the interface uses it, the
@@ -144,6 +144,7 @@ def cell_cascade(
     """
     if inner not in INNER_LOOPS:
         raise InputError("inner", f"one of {INNER_LOOPS}", inner)
+    tau_in_s, wn, zeta = cell.control.tau_in_s, cell.control.wn_rad_s, cell.control.zeta
     n = 6
     if inner == "joints":
         if dynamics is None:

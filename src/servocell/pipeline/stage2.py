@@ -240,9 +240,7 @@ def stage2_diagram(
         return cell_cascade(
             meas,
             sim.Constant(np.zeros(6), name="ff"),
-            tau_in_s=scene.cell.control.tau_in_s,
-            wn=scene.cell.control.wn_rad_s,
-            zeta=scene.cell.control.zeta,
+            scene.cell,
             inner=inner,
             dynamics=dyn,
             name="stage2",

@@ -250,9 +250,7 @@ def stage3_diagram(
         loop = cell_cascade(
             meas,
             sim.Quintic(zeros, zeros, move_s, name="ff"),
-            tau_in_s=scene.cell.control.tau_in_s,
-            wn=scene.cell.control.wn_rad_s,
-            zeta=scene.cell.control.zeta,
+            scene.cell,
             inner=inner,
             dynamics=scene.tool_dynamics,
             name="cascade",
