@@ -23,6 +23,10 @@ RENAMED: dict[str, str] = {
     "tau_in": "tau_in_s",
     "tau_s": "tau_in_s",
     "tau_in_design": "tau_in_design_s",
+    # the lighting's parameters, as the cell's [lighting] names them (rad, grey levels)
+    "lamp_az_el_deg": "lamp_direction_rad",
+    "noise_at_lamp_grey": "noise_near_lamp_grey",
+    "range_grey": "noise_range_grey",
 }
 
 

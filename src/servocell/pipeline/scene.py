@@ -31,7 +31,7 @@ from servocell import transforms as tr
 from servocell.camera import StereoCamera
 from servocell.camera.cell_camera import camera_model
 from servocell.cell.model import Cell
-from servocell.cell.scene import in_file_unit, pose
+from servocell.cell.scene import pose
 from servocell.imaging import NoiseField
 from servocell.robots.dynamic_params import DynamicParams, with_payload
 from servocell.robots.dynamics import Dynamics
@@ -52,8 +52,6 @@ __all__ = [
     "true_mounting",
     "viewpoint_pose",
 ]
-
-_DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -375,31 +373,33 @@ def camera_rng(ss: np.random.SeedSequence) -> np.random.Generator:
 def lighting_field(
     centre: np.ndarray,
     *,
-    lamp_distance_m: float = 0.45,
-    lamp_az_el_deg: tuple[float, float] = (215.0, 65.0),
-    noise_at_lamp_grey: float = 1.0,
-    reference_distance_m: float = 0.1,
-    lamp_reach_m: float = 0.1,
-    temperature_gradient_k_per_m: float = 1.0,
+    lamp_distance_m: float,
+    lamp_direction_rad: tuple[float, float],
+    noise_near_lamp_grey: float,
+    reference_distance_m: float,
+    lamp_reach_m: float,
+    temperature_gradient_k_per_m: float,
+    noise_range_grey: tuple[float, float],
     dark_fraction: float = 0.3,
     doubling_k: float = 6.0,
-    range_grey: tuple[float, float] = (1.0, 8.0),
 ) -> ClippedNoiseField:
     """The lighting's read-noise field about the reference markers' centre (m).
 
-    A lamp ``lamp_distance_m`` from the centre at the given azimuth and elevation;
-    noise ``noise_at_lamp_grey`` at ``reference_distance_m`` from it, growing with the
+    The parameters keep the names and units of the cell's ``[lighting]`` fields
+    (:class:`~servocell.cell.model.Lighting`): a lamp ``lamp_distance_m`` from the
+    centre at ``lamp_direction_rad`` (azimuth, elevation; rad); noise
+    ``noise_near_lamp_grey`` at ``reference_distance_m`` from it, growing with the
     distance (auto-gain, ``lamp_reach_m``) and with height (temperature,
-    ``temperature_gradient_k_per_m``), clipped to ``range_grey``
-    (:class:`~servocell.imaging.NoiseField` for the model). The defaults are the
-    paper cell's field (:func:`default_lighting`).
+    ``temperature_gradient_k_per_m``), clipped to ``noise_range_grey``. ``dark_fraction``
+    and ``doubling_k`` are constants of the noise model
+    (:class:`~servocell.imaging.NoiseField`).
     """
     centre = np.asarray(centre, float)
-    az, el = lamp_az_el_deg[0] * _DEG, lamp_az_el_deg[1] * _DEG
+    az, el = lamp_direction_rad
     lamp_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     lamp = centre + lamp_distance_m * lamp_dir
     field_ = NoiseField(
-        read_sigma=noise_at_lamp_grey,
+        read_sigma=noise_near_lamp_grey,
         lamp_position=tuple(lamp),
         lamp_reach=lamp_reach_m,
         reference_distance=reference_distance_m,
@@ -408,18 +408,18 @@ def lighting_field(
         dark_fraction=dark_fraction,
         doubling_K=doubling_k,
     )
-    return ClippedNoiseField(field_, float(range_grey[0]), float(range_grey[1]))
+    return ClippedNoiseField(field_, float(noise_range_grey[0]), float(noise_range_grey[1]))
 
 
 def default_lighting(centre: np.ndarray) -> ClippedNoiseField:
-    """The default read-noise field about the reference markers' centre (m).
+    """The default cell's read-noise field about the reference markers' centre (m).
 
-    A lamp 0.45 m from the centre at azimuth 215 deg, elevation 65 deg; read noise
-    1 grey level at 0.1 m from it, growing with the distance (auto-gain, reach
-    0.1 m) and a little with height (temperature, 1 K/m), clipped to 1..8 grey
-    levels.
+    :func:`cell_lighting` of the default :class:`~servocell.cell.model.Cell`: a lamp
+    0.45 m from the centre at azimuth 215 deg, elevation 65 deg; read noise 1 grey
+    level at 0.1 m from it, growing with the distance (auto-gain, reach 0.1 m) and a
+    little with height (temperature, 1 K/m), clipped to 1..8 grey levels.
     """
-    return lighting_field(centre)
+    return cell_lighting(Cell(), centre)
 
 
 #: The default cell with the paper's camera: no lens distortion, the lighting's noise
@@ -479,12 +479,12 @@ def cell_lighting(cell: Cell, centre: np.ndarray) -> ClippedNoiseField:
     return lighting_field(
         centre,
         lamp_distance_m=lt.lamp_distance_m,
-        lamp_az_el_deg=tuple(in_file_unit(a, "deg") for a in lt.lamp_direction_rad),
-        noise_at_lamp_grey=lt.noise_near_lamp_grey,
+        lamp_direction_rad=lt.lamp_direction_rad,
+        noise_near_lamp_grey=lt.noise_near_lamp_grey,
         reference_distance_m=lt.reference_distance_m,
         lamp_reach_m=lt.lamp_reach_m,
         temperature_gradient_k_per_m=lt.temperature_gradient_k_per_m,
-        range_grey=lt.noise_range_grey,
+        noise_range_grey=lt.noise_range_grey,
     )
 
 
