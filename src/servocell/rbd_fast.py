@@ -27,8 +27,9 @@ from scipy.stats import norm
 
 __all__ = ["analyze", "bootstrap_half_widths", "first_order"]
 
-# resamples gathered at once: BLOCK x outputs x n/2 floats (about 40 MB at 100,000 samples)
-BLOCK = 32
+#: Bytes of the buffers of one block of resamples (indices and gathered outputs): about
+#: 30 resamples at a time of 100,000 samples and three outputs, one beyond 1.5 million.
+BLOCK_BYTES = 64 * 2**20
 
 
 def first_order(ranks: np.ndarray, y: np.ndarray, harmonics: int) -> np.ndarray:
@@ -135,15 +136,16 @@ def bootstrap_half_widths(
     draws = np.empty((resamples, m))
     out = np.empty((m, k))
     # buffers reused block to block: fresh arrays of this size cost page faults
-    picked = np.empty((BLOCK, n), dtype=np.int64)
-    order = np.empty((BLOCK, n), dtype=np.int32)  # numpy sorts int32 fastest
-    index = np.empty((BLOCK, n), dtype=np.intp)  # and gathers fastest by intp
-    gathered = np.empty((m, BLOCK, n))
+    block = int(np.clip(BLOCK_BYTES // (n * (8 * m + 20)), 1, resamples))
+    picked = np.empty((block, n), dtype=np.int64)
+    order = np.empty((block, n), dtype=np.int32)  # numpy sorts int32 fastest
+    index = np.empty((block, n), dtype=np.intp)  # and gathers fastest by intp
+    gathered = np.empty((m, block, n))
     for i in range(k):
         rank = ranks[:, i].astype(np.int32)
         by_rank[:, rank] = (y - y.mean(axis=0)).T
-        for start in range(0, resamples, BLOCK):
-            rows = min(BLOCK, resamples - start)
+        for start in range(0, resamples, block):
+            rows = min(block, resamples - start)
             for b in range(rows):
                 picked[b] = rng.choice(t, replace=True, size=n)
             np.take(rank, picked[:rows], out=order[:rows])
