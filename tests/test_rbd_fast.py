@@ -47,3 +47,18 @@ def test_a_factor_drawn_from_few_values_ties_in_its_ranks_only_by_sample():
     np.testing.assert_allclose(
         bootstrap_half_widths(ranks, y, 10, 100, seed=3)[0], ref["S1_conf"], rtol=1e-10
     )
+
+
+def test_blocks_of_resamples_ragged_at_the_end(monkeypatch):
+    """Seven resamples a block, 200 resamples: the last block is ragged."""
+    import servocell.rbd_fast as rbd
+
+    rng = np.random.default_rng(8)
+    x = rng.uniform(size=(2000, 2))
+    y = np.column_stack([x[:, 0] ** 2 + x[:, 1], np.cos(3 * x[:, 1])])
+    ranks = _ranks(x)
+    whole = bootstrap_half_widths(ranks, y, 10, 200, seed=2)
+    monkeypatch.setattr(rbd, "BLOCK_BYTES", 7 * 1000 * (8 * 2 + 20))
+    np.testing.assert_allclose(bootstrap_half_widths(ranks, y, 10, 200, seed=2), whole, rtol=1e-12)
+    ref = salib_rbd_fast.analyze(_problem(2), ranks, y[:, 1], M=10, num_resamples=200, seed=2)
+    np.testing.assert_allclose(whole[1], ref["S1_conf"], rtol=1e-10)
