@@ -11,7 +11,7 @@ from servocell.cli import app
 from servocell.config import ConfigError, parse_config
 from servocell.errors import InputError
 from servocell.preflight import preflight
-from servocell.userrun import checked_scenarios, run_cost
+from servocell.userrun import checked_scenarios, run_cost, scenarios_for
 
 runner = CliRunner()
 
@@ -180,6 +180,24 @@ def test_the_estimate_is_within_a_factor_of_a_few_of_the_run():
     plt.close("all")
     estimate = run_cost(cfg).seconds
     assert 0.2 < estimate / measured < 5.0, (estimate, measured)
+
+
+def test_a_pipeline_without_figures_is_priced_as_a_sweep_runs_it():
+    """A sweep's pipeline run (no figures, no replay) against its estimate, in CPU time.
+
+    The estimate once priced every run with the figures (3.7 s): the budget study of
+    22,528 runs printed 23.2 h for runs of about 0.3 s. Timed on a second run (the
+    first pays the C builds); CPU time of the process, so a loaded machine's waits do
+    not count."""
+    cfg = parse_config({"stages": ["pipeline"]})
+    sweep_estimate = run_cost(cfg, figures=False).seconds
+    assert run_cost(cfg).seconds > sweep_estimate  # the figures cost extra
+    (sc,) = scenarios_for(cfg, figures=False)
+    sc()
+    t0 = time.process_time()
+    sc()
+    measured = time.process_time() - t0
+    assert 1 / 3 < sweep_estimate / measured < 3.0, (sweep_estimate, measured)
 
 
 def test_cost_cap_is_one_for_run_and_sweep():

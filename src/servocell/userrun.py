@@ -254,9 +254,9 @@ def checked_scenarios(cell: Cell, max_hours: float = DEFAULT_MAX_HOURS) -> list[
 # default stages timed warm (builds cached) on a shared 2-core machine at load 1.3-1.9,
 # after the simulator took its inputs once per grid (2026-12-25): joint loop 0.53 s for
 # 39,200 steps; camera adjustment 0.34 s for 20,000 steps of 9-41 runs; tool 0.50 s for
-# 10,000 of 9-12 runs; pipeline 3.4 s for 6,000 (stage 1's pictures, the figures and
-# the replay included). A first run also pays each new diagram's C build (30-60 s
-# with an empty cache), which the estimate leaves out.
+# 10,000 of 9-12 runs; pipeline 0.27 s for 6,000 (stage 1's pictures included; its
+# figures and replay apart, in _FIGURES_S). A first run also pays each new diagram's C
+# build (30-60 s with an empty cache), which the estimate leaves out.
 # What a simulation costs besides its steps (its diagram built, its compiled build
 # loaded, its metrics and figure): about 0.05 s each, measured as the warm run of the
 # camera adjustment minus its steps' share (3 simulations: 0.26 s against 0.094 s for
@@ -267,9 +267,10 @@ _STEP_COST = {
     "joint_loop": (1.5e-5, 0.0),
     "camera_adjustment": (1.1e-5, 2e-7),
     "tool_manipulation": (4.4e-5, 5e-7),
-    "pipeline": (6e-4, 0.0),
-    # vs-6dof: two numpy simulations of 24 runs (12-21 s for 2 x 2500 steps measured)
-    "vs_6dof": (5e-4, 1.2e-4),
+    # pipeline: 0.27 s CPU for its 6,000 steps with no figures (a sweep's run, warm)
+    "pipeline": (5e-5, 0.0),
+    # vs-6dof: two numpy simulations of 24 runs (5.8 s for 2 x 2500 steps with no figures)
+    "vs_6dof": (1.8e-4, 4.3e-5),
     # iso9283: 300 stage-3 runs of 1,500 steps in 1.6 s, 30 in 0.23 s (compiled, warm)
     "iso9283": (1.5e-4, 4e-6),
 }
@@ -281,6 +282,12 @@ _STEP_COST = {
 # diagrams is a C build the first time (cold cache: 11-50 s more for a whole stage,
 # measured on the shared 2-core machine)
 _JOINT_RUN_STEP_S = 2.5e-6
+
+# CPU seconds a `servocell run` adds for a 6-DOF stage's figures, layout and 3-D replay,
+# which a sweep's run draws none of (paper cell, warm, 2026-12-25 on the shared machine:
+# pipeline 1.37 s with them against 0.27 s without; vs-6dof 10.0 s against 5.8 s;
+# iso9283 10.0 s either way)
+_FIGURES_S = {"pipeline": 1.2, "vs_6dof": 4.5}
 _JOINT_BUILD_S = 30.0
 
 
@@ -316,12 +323,13 @@ def _simulations(cell: Cell, stage: str) -> list[tuple[float, int]]:
     return [(spec.stage2_horizon_s / dt, 1), ((spec.stage3_settle_s + 2.0) / dt, 1)]
 
 
-def run_cost(cell: Cell) -> Cost:
+def run_cost(cell: Cell, *, figures: bool = True) -> Cost:
     """Estimated CPU time and largest recording of a configuration's stages.
 
     Steps x runs of every simulation at a per-step cost calibrated on the default
-    stages (:data:`_STEP_COST`); memory: each simulation's output points (1 ms apart)
-    x runs x 64 bytes.
+    stages (:data:`_STEP_COST`), plus the 6-DOF stages' figures when ``figures``
+    (:data:`_FIGURES_S`; a sweep's runs, :func:`scenarios_for` with ``figures=False``,
+    draw none); memory: each simulation's output points (1 ms apart) x runs x 64 bytes.
     """
     steps = seconds = memory = 0.0
     parts = []
@@ -331,6 +339,8 @@ def run_cost(cell: Cell) -> Cost:
         n = sum(k * b for k, b in sims)
         steps += n
         seconds += sum(k * (c0 + c1 * b) + _SIMULATION_SETUP_S for k, b in sims)
+        if figures:
+            seconds += _FIGURES_S.get(stage, 0.0)
         if stage in SISO_STAGES and getattr(cell, stage).inner_loop == "joint":
             seconds += n * _JOINT_RUN_STEP_S + _JOINT_BUILD_S
         memory = max([memory] + [k * b * 64.0 for k, b in sims])

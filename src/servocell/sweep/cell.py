@@ -615,9 +615,10 @@ def _cost(ctx: _Context, cfg, chunk_size: int):
 
     n = min(cfg.runs, COST_SAMPLES)
     cells = sample_cells(cfg, range(n), allow_xacro=ctx.allow_xacro)
-    costs = [run_cost(c) for c in cells if not isinstance(c, InputError)]
+    # a sample's run draws no figures (scenarios_for(figures=False))
+    costs = [run_cost(c, figures=False) for c in cells if not isinstance(c, InputError)]
     if not costs:  # every priced sample refused: price the base cell
-        costs = [run_cost(_cell_of(ctx, {}, None))]
+        costs = [run_cost(_cell_of(ctx, {}, None), figures=False)]
     scale = cfg.runs / len(costs)
     # the base cell's run: the metric names (no ``metrics``) or the paths' check
     probe = costs[0].seconds
