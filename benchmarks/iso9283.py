@@ -3,10 +3,9 @@
 Ours: :mod:`servocell.iso9283.monte_carlo`, stage 3 compiled and batched (per pose
 over cells x cycles, in batches of ``BATCH_RUNS`` runs). The baseline, side by side in this
 process: the same cell's study with one stage-3 simulation per pose and cycle
-(:func:`servocell.iso9283.visual_servoing.visual_servoing_study`, compiled too), so
-the ratio is what batching gives. Their answers differ in their random draws (the
-per-run study draws its link factors per run), so the comparison of answers is the
-mean RP_l of each, not a difference.
+(:func:`servocell.iso9283.visual_servoing.cycle_studies` with ``batch_runs=1``,
+compiled too), so the ratio is what batching gives. The batch size changes no
+draw: the two studies' attained poses must agree (``max_abs_diff_positions_m``).
 
 Figures (wall clock):
 
@@ -67,7 +66,7 @@ def run(mc_cells: int = MC_CELLS) -> dict[str, Any]:
     from servocell.iso9283 import cycle_plan, test_cube
     from servocell.iso9283.monte_carlo import draw_cells, interval, visual_servoing_studies
     from servocell.iso9283.robot_alone import default_encoder_resolution
-    from servocell.iso9283.visual_servoing import visual_servoing_study
+    from servocell.iso9283.visual_servoing import cycle_studies
     from servocell.pipeline.scene import default_scene
     from servocell.scenarios import get
 
@@ -88,7 +87,9 @@ def run(mc_cells: int = MC_CELLS) -> dict[str, Any]:
             t1 = time.perf_counter()
             (ours,), _ = visual_servoing_studies(one, plan, sigma, res, 1)
             t2 = time.perf_counter()
-            base = visual_servoing_study(one.setups[0], plan, one.d0[0], sigma, res, 1)
+            (base,), _ = cycle_studies(
+                one.setups, one.d0, one.scales, plan, sigma, res, 1, batch_runs=1
+            )
             t3 = time.perf_counter()
             get("iso9283")()
             t4 = time.perf_counter()
@@ -113,7 +114,7 @@ def run(mc_cells: int = MC_CELLS) -> dict[str, Any]:
         "baseline_per_run_s": t3 - t2,
         "baseline_runs_per_s": runs / (t3 - t2),
         "ratio": (t3 - t2) / (t2 - t1),
-        "mean_RP_l_m_ours_baseline": [_mean_rp(ours), _mean_rp(base)],
+        "max_abs_diff_positions_m": float(np.max(np.abs(ours.positions - base.positions))),
         "scenario_s": t4 - t3,
         "scenario_budget_s": SCENARIO_BUDGET_S,
         "scenario_goal_met": bool(t4 - t3 <= SCENARIO_BUDGET_S),

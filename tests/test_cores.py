@@ -83,3 +83,15 @@ def test_a_bad_cap_names_the_variable(monkeypatch, bad):
     monkeypatch.setenv(cores.ENV, bad)
     with pytest.raises(InputError, match=r"^\$SERVOCELL_CORES: expected a whole number"):
         cores.usable_cores()
+
+
+def test_thread_count_is_the_usable_cores_or_a_positive_int(monkeypatch):
+    import numpy as np
+
+    monkeypatch.setenv(cores.ENV, "1")
+    assert cores.thread_count(None) == 1
+    assert cores.thread_count(np.int64(3)) == 3
+    for bad in (0, -2, 2.0, True, "2"):
+        with pytest.raises(InputError) as err:
+            cores.thread_count(bad, "threads")
+        assert err.value.field == "threads"

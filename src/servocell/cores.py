@@ -11,12 +11,13 @@ threads, the Monte Carlo's and ``--jobs auto`` all ask it.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from pathlib import Path
 
 from servocell.errors import InputError
 
-__all__ = ["ENV", "cgroup_cpu_limit", "usable_cores"]
+__all__ = ["ENV", "cgroup_cpu_limit", "thread_count", "usable_cores"]
 
 #: The environment variable that caps :func:`usable_cores`.
 ENV = "SERVOCELL_CORES"
@@ -110,3 +111,12 @@ def usable_cores() -> int:
             raise InputError(f"${ENV}", "a whole number of cores >= 1", value)
         n = min(n, int(value))
     return n
+
+
+def thread_count(threads: int | None, name: str = "threads") -> int:
+    """A caller's ``threads`` argument: a positive int, or None for :func:`usable_cores`."""
+    if threads is None:
+        return usable_cores()
+    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
+        raise InputError(name, "a positive int or None", threads)
+    return int(threads)

@@ -48,3 +48,25 @@ def test_visual_servoing_study_is_deterministic_under_its_seed(cell):
     setup, plan, d0, sigma, res, vs = cell
     again = visual_servoing_study(setup, plan, d0, sigma, res, 3)
     np.testing.assert_array_equal(again.positions, vs.positions)
+
+
+def test_every_cycle_of_a_cell_runs_its_one_true_robot(cell, monkeypatch):
+    """The link factors are the cell's, drawn once: ISO 9283 repeats one robot's cycles.
+
+    (The one-cell study once drew new factors in every cycle.)"""
+    import servocell.iso9283.visual_servoing as vs
+
+    setup, plan, d0, sigma, res, _ = cell
+    assert setup.scene.cell.disturbances.link_mass_error > 0  # the factors are not all 1
+    seen = []
+    batch = vs.run_stage3_batch
+
+    def spy(*args, scales, **kw):
+        seen.append(np.array(scales))
+        return batch(*args, scales=scales, **kw)
+
+    monkeypatch.setattr(vs, "run_stage3_batch", spy)
+    visual_servoing_study(setup, plan, d0, sigma, res, 3)
+    scales = np.concatenate(seen)
+    assert scales.shape == (5 * plan.cycles, 2, 6)
+    assert np.all(scales == scales[0]) and not np.all(scales[0] == 1.0)

@@ -34,7 +34,7 @@ import numpy as np
 from servocell._validate import as_array, positive
 from servocell.camera.models import PinholeCamera
 from servocell.control.gain import AdaptiveGain, check_gain, check_mu, control_law
-from servocell.control.kinematic_loop import servo
+from servocell.control.kinematic_loop import check_sim_args, servo
 from servocell.errors import InputError
 
 DepthChoice = Literal["current", "desired", "mean"]
@@ -408,15 +408,7 @@ def simulate_ibvs(
         raise InputError("controller", "an IBVSController", controller)
     n = controller.desired_features.shape[0]
     pw = as_array("points_world", points_world, (n, 3))
-    T = as_array("T_world_camera0", T_world_camera0, (4, 4))
-    R = T[:3, :3]
-    if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]) or not (
-        np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(R), 1.0)
-    ):
-        raise InputError("T_world_camera0", "a rigid transform (rotation block in SO(3))", T)
-    dt = positive("dt", dt)
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise InputError("steps", "an integer >= 1", steps)
+    T, dt, steps = check_sim_args(T_world_camera0, dt, steps)  # as PBVS and the hybrid law
 
     cam = controller.camera
     e1_initial = None

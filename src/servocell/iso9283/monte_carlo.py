@@ -23,32 +23,21 @@ with its ``d0``, so both sides of a cell share its error.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from servocell._validate import as_array
-from servocell.cores import usable_cores
+from servocell.cores import thread_count
 from servocell.errors import InputError
 from servocell.iso9283.cycle import CyclePlan
-from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy
-from servocell.iso9283.visual_servoing import CellSetup, check_study_inputs, rated_speed_study
+from servocell.iso9283.visual_servoing import BATCH_RUNS, CellSetup, cycle_studies
 from servocell.pipeline.run import draw_cell, run_stage2_cells
-from servocell.pipeline.scene import CellScene, camera_vector, stereo_with
+from servocell.pipeline.scene import CellScene, stereo_with
 from servocell.pipeline.stage1 import pattern_search
-from servocell.pipeline.stage3 import run_stage3_batch
 
 __all__ = ["BATCH_RUNS", "DrawnCells", "draw_cells", "interval", "visual_servoing_studies"]
-
-#: Stage-3 runs per simulation in :func:`visual_servoing_studies`. A run's inputs on
-#: the step grid take about 0.3 MB (a settle of 1 s); a 300-run batch allocates about
-#: 90 MB of them, plus its kinematics, fresh each time, and the kernel's page faults
-#: cost about 1 s of system CPU per study on the shared 2-core machine. At about 60
-#: runs the arrays stay small enough for the allocator to reuse them (system time
-#: 0.2 s instead of 3.5 s over 3 studies of 10 cells x 30 cycles; the same bits).
-BATCH_RUNS = 60
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +93,7 @@ def draw_cells(
         raise InputError("seed", "a non-negative int", seed)
     if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
         raise InputError("cells", "a positive int", cells)
-    threads = _threads(threads)
+    threads = thread_count(threads)
     streams = np.random.SeedSequence(int(seed)).spawn(int(cells))
     draws = []
     t0 = time.perf_counter()
@@ -163,145 +152,27 @@ def visual_servoing_studies(
     batch_runs: int = BATCH_RUNS,
     keep: dict | None = None,
 ) -> tuple[list[CubeStudy], np.ndarray]:
-    """Every cell's unidirectional ISO 9283 study through stage 3, batched per pose.
+    """Every drawn cell's unidirectional ISO 9283 study through stage 3, batched per pose.
 
-    Parameters
-    ----------
-    cells : DrawnCells
-    plan : CyclePlan
-        Its cube and number of cycles ``n``; rated speed only.
-    joint_sigma_rad, encoder_resolution_rad : (6,) array_like, rad
-        Joint repeatability noise (std) and encoder count.
-    seed : int
-        Seeds the per-cycle joint draws and every run's image noise.
-    settle_s : float
-        Stage 3 horizon after its feedforward move, s.
-    stabilization_limit_m : float
-        Band of the stabilization time, m.
-    threads : int, optional
-        Threads each stage-3 batch runs on (default every available core,
-        :func:`servocell.cores.usable_cores`; the same results for any number).
-    batch_runs : int
-        Runs per stage-3 simulation (default :data:`BATCH_RUNS`): the same results
-        for any value, only the memory and the time differ.
-    keep : dict, optional
-        Filled with the stage-3 results the 3-D replay shows, by ``(pose, cell,
-        cycle)`` (indices from 0): per pose, cell 0's first cycle and the first cycle
-        (cell-major) in which the tool never came into view, if any.
-
-    Returns
-    -------
-    studies : list of CubeStudy
-        One per cell; PSt and PSo the largest over the plan's stabilization cycles.
-    measured : (C, 5) ndarray of int
-        Per cell and pose, the cycles in which all markers came into view (the
-        camera loop took over); in the others the tool stays where the
-        feedforward and the joint error put it.
+    :func:`~servocell.iso9283.visual_servoing.cycle_studies` of the cells' setups,
+    fixed joint offsets ``d0`` and link factors ``scales``; the other parameters and
+    the returns (``studies``, one per cell, and ``measured`` (C, 5)) are as there.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int", seed)
-    sigma, res, settle_s, limit = check_study_inputs(
-        joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
+    return cycle_studies(
+        cells.setups,
+        cells.d0,
+        cells.scales,
+        plan,
+        joint_sigma_rad,
+        encoder_resolution_rad,
+        seed,
+        settle_s=settle_s,
+        stabilization_limit_m=stabilization_limit_m,
+        label=label,
+        threads=threads,
+        batch_runs=batch_runs,
+        keep=keep,
     )
-    threads = _threads(threads)
-    if (
-        isinstance(batch_runs, bool)
-        or not isinstance(batch_runs, (int, np.integer))
-        or batch_runs < 1
-    ):
-        raise InputError("batch_runs", "a positive int", batch_runs)
-    per = int(batch_runs)
-    C, n = len(cells.setups), plan.cycles
-    scene = cells.setups[0].scene
-    T_cmd = plan.cube.poses
-    rng_joint, rng_seed = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    # (pose, cell, cycle): the batch of a pose is cells x cycles, cell-major
-    d = (
-        cells.d0[None, :, None, :]
-        + rng_joint.uniform(-0.5, 0.5, (5, C, n, 6)) * res
-        + rng_joint.standard_normal((5, C, n, 6)) * sigma
-    )
-    seeds = rng_seed.integers(2**63 - 1, size=(5, C, n))
-    Tm = np.repeat(np.array([s.T_camera_model for s in cells.setups]), n, axis=0)
-    Tt = np.repeat(np.array([s.T_camera_true for s in cells.setups]), n, axis=0)
-    M = np.repeat([s.M for s in cells.setups], n)
-    sg = np.repeat([s.sigma_grey for s in cells.setups], n)
-    cams = np.repeat(
-        np.array(
-            [
-                camera_vector(scene.lens.camera) if s.camera is None else s.camera
-                for s in cells.setups
-            ]
-        ),
-        n,
-        axis=0,
-    )
-    scales = np.repeat(cells.scales, n, axis=0)
-    positions = np.zeros((C, 5, n, 3))
-    orientations = np.zeros((C, 5, n, 3, 3))
-    pst, pso, move = np.zeros((C, 5)), np.zeros((C, 5)), np.zeros(5)
-    measured = np.zeros((C, 5), dtype=int)
-    d = d.reshape(5, C * n, 6)
-    seeds = seeds.reshape(5, C * n)
-    for k in range(5):
-        scene_k = dataclasses.replace(scene, tool_target=T_cmd[k])
-        runs = []
-        for start in range(0, C * n, per):
-            b = slice(start, start + per)
-            runs += run_stage3_batch(
-                scene_k,
-                Tm[b],
-                Tt[b],
-                M[b],
-                sg[b],
-                d[k, b],
-                seeds[k, b],
-                scales=scales[b],
-                settle_s=settle_s,
-                threads=threads,
-                camera=cams[b],
-            )
-        move[k] = runs[0].move_s
-        if keep is not None:
-            keep[(k, 0, 0)] = runs[0]
-            lost = next((j for j, r in enumerate(runs) if r.entered_view_s is None), None)
-            if lost is not None:
-                keep[(k, lost // n, lost % n)] = runs[lost]
-        for i in range(C):
-            for c in range(n):
-                r = runs[i * n + c]
-                positions[i, k, c] = r.final_tool_pose[:3, 3]
-                orientations[i, k, c] = r.final_tool_pose[:3, :3]
-                measured[i, k] += r.entered_view_s is not None
-                if c < plan.stabilization_cycles:
-                    pst[i, k] = max(
-                        pst[i, k], stabilization_time(r.t, r.tool_positions, r.move_s, limit)
-                    )
-                    pso[i, k] = max(pso[i, k], pose_overshoot(r.tool_positions))
-    studies = [
-        rated_speed_study(
-            label,
-            T_cmd,
-            positions[i],
-            orientations[i],
-            pst[i],
-            pso[i],
-            move.copy(),
-            limit,
-            sigma,
-            seed,
-        )
-        for i in range(C)
-    ]
-    return studies, measured
-
-
-def _threads(threads: int | None) -> int:
-    if threads is None:
-        return usable_cores()
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise InputError("threads", "a positive int or None", threads)
-    return int(threads)
 
 
 def interval(values, level: float = 0.9, *, boot: int = 2000, seed: int = 0) -> dict:

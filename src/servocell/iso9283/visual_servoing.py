@@ -1,8 +1,10 @@
 """The same ISO 9283 study with the camera loop: stage 3 of the pipeline per pose and cycle.
 
-For every pose of the cube and every cycle, :func:`servocell.pipeline.stage3.run_stage3`
-drives the tool robot from its start (the target plus the scene's
-``tool_start_offset``, the same approach every cycle) to the pose, with the static
+For every pose of the cube and every cycle, stage 3 of the pipeline
+(:func:`servocell.pipeline.stage3.run_stage3_batch`, one batch per pose over cells
+and cycles: :func:`cycle_studies`) drives the tool robot from its start (the target
+plus the scene's ``tool_start_offset``, the same approach every cycle) to the pose,
+with the static
 camera where stages 1 and 2 left it (:func:`cell_setup`): feedforward inverse
 kinematics plus stereo feedback on the tool markers, image noise and frame
 averaging included. The attained pose is the true tool pose at the end of the
@@ -33,24 +35,36 @@ from dataclasses import dataclass
 import numpy as np
 
 from servocell._validate import as_array, positive
+from servocell.cores import thread_count
 from servocell.errors import InputError
 from servocell.iso9283.characteristics import pose_characteristics
 from servocell.iso9283.cycle import CyclePlan
 from servocell.iso9283.response import pose_overshoot, stabilization_time
 from servocell.iso9283.robot_alone import CubeStudy, RobotAlone
 from servocell.pipeline.run import PipelineResult
-from servocell.pipeline.scene import CellScene
-from servocell.pipeline.stage3 import run_stage3
+from servocell.pipeline.scene import CellScene, camera_vector
+from servocell.pipeline.stage2 import link_scales
+from servocell.pipeline.stage3 import run_stage3_batch
 from servocell.robots import calibration as cal
 
 __all__ = [
+    "BATCH_RUNS",
     "CellSetup",
     "cell_setup",
     "check_study_inputs",
+    "cycle_studies",
     "joint_offset_robot",
     "rated_speed_study",
     "visual_servoing_study",
 ]
+
+#: Stage-3 runs per simulation in :func:`cycle_studies`. A run's inputs on
+#: the step grid take about 0.3 MB (a settle of 1 s); a 300-run batch allocates about
+#: 90 MB of them, plus its kinematics, fresh each time, and the kernel's page faults
+#: cost about 1 s of system CPU per study on the shared 2-core machine. At about 60
+#: runs the arrays stay small enough for the allocator to reuse them (system time
+#: 0.2 s instead of 3.5 s over 3 studies of 10 cells x 30 cycles; the same bits).
+BATCH_RUNS = 60
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,7 +212,10 @@ def visual_servoing_study(
     stabilization_limit_m: float = 0.1e-3,
     label: str = "visual servoing",
 ) -> CubeStudy:
-    """Run the plan's unidirectional cycles through stage 3 (module docstring).
+    """One cell's unidirectional cycles through stage 3 (:func:`cycle_studies`).
+
+    The cell's true link factors are drawn once from ``seed``
+    (:func:`servocell.pipeline.stage2.link_scales`): every cycle runs the same robot.
 
     Parameters
     ----------
@@ -218,38 +235,178 @@ def visual_servoing_study(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", "a non-negative int", seed)
     d0 = as_array("d0", d0, (6,))
+    # the cell's one true robot, from a stream of the seed the cycles do not draw from
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[2])
+    scales = link_scales(setup.scene, rng)
+    (study,), _ = cycle_studies(
+        [setup],
+        d0[None],
+        scales[None],
+        plan,
+        joint_sigma_rad,
+        encoder_resolution_rad,
+        seed,
+        settle_s=settle_s,
+        stabilization_limit_m=stabilization_limit_m,
+        label=label,
+        threads=1,
+    )
+    return study
+
+
+def cycle_studies(
+    setups: list[CellSetup],
+    d0: np.ndarray,
+    scales: np.ndarray,
+    plan: CyclePlan,
+    joint_sigma_rad,
+    encoder_resolution_rad,
+    seed: int,
+    *,
+    settle_s: float = 1.0,
+    stabilization_limit_m: float = 0.1e-3,
+    label: str = "visual servoing",
+    threads: int | None = None,
+    batch_runs: int = BATCH_RUNS,
+    keep: dict | None = None,
+) -> tuple[list[CubeStudy], np.ndarray]:
+    """Cells' unidirectional ISO 9283 studies through stage 3, batched per pose.
+
+    Per cell ``i`` and cycle the joint disturbance is ``d0[i] + U(-res/2, res/2) +
+    N(0, sigma^2)`` (module docstring) on the cell's one true robot ``scales[i]``.
+
+    Parameters
+    ----------
+    setups : list of CellSetup
+        Each cell's camera after stage 2 (they share the first one's scene).
+    d0 : (C, 6) array_like, rad
+        Each cell's fixed joint offset of the tool robot.
+    scales : (C, 2, 6) array_like
+        Each cell's true link mass and inertia factors
+        (:func:`servocell.pipeline.stage2.link_scales`).
+    plan : CyclePlan
+        Its cube and number of cycles ``n``; rated speed only.
+    joint_sigma_rad, encoder_resolution_rad : (6,) array_like, rad
+        Joint repeatability noise (std) and encoder count.
+    seed : int
+        Seeds the per-cycle joint draws and every run's image noise.
+    settle_s : float
+        Stage 3 horizon after its feedforward move, s.
+    stabilization_limit_m : float
+        Band of the stabilization time, m.
+    label : str
+    threads : int, optional
+        Threads each stage-3 batch runs on (default every available core,
+        :func:`servocell.cores.usable_cores`; the same results for any number).
+    batch_runs : int
+        Runs per stage-3 simulation (default :data:`BATCH_RUNS`): the same results
+        for any value, only the memory and the time differ.
+    keep : dict, optional
+        Filled with the stage-3 results the 3-D replay shows, by ``(pose, cell,
+        cycle)`` (indices from 0): per pose, cell 0's first cycle and the first cycle
+        (cell-major) in which the tool never came into view, if any.
+
+    Returns
+    -------
+    studies : list of CubeStudy
+        One per cell; PSt and PSo the largest over the plan's stabilization cycles.
+    measured : (C, 5) ndarray of int
+        Per cell and pose, the cycles in which all markers came into view (the
+        camera loop took over); in the others the tool stays where the
+        feedforward and the joint error put it.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", "a non-negative int", seed)
     sigma, res, settle_s, limit = check_study_inputs(
         joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
     )
-    n = plan.cycles
-    streams = np.random.SeedSequence(int(seed)).spawn(1 + 5 * n)
-    rng_joint = np.random.default_rng(streams[0])
+    threads = thread_count(threads)
+    if (
+        isinstance(batch_runs, bool)
+        or not isinstance(batch_runs, (int, np.integer))
+        or batch_runs < 1
+    ):
+        raise InputError("batch_runs", "a positive int", batch_runs)
+    per = int(batch_runs)
+    C, n = len(setups), plan.cycles
+    d0 = as_array("d0", d0, (C, 6))
+    scales = as_array("scales", scales, (C, 2, 6))
+    scene = setups[0].scene
     T_cmd = plan.cube.poses
-    positions = np.zeros((5, n, 3))
-    orientations = np.zeros((5, n, 3, 3))
-    pst, pso, move = np.zeros(5), np.zeros(5), np.zeros(5)
-    for k in range(5):
-        scene_k = dataclasses.replace(setup.scene, tool_target=T_cmd[k])
-        for c in range(n):
-            d = d0 + rng_joint.uniform(-0.5, 0.5, 6) * res + rng_joint.standard_normal(6) * sigma
-            r = run_stage3(
-                scene_k,
-                setup.T_camera_model,
-                setup.T_camera_true,
-                setup.M,
-                setup.sigma_grey,
-                np.random.default_rng(streams[1 + k * n + c]),
-                settle_s=settle_s,
-                disturbance=d,
-                camera=setup.camera,
-            )
-            positions[k, c] = r.final_tool_pose[:3, 3]
-            orientations[k, c] = r.final_tool_pose[:3, :3]
-            # the standard's stabilization cycles: the largest over the first ones
-            if c < plan.stabilization_cycles:
-                pst[k] = max(pst[k], stabilization_time(r.t, r.tool_positions, r.move_s, limit))
-                pso[k] = max(pso[k], pose_overshoot(r.tool_positions))
-                move[k] = r.move_s
-    return rated_speed_study(
-        label, T_cmd, positions, orientations, pst, pso, move, limit, sigma, seed
+    rng_joint, rng_seed = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    # (pose, cell, cycle): the batch of a pose is cells x cycles, cell-major
+    d = (
+        d0[None, :, None, :]
+        + rng_joint.uniform(-0.5, 0.5, (5, C, n, 6)) * res
+        + rng_joint.standard_normal((5, C, n, 6)) * sigma
     )
+    seeds = rng_seed.integers(2**63 - 1, size=(5, C, n))
+    Tm = np.repeat(np.array([s.T_camera_model for s in setups]), n, axis=0)
+    Tt = np.repeat(np.array([s.T_camera_true for s in setups]), n, axis=0)
+    M = np.repeat([s.M for s in setups], n)
+    sg = np.repeat([s.sigma_grey for s in setups], n)
+    cams = np.repeat(
+        np.array(
+            [camera_vector(scene.lens.camera) if s.camera is None else s.camera for s in setups]
+        ),
+        n,
+        axis=0,
+    )
+    scales = np.repeat(scales, n, axis=0)
+    positions = np.zeros((C, 5, n, 3))
+    orientations = np.zeros((C, 5, n, 3, 3))
+    pst, pso, move = np.zeros((C, 5)), np.zeros((C, 5)), np.zeros(5)
+    measured = np.zeros((C, 5), dtype=int)
+    d = d.reshape(5, C * n, 6)
+    seeds = seeds.reshape(5, C * n)
+    for k in range(5):
+        scene_k = dataclasses.replace(scene, tool_target=T_cmd[k])
+        runs = []
+        for start in range(0, C * n, per):
+            b = slice(start, start + per)
+            runs += run_stage3_batch(
+                scene_k,
+                Tm[b],
+                Tt[b],
+                M[b],
+                sg[b],
+                d[k, b],
+                seeds[k, b],
+                scales=scales[b],
+                settle_s=settle_s,
+                threads=threads,
+                camera=cams[b],
+            )
+        move[k] = runs[0].move_s
+        if keep is not None:
+            keep[(k, 0, 0)] = runs[0]
+            lost = next((j for j, r in enumerate(runs) if r.entered_view_s is None), None)
+            if lost is not None:
+                keep[(k, lost // n, lost % n)] = runs[lost]
+        for i in range(C):
+            for c in range(n):
+                r = runs[i * n + c]
+                positions[i, k, c] = r.final_tool_pose[:3, 3]
+                orientations[i, k, c] = r.final_tool_pose[:3, :3]
+                measured[i, k] += r.entered_view_s is not None
+                if c < plan.stabilization_cycles:
+                    pst[i, k] = max(
+                        pst[i, k], stabilization_time(r.t, r.tool_positions, r.move_s, limit)
+                    )
+                    pso[i, k] = max(pso[i, k], pose_overshoot(r.tool_positions))
+    studies = [
+        rated_speed_study(
+            label,
+            T_cmd,
+            positions[i],
+            orientations[i],
+            pst[i],
+            pso[i],
+            move.copy(),
+            limit,
+            sigma,
+            seed,
+        )
+        for i in range(C)
+    ]
+    return studies, measured
