@@ -27,3 +27,17 @@ def test_scalar_checks(check, good, bad, expected):
         with pytest.raises(InputError, match=rf"^f: expected a {expected} number") as err:
             check("f", value)
         assert err.value.__cause__ is None  # float()'s own error is not chained
+
+
+def test_whole_takes_ints_at_or_above_its_low_end_and_names_what_it_expected():
+    import numpy as np
+
+    from servocell._validate import whole
+
+    assert whole("n", 2, 2) == 2 and type(whole("n", np.int32(5), 2)) is int
+    for bad in (1, 2.0, True, "3", None):
+        with pytest.raises(InputError) as err:
+            whole("n", bad, 2)
+        assert err.value.field == "n" and "an int >= 2" in str(err.value)
+    with pytest.raises(InputError, match="a positive int"):
+        whole("count", 0, 1, "a positive int")

@@ -81,11 +81,19 @@ def finite_float(name: str, value: Any) -> float:
     return x
 
 
+def whole(name: str, value: Any, low: int = 0, expected: str | None = None) -> int:
+    """Return ``value`` as an int >= ``low``, refusing bools, floats and strings.
+
+    ``expected`` words the error (default ``"an int >= low"``).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise InputError(name, expected or f"an int >= {low}", value)
+    return int(value)
+
+
 def whole_frames(name: str, value: Any) -> int:
     """Return ``value`` as an int >= 0 (a count of frames: a latency), refusing bools."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise InputError(name, "a whole number of frames >= 0", value)
-    return int(value)
+    return whole(name, value, 0, "a whole number of frames >= 0")
 
 
 def joint_angles_within(

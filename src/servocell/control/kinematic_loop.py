@@ -13,10 +13,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.camera.mounting import check_rigid
 from servocell.control.theta_u import skew
-from servocell.errors import InputError
 
 __all__ = ["check_sim_args", "se3_exp", "servo"]
 
@@ -53,8 +52,7 @@ def check_sim_args(T_world_camera0, dt, steps) -> tuple[np.ndarray, float, int]:
     """The start pose (a rigid (4, 4), copied), the period (s, > 0) and the steps (>= 1)."""
     T = check_rigid("T_world_camera0", T_world_camera0)
     dt = positive("dt", dt)
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise InputError("steps", "an integer >= 1", steps)
+    whole("steps", steps, 1, "an integer >= 1")
     return T.copy(), dt, int(steps)
 
 

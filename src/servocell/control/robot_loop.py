@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.control.eye_in_hand import EyeInHand
 from servocell.control.eye_to_hand import EyeToHand
 from servocell.control.hybrid import HybridController
@@ -135,8 +135,7 @@ def simulate_robot(
         raise InputError("law", "an IdealSensorLaw", law)
     q = as_array("q0", q0, (cell.robot.n,)).copy()
     dt = positive("dt", dt)
-    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
-        raise InputError("steps", "an integer >= 1", steps)
+    whole("steps", steps, 1, "an integer >= 1")
     qs, qds, rel, twists, scales = [], [], [], [], []
     e1_initial = None
     completed = True

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from servocell._validate import finite_float, positive
+from servocell._validate import finite_float, positive, whole
 from servocell.errors import InputError
 
 __all__ = [
@@ -266,8 +266,7 @@ def mean_of_noisy_frames(
     if s < 0.0:
         raise InputError("sigma", "a standard deviation >= 0", sigma)
     for name, v in (("frames", frames), ("trials", trials)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise InputError(name, "a whole number >= 1", v)
+        whole(name, v, 1, "a whole number >= 1")
     if not isinstance(rng, np.random.Generator):
         raise InputError("rng", "a numpy.random.Generator", rng)
     if bits == 8:

@@ -63,7 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from servocell import transforms
-from servocell._validate import finite_float, positive
+from servocell._validate import finite_float, positive, whole
 from servocell.camera.models import PinholeCamera
 from servocell.errors import InputError
 from servocell.imaging.averaging import average_images, centroid_std
@@ -294,8 +294,7 @@ class HILCamera:
         if self.marker_radius_m >= self.distance_m:
             raise InputError("marker_radius_m", "a radius below distance_m", self.marker_radius_m)
         ss = self.supersample
-        if isinstance(ss, bool) or not isinstance(ss, (int, np.integer)) or ss < 1:
-            raise InputError("supersample", "an integer >= 1", ss)
+        whole("supersample", ss, 1, "an integer >= 1")
         object.__setattr__(self, "supersample", int(ss))
         object.__setattr__(self, "gate_px", positive("gate_px", self.gate_px))
         object.__setattr__(

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.errors import InputError
 
 __all__ = [
@@ -235,8 +235,7 @@ def expected_rp_isotropic(sigma: float, n: int = 30, first_order: bool = True) -
         Include the first-order small-sample bias of ``S_l``.
     """
     sigma = positive("sigma", sigma)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise InputError("n", "an int >= 2", n)
+    whole("n", n, 2, "an int >= 2")
     mu = 2.0 * math.sqrt(2.0 / math.pi)
     v = 3.0 - mu**2
     m4 = 15.0 - 4.0 * mu * (4.0 * mu) + 6.0 * mu**2 * 3.0 - 3.0 * mu**4
@@ -272,8 +271,7 @@ def expected_rp_gaussian(cov, n: int = 30, *, samples: int = 200_000, seed: int 
         Size and seed of the moment sample.
     """
     C = as_array("cov", cov, (3, 3))
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise InputError("n", "an int >= 2", n)
+    whole("n", n, 2, "an int >= 2")
     w, V = np.linalg.eigh(0.5 * (C + C.T))
     if w.min() < -1e-12 * max(w.max(), 1e-300):
         raise InputError("cov", "a positive semi-definite covariance", cov)

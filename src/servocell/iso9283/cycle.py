@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servocell._validate import positive
+from servocell._validate import positive, whole
 from servocell.errors import InputError
 from servocell.iso9283.cube import ISO_ORDER, TestCube
 
@@ -118,8 +118,7 @@ def cycle_plan(
 ) -> CyclePlan:
     """An ISO 9283 plan on ``cube`` (module docstring); arguments as :class:`CyclePlan`."""
     for name, value in (("cycles", cycles), ("stabilization_cycles", stabilization_cycles)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
-            raise InputError(name, "an int >= 2", value)
+        whole(name, value, 2, "an int >= 2")
     fr = tuple(float(f) for f in np.atleast_1d(speed_fractions))
     if not fr or any(not (0.0 < f <= 1.0) for f in fr):
         raise InputError("speed_fractions", "fractions of rated speed in (0, 1]", speed_fractions)

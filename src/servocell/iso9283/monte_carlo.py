@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from servocell._validate import as_array
+from servocell._validate import as_array, whole
 from servocell.cores import thread_count
 from servocell.errors import InputError
 from servocell.iso9283.cycle import CyclePlan
@@ -89,10 +89,8 @@ def draw_cells(
     """
     import time
 
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int", seed)
-    if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
-        raise InputError("cells", "a positive int", cells)
+    whole("seed", seed, 0, "a non-negative int")
+    whole("cells", cells, 1, "a positive int")
     threads = thread_count(threads)
     streams = np.random.SeedSequence(int(seed)).spawn(int(cells))
     draws = []

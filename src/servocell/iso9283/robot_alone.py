@@ -39,7 +39,7 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.signal import cont2discrete, lfilter
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.errors import InputError
 from servocell.geometry import move_duration, quintic
 from servocell.iso9283.characteristics import (
@@ -379,8 +379,7 @@ def run_robot_alone(
     -------
     CubeStudy
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int", seed)
+    whole("seed", seed, 0, "a non-negative int")
     limit = positive("stabilization_limit_m", stabilization_limit_m)
     rng_uni, rng_multi = (
         np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(2)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.cores import thread_count
 from servocell.errors import InputError
 from servocell.iso9283.characteristics import pose_characteristics
@@ -232,8 +232,7 @@ def visual_servoing_study(
     stabilization_limit_m : float
         Band of the stabilization time, m.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int", seed)
+    whole("seed", seed, 0, "a non-negative int")
     d0 = as_array("d0", d0, (6,))
     # the cell's one true robot, from a stream of the seed the cycles do not draw from
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[2])
@@ -315,8 +314,7 @@ def cycle_studies(
         camera loop took over); in the others the tool stays where the
         feedforward and the joint error put it.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int", seed)
+    whole("seed", seed, 0, "a non-negative int")
     sigma, res, settle_s, limit = check_study_inputs(
         joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
     )

@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.errors import InputError
 from servocell.robots.dh import DHLink, DHRobot, dh_transform
 from servocell.robots.dh_math import has_dh_table
@@ -117,8 +117,7 @@ def _end(robot, T: np.ndarray) -> np.ndarray:
 def _rng(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative int or a numpy.random.Generator", seed)
+    whole("seed", seed, 0, "a non-negative int or a numpy.random.Generator")
     return np.random.default_rng(int(seed))
 
 
@@ -210,8 +209,7 @@ def random_configurations(robot: DHRobot, count: int, seed, margin: float = 0.05
 
     ``margin`` (rad) keeps clear of each limit; ``seed`` is an int or a Generator.
     """
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise InputError("count", "a positive int", count)
+    whole("count", count, 1, "a positive int")
     rng = _rng(seed)
     lim = robot.qlim
     return rng.uniform(lim[:, 0] + margin, lim[:, 1] - margin, (int(count), robot.n))

@@ -19,7 +19,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from servocell._validate import as_array, positive
+from servocell._validate import as_array, positive, whole
 from servocell.errors import InputError
 from servocell.sim.block import Block, Shape
 from servocell.sim.library import LTI, port_shape
@@ -359,8 +359,7 @@ class TransportDelay(Block):
         self.delay, self.pade, self._lti = delay, pade, None
         self._scalar, self._n = shape == (), int(np.prod(shape, dtype=int))
         if pade is not None:
-            if isinstance(pade, bool) or not isinstance(pade, int | np.integer) or pade < 1:
-                raise InputError(f"{name}.pade", "an order >= 1", pade)
+            whole(f"{name}.pade", pade, 1, "an order >= 1")
             if shape != ():
                 raise InputError(f"{name}.shape", "() with pade (one Pade filter)", shape)
             if delay == 0:
