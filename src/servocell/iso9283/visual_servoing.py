@@ -248,7 +248,6 @@ def visual_servoing_study(
         settle_s=settle_s,
         stabilization_limit_m=stabilization_limit_m,
         label=label,
-        threads=1,
     )
     return study
 
@@ -319,13 +318,9 @@ def cycle_studies(
         joint_sigma_rad, encoder_resolution_rad, settle_s, stabilization_limit_m
     )
     threads = thread_count(threads)
-    if (
-        isinstance(batch_runs, bool)
-        or not isinstance(batch_runs, (int, np.integer))
-        or batch_runs < 1
-    ):
-        raise InputError("batch_runs", "a positive int", batch_runs)
-    per = int(batch_runs)
+    per = whole("batch_runs", batch_runs, 1, "a positive int")
+    if not setups:
+        raise InputError("setups", "at least one CellSetup", setups)
     C, n = len(setups), plan.cycles
     d0 = as_array("d0", d0, (C, 6))
     scales = as_array("scales", scales, (C, 2, 6))
