@@ -11,10 +11,10 @@ threads, the Monte Carlo's and ``--jobs auto`` all ask it.
 from __future__ import annotations
 
 import math
-import numbers
 import os
 from pathlib import Path
 
+from servocell._validate import whole
 from servocell.errors import InputError
 
 __all__ = ["ENV", "cgroup_cpu_limit", "thread_count", "usable_cores"]
@@ -117,6 +117,4 @@ def thread_count(threads: int | None, name: str = "threads") -> int:
     """A caller's ``threads`` argument: a positive int, or None for :func:`usable_cores`."""
     if threads is None:
         return usable_cores()
-    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
-        raise InputError(name, "a positive int or None", threads)
-    return int(threads)
+    return whole(name, threads, 1, "a positive int or None")

@@ -356,14 +356,18 @@ class MorrisResult:
         return _ranked(self.names, self.mu_star, output)
 
 
+def _undefined(y: np.ndarray, k: int, keys: tuple[str, ...]) -> tuple[dict, np.ndarray]:
+    """Key -> (m, k) NaN arrays (indices undefined), and which output columns are constant."""
+    constant = np.array([is_constant(y[:, j]) for j in range(y.shape[1])])
+    return {key: np.full((y.shape[1], k), np.nan) for key in keys}, constant
+
+
 def _analyze_columns(
     y: np.ndarray, k: int, keys: tuple[str, ...], one: Callable[[np.ndarray], dict]
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """SALib's ``one(column)`` on each non-constant output column: key -> (m, k) arrays."""
-    m = y.shape[1]
-    out = {key: np.full((m, k), np.nan) for key in keys}
-    constant = np.array([is_constant(y[:, j]) for j in range(m)])
-    for j in range(m):
+    out, constant = _undefined(y, k, keys)
+    for j in range(y.shape[1]):
         if constant[j]:
             continue
         with warnings.catch_warnings():
@@ -564,12 +568,9 @@ def first_order_from_samples(
     # A factor drawn from a few values (a "samples" parameter) ties, and numpy's SIMD
     # sorts order ties differently on different CPUs: the factors go in as their ranks,
     # ties ordered by sample, so the indices are the same on every machine.
-    order = np.argsort(np.argsort(x[:, varies], axis=0, kind="stable"), axis=0, kind="stable")
-    ranks = order.astype(float)
-
+    ranks = np.argsort(np.argsort(x[:, varies], 0, kind="stable"), 0, kind="stable").astype(float)
     # SALib's indices; its bootstrap in blocks over all outputs (servocell.rbd_fast)
-    constant = np.array([is_constant(y[:, j]) for j in range(y.shape[1])])
-    res = {key: np.full((y.shape[1], len(names)), np.nan) for key in ("S1", "S1_conf")}
+    res, constant = _undefined(y, len(names), ("S1", "S1_conf"))
     for key in res:
         res[key][~constant] = 0.0  # a factor that does not vary explains nothing
     if (~constant).any() and varies.any():
